@@ -1,0 +1,1 @@
+"""Problem definitions shipped with robust-mpc (installed as ``robust_mpc.problems``)."""

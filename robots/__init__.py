@@ -1,0 +1,1 @@
+"""Robot descriptions and loaders (installed as ``robust_mpc.robots``)."""

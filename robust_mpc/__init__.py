@@ -1,0 +1,2 @@
+"""robust-mpc"""
+from ._version import __version__
