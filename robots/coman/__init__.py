@@ -1,0 +1,1 @@
+"""Our own COMAN description: parameter table and URDF builder."""

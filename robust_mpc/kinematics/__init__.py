@@ -1,0 +1,1 @@
+"""Whole-body kinematics with Pinocchio: inverse kinematics tasks, COM and frames."""

@@ -1,0 +1,1 @@
+"""Visualisation: matplotlib figures and Meshcat replay (live and standalone HTML)."""
