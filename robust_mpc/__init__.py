@@ -1,2 +1,48 @@
-"""robust-mpc"""
+"""robust-mpc: EPSAC and Robust EPSAC model predictive control on CasADi.
+
+Names follow the paper: ``N1``, ``N2`` (prediction window), ``Nu`` (control horizon),
+``alpha`` (reference filter), ``G`` (effect of the moves), ``u_base`` / ``y_base``
+(base input and base response).
+"""
+
 from ._version import __version__
+from .controllers import Epsac
+from .disturbance import DisturbanceModel
+from .exceptions import (
+    InfeasibleProblemError,
+    MeasurementError,
+    ProblemDefinitionError,
+    RobotDescriptionError,
+    RobustMPCError,
+    SolverError,
+    SolverNotAvailableError,
+)
+from .models import LinearModel, NonlinearModel
+from .prediction import EpsacMoves, Laguerre, MoveBlocking
+from .qp import BACKENDS, SolveStatus, available_backends
+from .results import ClosedLoopResult, StepResult
+from .simulation import simulate
+
+__all__ = [
+    "BACKENDS",
+    "ClosedLoopResult",
+    "DisturbanceModel",
+    "Epsac",
+    "EpsacMoves",
+    "InfeasibleProblemError",
+    "Laguerre",
+    "LinearModel",
+    "MeasurementError",
+    "MoveBlocking",
+    "NonlinearModel",
+    "ProblemDefinitionError",
+    "RobotDescriptionError",
+    "RobustMPCError",
+    "SolveStatus",
+    "SolverError",
+    "SolverNotAvailableError",
+    "StepResult",
+    "__version__",
+    "available_backends",
+    "simulate",
+]

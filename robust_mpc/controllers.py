@@ -1,0 +1,871 @@
+"""EPSAC, NEPSAC and Robust EPSAC controllers.
+
+``Epsac(model, N2=..., Nu=...)`` builds everything once: the move basis, ``G``, the
+free-response matrices, the QP (a CasADi conic of fixed size) and the disturbance
+predictors. :meth:`Epsac.step` then only updates numbers:
+
+1. disturbance ``n(t) = y(t) - x(t)`` and its prediction ``n(t+k|t)`` (C/D filter);
+2. base response ``Ybar`` = free response of the model under ``u_base`` + ``n(t+k|t)``;
+3. reference ``R`` from the set-point with the first-order filter ``alpha``;
+4. the optimal deviations ``U``: least squares through the SVD (clipping mode or no
+   constraints) or the constrained QP; for nonlinear models the NEPSAC loop repeats 2-4
+   about the updated base sequence until ``U`` is below ``nepsac_tol``;
+5. ``u(t) = u_base(t|t) + du(t|t)`` is applied; the model state moves on.
+
+Cost (paper eq. 7, with the optional terms off by default)::
+
+    J = sum_k q_i (r_i(t+k|t) - y_i(t+k|t))^2 + input_weight * |U|^2 + slack terms
+
+:class:`RobustEpsac` differs only by :meth:`Epsac._cost_matrix`: the Hessian and gradient
+use ``G_C = T diag(sigma_C) V'`` while predictions and output constraints keep ``G``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from . import _validation as v
+from .disturbance import DisturbanceModel
+from .exceptions import InfeasibleProblemError, MeasurementError, ProblemDefinitionError, SolverError
+from .models import LinearModel, NonlinearModel
+from .prediction import EpsacMoves, InputParameterization, as_setpoint, build_G, reference_trajectory, toeplitz_impulse
+from .qp import INF, DenseQp, QpSolution, SolveStatus, get_backend
+from .results import StepResult
+
+__all__ = ["Epsac"]
+
+_SOFT_DEFAULT = (1e6, 1e4)  # (quadratic, linear) slack weights
+_ROW_TOL = 1e-9  # an output row counts as violated (and joins the working set) above this
+_BOUND_TOL = 1e-7
+
+
+class Epsac:
+    """EPSAC model predictive controller (De Keyser 2003), linear or nonlinear (NEPSAC).
+
+    Parameters
+    ----------
+    model : LinearModel or NonlinearModel
+        prediction model (discrete, sampling period ``model.Ts``).
+    N2 : int
+        last predicted sample (prediction horizon) [samples].
+    Nu : int
+        number of optimised moves (control horizon), ``1 <= Nu <= N2 - N1 + 1``. Ignored
+        when ``parameterization`` is given (its own ``Nu`` counts).
+    N1 : int
+        first predicted sample, >= 1.
+    alpha : float or sequence
+        reference filter constant(s) in [0, 1), per output.
+    output_weights : sequence of float, optional
+        positive weight per output (default all 1).
+    input_weight : float
+        weight of ``|U|^2`` (0 = the paper's cost).
+    u_min, u_max : float or sequence, optional
+        input bounds over the horizon.
+    du_min, du_max : float or sequence, optional
+        bounds on ``u(t+j) - u(t+j-1)`` over the horizon (per sample).
+    y_min, y_max : float or sequence, optional
+        output bounds over the horizon; per-step bounds (arrays over the horizon) can be
+        given to :meth:`step`, which requires declaring them here (``-inf``/``inf`` allowed).
+    output_constraints : {"soft", "hard"}
+        hard rows may make a step infeasible; soft rows add one slack per output with
+        weights ``slack_weight = (quadratic, linear)``.
+    mode : {"constrained", "clipping"}
+        ``"clipping"``: the unconstrained least-squares solution (eq. 10, through the
+        SVD), then the applied input is saturated to the input and rate bounds.
+    solver : str
+        QP back-end: ``"qpoases"`` (default), ``"osqp"``, ``"daqp"``, ``"proxqp"``,
+        ``"hpipm"``, ``"qrqp"``, ``"highs"``; ``"ipopt"`` for a nonlinear model solves
+        the whole nonlinear problem with IPOPT instead of the NEPSAC loop.
+    base : {"hold", "shifted"}
+        base input sequence: the last applied input held (the paper), or the previous
+        optimal sequence shifted by one sample.
+    disturbance : DisturbanceModel or sequence of them
+        ``C/D`` noise model per output (default ``1/(1 - q^-1)``).
+    structure : {"independent", "realigned"}
+        independent (parallel) model running on its own inputs, or realigned on the
+        measured plant state passed to :meth:`step`.
+    parameterization : InputParameterization, optional
+        move basis (default :class:`~robust_mpc.prediction.EpsacMoves`).
+    nepsac_tol, nepsac_max_iter :
+        NEPSAC stops when ``max |U| <= nepsac_tol`` or after ``nepsac_max_iter`` iterations.
+    on_infeasible : {"raise", "soften", "fallback"}
+        a hard-constrained infeasible step raises :class:`InfeasibleProblemError`, is
+        re-solved with soft output bounds, or applies the safe action (see below).
+    on_failure : {"raise", "fallback"}
+        other solver failures raise :class:`SolverError` or apply the safe action.
+        The safe action is the base input ``u_base(t|t)`` saturated to the input and rate
+        bounds; the result has ``fallback=True``.
+    nan_policy : {"raise", "predict"}
+        non-finite measurements raise :class:`MeasurementError`, or are replaced by the
+        model's prediction (``x(t) + n(t-1)``; realigned: the model's one-step state
+        prediction) with ``measurement_replaced=True``.
+    screening : bool
+        solve with a small working set of output rows and add violated rows until all
+        hold (exact; falls back to the full QP when the set would overflow).
+    u0 : float or sequence
+        input assumed applied before the first step.
+    x0 : sequence, optional
+        initial model state (independent structure), default zeros.
+    """
+
+    def __init__(
+        self,
+        model: LinearModel | NonlinearModel,
+        N2: int,
+        Nu: int = 1,
+        N1: int = 1,
+        *,
+        alpha: float | Sequence[float] = 0.0,
+        output_weights: Sequence[float] | None = None,
+        input_weight: float = 0.0,
+        u_min: Any = None,
+        u_max: Any = None,
+        du_min: Any = None,
+        du_max: Any = None,
+        y_min: Any = None,
+        y_max: Any = None,
+        output_constraints: str = "soft",
+        slack_weight: tuple[float, float] = _SOFT_DEFAULT,
+        mode: str = "constrained",
+        solver: str = "qpoases",
+        solver_options: dict[str, Any] | None = None,
+        base: str = "hold",
+        disturbance: DisturbanceModel | Sequence[DisturbanceModel] | None = None,
+        structure: str = "independent",
+        parameterization: InputParameterization | None = None,
+        nepsac_tol: float = 1e-8,
+        nepsac_max_iter: int = 20,
+        on_infeasible: str = "raise",
+        on_failure: str = "raise",
+        nan_policy: str = "raise",
+        screening: bool = True,
+        u0: Any = 0.0,
+        x0: Any = None,
+    ) -> None:
+        if not isinstance(model, (LinearModel, NonlinearModel)):
+            raise ProblemDefinitionError(f"model must be a LinearModel or a NonlinearModel (got {type(model).__name__})")
+        self.model = model
+        self.nonlinear = isinstance(model, NonlinearModel)
+        nu, ny = model.nu, model.ny
+        self.nu, self.ny = nu, ny
+        self.N1 = v.integer("N1", N1, minimum=1)
+        self.N2 = v.integer("N2", N2, minimum=self.N1)
+        if parameterization is None:
+            n_free = self.N2 - self.N1 + 1
+            if isinstance(Nu, bool) or not isinstance(Nu, (int, np.integer)) or not 1 <= Nu <= n_free:
+                raise ProblemDefinitionError(
+                    f"control horizon must satisfy 1 <= Nu <= N2 - N1 + 1 (got Nu={Nu!r}, N1={self.N1}, N2={self.N2})"
+                )
+            parameterization = EpsacMoves(int(Nu))
+        elif not isinstance(parameterization, InputParameterization):
+            raise ProblemDefinitionError(
+                f"parameterization must be an InputParameterization (got {type(parameterization).__name__})"
+            )
+        self.parameterization = parameterization
+        self.Nu = int(parameterization.Nu)
+        self.M = parameterization.basis(self.N2)  # (N2, Nu)
+        self.n_rows = self.N2 - self.N1 + 1  # predicted samples per output
+
+        alpha_arr = v.as_vector("alpha", alpha, ny)
+        if np.any(alpha_arr < 0) or np.any(alpha_arr >= 1):
+            raise ProblemDefinitionError(f"alpha must lie in [0, 1) (got {alpha_arr.tolist()})")
+        self.alpha = alpha_arr
+        q = np.ones(ny) if output_weights is None else v.as_vector("output_weights", output_weights, ny)
+        if np.any(q <= 0):
+            raise ProblemDefinitionError(f"output_weights must be > 0 (got {q.tolist()})")
+        self.output_weights = q
+        self.input_weight = v.nonneg_float("input_weight", input_weight)
+        self.u_min, self.u_max = v.bounds_pair("u_min", u_min, "u_max", u_max, nu)
+        self.du_min, self.du_max = v.bounds_pair("du_min", du_min, "du_max", du_max, nu)
+        self._y_declared = y_min is not None or y_max is not None
+        self.y_min, self.y_max = v.bounds_pair("y_min", y_min, "y_max", y_max, ny)
+        self._ylo_default = np.repeat(self.y_min, self.N2 - self.N1 + 1)
+        self._yhi_default = np.repeat(self.y_max, self.N2 - self.N1 + 1)
+        self.output_constraints = v.choice("output_constraints", output_constraints, ("soft", "hard"))
+        if not (isinstance(slack_weight, (tuple, list)) and len(slack_weight) == 2):
+            raise ProblemDefinitionError(f"slack_weight must be a pair (quadratic, linear) (got {slack_weight!r})")
+        self.slack_weight = (v.positive_float("slack_weight[0]", slack_weight[0]),
+                             v.nonneg_float("slack_weight[1]", slack_weight[1]))
+        self.mode = v.choice("mode", mode, ("constrained", "clipping"))
+        self.base = v.choice("base", base, ("hold", "shifted"))
+        self.structure = v.choice("structure", structure, ("independent", "realigned"))
+        self.on_infeasible = v.choice("on_infeasible", on_infeasible, ("raise", "soften", "fallback"))
+        self.on_failure = v.choice("on_failure", on_failure, ("raise", "fallback"))
+        self.nan_policy = v.choice("nan_policy", nan_policy, ("raise", "predict"))
+        self.nepsac_tol = v.positive_float("nepsac_tol", nepsac_tol)
+        self.nepsac_max_iter = v.integer("nepsac_max_iter", nepsac_max_iter, minimum=1)
+        self.screening = bool(screening)
+        if disturbance is None:
+            disturbance = DisturbanceModel()
+        dists = [disturbance] * ny if isinstance(disturbance, DisturbanceModel) else list(disturbance)
+        if len(dists) != ny or not all(isinstance(d, DisturbanceModel) for d in dists):
+            raise ProblemDefinitionError(
+                f"disturbance must be a DisturbanceModel or a sequence of {ny} of them (got {disturbance!r})"
+            )
+        self.disturbance = tuple(dists)
+        self.solver = str(solver)
+        if self.solver == "ipopt":
+            if not self.nonlinear:
+                raise ProblemDefinitionError("solver 'ipopt' is for NonlinearModel (NEPSAC); use a QP back-end for linear models")
+        else:
+            get_backend(self.solver)  # validates the name, lists the available ones
+        self.solver_options = dict(solver_options or {})
+        self._u0 = v.as_vector("u0", u0, nu)
+        self._x0 = np.zeros(model.nx) if x0 is None else v.as_vector("x0", x0, model.nx)
+
+        # ------------------------------------------------------- prediction structure
+        self._Ac_cache: tuple[Any, np.ndarray] | None = None
+        self._Mfull = np.kron(np.eye(nu), self.M)  # (nu*N2, nu*Nu), input-major
+        self.nU = nu * self.Nu
+        rows = np.concatenate([i * self.N2 + np.arange(self.N1 - 1, self.N2) for i in range(ny)])
+        self._rows = rows
+        self._wrow = np.repeat(q, self.n_rows)  # weight per stacked row
+        self._sqrt_w = np.sqrt(self._wrow)
+        if not self.nonlinear:
+            O, T = model.free_response_matrices(self.N2)  # type: ignore[union-attr]
+            self._O = O[rows]
+            self._T = T[rows]
+            self._S_hold = self._T @ np.kron(np.eye(nu), np.ones((self.N2, 1)))  # (rows, nu)
+            self._G = build_G(T, self.M, ny=ny, nu=nu, N1=self.N1, N2=self.N2)
+            self._set_G(self._G)
+        else:
+            self._pred_fun = model.prediction_function(self.N2)  # type: ignore[union-attr]
+            self._G = None
+
+        self._build_input_rows()
+        self._has_out_rows = self._y_declared and self.mode == "constrained"
+        self._n_slack = ny if (self._has_out_rows and self.output_constraints == "soft") else 0
+        self._nz = self.nU + self._n_slack
+        self._qp: DenseQp | None = None
+        self._qp_full: DenseQp | None = None
+        self._qp_soft: Epsac | None = None
+        self._nlp: Any = None
+        self._work = np.zeros(0, dtype=int)
+        self._last_qp: dict[str, Any] | None = None
+        self._last_parts: tuple[Any, ...] | None = None
+        self._Hqp = None
+        self.reset()
+
+    # ------------------------------------------------------------------ structure
+    @property
+    def G(self) -> np.ndarray:
+        """The EPSAC matrix ``G`` (ny*(N2-N1+1), nu*Nu); for nonlinear models, the one of
+        the last step (about its base trajectory)."""
+        if self._G is None:
+            raise ProblemDefinitionError("G of a nonlinear model exists only after the first step()")
+        return self._G
+
+    @property
+    def cost_G(self) -> np.ndarray:
+        """The matrix entering the Hessian and gradient (``G`` for EPSAC, ``G_C`` for Robust EPSAC)."""
+        return self._Gc
+
+    @property
+    def hessian(self) -> np.ndarray:
+        """``H`` of the cost in the form ``U'HU + 2fU`` (paper eq. 8): ``G'QG + input_weight I``."""
+        return self._Gc.T @ (self._wrow[:, None] * self._Gc) + self.input_weight * np.eye(self.nU)
+
+    def _cost_matrix(self, G: np.ndarray) -> np.ndarray:
+        """Hook: the matrix used in the cost. Plain EPSAC uses ``G`` itself."""
+        return G
+
+    def _set_G(self, G: np.ndarray) -> None:
+        self._Ac_cache = None
+        self._Hqp: np.ndarray | None = None
+        self._G = G
+        self._Gc = self._cost_matrix(G)
+        # unconstrained solution U = K (R - Ybar): least squares through the SVD (pinv)
+        A = self._sqrt_w[:, None] * self._Gc
+        if self.input_weight > 0:
+            A = np.vstack([A, np.sqrt(self.input_weight) * np.eye(self.nU)])
+        K = np.linalg.pinv(A)[:, : self._Gc.shape[0]] * self._sqrt_w[None, :]
+        self._K = K
+
+    def _build_input_rows(self) -> None:
+        """Group identical rows of the input and rate constraints once (see module doc)."""
+        N2, Nu = self.N2, self.Nu
+        M = self.M
+        D = np.vstack([M[:1], np.diff(M, axis=0)])  # rate rows: M_j - M_{j-1}, M_{-1} = 0
+        self._groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+        for kind, R in (("u", M), ("du", D)):
+            groups: dict[bytes, list[int]] = {}
+            for j in range(N2):
+                if not np.any(R[j]):
+                    continue  # a row that U cannot change
+                groups.setdefault(np.round(R[j], 14).tobytes(), []).append(j)
+            self._groups[kind] = [(R[idx[0]].copy(), np.array(idx)) for idx in groups.values()]
+        # per (kind, input): unit rows become variable bounds, the others linear rows.
+        # Flattened so that a step computes every group's offset with two reduceat calls.
+        kinds, inputs, targets, is_bound, samples, lin_rows = [], [], [], [], [], []
+        for code, kind in enumerate(("u", "du")):
+            lo = self.u_min if kind == "u" else self.du_min
+            hi = self.u_max if kind == "u" else self.du_max
+            for i in range(self.nu):
+                if not (np.isfinite(lo[i]) or np.isfinite(hi[i])):
+                    continue
+                for row, idx in self._groups[kind]:
+                    nz = np.nonzero(row)[0]
+                    kinds.append(code)
+                    inputs.append(i)
+                    samples.append(idx)
+                    if nz.size == 1 and row[nz[0]] == 1.0:
+                        is_bound.append(True)
+                        targets.append(i * Nu + int(nz[0]))
+                    else:
+                        is_bound.append(False)
+                        targets.append(len(lin_rows))
+                        full = np.zeros(self.nU)
+                        full[i * Nu:(i + 1) * Nu] = row
+                        lin_rows.append(full)
+        self._ig_kind = np.array(kinds, dtype=int)
+        self._ig_input = np.array(inputs, dtype=int)
+        self._ig_target = np.array(targets, dtype=int)
+        self._ig_bound = np.array(is_bound, dtype=bool)
+        lengths = np.array([len(x) for x in samples], dtype=int)
+        self._ig_starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int) if samples else np.zeros(0, int)
+        self._ig_samples = np.concatenate(samples) if samples else np.zeros(0, int)
+        self._ig_kind_rep = np.repeat(self._ig_kind, lengths)
+        self._ig_input_rep = np.repeat(self._ig_input, lengths)
+        lims_lo = np.stack([self.u_min, self.du_min])
+        lims_hi = np.stack([self.u_max, self.du_max])
+        self._ig_lo = lims_lo[self._ig_kind, self._ig_input] if samples else np.zeros(0)
+        self._ig_hi = lims_hi[self._ig_kind, self._ig_input] if samples else np.zeros(0)
+        self._n_lin = len(lin_rows)
+        self._A_static = np.array(lin_rows).reshape(self._n_lin, self.nU)
+        self._n_bound_groups = int(self._ig_bound.sum())
+
+    # ------------------------------------------------------------------ state
+    def reset(self, *, x0: Any = None, u0: Any = None) -> None:
+        """Forget the past: model state, last input, disturbance history, warm starts."""
+        if x0 is not None:
+            self._x0 = v.as_vector("x0", x0, self.model.nx)
+        if u0 is not None:
+            self._u0 = v.as_vector("u0", u0, self.nu)
+        self._xm = self._x0.copy()
+        self._u_prev = self._u0.copy()
+        self._useq_prev: np.ndarray | None = None
+        self._n_prev = np.zeros(self.ny)
+        self._predictors = [d.predictor(self.N2) for d in self.disturbance]
+        self._work = np.zeros(0, dtype=int)
+        self._z_prev = np.zeros(self._nz)
+
+    @property
+    def model_state(self) -> np.ndarray:
+        return self._xm.copy()
+
+    @property
+    def last_input(self) -> np.ndarray:
+        return self._u_prev.copy()
+
+    # ------------------------------------------------------------------ step
+    def step(
+        self,
+        y: Any,
+        w: Any,
+        *,
+        x: Any = None,
+        u_base: Any = None,
+        y_min: Any = None,
+        y_max: Any = None,
+    ) -> StepResult:
+        """One control step.
+
+        Parameters
+        ----------
+        y : (ny,) measured outputs ``y(t)``.
+        w : set-point: scalar, (ny,), or a preview (n, ny) of ``w(t+1..t+n)`` (padded with
+            its last value up to ``N2``).
+        x : (nx,) measured plant state; required by the realigned structure.
+        u_base : (N2, nu) optional base input sequence for this step (feed-forward),
+            overriding the ``base`` option.
+        y_min, y_max : optional output bounds for this step, (ny,) or (N2-N1+1, ny) over
+            the predicted samples; needs ``y_min``/``y_max`` declared at construction.
+        """
+        t_start = time.perf_counter()
+        ny, nu = self.ny, self.nu
+        y_arr = np.asarray(y, dtype=float).reshape(-1) if np.ndim(y) else np.array([float(y)])
+        if y_arr.size != ny:
+            raise MeasurementError(f"y must have {ny} entries (got shape {np.shape(y)})")
+        replaced = False
+
+        # ---------------------------------------------- model state and disturbance
+        if self.structure == "realigned":
+            if x is None:
+                raise MeasurementError("the realigned structure needs the measured plant state x in step()")
+            x_arr = np.asarray(x, dtype=float).reshape(-1)
+            if x_arr.size != self.model.nx:
+                raise MeasurementError(f"x must have {self.model.nx} entries (got shape {np.shape(x)})")
+            if not np.all(np.isfinite(x_arr)):
+                if self.nan_policy == "raise":
+                    raise MeasurementError(f"x must be finite (got {x_arr.tolist()}); nan_policy='predict' replaces it")
+                x_arr = np.where(np.isfinite(x_arr), x_arr, self._xm)
+                replaced = True
+            self._xm = x_arr.copy()
+        x_model_out = self.model.output(self._xm, self._u_prev)
+        if not np.isfinite(y_arr).all():
+            if self.nan_policy == "raise":
+                raise MeasurementError(f"y must be finite (got {y_arr.tolist()}); nan_policy='predict' replaces it")
+            y_arr = np.where(np.isfinite(y_arr), y_arr, x_model_out + self._n_prev)
+            replaced = True
+        n_t = y_arr - x_model_out
+        self._n_prev = n_t
+        n_pred = np.empty(ny * self.n_rows)
+        for i, pred in enumerate(self._predictors):
+            pred.update(float(n_t[i]))
+            n_pred[i * self.n_rows:(i + 1) * self.n_rows] = pred.predict()[self.N1 - 1:]
+
+        # ---------------------------------------------- reference
+        W = as_setpoint("w", w, self.N2, ny)
+        R = reference_trajectory(y_arr, W, self.alpha)[self.N1 - 1:].T.reshape(-1)  # output-major
+
+        # ---------------------------------------------- base input sequence
+        if u_base is not None:
+            ub = np.array(u_base, dtype=float)  # a copy: results hand out read-only arrays
+            if ub.ndim == 1 and nu == 1:
+                ub = ub[:, None]
+            if ub.shape != (self.N2, nu) or not np.all(np.isfinite(ub)):
+                raise ProblemDefinitionError(f"u_base must be a finite array of shape ({self.N2}, {nu}) (got {np.shape(u_base)})")
+        elif self.base == "shifted" and self._useq_prev is not None:
+            ub = np.vstack([self._useq_prev[1:], self._useq_prev[-1:]])
+        else:
+            ub = np.repeat(self._u_prev[None, :], self.N2, axis=0)
+
+        # ---------------------------------------------- output bounds for this step
+        ylo, yhi = self._step_output_bounds(y_min, y_max)
+
+        if self.nonlinear and self.solver == "ipopt":
+            res = self._solve_ipopt(ub, R, n_pred, ylo, yhi)
+        else:
+            res = self._solve_epsac(ub, R, n_pred, ylo, yhi)
+        U, useq, ybase, ypred, sol_status, text, iters, qp_iters, slack, cost = res
+
+        clipped = fallback = False
+        u_now = useq[0].copy()
+        if self.mode == "clipping":
+            u_sat = np.clip(u_now, self.u_min, self.u_max)
+            u_sat = np.clip(u_sat, self._u_prev + self.du_min, self._u_prev + self.du_max)
+            clipped = bool(np.any(u_sat != u_now))
+            u_now = u_sat
+            useq = useq.copy()
+            useq[0] = u_now
+        if not sol_status.ok:
+            policy = self.on_infeasible if sol_status is SolveStatus.INFEASIBLE else self.on_failure
+            if policy == "raise":
+                cls = InfeasibleProblemError if sol_status is SolveStatus.INFEASIBLE else SolverError
+                raise cls(
+                    f"EPSAC step failed with solver {self.solver!r}: {sol_status.value} ({text})",
+                    solver=self.solver, status=text, qp_data=self._qp_data(),
+                )
+            fallback = True
+            u_now = np.clip(ub[0], self.u_min, self.u_max)
+            u_now = np.clip(u_now, self._u_prev + self.du_min, self._u_prev + self.du_max)
+            useq = np.repeat(u_now[None, :], self.N2, axis=0)
+            U = np.zeros(self.nU)
+
+        # ---------------------------------------------- move on
+        if self.structure == "independent":
+            self._xm = self.model.step(self._xm, u_now)
+        self._u_prev = u_now.copy()
+        self._useq_prev = useq
+        return StepResult(
+            u=u_now, U=U, u_sequence=useq, u_base=ub,
+            y_pred=ypred.reshape(ny, self.n_rows).T, y_base=ybase.reshape(ny, self.n_rows).T,
+            reference=R.reshape(ny, self.n_rows).T, disturbance=n_t, cost=cost, status=sol_status,
+            status_text=text, iterations=iters, qp_iterations=qp_iters,
+            solve_time=time.perf_counter() - t_start, slack=slack, clipped=clipped, fallback=fallback,
+            measurement_replaced=replaced,
+        )
+
+    def _step_output_bounds(self, y_min: Any, y_max: Any) -> tuple[np.ndarray, np.ndarray]:
+        n = self.n_rows
+        if (y_min is not None or y_max is not None) and not self._y_declared:
+            raise ProblemDefinitionError(
+                "per-step y_min/y_max need output constraints declared at construction "
+                "(pass y_min and/or y_max to the controller, -inf/inf allowed)"
+            )
+        lo = self._ylo_default if y_min is None else self._horizon_bound("y_min", y_min)
+        hi = self._yhi_default if y_max is None else self._horizon_bound("y_max", y_max)
+        if y_min is not None or y_max is not None:
+            bad = np.nonzero(lo > hi)[0]
+            if bad.size:
+                k = int(bad[0])
+                raise ProblemDefinitionError(f"y_min must be <= y_max at every predicted sample (row {k}: {lo[k]:g} > {hi[k]:g})")
+        return lo, hi
+
+    def _horizon_bound(self, name: str, b: Any) -> np.ndarray:
+        arr = np.asarray(b, dtype=float)
+        n, ny = self.n_rows, self.ny
+        if arr.ndim == 0:
+            arr = np.full((n, ny), float(arr))
+        elif arr.ndim == 1 and arr.size == ny and not (ny == 1 and n != 1 and arr.size == n):
+            arr = np.repeat(arr[None, :], n, axis=0)
+        elif arr.ndim == 1 and ny == 1 and arr.size == n:
+            arr = arr[:, None]
+        if arr.shape != (n, ny) or np.any(np.isnan(arr)):
+            raise ProblemDefinitionError(f"{name} must be ({ny},) or ({n}, {ny}) without NaN (got shape {np.shape(b)})")
+        return arr.T.reshape(-1)
+
+    # ------------------------------------------------------------------ EPSAC / NEPSAC
+    def _base_response(self, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Model free response under ``ub`` (rows N1..N2, output-major) and, for nonlinear
+        models, ``G`` about that base trajectory."""
+        if not self.nonlinear:
+            if np.all(ub == ub[0]):
+                return self._O @ self._xm + self._S_hold @ ub[0], None
+            return self._O @ self._xm + self._T @ ub.T.reshape(-1), None
+        Y, J = self._pred_fun(self._xm, ub.T.reshape(-1))
+        Y = np.asarray(Y, dtype=float).ravel()[self._rows]
+        J = np.asarray(J, dtype=float)[self._rows]
+        return Y, J @ self._Mfull
+
+    def _solve_epsac(self, ub, R, n_pred, ylo, yhi):
+        iters = 0
+        qp_iters = 0
+        U_total = np.zeros(self.nU)
+        status, text = SolveStatus.UNCONSTRAINED, "least squares"
+        slack = np.zeros(self._n_slack)
+        ub_k = ub
+        ybase_first = None
+        while True:
+            iters += 1
+            ymodel, Gk = self._base_response(ub_k)
+            if Gk is not None:
+                self._set_G(Gk)
+            ybase = ymodel + n_pred
+            if ybase_first is None:
+                ybase_first = ybase
+            e = R - ybase
+            if self.mode == "clipping" or not self._has_constraints():
+                U = self._K @ e
+                status, text = SolveStatus.UNCONSTRAINED, "least squares"
+            else:
+                sol = self._solve_qp(ub_k, e, ybase, ylo, yhi)
+                qp_iters += max(sol.iterations, 0)
+                status, text = sol.status, sol.status_text
+                U = sol.x[: self.nU]
+                slack = sol.x[self.nU:]
+                if not status.ok:
+                    break
+            U_total = U_total + U
+            ub_k = ub_k + (self._Mfull @ U).reshape(self.nu, self.N2).T
+            if not self.nonlinear or np.max(np.abs(U)) <= self.nepsac_tol or iters >= self.nepsac_max_iter:
+                break
+        useq = ub_k  # u_base + M U_total
+        if self.nonlinear:
+            ypred = self._base_response(useq)[0] + n_pred  # nonlinear prediction of the final sequence
+        else:
+            ypred = ybase_first + self._G @ U_total
+        err = R - ypred
+        cost = float(err @ (self._wrow * err))
+        if self.input_weight:
+            cost += self.input_weight * float(U_total @ U_total)
+        if slack.size:
+            cost += float(self.slack_weight[0] * (slack @ slack) + self.slack_weight[1] * slack.sum())
+        return U_total, useq, ybase_first, ypred, status, text, iters, qp_iters, slack, cost
+
+    def _has_constraints(self) -> bool:
+        return bool(self._ig_samples.size or self._has_out_rows)
+
+    # ------------------------------------------------------------------ the QP
+    def _input_bounds(self, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Variable bounds and static-row bounds for this step's base sequence."""
+        nz = self._nz
+        lbx = np.full(nz, -np.inf)
+        ubx = np.full(nz, np.inf)
+        if self._n_slack:
+            lbx[self.nU:] = 0.0
+        lba = np.empty(self._n_lin)
+        uba = np.empty(self._n_lin)
+        if self._ig_samples.size == 0:
+            return lbx, ubx, lba, uba
+        offs = np.empty((2, self.N2, self.nu))
+        offs[0] = ub
+        offs[1, 0] = ub[0] - self._u_prev
+        offs[1, 1:] = ub[1:] - ub[:-1]
+        vals = offs[self._ig_kind_rep, self._ig_samples, self._ig_input_rep]
+        lo = self._ig_lo - np.minimum.reduceat(vals, self._ig_starts)
+        hi = self._ig_hi - np.maximum.reduceat(vals, self._ig_starts)
+        bnd = self._ig_bound
+        if self._n_bound_groups:
+            np.maximum.at(lbx, self._ig_target[bnd], lo[bnd])
+            np.minimum.at(ubx, self._ig_target[bnd], hi[bnd])
+        lin = ~bnd
+        lba[self._ig_target[lin]] = lo[lin]
+        uba[self._ig_target[lin]] = hi[lin]
+        return lbx, ubx, lba, uba
+
+    def _output_rows(self, ybase: np.ndarray, ylo: np.ndarray, yhi: np.ndarray):
+        """Candidate rows (A, lba, uba) of the output constraints over the horizon (nominal G)."""
+        G = self._G
+        nrow = G.shape[0]
+        key = (id(G), self.output_constraints)
+        if self._Ac_cache is None or self._Ac_cache[0] != key:
+            if self.output_constraints == "hard":
+                A = np.zeros((nrow, self._nz))
+                A[:, : self.nU] = G
+            else:
+                S = np.zeros((nrow, self._n_slack))
+                S[np.arange(nrow), np.repeat(np.arange(self.ny), self.n_rows)] = 1.0
+                A = np.vstack([np.hstack([G, S]), np.hstack([G, -S])])
+            self._Ac_cache = (key, A)
+        A = self._Ac_cache[1]
+        if self.output_constraints == "hard":
+            return A, ylo - ybase, yhi - ybase
+        inf = np.full(nrow, np.inf)
+        return A, np.concatenate([ylo - ybase, -inf]), np.concatenate([inf, yhi - ybase])
+
+    def _qp_gradient(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self._Hqp is None or self._Hqp.shape[0] != self._nz:
+            H = np.zeros((self._nz, self._nz))
+            H[: self.nU, : self.nU] = 2.0 * self.hessian
+            if self._n_slack:
+                H[self.nU:, self.nU:] = 2.0 * self.slack_weight[0] * np.eye(self._n_slack)
+            self._Hqp = H
+            self._GcTw = -2.0 * self._Gc.T * self._wrow[None, :]
+        g = np.empty(self._nz)
+        g[: self.nU] = self._GcTw @ e
+        g[self.nU:] = self.slack_weight[1]
+        return self._Hqp, g
+
+    def _get_qp(self, m: int, full: bool) -> DenseQp:
+        attr = "_qp_full" if full else "_qp"
+        qp = getattr(self, attr)
+        if qp is None or qp.m != m:
+            qp = DenseQp(self._nz, m, solver=self.solver, options=self.solver_options)
+            setattr(self, attr, qp)
+        return qp
+
+    def _solve_qp(self, ub, e, ybase, ylo, yhi) -> QpSolution:
+        H, g = self._qp_gradient(e)
+        lbx, ubx, lba_s, uba_s = self._input_bounds(ub)
+        A_s = np.zeros((self._n_lin, self._nz))
+        A_s[:, : self.nU] = self._A_static
+        if self._has_out_rows:
+            A_c, lba_c, uba_c = self._output_rows(ybase, ylo, yhi)
+        else:
+            A_c, lba_c, uba_c = np.zeros((0, self._nz)), np.zeros(0), np.zeros(0)
+        # the numeric problem, for error reports, KKT checks and users' inspection (built lazily)
+        self._last_parts = (H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx)
+        self._last_qp = None
+        if np.any(lbx > ubx + 1e-12) or np.any(lba_s > uba_s + 1e-12):
+            return QpSolution(np.zeros(self._nz), np.nan, np.zeros(0), np.zeros(0), SolveStatus.INFEASIBLE,
+                              "input/rate bounds cannot hold together with the base sequence", 0, 0.0)
+        m_c = A_c.shape[0]
+        capacity = min(m_c, max(3 * self._nz, 24))
+        if self.screening and m_c > capacity:
+            sol = self._solve_screened(H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity)
+        else:
+            data = self._qp_data()
+            qp = self._get_qp(A_s.shape[0] + m_c, full=True)
+            sol = qp.solve(g, data["lba"], data["uba"], lbx, ubx, H=H, A=data["A"], x0=self._z_prev)
+            sol = self._checked(sol, data)
+        if sol.status.ok:
+            self._z_prev = sol.x.copy()
+        if (sol.status is SolveStatus.INFEASIBLE and self.on_infeasible == "soften"
+                and self.output_constraints == "hard" and self._has_out_rows):
+            sol = self._soft_twin()._solve_qp_from(self, ub, e, ybase, ylo, yhi)
+        return sol
+
+    def _soft_twin(self) -> Epsac:
+        """A soft-constrained copy of this controller's QP (used by on_infeasible='soften')."""
+        if self._qp_soft is None:
+            twin = object.__new__(type(self))
+            twin.__dict__.update(self.__dict__)
+            twin.output_constraints = "soft"
+            twin._n_slack = self.ny
+            twin._nz = self.nU + self.ny
+            twin._qp = twin._qp_full = twin._qp_soft = None
+            twin._Ac_cache = None
+            twin._Hqp = None
+            twin._work = np.zeros(0, dtype=int)
+            twin._z_prev = np.zeros(twin._nz)
+            self._qp_soft = twin
+        return self._qp_soft
+
+    def _solve_qp_from(self, owner: Epsac, ub, e, ybase, ylo, yhi) -> QpSolution:
+        self._xm, self._u_prev = owner._xm, owner._u_prev
+        self._G, self._Gc = owner._G, owner._Gc
+        sol = self._solve_qp(ub, e, ybase, ylo, yhi)
+        owner._last_qp, owner._last_parts = self._last_qp, self._last_parts
+        # the slacks stay in sol.x: the owner reports them as the step's slack
+        return QpSolution(sol.x, sol.cost, sol.lam_a, sol.lam_x, sol.status,
+                          f"hard output bounds infeasible, softened: {sol.status_text}",
+                          sol.iterations, sol.solve_time)
+
+    def _checked(self, sol: QpSolution, data: dict[str, np.ndarray]) -> QpSolution:
+        """Our own primal feasibility check of a solution the back-end called optimal."""
+        if sol.status is not SolveStatus.OPTIMAL:
+            return sol
+        viol = _violation(sol.x, data)
+        scale = 1.0 + max(np.max(np.abs(sol.x)), 1.0)
+        if viol > 1e-6 * scale:
+            return QpSolution(sol.x, sol.cost, sol.lam_a, sol.lam_x, SolveStatus.FAILED,
+                              f"{sol.status_text}; returned point violates the constraints by {viol:.3g}",
+                              sol.iterations, sol.solve_time)
+        return sol
+
+    def _solve_screened(self, H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity) -> QpSolution:
+        """Row generation: solve with a working set of output rows; add violated rows."""
+        m_s = A_s.shape[0]
+        qp = self._get_qp(m_s + capacity, full=False)
+        qp.set_hessian(H)
+        work = self._work[self._work < A_c.shape[0]]
+        A_small = np.zeros((m_s + capacity, self._nz))
+        A_small[:m_s] = A_s
+        lba = np.full(m_s + capacity, -np.inf)
+        uba = np.full(m_s + capacity, np.inf)
+        lba[:m_s], uba[:m_s] = lba_s, uba_s
+        total_iters, total_time = 0, 0.0
+        x0 = self._z_prev
+        for _ in range(8):
+            k = work.size
+            A_small[m_s:m_s + k] = A_c[work]
+            A_small[m_s + k:] = 0.0
+            lba[m_s:m_s + k], uba[m_s:m_s + k] = lba_c[work], uba_c[work]
+            lba[m_s + k:], uba[m_s + k:] = -np.inf, np.inf
+            sol = qp.solve(g, lba, uba, lbx, ubx, A=A_small, x0=x0)
+            total_iters += max(sol.iterations, 0)
+            total_time += sol.solve_time
+            if sol.status is SolveStatus.INFEASIBLE:
+                return sol  # a subset of the rows is infeasible: so is the full problem
+            if not sol.status.ok:
+                break
+            Az = A_c @ sol.x
+            viol = np.maximum(lba_c - Az, Az - uba_c)
+            viol[work] = -np.inf
+            new = np.flatnonzero(viol > _ROW_TOL)
+            if new.size == 0:
+                # every output row holds; the working rows and the bounds were the solver's job
+                lam_a = np.zeros(m_s + A_c.shape[0])
+                lam_a[:m_s] = sol.lam_a[:m_s]
+                lam_a[m_s + work] = sol.lam_a[m_s:m_s + k]
+                active = work[sol.lam_a[m_s:m_s + k] != 0.0]
+                keep = np.zeros(A_c.shape[0] + 2, dtype=bool)
+                keep[active] = keep[active + 1] = keep[active + 2] = True  # rows active-1 .. active+1
+                self._work = np.flatnonzero(keep[1:-1])[:capacity]
+                if np.max(lbx - sol.x, initial=0.0) > _BOUND_TOL or np.max(sol.x - ubx, initial=0.0) > _BOUND_TOL:
+                    return QpSolution(sol.x, sol.cost, lam_a, sol.lam_x, SolveStatus.FAILED,
+                                      f"{sol.status_text}; returned point violates its bounds", total_iters, total_time)
+                return QpSolution(sol.x, sol.cost, lam_a, sol.lam_x, sol.status, sol.status_text,
+                                  total_iters, total_time)
+            if work.size + new.size > capacity:
+                break
+            order = new[np.argsort(-viol[new])]
+            work = np.concatenate([work, order])
+            x0 = sol.x
+        # overflow or failure: the full QP
+        data = self._qp_data()
+        full = self._get_qp(data["A"].shape[0], full=True)
+        sol = full.solve(g, data["lba"], data["uba"], lbx, ubx, H=H, A=data["A"], x0=self._z_prev)
+        if sol.status.ok:
+            rows = np.nonzero(np.abs(sol.lam_a[m_s:]) > 0)[0]
+            self._work = rows[:capacity]
+        return self._checked(QpSolution(sol.x, sol.cost, sol.lam_a, sol.lam_x, sol.status, sol.status_text,
+                                        total_iters + max(sol.iterations, 0), total_time + sol.solve_time), data)
+
+    # ------------------------------------------------------------------ inspection
+    def _qp_data(self) -> dict[str, np.ndarray]:
+        if self._last_qp is None and self._last_parts is not None:
+            H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx = self._last_parts
+            self._last_qp = {"H": H, "g": g, "A": np.vstack([A_s, A_c]), "lba": np.concatenate([lba_s, lba_c]),
+                             "uba": np.concatenate([uba_s, uba_c]), "lbx": lbx, "ubx": ubx}
+        return self._last_qp or {}
+
+    def last_qp(self) -> dict[str, np.ndarray]:
+        """The full numeric QP of the last constrained step (``H, g, A, lba, uba, lbx,
+        ubx`` of ``min 0.5 z'Hz + g'z``; ``z = [U, slacks]``), all output rows included."""
+        data = self._qp_data()
+        if not data:
+            raise ProblemDefinitionError("no constrained QP has been solved yet")
+        return {k: np.array(val) for k, val in data.items()}
+
+    # ------------------------------------------------------------------ IPOPT (nonlinear)
+    def _solve_ipopt(self, ub, R, n_pred, ylo, yhi):
+        if self._nlp is None:
+            self._build_nlp()
+        nlp, meta = self._nlp
+        lbx, ubx, lba_s, uba_s = self._input_bounds(ub)
+        n_out = self._rows.size if self._has_out_rows else 0
+        if self._has_out_rows:
+            if self.output_constraints == "hard":
+                lbg = np.concatenate([lba_s, ylo - n_pred])
+                ubg = np.concatenate([uba_s, yhi - n_pred])
+            else:
+                inf = np.full(n_out, np.inf)
+                lbg = np.concatenate([lba_s, ylo - n_pred, -inf])
+                ubg = np.concatenate([uba_s, inf, yhi - n_pred])
+        else:
+            lbg, ubg = lba_s, uba_s
+        p = np.concatenate([self._xm, ub.T.reshape(-1), R, n_pred])
+        t0 = time.perf_counter()
+        sol = nlp(x0=self._z_prev, p=p, lbx=np.clip(lbx, -INF, INF), ubx=np.clip(ubx, -INF, INF),
+                  lbg=np.clip(lbg, -INF, INF), ubg=np.clip(ubg, -INF, INF))
+        del t0
+        stats = nlp.stats()
+        z = np.asarray(sol["x"], dtype=float).ravel()
+        text = str(stats.get("return_status", ""))
+        if stats.get("success", False):
+            status = SolveStatus.OPTIMAL
+        elif "Infeasible" in text:
+            status = SolveStatus.INFEASIBLE
+        elif "Maximum_Iterations" in text:
+            status = SolveStatus.MAX_ITERATIONS
+        else:
+            status = SolveStatus.FAILED
+        self._last_qp = {"nlp_p": p, "lbg": lbg, "ubg": ubg, "lbx": lbx, "ubx": ubx}
+        self._last_parts = None
+        if status.ok:
+            self._z_prev = z
+        U = z[: self.nU]
+        slack = z[self.nU:]
+        useq = ub + (self._Mfull @ U).reshape(self.nu, self.N2).T
+        ybase_model, G0 = self._base_response(ub)
+        if G0 is not None:
+            self._set_G(G0)
+        ybase = ybase_model + n_pred
+        ypred = self._base_response(useq)[0] + n_pred
+        cost = float(np.asarray(sol["f"]).ravel()[0])
+        return U, useq, ybase, ypred, status, text, 1, int(stats.get("iter_count", -1)), slack, cost
+
+    def _build_nlp(self) -> None:
+        nz, nU = self._nz, self.nU
+        z = ca.MX.sym("z", nz)
+        x0 = ca.MX.sym("x0", self.model.nx)
+        ubv = ca.MX.sym("ub", self.nu * self.N2)
+        R = ca.MX.sym("R", self._rows.size)
+        npred = ca.MX.sym("n", self._rows.size)
+        useq = ubv + ca.DM(self._Mfull) @ z[:nU]
+        Y, _ = self._pred_fun(x0, useq)
+        Y = Y[self._rows.tolist()]
+        err = R - (Y + npred)
+        J = ca.sumsqr(ca.DM(self._sqrt_w) * err) + self.input_weight * ca.sumsqr(z[:nU])
+        g_rows = [ca.DM(np.hstack([self._A_static, np.zeros((self._n_lin, self._n_slack))])) @ z] if self._n_lin else []
+        if self._has_out_rows:
+            if self.output_constraints == "hard":
+                g_rows.append(Y)
+            else:
+                S = np.zeros((self._rows.size, self._n_slack))
+                S[np.arange(self._rows.size), np.repeat(np.arange(self.ny), self.n_rows)] = 1.0
+                s = ca.DM(S) @ z[nU:]
+                J = J + self.slack_weight[0] * ca.sumsqr(z[nU:]) + self.slack_weight[1] * ca.sum1(z[nU:])
+                g_rows += [Y + s, Y - s]
+        g = ca.vertcat(*g_rows) if g_rows else ca.MX(0, 1)
+        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
+                "ipopt.max_iter": 200}
+        opts.update(self.solver_options)
+        nlp = ca.nlpsol("nepsac", "ipopt", {"x": z, "p": ca.vertcat(x0, ubv, R, npred), "f": J, "g": g}, opts)
+        self._nlp = (nlp, None)
+
+
+def _violation(x: np.ndarray, data: dict[str, np.ndarray]) -> float:
+    viol = 0.0
+    if data["A"].shape[0]:
+        Az = data["A"] @ x
+        viol = max(viol, float(np.max(np.maximum(data["lba"] - Az, Az - data["uba"]), initial=0.0)))
+    viol = max(viol, float(np.max(np.maximum(data["lbx"] - x, x - data["ubx"]), initial=0.0)))
+    return viol

@@ -1,0 +1,210 @@
+"""EPSAC prediction: ``Y = Ybar + G U`` (paper eqs. 3-6).
+
+Names from the paper:
+
+* ``N1``, ``N2``: first and last predicted sample (``y(t+N1|t) .. y(t+N2|t)``);
+* ``Nu``: number of optimised moves ``U = [du(t|t) .. du(t+Nu-1|t)]``, deviations from the
+  base input sequence ``u_base``;
+* ``G``: the effect of ``U`` on the predicted outputs; ``Ybar`` (``y_base``) the effect of
+  the past, of ``u_base`` and of the predicted disturbance.
+
+The move parameterisation is a basis matrix ``M`` (``N2 x Nu``, one per input) with
+``du(t+j|t) = (M U)_j``. The paper's (default, :class:`EpsacMoves`): moves 1..Nu-1 are pulses
+acting at one sample, the last move is held to the end of the horizon, so that
+``G[k, j] = h_(k-j+1)`` for ``j < Nu`` and ``G[k, Nu] = g_(k-Nu+1)`` (1-based). Other
+parameterisations keep the same QP: :class:`MoveBlocking` (piecewise-constant moves spread
+over the horizon) and :class:`Laguerre` (discrete Laguerre functions, Wang 2010).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.signal
+
+from . import _validation as v
+from .exceptions import ProblemDefinitionError
+
+__all__ = [
+    "InputParameterization",
+    "EpsacMoves",
+    "MoveBlocking",
+    "Laguerre",
+    "toeplitz_impulse",
+    "build_G",
+    "reference_trajectory",
+]
+
+
+class InputParameterization:
+    """Maps ``Nu`` parameters to the input-deviation sequence over the horizon."""
+
+    Nu: int
+
+    def basis(self, N2: int) -> np.ndarray:  # pragma: no cover - interface
+        """The ``(N2, Nu)`` matrix ``M`` with ``du(t+j|t) = (M U)_j``, ``j = 0..N2-1``."""
+        raise NotImplementedError
+
+    def shift(self, U: np.ndarray, N2: int) -> np.ndarray:
+        """The full sequence of the deviations, shape (N2,)."""
+        return self.basis(N2) @ U
+
+
+@dataclass(frozen=True)
+class EpsacMoves(InputParameterization):
+    """The paper's moves: ``Nu - 1`` pulses then a step held to the end of the horizon."""
+
+    Nu: int
+
+    def __post_init__(self) -> None:
+        v.integer("Nu", self.Nu, minimum=1)
+
+    def basis(self, N2: int) -> np.ndarray:
+        if self.Nu > N2:
+            raise ProblemDefinitionError(f"control horizon must satisfy Nu <= N2 (got Nu={self.Nu}, N2={N2})")
+        M = np.zeros((N2, self.Nu))
+        for j in range(self.Nu - 1):
+            M[j, j] = 1.0
+        M[self.Nu - 1:, self.Nu - 1] = 1.0
+        return M
+
+
+@dataclass(frozen=True)
+class MoveBlocking(InputParameterization):
+    """Piecewise-constant deviations: block ``i`` holds ``U_i`` for ``blocks[i]`` samples;
+    the last block extends to the end of the horizon."""
+
+    blocks: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        blocks = tuple(v.integer(f"blocks[{i}]", b, minimum=1) for i, b in enumerate(self.blocks))
+        if not blocks:
+            raise ProblemDefinitionError("blocks must hold at least one block length (got ())")
+        object.__setattr__(self, "blocks", blocks)
+
+    @classmethod
+    def spread(cls, Nu: int, N2: int, *, growth: float = 1.0) -> MoveBlocking:
+        """``Nu`` blocks covering ``N2`` samples; with ``growth > 1`` the blocks lengthen
+        geometrically (fine near ``t``, coarse far away)."""
+        Nu = v.integer("Nu", Nu, minimum=1)
+        N2 = v.integer("N2", N2, minimum=Nu)
+        growth = v.positive_float("growth", growth)
+        w = growth ** np.arange(Nu)
+        edges = np.round(np.concatenate([[0.0], np.cumsum(w)]) / w.sum() * N2).astype(int)
+        lengths = np.maximum(np.diff(edges), 1)
+        lengths[-1] = max(1, N2 - int(lengths[:-1].sum()))
+        return cls(tuple(int(b) for b in lengths))
+
+    @property
+    def Nu(self) -> int:  # type: ignore[override]
+        return len(self.blocks)
+
+    def basis(self, N2: int) -> np.ndarray:
+        if sum(self.blocks[:-1]) >= N2:
+            raise ProblemDefinitionError(
+                f"move blocks must start inside the horizon: sum(blocks[:-1]) < N2 (got {sum(self.blocks[:-1])}, N2={N2})"
+            )
+        M = np.zeros((N2, self.Nu))
+        start = 0
+        for i, b in enumerate(self.blocks):
+            stop = N2 if i == self.Nu - 1 else start + b
+            M[start:stop, i] = 1.0
+            start = stop
+        return M
+
+
+@dataclass(frozen=True)
+class Laguerre(InputParameterization):
+    """Discrete Laguerre functions ``l_1..l_Nu`` with pole ``a`` in [0, 1) (Wang 2010).
+
+    ``a = 0`` gives pulses (the first ``Nu`` samples); larger ``a`` spreads the moves
+    over a longer part of the horizon with exponentially decaying shapes.
+    """
+
+    Nu: int
+    a: float
+
+    def __post_init__(self) -> None:
+        v.integer("Nu", self.Nu, minimum=1)
+        if not (0.0 <= float(self.a) < 1.0):
+            raise ProblemDefinitionError(f"Laguerre pole a must satisfy 0 <= a < 1 (got {self.a})")
+
+    def basis(self, N2: int) -> np.ndarray:
+        a = float(self.a)
+        beta = 1.0 - a * a
+        M = np.zeros((N2, self.Nu))
+        # l_1(k) = sqrt(beta) a^k; l_{i+1} = filter of l_i by (q^-1 - a)/(1 - a q^-1)
+        M[:, 0] = np.sqrt(beta) * a ** np.arange(N2)
+        for i in range(1, self.Nu):
+            M[:, i] = scipy.signal.lfilter([-a, 1.0], [1.0, -a], M[:, i - 1])
+        return M
+
+
+def toeplitz_impulse(h0: np.ndarray, h: np.ndarray, N2: int) -> np.ndarray:
+    """Lower-triangular block Toeplitz matrix of shape (ny*N2, nu*N2): outputs
+    ``y(t+1..t+N2)`` (output-major) from inputs ``u(t..t+N2-1)`` (input-major).
+
+    ``h0`` is ``D`` (ny, nu), ``h`` the impulse response ``h_1..h_N2`` (N2, ny, nu). The
+    feedthrough of ``y(t+N2)`` on ``u(t+N2)`` is charged to ``u(t+N2-1)`` (last input held).
+    """
+    ny, nu = h0.shape
+    hh = np.concatenate([h0[None], h], axis=0)  # h_0..h_N2
+    T = np.zeros((ny, N2, nu, N2))
+    for k in range(N2):  # row: y(t+k+1)
+        for j in range(min(k + 2, N2 + 1)):
+            T[:, k, :, min(j, N2 - 1)] += hh[k + 1 - j]
+    return T.reshape(ny * N2, nu * N2)
+
+
+def build_G(T: np.ndarray, M: np.ndarray, *, ny: int, nu: int, N1: int, N2: int) -> np.ndarray:
+    """``G`` (ny*(N2-N1+1), nu*Nu) from the impulse Toeplitz matrix and the move basis."""
+    Nu = M.shape[1]
+    T4 = T.reshape(ny, N2, nu, N2)[:, N1 - 1:, :, :]
+    G = np.einsum("ikjl,lm->ikjm", T4, M)  # (ny, n_rows, nu, Nu)
+    return G.reshape(ny * (N2 - N1 + 1), nu * Nu)
+
+
+def reference_trajectory(y: np.ndarray, w: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """``r(t+k|t) = alpha r(t+k-1|t) + (1-alpha) w(t+k|t)``, ``r(t|t) = y(t)``, k = 1..N2.
+
+    Parameters
+    ----------
+    y : (ny,) current measured outputs.
+    w : (N2, ny) set-points ``w(t+1..t+N2)``.
+    alpha : (ny,) filter constants in [0, 1).
+
+    Returns
+    -------
+    (N2, ny) array.
+    """
+    r = np.empty_like(w)
+    for i in range(w.shape[1]):
+        a = float(alpha[i])
+        if a == 0.0:
+            r[:, i] = w[:, i]
+        else:
+            r[:, i], _ = scipy.signal.lfilter([1.0 - a], [1.0, -a], w[:, i], zi=[a * y[i]])
+    return r
+
+
+def as_setpoint(name: str, w: Any, N2: int, ny: int) -> np.ndarray:
+    """Normalise a set-point: scalar, (ny,), (n, ny) or (n,) for one output -> (N2, ny).
+
+    A preview shorter than ``N2`` is padded with its last value, a longer one cut.
+    """
+    arr = np.asarray(w, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full((1, ny), float(arr))
+    elif arr.ndim == 1:
+        arr = arr[None, :] if arr.size == ny and ny > 1 else (arr[:, None] if ny == 1 else None)  # type: ignore[assignment]
+        if arr is None:
+            raise ProblemDefinitionError(f"{name} must be a scalar, ({ny},) or (n, {ny}) (got shape {np.shape(w)})")
+    if arr.ndim != 2 or arr.shape[1] != ny or arr.shape[0] == 0:
+        raise ProblemDefinitionError(f"{name} must be a scalar, ({ny},) or (n, {ny}) (got shape {np.shape(w)})")
+    if not np.all(np.isfinite(arr)):
+        raise ProblemDefinitionError(f"{name} must contain only finite numbers")
+    if arr.shape[0] >= N2:
+        return arr[:N2]
+    return np.vstack([arr, np.repeat(arr[-1:], N2 - arr.shape[0], axis=0)])

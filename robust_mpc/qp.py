@@ -1,0 +1,311 @@
+"""Dense QP back-ends through CasADi ``conic``, built once, called per step with numbers.
+
+The problem solved is::
+
+    minimise    0.5 z' H z + g' z
+    subject to  lbx <= z <= ubx,   lba <= A z <= uba
+
+A :class:`DenseQp` builds one CasADi ``conic`` for fixed sizes (``n`` variables, ``m`` rows),
+wraps it in a CasADi ``Function`` taking one packed numeric vector and calls it through a
+CasADi function buffer, so that a control step only copies numbers (no symbolic work, no
+per-call argument conversion). The back-ends are registered by name in :data:`BACKENDS`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import os
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .exceptions import SolverNotAvailableError
+
+__all__ = ["SolveStatus", "Backend", "BACKENDS", "available_backends", "DenseQp", "QpSolution"]
+
+#: CasADi treats bounds beyond this as infinite; we pass it instead of inf
+INF = 1e20
+
+
+class SolveStatus(enum.Enum):
+    """Outcome of one controller step."""
+
+    OPTIMAL = "optimal"
+    """the QP/NLP was solved (and passed our own feasibility check)"""
+    UNCONSTRAINED = "unconstrained"
+    """closed-form least-squares solution (no constraint in the problem, or clipping mode)"""
+    INFEASIBLE = "infeasible"
+    """the hard constraints admit no solution"""
+    MAX_ITERATIONS = "max_iterations"
+    """the back-end stopped at its iteration limit"""
+    FAILED = "failed"
+    """any other back-end failure, or a returned point that violates the constraints"""
+
+    @property
+    def ok(self) -> bool:
+        return self in (SolveStatus.OPTIMAL, SolveStatus.UNCONSTRAINED)
+
+
+@dataclass(frozen=True)
+class Backend:
+    """A CasADi conic plugin with the options that make it quiet and accurate."""
+
+    name: str
+    plugin: str
+    options: dict[str, Any]
+    install_hint: str = "it ships with the casadi wheel from PyPI"
+
+    def available(self) -> bool:
+        try:
+            return bool(ca.has_conic(self.plugin))
+        except Exception:  # noqa: BLE001
+            return False
+
+
+BACKENDS: dict[str, Backend] = {
+    b.name: b
+    for b in (
+        Backend("qpoases", "qpoases", {"printLevel": "none"}),
+        Backend("osqp", "osqp", {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
+                                          "polish": True, "max_iter": 40000}}),
+        Backend("daqp", "daqp", {}),
+        Backend("proxqp", "proxqp", {"proxqp": {"eps_abs": 1e-11, "max_iter": 10000}}),
+        Backend("hpipm", "hpipm", {"hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10,
+                                             "res_m_max": 1e-10, "iter_max": 200, "mode": "robust"}}),
+        Backend("qrqp", "qrqp", {"print_iter": False, "print_header": False, "print_info": False,
+                                 "max_iter": 1000}),
+        Backend("highs", "highs", {"highs": {"output_flag": False}}),
+    )
+}
+
+
+def available_backends() -> list[str]:
+    """Names of the registered QP back-ends whose CasADi plugin loads on this machine."""
+    return [name for name, b in BACKENDS.items() if b.available()]
+
+
+def get_backend(name: str) -> Backend:
+    if name not in BACKENDS:
+        raise SolverNotAvailableError(
+            f"solver must be one of {', '.join(sorted(BACKENDS))} (got {name!r})"
+        )
+    backend = BACKENDS[name]
+    if not backend.available():
+        raise SolverNotAvailableError(
+            f"solver {name!r} is registered but its CasADi plugin {backend.plugin!r} cannot be "
+            f"loaded here ({backend.install_hint}); available: {', '.join(available_backends())}"
+        )
+    return backend
+
+
+_DAQP_STATUS = {1: "optimal", 2: "soft optimal", -1: "infeasible", -2: "cycling", -3: "unbounded",
+                -4: "iteration limit", -5: "nonconvex", -6: "overdetermined initial active set"}
+
+
+def classify(stats: dict[str, Any], ret: int) -> tuple[SolveStatus, str]:
+    """Map a CasADi conic's stats to a :class:`SolveStatus` and a readable status text."""
+    raw = stats.get("return_status", "")
+    if isinstance(raw, (int, np.integer)):
+        text = _DAQP_STATUS.get(int(raw), str(raw))
+    else:
+        text = str(raw)
+    unified = str(stats.get("unified_return_status", ""))
+    success = bool(stats.get("success", ret == 0))
+    low = text.lower()
+    if success:
+        return SolveStatus.OPTIMAL, text
+    if "INFEASIBLE" in unified or "infeasib" in low:
+        return SolveStatus.INFEASIBLE, text
+    if "LIMITED" in unified or "max" in low and "iter" in low or "iteration limit" in low:
+        return SolveStatus.MAX_ITERATIONS, text
+    return SolveStatus.FAILED, text or unified or f"return code {ret}"
+
+
+@dataclass(frozen=True)
+class QpSolution:
+    """Primal/dual solution of one dense QP call."""
+
+    x: np.ndarray
+    cost: float
+    lam_a: np.ndarray
+    lam_x: np.ndarray
+    status: SolveStatus
+    status_text: str
+    iterations: int
+    solve_time: float
+
+
+class DenseQp:
+    """One dense QP of fixed size, solved repeatedly with new numbers.
+
+    Parameters
+    ----------
+    n : int
+        number of variables.
+    m : int
+        number of linear rows (may be 0).
+    solver : str
+        back-end name from :data:`BACKENDS`.
+    options : dict, optional
+        extra CasADi conic options, merged over the back-end defaults.
+    """
+
+    def __init__(self, n: int, m: int, *, solver: str = "qpoases", options: dict[str, Any] | None = None) -> None:
+        self.n, self.m = int(n), int(m)
+        self.backend = get_backend(solver)
+        self.solver = solver
+        opts: dict[str, Any] = {"error_on_fail": False}
+        opts.update(_deep_copy(self.backend.options))
+        if self.backend.plugin == "hpipm":
+            opts.update({"N": 0, "nx": [self.n], "nu": [0], "ng": [self.m]})
+        for key, val in (options or {}).items():
+            if isinstance(val, dict) and isinstance(opts.get(key), dict):
+                opts[key] = {**opts[key], **val}
+            else:
+                opts[key] = val
+        n, m = self.n, self.m
+        self._noisy = self.backend.plugin == "qpoases"  # banner until the first solve
+        with _quiet_stdout(self._noisy):
+            self._conic = ca.conic("qp", self.backend.plugin,
+                                   {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)}, opts)
+        sizes = [("H", n * n), ("g", n), ("A", m * n), ("lba", m), ("uba", m), ("lbx", n), ("ubx", n),
+                 ("x0", n), ("lam_a0", m), ("lam_x0", n)]
+        self._slices: dict[str, slice] = {}
+        start = 0
+        for key, size in sizes:
+            self._slices[key] = slice(start, start + size)
+            start += size
+        p = ca.MX.sym("p", start)
+        s = self._slices
+        res = self._conic(
+            h=ca.reshape(p[s["H"]], n, n), g=p[s["g"]], a=ca.reshape(p[s["A"]], m, n),
+            lba=p[s["lba"]], uba=p[s["uba"]], lbx=p[s["lbx"]], ubx=p[s["ubx"]],
+            x0=p[s["x0"]], lam_a0=p[s["lam_a0"]], lam_x0=p[s["lam_x0"]],
+        )
+        self._fun = ca.Function("qp_step", [p], [ca.vertcat(res["x"], res["cost"], res["lam_a"], res["lam_x"])])
+        self._pin = np.zeros(start)
+        self._pout = np.zeros(2 * n + m + 1)
+        self._buf, self._trigger = self._fun.buffer()
+        self._buf.set_arg(0, memoryview(self._pin))
+        self._buf.set_res(0, memoryview(self._pout))
+        # views in CasADi's column-major layout: view[j, i] = M[i, j]
+        self._H_view = self._pin[s["H"]].reshape(n, n)
+        self._A_view = self._pin[s["A"]].reshape(n, m)
+
+    # -------------------------------------------------------------- data
+    def set_hessian(self, H: np.ndarray) -> None:
+        self._H_view[...] = H.T
+
+    def set_matrix(self, A: np.ndarray) -> None:
+        if self.m:
+            self._A_view[...] = A.T
+
+    def qp_data(self) -> dict[str, np.ndarray]:
+        """The numeric problem of the last call (for error reports and reproduction)."""
+        s = self._slices
+
+        def unpack(key: str) -> np.ndarray:
+            return np.clip(self._pin[s[key]].copy(), -np.inf, np.inf)
+
+        return {
+            "H": self._H_view.T.copy(),
+            "g": unpack("g"),
+            "A": self._A_view.T.copy(),
+            "lba": _from_casadi_inf(unpack("lba")),
+            "uba": _from_casadi_inf(unpack("uba")),
+            "lbx": _from_casadi_inf(unpack("lbx")),
+            "ubx": _from_casadi_inf(unpack("ubx")),
+        }
+
+    # -------------------------------------------------------------- solve
+    def solve(
+        self,
+        g: np.ndarray,
+        lba: np.ndarray,
+        uba: np.ndarray,
+        lbx: np.ndarray,
+        ubx: np.ndarray,
+        *,
+        H: np.ndarray | None = None,
+        A: np.ndarray | None = None,
+        x0: np.ndarray | None = None,
+        lam_a0: np.ndarray | None = None,
+    ) -> QpSolution:
+        """Solve with new numbers; ``H`` and ``A`` keep their previous values when omitted."""
+        s, pin = self._slices, self._pin
+        if H is not None:
+            self.set_hessian(H)
+        if A is not None:
+            self.set_matrix(A)
+        pin[s["g"]] = g
+        np.clip(lba, -INF, INF, out=pin[s["lba"]])
+        np.clip(uba, -INF, INF, out=pin[s["uba"]])
+        np.clip(lbx, -INF, INF, out=pin[s["lbx"]])
+        np.clip(ubx, -INF, INF, out=pin[s["ubx"]])
+        pin[s["x0"]] = 0.0 if x0 is None else x0
+        pin[s["lam_a0"]] = 0.0 if lam_a0 is None else lam_a0
+        pin[s["lam_x0"]] = 0.0
+        if self._noisy:
+            with _quiet_stdout():
+                self._trigger()
+            self._noisy = False
+        t0 = time.perf_counter()
+        self._trigger()
+        elapsed = time.perf_counter() - t0
+        stats = self._buf.stats()
+        status, text = classify(stats, self._buf.ret())
+        out = self._pout
+        n, m = self.n, self.m
+        return QpSolution(
+            x=out[:n].copy(),
+            cost=float(out[n]),
+            lam_a=out[n + 1:n + 1 + m].copy(),
+            lam_x=out[n + 1 + m:].copy(),
+            status=status,
+            status_text=text,
+            iterations=int(stats.get("iter_count", -1)) if isinstance(stats.get("iter_count", -1), (int, float)) else -1,
+            solve_time=elapsed,
+        )
+
+
+@contextlib.contextmanager
+def _quiet_stdout(active: bool = True) -> Iterator[None]:
+    """Silence C-level writes to stdout (qpOASES prints a banner on construction and first
+    solve whatever its print level)."""
+    if not active:
+        yield
+        return
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), fd)
+            try:
+                yield
+            finally:
+                sys.stdout.flush()
+                os.dup2(saved, fd)
+    finally:
+        os.close(saved)
+
+
+def _from_casadi_inf(a: np.ndarray) -> np.ndarray:
+    a = a.astype(float)
+    a[a >= INF] = np.inf
+    a[a <= -INF] = -np.inf
+    return a
+
+
+def _deep_copy(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: (_deep_copy(v) if isinstance(v, dict) else v) for k, v in d.items()}

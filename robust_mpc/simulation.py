@@ -1,0 +1,161 @@
+"""Closed loop: a controller against a plant that may differ from its model.
+
+The plant is any :class:`~robust_mpc.models.LinearModel` or
+:class:`~robust_mpc.models.NonlinearModel` (parameter mismatch = a different model
+object), started from ``x0``. At each sample ``t``:
+
+1. the plant output ``y(t) = h(x(t), u(t-1))`` (+ output disturbance) is measured, with
+   optional Gaussian noise and NaN injections;
+2. the controller computes ``u(t)`` (the realigned structure also gets the plant state);
+3. the plant moves on with ``u(t)`` + the input disturbance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from . import _validation as v
+from .controllers import Epsac
+from .exceptions import ProblemDefinitionError
+from .models import LinearModel, NonlinearModel
+from .results import ClosedLoopResult
+
+__all__ = ["simulate"]
+
+Signal = float | Sequence[float] | np.ndarray | Callable[[float], Any]
+
+
+def _signal(name: str, sig: Any, n: int, width: int, Ts: float) -> np.ndarray:
+    """A signal given as a constant, a vector, an (n, width) array or a function of time."""
+    if sig is None:
+        return np.zeros((n, width))
+    if callable(sig):
+        out = np.array([np.broadcast_to(np.asarray(sig(k * Ts), dtype=float), (width,)) for k in range(n)])
+    else:
+        arr = np.asarray(sig, dtype=float)
+        if arr.ndim <= 1 and arr.size in (1, width):
+            out = np.tile(np.broadcast_to(arr.reshape(-1), (width,)), (n, 1))
+        elif arr.ndim == 1 and width == 1 and arr.size >= n:
+            out = arr[:n, None]
+        elif arr.ndim == 2 and arr.shape[1] == width and arr.shape[0] >= n:
+            out = arr[:n]
+        else:
+            raise ProblemDefinitionError(
+                f"{name} must be a constant, ({width},), ({n}, {width}) or a function of time (got shape {arr.shape})"
+            )
+    if not np.all(np.isfinite(out)):
+        raise ProblemDefinitionError(f"{name} must be finite")
+    return out
+
+
+def simulate(
+    controller: Epsac,
+    plant: LinearModel | NonlinearModel,
+    *,
+    steps: int,
+    setpoint: Signal,
+    x0: Any = None,
+    preview: bool = False,
+    output_disturbance: Signal | None = None,
+    input_disturbance: Signal | None = None,
+    noise_std: float | Sequence[float] = 0.0,
+    nan_at: Sequence[int] = (),
+    seed: int = 0,
+    progress: bool = False,
+    reset: bool = True,
+    output_names: Sequence[str] = (),
+    input_names: Sequence[str] = (),
+) -> ClosedLoopResult:
+    """Run ``controller`` against ``plant`` for ``steps`` samples.
+
+    Parameters
+    ----------
+    controller : Epsac (or RobustEpsac)
+    plant : LinearModel or NonlinearModel
+        the simulated process; same sizes as the controller's model, same ``Ts``.
+    steps : int
+        number of control samples.
+    setpoint : constant, (ny,), (steps+N2, ny) array or function of time
+        ``w(t)``. With ``preview=True`` the controller sees the future set-points
+        ``w(t+1..t+N2)`` (the array must then extend ``N2`` samples past ``steps`` or is
+        padded with its last value).
+    x0 : initial plant state (default zeros).
+    output_disturbance, input_disturbance : additive signals (constant, array or f(t)).
+    noise_std : standard deviation of the Gaussian measurement noise per output.
+    nan_at : sample indices at which every measured output is NaN (sensor drop-outs).
+    seed : seed of the noise generator (runs are reproducible).
+    progress : show a tqdm progress bar.
+    reset : reset the controller before the run.
+    """
+    if not isinstance(controller, Epsac):
+        raise ProblemDefinitionError(f"controller must be an Epsac controller (got {type(controller).__name__})")
+    if not isinstance(plant, (LinearModel, NonlinearModel)):
+        raise ProblemDefinitionError(f"plant must be a LinearModel or NonlinearModel (got {type(plant).__name__})")
+    model = controller.model
+    if (plant.nu, plant.ny) != (model.nu, model.ny):
+        raise ProblemDefinitionError(
+            f"plant must have the controller model's nu={model.nu}, ny={model.ny} (got nu={plant.nu}, ny={plant.ny})"
+        )
+    if abs(plant.Ts - model.Ts) > 1e-12 * model.Ts:
+        raise ProblemDefinitionError(f"plant.Ts must equal the model's Ts={model.Ts} (got {plant.Ts})")
+    if controller.structure == "realigned" and plant.nx != model.nx:
+        raise ProblemDefinitionError(
+            f"the realigned structure needs a plant state of the model's size nx={model.nx} (got {plant.nx})"
+        )
+    n = v.integer("steps", steps, minimum=1)
+    Ts, ny, nu = model.Ts, model.ny, model.nu
+    horizon = n + controller.N2 if preview else n
+    W = _signal("setpoint", setpoint, horizon, ny, Ts) if not (
+        isinstance(setpoint, np.ndarray) and setpoint.ndim == 2 and preview and setpoint.shape[0] < horizon
+    ) else np.vstack([setpoint, np.repeat(setpoint[-1:], horizon - setpoint.shape[0], axis=0)])
+    d_out = _signal("output_disturbance", output_disturbance, n, ny, Ts)
+    d_in = _signal("input_disturbance", input_disturbance, n, nu, Ts)
+    sigma = v.as_vector("noise_std", noise_std, ny)
+    if np.any(sigma < 0):
+        raise ProblemDefinitionError(f"noise_std must be >= 0 (got {sigma.tolist()})")
+    nan_set = {v.integer("nan_at[i]", k, minimum=0) for k in nan_at}
+    rng = np.random.default_rng(seed)
+    x = np.zeros(plant.nx) if x0 is None else v.as_vector("x0", x0, plant.nx)
+    if reset:
+        controller.reset()
+    X = np.empty((n + 1, plant.nx))
+    Y = np.empty((n, ny))
+    Yt = np.empty((n, ny))
+    U = np.empty((n, nu))
+    Yp = np.empty((n, ny))
+    st = np.empty(n)
+    its = np.empty(n)
+    status = []
+    flags: dict[str, list[bool]] = {"fallback": [], "clipped": [], "measurement_replaced": []}
+    X[0] = x
+    u_prev = controller.last_input
+    iterator: Any = range(n)
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, desc="closed loop", unit="step")
+    for k in iterator:
+        y_true = plant.output(x, u_prev) + d_out[k]
+        y_meas = y_true + sigma * rng.standard_normal(ny)
+        if k in nan_set:
+            y_meas = np.full(ny, np.nan)
+        w_k = W[k + 1:k + 1 + controller.N2] if preview else W[k]
+        res = controller.step(y_meas, w_k, x=x if controller.structure == "realigned" else None)
+        u = res.u
+        x = plant.step(x, u + d_in[k])
+        X[k + 1] = x
+        Y[k], Yt[k], U[k], Yp[k] = y_meas, y_true, u, res.y_pred[0]
+        st[k], its[k] = res.solve_time, res.iterations
+        status.append(res.status)
+        flags["fallback"].append(res.fallback)
+        flags["clipped"].append(res.clipped)
+        flags["measurement_replaced"].append(res.measurement_replaced)
+        u_prev = u
+    return ClosedLoopResult(
+        t=np.arange(n) * Ts, y=Y, y_true=Yt, u=U, w=W[:n], x=X, status=tuple(status), solve_time=st,
+        iterations=its, y_pred=Yp, flags={k: np.array(val) for k, val in flags.items()}, Ts=Ts,
+        output_names=tuple(output_names), input_names=tuple(input_names),
+    )
