@@ -331,6 +331,8 @@ class NonlinearModel:
         RK4 steps per sampling period.
     discrete : bool
         if True, ``f`` already is the discrete map ``x(t+1) = f(x(t), u(t))``.
+    integrator_options : dict, optional
+        options of ``casadi.integrator`` (default tolerances 1e-10 for CVODES/IDAS).
     """
 
     def __init__(
@@ -344,6 +346,7 @@ class NonlinearModel:
         integrator: str = "rk4",
         substeps: int = 4,
         discrete: bool = False,
+        integrator_options: dict[str, Any] | None = None,
         name: str = "",
     ) -> None:
         self.nx = v.integer("nx", nx, minimum=1)
@@ -375,7 +378,9 @@ class NonlinearModel:
         else:
             xm, um = ca.MX.sym("x", self.nx), ca.MX.sym("u", self.nu)
             ode = {"x": xm, "p": um, "ode": self.f(xm, um)}
-            intg = ca.integrator("integrator", self.integrator, ode, 0.0, self.Ts)
+            iopts = {"abstol": 1e-10, "reltol": 1e-10} if self.integrator in ("cvodes", "idas") else {}
+            iopts.update(integrator_options or {})
+            intg = ca.integrator("integrator", self.integrator, ode, 0.0, self.Ts, iopts)
             self.F = ca.Function("F", [xm, um], [intg(x0=xm, p=um)["xf"]], ["x", "u"], ["x_next"])
             x_next = None
         if x_next is not None:

@@ -77,7 +77,8 @@ BACKENDS: dict[str, Backend] = {
         Backend("daqp", "daqp", {}),
         Backend("proxqp", "proxqp", {"proxqp": {"eps_abs": 1e-11, "max_iter": 10000}}),
         Backend("hpipm", "hpipm", {"hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10,
-                                             "res_m_max": 1e-10, "iter_max": 200, "mode": "robust"}}),
+                                             "res_m_max": 1e-9, "iter_max": 300, "mode": "robust"},
+                                   "inf": 1e6}),
         Backend("qrqp", "qrqp", {"print_iter": False, "print_header": False, "print_info": False,
                                  "max_iter": 1000}),
         Backend("highs", "highs", {"highs": {"output_flag": False}}),
@@ -104,15 +105,19 @@ def get_backend(name: str) -> Backend:
     return backend
 
 
-_DAQP_STATUS = {1: "optimal", 2: "soft optimal", -1: "infeasible", -2: "cycling", -3: "unbounded",
-                -4: "iteration limit", -5: "nonconvex", -6: "overdetermined initial active set"}
+_INT_STATUS = {
+    "daqp": {1: "optimal", 2: "soft optimal", -1: "infeasible", -2: "cycling", -3: "unbounded",
+             -4: "iteration limit", -5: "nonconvex", -6: "overdetermined initial active set"},
+    "hpipm": {0: "success", 1: "iteration limit", 2: "minimum step length", 3: "NaN in the solution",
+              4: "inconsistent equality constraints"},
+}
 
 
-def classify(stats: dict[str, Any], ret: int) -> tuple[SolveStatus, str]:
+def classify(stats: dict[str, Any], ret: int, plugin: str = "") -> tuple[SolveStatus, str]:
     """Map a CasADi conic's stats to a :class:`SolveStatus` and a readable status text."""
     raw = stats.get("return_status", "")
     if isinstance(raw, (int, np.integer)):
-        text = _DAQP_STATUS.get(int(raw), str(raw))
+        text = _INT_STATUS.get(plugin, {}).get(int(raw), f"status {int(raw)}")
     else:
         text = str(raw)
     unified = str(stats.get("unified_return_status", ""))
@@ -259,7 +264,7 @@ class DenseQp:
         self._trigger()
         elapsed = time.perf_counter() - t0
         stats = self._buf.stats()
-        status, text = classify(stats, self._buf.ret())
+        status, text = classify(stats, self._buf.ret(), self.backend.plugin)
         out = self._pout
         n, m = self.n, self.m
         return QpSolution(
