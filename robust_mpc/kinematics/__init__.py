@@ -1,1 +1,27 @@
-"""Whole-body kinematics with Pinocchio: inverse kinematics tasks, COM and frames."""
+"""Whole-body kinematics with Pinocchio: inverse kinematics tasks, COM and frames.
+
+Generic: everything takes a Pinocchio model and frame names; nothing here knows a robot.
+
+- :mod:`.tasks`: COM, frame pose, frame orientation and posture tasks (residual + Jacobian);
+- :mod:`.ik`: :class:`WholeBodyIK` (one small CasADi QP per Gauss-Newton iteration, joint
+  limits as bounds) and :class:`IKTrajectory` (per-tick errors, limit hits, timing);
+- :mod:`.motion`: :class:`Motion`, the recording format the replay reads (``.npz``);
+- :mod:`.scripted`: a scripted walk (COM, feet, ZMP) to develop against.
+"""
+
+from .ik import IKOptions, IKTick, IKTrajectory, IKWeights, WholeBodyIK
+from .motion import ExtraBody, Motion, SupportPolygon
+from .scripted import ScriptedWalk, scripted_walk
+
+__all__ = [
+    "ExtraBody",
+    "IKOptions",
+    "IKTick",
+    "IKTrajectory",
+    "IKWeights",
+    "Motion",
+    "ScriptedWalk",
+    "SupportPolygon",
+    "WholeBodyIK",
+    "scripted_walk",
+]
