@@ -1,0 +1,1 @@
+"""Physics simulation with MuJoCo: load a description, joint servos, contacts, pushes, measurements."""
