@@ -261,6 +261,11 @@ class Epsac:
         return self._G
 
     @property
+    def row_weights(self) -> np.ndarray:
+        """Weight of each stacked predicted row (output weights repeated over the horizon)."""
+        return self._wrow.copy()
+
+    @property
     def cost_G(self) -> np.ndarray:
         """The matrix entering the Hessian and gradient (``G`` for EPSAC, ``G_C`` for Robust EPSAC)."""
         return self._Gc

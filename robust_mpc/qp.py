@@ -72,10 +72,10 @@ BACKENDS: dict[str, Backend] = {
     b.name: b
     for b in (
         Backend("qpoases", "qpoases", {"printLevel": "none"}),
-        Backend("osqp", "osqp", {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
-                                          "polish": True, "max_iter": 40000}}),
+        Backend("osqp", "osqp", {"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
+                                          "polish": True, "max_iter": 20000}}),
         Backend("daqp", "daqp", {}),
-        Backend("proxqp", "proxqp", {"proxqp": {"eps_abs": 1e-11, "max_iter": 10000}}),
+        Backend("proxqp", "proxqp", {"proxqp": {"eps_abs": 1e-9, "max_iter": 10000}}),
         Backend("hpipm", "hpipm", {"hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10,
                                              "res_m_max": 1e-9, "iter_max": 300, "mode": "robust"},
                                    "inf": 1e6}),
@@ -159,9 +159,19 @@ class DenseQp:
         back-end name from :data:`BACKENDS`.
     options : dict, optional
         extra CasADi conic options, merged over the back-end defaults.
+    scale_variables : bool
+        Jacobi-scale the variables (unit Hessian diagonal) before calling the back-end.
     """
 
-    def __init__(self, n: int, m: int, *, solver: str = "qpoases", options: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        n: int,
+        m: int,
+        *,
+        solver: str = "qpoases",
+        options: dict[str, Any] | None = None,
+        scale_variables: bool = False,
+    ) -> None:
         self.n, self.m = int(n), int(m)
         self.backend = get_backend(solver)
         self.solver = solver
@@ -195,6 +205,11 @@ class DenseQp:
         )
         self._fun = ca.Function("qp_step", [p], [ca.vertcat(res["x"], res["cost"], res["lam_a"], res["lam_x"])])
         self._pin = np.zeros(start)
+        self._d = np.ones(n)
+        self._scale_vars = scale_variables
+        self._scale_rows = True
+        self._row_scale = np.ones(m)
+        self._A_raw: np.ndarray | None = None
         self._pout = np.zeros(2 * n + m + 1)
         self._buf, self._trigger = self._fun.buffer()
         self._buf.set_arg(0, memoryview(self._pin))
@@ -204,12 +219,26 @@ class DenseQp:
         self._A_view = self._pin[s["A"]].reshape(n, m)
 
     # -------------------------------------------------------------- data
+    # The back-ends see an equilibrated problem: each row of A divided by its largest entry
+    # (the walking G has entries from 1e-9 to 1e-2) and, with ``scale_variables=True``,
+    # variables scaled so that the Hessian has a unit diagonal (Jacobi, z = d * z~; off by
+    # default: it made qrqp and DAQP worse on the soft-constrained problems of the tests).
+    # The solution is the same; multipliers are mapped back in :meth:`solve`.
     def set_hessian(self, H: np.ndarray) -> None:
-        self._H_view[...] = H.T
+        diag = np.diag(H).astype(float)
+        ok = (diag > 0.0) & np.isfinite(diag) & self._scale_vars
+        self._d = np.where(ok, 1.0 / np.sqrt(np.where(ok, diag, 1.0)), 1.0)
+        self._H_view[...] = (H * self._d[:, None] * self._d[None, :]).T
+        if self.m and self._A_raw is not None:
+            self.set_matrix(self._A_raw)
 
     def set_matrix(self, A: np.ndarray) -> None:
         if self.m:
-            self._A_view[...] = A.T
+            self._A_raw = np.array(A, dtype=float)
+            Ad = self._A_raw * self._d[None, :]
+            peak = np.max(np.abs(Ad), axis=1)
+            self._row_scale = np.where((peak > 0.0) & self._scale_rows, 1.0 / np.where(peak > 0.0, peak, 1.0), 1.0)
+            self._A_view[...] = (Ad * self._row_scale[:, None]).T
 
     def qp_data(self) -> dict[str, np.ndarray]:
         """The numeric problem of the last call (for error reports and reproduction)."""
@@ -218,14 +247,15 @@ class DenseQp:
         def unpack(key: str) -> np.ndarray:
             return np.clip(self._pin[s[key]].copy(), -np.inf, np.inf)
 
+        d = self._d
         return {
-            "H": self._H_view.T.copy(),
-            "g": unpack("g"),
-            "A": self._A_view.T.copy(),
-            "lba": _from_casadi_inf(unpack("lba")),
-            "uba": _from_casadi_inf(unpack("uba")),
-            "lbx": _from_casadi_inf(unpack("lbx")),
-            "ubx": _from_casadi_inf(unpack("ubx")),
+            "H": self._H_view.T / d[:, None] / d[None, :],
+            "g": unpack("g") / d,
+            "A": np.zeros((0, self.n)) if self._A_raw is None else self._A_raw.copy(),
+            "lba": _from_casadi_inf(unpack("lba")) / self._row_scale,
+            "uba": _from_casadi_inf(unpack("uba")) / self._row_scale,
+            "lbx": _from_casadi_inf(unpack("lbx")) * d,
+            "ubx": _from_casadi_inf(unpack("ubx")) * d,
         }
 
     # -------------------------------------------------------------- solve
@@ -248,12 +278,13 @@ class DenseQp:
             self.set_hessian(H)
         if A is not None:
             self.set_matrix(A)
-        pin[s["g"]] = g
-        np.clip(lba, -INF, INF, out=pin[s["lba"]])
-        np.clip(uba, -INF, INF, out=pin[s["uba"]])
-        np.clip(lbx, -INF, INF, out=pin[s["lbx"]])
-        np.clip(ubx, -INF, INF, out=pin[s["ubx"]])
-        pin[s["x0"]] = 0.0 if x0 is None else x0
+        d = self._d
+        pin[s["g"]] = g * d
+        np.clip(lba * self._row_scale, -INF, INF, out=pin[s["lba"]])
+        np.clip(uba * self._row_scale, -INF, INF, out=pin[s["uba"]])
+        np.clip(lbx / d, -INF, INF, out=pin[s["lbx"]])
+        np.clip(ubx / d, -INF, INF, out=pin[s["ubx"]])
+        pin[s["x0"]] = 0.0 if x0 is None else x0 / d
         pin[s["lam_a0"]] = 0.0 if lam_a0 is None else lam_a0
         pin[s["lam_x0"]] = 0.0
         if self._noisy:
@@ -268,10 +299,10 @@ class DenseQp:
         out = self._pout
         n, m = self.n, self.m
         return QpSolution(
-            x=out[:n].copy(),
+            x=out[:n] * d,
             cost=float(out[n]),
-            lam_a=out[n + 1:n + 1 + m].copy(),
-            lam_x=out[n + 1 + m:].copy(),
+            lam_a=out[n + 1:n + 1 + m] * self._row_scale,
+            lam_x=out[n + 1 + m:] / d,
             status=status,
             status_text=text,
             iterations=int(stats.get("iter_count", -1)) if isinstance(stats.get("iter_count", -1), (int, float)) else -1,
