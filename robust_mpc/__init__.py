@@ -21,6 +21,7 @@ from .models import LinearModel, NonlinearModel
 from .prediction import EpsacMoves, Laguerre, MoveBlocking
 from .qp import BACKENDS, SolveStatus, available_backends
 from .results import ClosedLoopResult, StepResult
+from .robust_epsac import RobustEpsac
 from .simulation import simulate
 
 __all__ = [
@@ -37,6 +38,7 @@ __all__ = [
     "NonlinearModel",
     "ProblemDefinitionError",
     "RobotDescriptionError",
+    "RobustEpsac",
     "RobustMPCError",
     "SolveStatus",
     "SolverError",
