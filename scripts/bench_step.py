@@ -62,20 +62,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--solvers", nargs="*", default=None, help="back-ends (default: all available)")
     args = ap.parse_args(argv)
     solvers = args.solvers or available_backends()
-    rows = [run("qpoases", True, args.steps)]  # the baseline of the ratios
-    for s in solvers:
-        for screening in (True, False):
-            if (s, screening) != ("qpoases", True):
-                rows.append(run(s, screening, args.steps))
-    base = rows[0]["median_ms"]
-    print(f"{'solver':10s} {'screening':>9s} {'median ms':>10s} {'p99 ms':>8s} {'x base':>7s}  status")
-    for r in rows:
+    print(f"{'solver':10s} {'screening':>9s} {'median ms':>10s} {'p99 ms':>8s} {'x base':>7s}  status", flush=True)
+    rows: list[dict] = []
+    cases = [("qpoases", True)] + [(s, scr) for s in solvers for scr in (True, False) if (s, scr) != ("qpoases", True)]
+    for solver, screening in cases:  # the first row is the baseline of the ratios
+        r = run(solver, screening, args.steps)
+        rows.append(r)
         if "error" in r:
-            print(f"{r['solver']:10s} {str(r['screening']):>9s}  failed: {r['error'][:60]}")
+            print(f"{r['solver']:10s} {str(r['screening']):>9s}  failed: {r['error'][:60]}", flush=True)
             continue
-        r["ratio_to_baseline"] = r["median_ms"] / base
+        r["ratio_to_baseline"] = r["median_ms"] / rows[0]["median_ms"]
         print(f"{r['solver']:10s} {str(r['screening']):>9s} {r['median_ms']:10.3f} {r['p99_ms']:8.3f} "
-              f"{r['ratio_to_baseline']:7.2f}  {','.join(r['statuses'])}")
+              f"{r['ratio_to_baseline']:7.2f}  {','.join(r['statuses'])}", flush=True)
     out = {
         "benchmark": "epsac_step_N2_400_Nu_10_constrained",
         "baseline": "qpoases with row screening",
