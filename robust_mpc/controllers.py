@@ -340,6 +340,14 @@ class Epsac:
         lims_hi = np.stack([self.u_max, self.du_max])
         self._ig_lo = lims_lo[self._ig_kind, self._ig_input] if samples else np.zeros(0)
         self._ig_hi = lims_hi[self._ig_kind, self._ig_input] if samples else np.zeros(0)
+        self._ig_flat = (self._ig_kind_rep * self.N2 + self._ig_samples) * self.nu + self._ig_input_rep
+        bnd_idx = np.flatnonzero(self._ig_bound)
+        order = bnd_idx[np.argsort(self._ig_target[bnd_idx], kind="stable")]
+        tgt = self._ig_target[order]
+        first = np.r_[True, tgt[1:] != tgt[:-1]] if tgt.size else np.zeros(0, bool)
+        self._bt_order, self._bt_starts, self._bt_targets = order, np.flatnonzero(first), tgt[first]
+        self._lin_idx = np.flatnonzero(~self._ig_bound)
+        self._lin_targets = self._ig_target[self._lin_idx]
         self._n_lin = len(lin_rows)
         self._A_static = np.array(lin_rows).reshape(self._n_lin, self.nU)
         self._n_bound_groups = int(self._ig_bound.sum())
@@ -592,16 +600,15 @@ class Epsac:
         offs[0] = ub
         offs[1, 0] = ub[0] - self._u_prev
         offs[1, 1:] = ub[1:] - ub[:-1]
-        vals = offs[self._ig_kind_rep, self._ig_samples, self._ig_input_rep]
+        vals = offs.ravel().take(self._ig_flat)
         lo = self._ig_lo - np.minimum.reduceat(vals, self._ig_starts)
         hi = self._ig_hi - np.maximum.reduceat(vals, self._ig_starts)
-        bnd = self._ig_bound
-        if self._n_bound_groups:
-            np.maximum.at(lbx, self._ig_target[bnd], lo[bnd])
-            np.minimum.at(ubx, self._ig_target[bnd], hi[bnd])
-        lin = ~bnd
-        lba[self._ig_target[lin]] = lo[lin]
-        uba[self._ig_target[lin]] = hi[lin]
+        if self._bt_targets.size:
+            order = self._bt_order
+            lbx[self._bt_targets] = np.maximum(lbx[self._bt_targets], np.maximum.reduceat(lo[order], self._bt_starts))
+            ubx[self._bt_targets] = np.minimum(ubx[self._bt_targets], np.minimum.reduceat(hi[order], self._bt_starts))
+        lba[self._lin_targets] = lo[self._lin_idx]
+        uba[self._lin_targets] = hi[self._lin_idx]
         return lbx, ubx, lba, uba
 
     def _output_rows(self, ybase: np.ndarray, ylo: np.ndarray, yhi: np.ndarray):
