@@ -1,0 +1,381 @@
+"""Stepping a :class:`~.model.PhysicsModel`: servo targets, measurements, pushes.
+
+:class:`Simulator` advances MuJoCo by physics steps of ``model.opt.timestep`` (<= 1 ms) and
+offers what a walking controller running at a slower control period needs:
+
+* :meth:`Simulator.set_targets`: joint position and velocity targets of the PD servos;
+  :meth:`Simulator.advance` ramps the position target linearly from the previous one to
+  the new one over the control period (the velocity target is held), so that the servo
+  reference is continuous;
+* measurements (:meth:`Simulator.measure`): the robot's COM position and velocity
+  (``subtree_com`` and ``subtree_linvel`` of the base body, i.e. the robot without the
+  projectile), the centre of pressure from the floor contact forces, the vertical force
+  under each foot, the base height, and whether any robot geom other than a sole touches
+  the floor;
+* pushes: :meth:`Simulator.launch_projectile` (a free body aimed at a point with a
+  horizontal speed; it crosses the gap on a ballistic arc chosen so that it arrives at the
+  target height, gravity included) and :meth:`Simulator.apply_impulse` (a constant force on
+  a body for a short time: the impulse mode used by sweeps).
+
+Centre of pressure. For contacts on the flat floor ``z = 0`` with contact points ``p_i``
+and normal forces ``f_i`` (from :func:`mujoco.mj_contactForce`), the CoP is
+``sum_i f_i p_i / sum_i f_i``: the point of the floor where the moment of the contact
+forces has no horizontal component, i.e. the measured ZMP.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..exceptions import ProblemDefinitionError
+from .model import PARK_POSITION, PhysicsModel
+
+__all__ = ["Measurement", "Simulator", "ProjectileHit", "aim_projectile"]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controller reads after a control period.
+
+    Attributes
+    ----------
+    t : float, simulation time [s]
+    com, com_velocity : (3,) arrays, robot COM and its velocity [m, m/s]
+    cop : (2,) array, centre of pressure of the floor contacts [m] (NaN without contact)
+    normal_force : float, total vertical contact force on the robot [N]
+    foot_forces : (n_feet,) array, vertical force under each foot body [N]
+    base_height : float, height of the base body origin [m]
+    base_tilt : float, angle of the base z axis from the vertical [rad]
+    other_contact : bool, a robot geom other than a sole touches the floor
+    """
+
+    t: float
+    com: np.ndarray
+    com_velocity: np.ndarray
+    cop: np.ndarray
+    normal_force: float
+    foot_forces: np.ndarray
+    base_height: float
+    base_tilt: float
+    other_contact: bool
+
+
+@dataclass(frozen=True)
+class ProjectileHit:
+    """First contact of the projectile with the robot.
+
+    Attributes
+    ----------
+    t : float, time of the first contact [s]
+    velocity : (3,) array, projectile velocity at the step before that contact [m/s]
+    speed : float [m/s]
+    momentum : (3,) array, ``mass * velocity`` [N s]
+    position : (3,) array, projectile centre then [m]
+    geom : int, robot geom hit
+    """
+
+    t: float
+    velocity: np.ndarray
+    speed: float
+    momentum: np.ndarray
+    position: np.ndarray
+    geom: int
+
+
+def aim_projectile(target, *, speed: float, direction=(1.0, 0.0), flight_time: float,
+                   gravity: float = 9.81) -> tuple[np.ndarray, np.ndarray]:
+    """Start position and velocity of a ball reaching ``target`` after ``flight_time``.
+
+    The ball moves horizontally along ``direction`` at ``speed`` [m/s]; its vertical launch
+    velocity ``g T / 2`` makes it arrive at the target height (its vertical velocity at
+    arrival is ``-g T / 2``, e.g. -0.25 m/s for T = 50 ms).
+
+    Returns
+    -------
+    (position (3,), velocity (3,))
+    """
+    d = np.asarray(direction, dtype=float).reshape(2)
+    n = float(np.linalg.norm(d))
+    if n == 0:
+        raise ProblemDefinitionError("direction must be a non-zero horizontal vector")
+    d = d / n
+    T = float(flight_time)
+    if not T > 0:
+        raise ProblemDefinitionError(f"flight_time must be > 0 (got {flight_time!r})")
+    tgt = np.asarray(target, dtype=float).reshape(3)
+    vel = np.array([speed * d[0], speed * d[1], 0.5 * gravity * T])
+    pos = tgt - np.array([speed * d[0] * T, speed * d[1] * T, 0.0])
+    return pos, vel
+
+
+class Simulator:
+    """MuJoCo stepping with servo targets, measurements and pushes.
+
+    Parameters
+    ----------
+    physics : PhysicsModel
+    """
+
+    def __init__(self, physics: PhysicsModel) -> None:
+        import mujoco
+
+        self._mj = mujoco
+        self.physics = physics
+        self.model = physics.model
+        self.data = mujoco.MjData(self.model)
+        n = len(physics.joint_names)
+        self._q_target = np.zeros(n)
+        self._q_target_prev = np.zeros(n)
+        self._qd_target = np.zeros(n)
+        self._force_body: int | None = None
+        self._force = np.zeros(3)
+        self._force_until = -1.0
+        self._hit: ProjectileHit | None = None
+        self._proj_launched = False
+        self._proj_prev_vel = np.zeros(3)
+        self._robot_geoms = np.zeros(self.model.ngeom, dtype=bool)
+        self._robot_geoms[list(physics.robot_geoms)] = True
+        self._foot_geoms = np.zeros(self.model.ngeom, dtype=bool)
+        self._foot_geoms[list(physics.foot_geoms)] = True
+        self._geom_foot = np.full(self.model.ngeom, -1, dtype=int)
+        for k, b in enumerate(physics.foot_bodies):
+            self._geom_foot[self.model.geom_bodyid == b] = k
+        self._cf = np.zeros(6)
+        self.steps = 0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def t(self) -> float:
+        """Simulation time [s]."""
+        return float(self.data.time)
+
+    def set_configuration(self, base_position, base_quaternion_wxyz, joints) -> None:
+        """Set the robot's configuration (velocities zero) and the servo targets to it.
+
+        Parameters
+        ----------
+        base_position : (3,) [m]
+        base_quaternion_wxyz : (4,) (MuJoCo order w, x, y, z)
+        joints : (n,) joint angles in :attr:`PhysicsModel.joint_names` order [rad]
+        """
+        p = self.physics
+        q = np.asarray(joints, dtype=float).reshape(-1)
+        if q.size != len(p.joint_names):
+            raise ProblemDefinitionError(
+                f"joints must have {len(p.joint_names)} entries (got {q.size})")
+        a = p.base_qpos_adr
+        self.data.qpos[a:a + 3] = np.asarray(base_position, dtype=float)
+        quat = np.asarray(base_quaternion_wxyz, dtype=float)
+        self.data.qpos[a + 3:a + 7] = quat / np.linalg.norm(quat)
+        self.data.qpos[p.qpos_adr] = q
+        self.data.qvel[:] = 0.0
+        self.park_projectile()
+        self._q_target[:] = q
+        self._q_target_prev[:] = q
+        self._qd_target[:] = 0.0
+        self._apply_ctrl(1.0)
+        self._mj.mj_forward(self.model, self.data)
+
+    def joint_positions(self) -> np.ndarray:
+        """Measured joint angles (:attr:`PhysicsModel.joint_names` order) [rad]."""
+        return self.data.qpos[self.physics.qpos_adr].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        return self.data.qvel[self.physics.dof_adr].copy()
+
+    def joint_torques(self) -> np.ndarray:
+        """Actuator torque per joint (position + velocity servo) [N m]."""
+        return self.data.qfrc_actuator[self.physics.dof_adr].copy()
+
+    def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(position (3,), quaternion w x y z (4,))`` of the base."""
+        a = self.physics.base_qpos_adr
+        return self.data.qpos[a:a + 3].copy(), self.data.qpos[a + 3:a + 7].copy()
+
+    # ------------------------------------------------------------------ servos
+    def set_targets(self, q_target, qd_target=None) -> None:
+        """New joint targets for the next :meth:`advance` [rad, rad/s]."""
+        n = len(self.physics.joint_names)
+        q = np.asarray(q_target, dtype=float).reshape(-1)
+        if q.size != n:
+            raise ProblemDefinitionError(f"q_target must have {n} entries (got {q.size})")
+        self._q_target_prev[:] = self._q_target
+        self._q_target[:] = q
+        if qd_target is None:
+            self._qd_target[:] = 0.0
+        else:
+            self._qd_target[:] = np.asarray(qd_target, dtype=float).reshape(n)
+
+    def _apply_ctrl(self, s: float) -> None:
+        p = self.physics
+        self.data.ctrl[p.position_actuators] = self._q_target_prev + s * (self._q_target - self._q_target_prev)
+        self.data.ctrl[p.velocity_actuators] = self._qd_target
+
+    # ------------------------------------------------------------------ stepping
+    def advance(self, duration: float) -> None:
+        """Simulate ``duration`` [s] (rounded to physics steps), ramping the servo targets."""
+        dt = self.physics.timestep
+        n = max(1, int(round(duration / dt)))
+        mj, m, d = self._mj, self.model, self.data
+        pb = self.physics.projectile_body
+        for i in range(n):
+            self._apply_ctrl((i + 1) / n)
+            if self._force_body is not None:
+                if d.time < self._force_until - 1e-12:
+                    d.xfrc_applied[self._force_body, :3] = self._force
+                else:
+                    d.xfrc_applied[self._force_body, :3] = 0.0
+                    self._force_body = None
+            if pb is not None and self._proj_launched and self._hit is None:
+                a = self.physics.projectile_dof_adr
+                self._proj_prev_vel = d.qvel[a:a + 3].copy()
+                self._proj_prev_pos = d.xpos[pb].copy()
+                self._proj_prev_t = float(d.time)
+            mj.mj_step(m, d)
+            self.steps += 1
+            if pb is not None and self._proj_launched and self._hit is None:
+                self._check_hit()
+
+    def _check_hit(self) -> None:
+        d = self.data
+        pg = int(self.model.body_geomadr[self.physics.projectile_body])
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if pg in (g1, g2):
+                other = g2 if g1 == pg else g1
+                if self._robot_geoms[other]:
+                    v = self._proj_prev_vel
+                    mass = float(self.physics.projectile.mass)  # type: ignore[union-attr]
+                    self._hit = ProjectileHit(t=self._proj_prev_t, velocity=v.copy(),
+                                              speed=float(np.linalg.norm(v)), momentum=mass * v,
+                                              position=self._proj_prev_pos, geom=other)
+                    return
+
+    # ------------------------------------------------------------------ measurements
+    def measure(self) -> Measurement:
+        """COM state, centre of pressure, foot forces, base height and fall contacts."""
+        mj, m, d = self._mj, self.model, self.data
+        p = self.physics
+        mj.mj_subtreeVel(m, d)
+        b = p.base_body
+        com = d.subtree_com[b].copy()
+        vel = d.subtree_linvel[b].copy()
+        fz_sum = 0.0
+        mom = np.zeros(2)
+        feet = np.zeros(len(p.foot_bodies))
+        other = False
+        fg = p.floor_geom
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g1 == fg:
+                g = g2
+            elif g2 == fg:
+                g = g1
+            else:
+                continue
+            if not self._robot_geoms[g]:
+                continue
+            if not self._foot_geoms[g]:
+                other = True
+                continue
+            mj.mj_contactForce(m, d, i, self._cf)
+            fn = float(self._cf[0])  # normal force in the contact frame (normal = +z)
+            if fn <= 0:
+                continue
+            fz_sum += fn
+            mom += fn * c.pos[:2]
+            k = self._geom_foot[g]
+            if k >= 0:
+                feet[k] += fn
+        cop = mom / fz_sum if fz_sum > 0 else np.full(2, np.nan)
+        a = p.base_qpos_adr
+        w, x, y, z = d.qpos[a + 3:a + 7]
+        cos_tilt = 1.0 - 2.0 * (x * x + y * y)
+        return Measurement(t=float(d.time), com=com, com_velocity=vel, cop=cop,
+                           normal_force=fz_sum, foot_forces=feet,
+                           base_height=float(d.qpos[a + 2]),
+                           base_tilt=float(math.acos(max(-1.0, min(1.0, cos_tilt)))),
+                           other_contact=other)
+
+    def robot_momentum(self) -> np.ndarray:
+        """Linear momentum of the robot (without the projectile) [N s]."""
+        self._mj.mj_subtreeVel(self.model, self.data)
+        return self.physics.robot_mass * self.data.subtree_linvel[self.physics.base_body].copy()
+
+    def body_position(self, name: str) -> np.ndarray:
+        """World position of a body's origin [m]."""
+        i = self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_BODY, name)
+        if i < 0:
+            raise ProblemDefinitionError(f"no body {name!r} in the physics model")
+        return self.data.xpos[i].copy()
+
+    def body_velocity(self, name: str) -> np.ndarray:
+        """World linear velocity of a body's origin [m/s]."""
+        i = self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_BODY, name)
+        out = np.zeros(6)
+        self._mj.mj_objectVelocity(self.model, self.data, self._mj.mjtObj.mjOBJ_BODY, i, out, 0)
+        return out[3:].copy()
+
+    # ------------------------------------------------------------------ pushes
+    def park_projectile(self) -> None:
+        """Put the projectile at rest on the floor far from the robot."""
+        p = self.physics
+        if p.projectile_body is None:
+            return
+        a, v = p.projectile_qpos_adr, p.projectile_dof_adr
+        r = p.projectile.radius  # type: ignore[union-attr]
+        self.data.qpos[a:a + 7] = [PARK_POSITION[0], PARK_POSITION[1], r, 1, 0, 0, 0]
+        self.data.qvel[v:v + 6] = 0.0
+        self._proj_launched = False
+        self._hit = None
+
+    def launch_projectile(self, position, velocity) -> None:
+        """Place the projectile at ``position`` with linear ``velocity`` (no spin)."""
+        p = self.physics
+        if p.projectile_body is None:
+            raise ProblemDefinitionError("the physics model has no projectile "
+                                         "(build it with projectile=ProjectileSpec())")
+        a, v = p.projectile_qpos_adr, p.projectile_dof_adr
+        self.data.qpos[a:a + 3] = np.asarray(position, dtype=float)
+        self.data.qpos[a + 3:a + 7] = [1, 0, 0, 0]
+        self.data.qvel[v:v + 3] = np.asarray(velocity, dtype=float)
+        self.data.qvel[v + 3:v + 6] = 0.0
+        self._proj_launched = True
+        self._hit = None
+        self._proj_prev_vel = np.asarray(velocity, dtype=float).copy()
+        self._proj_prev_pos = np.asarray(position, dtype=float).copy()
+        self._proj_prev_t = self.t
+
+    @property
+    def projectile_hit(self) -> ProjectileHit | None:
+        """The first contact of the projectile with the robot since its launch, if any."""
+        return self._hit
+
+    def projectile_position(self) -> np.ndarray | None:
+        p = self.physics
+        if p.projectile_body is None:
+            return None
+        return self.data.xpos[p.projectile_body].copy()
+
+    def projectile_velocity(self) -> np.ndarray | None:
+        p = self.physics
+        if p.projectile_body is None:
+            return None
+        a = p.projectile_dof_adr
+        return self.data.qvel[a:a + 3].copy()
+
+    def apply_impulse(self, body: str, impulse, *, duration: float = 0.01) -> None:
+        """Apply ``impulse`` (3,) [N s] to a body's COM as a constant force over ``duration``."""
+        i = self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_BODY, body)
+        if i < 0:
+            raise ProblemDefinitionError(f"no body {body!r} in the physics model")
+        if not duration > 0:
+            raise ProblemDefinitionError(f"duration must be > 0 (got {duration!r})")
+        self._force_body = i
+        self._force = np.asarray(impulse, dtype=float).reshape(3) / duration
+        self._force_until = self.t + duration

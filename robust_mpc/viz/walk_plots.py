@@ -1,0 +1,143 @@
+"""Figures of a physics walk (:class:`~robust_mpc.walking.online.WalkLog`).
+
+``fig13`` (paper Fig. 13: step length over time, COM and ZMP, the push marked),
+``plot_com_zmp_footsteps`` (top view and x/y time plots) and ``plot_joint_tracking``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["fig13", "plot_com_zmp_footsteps", "plot_joint_tracking"]
+
+
+def _push_time(log) -> float | None:
+    p = log.push or {}
+    return p.get("hit_t", p.get("t"))
+
+
+def _mark_push(ax, log) -> None:
+    tp = _push_time(log)
+    if tp is not None:
+        ax.axvline(tp, color="red", ls="--", lw=1.2, label="push")
+
+
+def fig13(log, *, title: str = ""):
+    """Step length over time, COM and ZMP (x and y) with the push marked."""
+    import matplotlib.pyplot as plt
+
+    t = log.t
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    ax = axes[0]
+    ax.plot(t, log.next_step_length, color="C0", label="planned length of the next step")
+    td = log.touchdowns
+    if td:
+        fs = log.footsteps
+        tt = [d[0] for d in td]
+        lengths = [fs[d[1], 0] - fs[d[1] - 1, 0] for d in td]
+        ax.plot(tt, lengths, "o", color="C3", label="realised step (touch-down)")
+    nominal = np.diff(log.footsteps_nominal[:, 0])
+    if len(nominal) > 2:
+        ax.axhline(float(np.median(nominal[1:-1])), color="gray", ls=":", label="nominal")
+    _mark_push(ax, log)
+    ax.set_ylabel("step length [m]")
+    ax.legend(loc="lower left", fontsize=8)
+    for i, name in enumerate(("x", "y")):
+        ax = axes[i + 1]
+        ax.plot(t, log.zmp_reference[:, i], color="k", lw=1, label="ZMP reference")
+        ax.plot(t, log.cop[:, i], color="C1", lw=0.8, alpha=0.8, label="measured ZMP (CoP)")
+        ax.plot(t, log.com[:, i], color="C2", lw=1.5, label="measured COM")
+        ax.plot(t, log.com_model[:, i, 0], color="C4", lw=1, ls="--", label="generator COM")
+        ax.fill_between(t, log.bounds[:, 2 * i], log.bounds[:, 2 * i + 1], color="C0", alpha=0.12,
+                        label="ZMP bounds")
+        _mark_push(ax, log)
+        ax.set_ylabel(f"{name} [m]")
+        ax.legend(loc="upper left", fontsize=7, ncol=3)
+    axes[-1].set_xlabel("t [s]")
+    if log.fallen:
+        for ax in axes:
+            ax.axvline(log.fall_time, color="k", lw=2)
+    fig.suptitle(title or f"COMAN in MuJoCo: {log.info.get('generator')}"
+                 + (" (FELL)" if log.fallen else ""))
+    fig.tight_layout()
+    return fig
+
+
+def plot_com_zmp_footsteps(log, *, sole=(0.20, 0.10, 0.07)):
+    """Top view (footsteps nominal and realised, COM and CoP paths) and time plots."""
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    length, width, heel = sole
+    fig, axes = plt.subplots(2, 1, figsize=(11, 7), gridspec_kw={"height_ratios": [1.3, 1]})
+    ax = axes[0]
+    for fs, style in ((log.footsteps_nominal, dict(fill=False, ec="gray", ls=":")),
+                      (log.footsteps, dict(fill=True, alpha=0.25))):
+        for (x, y, _yaw), side in zip(fs, log.footstep_sides, strict=False):
+            color = "C0" if side > 0 else "C3"
+            kw = dict(style)
+            if kw.get("fill"):
+                kw["fc"] = color
+                kw["ec"] = color
+            ax.add_patch(Rectangle((x - heel, y - width / 2), length, width, **kw))
+    ax.plot(log.com[:, 0], log.com[:, 1], color="C2", label="COM (measured)")
+    ax.plot(log.cop[:, 0], log.cop[:, 1], color="C1", lw=0.6, alpha=0.7, label="CoP (measured)")
+    ax.plot(log.zmp_reference[:, 0], log.zmp_reference[:, 1], color="k", lw=0.8, label="ZMP reference")
+    tp = _push_time(log)
+    if tp is not None:
+        k = int(np.searchsorted(log.t, tp))
+        if k < len(log.t):
+            ax.plot(log.com[k, 0], log.com[k, 1], "r*", ms=14, label="push")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title("footsteps (dotted: nominal; filled: realised, blue left, red right)")
+    ax = axes[1]
+    ax.plot(log.t, 1e3 * log.cop_violation, color="C1", lw=0.8,
+            label="CoP distance outside the planned support polygon [mm] (<0 inside)")
+    ax.plot(log.t, 1e3 * log.cop_edge_margin, color="C0", lw=0.8,
+            label="CoP margin inside the soles in contact [mm]")
+    ax.axhline(0, color="k", lw=0.8)
+    _mark_push(ax, log)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("[mm]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_joint_tracking(log, *, joints: tuple[str, ...] | None = None):
+    """Servo targets (IK) against the measured joint angles, and the tracking error."""
+    import matplotlib.pyplot as plt
+
+    names = list(log.joint_names)
+    if joints is None:
+        joints = tuple(n for n in names if n.startswith(("R", "L")) and
+                       any(k in n for k in ("Hip", "Knee", "Ank")))[:12]
+    idx = [names.index(j) for j in joints]
+    n = len(idx)
+    cols = 3
+    rows = int(np.ceil(n / cols)) + 1
+    fig, axes = plt.subplots(rows, cols, figsize=(12, 2.0 * rows), sharex=True)
+    axes = np.atleast_2d(axes)
+    for a, i in enumerate(idx):
+        ax = axes[a // cols, a % cols]
+        ax.plot(log.t, np.degrees(log.q_target[:, i]), color="k", lw=0.8, label="target")
+        ax.plot(log.t, np.degrees(log.q_measured[:, i]), color="C1", lw=0.8, label="measured")
+        ax.set_title(names[i], fontsize=8)
+        ax.tick_params(labelsize=7)
+    err = np.degrees(np.abs(log.q_target - log.q_measured))
+    ax = axes[-1, 0]
+    ax.plot(log.t, err.max(axis=1), lw=0.8, label="max over joints")
+    ax.plot(log.t, np.sqrt((err**2).mean(axis=1)), lw=0.8, label="RMS over joints")
+    ax.set_ylabel("error [deg]")
+    ax.legend(fontsize=7)
+    for a in range(n, (rows - 1) * cols):
+        axes[a // cols, a % cols].axis("off")
+    for a in range(1, cols):
+        axes[-1, a].axis("off")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("joint servos: IK targets vs MuJoCo")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,900 @@
+"""Online walking: a cart-table gait generator closed on the measured COM, step adaptation,
+swing re-planning and whole-body IK, driving a physics simulation.
+
+One control tick (period ``Ts``, 5 ms) of :class:`OnlineWalker`::
+
+    measure        COM position/velocity and CoP from the simulator
+    feedback       X <- X + K (X_measured - X) on the cart-table state (position, velocity)
+    step adaptation  (single support, not in the last ``freeze_time``)
+                   f_j* = f_j + exp(omega T) (xi - xi_nom)       (DCM law, see below)
+                   plan <- plan.with_footstep(j, f_j*, shift_following=True)
+    generator      jerk from the ZMP reference/bounds windows of the (re-planned) plan
+                   (preview control, or (Robust) EPSAC with the eq. 16 saturation)
+    swing foot     minimum-jerk quintic from the current commanded foot state to the
+                   (possibly moved) target at the touch-down time, re-planned every tick
+    IK             joints for the COM (model state, constant height) and both soles
+    servos         joint targets (ramped over the tick) and velocity feed-forward
+
+Step adaptation (capture point / DCM). With ``omega = sqrt(g / zc)`` and the DCM
+``xi = x + xdot / omega``, holding the ZMP on the stance foot for the time ``T`` left before
+touch-down gives ``xi_td = p_s + (xi - p_s) exp(omega T)``. Keeping the nominal DCM offset at
+touch-down moves the next footstep by ``exp(omega T) (xi - xi_nom)`` (eq. A2 of
+:mod:`robust_mpc.walking.step_adaptation`), where ``xi_nom`` is the DCM of the undisturbed
+gait (a nominal cart-table run on the nominal plan, translated by the adjustments already
+committed at earlier touch-downs). A soft dead band ``d`` keeps the nominal gait when the
+robot is not disturbed: ``delta <- sign(delta) max(|delta| - d, 0)`` per axis. The result is
+clipped in the stance frame by :class:`~robust_mpc.walking.step_adaptation.StepLimits`. The
+following footsteps are translated with the adapted one, so the step after it has the
+nominal length again: the gait returns to the periodic one.
+
+Everything robot-specific comes in through the objects passed to :class:`OnlineWalker`:
+a simulator with the :class:`~robust_mpc.physics.sim.Simulator` interface, a
+:class:`~robust_mpc.kinematics.WholeBodyIK`, the map from physics joints to ``q`` indices.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import ProblemDefinitionError
+from .cart_table import GRAVITY, CartTable, jerk_bounds
+from .gait import GaitPlan
+from .preview import design_preview_controller, preview_jerk_sequence, PreviewController
+from .step_adaptation import StepLimits, adapt_next_footstep
+from .support import convex_hull, polygon_violation, sole_corners
+
+__all__ = [
+    "CartTableGenerator",
+    "PreviewGenerator",
+    "EpsacGenerator",
+    "SwingReplanner",
+    "PreviewRollout",
+    "AdaptationOptions",
+    "FeedbackOptions",
+    "AnkleCompliance",
+    "ProjectilePush",
+    "ImpulsePush",
+    "WalkLog",
+    "OnlineWalker",
+    "quintic_to_target",
+    "nominal_com_trajectory",
+]
+
+
+# ============================================================================ generators
+class CartTableGenerator:
+    """Base class: two decoupled cart-table axes (x, y), jerk input, ZMP output.
+
+    Subclasses implement :meth:`jerk`. ``zc`` [m] and ``Ts`` [s] define the model.
+    """
+
+    name = "base"
+
+    def __init__(self, zc: float, Ts: float) -> None:
+        self.zc = float(zc)
+        self.Ts = float(Ts)
+        self.model = CartTable(self.zc).discretize(self.Ts)
+        self.horizon = 1
+
+    def reset(self, state: np.ndarray, zmp_reference: np.ndarray) -> None:
+        """Start from ``state`` (2, 3) with the window ``zmp_reference`` (n, 2)."""
+
+    def jerk(self, state: np.ndarray, zmp_reference: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+        """Jerk (2,) to apply now.
+
+        Parameters
+        ----------
+        state : (2, 3) model state ``[x, xdot, xddot]`` per axis (after feedback)
+        zmp_reference : (horizon + 1, 2) ``p_ref(k) .. p_ref(k + horizon)`` [m]
+        bounds : (horizon + 1, 4) ZMP bounds ``[x_min, x_max, y_min, y_max]`` at the same
+            samples [m]
+        """
+        raise NotImplementedError
+
+    def zmp(self, state: np.ndarray) -> np.ndarray:
+        """Model ZMP (2,) of a state (2, 3)."""
+        return state[:, 0] - (self.zc / self.model.g) * state[:, 2]
+
+
+class PreviewGenerator(CartTableGenerator):
+    """Kajita's preview control (:mod:`robust_mpc.walking.preview`), the fallback generator.
+
+    The integral of the ZMP error uses the model ZMP of the (fed-back) state.
+    """
+
+    name = "preview"
+
+    def __init__(self, zc: float, Ts: float, *, preview_time: float = 1.6, R: float = 1e-6) -> None:
+        super().__init__(zc, Ts)
+        self.gains = design_preview_controller(zc, Ts, preview_time=preview_time, R=R)
+        self.controller = PreviewController(self.gains, n_axes=2)
+        self.horizon = self.gains.NL
+
+    def reset(self, state, zmp_reference) -> None:
+        self.controller.reset(state, zmp_reference)
+
+    def jerk(self, state, zmp_reference, bounds) -> np.ndarray:
+        return self.controller.step(state, self.zmp(state), zmp_reference)
+
+
+class PreviewRollout:
+    """Fast roll-out of the preview-control closed loop: the same jerks as
+    :func:`~robust_mpc.walking.preview.preview_jerk_sequence`, by superposition.
+
+    With ``s_k = [sum_{i<k} e(i), X_k]`` the loop is linear:
+    ``u_k = -K s_k + f_k``, ``s_(k+1) = M s_k + N f_k + E r_k`` where
+    ``f_k = c + Gi r_k - Gd . r(k+1 .. k+NL)``, ``K = [Gi, Gi C + Gx]``. The responses of
+    ``u`` to ``s_0``, to ``f`` and to ``r`` are computed once (``Phi``, ``Psi_f``,
+    ``Psi_r``); a roll-out is then three products instead of a Python loop of ``n`` steps.
+    """
+
+    def __init__(self, gains, n_samples: int) -> None:
+        m = gains.model
+        C = np.asarray(m.Cd, dtype=float).reshape(3)
+        A = np.asarray(m.Ad, dtype=float)
+        B = np.asarray(m.Bd, dtype=float).reshape(3)
+        Gi, Gx = float(gains.Gi), np.asarray(gains.Gx, dtype=float).reshape(3)
+        K = np.concatenate([[Gi], Gi * C + Gx])
+        M = np.zeros((4, 4))
+        M[0, 0], M[0, 1:] = 1.0, C
+        M[1:, 1:] = A
+        M[1:, :] -= np.outer(B, K)
+        Nv = np.concatenate([[0.0], B])
+        E = np.array([-1.0, 0.0, 0.0, 0.0])
+        n = int(n_samples)
+        Phi = np.empty((n, 4))
+        S = np.eye(4)
+        h_f = np.empty(n)   # u response to a unit f at time 0
+        h_r = np.empty(n)
+        sf, sr = np.zeros(4), np.zeros(4)
+        for k in range(n):
+            Phi[k] = -K @ S
+            S = M @ S
+            h_f[k] = (1.0 if k == 0 else 0.0) - K @ sf
+            h_r[k] = -K @ sr
+            sf = M @ sf + (Nv if k == 0 else 0.0)
+            sr = M @ sr + (E if k == 0 else 0.0)
+        idx = np.subtract.outer(np.arange(n), np.arange(n))
+        low = idx >= 0
+        self.Phi = Phi
+        self.Psi_f = np.where(low, h_f[np.clip(idx, 0, n - 1)], 0.0)
+        self.Psi_r = np.where(low, h_r[np.clip(idx, 0, n - 1)], 0.0)
+        self.gains = gains
+        self.n = n
+        self.Gi = Gi
+
+    def __call__(self, state: np.ndarray, zmp_reference: np.ndarray, *, error_integral,
+                 offset) -> np.ndarray:
+        """Jerks (n, n_axes) like ``preview_jerk_sequence`` (same arguments)."""
+        from numpy.lib.stride_tricks import sliding_window_view
+
+        g = self.gains
+        X = np.asarray(state, dtype=float).reshape(-1, 3)
+        na = X.shape[0]
+        ref = np.asarray(zmp_reference, dtype=float).reshape(-1, na)
+        need = self.n + g.NL
+        if len(ref) < need:
+            ref = np.vstack([ref, np.repeat(ref[-1:], need - len(ref), axis=0)])
+        out = np.empty((self.n, na))
+        esum = np.broadcast_to(np.asarray(error_integral, dtype=float), (na,))
+        c0 = np.broadcast_to(np.asarray(offset, dtype=float), (na,))
+        for i in range(na):
+            r = ref[:need, i]
+            win = sliding_window_view(r[1:], g.NL)[:self.n]
+            f = c0[i] + self.Gi * r[:self.n] - win @ g.Gd
+            s0 = np.concatenate([[esum[i]], X[i]])
+            out[:, i] = self.Phi @ s0 + self.Psi_f @ f + self.Psi_r @ r[:self.n]
+        return out
+
+
+class EpsacGenerator(CartTableGenerator):
+    """(Robust) EPSAC on each cart-table axis, ZMP bounds soft in the QP, eq. (16) saturation.
+
+    Parameters
+    ----------
+    zc, Ts : model height [m] and period [s]
+    N2, Nu : prediction and control horizons (paper: 400, 10)
+    robust : bool, Robust EPSAC (``sigma_map="affine"``) or plain EPSAC
+    base : {"preview", "shifted", "hold"}
+        base input sequence ``u_base``: the preview controller's roll-out on the model
+        (feed-forward), the shifted previous optimum, or the last input held
+    saturate : bool, clip the applied jerk to the interval that keeps the next model ZMP
+        inside the bounds (the paper's "dynamically adjusted input constraint", eq. 16)
+    soft_bounds : bool, ZMP bounds as soft output constraints over the horizon
+    alpha : reference filter
+    """
+
+    name = "epsac"
+
+    def __init__(self, zc: float, Ts: float, *, N2: int = 400, Nu: int = 10, robust: bool = True,
+                 base: str = "preview", saturate: bool = True, soft_bounds: bool = True,
+                 alpha: float = 0.0, solver: str = "qpoases") -> None:
+        super().__init__(zc, Ts)
+        from ..models import LinearModel
+        from ..robust_epsac import RobustEpsac
+
+        if base not in ("preview", "shifted", "hold"):
+            raise ProblemDefinitionError(f"base must be 'preview', 'shifted' or 'hold' (got {base!r})")
+        m = self.model
+        lm = LinearModel.from_discrete(m.Ad, m.Bd, m.Cd, m.Dd, Ts=Ts, name="cart-table")
+        kw: dict[str, Any] = dict(sigma_map="affine" if robust else "identity", alpha=alpha,
+                                  structure="realigned", solver=solver,
+                                  base="shifted" if base == "shifted" else "hold",
+                                  on_failure="fallback", on_infeasible="fallback")
+        if soft_bounds:
+            kw.update(y_min=-np.inf, y_max=np.inf, output_constraints="soft")
+        self.axes = [RobustEpsac(lm, N2, Nu, **kw) for _ in range(2)]
+        self.N2, self.Nu = int(N2), int(Nu)
+        self.base = base
+        self.saturate = bool(saturate)
+        self.soft_bounds = bool(soft_bounds)
+        self.robust = bool(robust)
+        self.name = ("robust-epsac" if robust else "epsac")
+        self.horizon = self.N2
+        self.preview: PreviewController | None = None
+        if base == "preview":
+            self.preview = PreviewController(design_preview_controller(zc, Ts), n_axes=2)
+            self.horizon = max(self.N2, self.N2 + self.preview.gains.NL)
+            self.rollout = PreviewRollout(self.preview.gains, self.N2)
+        self.saturated = 0
+        self.fallbacks = 0
+
+    def reset(self, state, zmp_reference) -> None:
+        for a, x in zip(self.axes, state, strict=True):
+            a.reset(x0=x)
+        if self.preview is not None:
+            self.preview.reset(state, zmp_reference)
+
+    def jerk(self, state, zmp_reference, bounds) -> np.ndarray:
+        N2 = self.N2
+        ub = None
+        if self.preview is not None:
+            zmp = self.zmp(state)
+            # advance the preview controller's integral as if it ran, then roll it out
+            if self.preview.offset is None:
+                self.preview.reset(state, zmp_reference)
+            ub = self.rollout(state, zmp_reference, error_integral=self.preview.integral,
+                              offset=self.preview.offset)
+            self.preview.integral = self.preview.integral + (zmp - zmp_reference[0])
+        out = np.empty(2)
+        y_now = self.zmp(state)
+        for i, ctl in enumerate(self.axes):
+            kw: dict[str, Any] = {}
+            if self.soft_bounds:
+                kw["y_min"] = bounds[1:N2 + 1, 2 * i]
+                kw["y_max"] = bounds[1:N2 + 1, 2 * i + 1]
+            if ub is not None:
+                kw["u_base"] = ub[:, i]
+            res = ctl.step(y_now[i], zmp_reference[1:N2 + 1, i], x=state[i], **kw)
+            u = float(res.u[0])
+            if res.fallback:
+                self.fallbacks += 1
+            if self.saturate:
+                lo, hi = jerk_bounds(state[i], float(bounds[1, 2 * i]), float(bounds[1, 2 * i + 1]),
+                                     model=self.model)
+                if u < lo or u > hi:
+                    self.saturated += 1
+                    u = min(max(u, lo), hi)
+            out[i] = u
+        return out
+
+
+# ============================================================================ swing feet
+def quintic_to_target(p0, v0, a0, target, T: float, t: float):
+    """Minimum-jerk quintic from ``(p0, v0, a0)`` to ``(target, 0, 0)`` in ``T``, at time ``t``.
+
+    Returns ``(p, v, a)`` (arrays like ``p0``). Re-planned every tick with a fixed target it
+    reproduces the original quintic (Bellman consistency of minimum jerk).
+    """
+    p0, v0, a0, pf = (np.asarray(z, dtype=float) for z in (p0, v0, a0, target))
+    if T <= 1e-9:
+        return pf.copy(), np.zeros_like(pf), np.zeros_like(pf)
+    t = min(max(t, 0.0), T)
+    d = pf - p0 - v0 * T - 0.5 * a0 * T**2
+    c3 = (10 * d - 4 * (0 - v0 - a0 * T) * T + 0.5 * (0 - a0) * T**2) / T**3
+    c4 = (-15 * d + 7 * (0 - v0 - a0 * T) * T - (0 - a0) * T**2) / T**4
+    c5 = (6 * d - 3 * (0 - v0 - a0 * T) * T + 0.5 * (0 - a0) * T**2) / T**5
+    p = p0 + v0 * t + 0.5 * a0 * t**2 + c3 * t**3 + c4 * t**4 + c5 * t**5
+    v = v0 + a0 * t + 3 * c3 * t**2 + 4 * c4 * t**3 + 5 * c5 * t**4
+    a = a0 + 6 * c3 * t + 12 * c4 * t**2 + 20 * c5 * t**3
+    return p, v, a
+
+
+class SwingReplanner:
+    """Horizontal swing-foot motion re-planned every tick towards a possibly moving target.
+
+    The height profile stays the plan's (``64 h tau^3 (1 - tau)^3``); the horizontal
+    position follows :func:`quintic_to_target` from the commanded state of the previous
+    tick, so a target moved mid-swing changes the foot's path smoothly (no jump).
+    """
+
+    def __init__(self) -> None:
+        self.state: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def command(self, foot: int, plan_feet_pos: np.ndarray, *, swinging: bool, target,
+                t_touchdown: float, t: float, Ts: float) -> np.ndarray:
+        """Commanded position (3,) of ``foot`` at ``t + Ts``.
+
+        ``plan_feet_pos`` is the plan's position at ``t + Ts`` (its z is kept).
+        """
+        out = np.array(plan_feet_pos, dtype=float)
+        if not swinging:
+            self.state[foot] = (out[:2].copy(), np.zeros(2), np.zeros(2))
+            return out
+        p0, v0, a0 = self.state.get(foot, (out[:2].copy(), np.zeros(2), np.zeros(2)))
+        p, v, a = quintic_to_target(p0, v0, a0, np.asarray(target, dtype=float)[:2],
+                                    max(t_touchdown - t, 0.0), Ts)
+        self.state[foot] = (p, v, a)
+        out[:2] = p
+        return out
+
+
+# ============================================================================ options
+@dataclass(frozen=True)
+class AdaptationOptions:
+    """Step adaptation (see the module docstring).
+
+    Parameters
+    ----------
+    enabled : bool
+    lateral : bool, also adapt the step width (y)
+    deadband : float, soft dead band on the footstep change per axis [m]
+    freeze_time : float, no change in the last part of the swing [s]
+    limits : StepLimits, in the stance frame
+    max_rate : float, largest change of the target per tick [m] (keeps the swing smooth)
+    reference : {"model", "nominal"}, the DCM the measured one is compared with: the
+        generator's model state (the commanded COM), or the nominal gait's DCM relative
+        to the measured stance foot
+    shift_following : bool, translate the later footsteps with the adapted one
+    baseline_rate : float, update rate per step of the learned periodic DCM-error
+        baseline (the first swing of each foot only learns)
+    """
+
+    enabled: bool = True
+    lateral: bool = True
+    deadband: float = 0.01
+    freeze_time: float = 0.12
+    limits: StepLimits = field(default_factory=lambda: StepLimits(
+        max_step_length=0.40, min_step_length=-0.15, min_step_width=0.12, max_step_width=0.30))
+    max_rate: float = 0.01
+    baseline_rate: float = 0.3
+    reference: str = "model"
+    shift_following: bool = True
+
+
+@dataclass(frozen=True)
+class FeedbackOptions:
+    """Measured-COM feedback into the cart-table state, per tick.
+
+    ``X[0] += position_gain (x_measured - X[0])``, ``X[1] += velocity_gain (v_measured - X[1])``
+    (x and y). 0 runs the generator open loop; 1 resets the state to the measurement
+    (realigned model).
+    """
+
+    position_gain: float = 0.0
+    velocity_gain: float = 0.0
+    velocity_filter: float = 0.03   # time constant of the measured-velocity low-pass [s]
+
+
+@dataclass(frozen=True)
+class AnkleCompliance:
+    """Foot damping control of the stance ankle (a CoP stabiliser for position servos).
+
+    In single support the stance sole's target orientation is rotated by ``(roll, pitch)``
+    with ``pitch_dot = -gain e_x - pitch / leak``, ``roll_dot = gain e_y - roll / leak``,
+    ``e`` the measured CoP minus the model ZMP clipped to the sole (shrunk by ``margin``),
+    in the foot frame: a CoP too far forward lifts the toe, too far out lifts the outer
+    edge, which moves the CoP back (the servo's ankle torque changes by ``kp`` times the
+    rotation). Otherwise (double support, swing) the rotations leak back to zero.
+
+    Parameters
+    ----------
+    enabled : bool
+    gain : [rad/s per m]
+    leak : [s]
+    max_angle : [rad]
+    margin : [m]
+    """
+
+    enabled: bool = True
+    gain: float = 5.0
+    leak: float = 0.3
+    max_angle: float = 0.1
+    margin: float = 0.02
+
+
+@dataclass(frozen=True)
+class ProjectilePush:
+    """A free body thrown at the robot.
+
+    Parameters
+    ----------
+    t_hit : float, time of arrival at the target surface [s]
+    height : float, height of its path [m]
+    speed : float, horizontal speed [m/s] (paper: 11)
+    direction : (2,) horizontal direction of flight (+x: from behind, pushing forward)
+    body : str, body aimed at (its collision geoms' rear surface)
+    flight_time : float, time between launch and arrival [s]
+    """
+
+    t_hit: float
+    height: float
+    speed: float = 11.0
+    direction: tuple[float, float] = (1.0, 0.0)
+    body: str = "DWYTorso"
+    flight_time: float = 0.05
+
+
+@dataclass(frozen=True)
+class ImpulsePush:
+    """An applied impulse on a body (constant force over ``duration``).
+
+    ``impulse`` (3,) [N s], at ``t`` [s].
+    """
+
+    t: float
+    impulse: tuple[float, float, float]
+    body: str = "DWYTorso"
+    duration: float = 0.01
+
+
+# ============================================================================ results
+@dataclass(frozen=True)
+class WalkLog:
+    """Per-tick records of a walk (arrays, leading axis time) and events.
+
+    ``t`` (K,), ``com`` (K, 3) measured, ``com_velocity`` (K, 3), ``com_model`` (K, 2, 3)
+    cart-table state, ``zmp_model`` (K, 2), ``zmp_reference`` (K, 2), ``cop`` (K, 2)
+    measured, ``bounds`` (K, 4), ``cop_violation`` (K,) signed distance of the CoP to the
+    planned support polygon (>0 outside), ``cop_edge_margin`` (K,) distance of the CoP
+    inside the hull of the feet in contact (measured poses), ``foot_forces`` (K, 2),
+    ``base_height`` (K,), ``base_tilt`` (K,), ``q_target`` / ``q_measured`` (K, n),
+    ``feet_command`` (K, 2, 3), ``next_step_length`` (K,) and ``next_step_width`` (K,)
+    of the footstep to land next relative to the stance foot, ``dcm`` (K, 2) measured,
+    ``dcm_nominal`` (K, 2), ``q`` (K, nq) IK configuration,
+    ``footsteps`` (F, 3) final plan, ``footsteps_nominal`` (F, 3), ``touchdowns`` list of
+    ``(t, index, x, y)``, ``fallen`` / ``fall_time`` / ``fall_reason``, ``push`` dict,
+    ``timing`` dict of seconds spent, ``joint_names``.
+    """
+
+    data: dict[str, np.ndarray]
+    footsteps: np.ndarray
+    footsteps_nominal: np.ndarray
+    footstep_sides: np.ndarray
+    touchdowns: list
+    fallen: bool
+    fall_time: float | None
+    fall_reason: str
+    push: dict
+    timing: dict
+    joint_names: tuple[str, ...]
+    info: dict
+
+    def __getattr__(self, name: str) -> Any:
+        d = object.__getattribute__(self, "data")
+        if name in d:
+            return d[name]
+        raise AttributeError(name)
+
+
+def nominal_com_trajectory(plan: GaitPlan, *, zc: float, Ts: float, com0) -> np.ndarray:
+    """Preview-control COM state (K, 2, 3) on the nominal plan from ``com0`` (2,) at rest."""
+    gains = design_preview_controller(zc, Ts)
+    ctl = PreviewController(gains, n_axes=2)
+    traj = plan.sample(Ts)
+    K = traj.n_samples
+    NL = gains.NL
+    ref = np.vstack([traj.zmp_reference, np.repeat(traj.zmp_reference[-1:], NL + 1, axis=0)])
+    X = np.zeros((2, 3))
+    X[:, 0] = com0
+    out = np.empty((K, 2, 3))
+    m = gains.model
+    c = zc / m.g
+    for k in range(K):
+        out[k] = X
+        u = ctl.step(X, X[:, 0] - c * X[:, 2], ref[k:k + NL + 1])
+        X = X @ m.Ad.T + u[:, None] * m.Bd[:, 0]
+    return out
+
+
+# ============================================================================ the loop
+class OnlineWalker:
+    """The closed loop of the module docstring.
+
+    Parameters
+    ----------
+    simulator : Simulator-like (``measure``, ``set_targets``, ``advance``, ``t``, pushes)
+    ik : WholeBodyIK
+    plan : GaitPlan, the nominal plan (footsteps in the world, starting at ``t = 0``)
+    generator : CartTableGenerator
+    joint_q_index : (n,) int, index in the IK configuration ``q`` of each simulator joint
+    q0 : (nq,) initial IK configuration (both soles on the footsteps 0 and 1)
+    com_height : float, constant COM height commanded to the IK [m]
+    foot_sides : (left index, right index) of the feet in :attr:`GaitPlan.feet` order
+        (0, 1 for the gait module's left, right)
+    sole_frame_offset : (2,) sole rectangle geometry from the plan is used for polygons
+    feedback, adaptation : options
+    pushes : sequence of ProjectilePush / ImpulsePush
+    fall_height : float, base height under which the robot counts as fallen [m]
+    fall_tilt : float, base tilt over which it counts as fallen [rad]
+    foot_bodies : (left, right) simulator body names of the feet (for measured poses)
+    """
+
+    def __init__(self, simulator, ik, plan: GaitPlan, generator: CartTableGenerator, *,
+                 joint_q_index: Sequence[int], q0, com_height: float,
+                 feedback: FeedbackOptions | None = None,
+                 adaptation: AdaptationOptions | None = None,
+                 pushes: Sequence[ProjectilePush | ImpulsePush] = (),
+                 fall_height: float = 0.3, fall_tilt: float = 0.8,
+                 foot_bodies: tuple[str, str] = ("LFoot", "RFoot"),
+                 sole_bodies: tuple[str, str] | None = None,
+                 ik_iterations: int = 2,
+                 ankle: AnkleCompliance | None = None) -> None:
+        self.ankle = ankle or AnkleCompliance()
+        self.sim = simulator
+        self.ik = ik
+        self.plan0 = plan
+        self.plan = plan
+        self.gen = generator
+        self.Ts = generator.Ts
+        self.jq = np.asarray(joint_q_index, dtype=int)
+        self.q = np.asarray(q0, dtype=float).copy()
+        self.com_height = float(com_height)
+        self.feedback = feedback or FeedbackOptions()
+        self.adaptation = adaptation or AdaptationOptions()
+        self.pushes = tuple(pushes)
+        self.fall_height = float(fall_height)
+        self.fall_tilt = float(fall_tilt)
+        self.foot_bodies = foot_bodies
+        self.sole_bodies = sole_bodies
+        self.ik_iterations = int(ik_iterations)
+        self.omega = math.sqrt(GRAVITY / generator.zc)
+
+    # ------------------------------------------------------------------ helpers
+    def _foot_pose(self, pos: np.ndarray, yaw: float, roll: float = 0.0,
+                   pitch: float = 0.0) -> np.ndarray:
+        T = np.eye(4)
+        c, s = math.cos(yaw), math.sin(yaw)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+        cr, sr = math.cos(roll), math.sin(roll)
+        Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+        T[:3, :3] = Rz @ Ry @ Rx
+        T[:3, 3] = pos
+        return T
+
+    def _measured_hull(self, meas) -> np.ndarray | None:
+        if self.sole_bodies is None:
+            return None
+        pts = []
+        for k, nm in enumerate(self.sole_bodies):
+            if meas.foot_forces[k] > 5.0:
+                p = self.sim.body_position(nm)
+                R = self.sim.data.xmat[self.sim._mj.mj_name2id(self.sim.model, self.sim._mj.mjtObj.mjOBJ_BODY, nm)].reshape(3, 3)
+                yaw = math.atan2(R[1, 0], R[0, 0])
+                pts.append(sole_corners(float(p[0]), float(p[1]), yaw, self.plan.sole))
+        if not pts:
+            return None
+        return convex_hull(np.vstack(pts))
+
+    # ------------------------------------------------------------------ run
+    def run(self, duration: float | None = None, *, progress: Callable[[float], None] | None = None,
+            on_tick: Callable[[float, np.ndarray], None] | None = None) -> WalkLog:
+        """Walk for ``duration`` [s] (default: the plan's duration); stops early on a fall."""
+        Ts = self.Ts
+        plan = self.plan
+        dur = plan.duration if duration is None else float(duration)
+        K = int(round(dur / Ts))
+        gen = self.gen
+        H = gen.horizon
+        sim = self.sim
+        n = len(self.jq)
+        zc = gen.zc
+        om = self.omega
+        fb = self.feedback
+        ad = self.adaptation
+
+        meas = sim.measure()
+        X = np.zeros((2, 3))
+        X[:, 0] = meas.com[:2]
+        com0 = X[:, 0].copy()
+        nominal = nominal_com_trajectory(self.plan0, zc=zc, Ts=Ts, com0=com0)
+        xi_nom_all = nominal[:, :, 0] + nominal[:, :, 1] / om
+        Kn = len(nominal)
+        gen.reset(X.copy(), plan.zmp_reference(np.arange(0, H + 1) * Ts))
+        swing = SwingReplanner()
+        v_filt = meas.com_velocity[:2].copy()
+        alpha_v = Ts / (fb.velocity_filter + Ts) if fb.velocity_filter > 0 else 1.0
+
+        keys = {
+            "t": (K,), "com": (K, 3), "com_velocity": (K, 3), "com_model": (K, 2, 3),
+            "zmp_model": (K, 2), "zmp_reference": (K, 2), "cop": (K, 2), "bounds": (K, 4),
+            "cop_violation": (K,), "cop_edge_margin": (K,), "foot_forces": (K, 2),
+            "base_height": (K,), "base_tilt": (K,), "q_target": (K, n), "q_measured": (K, n),
+            "feet_command": (K, 2, 3), "next_step_length": (K,), "next_step_width": (K,),
+            "dcm": (K, 2), "dcm_nominal": (K, 2), "q": (K, self.q.size), "jerk": (K, 2),
+            "double_support": (K,), "ankle_tilt": (K, 2, 2), "dcm_error": (K, 2),
+            "base_pose": (K, 7), "projectile": (K, 3),
+        }
+        log = {k: np.full(s, np.nan) for k, s in keys.items()}
+        touchdowns: list = []
+        committed = np.zeros(2)          # translation committed at the last touch-down
+        shift_by_step: dict[int, np.ndarray] = {}
+        plan_committed = plan            # plan at the start of the current swing
+        current_swing: int | None = None
+        pushes = sorted(self.pushes, key=lambda p: getattr(p, "t_hit", getattr(p, "t", 0.0)))
+        done_push = [False] * len(pushes)
+        push_info: dict = {}
+        fallen, fall_t, reason = False, None, ""
+        t_gen = t_ik = t_sim = t_plan = 0.0
+        q_prev_target = self.q[self.jq].copy()
+        k_end = K
+        fs_nominal = self.plan0.footstep_array.copy()
+        ank = self.ankle
+        nb = int(round(self.plan0.timing.single_support / Ts)) + 2
+        baseline = np.zeros((2, nb, 2))
+        seen = np.zeros((2, nb), dtype=int)
+        tilt = np.zeros((2, 2))          # (foot, [roll, pitch]) ankle compliance rotations
+
+        for k in range(K):
+            t = k * Ts
+            # ------------------------------------------------ pushes
+            for i, p in enumerate(pushes):
+                if done_push[i]:
+                    continue
+                if isinstance(p, ProjectilePush) and t >= p.t_hit - p.flight_time - 1e-9:
+                    push_info.update(self._launch(p))
+                    done_push[i] = True
+                elif isinstance(p, ImpulsePush) and t >= p.t - 1e-9:
+                    sim.apply_impulse(p.body, p.impulse, duration=p.duration)
+                    push_info.update({"kind": "impulse", "t": t, "impulse": list(p.impulse),
+                                      "body": p.body, "duration": p.duration})
+                    done_push[i] = True
+            # ------------------------------------------------ measure
+            meas = sim.measure()
+            v_filt = v_filt + alpha_v * (meas.com_velocity[:2] - v_filt)
+            if meas.other_contact or meas.base_height < self.fall_height or meas.base_tilt > self.fall_tilt:
+                fallen, fall_t = True, t
+                reason = ("contact other than the soles" if meas.other_contact else
+                          "base too low" if meas.base_height < self.fall_height else "base tilted")
+                k_end = k
+                break
+            # ------------------------------------------------ feedback
+            X[:, 0] += fb.position_gain * (meas.com[:2] - X[:, 0])
+            X[:, 1] += fb.velocity_gain * (v_filt - X[:, 1])
+            xi = meas.com[:2] + v_filt / om
+            kn = min(k, Kn - 1)
+            xi_nom = xi_nom_all[kn]
+            # ------------------------------------------------ step adaptation
+            t0 = time.perf_counter()
+            ev = plan.evaluate(t)
+            nxt = plan.next_touchdown(t)
+            ph = ev.phase
+            swinging = ph.swing is not None
+            if swinging:
+                j = ph.swing[1]
+                if current_swing != j:
+                    current_swing = j
+                    plan_committed = plan
+                t_td = ph.t_end
+                T_left = t_td - t
+                # DCM error relative to the stance foot (measured) against the nominal DCM
+                # relative to the nominal stance foot: insensitive to drift of the walk
+                side = plan.footsteps[j - 1].side.index
+                if self.sole_bodies is not None:
+                    s_meas = sim.body_position(self.sole_bodies[side])[:2]
+                else:
+                    s_meas = np.array(plan.footsteps[j - 1].pose[:2])
+                if ad.reference == "model":
+                    raw_err = xi - (X[:, 0] + X[:, 1] / om)
+                else:
+                    raw_err = (xi - s_meas) - (xi_nom - fs_nominal[j - 1, :2])
+                # periodic baseline: the error pattern of the undisturbed gait (multibody
+                # effects the cart-table does not model), learned per foot and per sample
+                # of the swing over the previous steps
+                ib = (side, min(int(round((t - ph.t_start) / Ts)), nb - 1))
+                err = raw_err - baseline[ib]
+                if seen[ib] == 0:
+                    baseline[ib] = raw_err
+                else:
+                    baseline[ib] += ad.baseline_rate * (raw_err - baseline[ib])
+                seen[ib] += 1
+                if seen[ib] < 2:
+                    err = np.zeros(2)
+                log_err = err
+                if ad.enabled and T_left > ad.freeze_time:
+                    stance = np.array(plan_committed.footsteps[j - 1].pose[:2])
+                    fn = stance + (fs_nominal[j, :2] - fs_nominal[j - 1, :2])
+                    delta = math.exp(om * T_left) * err
+                    delta = np.sign(delta) * np.maximum(np.abs(delta) - ad.deadband, 0.0)
+                    if not ad.lateral:
+                        delta[1] = 0.0
+                    res = adapt_next_footstep(
+                        np.zeros(2), np.zeros(2), stance=stance, nominal_next=fn,
+                        time_to_touchdown=0.0, zc=zc, dcm_offset=-(fn + delta),
+                        stance_yaw=plan_committed.footsteps[j - 1].yaw, limits=ad.limits)
+                    target = np.asarray(res.footstep)
+                    cur = np.array(plan.footsteps[j].pose[:2])
+                    step = target - cur
+                    nrm = float(np.linalg.norm(step))
+                    if nrm > ad.max_rate:
+                        step *= ad.max_rate / nrm
+                    if nrm > 5e-4:
+                        new = cur + step
+                        plan = plan_committed.with_footstep(j, x=float(new[0]), y=float(new[1]),
+                                                            shift_following=ad.shift_following)
+            else:
+                log_err = np.full(2, np.nan)
+            if not swinging and current_swing is not None:
+                # touch-down of current_swing happened at the end of its swing phase
+                j = current_swing
+                moved = np.array(plan.footsteps[j].pose[:2]) - fs_nominal[j, :2]
+                committed = moved.copy()
+                shift_by_step[j] = moved
+                touchdowns.append((ph.t_start, j, float(plan.footsteps[j].x), float(plan.footsteps[j].y)))
+                current_swing = None
+                ev = plan.evaluate(t)
+            times = np.arange(k, k + H + 1) * Ts
+            ref = plan.zmp_reference(times)
+            bnd = plan.zmp_bounds(times)
+            t_plan += time.perf_counter() - t0
+            # ------------------------------------------------ generator
+            t0 = time.perf_counter()
+            u = gen.jerk(X, ref, bnd)
+            t_gen += time.perf_counter() - t0
+            # ------------------------------------------------ log (state at t)
+            log["t"][k] = t
+            log["com"][k] = meas.com
+            log["com_velocity"][k] = meas.com_velocity
+            log["com_model"][k] = X
+            log["zmp_model"][k] = gen.zmp(X)
+            log["zmp_reference"][k] = ref[0]
+            log["bounds"][k] = bnd[0]
+            log["cop"][k] = meas.cop
+            log["jerk"][k] = u
+            log["double_support"][k] = 0.0 if swinging else 1.0
+            if np.all(np.isfinite(meas.cop)):
+                log["cop_violation"][k] = float(plan.support_violation(np.array([t]), meas.cop[None])[0])
+                hull = self._measured_hull(meas)
+                if hull is not None:
+                    log["cop_edge_margin"][k] = -float(polygon_violation(hull, meas.cop[None])[0])
+            log["foot_forces"][k] = meas.foot_forces[:2]
+            log["base_height"][k] = meas.base_height
+            log["base_tilt"][k] = meas.base_tilt
+            log["q_measured"][k] = sim.joint_positions()
+            bp, bq = sim.base_pose()
+            log["base_pose"][k, :3] = bp
+            log["base_pose"][k, 3:] = bq
+            pp = sim.projectile_position() if hasattr(sim, "projectile_position") else None
+            if pp is not None and getattr(sim, "_proj_launched", False):
+                log["projectile"][k] = pp
+            log["dcm"][k] = xi
+            log["dcm_nominal"][k] = xi_nom
+            log["dcm_error"][k] = log_err
+            if nxt is not None:
+                jn = nxt[0]
+                log["next_step_length"][k] = plan.footsteps[jn].x - plan.footsteps[jn - 1].x
+                log["next_step_width"][k] = abs(plan.footsteps[jn].y - plan.footsteps[jn - 1].y)
+            # ------------------------------------------------ model update
+            X = X @ gen.model.Ad.T + u[:, None] * gen.model.Bd[:, 0]
+            # ------------------------------------------------ feet at t + Ts
+            t1 = t + Ts
+            feet = plan.feet(t1)
+            cmd = np.empty((2, 3))
+            for f in range(2):
+                if swinging and not feet.contact[f]:
+                    jj = ph.swing[1]
+                    cmd[f] = swing.command(f, feet.position[f], swinging=True,
+                                           target=plan.footsteps[jj].pose[:2],
+                                           t_touchdown=ph.t_end, t=t, Ts=Ts)
+                else:
+                    cmd[f] = swing.command(f, feet.position[f], swinging=False, target=None,
+                                           t_touchdown=0.0, t=t, Ts=Ts)
+            log["feet_command"][k] = cmd
+            # ------------------------------------------------ ankle compliance
+            if ank.enabled:
+                stance_foot = None
+                if swinging:
+                    stance_foot = 0 if bool(feet.contact[0]) and not bool(feet.contact[1]) else (
+                        1 if bool(feet.contact[1]) and not bool(feet.contact[0]) else None)
+                for f in range(2):
+                    if (f == stance_foot and np.all(np.isfinite(meas.cop))
+                            and meas.foot_forces[f] > 0.5 * meas.normal_force):
+                        fx, fy, fyaw = (float(v) for v in plan.footsteps[ph.contacts[0]].pose)
+                        c, s_ = math.cos(fyaw), math.sin(fyaw)
+                        rot = np.array([[c, s_], [-s_, c]])
+                        zdes = rot @ (gen.zmp(X) - np.array([fx, fy]))
+                        lo_x, hi_x, lo_y, hi_y = plan.sole.local_box
+                        zdes[0] = min(max(zdes[0], lo_x + ank.margin), hi_x - ank.margin)
+                        zdes[1] = min(max(zdes[1], lo_y + ank.margin), hi_y - ank.margin)
+                        e = rot @ (meas.cop - np.array([fx, fy])) - zdes
+                        tilt[f, 1] += Ts * (-ank.gain * e[0] - tilt[f, 1] / ank.leak)
+                        tilt[f, 0] += Ts * (ank.gain * e[1] - tilt[f, 0] / ank.leak)
+                        np.clip(tilt[f], -ank.max_angle, ank.max_angle, out=tilt[f])
+                    else:
+                        tilt[f] -= Ts * tilt[f] / ank.leak
+            log["ankle_tilt"][k] = tilt
+            # ------------------------------------------------ IK
+            t0 = time.perf_counter()
+            com_t = np.array([X[0, 0], X[1, 0], self.com_height])
+            tick = self.ik.solve(self.q, com=com_t,
+                                 left=self._foot_pose(cmd[0], float(feet.yaw[0]), *tilt[0]),
+                                 right=self._foot_pose(cmd[1], float(feet.yaw[1]), *tilt[1]),
+                                 max_iterations=self.ik_iterations)
+            self.q = tick.q
+            t_ik += time.perf_counter() - t0
+            qt = self.q[self.jq]
+            log["q_target"][k] = qt
+            log["q"][k] = self.q
+            # ------------------------------------------------ physics
+            t0 = time.perf_counter()
+            sim.set_targets(qt, (qt - q_prev_target) / Ts)
+            q_prev_target = qt.copy()
+            sim.advance(Ts)
+            t_sim += time.perf_counter() - t0
+            if progress is not None:
+                progress(t1)
+            if on_tick is not None:
+                on_tick(t1, self.q)
+        self.plan = plan
+        if not fallen:
+            k_end = K
+        data = {key: val[:k_end] for key, val in log.items()}
+        hit = getattr(sim, "projectile_hit", None)
+        if hit is not None:
+            push_info.update({"hit_t": hit.t, "hit_speed": hit.speed,
+                              "hit_velocity": hit.velocity.tolist(),
+                              "hit_momentum": hit.momentum.tolist(),
+                              "hit_position": hit.position.tolist()})
+        return WalkLog(
+            data=data, footsteps=plan.footstep_array.copy(), footsteps_nominal=fs_nominal,
+            footstep_sides=np.array([1.0 if f.side.value == "left" else -1.0 for f in plan.footsteps]),
+            touchdowns=touchdowns, fallen=fallen, fall_time=fall_t, fall_reason=reason,
+            push=push_info,
+            timing={"plan": t_plan, "generator": t_gen, "ik": t_ik, "physics": t_sim,
+                    "ticks": k_end},
+            joint_names=tuple(getattr(sim.physics, "joint_names", ())),
+            info={"generator": gen.name, "zc": zc, "Ts": Ts, "com_height": self.com_height},
+        )
+
+    def _launch(self, p: ProjectilePush) -> dict:
+        """Aim the projectile at the rear surface of ``p.body`` (predicted at arrival)."""
+        from ..physics.sim import aim_projectile
+
+        sim = self.sim
+        mj = sim._mj
+        bid = mj.mj_name2id(sim.model, mj.mjtObj.mjOBJ_BODY, p.body)
+        if bid < 0:
+            raise ProblemDefinitionError(f"push body {p.body!r} is not in the physics model")
+        d = np.asarray(p.direction, dtype=float)
+        d = d / np.linalg.norm(d)
+        # rear surface along the direction of flight: min over the body's geoms' AABB corners
+        rear = np.inf
+        centre = sim.data.xpos[bid].copy()
+        for g in range(sim.model.ngeom):
+            if int(sim.model.geom_bodyid[g]) != bid:
+                continue
+            R = sim.data.geom_xmat[g].reshape(3, 3)
+            c = sim.data.geom_xpos[g] + R @ sim.model.geom_aabb[g, :3]
+            h = np.abs(R) @ sim.model.geom_aabb[g, 3:]
+            rear = min(rear, float(c[:2] @ d - np.abs(h[:2]) @ np.abs(d)))
+        vel = sim.body_velocity(p.body)
+        r = sim.physics.projectile.radius
+        rear_at = rear + float(vel[:2] @ d) * p.flight_time
+        lateral = centre[:2] + vel[:2] * p.flight_time
+        along = rear_at - r
+        target_xy = lateral - (lateral @ d) * d + along * d
+        pos, v = aim_projectile([target_xy[0], target_xy[1], p.height], speed=p.speed,
+                                direction=d, flight_time=p.flight_time)
+        sim.launch_projectile(pos, v)
+        return {"kind": "projectile", "launch_t": sim.t, "t_hit_planned": p.t_hit,
+                "launch_position": pos.tolist(), "launch_velocity": v.tolist(),
+                "height": p.height, "speed": p.speed, "mass": sim.physics.projectile.mass,
+                "body": p.body}

@@ -1,0 +1,94 @@
+"""MuJoCo model from the COMAN URDF: mass, standing, contacts only on the soles, CoP,
+projectile speed and momentum at the hit, impulse push."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+pytestmark = pytest.mark.physics
+
+
+@pytest.fixture(scope="module")
+def coman():
+    from robust_mpc.robots import load
+    from robust_mpc.robots.coman import build_urdf
+
+    robot = load("coman")
+    return robot, build_urdf(robot.info["params"], collision="all", floating_base=True)
+
+
+def _sim(coman, projectile=None):
+    from robust_mpc.physics.model import build_model
+    from robust_mpc.physics.sim import Simulator
+    from robust_mpc.problems.coman_walk import SERVO_GAINS
+
+    robot, urdf = coman
+    pm = build_model(urdf, base_body="Waist", foot_bodies=("LFoot", "RFoot"),
+                     servos=SERVO_GAINS(), projectile=projectile)
+    sim = Simulator(pm)
+    m = robot.model
+    q = robot.q_nominal
+    jq = [m.joints[m.getJointId(n)].idx_q for n in pm.joint_names]
+    sim.set_configuration(q[:3], [q[6], q[3], q[4], q[5]], q[jq])
+    return sim
+
+
+def test_model_keeps_the_description_numbers(coman):
+    from robust_mpc.physics.model import build_model
+
+    _, urdf = coman
+    pm = build_model(urdf, base_body="Waist", foot_bodies=("LFoot", "RFoot"))
+    assert pm.robot_mass == pytest.approx(28.8934, abs=1e-3)
+    assert len(pm.joint_names) == 23
+    assert pm.timestep <= 0.001
+    assert len(pm.foot_geoms) == 2
+
+
+def test_standing_contacts_only_soles_and_cop_under_com(coman):
+    sim = _sim(coman)
+    for _ in range(200):
+        sim.advance(0.005)
+    m = sim.measure()
+    assert not m.other_contact
+    assert m.normal_force == pytest.approx(28.8934 * 9.81, rel=0.02)
+    assert m.foot_forces.min() > 0.4 * m.normal_force
+    assert np.linalg.norm(m.cop - m.com[:2]) < 0.01      # static: CoP under the COM
+    assert m.base_height > 0.45 and m.base_tilt < 0.02
+
+
+def test_projectile_reaches_the_robot_with_the_requested_speed_and_momentum(coman):
+    from robust_mpc.physics.model import ProjectileSpec
+    from robust_mpc.physics.sim import aim_projectile
+
+    sim = _sim(coman, ProjectileSpec(mass=0.5))
+    sim.advance(0.05)
+    p_before = sim.robot_momentum()
+    back = sim.body_position("DWYTorso")
+    pos, vel = aim_projectile(back + [-0.15, 0, 0], speed=11.0, direction=(1, 0), flight_time=0.05)
+    sim.launch_projectile(pos, vel)
+    for _ in range(40):
+        sim.advance(0.005)
+        if sim.projectile_hit is not None:
+            break
+    hit = sim.projectile_hit
+    assert hit is not None
+    assert hit.velocity[0] == pytest.approx(11.0, abs=1e-6)     # horizontal speed kept
+    assert hit.speed == pytest.approx(11.0, abs=0.01)
+    assert hit.momentum[0] == pytest.approx(5.5, abs=1e-5)
+    sim.advance(0.02)
+    dp = sim.robot_momentum() - p_before
+    # momentum transferred to the robot: between a perfectly inelastic and elastic hit
+    assert 2.0 < dp[0] < 11.5
+
+
+def test_impulse_push_changes_the_robot_momentum(coman):
+    sim = _sim(coman)
+    sim.advance(0.05)
+    p0 = sim.robot_momentum()
+    sim.apply_impulse("DWYTorso", [3.0, 0.0, 0.0], duration=0.01)
+    sim.advance(0.01)
+    dp = sim.robot_momentum() - p0
+    # the feet push back through friction during the 10 ms: most of it remains
+    assert 1.5 < dp[0] < 3.2
