@@ -41,7 +41,6 @@ __all__ = ["Epsac"]
 
 _SOFT_DEFAULT = (1e6, 1e4)  # (quadratic, linear) slack weights
 _ROW_TOL = 1e-9  # an output row counts as violated (and joins the working set) above this
-_BOUND_TOL = 1e-7
 
 
 class Epsac:
@@ -212,8 +211,9 @@ class Epsac:
         if self.solver == "ipopt":
             if not self.nonlinear:
                 raise ProblemDefinitionError("solver 'ipopt' is for NonlinearModel (NEPSAC); use a QP back-end for linear models")
+            self._feas_tol = 1e-6
         else:
-            get_backend(self.solver)  # validates the name, lists the available ones
+            self._feas_tol = get_backend(self.solver).feasibility_tol  # also validates the name
         self.solver_options = dict(solver_options or {})
         self._u0 = v.as_vector("u0", u0, nu)
         self._x0 = np.zeros(model.nx) if x0 is None else v.as_vector("x0", x0, model.nx)
@@ -714,8 +714,7 @@ class Epsac:
         if sol.status is not SolveStatus.OPTIMAL:
             return sol
         viol = _violation(sol.x, data)
-        scale = 1.0 + max(np.max(np.abs(sol.x)), 1.0)
-        if viol > 1e-6 * scale:
+        if viol > self._feas_tol * (1.0 + float(np.max(np.abs(sol.x), initial=0.0))):
             return QpSolution(sol.x, sol.cost, sol.lam_a, sol.lam_x, SolveStatus.FAILED,
                               f"{sol.status_text}; returned point violates the constraints by {viol:.3g}",
                               sol.iterations, sol.solve_time)
@@ -750,7 +749,7 @@ class Epsac:
             Az = A_c @ sol.x
             viol = np.maximum(lba_c - Az, Az - uba_c)
             viol[work] = -np.inf
-            new = np.flatnonzero(viol > _ROW_TOL)
+            new = np.flatnonzero(viol > max(_ROW_TOL, 1e-2 * self._feas_tol))
             if new.size == 0:
                 # every output row holds; the working rows and the bounds were the solver's job
                 lam_a = np.zeros(m_s + A_c.shape[0])
@@ -760,7 +759,8 @@ class Epsac:
                 keep = np.zeros(A_c.shape[0] + 2, dtype=bool)
                 keep[active] = keep[active + 1] = keep[active + 2] = True  # rows active-1 .. active+1
                 self._work = np.flatnonzero(keep[1:-1])[:capacity]
-                if np.max(lbx - sol.x, initial=0.0) > _BOUND_TOL or np.max(sol.x - ubx, initial=0.0) > _BOUND_TOL:
+                tol = self._feas_tol * (1.0 + float(np.max(np.abs(sol.x), initial=0.0)))
+                if np.max(lbx - sol.x, initial=0.0) > tol or np.max(sol.x - ubx, initial=0.0) > tol:
                     return QpSolution(sol.x, sol.cost, lam_a, sol.lam_x, SolveStatus.FAILED,
                                       f"{sol.status_text}; returned point violates its bounds", total_iters, total_time)
                 return QpSolution(sol.x, sol.cost, lam_a, sol.lam_x, sol.status, sol.status_text,

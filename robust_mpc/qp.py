@@ -60,6 +60,9 @@ class Backend:
     plugin: str
     options: dict[str, Any]
     install_hint: str = "it ships with the casadi wheel from PyPI"
+    #: a returned point may violate a bound or row by this much (times 1 + max|z|);
+    #: first-order methods (OSQP, ProxQP) stop at their eps, active-set/IPM near round-off
+    feasibility_tol: float = 1e-7
 
     def available(self) -> bool:
         try:
@@ -73,15 +76,16 @@ BACKENDS: dict[str, Backend] = {
     for b in (
         Backend("qpoases", "qpoases", {"printLevel": "none"}),
         Backend("osqp", "osqp", {"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
-                                          "polish": True, "max_iter": 20000}}),
+                                          "polish": True, "max_iter": 20000}}, feasibility_tol=1e-5),
         Backend("daqp", "daqp", {}),
-        Backend("proxqp", "proxqp", {"proxqp": {"eps_abs": 1e-9, "max_iter": 10000}}),
+        Backend("proxqp", "proxqp", {"proxqp": {"eps_abs": 1e-9, "max_iter": 10000}}, feasibility_tol=1e-5),
         Backend("hpipm", "hpipm", {"hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10,
                                              "res_m_max": 1e-9, "iter_max": 300, "mode": "robust"},
                                    "inf": 1e6}),
         Backend("qrqp", "qrqp", {"print_iter": False, "print_header": False, "print_info": False,
                                  "max_iter": 1000}),
-        Backend("highs", "highs", {"highs": {"output_flag": False}}),
+        # HiGHS has been seen to hang on the screened walking QP: a time limit makes it fail instead
+        Backend("highs", "highs", {"highs": {"output_flag": False, "time_limit": 2.0}}),
     )
 }
 

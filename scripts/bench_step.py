@@ -55,18 +55,39 @@ def run(solver: str, screening: bool, steps: int, warmup: int = 20) -> dict:
     }
 
 
+def _run_in_child(queue, solver: str, screening: bool, steps: int) -> None:
+    queue.put(run(solver, screening, steps))
+
+
+def run_with_timeout(solver: str, screening: bool, steps: int, timeout: float) -> dict:
+    """One case in a child process, so that a back-end that hangs is reported, not waited for."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_run_in_child, args=(queue, solver, screening, steps))
+    proc.start()
+    proc.join(timeout)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
+        return {"solver": solver, "screening": screening, "error": f"timeout: more than {timeout:g} s for {steps} steps"}
+    return queue.get() if not queue.empty() else {"solver": solver, "screening": screening, "error": "child failed"}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1200, help="timed steps per back-end (>= 1000 for the issue)")
     ap.add_argument("--out", type=Path, default=Path("bench_step.json"))
     ap.add_argument("--solvers", nargs="*", default=None, help="back-ends (default: all available)")
+    ap.add_argument("--timeout", type=float, default=180.0, help="seconds per case before it is reported as hung")
     args = ap.parse_args(argv)
     solvers = args.solvers or available_backends()
     print(f"{'solver':10s} {'screening':>9s} {'median ms':>10s} {'p99 ms':>8s} {'x base':>7s}  status", flush=True)
     rows: list[dict] = []
     cases = [("qpoases", True)] + [(s, scr) for s in solvers for scr in (True, False) if (s, scr) != ("qpoases", True)]
     for solver, screening in cases:  # the first row is the baseline of the ratios
-        r = run(solver, screening, args.steps)
+        r = run_with_timeout(solver, screening, args.steps, args.timeout)
         rows.append(r)
         if "error" in r:
             print(f"{r['solver']:10s} {str(r['screening']):>9s}  failed: {r['error'][:60]}", flush=True)
