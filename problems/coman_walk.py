@@ -15,7 +15,6 @@ measured CoP lives on the floor (``zc_model`` selects another value, e.g. 0.41).
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any
 

@@ -33,7 +33,7 @@ from . import _validation as v
 from .disturbance import DisturbanceModel
 from .exceptions import InfeasibleProblemError, MeasurementError, ProblemDefinitionError, SolverError
 from .models import LinearModel, NonlinearModel
-from .prediction import EpsacMoves, InputParameterization, as_setpoint, build_G, reference_trajectory, toeplitz_impulse
+from .prediction import EpsacMoves, InputParameterization, as_setpoint, build_G, reference_trajectory
 from .qp import INF, DenseQp, QpSolution, SolveStatus, get_backend
 from .results import StepResult
 
@@ -106,6 +106,9 @@ class Epsac:
     screening : bool
         solve with a small working set of output rows and add violated rows until all
         hold (exact; falls back to the full QP when the set would overflow).
+    unconstrained_first : bool
+        return the least-squares optimum without calling the back-end when it already
+        satisfies every bound and row (exact: it is then the QP's optimum).
     u0 : float or sequence
         input assumed applied before the first step.
     x0 : sequence, optional
@@ -143,6 +146,7 @@ class Epsac:
         on_failure: str = "raise",
         nan_policy: str = "raise",
         screening: bool = True,
+        unconstrained_first: bool = True,
         u0: Any = 0.0,
         x0: Any = None,
     ) -> None:
@@ -199,6 +203,7 @@ class Epsac:
         self.nepsac_tol = v.positive_float("nepsac_tol", nepsac_tol)
         self.nepsac_max_iter = v.integer("nepsac_max_iter", nepsac_max_iter, minimum=1)
         self.screening = bool(screening)
+        self.unconstrained_first = bool(unconstrained_first)
         if disturbance is None:
             disturbance = DisturbanceModel()
         dists = [disturbance] * ny if isinstance(disturbance, DisturbanceModel) else list(disturbance)
@@ -495,7 +500,6 @@ class Epsac:
         )
 
     def _step_output_bounds(self, y_min: Any, y_max: Any) -> tuple[np.ndarray, np.ndarray]:
-        n = self.n_rows
         if (y_min is not None or y_max is not None) and not self._y_declared:
             raise ProblemDefinitionError(
                 "per-step y_min/y_max need output constraints declared at construction "
@@ -667,6 +671,19 @@ class Epsac:
         if np.any(lbx > ubx + 1e-12) or np.any(lba_s > uba_s + 1e-12):
             return QpSolution(np.zeros(self._nz), np.nan, np.zeros(0), np.zeros(0), SolveStatus.INFEASIBLE,
                               "input/rate bounds cannot hold together with the base sequence", 0, 0.0)
+        # The unconstrained optimum (the least-squares gain) is the QP's solution when it
+        # satisfies every bound and row: zero multipliers, slacks at their bound 0 (their
+        # linear weight is positive). Exact, and it skips the back-end in the many steps
+        # where no constraint is active.
+        U0 = self._K @ e if self.unconstrained_first else None
+        if U0 is not None and self._satisfies(U0, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi):
+            z = np.zeros(self._nz)
+            z[: self.nU] = U0
+            self._z_prev = z
+            self._work = np.zeros(0, dtype=int)
+            return QpSolution(z, float(0.5 * z @ H @ z + g @ z), np.zeros(A_s.shape[0] + A_c.shape[0]),
+                              np.zeros(self._nz), SolveStatus.OPTIMAL,
+                              "unconstrained optimum satisfies every constraint", 0, 0.0)
         m_c = A_c.shape[0]
         capacity = min(m_c, max(3 * self._nz, 24))
         if self.screening and m_c > capacity:
@@ -682,6 +699,21 @@ class Epsac:
                 and self.output_constraints == "hard" and self._has_out_rows):
             sol = self._soft_twin()._solve_qp_from(self, ub, e, ybase, ylo, yhi)
         return sol
+
+    def _satisfies(self, U, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi) -> bool:
+        tol = _ROW_TOL
+        nU = self.nU
+        if np.any(U < lbx[:nU] - tol) or np.any(U > ubx[:nU] + tol):
+            return False
+        if self._n_lin:
+            AU = self._A_static @ U
+            if np.any(AU < lba_s - tol) or np.any(AU > uba_s + tol):
+                return False
+        if self._has_out_rows:
+            y = ybase + self._G @ U
+            if np.any(y < ylo - tol) or np.any(y > yhi + tol):
+                return False
+        return True
 
     def _soft_twin(self) -> Epsac:
         """A soft-constrained copy of this controller's QP (used by on_infeasible='soften')."""

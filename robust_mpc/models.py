@@ -131,7 +131,7 @@ class LinearModel:
                 f"(got num {[len(r) for r in num_m]}, den {[len(r) for r in den_m]})"
             )
         ny, nu = len(num_m), len(num_m[0])
-        blocks_A, blocks_B, blocks_C, D = [], [], [], np.zeros((ny, nu))
+        blocks_A, blocks_B, D = [], [], np.zeros((ny, nu))
         rows_C: list[tuple[int, np.ndarray]] = []
         for i in range(ny):
             for j in range(nu):

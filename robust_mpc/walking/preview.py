@@ -36,7 +36,6 @@ design model: a feed-forward (e.g. the EPSAC base input ``u_base``).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
