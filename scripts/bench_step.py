@@ -28,10 +28,13 @@ def cart_table(zc: float = 0.41, Ts: float = 0.005) -> LinearModel:
                                        [[1, 0, -zc / 9.81]], Ts=Ts)
 
 
-def run(solver: str, screening: bool, steps: int, warmup: int = 20) -> dict:
+def run(solver: str, screening: bool, steps: int, warmup: int = 20, unconstrained_first: bool = True) -> dict:
     m = cart_table()
+    # a failed step applies the documented safe action and is counted, so that every
+    # back-end runs the same 1000+ steps
     c = Epsac(m, N2=400, Nu=10, u_min=-50, u_max=50, du_min=-10, du_max=10, y_min=-0.05, y_max=0.05,
-              solver=solver, screening=screening)
+              solver=solver, screening=screening, unconstrained_first=unconstrained_first,
+              on_failure="fallback", on_infeasible="fallback")
     t = np.arange(steps + warmup) * m.Ts
     w = 0.04 * np.sign(np.sin(2 * np.pi * t / 1.2))
     W = np.concatenate([w, np.full(400, w[-1])])[:, None]
@@ -50,22 +53,24 @@ def run(solver: str, screening: bool, steps: int, warmup: int = 20) -> dict:
         "p99_ms": float(np.percentile(st, 99) * 1e3),
         "max_ms": float(st.max() * 1e3),
         "loop_wall_s": wall,
+        "unconstrained_first": unconstrained_first,
         "zmp_max_abs_m": float(np.abs(r.y_true).max()),
         "statuses": sorted({s.value for s in r.status}),
+        "failed_steps": int(np.sum(r.flags["fallback"])),
     }
 
 
-def _run_in_child(queue, solver: str, screening: bool, steps: int) -> None:
-    queue.put(run(solver, screening, steps))
+def _run_in_child(queue, solver: str, screening: bool, steps: int, uf: bool) -> None:
+    queue.put(run(solver, screening, steps, unconstrained_first=uf))
 
 
-def run_with_timeout(solver: str, screening: bool, steps: int, timeout: float) -> dict:
+def run_with_timeout(solver: str, screening: bool, steps: int, timeout: float, uf: bool = True) -> dict:
     """One case in a child process, so that a back-end that hangs is reported, not waited for."""
     import multiprocessing as mp
 
     ctx = mp.get_context("fork")
     queue = ctx.Queue()
-    proc = ctx.Process(target=_run_in_child, args=(queue, solver, screening, steps))
+    proc = ctx.Process(target=_run_in_child, args=(queue, solver, screening, steps, uf))
     proc.start()
     proc.join(timeout)
     if proc.is_alive():
@@ -83,21 +88,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, default=180.0, help="seconds per case before it is reported as hung")
     args = ap.parse_args(argv)
     solvers = args.solvers or available_backends()
-    print(f"{'solver':10s} {'screening':>9s} {'median ms':>10s} {'p99 ms':>8s} {'x base':>7s}  status", flush=True)
+    print(f"{'solver':10s} {'screening':>9s} {'LS first':>8s} {'median ms':>10s} {'p99 ms':>8s} {'x base':>7s}"
+          f" {'failed':>6s}  statuses", flush=True)
     rows: list[dict] = []
-    cases = [("qpoases", True)] + [(s, scr) for s in solvers for scr in (True, False) if (s, scr) != ("qpoases", True)]
-    for solver, screening in cases:  # the first row is the baseline of the ratios
-        r = run_with_timeout(solver, screening, args.steps, args.timeout)
+    # the first row is the baseline of the ratios: the defaults (qpOASES, screening, LS first)
+    cases = [("qpoases", True, True), ("qpoases", True, False), ("qpoases", False, False)]
+    cases += [(s, scr, True) for s in solvers if s != "qpoases" for scr in (True, False)]
+    for solver, screening, uf in cases:
+        r = run_with_timeout(solver, screening, args.steps, args.timeout, uf)
         rows.append(r)
         if "error" in r:
-            print(f"{r['solver']:10s} {str(r['screening']):>9s}  failed: {r['error'][:60]}", flush=True)
+            print(f"{r['solver']:10s} {str(r['screening']):>9s} {str(uf):>8s}  failed: {r['error'][:60]}", flush=True)
             continue
         r["ratio_to_baseline"] = r["median_ms"] / rows[0]["median_ms"]
-        print(f"{r['solver']:10s} {str(r['screening']):>9s} {r['median_ms']:10.3f} {r['p99_ms']:8.3f} "
-              f"{r['ratio_to_baseline']:7.2f}  {','.join(r['statuses'])}", flush=True)
+        print(f"{r['solver']:10s} {str(r['screening']):>9s} {str(uf):>8s} {r['median_ms']:10.3f} {r['p99_ms']:8.3f} "
+              f"{r['ratio_to_baseline']:7.2f} {r['failed_steps']:6d}  {','.join(r['statuses'])}", flush=True)
     out = {
         "benchmark": "epsac_step_N2_400_Nu_10_constrained",
-        "baseline": "qpoases with row screening",
+        "baseline": "qpoases with row screening and the unconstrained optimum first (the defaults)",
         "robust_mpc": robust_mpc.__version__,
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
                     "system": platform.platform()},
