@@ -214,6 +214,7 @@ class DenseQp:
         self._scale_rows = True
         self._row_scale = np.ones(m)
         self._A_raw: np.ndarray | None = None
+        self._H_last: np.ndarray | None = None
         self._pout = np.zeros(2 * n + m + 1)
         self._buf, self._trigger = self._fun.buffer()
         self._buf.set_arg(0, memoryview(self._pin))
@@ -229,6 +230,9 @@ class DenseQp:
     # default: it made qrqp and DAQP worse on the soft-constrained problems of the tests).
     # The solution is the same; multipliers are mapped back in :meth:`solve`.
     def set_hessian(self, H: np.ndarray) -> None:
+        if H is self._H_last:  # the controllers replace H, never change it in place
+            return
+        self._H_last = H
         diag = np.diag(H).astype(float)
         ok = (diag > 0.0) & np.isfinite(diag) & self._scale_vars
         self._d = np.where(ok, 1.0 / np.sqrt(np.where(ok, diag, 1.0)), 1.0)
@@ -238,8 +242,9 @@ class DenseQp:
 
     def set_matrix(self, A: np.ndarray) -> None:
         if self.m:
-            self._A_raw = np.array(A, dtype=float)
-            Ad = self._A_raw * self._d[None, :]
+            # the raw copy is needed only to re-scale the columns when H changes
+            self._A_raw = np.array(A, dtype=float) if self._scale_vars else None
+            Ad = A * self._d[None, :] if self._scale_vars else A
             peak = np.max(np.abs(Ad), axis=1)
             self._row_scale = np.where((peak > 0.0) & self._scale_rows, 1.0 / np.where(peak > 0.0, peak, 1.0), 1.0)
             self._A_view[...] = (Ad * self._row_scale[:, None]).T
@@ -255,7 +260,7 @@ class DenseQp:
         return {
             "H": self._H_view.T / d[:, None] / d[None, :],
             "g": unpack("g") / d,
-            "A": np.zeros((0, self.n)) if self._A_raw is None else self._A_raw.copy(),
+            "A": self._A_view.T / self._row_scale[:, None] / d[None, :],
             "lba": _from_casadi_inf(unpack("lba")) / self._row_scale,
             "uba": _from_casadi_inf(unpack("uba")) / self._row_scale,
             "lbx": _from_casadi_inf(unpack("lbx")) * d,
