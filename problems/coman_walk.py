@@ -90,12 +90,15 @@ class WalkScenario:
     zc_model: float = 0.50
     Ts: float = 0.005
     physics_dt: float = 0.001
-    controller: str = "preview"
+    controller: str = "robust-epsac"
     epsac_base: str = "preview"
     N2: int = 400
     Nu: int = 10
     adaptation: bool = True
-    adaptation_reference: str = "model"
+    adaptation_reference: str = "relative"
+    adaptation_lateral: bool = True
+    adaptation_error_deadband: float = 0.01
+    adaptation_baseline: bool = False
     shift_following: bool = True
     feedback_position: float = 0.0
     feedback_velocity: float = 0.0
@@ -234,6 +237,9 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
         feedback=FeedbackOptions(position_gain=sc.feedback_position,
                                  velocity_gain=sc.feedback_velocity),
         adaptation=AdaptationOptions(enabled=sc.adaptation, reference=sc.adaptation_reference,
+                                     lateral=sc.adaptation_lateral,
+                                     error_deadband=sc.adaptation_error_deadband,
+                                     baseline=sc.adaptation_baseline,
                                      shift_following=sc.shift_following),
         pushes=pushes, fall_height=PELVIS_HEIGHT_THRESHOLD,
         sole_bodies=(robot.left_sole, robot.right_sole), ik_iterations=sc.ik_iterations,
@@ -310,7 +316,9 @@ def metrics(log, ctx: Context, wall: float) -> dict:
         "step_widths": np.abs(np.diff(fs[:, 1])).tolist(),
         "push": log.push,
         "timing_s": log.timing,
-        "ms_per_tick": {k: 1e3 * v / max(1, log.timing["ticks"]) for k, v in log.timing.items() if k != "ticks"},
+        "ms_per_tick": {k: 1e3 * v / max(1, log.timing["ticks"]) for k, v in log.timing.items()
+                        if k not in ("ticks", "plan_evaluations")},
+        "real_time_factor_loop": (sim_time / log.timing["loop"]) if log.timing.get("loop") else None,
         "generator": log.info.get("generator"),
     }
     gen = ctx.generator

@@ -75,16 +75,91 @@ def test_short_physics_episode_stands_and_walks_two_steps():
 
 @pytest.mark.physics
 def test_walker_adapts_the_step_after_a_push_in_its_direction():
-    """In the loop: a forward impulse in single support lengthens the next adapted step.
-    (The first swing of each foot only learns the DCM-error baseline, so the push is given
-    during the third swing.) Measured: +0.036 m for 2 and for 4 N s alike (the closed-loop
-    change does not grow with the push here; the open-loop law above does)."""
+    """In the loop: a forward impulse in single support (swing of footstep 5, 2.45-2.9 s)
+    lengthens that step, more for a bigger push, and leaves the other steps nominal.
+    Measured: +0.062 m for 4 N s, +0.094 m for 6 N s."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
-    sc = cw.WalkScenario(n_steps=5, controller="preview", push="impulse", push_time=2.5,
-                         push_impulse=4.0, duration=3.0)
-    log, ctx, wall = cw.run(sc)
-    d = np.diff(log.footsteps[:, 0]) - np.diff(log.footsteps_nominal[:, 0])
-    assert not log.fallen
-    assert d[3] > 0.01
+    moves = []
+    for imp in (4.0, 6.0):
+        sc = cw.WalkScenario(n_steps=5, controller="preview", push="impulse", push_time=2.5,
+                             push_impulse=imp, duration=3.0)
+        log, ctx, wall = cw.run(sc)
+        d = np.diff(log.footsteps[:, 0]) - np.diff(log.footsteps_nominal[:, 0])
+        assert not log.fallen
+        assert d[4] > 0.03
+        np.testing.assert_allclose(d[:4], 0.0, atol=0.01)
+        moves.append(d[4])
+    assert moves[1] > moves[0]
+
+def test_plan_windows_equal_the_plan_evaluated_every_tick():
+    """The cached windows (one vectorised evaluation per chunk, refreshed on a re-plan)
+    are the plan's own values at every tick."""
+    from robust_mpc.walking.gait import walking_plan
+    from robust_mpc.walking.online import PlanWindows
+
+    plan = walking_plan(4, step_length=0.25, step_width=0.145)
+    Ts, H = 0.005, 50
+    pw = PlanWindows(Ts, H, chunk=17)
+    moved = plan.with_footstep(3, x=0.6, y=0.09, shift_following=True)
+    for k in list(range(0, 400, 7)) + [401, 402, 403]:
+        p = plan if k < 200 else moved
+        ref, bnd = pw.windows(p, k)
+        t = np.arange(k, k + H + 1) * Ts
+        np.testing.assert_array_equal(ref, p.zmp_reference(t))
+        np.testing.assert_array_equal(bnd, p.zmp_bounds(t))
+        pos, yaw, contact = pw.feet_at(p, k + 1)
+        f = p.feet((k + 1) * Ts)
+        np.testing.assert_array_equal(pos, f.position)
+        np.testing.assert_array_equal(yaw, f.yaw)
+        np.testing.assert_array_equal(contact, f.contact)
+        assert pw.phase_at(p, k) is p.evaluate(k * Ts).phase
+        z = np.array([0.1 + 0.001 * k, 0.02])
+        assert pw.support_violation(p, k, z) == pytest.approx(
+            float(p.support_violation(np.array([k * Ts]), z[None])[0]), abs=1e-12)
+
+
+def test_fast_ik_solve_equals_the_ik_qp():
+    """Unconstrained minimiser when inside the joint-step box = the QP's solution."""
+    from robust_mpc.kinematics.ik import WholeBodyIK
+    from robust_mpc.robots import load
+    from robust_mpc.walking.online import fast_ik_solve
+    import pinocchio as pin
+
+    robot = load("coman")
+    ik = WholeBodyIK(robot.model, left_sole=robot.left_sole, right_sole=robot.right_sole,
+                     torso=robot.torso, q_nominal=robot.q_nominal)
+    d = robot.model.createData()
+    q0 = np.array(robot.q_nominal)
+    pin.framesForwardKinematics(robot.model, d, q0)
+    L = d.oMf[robot.model.getFrameId(robot.left_sole)].homogeneous.copy()
+    R = d.oMf[robot.model.getFrameId(robot.right_sole)].homogeneous.copy()
+    com = pin.centerOfMass(robot.model, d, q0) + np.array([0.01, -0.005, 0.0])
+    L[0, 3] += 0.01
+    a = ik.solve(q0, com=com, left=L, right=R, max_iterations=2).q
+    b = fast_ik_solve(ik, q0, com=com, left=L, right=R, max_iterations=2)
+    np.testing.assert_allclose(b, a, atol=1e-7)
+
+
+@pytest.mark.physics
+def test_paper_push_returns_to_the_nominal_gait_and_falls_without_adaptation():
+    """Default scenario (Robust EPSAC, 16 steps, 0.5 kg ball at 11 m/s at 5.5 s): the first
+    step after the push is lengthened, steps k+3 .. k+5 are back at 0.25 m, no fall;
+    without step adaptation the same push makes it fall. Measured: 0.308 m, then 0.25,
+    0.263, 0.25, 0.25, 0.253 m; fall at 8.68 s without adaptation."""
+    pytest.importorskip("mujoco")
+    from robust_mpc.problems import coman_walk as cw
+
+    log, ctx, wall = cw.run(cw.DEFAULT)
+    m = cw.metrics(log, ctx, wall)
+    assert not log.fallen, m["fall_reason"]
+    assert m["steps_walked"] == 17
+    L = np.asarray(m["step_lengths"])
+    k = m["first_step_after_push"] - 1          # index in the step lengths
+    assert L[k] > 0.27                            # the pushed step grows
+    after = L[k + 3:k + 6]
+    assert abs(after.mean() - 0.25) < 0.02
+    assert np.all(np.abs(after - 0.25) < 0.03)
+    log2, _, _ = cw.run(cw.DEFAULT.replace(adaptation=False))
+    assert log2.fallen

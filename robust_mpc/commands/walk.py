@@ -15,7 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--step-length", type=float, default=0.25, help="[m]")
     parser.add_argument("--step-cycle", type=float, default=0.6, help="[s]")
     parser.add_argument("--step-width", type=float, default=None, help="[m] (default: hips)")
-    parser.add_argument("--controller", default="preview",
+    parser.add_argument("--controller", default="robust-epsac",
                         choices=("robust-epsac", "epsac", "preview"), help="gait generator")
     parser.add_argument("--epsac-base", default="preview", choices=("preview", "shifted", "hold"),
                         help="EPSAC base input sequence")

@@ -27,6 +27,18 @@ clipped in the stance frame by :class:`~robust_mpc.walking.step_adaptation.StepL
 following footsteps are translated with the adapted one, so the step after it has the
 nominal length again: the gait returns to the periodic one.
 
+The DCM error compared (``AdaptationOptions.reference="relative"``, the default) is the
+measured DCM relative to the measured stance sole, rotated by the planned minus the measured
+sole yaw, minus the model DCM relative to the planned stance foot (the model velocity
+through the same 30 ms low-pass as the measurement). The servos only see joint angles, so a
+world offset of the real feet from the plan (landing short after a push, slip, a slow turn)
+is not a dynamic error; compared in the world (``"model"``), those offsets accumulated into
+a 0.1-0.2 m error after the push and pulled the following steps back to ~0 m. A soft dead
+band of 1 cm on the DCM error itself (``error_deadband``, before the ``exp(omega T)``
+amplification) keeps the undisturbed gait nominal; the learned periodic baseline
+(``baseline=True``) is off by default: with the relative error it set up a growing
+left/right alternation of the step length (+-0.05 m) without any push.
+
 Everything robot-specific comes in through the objects passed to :class:`OnlineWalker`:
 a simulator with the :class:`~robust_mpc.physics.sim.Simulator` interface, a
 :class:`~robust_mpc.kinematics.WholeBodyIK`, the map from physics joints to ``q`` indices.
@@ -348,12 +360,18 @@ class AdaptationOptions:
     freeze_time : float, no change in the last part of the swing [s]
     limits : StepLimits, in the stance frame
     max_rate : float, largest change of the target per tick [m] (keeps the swing smooth)
-    reference : {"model", "nominal"}, the DCM the measured one is compared with: the
-        generator's model state (the commanded COM), or the nominal gait's DCM relative
-        to the measured stance foot
+    reference : {"relative", "model", "nominal"}, the DCM the measured one is compared
+        with: ``"relative"`` the generator's model DCM relative to the planned stance foot
+        against the measured DCM relative to the measured stance sole (the default: only
+        what the servos control enters); ``"model"`` the model DCM in the world; or the
+        nominal gait's DCM relative to the measured stance foot
     shift_following : bool, translate the later footsteps with the adapted one
+    baseline : bool, subtract the learned periodic DCM-error baseline
     baseline_rate : float, update rate per step of the learned periodic DCM-error
         baseline (the first swing of each foot only learns)
+    error_deadband : float, soft dead band on the DCM error itself, per axis, before the
+        ``exp(omega T)`` amplification [m] (keeps the residual of the undisturbed gait
+        from moving the steps)
     """
 
     enabled: bool = True
@@ -363,8 +381,10 @@ class AdaptationOptions:
     limits: StepLimits = field(default_factory=lambda: StepLimits(
         max_step_length=0.40, min_step_length=-0.15, min_step_width=0.12, max_step_width=0.30))
     max_rate: float = 0.01
+    baseline: bool = False
     baseline_rate: float = 0.3
-    reference: str = "model"
+    error_deadband: float = 0.01
+    reference: str = "relative"
     shift_following: bool = True
 
 
@@ -503,6 +523,100 @@ def nominal_com_trajectory(plan: GaitPlan, *, zc: float, Ts: float, com0) -> np.
     return out
 
 
+
+# ============================================================================ plan cache
+class PlanWindows:
+    """The plan's ZMP reference, ZMP bounds, feet and phase index on the tick grid,
+    evaluated in one vectorised call per chunk of ticks and reused until the plan object
+    changes (a re-plan) or the window leaves the chunk. Equal to evaluating the plan at
+    every tick (tested): the plan is a pure function of time.
+
+    Parameters
+    ----------
+    Ts : tick period [s]
+    horizon : samples after the current one the windows need
+    chunk : ticks covered by one evaluation beyond the horizon
+    """
+
+    def __init__(self, Ts: float, horizon: int, chunk: int = 200) -> None:
+        self.Ts = float(Ts)
+        self.H = int(horizon)
+        self.chunk = int(chunk)
+        self.plan: GaitPlan | None = None
+        self.k0 = 0
+        self.n = 0
+        self.evaluations = 0
+        self._hulls: dict[int, np.ndarray] = {}
+
+    def _fill(self, plan: GaitPlan, k: int) -> None:
+        n = self.H + self.chunk + 2
+        t = (k + np.arange(n)) * self.Ts
+        self.ref = plan.zmp_reference(t)
+        self.bnd = plan.zmp_bounds(t)
+        f = plan.feet(t)
+        self.feet_pos, self.feet_yaw, self.feet_contact = f.position, f.yaw, f.contact
+        self.phase = plan.phase_index(t)
+        if plan is not self.plan:
+            self._hulls = {}
+        self.plan, self.k0, self.n = plan, int(k), n
+        self.evaluations += 1
+
+    def at(self, plan: GaitPlan, k: int) -> int:
+        """Offset of tick ``k`` in the arrays (re-evaluates when needed)."""
+        if plan is not self.plan or k < self.k0 or k + self.H + 1 >= self.k0 + self.n:
+            self._fill(plan, k)
+        return k - self.k0
+
+    def windows(self, plan: GaitPlan, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(zmp_reference, zmp_bounds)`` at ticks ``k .. k + horizon``."""
+        i = self.at(plan, k)
+        return self.ref[i:i + self.H + 1], self.bnd[i:i + self.H + 1]
+
+    def phase_at(self, plan: GaitPlan, k: int):
+        i = self.at(plan, k)
+        return plan.phases[int(self.phase[i])]
+
+    def feet_at(self, plan: GaitPlan, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(position (2, 3), yaw (2,), contact (2,))`` at tick ``k``."""
+        i = self.at(plan, k)
+        return self.feet_pos[i], self.feet_yaw[i], self.feet_contact[i]
+
+    def support_violation(self, plan: GaitPlan, k: int, p: np.ndarray) -> float:
+        """Signed distance of ``p`` (2,) to the planned support polygon at tick ``k``."""
+        i = self.at(plan, k)
+        ip = int(self.phase[i])
+        hull = self._hulls.get(ip)
+        if hull is None:
+            ph = plan.phases[ip]
+            pts = np.vstack([sole_corners(*plan.footsteps[i].pose, plan.sole) for i in ph.contacts])
+            hull = self._hulls[ip] = convex_hull(pts)
+        return float(polygon_violation(hull, np.asarray(p, dtype=float)[None])[0])
+
+
+def fast_ik_solve(ik, q, *, com, left, right, max_iterations: int) -> np.ndarray:
+    """``ik.solve(...).q`` without the error report: each iteration's box-bounded QP is
+    solved by its unconstrained minimiser when that lies inside the box (then it is the
+    QP's solution, the problem being convex), else by the IK's own QP solver."""
+    import pinocchio as pin
+
+    ik.set_targets(com=com, left=left, right=right)
+    q = np.asarray(q, dtype=float).copy()
+    tol = ik.options.step_tolerance
+    for _ in range(int(max_iterations)):
+        qp = ik.build_qp(q)
+        try:
+            dv = -np.linalg.solve(qp["H"], qp["g"])
+            ok = bool(np.all(dv >= qp["lbx"]) and np.all(dv <= qp["ubx"]))
+        except np.linalg.LinAlgError:
+            ok = False
+        if ok:
+            q = pin.integrate(ik.model, q, dv)
+        else:
+            q, dv = ik.step(q)
+        if np.max(np.abs(dv)) < tol:
+            break
+    return q
+
 # ============================================================================ the loop
 class OnlineWalker:
     """The closed loop of the module docstring.
@@ -535,7 +649,9 @@ class OnlineWalker:
                  foot_bodies: tuple[str, str] = ("LFoot", "RFoot"),
                  sole_bodies: tuple[str, str] | None = None,
                  ik_iterations: int = 2,
-                 ankle: AnkleCompliance | None = None) -> None:
+                 ankle: AnkleCompliance | None = None,
+                 fast_ik: bool = True) -> None:
+        self.fast_ik = bool(fast_ik)
         self.ankle = ankle or AnkleCompliance()
         self.sim = simulator
         self.ik = ik
@@ -569,6 +685,25 @@ class OnlineWalker:
         T[:3, :3] = Rz @ Ry @ Rx
         T[:3, 3] = pos
         return T
+
+    def _body_yaw(self, name: str) -> float:
+        mj = self.sim._mj
+        R = self.sim.data.xmat[mj.mj_name2id(self.sim.model, mj.mjtObj.mjOBJ_BODY, name)].reshape(3, 3)
+        return math.atan2(R[1, 0], R[0, 0])
+
+    def _edge_margins(self, data: dict) -> None:
+        """``cop_edge_margin`` after the run, from the logged sole poses and forces: the
+        distance of the CoP inside the hull of the soles carrying more than 5 N."""
+        cop, forces, poses = data["cop"], data["foot_forces"], data["sole_pose"]
+        out = data["cop_edge_margin"]
+        sole = self.plan.sole
+        for k in range(len(cop)):
+            if not np.all(np.isfinite(cop[k])) or not np.all(np.isfinite(poses[k])):
+                continue
+            pts = [sole_corners(*(float(v) for v in poses[k, f]), sole)
+                   for f in range(2) if forces[k, f] > 5.0]
+            if pts:
+                out[k] = -float(polygon_violation(convex_hull(np.vstack(pts)), cop[k][None])[0])
 
     def _measured_hull(self, meas) -> np.ndarray | None:
         if self.sole_bodies is None:
@@ -611,6 +746,7 @@ class OnlineWalker:
         gen.reset(X.copy(), plan.zmp_reference(np.arange(0, H + 1) * Ts))
         swing = SwingReplanner()
         v_filt = meas.com_velocity[:2].copy()
+        vm_filt = X[:, 1].copy()         # model velocity through the same low-pass
         alpha_v = Ts / (fb.velocity_filter + Ts) if fb.velocity_filter > 0 else 1.0
 
         keys = {
@@ -621,8 +757,9 @@ class OnlineWalker:
             "feet_command": (K, 2, 3), "next_step_length": (K,), "next_step_width": (K,),
             "dcm": (K, 2), "dcm_nominal": (K, 2), "q": (K, self.q.size), "jerk": (K, 2),
             "double_support": (K,), "ankle_tilt": (K, 2, 2), "dcm_error": (K, 2),
-            "base_pose": (K, 7), "projectile": (K, 3),
+            "base_pose": (K, 7), "projectile": (K, 3), "sole_pose": (K, 2, 3),
         }
+        pw = PlanWindows(Ts, H)
         log = {k: np.full(s, np.nan) for k, s in keys.items()}
         touchdowns: list = []
         committed = np.zeros(2)          # translation committed at the last touch-down
@@ -643,6 +780,7 @@ class OnlineWalker:
         seen = np.zeros((2, nb), dtype=int)
         tilt = np.zeros((2, 2))          # (foot, [roll, pitch]) ankle compliance rotations
 
+        t_loop0 = time.perf_counter()
         for k in range(K):
             t = k * Ts
             # ------------------------------------------------ pushes
@@ -660,6 +798,7 @@ class OnlineWalker:
             # ------------------------------------------------ measure
             meas = sim.measure()
             v_filt = v_filt + alpha_v * (meas.com_velocity[:2] - v_filt)
+            vm_filt = vm_filt + alpha_v * (X[:, 1] - vm_filt)
             if meas.other_contact or meas.base_height < self.fall_height or meas.base_tilt > self.fall_tilt:
                 fallen, fall_t = True, t
                 reason = ("contact other than the soles" if meas.other_contact else
@@ -674,9 +813,8 @@ class OnlineWalker:
             xi_nom = xi_nom_all[kn]
             # ------------------------------------------------ step adaptation
             t0 = time.perf_counter()
-            ev = plan.evaluate(t)
+            ph = pw.phase_at(plan, k)
             nxt = plan.next_touchdown(t)
-            ph = ev.phase
             swinging = ph.swing is not None
             if swinging:
                 j = ph.swing[1]
@@ -688,26 +826,49 @@ class OnlineWalker:
                 # DCM error relative to the stance foot (measured) against the nominal DCM
                 # relative to the nominal stance foot: insensitive to drift of the walk
                 side = plan.footsteps[j - 1].side.index
+                yaw_meas = None
                 if self.sole_bodies is not None:
                     s_meas = sim.body_position(self.sole_bodies[side])[:2]
+                    yaw_meas = self._body_yaw(self.sole_bodies[side])
                 else:
                     s_meas = np.array(plan.footsteps[j - 1].pose[:2])
                 if ad.reference == "model":
                     raw_err = xi - (X[:, 0] + X[:, 1] / om)
+                elif ad.reference == "relative":
+                    # measured DCM relative to the measured stance sole against the model
+                    # DCM relative to the planned stance foot: the servos only see joint
+                    # angles, so a world offset of the real feet from the plan (slip,
+                    # rolling, landing short after a push) is not a dynamic error
+                    # (and in the stance foot's frame: the measured vector is rotated by
+                    # the planned minus the measured sole yaw, so a slow turn of the real
+                    # walk is no error either; the model velocity goes through the
+                    # measurement's low-pass: no lag bias)
+                    s_plan = np.array(plan.footsteps[j - 1].pose[:2])
+                    rel = xi - s_meas
+                    if yaw_meas is not None:
+                        dpsi = float(plan.footsteps[j - 1].yaw) - yaw_meas
+                        c_, s_ = math.cos(dpsi), math.sin(dpsi)
+                        rel = np.array([c_ * rel[0] - s_ * rel[1], s_ * rel[0] + c_ * rel[1]])
+                    raw_err = rel - (X[:, 0] + vm_filt / om - s_plan)
                 else:
                     raw_err = (xi - s_meas) - (xi_nom - fs_nominal[j - 1, :2])
                 # periodic baseline: the error pattern of the undisturbed gait (multibody
                 # effects the cart-table does not model), learned per foot and per sample
                 # of the swing over the previous steps
                 ib = (side, min(int(round((t - ph.t_start) / Ts)), nb - 1))
-                err = raw_err - baseline[ib]
-                if seen[ib] == 0:
-                    baseline[ib] = raw_err
+                if ad.baseline:
+                    err = raw_err - baseline[ib]
+                    if seen[ib] == 0:
+                        baseline[ib] = raw_err
+                    else:
+                        baseline[ib] += ad.baseline_rate * (raw_err - baseline[ib])
+                    seen[ib] += 1
+                    if seen[ib] < 2:
+                        err = np.zeros(2)
                 else:
-                    baseline[ib] += ad.baseline_rate * (raw_err - baseline[ib])
-                seen[ib] += 1
-                if seen[ib] < 2:
-                    err = np.zeros(2)
+                    err = raw_err.copy()
+                if ad.error_deadband > 0:
+                    err = np.sign(err) * np.maximum(np.abs(err) - ad.error_deadband, 0.0)
                 log_err = err
                 if ad.enabled and T_left > ad.freeze_time:
                     stance = np.array(plan_committed.footsteps[j - 1].pose[:2])
@@ -740,10 +901,7 @@ class OnlineWalker:
                 shift_by_step[j] = moved
                 touchdowns.append((ph.t_start, j, float(plan.footsteps[j].x), float(plan.footsteps[j].y)))
                 current_swing = None
-                ev = plan.evaluate(t)
-            times = np.arange(k, k + H + 1) * Ts
-            ref = plan.zmp_reference(times)
-            bnd = plan.zmp_bounds(times)
+            ref, bnd = pw.windows(plan, k)
             t_plan += time.perf_counter() - t0
             # ------------------------------------------------ generator
             t0 = time.perf_counter()
@@ -761,10 +919,11 @@ class OnlineWalker:
             log["jerk"][k] = u
             log["double_support"][k] = 0.0 if swinging else 1.0
             if np.all(np.isfinite(meas.cop)):
-                log["cop_violation"][k] = float(plan.support_violation(np.array([t]), meas.cop[None])[0])
-                hull = self._measured_hull(meas)
-                if hull is not None:
-                    log["cop_edge_margin"][k] = -float(polygon_violation(hull, meas.cop[None])[0])
+                log["cop_violation"][k] = pw.support_violation(plan, k, meas.cop)
+                if self.sole_bodies is not None:
+                    for f_, nm in enumerate(self.sole_bodies):
+                        log["sole_pose"][k, f_, :2] = sim.body_position(nm)[:2]
+                        log["sole_pose"][k, f_, 2] = self._body_yaw(nm)
             log["foot_forces"][k] = meas.foot_forces[:2]
             log["base_height"][k] = meas.base_height
             log["base_tilt"][k] = meas.base_tilt
@@ -786,24 +945,24 @@ class OnlineWalker:
             X = X @ gen.model.Ad.T + u[:, None] * gen.model.Bd[:, 0]
             # ------------------------------------------------ feet at t + Ts
             t1 = t + Ts
-            feet = plan.feet(t1)
+            feet_position, feet_yaw, feet_contact = pw.feet_at(plan, k + 1)
             cmd = np.empty((2, 3))
             for f in range(2):
-                if swinging and not feet.contact[f]:
+                if swinging and not feet_contact[f]:
                     jj = ph.swing[1]
-                    cmd[f] = swing.command(f, feet.position[f], swinging=True,
+                    cmd[f] = swing.command(f, feet_position[f], swinging=True,
                                            target=plan.footsteps[jj].pose[:2],
                                            t_touchdown=ph.t_end, t=t, Ts=Ts)
                 else:
-                    cmd[f] = swing.command(f, feet.position[f], swinging=False, target=None,
+                    cmd[f] = swing.command(f, feet_position[f], swinging=False, target=None,
                                            t_touchdown=0.0, t=t, Ts=Ts)
             log["feet_command"][k] = cmd
             # ------------------------------------------------ ankle compliance
             if ank.enabled:
                 stance_foot = None
                 if swinging:
-                    stance_foot = 0 if bool(feet.contact[0]) and not bool(feet.contact[1]) else (
-                        1 if bool(feet.contact[1]) and not bool(feet.contact[0]) else None)
+                    stance_foot = 0 if bool(feet_contact[0]) and not bool(feet_contact[1]) else (
+                        1 if bool(feet_contact[1]) and not bool(feet_contact[0]) else None)
                 for f in range(2):
                     if (f == stance_foot and np.all(np.isfinite(meas.cop))
                             and meas.foot_forces[f] > 0.5 * meas.normal_force):
@@ -824,11 +983,14 @@ class OnlineWalker:
             # ------------------------------------------------ IK
             t0 = time.perf_counter()
             com_t = np.array([X[0, 0], X[1, 0], self.com_height])
-            tick = self.ik.solve(self.q, com=com_t,
-                                 left=self._foot_pose(cmd[0], float(feet.yaw[0]), *tilt[0]),
-                                 right=self._foot_pose(cmd[1], float(feet.yaw[1]), *tilt[1]),
-                                 max_iterations=self.ik_iterations)
-            self.q = tick.q
+            lpose = self._foot_pose(cmd[0], float(feet_yaw[0]), *tilt[0])
+            rpose = self._foot_pose(cmd[1], float(feet_yaw[1]), *tilt[1])
+            if self.fast_ik:
+                self.q = fast_ik_solve(self.ik, self.q, com=com_t, left=lpose, right=rpose,
+                                       max_iterations=self.ik_iterations)
+            else:
+                self.q = self.ik.solve(self.q, com=com_t, left=lpose, right=rpose,
+                                       max_iterations=self.ik_iterations).q
             t_ik += time.perf_counter() - t0
             qt = self.q[self.jq]
             log["q_target"][k] = qt
@@ -846,7 +1008,11 @@ class OnlineWalker:
         self.plan = plan
         if not fallen:
             k_end = K
+        t_loop = time.perf_counter() - t_loop0
+        t0 = time.perf_counter()
         data = {key: val[:k_end] for key, val in log.items()}
+        self._edge_margins(data)
+        t_post = time.perf_counter() - t0
         hit = getattr(sim, "projectile_hit", None)
         if hit is not None:
             push_info.update({"hit_t": hit.t, "hit_speed": hit.speed,
@@ -859,7 +1025,8 @@ class OnlineWalker:
             touchdowns=touchdowns, fallen=fallen, fall_time=fall_t, fall_reason=reason,
             push=push_info,
             timing={"plan": t_plan, "generator": t_gen, "ik": t_ik, "physics": t_sim,
-                    "ticks": k_end},
+                    "loop": t_loop, "postprocess": t_post, "ticks": k_end,
+                    "plan_evaluations": pw.evaluations},
             joint_names=tuple(getattr(sim.physics, "joint_names", ())),
             info={"generator": gen.name, "zc": zc, "Ts": Ts, "com_height": self.com_height},
         )
