@@ -65,7 +65,10 @@ def resolve(items: list[str]) -> list[Path]:
 
 
 def _parse_value(text: str) -> Any:
-    import tomllib
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
 
     try:
         return tomllib.loads(f"v = {text}")["v"]
