@@ -254,6 +254,7 @@ class Epsac:
         self._last_qp: dict[str, Any] | None = None
         self._last_parts: tuple[Any, ...] | None = None
         self._Hqp = None
+        self._scr_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.reset()
 
     # ------------------------------------------------------------------ structure
@@ -726,6 +727,7 @@ class Epsac:
             twin._qp = twin._qp_full = twin._qp_soft = None
             twin._Ac_cache = None
             twin._Hqp = None
+            twin._scr_buf = None
             twin._work = np.zeros(0, dtype=int)
             twin._z_prev = np.zeros(twin._nz)
             self._qp_soft = twin
@@ -758,10 +760,10 @@ class Epsac:
         qp = self._get_qp(m_s + capacity, full=False)
         qp.set_hessian(H)
         work = self._work[self._work < A_c.shape[0]]
-        A_small = np.zeros((m_s + capacity, self._nz))
+        if self._scr_buf is None or self._scr_buf[0].shape != (m_s + capacity, self._nz):
+            self._scr_buf = (np.zeros((m_s + capacity, self._nz)), np.empty(m_s + capacity), np.empty(m_s + capacity))
+        A_small, lba, uba = self._scr_buf  # reused every step (DenseQp copies what it is given)
         A_small[:m_s] = A_s
-        lba = np.full(m_s + capacity, -np.inf)
-        uba = np.full(m_s + capacity, np.inf)
         lba[:m_s], uba[:m_s] = lba_s, uba_s
         total_iters, total_time = 0, 0.0
         x0 = self._z_prev

@@ -215,6 +215,7 @@ class DenseQp:
         self._row_scale = np.ones(m)
         self._A_raw: np.ndarray | None = None
         self._H_last: np.ndarray | None = None
+        self._tmp_m = np.empty(m)
         self._pout = np.zeros(2 * n + m + 1)
         self._buf, self._trigger = self._fun.buffer()
         self._buf.set_arg(0, memoryview(self._pin))
@@ -288,12 +289,19 @@ class DenseQp:
         if A is not None:
             self.set_matrix(A)
         d = self._d
-        pin[s["g"]] = g * d
-        np.clip(lba * self._row_scale, -INF, INF, out=pin[s["lba"]])
-        np.clip(uba * self._row_scale, -INF, INF, out=pin[s["uba"]])
-        np.clip(lbx / d, -INF, INF, out=pin[s["lbx"]])
-        np.clip(ubx / d, -INF, INF, out=pin[s["ubx"]])
-        pin[s["x0"]] = 0.0 if x0 is None else x0 / d
+        rs = self._row_scale
+        np.clip(np.multiply(lba, rs, out=self._tmp_m), -INF, INF, out=pin[s["lba"]])
+        np.clip(np.multiply(uba, rs, out=self._tmp_m), -INF, INF, out=pin[s["uba"]])
+        if self._scale_vars:
+            pin[s["g"]] = g * d
+            np.clip(lbx / d, -INF, INF, out=pin[s["lbx"]])
+            np.clip(ubx / d, -INF, INF, out=pin[s["ubx"]])
+            pin[s["x0"]] = 0.0 if x0 is None else x0 / d
+        else:  # the hot path of the controllers: no variable scaling, no temporaries
+            pin[s["g"]] = g
+            np.clip(lbx, -INF, INF, out=pin[s["lbx"]])
+            np.clip(ubx, -INF, INF, out=pin[s["ubx"]])
+            pin[s["x0"]] = 0.0 if x0 is None else x0
         pin[s["lam_a0"]] = 0.0 if lam_a0 is None else lam_a0
         pin[s["lam_x0"]] = 0.0
         if self._noisy:
@@ -308,10 +316,10 @@ class DenseQp:
         out = self._pout
         n, m = self.n, self.m
         return QpSolution(
-            x=out[:n] * d,
+            x=out[:n] * d if self._scale_vars else out[:n].copy(),
             cost=float(out[n]),
-            lam_a=out[n + 1:n + 1 + m] * self._row_scale,
-            lam_x=out[n + 1 + m:] / d,
+            lam_a=out[n + 1:n + 1 + m] * rs,
+            lam_x=out[n + 1 + m:] / d if self._scale_vars else out[n + 1 + m:].copy(),
             status=status,
             status_text=text,
             iterations=int(stats.get("iter_count", -1)) if isinstance(stats.get("iter_count", -1), (int, float)) else -1,
