@@ -255,6 +255,7 @@ class Epsac:
         self._last_parts: tuple[Any, ...] | None = None
         self._Hqp = None
         self._scr_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._rs_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.reset()
 
     # ------------------------------------------------------------------ structure
@@ -669,7 +670,7 @@ class Epsac:
         # the numeric problem, for error reports, KKT checks and users' inspection (built lazily)
         self._last_parts = (H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx)
         self._last_qp = None
-        if np.any(lbx > ubx + 1e-12) or np.any(lba_s > uba_s + 1e-12):
+        if (lbx > ubx + 1e-12).any() or (self._n_lin and (lba_s > uba_s + 1e-12).any()):
             return QpSolution(np.zeros(self._nz), np.nan, np.zeros(0), np.zeros(0), SolveStatus.INFEASIBLE,
                               "input/rate bounds cannot hold together with the base sequence", 0, 0.0)
         # The unconstrained optimum (the least-squares gain) is the QP's solution when it
@@ -728,6 +729,7 @@ class Epsac:
             twin._Ac_cache = None
             twin._Hqp = None
             twin._scr_buf = None
+            twin._rs_cache = None
             twin._work = np.zeros(0, dtype=int)
             twin._z_prev = np.zeros(twin._nz)
             self._qp_soft = twin
@@ -765,6 +767,14 @@ class Epsac:
         A_small, lba, uba = self._scr_buf  # reused every step (DenseQp copies what it is given)
         A_small[:m_s] = A_s
         lba[:m_s], uba[:m_s] = lba_s, uba_s
+        # row equilibration factors of the candidate rows, computed once per A_c
+        if self._rs_cache is None or self._rs_cache[0] is not A_c:
+            rs_c = _row_scale(A_c)
+            rs_small = np.ones(m_s + capacity)
+            rs_small[:m_s] = _row_scale(A_s)
+            self._rs_cache = (A_c, rs_c, rs_small)
+        _, rs_c, rs_small = self._rs_cache
+        rs_small[m_s:] = 1.0
         total_iters, total_time = 0, 0.0
         x0 = self._z_prev
         for _ in range(8):
@@ -773,7 +783,8 @@ class Epsac:
             A_small[m_s + k:] = 0.0
             lba[m_s:m_s + k], uba[m_s:m_s + k] = lba_c[work], uba_c[work]
             lba[m_s + k:], uba[m_s + k:] = -np.inf, np.inf
-            sol = qp.solve(g, lba, uba, lbx, ubx, A=A_small, x0=x0)
+            rs_small[m_s:m_s + k] = rs_c[work]
+            sol = qp.solve(g, lba, uba, lbx, ubx, A=A_small, x0=x0, row_scale=rs_small)
             total_iters += max(sol.iterations, 0)
             total_time += sol.solve_time
             if sol.status is SolveStatus.INFEASIBLE:
@@ -793,8 +804,8 @@ class Epsac:
                 keep = np.zeros(A_c.shape[0] + 2, dtype=bool)
                 keep[active] = keep[active + 1] = keep[active + 2] = True  # rows active-1 .. active+1
                 self._work = np.flatnonzero(keep[1:-1])[:capacity]
-                tol = self._feas_tol * (1.0 + float(np.max(np.abs(sol.x), initial=0.0)))
-                if np.max(lbx - sol.x, initial=0.0) > tol or np.max(sol.x - ubx, initial=0.0) > tol:
+                x = sol.x
+                if max((lbx - x).max(), (x - ubx).max()) > self._feas_tol * (1.0 + np.abs(x).max()):
                     return QpSolution(sol.x, sol.cost, lam_a, sol.lam_x, SolveStatus.FAILED,
                                       f"{sol.status_text}; returned point violates its bounds", total_iters, total_time)
                 return QpSolution(sol.x, sol.cost, lam_a, sol.lam_x, sol.status, sol.status_text,
@@ -906,6 +917,12 @@ class Epsac:
         opts.update(self.solver_options)
         nlp = ca.nlpsol("nepsac", "ipopt", {"x": z, "p": ca.vertcat(x0, ubv, R, npred), "f": J, "g": g}, opts)
         self._nlp = (nlp, None)
+
+
+def _row_scale(A: np.ndarray) -> np.ndarray:
+    """1 / max |A_i| per row (1 for zero rows), as DenseQp computes it."""
+    peak = np.abs(A).max(axis=1) if A.size else np.zeros(A.shape[0])
+    return np.where(peak > 0.0, 1.0 / np.where(peak > 0.0, peak, 1.0), 1.0)
 
 
 def _violation(x: np.ndarray, data: dict[str, np.ndarray]) -> float:

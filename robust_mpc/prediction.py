@@ -195,6 +195,10 @@ def as_setpoint(name: str, w: Any, N2: int, ny: int) -> np.ndarray:
     A preview shorter than ``N2`` is padded with its last value, a longer one cut.
     """
     arr = np.asarray(w, dtype=float)
+    if arr.shape == (N2, ny):  # the common case of a full preview: no copy
+        if not np.isfinite(arr).all():
+            raise ProblemDefinitionError(f"{name} must contain only finite numbers")
+        return arr
     if arr.ndim == 0:
         arr = np.full((1, ny), float(arr))
     elif arr.ndim == 1:

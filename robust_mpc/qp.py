@@ -120,6 +120,8 @@ _INT_STATUS = {
 def classify(stats: dict[str, Any], ret: int, plugin: str = "") -> tuple[SolveStatus, str]:
     """Map a CasADi conic's stats to a :class:`SolveStatus` and a readable status text."""
     raw = stats.get("return_status", "")
+    if stats.get("success", False) and isinstance(raw, str):
+        return SolveStatus.OPTIMAL, raw  # the common case first
     if isinstance(raw, (int, np.integer)):
         text = _INT_STATUS.get(plugin, {}).get(int(raw), f"status {int(raw)}")
     else:
@@ -211,7 +213,6 @@ class DenseQp:
         self._pin = np.zeros(start)
         self._d = np.ones(n)
         self._scale_vars = scale_variables
-        self._scale_rows = True
         self._row_scale = np.ones(m)
         self._A_raw: np.ndarray | None = None
         self._H_last: np.ndarray | None = None
@@ -241,14 +242,17 @@ class DenseQp:
         if self.m and self._A_raw is not None:
             self.set_matrix(self._A_raw)
 
-    def set_matrix(self, A: np.ndarray) -> None:
+    def set_matrix(self, A: np.ndarray, row_scale: np.ndarray | None = None) -> None:
+        """Set ``A``; ``row_scale`` (1/max|A_i| per row) may be passed when the caller has it."""
         if self.m:
             # the raw copy is needed only to re-scale the columns when H changes
             self._A_raw = np.array(A, dtype=float) if self._scale_vars else None
             Ad = A * self._d[None, :] if self._scale_vars else A
-            peak = np.max(np.abs(Ad), axis=1)
-            self._row_scale = np.where((peak > 0.0) & self._scale_rows, 1.0 / np.where(peak > 0.0, peak, 1.0), 1.0)
-            self._A_view[...] = (Ad * self._row_scale[:, None]).T
+            if row_scale is None or self._scale_vars:
+                peak = np.max(np.abs(Ad), axis=1)
+                row_scale = np.where(peak > 0.0, 1.0 / np.where(peak > 0.0, peak, 1.0), 1.0)
+            self._row_scale = np.array(row_scale, dtype=float)
+            np.multiply(Ad.T, self._row_scale[None, :], out=self._A_view)
 
     def qp_data(self) -> dict[str, np.ndarray]:
         """The numeric problem of the last call (for error reports and reproduction)."""
@@ -281,13 +285,14 @@ class DenseQp:
         A: np.ndarray | None = None,
         x0: np.ndarray | None = None,
         lam_a0: np.ndarray | None = None,
+        row_scale: np.ndarray | None = None,
     ) -> QpSolution:
         """Solve with new numbers; ``H`` and ``A`` keep their previous values when omitted."""
         s, pin = self._slices, self._pin
         if H is not None:
             self.set_hessian(H)
         if A is not None:
-            self.set_matrix(A)
+            self.set_matrix(A, row_scale)
         d = self._d
         rs = self._row_scale
         np.clip(np.multiply(lba, rs, out=self._tmp_m), -INF, INF, out=pin[s["lba"]])
