@@ -677,7 +677,9 @@ class Epsac:
         # satisfies every bound and row: zero multipliers, slacks at their bound 0 (their
         # linear weight is positive). Exact, and it skips the back-end in the many steps
         # where no constraint is active.
-        U0 = self._K @ e if self.unconstrained_first else None
+        # tried only when no output row was active at the previous step (otherwise it almost
+        # never holds and the check would only cost time); the result is the same either way
+        U0 = self._K @ e if self.unconstrained_first and self._work.size == 0 else None
         if U0 is not None and self._satisfies(U0, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi):
             z = np.zeros(self._nz)
             z[: self.nU] = U0
