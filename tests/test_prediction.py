@@ -42,7 +42,8 @@ def test_G_columns_are_the_responses_to_pulses_and_a_final_step(N1):
             idx = k - j + 1 if j < Nu else k - Nu + 1
             want = 0.0 if idx < 1 else (h[idx - 1] if j < Nu else g[idx - 1])
             assert G[k - N1, j - 1] == pytest.approx(want, abs=1e-14)
-    assert np.allclose(np.triu(G[: Nu, :], 1), 0.0) if N1 == 1 else True
+    if N1 == 1:  # lower triangular
+        assert np.allclose(np.triu(G[:Nu, :], 1), 0.0)
 
 
 @pytest.mark.parametrize(

@@ -140,7 +140,10 @@ def plot_zmp_errors(traces: Sequence[WalkingTrace], *, band: float | None = 0.03
         ax.set_ylim(-ylim, ylim)
         ax.set_ylabel(f"error {_AXES[a]} [m]")
         ax.grid(True, lw=0.3)
-    axes[0].legend(fontsize=7, loc="upper left", ncol=3)
+    if len(traces) > 4:  # long names: one legend below the axes instead of over the curves
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=7)
+    else:
+        axes[0].legend(fontsize=7, loc="upper left", ncol=3)
     axes[-1].set_xlabel("t [s]")
     if title:
         axes[0].set_title(title)
