@@ -847,7 +847,7 @@ class Epsac:
     def _solve_ipopt(self, ub, R, n_pred, ylo, yhi):
         if self._nlp is None:
             self._build_nlp()
-        nlp, meta = self._nlp
+        nlp = self._nlp
         lbx, ubx, lba_s, uba_s = self._input_bounds(ub)
         n_out = self._rows.size if self._has_out_rows else 0
         if self._has_out_rows:
@@ -861,10 +861,8 @@ class Epsac:
         else:
             lbg, ubg = lba_s, uba_s
         p = np.concatenate([self._xm, ub.T.reshape(-1), R, n_pred])
-        t0 = time.perf_counter()
         sol = nlp(x0=self._z_prev, p=p, lbx=np.clip(lbx, -INF, INF), ubx=np.clip(ubx, -INF, INF),
                   lbg=np.clip(lbg, -INF, INF), ubg=np.clip(ubg, -INF, INF))
-        del t0
         stats = nlp.stats()
         z = np.asarray(sol["x"], dtype=float).ravel()
         text = str(stats.get("return_status", ""))
@@ -918,7 +916,7 @@ class Epsac:
                 "ipopt.max_iter": 200}
         opts.update(self.solver_options)
         nlp = ca.nlpsol("nepsac", "ipopt", {"x": z, "p": ca.vertcat(x0, ubv, R, npred), "f": J, "g": g}, opts)
-        self._nlp = (nlp, None)
+        self._nlp = nlp
 
 
 def _row_scale(A: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ Conventions (see ``docs/conventions.md``):
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -446,6 +446,3 @@ class NonlinearModel:
 
 
 Model = LinearModel | NonlinearModel
-
-#: a factory ``params -> model`` used to build model sets (uncertainty studies)
-ModelFactory = Callable[..., Model]

@@ -47,10 +47,6 @@ class InputParameterization:
         """The ``(N2, Nu)`` matrix ``M`` with ``du(t+j|t) = (M U)_j``, ``j = 0..N2-1``."""
         raise NotImplementedError
 
-    def shift(self, U: np.ndarray, N2: int) -> np.ndarray:
-        """The full sequence of the deviations, shape (N2,)."""
-        return self.basis(N2) @ U
-
 
 @dataclass(frozen=True)
 class EpsacMoves(InputParameterization):

@@ -165,8 +165,6 @@ class DenseQp:
         back-end name from :data:`BACKENDS`.
     options : dict, optional
         extra CasADi conic options, merged over the back-end defaults.
-    scale_variables : bool
-        Jacobi-scale the variables (unit Hessian diagonal) before calling the back-end.
     """
 
     def __init__(
@@ -176,7 +174,6 @@ class DenseQp:
         *,
         solver: str = "qpoases",
         options: dict[str, Any] | None = None,
-        scale_variables: bool = False,
     ) -> None:
         self.n, self.m = int(n), int(m)
         self.backend = get_backend(solver)
@@ -211,10 +208,7 @@ class DenseQp:
         )
         self._fun = ca.Function("qp_step", [p], [ca.vertcat(res["x"], res["cost"], res["lam_a"], res["lam_x"])])
         self._pin = np.zeros(start)
-        self._d = np.ones(n)
-        self._scale_vars = scale_variables
         self._row_scale = np.ones(m)
-        self._A_raw: np.ndarray | None = None
         self._H_last: np.ndarray | None = None
         self._tmp_m = np.empty(m)
         self._pout = np.zeros(2 * n + m + 1)
@@ -227,49 +221,36 @@ class DenseQp:
 
     # -------------------------------------------------------------- data
     # The back-ends see an equilibrated problem: each row of A divided by its largest entry
-    # (the walking G has entries from 1e-9 to 1e-2) and, with ``scale_variables=True``,
-    # variables scaled so that the Hessian has a unit diagonal (Jacobi, z = d * z~; off by
-    # default: it made qrqp and DAQP worse on the soft-constrained problems of the tests).
-    # The solution is the same; multipliers are mapped back in :meth:`solve`.
+    # (the walking G has entries from 1e-9 to 1e-2; unscaled, qpOASES has been seen to
+    # return points that violate such rows). The solution is the same; the row multipliers
+    # are mapped back in :meth:`solve`. (Jacobi scaling of the variables was tried and made
+    # qrqp and DAQP worse on the soft-constrained problems of the tests.)
     def set_hessian(self, H: np.ndarray) -> None:
         if H is self._H_last:  # the controllers replace H, never change it in place
             return
         self._H_last = H
-        diag = np.diag(H).astype(float)
-        ok = (diag > 0.0) & np.isfinite(diag) & self._scale_vars
-        self._d = np.where(ok, 1.0 / np.sqrt(np.where(ok, diag, 1.0)), 1.0)
-        self._H_view[...] = (H * self._d[:, None] * self._d[None, :]).T
-        if self.m and self._A_raw is not None:
-            self.set_matrix(self._A_raw)
+        self._H_view[...] = H.T
 
     def set_matrix(self, A: np.ndarray, row_scale: np.ndarray | None = None) -> None:
         """Set ``A``; ``row_scale`` (1/max|A_i| per row) may be passed when the caller has it."""
         if self.m:
-            # the raw copy is needed only to re-scale the columns when H changes
-            self._A_raw = np.array(A, dtype=float) if self._scale_vars else None
-            Ad = A * self._d[None, :] if self._scale_vars else A
-            if row_scale is None or self._scale_vars:
-                peak = np.max(np.abs(Ad), axis=1)
+            if row_scale is None:
+                peak = np.max(np.abs(A), axis=1)
                 row_scale = np.where(peak > 0.0, 1.0 / np.where(peak > 0.0, peak, 1.0), 1.0)
             self._row_scale = np.array(row_scale, dtype=float)
-            np.multiply(Ad.T, self._row_scale[None, :], out=self._A_view)
+            np.multiply(A.T, self._row_scale[None, :], out=self._A_view)
 
     def qp_data(self) -> dict[str, np.ndarray]:
         """The numeric problem of the last call (for error reports and reproduction)."""
         s = self._slices
-
-        def unpack(key: str) -> np.ndarray:
-            return np.clip(self._pin[s[key]].copy(), -np.inf, np.inf)
-
-        d = self._d
         return {
-            "H": self._H_view.T / d[:, None] / d[None, :],
-            "g": unpack("g") / d,
-            "A": self._A_view.T / self._row_scale[:, None] / d[None, :],
-            "lba": _from_casadi_inf(unpack("lba")) / self._row_scale,
-            "uba": _from_casadi_inf(unpack("uba")) / self._row_scale,
-            "lbx": _from_casadi_inf(unpack("lbx")) * d,
-            "ubx": _from_casadi_inf(unpack("ubx")) * d,
+            "H": self._H_view.T.copy(),
+            "g": self._pin[s["g"]].copy(),
+            "A": self._A_view.T / self._row_scale[:, None],
+            "lba": _from_casadi_inf(self._pin[s["lba"]]) / self._row_scale,
+            "uba": _from_casadi_inf(self._pin[s["uba"]]) / self._row_scale,
+            "lbx": _from_casadi_inf(self._pin[s["lbx"]]),
+            "ubx": _from_casadi_inf(self._pin[s["ubx"]]),
         }
 
     # -------------------------------------------------------------- solve
@@ -293,20 +274,13 @@ class DenseQp:
             self.set_hessian(H)
         if A is not None:
             self.set_matrix(A, row_scale)
-        d = self._d
         rs = self._row_scale
         np.clip(np.multiply(lba, rs, out=self._tmp_m), -INF, INF, out=pin[s["lba"]])
         np.clip(np.multiply(uba, rs, out=self._tmp_m), -INF, INF, out=pin[s["uba"]])
-        if self._scale_vars:
-            pin[s["g"]] = g * d
-            np.clip(lbx / d, -INF, INF, out=pin[s["lbx"]])
-            np.clip(ubx / d, -INF, INF, out=pin[s["ubx"]])
-            pin[s["x0"]] = 0.0 if x0 is None else x0 / d
-        else:  # the hot path of the controllers: no variable scaling, no temporaries
-            pin[s["g"]] = g
-            np.clip(lbx, -INF, INF, out=pin[s["lbx"]])
-            np.clip(ubx, -INF, INF, out=pin[s["ubx"]])
-            pin[s["x0"]] = 0.0 if x0 is None else x0
+        pin[s["g"]] = g
+        np.clip(lbx, -INF, INF, out=pin[s["lbx"]])
+        np.clip(ubx, -INF, INF, out=pin[s["ubx"]])
+        pin[s["x0"]] = 0.0 if x0 is None else x0
         pin[s["lam_a0"]] = 0.0 if lam_a0 is None else lam_a0
         pin[s["lam_x0"]] = 0.0
         if self._noisy:
@@ -321,10 +295,10 @@ class DenseQp:
         out = self._pout
         n, m = self.n, self.m
         return QpSolution(
-            x=out[:n] * d if self._scale_vars else out[:n].copy(),
+            x=out[:n].copy(),
             cost=float(out[n]),
             lam_a=out[n + 1:n + 1 + m] * rs,
-            lam_x=out[n + 1 + m:] / d if self._scale_vars else out[n + 1 + m:].copy(),
+            lam_x=out[n + 1 + m:].copy(),
             status=status,
             status_text=text,
             iterations=int(stats.get("iter_count", -1)) if isinstance(stats.get("iter_count", -1), (int, float)) else -1,

@@ -108,9 +108,10 @@ def simulate(
     n = v.integer("steps", steps, minimum=1)
     Ts, ny, nu = model.Ts, model.ny, model.nu
     horizon = n + controller.N2 if preview else n
-    W = _signal("setpoint", setpoint, horizon, ny, Ts) if not (
-        isinstance(setpoint, np.ndarray) and setpoint.ndim == 2 and preview and setpoint.shape[0] < horizon
-    ) else np.vstack([setpoint, np.repeat(setpoint[-1:], horizon - setpoint.shape[0], axis=0)])
+    sp = np.asarray(setpoint, dtype=float) if not callable(setpoint) else setpoint
+    if preview and isinstance(sp, np.ndarray) and sp.ndim == 2 and 0 < sp.shape[0] < horizon:
+        sp = np.vstack([sp, np.repeat(sp[-1:], horizon - sp.shape[0], axis=0)])  # pad the preview
+    W = _signal("setpoint", sp, horizon, ny, Ts)
     d_out = _signal("output_disturbance", output_disturbance, n, ny, Ts)
     d_in = _signal("input_disturbance", input_disturbance, n, nu, Ts)
     sigma = v.as_vector("noise_std", noise_std, ny)

@@ -36,7 +36,6 @@ import numpy as np
 import robust_mpc
 from robust_mpc import available_backends
 from robust_mpc.problems import cart_table as ct
-from robust_mpc.walking.preview import PreviewController
 from robust_mpc.walking.zmp_mpc import simulate_walking
 
 
@@ -99,14 +98,7 @@ def run(samples: int | None, full_samples: int, solvers: list[str],
             out["epsac_active_bounds"].setdefault(solver, {})[label] = {**_stats(t2), "status_counts": r2.status_counts}
     # preview control
     gains = ct.preview_gains(params)
-    pc = PreviewController(gains, n_axes=2)
-    pad = np.vstack([traj.zmp_reference, np.repeat(traj.zmp_reference[-1:], gains.NL + 1, axis=0)])
-    tp = np.empty(n)
-    for k in range(n):
-        w = pad[k:k + gains.NL + 1]
-        t0 = time.perf_counter()
-        pc.step(ref_res.state[k], ref_res.zmp[k], w)
-        tp[k] = time.perf_counter() - t0
+    tp = ct.preview_step_times(gains, ref_res, params)[:n]
     out["preview"] = {**_stats(tp), "note": "both axes in one call"}
     # the full-horizon QP: 400 free jerks, same soft ZMP rows
     full = ct.Configuration("full-horizon-qp", zmp_bounds="support")
