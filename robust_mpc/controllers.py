@@ -33,7 +33,7 @@ from . import _validation as v
 from .disturbance import DisturbanceModel
 from .exceptions import InfeasibleProblemError, MeasurementError, ProblemDefinitionError, SolverError
 from .models import LinearModel, NonlinearModel
-from .prediction import EpsacMoves, InputParameterization, as_setpoint, build_G, reference_trajectory
+from .prediction import EpsacMoves, ForcedResponse, InputParameterization, as_setpoint, build_G, reference_trajectory
 from .qp import INF, DenseQp, QpSolution, SolveStatus, get_backend
 from .results import StepResult
 
@@ -236,6 +236,8 @@ class Epsac:
             self._O = O[rows]
             self._T = T[rows]
             self._S_hold = self._T @ np.kron(np.eye(nu), np.ones((self.N2, 1)))  # (rows, nu)
+            # T vec(u_base) by recursive filtering where it reproduces T (None: the product)
+            self._forced = ForcedResponse.build(model.A, model.B, model.C, model.D, T, self.N2)  # type: ignore[union-attr]
             self._G = build_G(T, self.M, ny=ny, nu=nu, N1=self.N1, N2=self.N2)
             self._set_G(self._G)
         else:
@@ -244,6 +246,7 @@ class Epsac:
 
         self._build_input_rows()
         self._has_out_rows = self._y_declared and self.mode == "constrained"
+        self._constrained = bool(self._ig_samples.size or self._has_out_rows)
         self._n_slack = ny if (self._has_out_rows and self.output_constraints == "soft") else 0
         self._nz = self.nU + self._n_slack
         self._qp: DenseQp | None = None
@@ -254,6 +257,9 @@ class Epsac:
         self._last_qp: dict[str, Any] | None = None
         self._last_parts: tuple[Any, ...] | None = None
         self._Hqp = None
+        self._free_bounds: tuple[np.ndarray, ...] | None = None
+        self._A_s: np.ndarray | None = None
+        self._n_out_rows = (2 if self.output_constraints == "soft" else 1) * ny * self.n_rows if self._has_out_rows else 0
         self._scr_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._rs_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.reset()
@@ -420,7 +426,7 @@ class Epsac:
             x_arr = np.asarray(x, dtype=float).reshape(-1)
             if x_arr.size != self.model.nx:
                 raise MeasurementError(f"x must have {self.model.nx} entries (got shape {np.shape(x)})")
-            if not np.all(np.isfinite(x_arr)):
+            if not np.isfinite(x_arr).all():
                 if self.nan_policy == "raise":
                     raise MeasurementError(f"x must be finite (got {x_arr.tolist()}); nan_policy='predict' replaces it")
                 x_arr = np.where(np.isfinite(x_arr), x_arr, self._xm)
@@ -444,16 +450,18 @@ class Epsac:
         R = reference_trajectory(y_arr, W, self.alpha)[self.N1 - 1:].T.reshape(-1)  # output-major
 
         # ---------------------------------------------- base input sequence
+        held = False
         if u_base is not None:
             ub = np.array(u_base, dtype=float)  # a copy: results hand out read-only arrays
             if ub.ndim == 1 and nu == 1:
                 ub = ub[:, None]
-            if ub.shape != (self.N2, nu) or not np.all(np.isfinite(ub)):
+            if ub.shape != (self.N2, nu) or not np.isfinite(ub).all():
                 raise ProblemDefinitionError(f"u_base must be a finite array of shape ({self.N2}, {nu}) (got {np.shape(u_base)})")
         elif self.base == "shifted" and self._useq_prev is not None:
             ub = np.vstack([self._useq_prev[1:], self._useq_prev[-1:]])
         else:
             ub = np.repeat(self._u_prev[None, :], self.N2, axis=0)
+            held = True
 
         # ---------------------------------------------- output bounds for this step
         ylo, yhi = self._step_output_bounds(y_min, y_max)
@@ -461,7 +469,7 @@ class Epsac:
         if self.nonlinear and self.solver == "ipopt":
             res = self._solve_ipopt(ub, R, n_pred, ylo, yhi)
         else:
-            res = self._solve_epsac(ub, R, n_pred, ylo, yhi)
+            res = self._solve_epsac(ub, R, n_pred, ylo, yhi, held)
         U, useq, ybase, ypred, sol_status, text, iters, qp_iters, slack, cost = res
 
         clipped = fallback = False
@@ -502,47 +510,57 @@ class Epsac:
         )
 
     def _step_output_bounds(self, y_min: Any, y_max: Any) -> tuple[np.ndarray, np.ndarray]:
-        if (y_min is not None or y_max is not None) and not self._y_declared:
+        if y_min is None and y_max is None:
+            return self._ylo_default, self._yhi_default
+        if not self._y_declared:
             raise ProblemDefinitionError(
                 "per-step y_min/y_max need output constraints declared at construction "
                 "(pass y_min and/or y_max to the controller, -inf/inf allowed)"
             )
         lo = self._ylo_default if y_min is None else self._horizon_bound("y_min", y_min)
         hi = self._yhi_default if y_max is None else self._horizon_bound("y_max", y_max)
-        if y_min is not None or y_max is not None:
-            bad = np.nonzero(lo > hi)[0]
-            if bad.size:
-                k = int(bad[0])
-                raise ProblemDefinitionError(f"y_min must be <= y_max at every predicted sample (row {k}: {lo[k]:g} > {hi[k]:g})")
+        ok = lo <= hi  # False where either is NaN, too
+        if not ok.all():
+            for name, b in (("y_min", lo), ("y_max", hi)):
+                if np.isnan(b).any():
+                    raise ProblemDefinitionError(f"{name} must not contain NaN (got NaN at row {int(np.flatnonzero(np.isnan(b))[0])})")
+            k = int(np.flatnonzero(~ok)[0])
+            raise ProblemDefinitionError(f"y_min must be <= y_max at every predicted sample (row {k}: {lo[k]:g} > {hi[k]:g})")
         return lo, hi
 
     def _horizon_bound(self, name: str, b: Any) -> np.ndarray:
+        """A per-step bound as a stacked (ny*n_rows,) array, output-major (NaN is caught by
+        the caller's ordering check)."""
         arr = np.asarray(b, dtype=float)
         n, ny = self.n_rows, self.ny
+        if arr.shape == (n, ny):
+            return arr.T.reshape(-1)
         if arr.ndim == 0:
             arr = np.full((n, ny), float(arr))
         elif arr.ndim == 1 and arr.size == ny and not (ny == 1 and n != 1 and arr.size == n):
             arr = np.repeat(arr[None, :], n, axis=0)
         elif arr.ndim == 1 and ny == 1 and arr.size == n:
             arr = arr[:, None]
-        if arr.shape != (n, ny) or np.any(np.isnan(arr)):
+        if arr.shape != (n, ny):
             raise ProblemDefinitionError(f"{name} must be ({ny},) or ({n}, {ny}) without NaN (got shape {np.shape(b)})")
         return arr.T.reshape(-1)
 
     # ------------------------------------------------------------------ EPSAC / NEPSAC
-    def _base_response(self, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    def _base_response(self, ub: np.ndarray, held: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """Model free response under ``ub`` (rows N1..N2, output-major) and, for nonlinear
-        models, ``G`` about that base trajectory."""
+        models, ``G`` about that base trajectory. ``held``: every row of ``ub`` is ``ub[0]``."""
         if not self.nonlinear:
-            if np.all(ub == ub[0]):
+            if held:
                 return self._O @ self._xm + self._S_hold @ ub[0], None
+            if self._forced is not None:
+                return self._O @ self._xm + self._forced(ub)[self._rows], None
             return self._O @ self._xm + self._T @ ub.T.reshape(-1), None
         Y, J = self._pred_fun(self._xm, ub.T.reshape(-1))
         Y = np.asarray(Y, dtype=float).ravel()[self._rows]
         J = np.asarray(J, dtype=float)[self._rows]
         return Y, J @ self._Mfull
 
-    def _solve_epsac(self, ub, R, n_pred, ylo, yhi):
+    def _solve_epsac(self, ub, R, n_pred, ylo, yhi, held=False):
         iters = 0
         qp_iters = 0
         U_total = np.zeros(self.nU)
@@ -552,14 +570,14 @@ class Epsac:
         ybase_first = None
         while True:
             iters += 1
-            ymodel, Gk = self._base_response(ub_k)
+            ymodel, Gk = self._base_response(ub_k, held and iters == 1)
             if Gk is not None:
                 self._set_G(Gk)
             ybase = ymodel + n_pred
             if ybase_first is None:
                 ybase_first = ybase
             e = R - ybase
-            if self.mode == "clipping" or not self._has_constraints():
+            if self.mode == "clipping" or not self._constrained:
                 U = self._K @ e
                 status, text = SolveStatus.UNCONSTRAINED, "least squares"
             else:
@@ -587,21 +605,26 @@ class Epsac:
             cost += float(self.slack_weight[0] * (slack @ slack) + self.slack_weight[1] * slack.sum())
         return U_total, useq, ybase_first, ypred, status, text, iters, qp_iters, slack, cost
 
-    def _has_constraints(self) -> bool:
-        return bool(self._ig_samples.size or self._has_out_rows)
-
     # ------------------------------------------------------------------ the QP
     def _input_bounds(self, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Variable bounds and static-row bounds for this step's base sequence."""
         nz = self._nz
+        if self._ig_samples.size == 0:
+            # no input or rate bound: the same (read-only) arrays at every step
+            if self._free_bounds is None or self._free_bounds[0].size != nz:
+                lbx = np.full(nz, -np.inf)
+                lbx[self.nU:] = 0.0  # slacks
+                parts = (lbx, np.full(nz, np.inf), np.empty(0), np.empty(0))
+                for a in parts:
+                    a.flags.writeable = False
+                self._free_bounds = parts
+            return self._free_bounds
         lbx = np.full(nz, -np.inf)
         ubx = np.full(nz, np.inf)
         if self._n_slack:
             lbx[self.nU:] = 0.0
         lba = np.empty(self._n_lin)
         uba = np.empty(self._n_lin)
-        if self._ig_samples.size == 0:
-            return lbx, ubx, lba, uba
         offs = np.empty((2, self.N2, self.nu))
         offs[0] = ub
         offs[1, 0] = ub[0] - self._u_prev
@@ -658,36 +681,46 @@ class Epsac:
             setattr(self, attr, qp)
         return qp
 
+    def _static_rows(self) -> np.ndarray:
+        """The input/rate rows that are not plain variable bounds, padded with zero slack
+        columns (constant: built once)."""
+        if self._A_s is None or self._A_s.shape[1] != self._nz:
+            A_s = np.zeros((self._n_lin, self._nz))
+            A_s[:, : self.nU] = self._A_static
+            self._A_s = A_s
+        return self._A_s
+
     def _solve_qp(self, ub, e, ybase, ylo, yhi) -> QpSolution:
-        H, g = self._qp_gradient(e)
         lbx, ubx, lba_s, uba_s = self._input_bounds(ub)
-        A_s = np.zeros((self._n_lin, self._nz))
-        A_s[:, : self.nU] = self._A_static
-        if self._has_out_rows:
-            A_c, lba_c, uba_c = self._output_rows(ybase, ylo, yhi)
-        else:
-            A_c, lba_c, uba_c = np.zeros((0, self._nz)), np.zeros(0), np.zeros(0)
-        # the numeric problem, for error reports, KKT checks and users' inspection (built lazily)
-        self._last_parts = (H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx)
+        # what it takes to rebuild the full numeric problem, for error reports, KKT checks
+        # and users' inspection (built only when asked for, see _qp_data)
+        self._last_parts = (self, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx)
         self._last_qp = None
-        if (lbx > ubx + 1e-12).any() or (self._n_lin and (lba_s > uba_s + 1e-12).any()):
+        if self._ig_samples.size and ((lbx > ubx + 1e-12).any() or (self._n_lin and (lba_s > uba_s + 1e-12).any())):
             return QpSolution(np.zeros(self._nz), np.nan, np.zeros(0), np.zeros(0), SolveStatus.INFEASIBLE,
                               "input/rate bounds cannot hold together with the base sequence", 0, 0.0)
         # The unconstrained optimum (the least-squares gain) is the QP's solution when it
         # satisfies every bound and row: zero multipliers, slacks at their bound 0 (their
         # linear weight is positive). Exact, and it skips the back-end in the many steps
-        # where no constraint is active.
-        # tried only when no output row was active at the previous step (otherwise it almost
-        # never holds and the check would only cost time); the result is the same either way
-        U0 = self._K @ e if self.unconstrained_first and self._work.size == 0 else None
-        if U0 is not None and self._satisfies(U0, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi):
-            z = np.zeros(self._nz)
-            z[: self.nU] = U0
-            self._z_prev = z
-            self._work = np.zeros(0, dtype=int)
-            return QpSolution(z, float(0.5 * z @ H @ z + g @ z), np.zeros(A_s.shape[0] + A_c.shape[0]),
-                              np.zeros(self._nz), SolveStatus.OPTIMAL,
-                              "unconstrained optimum satisfies every constraint", 0, 0.0)
+        # where no constraint is active. Tried only when no output row was active at the
+        # previous step (otherwise it almost never holds and the check would only cost
+        # time); the result is the same either way.
+        if self.unconstrained_first and self._work.size == 0:
+            U0 = self._K @ e
+            if self._satisfies(U0, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi):
+                z = np.zeros(self._nz)
+                z[: self.nU] = U0
+                self._z_prev = z
+                _, g = self._qp_gradient(e)
+                # 0.5 U'HU + g'U at the unconstrained minimiser (H U0 = -g): -0.5 g'U0
+                return QpSolution(z, -0.5 * float(g[: self.nU] @ U0), np.zeros(self._n_lin + self._n_out_rows), np.zeros(self._nz),
+                                  SolveStatus.OPTIMAL, "unconstrained optimum satisfies every constraint", 0, 0.0)
+        H, g = self._qp_gradient(e)
+        A_s = self._static_rows()
+        if self._has_out_rows:
+            A_c, lba_c, uba_c = self._output_rows(ybase, ylo, yhi)
+        else:
+            A_c, lba_c, uba_c = np.zeros((0, self._nz)), np.zeros(0), np.zeros(0)
         m_c = A_c.shape[0]
         capacity = min(m_c, max(3 * self._nz, 24))
         if self.screening and m_c > capacity:
@@ -706,16 +739,17 @@ class Epsac:
 
     def _satisfies(self, U, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi) -> bool:
         tol = _ROW_TOL
-        nU = self.nU
-        if np.any(U < lbx[:nU] - tol) or np.any(U > ubx[:nU] + tol):
-            return False
+        if self._bt_targets.size:
+            nU = self.nU
+            if max((lbx[:nU] - U).max(), (U - ubx[:nU]).max()) > tol:
+                return False
         if self._n_lin:
             AU = self._A_static @ U
-            if np.any(AU < lba_s - tol) or np.any(AU > uba_s + tol):
+            if max((lba_s - AU).max(), (AU - uba_s).max()) > tol:
                 return False
         if self._has_out_rows:
             y = ybase + self._G @ U
-            if np.any(y < ylo - tol) or np.any(y > yhi + tol):
+            if max((ylo - y).max(), (y - yhi).max()) > tol:
                 return False
         return True
 
@@ -830,7 +864,13 @@ class Epsac:
     # ------------------------------------------------------------------ inspection
     def _qp_data(self) -> dict[str, np.ndarray]:
         if self._last_qp is None and self._last_parts is not None:
-            H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx = self._last_parts
+            owner, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx = self._last_parts
+            H, g = owner._qp_gradient(e)
+            A_s = owner._static_rows()
+            if owner._has_out_rows:
+                A_c, lba_c, uba_c = owner._output_rows(ybase, ylo, yhi)
+            else:
+                A_c, lba_c, uba_c = np.zeros((0, owner._nz)), np.zeros(0), np.zeros(0)
             self._last_qp = {"H": H, "g": g, "A": np.vstack([A_s, A_c]), "lba": np.concatenate([lba_s, lba_c]),
                              "uba": np.concatenate([uba_s, uba_c]), "lbx": lbx, "ubx": ubx}
         return self._last_qp or {}

@@ -79,6 +79,7 @@ class LinearModel:
         object.__setattr__(self, "B", _readonly(B_))
         object.__setattr__(self, "C", _readonly(C_))
         object.__setattr__(self, "D", _readonly(D_))
+        object.__setattr__(self, "_has_feedthrough", bool(np.any(D_)))
         object.__setattr__(self, "Ts", v.positive_float("Ts", Ts, unit=" [s]"))
         object.__setattr__(self, "name", str(name))
 
@@ -229,7 +230,7 @@ class LinearModel:
     def output(self, x: Any, u: Any = None) -> np.ndarray:
         """``C x + D u`` (``u`` may be omitted for strictly proper models)."""
         y = self.C @ np.asarray(x, dtype=float)
-        if u is not None:
+        if u is not None and self._has_feedthrough:
             y = y + self.D @ np.asarray(u, dtype=float)
         return y
 

@@ -32,7 +32,7 @@ __all__ = [
     "EpsacMoves",
     "MoveBlocking",
     "Laguerre",
-    "toeplitz_impulse",
+    "ForcedResponse",
     "build_G",
     "reference_trajectory",
 ]
@@ -138,20 +138,100 @@ class Laguerre(InputParameterization):
         return M
 
 
-def toeplitz_impulse(h0: np.ndarray, h: np.ndarray, N2: int) -> np.ndarray:
-    """Lower-triangular block Toeplitz matrix of shape (ny*N2, nu*N2): outputs
-    ``y(t+1..t+N2)`` (output-major) from inputs ``u(t..t+N2-1)`` (input-major).
+class ForcedResponse:
+    """``T vec(u)`` of a linear model, computed by recursive filtering.
 
-    ``h0`` is ``D`` (ny, nu), ``h`` the impulse response ``h_1..h_N2`` (N2, ny, nu). The
-    feedthrough of ``y(t+N2)`` on ``u(t+N2)`` is charged to ``u(t+N2-1)`` (last input held).
+    ``T`` is the lower-triangular block Toeplitz matrix of
+    :meth:`LinearModel.free_response_matrices` (outputs ``y(t+1..t+n)``, output-major, from
+    inputs ``u(t..t+n-1)``, the last input held for the feedthrough of ``y(t+n)``). The
+    product costs ``ny nu n^2`` multiply-adds and reads the whole matrix at every call
+    (1.3 MB for n = 400, more than the cache keeps between two control steps); the
+    transfer-function recursion of each input-output pair costs ``ny nu (2 nx + 1) n``.
+
+    The recursion is the product only as far as the polynomial coefficients are exact, so
+    :meth:`build` checks it against ``T`` on test sequences (an impulse at the first sample,
+    a step, and a fixed random sequence) and returns None when it does not reproduce them to
+    ``rtol`` relative to the response's size (high-order or badly conditioned models): the
+    caller then keeps the matrix product.
     """
-    ny, nu = h0.shape
-    hh = np.concatenate([h0[None], h], axis=0)  # h_0..h_N2
-    T = np.zeros((ny, N2, nu, N2))
-    for k in range(N2):  # row: y(t+k+1)
-        for j in range(min(k + 2, N2 + 1)):
-            T[:, k, :, min(j, N2 - 1)] += hh[k + 1 - j]
-    return T.reshape(ny * N2, nu * N2)
+
+    def __init__(self, num: np.ndarray, den: np.ndarray, n: int, filt: Any = None) -> None:
+        self._filter = _public_filter if filt is None else filt
+        self._num = num  # (ny, nu, nx+1)
+        self._den = den  # (nx+1,), shared by every pair
+        self.n = n
+        self.ny, self.nu = num.shape[:2]
+        self._pairs = [(i, j) for i in range(self.ny) for j in range(self.nu) if np.any(num[i, j])]
+
+    @classmethod
+    def build(cls, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: np.ndarray, n: int, *,
+              rtol: float = 1e-9) -> ForcedResponse | None:
+        ny, nu = D.shape
+        nx = A.shape[0]
+        if nx == 0:
+            return None
+        # denominator: the characteristic polynomial of A; numerator from the Markov
+        # parameters h_0 = D, h_k = C A^(k-1) B, so that num/den reproduces h_0..h_nx exactly
+        # (scipy's ss2tf subtracts two polynomials and loses the digits that a pure
+        # integrator amplifies by n^3)
+        den = np.real(np.poly(A))
+        h = np.empty((nx + 1, ny, nu))
+        h[0] = D
+        AkB = np.array(B, dtype=float)
+        for k in range(1, nx + 1):
+            h[k] = C @ AkB
+            AkB = A @ AkB
+        num = np.zeros((ny, nu, nx + 1))
+        for k in range(nx + 1):
+            num[:, :, k] = np.tensordot(den[: k + 1], h[k::-1], axes=(0, 0))
+        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+            return None
+        rng = np.random.default_rng(0)
+        tests = (np.eye(n, 1).repeat(nu, axis=1), np.ones((n, nu)), rng.standard_normal((n, nu)))
+        # scipy's C filter without lfilter's argument handling (a third of the time of the
+        # whole recursion here), if this scipy has it and it passes the checks; else lfilter
+        for filt in (_c_filter, _public_filter):
+            if filt is None:
+                continue
+            fr = cls(num, den, n, filt)
+            try:
+                ok = all(cls._reproduces(fr(u), T, u, rtol) for u in tests)
+            except (TypeError, ValueError):
+                ok = False
+            if ok:
+                return fr
+        return None
+
+    @staticmethod
+    def _reproduces(y: np.ndarray, T: np.ndarray, u: np.ndarray, rtol: float) -> bool:
+        vec = u.T.reshape(-1)
+        scale = float(np.max(np.abs(T) @ np.abs(vec)))
+        return scale == 0.0 or float(np.max(np.abs(y - T @ vec))) <= rtol * scale
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        """``T vec(u)`` for ``u`` of shape (n, nu); returns (ny*n,), output-major."""
+        n = self.n
+        u_ext = np.empty((n + 1, self.nu))
+        u_ext[:n] = u
+        u_ext[n] = u[-1]  # u(t+n) = u(t+n-1): the last input held
+        y = np.zeros((self.ny, n))
+        filt = self._filter
+        for i, j in self._pairs:
+            y[i] += filt(self._num[i, j], self._den, np.ascontiguousarray(u_ext[:, j]))[1:]
+        return y.reshape(-1)
+
+
+def _public_filter(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    return scipy.signal.lfilter(b, a, x)
+
+
+try:  # private, hence checked by ForcedResponse.build before use
+    from scipy.signal._sigtools import _linear_filter as _scipy_linear_filter
+
+    def _c_filter(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
+        return _scipy_linear_filter(b, a, x, -1)
+except ImportError:  # pragma: no cover - depends on the scipy version
+    _c_filter = None  # type: ignore[assignment]
 
 
 def build_G(T: np.ndarray, M: np.ndarray, *, ny: int, nu: int, N1: int, N2: int) -> np.ndarray:

@@ -320,6 +320,10 @@ def test_model_type_and_step_argument_errors():
         d.step(0.0, 1.0, y_min=2.0, y_max=1.0)
     with pytest.raises(ProblemDefinitionError, match=r"y_max must be \(1,\) or \(10, 1\)"):
         d.step(0.0, 1.0, y_max=np.ones(3))
+    with pytest.raises(ProblemDefinitionError, match=r"y_min must not contain NaN \(got NaN at row 3\)"):
+        d.step(0.0, 1.0, y_min=np.where(np.arange(10) == 3, np.nan, -1.0))
+    with pytest.raises(ProblemDefinitionError, match=r"y_max must not contain NaN"):
+        d.step(0.0, 1.0, y_max=np.nan)
     with pytest.raises(ProblemDefinitionError, match="no constrained QP"):
         c.last_qp()
 

@@ -7,7 +7,8 @@ import pytest
 from _systems import cart_table, mimo, second_order
 
 from robust_mpc import DisturbanceModel, Epsac, Laguerre, MoveBlocking, ProblemDefinitionError
-from robust_mpc.prediction import EpsacMoves
+from robust_mpc import LinearModel
+from robust_mpc.prediction import EpsacMoves, ForcedResponse
 
 
 def _response_to(model, useq, x0):
@@ -133,3 +134,42 @@ def test_cart_table_G_is_ill_conditioned_as_the_paper_says():
     s = np.linalg.svd(c.G, compute_uv=False)
     assert s[0] / s[-1] > 1e4  # the SVD approach exists because of this
     assert np.linalg.cond(c.hessian) > 1e8
+
+
+@pytest.mark.parametrize("system,N2", [(mimo, 30), (cart_table, 400), (second_order, 50)], ids=["mimo", "cart-table", "second-order"])
+def test_forced_response_equals_the_toeplitz_product(system, N2):
+    m = system()
+    _, T = m.free_response_matrices(N2)
+    fr = ForcedResponse.build(m.A, m.B, m.C, m.D, T, N2)
+    assert fr is not None
+    rng = np.random.default_rng(5)
+    for u in (rng.standard_normal((N2, m.nu)), np.cumsum(rng.standard_normal((N2, m.nu)), axis=0)):
+        exact = T @ u.T.reshape(-1)
+        np.testing.assert_allclose(fr(u), exact, rtol=0, atol=1e-9 * np.abs(T).max() * np.abs(u).sum())
+
+
+def _clustered(nx: int) -> LinearModel:
+    """A chain of nx identical poles at 0.999: its characteristic polynomial has binomial
+    coefficients that the recursion cannot reproduce over a long horizon."""
+    A = 0.999 * np.eye(nx) + 0.01 * np.eye(nx, k=1)
+    B = np.zeros((nx, 1))
+    B[-1] = 1.0
+    C = np.zeros((1, nx))
+    C[0, 0] = 1.0
+    return LinearModel(A, B, C, Ts=0.01)
+
+
+def test_forced_response_declines_what_it_cannot_reproduce_and_epsac_keeps_the_product():
+    m = _clustered(10)
+    N2 = 300
+    _, T = m.free_response_matrices(N2)
+    assert ForcedResponse.build(m.A, m.B, m.C, m.D, T, N2) is None
+    m3 = _clustered(3)  # the same chain, short: reproduced
+    assert ForcedResponse.build(m3.A, m3.B, m3.C, m3.D, m3.free_response_matrices(N2)[1], N2) is not None
+    # the controller falls back to T vec(u): its base response still equals a simulation
+    rng = np.random.default_rng(2)
+    x0 = rng.normal(size=m.nx)
+    c = Epsac(m, N2=N2, Nu=3, x0=x0, disturbance=DisturbanceModel.white_noise())
+    ub = np.sin(np.arange(N2) / 20.0)[:, None]
+    res = c.step(m.output(x0), 1.0, u_base=ub)
+    np.testing.assert_allclose(res.y_base, _response_to(m, ub, x0), rtol=0, atol=1e-8 * np.abs(res.y_base).max())
