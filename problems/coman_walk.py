@@ -321,6 +321,7 @@ def metrics(log, ctx: Context, wall: float) -> dict:
         "real_time_factor_loop": (sim_time / log.timing["loop"]) if log.timing.get("loop") else None,
         "generator": log.info.get("generator"),
     }
+    out["zmp_by_phase_mm"] = _zmp_by_phase(log, ctx)
     gen = ctx.generator
     for key in ("saturated", "fallbacks"):
         if hasattr(gen, key):
@@ -336,4 +337,37 @@ def metrics(log, ctx: Context, wall: float) -> dict:
                 rec = i - first_pushed + 1
                 break
         out["steps_to_recover"] = rec
+    return out
+
+
+def _zmp_by_phase(log, ctx: Context) -> dict:
+    """Where the CoP error comes from, per support phase: the whole-body ZMP of the
+    commanded motion (IK configurations, :func:`robust_mpc.kinematics.multibody_zmp`)
+    against the cart-table model's ZMP, and the measured CoP against both. Median of the
+    absolute difference, mean and RMS per axis [mm], the 0.1 s at either end left out."""
+    from robust_mpc.kinematics import multibody_zmp
+
+    q = np.asarray(log.data["q"])
+    K = len(q)
+    if K < 60:
+        return {}
+    mb = multibody_zmp(ctx.robot.model, q, ctx.scenario.Ts).zmp
+    model_zmp = np.asarray(log.zmp_model)
+    cop = np.asarray(log.cop)
+    ds = np.asarray(log.double_support) > 0.5
+    keep = np.zeros(K, dtype=bool)
+    keep[20:K - 20] = True
+    out: dict = {}
+    for name, diff in (("multibody_commanded_minus_model", mb - model_zmp),
+                       ("cop_minus_model", cop - model_zmp),
+                       ("cop_minus_multibody_commanded", cop - mb)):
+        out[name] = {}
+        for phase, mask in (("single_support", keep & ~ds), ("double_support", keep & ds)):
+            d = diff[mask & np.all(np.isfinite(diff), axis=1)]
+            if not len(d):
+                continue
+            out[name][phase] = {"median_abs": (1e3 * np.median(np.abs(d), axis=0)).tolist(),
+                                "mean": (1e3 * d.mean(axis=0)).tolist(),
+                                "rms": (1e3 * np.sqrt((d ** 2).mean(axis=0))).tolist(),
+                                "samples": int(len(d))}
     return out

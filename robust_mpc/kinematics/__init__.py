@@ -5,15 +5,18 @@ Generic: everything takes a Pinocchio model and frame names; nothing here knows 
 - :mod:`.tasks`: COM, frame pose, frame orientation and posture tasks (residual + Jacobian);
 - :mod:`.ik`: :class:`WholeBodyIK` (one small CasADi QP per Gauss-Newton iteration, joint
   limits as bounds) and :class:`IKTrajectory` (per-tick errors, limit hits, timing);
+- :mod:`.centroidal`: :func:`multibody_zmp`, the whole-body ZMP of a configuration trajectory;
 - :mod:`.motion`: :class:`Motion`, the recording format the replay reads (``.npz``);
 - :mod:`.scripted`: a scripted walk (COM, feet, ZMP) to develop against.
 """
 
+from .centroidal import CentroidalTrajectory, multibody_zmp
 from .ik import IKOptions, IKTick, IKTrajectory, IKWeights, WholeBodyIK
 from .motion import ExtraBody, Motion, SupportPolygon
 from .scripted import ScriptedWalk, scripted_walk
 
 __all__ = [
+    "CentroidalTrajectory",
     "ExtraBody",
     "IKOptions",
     "IKTick",
@@ -23,5 +26,6 @@ __all__ = [
     "ScriptedWalk",
     "SupportPolygon",
     "WholeBodyIK",
+    "multibody_zmp",
     "scripted_walk",
 ]
