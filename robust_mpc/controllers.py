@@ -534,7 +534,7 @@ class Epsac:
         arr = np.asarray(b, dtype=float)
         n, ny = self.n_rows, self.ny
         if arr.shape == (n, ny):
-            return arr.T.reshape(-1)
+            return arr.T.reshape(-1).copy()  # a copy: last_qp() reads it after the step
         if arr.ndim == 0:
             arr = np.full((n, ny), float(arr))
         elif arr.ndim == 1 and arr.size == ny and not (ny == 1 and n != 1 and arr.size == n):
@@ -543,7 +543,7 @@ class Epsac:
             arr = arr[:, None]
         if arr.shape != (n, ny):
             raise ProblemDefinitionError(f"{name} must be ({ny},) or ({n}, {ny}) without NaN (got shape {np.shape(b)})")
-        return arr.T.reshape(-1)
+        return arr.T.reshape(-1).copy()
 
     # ------------------------------------------------------------------ EPSAC / NEPSAC
     def _base_response(self, ub: np.ndarray, held: bool = False) -> tuple[np.ndarray, np.ndarray | None]:

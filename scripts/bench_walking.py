@@ -13,10 +13,14 @@ One run, one machine, so that the ratios mean something:
    library stands (``library``) and with the unconstrained-first check
    (``unconstrained_first``, exact; see docs/walking_epsac.md), and the same for the
    paper's moves with the support bounds and the held base (``add/support-bounds``: the
-   bounds are active, so the back-end is called at most steps);
+   bounds are active, so the back-end is called at most steps; replayed on its own walk,
+   recorded once with qpOASES);
 3. Kajita's preview controller (``PreviewController.step``, both axes in one call);
 4. the full-horizon QP: 400 free jerks (``EpsacMoves(400)``), the same 800 soft ZMP rows,
    on the first ``--full-samples`` samples of the walk.
+
+Every case has a wall-time budget (``--budget``, 60 s): a back-end too slow for it reports
+the samples it did (``complete: false``), so that one run covers every back-end.
 
 Writes a JSON with medians, p99s and the ratios full-QP / EPSAC.
 """
@@ -45,8 +49,9 @@ def _stats(times: np.ndarray) -> dict[str, float]:
             "samples": int(t.size)}
 
 
-def replay(zmp_ctrl: Any, res: Any, traj: Any, n: int) -> tuple[np.ndarray, dict[str, int]]:
-    """Time the x-axis Epsac.step of ``zmp_ctrl`` replayed on the states of ``res``."""
+def replay(zmp_ctrl: Any, res: Any, traj: Any, n: int, budget: float = np.inf) -> tuple[np.ndarray, dict[str, int]]:
+    """Time the x-axis Epsac.step of ``zmp_ctrl`` replayed on the states of ``res``; stops
+    after ``budget`` seconds of wall time (the times of the samples done are returned)."""
     zmp_ctrl.reset(np.asarray(res.state[0]))
     c = zmp_ctrl.controllers[0]
     times = np.empty(n)
@@ -61,17 +66,22 @@ def replay(zmp_ctrl: Any, res: Any, traj: Any, n: int) -> tuple[np.ndarray, dict
         return r
 
     c.step = timed  # type: ignore[method-assign]
+    t_end = time.perf_counter() + budget
+    done = n
     try:
         for k in range(n):
             zmp_ctrl.step(k, np.asarray(res.state[k]), np.asarray(res.zmp[k]), traj)
             times[k] = timed.last  # type: ignore[attr-defined]
+            if time.perf_counter() > t_end:
+                done = k + 1
+                break
     finally:
         del c.step
-    return times, {k: v for k, v in counts.items()}
+    return times[:done], {k: v for k, v in counts.items()}
 
 
 def run(samples: int | None, full_samples: int, solvers: list[str],
-        full_solvers: list[str] | None = None) -> dict[str, Any]:
+        full_solvers: list[str] | None = None, budget: float = np.inf) -> dict[str, Any]:
     params = ct.PARAMS
     plan = ct.gait_plan(params)
     traj = plan.sample(params.Ts)
@@ -86,16 +96,18 @@ def run(samples: int | None, full_samples: int, solvers: list[str],
                     "soft": True, "replayed_samples": n, "axis": "x"},
         "epsac": {}, "epsac_active_bounds": {},
     }
+    # the paper's moves with the support bounds and the held base: bounds active at most
+    # steps; its closed loop recorded once (qpOASES), every back-end replayed on it
+    cfg2 = ct.configuration("add/support-bounds")
+    ref_res2 = simulate_walking(ct.build_controller(cfg2, params, solver="qpoases"), traj,
+                                plant_zc=params.zc_model, n_samples=n)
     for solver in solvers:
         for label, uf in (("library", False), ("unconstrained_first", True)):
-            c = ct.build_controller(cfg, params, solver=solver, unconstrained_first=uf)
-            t, counts = replay(c, ref_res, traj, n)
-            out["epsac"].setdefault(solver, {})[label] = {**_stats(t), "status_counts": counts}
-            c2 = ct.build_controller(ct.configuration("add/support-bounds"), params, solver=solver,
-                                     unconstrained_first=uf)
-            r2 = simulate_walking(c2, traj, plant_zc=params.zc_model, n_samples=n)
-            t2 = r2.axis_step_time[:, 0]
-            out["epsac_active_bounds"].setdefault(solver, {})[label] = {**_stats(t2), "status_counts": r2.status_counts}
+            for key, conf, rec in (("epsac", cfg, ref_res), ("epsac_active_bounds", cfg2, ref_res2)):
+                c = ct.build_controller(conf, params, solver=solver, unconstrained_first=uf)
+                t, counts = replay(c, rec, traj, n, budget)
+                out[key].setdefault(solver, {})[label] = {**_stats(t), "status_counts": counts,
+                                                          "complete": bool(t.size == n)}
     # preview control
     gains = ct.preview_gains(params)
     tp = ct.preview_step_times(gains, ref_res, params)[:n]
@@ -106,7 +118,7 @@ def run(samples: int | None, full_samples: int, solvers: list[str],
     out["full_qp"] = {}
     for solver in full_solvers or solvers:
         c = ct.build_controller(full, big, solver=solver, unconstrained_first=False)
-        t, counts = replay(c, ref_res, traj, min(full_samples, n))
+        t, counts = replay(c, ref_res, traj, min(full_samples, n), budget)
         out["full_qp"][solver] = {**_stats(t), "status_counts": counts}
     # ratios, same run
     best_full = min(v["median_ms"] for v in out["full_qp"].values())
@@ -129,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--solvers", default=None, help="comma-separated back-ends (default: all available)")
     parser.add_argument("--full-solvers", default=None,
                         help="back-ends of the 400-variable QP (default: as --solvers)")
+    parser.add_argument("--budget", type=float, default=60.0,
+                        help="wall-time budget per back-end and case [s]; a case that runs out reports the samples done")
     parser.add_argument("--smoke", action="store_true", help="tiny run for CI")
     args = parser.parse_args(argv)
     solvers = args.solvers.split(",") if args.solvers else list(available_backends())
@@ -137,8 +151,10 @@ def main(argv: list[str] | None = None) -> int:
         samples, full, solvers = 30, 3, (solvers if args.solvers else ["qpoases", "daqp"])
     if full < 1 or (samples is not None and samples < 1):
         parser.error("--samples and --full-samples must be >= 1")
+    if not args.budget > 0:
+        parser.error("--budget must be > 0 seconds")
     full_solvers = args.full_solvers.split(",") if args.full_solvers else None
-    res = run(samples, full, solvers, full_solvers)
+    res = run(samples, full, solvers, full_solvers, args.budget)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(res, indent=2, sort_keys=True))
     print(f"{'back-end':10s} {'EPSAC lib med/p99 [ms]':>24s} {'uncons.-first med/p99':>24s} {'full QP med/p99':>20s}")
