@@ -792,6 +792,13 @@ class Epsac:
                               sol.iterations, sol.solve_time)
         return sol
 
+    def _at_bound(self, rows: np.ndarray, Az: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """The rows (of ``rows``) at one of their bounds, within the row tolerance: the
+        active rows, whatever the back-end reports as multipliers (interior-point methods
+        leave small non-zero ones on every row)."""
+        gap = np.minimum(Az[rows] - lo[rows], hi[rows] - Az[rows])
+        return rows[gap <= 10.0 * max(_ROW_TOL, 1e-2 * self._feas_tol)]
+
     def _solve_screened(self, H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity) -> QpSolution:
         """Row generation: solve with a working set of output rows; add violated rows."""
         m_s = A_s.shape[0]
@@ -836,7 +843,7 @@ class Epsac:
                 lam_a = np.zeros(m_s + A_c.shape[0])
                 lam_a[:m_s] = sol.lam_a[:m_s]
                 lam_a[m_s + work] = sol.lam_a[m_s:m_s + k]
-                active = work[sol.lam_a[m_s:m_s + k] != 0.0]
+                active = self._at_bound(work, Az, lba_c, uba_c)
                 keep = np.zeros(A_c.shape[0] + 2, dtype=bool)
                 keep[active] = keep[active + 1] = keep[active + 2] = True  # rows active-1 .. active+1
                 self._work = np.flatnonzero(keep[1:-1])[:capacity]
@@ -846,10 +853,18 @@ class Epsac:
                                       f"{sol.status_text}; returned point violates its bounds", total_iters, total_time)
                 return QpSolution(sol.x, sol.cost, lam_a, sol.lam_x, sol.status, sol.status_text,
                                   total_iters, total_time)
-            if work.size + new.size > capacity:
-                break
             order = new[np.argsort(-viol[new])]
-            work = np.concatenate([work, order])
+            if work.size + new.size > capacity:
+                # no room for every violated row: keep the working rows that are active,
+                # fill the rest with the most violated ones (the relaxation then is not
+                # monotone, but its final solution is still checked against every row)
+                active_w = self._at_bound(work, Az, lba_c, uba_c)
+                room = capacity - active_w.size
+                if room <= 0:
+                    break
+                work = np.concatenate([active_w, order[:room]])
+            else:
+                work = np.concatenate([work, order])
             x0 = sol.x
         # overflow or failure: the full QP
         data = self._qp_data()

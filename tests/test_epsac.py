@@ -150,6 +150,41 @@ def test_row_screening_gives_the_full_qp_solution():
     assert all(s is SolveStatus.OPTIMAL for s in runs[True].status)
 
 
+@pytest.mark.parametrize("solver", ["qpoases", "daqp", "hpipm"])
+def test_screening_overflow_swaps_rows_instead_of_solving_the_full_qp(solver, monkeypatch):
+    """A step whose unconstrained optimum violates hundreds of rows at once (a tight band
+    around a moving reference) overflows the working set; the screened solution still
+    equals the full QP's (qpOASES without screening as the reference: DAQP's own full QP
+    leaves 9e-7 of violation here), without the 800-row QP being called."""
+    from robust_mpc import qp as qp_module
+
+    m = cart_table()
+    N2 = 400
+    band = 0.02 + 0.02 * np.sin(np.arange(N2) / 40.0)
+    kw = dict(N2=N2, Nu=10, y_min=-np.inf, y_max=np.inf, unconstrained_first=False)
+    screened = Epsac(m, screening=True, solver=solver, **kw)
+    reference = Epsac(m, screening=False, solver="qpoases", **kw)
+    sizes = []
+    orig = qp_module.DenseQp.solve
+
+    def spy(self, *a, **k):
+        sizes.append(self.m)
+        return orig(self, *a, **k)
+
+    for k in range(3):
+        monkeypatch.setattr(qp_module.DenseQp, "solve", spy)
+        r_s = screened.step(0.0, 0.05, y_min=band - 0.005, y_max=band + 0.005)
+        monkeypatch.undo()
+        r_f = reference.step(0.0, 0.05, y_min=band - 0.005, y_max=band + 0.005)
+        # G is badly conditioned: U is determined to the solvers' accuracy only along its
+        # strong directions; the cost and the predicted outputs are what must agree
+        assert r_s.cost == pytest.approx(r_f.cost, rel=1e-7)
+        np.testing.assert_allclose(r_s.y_pred, r_f.y_pred, atol=1e-6)
+        assert r_s.status.ok and r_f.status.ok
+        assert sizes and max(sizes) < 2 * N2  # the 800-row QP was not needed
+        sizes.clear()
+
+
 def test_hard_infeasible_step_raises_softens_or_falls_back():
     kw = dict(N2=10, Nu=2, u_min=-0.1, u_max=0.1, y_min=0.5, output_constraints="hard")
     c = Epsac(second_order(), **kw)
