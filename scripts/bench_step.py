@@ -94,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     # the first row is the baseline of the ratios: the defaults (qpOASES, screening, LS first)
     cases = [("qpoases", True, True), ("qpoases", True, False), ("qpoases", False, False)]
     cases += [(s, scr, True) for s in solvers if s != "qpoases" for scr in (True, False)]
+    # one untimed run of the baseline first: on this kind of VM the first case of a run was
+    # 20-60 % slower than the same case repeated (0.20-0.27 against 0.16-0.17 ms)
+    run_with_timeout(*cases[0][:2], min(args.steps, 300), args.timeout, cases[0][2])
     for solver, screening, uf in cases:
         r = run_with_timeout(solver, screening, args.steps, args.timeout, uf)
         rows.append(r)
