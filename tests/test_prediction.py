@@ -160,8 +160,8 @@ def _clustered(nx: int) -> LinearModel:
 
 
 def test_forced_response_declines_what_it_cannot_reproduce_and_epsac_keeps_the_product():
-    m = _clustered(10)
-    N2 = 300
+    m = _clustered(8)  # docs/benchmarks.md: 8 poles over 400 samples already fail
+    N2 = 400
     _, T = m.free_response_matrices(N2)
     assert ForcedResponse.build(m.A, m.B, m.C, m.D, T, N2) is None
     m3 = _clustered(3)  # the same chain, short: reproduced

@@ -287,26 +287,13 @@ class PreviewController:
                                      error_integral=self.integral, offset=offset)
 
 
-@dataclass(frozen=True)
-class PreviewResult:
-    """Closed-loop preview-control run (read-only arrays; K samples, leading axis time).
+class ZmpTrace:
+    """COM and ZMP-error views shared by the closed-loop results (``state``, ``zmp`` and
+    ``zmp_reference`` with time on the leading axis)."""
 
-    Attributes
-    ----------
-    t : (K,) array [s]
-    state : (K, n_axes, 3) array, plant state ``[x, xdot, xddot]`` at each sample
-    zmp : (K, n_axes) array, plant ZMP [m]
-    zmp_reference : (K, n_axes) array [m]
-    jerk : (K, n_axes) array, applied input [m/s^3]
-    plant_zc : float, plant COM height [m]
-    """
-
-    t: np.ndarray
     state: np.ndarray
     zmp: np.ndarray
     zmp_reference: np.ndarray
-    jerk: np.ndarray
-    plant_zc: float
 
     @property
     def com(self) -> np.ndarray:
@@ -327,6 +314,28 @@ class PreviewResult:
     def max_error(self) -> np.ndarray:
         """(n_axes,) largest absolute tracking error [m]."""
         return np.max(np.abs(self.error), axis=0)
+
+
+@dataclass(frozen=True)
+class PreviewResult(ZmpTrace):
+    """Closed-loop preview-control run (read-only arrays; K samples, leading axis time).
+
+    Attributes
+    ----------
+    t : (K,) array [s]
+    state : (K, n_axes, 3) array, plant state ``[x, xdot, xddot]`` at each sample
+    zmp : (K, n_axes) array, plant ZMP [m]
+    zmp_reference : (K, n_axes) array [m]
+    jerk : (K, n_axes) array, applied input [m/s^3]
+    plant_zc : float, plant COM height [m]
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    zmp: np.ndarray
+    zmp_reference: np.ndarray
+    jerk: np.ndarray
+    plant_zc: float
 
 
 def _padded(ref: np.ndarray, length: int) -> np.ndarray:

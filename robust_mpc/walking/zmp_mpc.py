@@ -49,7 +49,7 @@ from ..models import LinearModel
 from . import _validate as _v
 from .cart_table import GRAVITY, CartTable
 from .gait import GaitPlan, GaitTrajectory
-from .preview import PreviewGains, preview_jerk_sequence, start_offset
+from .preview import PreviewGains, ZmpTrace, preview_jerk_sequence, start_offset
 
 __all__ = [
     "BASES",
@@ -382,7 +382,7 @@ def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
 
 
 @dataclass(frozen=True)
-class WalkingResult:
+class WalkingResult(ZmpTrace):
     """Closed-loop walking run (read-only arrays; K samples, leading axis time).
 
     Attributes
@@ -417,16 +417,6 @@ class WalkingResult:
     status_counts: dict[str, int]
     plant_zc: float
     diverged: bool
-
-    @property
-    def com(self) -> np.ndarray:
-        """(K, 2) COM position [m]."""
-        return self.state[..., 0]
-
-    @property
-    def error(self) -> np.ndarray:
-        """(K, 2) ZMP error ``p - p_ref`` [m]."""
-        return self.zmp - self.zmp_reference
 
 
 def simulate_walking(
