@@ -78,6 +78,9 @@ class WalkScenario:
     push_impulse : impulse magnitude [N s] (impulse mode)
     push_direction : horizontal direction of the push (+x = from behind)
     duration : [s], None = the plan's duration
+    torque_feedforward : bool, servo torque feed-forward from the inverse dynamics of the
+        commanded motion (:class:`~robust_mpc.kinematics.dynamics.TorqueFeedForward`)
+    feedforward_accel_filter : low-pass time constant of its accelerations [s]
     """
 
     robot: str = "coman"
@@ -115,6 +118,8 @@ class WalkScenario:
     ik_posture_weight: float = 1e-3
     ik_torso_weight: float = 1e-1
     ik_pelvis_weight: float = 1e-1
+    torque_feedforward: bool = True
+    feedforward_accel_filter: float = 0.02
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -232,6 +237,14 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
     elif sc.push == "impulse":
         pushes.append(ImpulsePush(t=sc.push_time, impulse=(float(sc.push_impulse * d[0]),
                                                           float(sc.push_impulse * d[1]), 0.0)))
+    tff = None
+    if sc.torque_feedforward:
+        from robust_mpc.kinematics.dynamics import TorqueFeedForward
+
+        tff = TorqueFeedForward(
+            model, (model.getFrameId(robot.left_sole), model.getFrameId(robot.right_sole)),
+            [model.joints[model.getJointId(n)].idx_v for n in physics.joint_names], sc.Ts,
+            accel_filter=sc.feedforward_accel_filter)
     walker = OnlineWalker(
         sim, ik, plan, gen, joint_q_index=jq, q0=q0, com_height=float(com0[2]),
         feedback=FeedbackOptions(position_gain=sc.feedback_position,
@@ -243,7 +256,8 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
                                      shift_following=sc.shift_following),
         pushes=pushes, fall_height=PELVIS_HEIGHT_THRESHOLD,
         sole_bodies=(robot.left_sole, robot.right_sole), ik_iterations=sc.ik_iterations,
-        ankle=AnkleCompliance(enabled=sc.ankle_gain > 0, gain=max(sc.ankle_gain, 1e-9)))
+        ankle=AnkleCompliance(enabled=sc.ankle_gain > 0, gain=max(sc.ankle_gain, 1e-9)),
+        torque_feedforward=tff)
     return Context(scenario=sc, robot=robot, physics=physics, sim=sim, ik=ik, plan=plan,
                    generator=gen, walker=walker, push_height=push_h)
 

@@ -196,12 +196,26 @@ class Simulator:
         return self.data.qpos[a:a + 3].copy(), self.data.qpos[a + 3:a + 7].copy()
 
     # ------------------------------------------------------------------ servos
-    def set_targets(self, q_target, qd_target=None) -> None:
-        """New joint targets for the next :meth:`advance` [rad, rad/s]."""
+    def set_targets(self, q_target, qd_target=None, torque=None) -> None:
+        """New joint targets for the next :meth:`advance` [rad, rad/s].
+
+        ``torque`` (n,) [N m] is a feed-forward torque of the servos, realised as the
+        position offset ``torque / kp`` of each PD servo's target: exact while the servo
+        torque stays inside its effort limit (the limit clips the sum, as a real drive).
+        """
         n = len(self.physics.joint_names)
         q = np.asarray(q_target, dtype=float).reshape(-1)
         if q.size != n:
             raise ProblemDefinitionError(f"q_target must have {n} entries (got {q.size})")
+        if torque is not None:
+            tau = np.asarray(torque, dtype=float).reshape(-1)
+            if tau.size != n or not np.all(np.isfinite(tau)):
+                raise ProblemDefinitionError(
+                    f"torque must have {n} finite entries (got shape {np.shape(torque)})")
+            kp = self.physics.kp
+            if np.any(kp <= 0):
+                raise ProblemDefinitionError("a torque feed-forward needs kp > 0 on every servo")
+            q = q + tau / kp
         self._q_target_prev[:] = self._q_target
         self._q_target[:] = q
         if qd_target is None:

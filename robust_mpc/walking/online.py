@@ -638,6 +638,10 @@ class OnlineWalker:
     fall_height : float, base height under which the robot counts as fallen [m]
     fall_tilt : float, base tilt over which it counts as fallen [rad]
     foot_bodies : (left, right) simulator body names of the feet (for measured poses)
+    torque_feedforward : :class:`~robust_mpc.kinematics.dynamics.TorqueFeedForward` or
+        None; the servos then get the joint torques of the commanded motion (the IK
+        configurations) with the planned contacts' load shares as a feed-forward, so that
+        they do not have to deflect to produce them
     """
 
     def __init__(self, simulator, ik, plan: GaitPlan, generator: CartTableGenerator, *,
@@ -650,8 +654,10 @@ class OnlineWalker:
                  sole_bodies: tuple[str, str] | None = None,
                  ik_iterations: int = 2,
                  ankle: AnkleCompliance | None = None,
-                 fast_ik: bool = True) -> None:
+                 fast_ik: bool = True,
+                 torque_feedforward=None) -> None:
         self.fast_ik = bool(fast_ik)
+        self.torque_ff = torque_feedforward
         self.ankle = ankle or AnkleCompliance()
         self.sim = simulator
         self.ik = ik
@@ -758,6 +764,7 @@ class OnlineWalker:
             "dcm": (K, 2), "dcm_nominal": (K, 2), "q": (K, self.q.size), "jerk": (K, 2),
             "double_support": (K,), "ankle_tilt": (K, 2, 2), "dcm_error": (K, 2),
             "base_pose": (K, 7), "projectile": (K, 3), "sole_pose": (K, 2, 3),
+            "torque_ff": (K, n),
         }
         pw = PlanWindows(Ts, H)
         log = {k: np.full(s, np.nan) for k, s in keys.items()}
@@ -770,7 +777,7 @@ class OnlineWalker:
         done_push = [False] * len(pushes)
         push_info: dict = {}
         fallen, fall_t, reason = False, None, ""
-        t_gen = t_ik = t_sim = t_plan = 0.0
+        t_gen = t_ik = t_sim = t_plan = t_ff = 0.0
         q_prev_target = self.q[self.jq].copy()
         k_end = K
         fs_nominal = self.plan0.footstep_array.copy()
@@ -780,6 +787,8 @@ class OnlineWalker:
         seen = np.zeros((2, nb), dtype=int)
         tilt = np.zeros((2, 2))          # (foot, [roll, pitch]) ankle compliance rotations
 
+        if self.torque_ff is not None:
+            self.torque_ff.reset()
         t_loop0 = time.perf_counter()
         for k in range(K):
             t = k * Ts
@@ -996,8 +1005,16 @@ class OnlineWalker:
             log["q_target"][k] = qt
             log["q"][k] = self.q
             # ------------------------------------------------ physics
+            tau = None
             t0 = time.perf_counter()
-            sim.set_targets(qt, (qt - q_prev_target) / Ts)
+            if self.torque_ff is not None:
+                # double support split by the model ZMP at t
+                tau = self.torque_ff(self.q, log["zmp_model"][k])
+                if tau is not None:
+                    log["torque_ff"][k] = tau
+            t_ff += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            sim.set_targets(qt, (qt - q_prev_target) / Ts, torque=tau)
             q_prev_target = qt.copy()
             sim.advance(Ts)
             t_sim += time.perf_counter() - t0
@@ -1024,7 +1041,8 @@ class OnlineWalker:
             footstep_sides=np.array([1.0 if f.side.value == "left" else -1.0 for f in plan.footsteps]),
             touchdowns=touchdowns, fallen=fallen, fall_time=fall_t, fall_reason=reason,
             push=push_info,
-            timing={"plan": t_plan, "generator": t_gen, "ik": t_ik, "physics": t_sim,
+            timing={"plan": t_plan, "generator": t_gen, "ik": t_ik, "feedforward": t_ff,
+                    "physics": t_sim,
                     "loop": t_loop, "postprocess": t_post, "ticks": k_end,
                     "plan_evaluations": pw.evaluations},
             joint_names=tuple(getattr(sim.physics, "joint_names", ())),
