@@ -640,8 +640,9 @@ class OnlineWalker:
     foot_bodies : (left, right) simulator body names of the feet (for measured poses)
     torque_feedforward : :class:`~robust_mpc.kinematics.dynamics.TorqueFeedForward` or
         None; the servos then get the joint torques of the commanded motion (the IK
-        configurations) with the planned contacts' load shares as a feed-forward, so that
-        they do not have to deflect to produce them
+        configurations) as a feed-forward, so that they do not have to deflect to produce
+        them (a sole carries load when it is within 1 mm of the floor in the IK
+        configuration; a double support is split by the model ZMP)
     """
 
     def __init__(self, simulator, ik, plan: GaitPlan, generator: CartTableGenerator, *,
