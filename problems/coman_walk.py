@@ -284,10 +284,16 @@ def metrics(log, ctx: Context, wall: float) -> dict:
     ok = np.isfinite(viol)
     outside = ok & (viol > 0.0)
     ds = log.double_support > 0.5
-    # transients: the 30 ms after each touch-down and the 0.3 s after the push
+    # transients: the 30 ms after each planned contact change (touch-down or lift-off) and
+    # the 0.3 s after the push
     trans = np.zeros(len(t), dtype=bool)
     for td in log.touchdowns:
         trans |= (t >= td[0]) & (t < td[0] + 0.03)
+    contact = np.asarray(log.contact_planned)
+    if len(t) > 1:
+        changed = np.flatnonzero(np.any(contact[1:] != contact[:-1], axis=1)) + 1
+        for k in changed:
+            trans |= (t >= t[k]) & (t < t[k] + 0.03)
     tp = log.push.get("hit_t", log.push.get("t"))
     if tp is not None:
         trans |= (t >= tp) & (t < tp + 0.3)
@@ -301,6 +307,19 @@ def metrics(log, ctx: Context, wall: float) -> dict:
                 first_pushed = td[1]
                 break
     margin = log.cop_edge_margin
+    # the support polygon as the robot stands: the soles in planned contact at their
+    # measured poses (``cop_violation`` above compares with the plan's world poses, which
+    # the real feet drift away from; see docs/walking_physics.md)
+    sup = log.support_violation
+    sup_ok = np.isfinite(sup)
+    sup_out = sup_ok & (sup > 0.0)
+    # tilt of the main stance sole (carrying more than half the load): a rolling foot
+    forces = np.asarray(log.foot_forces)
+    tilt = np.asarray(log.sole_tilt)
+    total = forces.sum(axis=1)
+    main = (forces > 0.5 * total[:, None]) & (total[:, None] > 5.0) & np.isfinite(tilt)
+    tilts = tilt[main]
+    ss_edge = (~ds) & np.isfinite(margin)
     out = {
         "scenario": sc.to_dict(),
         "fallen": bool(log.fallen),
@@ -318,7 +337,14 @@ def metrics(log, ctx: Context, wall: float) -> dict:
         "cop_outside_planned_polygon_not_transient": int((outside & ~trans).sum()),
         "cop_outside_max_mm": float(1e3 * np.nanmax(viol)) if ok.any() else None,
         "cop_outside_max_not_transient_mm": float(1e3 * np.max(np.where(outside & ~trans, viol, 0.0))) if ok.any() else None,
+        "cop_outside_support_polygon": int(sup_out.sum()),
+        "cop_outside_support_polygon_not_transient": int((sup_out & ~trans).sum()),
+        "cop_outside_support_polygon_max_mm": float(1e3 * np.max(np.where(sup_ok, sup, -np.inf))) if sup_ok.any() else None,
         "cop_edge_margin_min_mm": float(1e3 * np.nanmin(margin)) if np.isfinite(margin).any() else None,
+        "single_support_samples": int(ss_edge.sum()),
+        "single_support_cop_within_2mm_of_edge": int((margin[ss_edge] < 2e-3).sum()),
+        "stance_sole_tilt_max_deg": float(np.degrees(tilts.max())) if tilts.size else None,
+        "stance_sole_tilt_p99_deg": float(np.degrees(np.percentile(tilts, 99))) if tilts.size else None,
         "cop_tracking_rms_mm": [float(1e3 * np.sqrt(np.nanmean((log.cop[:, i] - log.zmp_reference[:, i])**2))) for i in range(2)],
         "com_tracking_rms_mm": [float(1e3 * np.sqrt(np.nanmean((log.com[:, i] - log.com_model[:, i, 0])**2))) for i in range(2)],
         "joint_tracking_rms_deg": float(np.degrees(np.sqrt(np.nanmean((log.q_target - log.q_measured)**2)))),
@@ -335,6 +361,7 @@ def metrics(log, ctx: Context, wall: float) -> dict:
         "real_time_factor_loop": (sim_time / log.timing["loop"]) if log.timing.get("loop") else None,
         "generator": log.info.get("generator"),
     }
+    out.update(_measured_footsteps(log))
     out["zmp_by_phase_mm"] = _zmp_by_phase(log, ctx)
     gen = ctx.generator
     for key in ("saturated", "fallbacks"):
@@ -352,6 +379,21 @@ def metrics(log, ctx: Context, wall: float) -> dict:
                 break
         out["steps_to_recover"] = rec
     return out
+
+
+def _measured_footsteps(log) -> dict:
+    """Where the feet really landed (:meth:`WalkLog.measured_footsteps`), their error from
+    the final plan [mm] and the measured step lengths [m]."""
+    measured = log.measured_footsteps()
+    fs = log.footsteps
+    idx = list(measured)
+    err = [(1e3 * (measured[j][:2] - fs[j, :2])).tolist() for j in idx]
+    lengths = [float(measured[j][0] - measured[j - 1][0]) for j in idx
+               if j >= 2 and j - 1 in measured]
+    return {"footsteps_measured": [[j, *measured[j].tolist()] for j in idx],
+            "footstep_placement_error_mm": err,
+            "footstep_placement_error_last_mm": err[-1] if err else None,
+            "step_lengths_measured": lengths}
 
 
 def _zmp_by_phase(log, ctx: Context) -> dict:

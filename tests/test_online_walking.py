@@ -163,3 +163,62 @@ def test_paper_push_returns_to_the_nominal_gait_and_falls_without_adaptation():
     assert np.all(np.abs(after - 0.25) < 0.03)
     log2, _, _ = cw.run(cw.DEFAULT.replace(adaptation=False))
     assert log2.fallen
+
+
+def test_contact_polygon_margins_use_the_planned_contacts_at_the_measured_poses():
+    """Left sole at (0, 0.07), right sole at (0.25, -0.07), 0.20 x 0.10 m, heel 0.07 m.
+    The planned-contact polygon is placed where the soles are, not where the plan put
+    them; a CoP on a sole the plan has lifted is outside by its distance to the other."""
+    from robust_mpc.exceptions import ProblemDefinitionError
+    from robust_mpc.walking.online import contact_polygon_margins
+    from robust_mpc.walking.support import SoleGeometry
+
+    sole = SoleGeometry(length=0.20, width=0.10, heel=0.07)
+    poses = np.tile([[0.0, 0.07, 0.0], [0.25, -0.07, 0.0]], (5, 1, 1))
+    cop = np.array([[0.01, 0.07],       # centre of the left sole, left planned and loaded
+                    [0.01, 0.07],       # same CoP, but the plan has only the right sole
+                    [0.12, 0.0],        # between the soles, double support
+                    [0.128, 0.07],      # 2 mm from the left toe
+                    [np.nan, np.nan]])  # nothing touches
+    forces = np.array([[300, 0], [300, 0], [150, 150], [300, 0], [0, 0]], dtype=float)
+    contact = np.array([[1, 0], [0, 1], [1, 1], [1, 0], [1, 0]], dtype=float)
+    margin, viol = contact_polygon_margins(cop, forces, poses, contact, sole)
+    np.testing.assert_allclose(margin[[0, 1, 3]], [0.05, 0.05, 0.002], atol=1e-9)
+    assert margin[2] > 0.05
+    assert viol[0] == pytest.approx(-0.05)
+    # outside the right sole (x 0.18 .. 0.38, y -0.12 .. -0.02): 0.17 m behind its heel
+    # (the distance beyond the nearest edge line)
+    assert viol[1] == pytest.approx(0.17)
+    assert viol[2] < 0 and viol[3] == pytest.approx(-0.002)
+    assert np.isnan(margin[4]) and np.isnan(viol[4])
+    # moving the measured soles moves the polygon with them
+    shifted = poses.copy()
+    shifted[:, 0, 0] += 0.10
+    _, viol2 = contact_polygon_margins(cop, forces, shifted, contact, sole)
+    assert viol2[0] == pytest.approx(0.02)      # 2 cm behind the moved heel
+    with pytest.raises(ProblemDefinitionError, match="sole_poses"):
+        contact_polygon_margins(cop, forces, poses[:, :, :2], contact, sole)
+
+
+@pytest.mark.physics
+@pytest.mark.slow
+def test_walk_without_push_keeps_the_cop_in_the_support_polygon():
+    """Issue 6's first criterion, default gait without a push: 16 steps, no fall, pelvis
+    above the threshold, the measured CoP inside the support polygon of the planned
+    contacts at the measured sole poses outside the contact-change transients (measured: 1
+    sample of 2270, 9.7 mm, at the closing step), and the stance sole never tipping
+    (measured: at most 1.8 degrees)."""
+    pytest.importorskip("mujoco")
+    from robust_mpc.problems import coman_walk as cw
+
+    log, ctx, wall = cw.run(cw.DEFAULT.replace(push="none"))
+    m = cw.metrics(log, ctx, wall)
+    assert not log.fallen, m["fall_reason"]
+    assert m["steps_walked"] >= 16
+    assert m["pelvis_height_min"] > cw.PELVIS_HEIGHT_THRESHOLD
+    assert m["cop_samples"] > 2000
+    assert m["cop_outside_support_polygon_not_transient"] <= 0.005 * m["cop_samples"]
+    assert m["stance_sole_tilt_max_deg"] < 3.0
+    # the measured footsteps are where the feet landed: close to 0.25 m steps
+    L = np.asarray(m["step_lengths_measured"][:-1])
+    assert len(L) >= 14 and np.all(np.abs(L - 0.25) < 0.02)

@@ -173,5 +173,7 @@ def run(args: argparse.Namespace) -> int:
     status = "FELL at %.2f s (%s)" % (log.fall_time, log.fall_reason) if log.fallen else "no fall"
     print(f"{status}; {m['steps_walked']} steps; simulated {m['simulated_s']:.2f} s in "
           f"{wall:.2f} s (real-time factor {m['real_time_factor']:.2f}); "
-          f"step length change max {m['step_length_change_max']:.3f} m; outputs in {out}")
+          f"step length change max {m['step_length_change_max']:.3f} m; CoP outside the "
+          f"support polygon on {m['cop_outside_support_polygon_not_transient']} samples "
+          f"outside transients (of {m['cop_samples']}); outputs in {out}")
     return 1 if log.fallen else 0

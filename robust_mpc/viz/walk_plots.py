@@ -80,6 +80,14 @@ def plot_com_zmp_footsteps(log, *, sole=(0.20, 0.10, 0.07)):
                 kw["fc"] = color
                 kw["ec"] = color
             ax.add_patch(Rectangle((x - heel, y - width / 2), length, width, **kw))
+    if hasattr(log, "measured_footsteps") and "sole_pose" in log.data:
+        first = True
+        for _j, (x, y, yaw) in log.measured_footsteps().items():
+            c, s = np.cos(yaw), np.sin(yaw)
+            corner = (x - heel * c + width / 2 * s, y - heel * s - width / 2 * c)
+            ax.add_patch(Rectangle(corner, length, width, angle=np.degrees(yaw), fill=False,
+                                   ec="k", lw=0.7, label="measured sole" if first else None))
+            first = False
     ax.plot(log.com[:, 0], log.com[:, 1], color="C2", label="COM (measured)")
     ax.plot(log.cop[:, 0], log.cop[:, 1], color="C1", lw=0.6, alpha=0.7, label="CoP (measured)")
     ax.plot(log.zmp_reference[:, 0], log.zmp_reference[:, 1], color="k", lw=0.8, label="ZMP reference")
@@ -92,10 +100,14 @@ def plot_com_zmp_footsteps(log, *, sole=(0.20, 0.10, 0.07)):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.legend(fontsize=8, loc="upper left")
-    ax.set_title("footsteps (dotted: nominal; filled: realised, blue left, red right)")
+    ax.set_title("footsteps (dotted: nominal; filled: plan as adapted, blue left, red right; "
+                 "black: measured)")
     ax = axes[1]
     ax.plot(log.t, 1e3 * log.cop_violation, color="C1", lw=0.8,
-            label="CoP distance outside the planned support polygon [mm] (<0 inside)")
+            label="CoP outside the plan's support polygon, plan's world poses [mm] (<0 inside)")
+    if "support_violation" in log.data:
+        ax.plot(log.t, 1e3 * log.support_violation, color="C3", lw=0.8,
+                label="CoP outside the planned contacts' soles at their measured poses [mm]")
     ax.plot(log.t, 1e3 * log.cop_edge_margin, color="C0", lw=0.8,
             label="CoP margin inside the soles in contact [mm]")
     ax.axhline(0, color="k", lw=0.8)

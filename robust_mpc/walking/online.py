@@ -76,6 +76,7 @@ __all__ = [
     "OnlineWalker",
     "quintic_to_target",
     "nominal_com_trajectory",
+    "contact_polygon_margins",
 ]
 
 
@@ -473,7 +474,11 @@ class WalkLog:
     cart-table state, ``zmp_model`` (K, 2), ``zmp_reference`` (K, 2), ``cop`` (K, 2)
     measured, ``bounds`` (K, 4), ``cop_violation`` (K,) signed distance of the CoP to the
     planned support polygon (>0 outside), ``cop_edge_margin`` (K,) distance of the CoP
-    inside the hull of the feet in contact (measured poses), ``foot_forces`` (K, 2),
+    inside the hull of the feet in contact (measured poses), ``support_violation`` (K,)
+    signed distance of the CoP to the hull of the soles in planned contact at their measured
+    poses (>0 outside), ``contact_planned`` (K, 2) planned contact flags (1 = in contact),
+    ``sole_tilt`` (K, 2) angle of each sole's normal from the vertical [rad],
+    ``sole_pose`` (K, 2, 3) measured sole ``(x, y, yaw)``, ``foot_forces`` (K, 2),
     ``base_height`` (K,), ``base_tilt`` (K,), ``q_target`` / ``q_measured`` (K, n),
     ``feet_command`` (K, 2, 3), ``next_step_length`` (K,) and ``next_step_width`` (K,)
     of the footstep to land next relative to the stance foot, ``dcm`` (K, 2) measured,
@@ -495,6 +500,29 @@ class WalkLog:
     timing: dict
     joint_names: tuple[str, ...]
     info: dict
+
+    def measured_footsteps(self, settle: float = 0.05) -> dict[int, np.ndarray]:
+        """Where the feet really landed: ``{footstep index: measured sole (x, y, yaw)}``.
+
+        Each landed footstep is read ``settle`` seconds into the single support after its
+        double support (the foot carries the load by then); footsteps 0 and 1, the initial
+        stance, at the first tick. Footsteps without a finite measurement are left out."""
+        t = np.asarray(self.data["t"])
+        poses = np.asarray(self.data["sole_pose"])
+        out: dict[int, np.ndarray] = {}
+        if not len(t):
+            return out
+        side = [0 if s > 0 else 1 for s in self.footstep_sides]
+        wait = float(self.info.get("double_support", 0.0)) + settle
+        for j in (0, 1):
+            if j < len(side) and np.all(np.isfinite(poses[0, side[j]])):
+                out[j] = poses[0, side[j]].copy()
+        for td in self.touchdowns:
+            j = int(td[1])
+            k = int(np.searchsorted(t, td[0] + wait))
+            if k < len(t) and np.all(np.isfinite(poses[k, side[j]])):
+                out[j] = poses[k, side[j]].copy()
+        return dict(sorted(out.items()))
 
     def __getattr__(self, name: str) -> Any:
         d = object.__getattribute__(self, "data")
@@ -591,6 +619,56 @@ class PlanWindows:
             pts = np.vstack([sole_corners(*plan.footsteps[i].pose, plan.sole) for i in ph.contacts])
             hull = self._hulls[ip] = convex_hull(pts)
         return float(polygon_violation(hull, np.asarray(p, dtype=float)[None])[0])
+
+
+def contact_polygon_margins(cop, foot_forces, sole_poses, contact_planned, sole,
+                            *, load_threshold: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+    """Where the measured CoP lies in the support polygons of the real feet, per sample.
+
+    Parameters
+    ----------
+    cop : (K, 2) measured centre of pressure [m] (NaN when nothing touches)
+    foot_forces : (K, 2) normal force on the left and right sole [N]
+    sole_poses : (K, 2, 3) measured ``(x, y, yaw)`` of the left and right sole
+    contact_planned : (K, 2) 1 where the plan has the sole in contact
+    sole : SoleGeometry
+    load_threshold : a sole carrying more than this is in contact [N]
+
+    Returns
+    -------
+    edge_margin : (K,) distance of the CoP inside the hull of the soles carrying load
+        (>= 0 by physics; near 0 the foot is about to roll over that edge)
+    support_violation : (K,) signed distance of the CoP to the hull of the soles the *plan*
+        has in contact, at their *measured* poses (> 0 outside): the support polygon of the
+        gait where the robot really stands. It is positive only when the real contacts
+        differ from the planned ones: a foot still loaded after its planned lift-off, or
+        one landing before its planned touch-down.
+    NaN where the CoP or the poses are not finite.
+    """
+    cop = np.asarray(cop, dtype=float)
+    forces = np.asarray(foot_forces, dtype=float)
+    poses = np.asarray(sole_poses, dtype=float)
+    contact = np.asarray(contact_planned, dtype=float)
+    K = len(cop)
+    for name, arr, shape in (("cop", cop, (K, 2)), ("foot_forces", forces, (K, 2)),
+                             ("sole_poses", poses, (K, 2, 3)),
+                             ("contact_planned", contact, (K, 2))):
+        if arr.shape != shape:
+            raise ProblemDefinitionError(f"{name} must have shape {shape} (got {arr.shape})")
+    margin = np.full(K, np.nan)
+    violation = np.full(K, np.nan)
+    for k in range(K):
+        if not np.all(np.isfinite(cop[k])) or not np.all(np.isfinite(poses[k])):
+            continue
+        corners = [sole_corners(*(float(v) for v in poses[k, f]), sole) for f in range(2)]
+        loaded = [corners[f] for f in range(2) if forces[k, f] > load_threshold]
+        if loaded:
+            margin[k] = -float(polygon_violation(convex_hull(np.vstack(loaded)), cop[k][None])[0])
+        planned = [corners[f] for f in range(2) if contact[k, f] > 0.5]
+        if planned:
+            violation[k] = float(polygon_violation(convex_hull(np.vstack(planned)),
+                                                   cop[k][None])[0])
+    return margin, violation
 
 
 def fast_ik_solve(ik, q, *, com, left, right, max_iterations: int) -> np.ndarray:
@@ -693,24 +771,22 @@ class OnlineWalker:
         T[:3, 3] = pos
         return T
 
-    def _body_yaw(self, name: str) -> float:
+    def _body_rotation(self, name: str) -> np.ndarray:
         mj = self.sim._mj
-        R = self.sim.data.xmat[mj.mj_name2id(self.sim.model, mj.mjtObj.mjOBJ_BODY, name)].reshape(3, 3)
+        return self.sim.data.xmat[mj.mj_name2id(self.sim.model, mj.mjtObj.mjOBJ_BODY, name)].reshape(3, 3)
+
+    def _body_yaw(self, name: str) -> float:
+        R = self._body_rotation(name)
         return math.atan2(R[1, 0], R[0, 0])
 
     def _edge_margins(self, data: dict) -> None:
-        """``cop_edge_margin`` after the run, from the logged sole poses and forces: the
-        distance of the CoP inside the hull of the soles carrying more than 5 N."""
-        cop, forces, poses = data["cop"], data["foot_forces"], data["sole_pose"]
-        out = data["cop_edge_margin"]
-        sole = self.plan.sole
-        for k in range(len(cop)):
-            if not np.all(np.isfinite(cop[k])) or not np.all(np.isfinite(poses[k])):
-                continue
-            pts = [sole_corners(*(float(v) for v in poses[k, f]), sole)
-                   for f in range(2) if forces[k, f] > 5.0]
-            if pts:
-                out[k] = -float(polygon_violation(convex_hull(np.vstack(pts)), cop[k][None])[0])
+        """``cop_edge_margin`` and ``support_violation`` after the run
+        (:func:`contact_polygon_margins`)."""
+        margin, violation = contact_polygon_margins(
+            data["cop"], data["foot_forces"], data["sole_pose"], data["contact_planned"],
+            self.plan.sole)
+        data["cop_edge_margin"][:] = margin
+        data["support_violation"][:] = violation
 
     def _measured_hull(self, meas) -> np.ndarray | None:
         if self.sole_bodies is None:
@@ -765,7 +841,8 @@ class OnlineWalker:
             "dcm": (K, 2), "dcm_nominal": (K, 2), "q": (K, self.q.size), "jerk": (K, 2),
             "double_support": (K,), "ankle_tilt": (K, 2, 2), "dcm_error": (K, 2),
             "base_pose": (K, 7), "projectile": (K, 3), "sole_pose": (K, 2, 3),
-            "torque_ff": (K, n),
+            "torque_ff": (K, n), "contact_planned": (K, 2), "sole_tilt": (K, 2),
+            "support_violation": (K,),
         }
         pw = PlanWindows(Ts, H)
         log = {k: np.full(s, np.nan) for k, s in keys.items()}
@@ -932,8 +1009,11 @@ class OnlineWalker:
                 log["cop_violation"][k] = pw.support_violation(plan, k, meas.cop)
                 if self.sole_bodies is not None:
                     for f_, nm in enumerate(self.sole_bodies):
+                        R = self._body_rotation(nm)
                         log["sole_pose"][k, f_, :2] = sim.body_position(nm)[:2]
-                        log["sole_pose"][k, f_, 2] = self._body_yaw(nm)
+                        log["sole_pose"][k, f_, 2] = math.atan2(R[1, 0], R[0, 0])
+                        log["sole_tilt"][k, f_] = math.acos(min(1.0, max(-1.0, float(R[2, 2]))))
+            log["contact_planned"][k] = pw.feet_at(plan, k)[2]
             log["foot_forces"][k] = meas.foot_forces[:2]
             log["base_height"][k] = meas.base_height
             log["base_tilt"][k] = meas.base_tilt
@@ -1047,7 +1127,8 @@ class OnlineWalker:
                     "loop": t_loop, "postprocess": t_post, "ticks": k_end,
                     "plan_evaluations": pw.evaluations},
             joint_names=tuple(getattr(sim.physics, "joint_names", ())),
-            info={"generator": gen.name, "zc": zc, "Ts": Ts, "com_height": self.com_height},
+            info={"generator": gen.name, "zc": zc, "Ts": Ts, "com_height": self.com_height,
+                  "double_support": float(self.plan0.timing.double_support)},
         )
 
     def _launch(self, p: ProjectilePush) -> dict:
