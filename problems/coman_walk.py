@@ -81,6 +81,8 @@ class WalkScenario:
     torque_feedforward : bool, servo torque feed-forward from the inverse dynamics of the
         commanded motion (:class:`~robust_mpc.kinematics.dynamics.TorqueFeedForward`)
     feedforward_accel_filter : low-pass time constant of its accelerations [s]
+    sole_correction : gain of the compensation of the IK's horizontal sole residual (0: off;
+        see :class:`~robust_mpc.walking.online.OnlineWalker`)
     """
 
     robot: str = "coman"
@@ -120,6 +122,7 @@ class WalkScenario:
     ik_pelvis_weight: float = 1e-1
     torque_feedforward: bool = True
     feedforward_accel_filter: float = 0.02
+    sole_correction: float = 1.0
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -133,6 +136,9 @@ class WalkScenario:
                 "registry robots have no MuJoCo description here")
         if not 0 < self.physics_dt <= 0.001 + 1e-12:
             raise ProblemDefinitionError(f"physics_dt must be in (0, 1 ms] (got {self.physics_dt!r})")
+        if not 0.0 <= self.sole_correction <= 1.0:
+            raise ProblemDefinitionError(
+                f"sole_correction must be a gain in [0, 1] (got {self.sole_correction!r})")
 
     def replace(self, **changes: Any) -> WalkScenario:
         return dataclasses.replace(self, **changes)
@@ -257,7 +263,7 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
         pushes=pushes, fall_height=PELVIS_HEIGHT_THRESHOLD,
         sole_bodies=(robot.left_sole, robot.right_sole), ik_iterations=sc.ik_iterations,
         ankle=AnkleCompliance(enabled=sc.ankle_gain > 0, gain=max(sc.ankle_gain, 1e-9)),
-        torque_feedforward=tff)
+        torque_feedforward=tff, sole_correction=sc.sole_correction)
     return Context(scenario=sc, robot=robot, physics=physics, sim=sim, ik=ik, plan=plan,
                    generator=gen, walker=walker, push_height=push_h)
 
@@ -340,6 +346,7 @@ def metrics(log, ctx: Context, wall: float) -> dict:
         "cop_outside_support_polygon": int(sup_out.sum()),
         "cop_outside_support_polygon_not_transient": int((sup_out & ~trans).sum()),
         "cop_outside_support_polygon_max_mm": float(1e3 * np.max(np.where(sup_ok, sup, -np.inf))) if sup_ok.any() else None,
+        "cop_outside_support_polygon_max_not_transient_mm": float(1e3 * np.max(np.where(sup_out & ~trans, sup, 0.0))) if sup_ok.any() else None,
         "cop_edge_margin_min_mm": float(1e3 * np.nanmin(margin)) if np.isfinite(margin).any() else None,
         "single_support_samples": int(ss_edge.sum()),
         "single_support_cop_within_2mm_of_edge": int((margin[ss_edge] < 2e-3).sum()),

@@ -279,7 +279,8 @@ def run_physics(cfg: dict[str, Any]) -> dict[str, Any]:
     cop = m["cop_tracking_rms_mm"]
     return {
         "tracking_rms_mm": float(math.hypot(*cop)),
-        "support_violation_max_mm": m["cop_outside_max_not_transient_mm"],
+        # the support polygon of the soles in planned contact at their measured poses
+        "support_violation_max_mm": m["cop_outside_support_polygon_max_not_transient_mm"],
         "survived": not m["fallen"],
         "fallen": m["fallen"],
         "fall_time_s": m["fall_time"],
@@ -291,7 +292,8 @@ def run_physics(cfg: dict[str, Any]) -> dict[str, Any]:
         "steps_walked": m["steps_walked"],
         "steps_to_recover": m.get("steps_to_recover"),
         "step_length_change_max_m": m["step_length_change_max"],
-        "cop_outside_samples": m["cop_outside_planned_polygon"],
+        "cop_outside_samples": m["cop_outside_support_polygon_not_transient"],
+        "cop_outside_plan_world_samples": m["cop_outside_planned_polygon_not_transient"],
         "cop_samples": m["cop_samples"],
         "base_tilt_max_deg": m["base_tilt_max_deg"],
         "pelvis_height_min_m": m["pelvis_height_min"],

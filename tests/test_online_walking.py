@@ -205,9 +205,10 @@ def test_contact_polygon_margins_use_the_planned_contacts_at_the_measured_poses(
 def test_walk_without_push_keeps_the_cop_in_the_support_polygon():
     """Issue 6's first criterion, default gait without a push: 16 steps, no fall, pelvis
     above the threshold, the measured CoP inside the support polygon of the planned
-    contacts at the measured sole poses outside the contact-change transients (measured: 1
-    sample of 2270, 9.7 mm, at the closing step), and the stance sole never tipping
-    (measured: at most 1.8 degrees)."""
+    contacts at the measured sole poses outside the contact-change transients (measured: 7
+    samples of 2270, all at the closing step, whose swing sole lands 55 ms early), the stance
+    sole never tipping (measured: at most 0.8 degrees) and the feet landing on the plan
+    (measured steps 0.2484-0.2519 m; last footstep 0.1 mm off the plan in x)."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
@@ -219,6 +220,67 @@ def test_walk_without_push_keeps_the_cop_in_the_support_polygon():
     assert m["cop_samples"] > 2000
     assert m["cop_outside_support_polygon_not_transient"] <= 0.005 * m["cop_samples"]
     assert m["stance_sole_tilt_max_deg"] < 3.0
-    # the measured footsteps are where the feet landed: close to 0.25 m steps
+    # the measured footsteps are where the feet landed: 0.25 m steps, no drift from the plan
     L = np.asarray(m["step_lengths_measured"][:-1])
-    assert len(L) >= 14 and np.all(np.abs(L - 0.25) < 0.02)
+    assert len(L) >= 14 and np.all(np.abs(L - 0.25) < 0.005)
+    assert abs(m["footstep_placement_error_mm"][-2][0]) < 10.0
+
+
+@pytest.mark.parametrize("changes, match", [
+    ({"sole_correction": 1.5}, "sole_correction"),
+    ({"sole_correction": -0.1}, "sole_correction"),
+    ({"controller": "pid"}, "controller"),
+    ({"push": "kick"}, "push"),
+    ({"physics_dt": 0.002}, "physics_dt"),
+])
+def test_walk_scenario_rejects_bad_options_by_name(changes, match):
+    from robust_mpc.exceptions import ProblemDefinitionError
+    from robust_mpc.problems import coman_walk as cw
+
+    with pytest.raises(ProblemDefinitionError, match=match):
+        cw.WalkScenario(**changes)
+
+
+@pytest.mark.physics
+def test_online_walker_rejects_a_bad_sole_correction():
+    pytest.importorskip("mujoco")
+    from robust_mpc.exceptions import ProblemDefinitionError
+    from robust_mpc.problems import coman_walk as cw
+    from robust_mpc.walking.online import OnlineWalker
+
+    ctx = cw.build(cw.WalkScenario(n_steps=2, push="none", controller="preview"))
+    w = ctx.walker
+    kw = dict(joint_q_index=w.jq, q0=w.q, com_height=w.com_height)
+    for bad, match in ((2.0, "sole_correction must be"), (float("nan"), "sole_correction must be")):
+        with pytest.raises(ProblemDefinitionError, match=match):
+            OnlineWalker(ctx.sim, ctx.ik, ctx.plan, ctx.generator, sole_correction=bad, **kw)
+    with pytest.raises(ProblemDefinitionError, match="sole_correction_limit"):
+        OnlineWalker(ctx.sim, ctx.ik, ctx.plan, ctx.generator, sole_correction_limit=0.0, **kw)
+
+
+@pytest.mark.physics
+def test_sole_correction_lands_the_feet_where_the_plan_puts_them():
+    """Without the compensation of the IK's sole residual the swing sole lands 4-6 mm short
+    of each planned 0.25 m step and the feet drift from the plan; with it the measured steps
+    are 0.25 m to about 2 mm. Measured (4 steps): steps -5.8, -4.1, -4.5, -2.8 mm off without,
+    -1.6, +0.7, +0.3, +1.9 mm with; x error of the last advancing footstep -17.3 mm without,
+    +0.8 mm with; the correction peaks at 8 mm."""
+    pytest.importorskip("mujoco")
+    from robust_mpc.problems import coman_walk as cw
+
+    out = {}
+    for gain in (0.0, 1.0):
+        sc = cw.WalkScenario(n_steps=4, push="none", sole_correction=gain)
+        log, ctx, wall = cw.run(sc)
+        m = cw.metrics(log, ctx, wall)
+        assert not log.fallen, m["fall_reason"]
+        L = np.asarray(m["step_lengths_measured"])[:4]
+        assert len(L) == 4
+        out[gain] = (L - 0.25, m["footstep_placement_error_mm"][5][0])
+        if gain > 0:
+            assert np.nanmax(np.abs(log.sole_correction)) < 0.02     # inside its bound
+    short, drift = out[0.0]
+    exact, drift1 = out[1.0]
+    assert short.mean() < -0.003
+    assert np.all(np.abs(exact) < 0.003)
+    assert drift < -10.0 and abs(drift1) < 5.0

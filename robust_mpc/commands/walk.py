@@ -22,6 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-adaptation", action="store_true", help="fixed footsteps")
     parser.add_argument("--no-torque-feedforward", action="store_true",
                         help="servos without the inverse-dynamics torque feed-forward")
+    parser.add_argument("--no-sole-correction", action="store_true",
+                        help="no compensation of the IK's horizontal sole residual")
     parser.add_argument("--push", default="projectile", choices=("projectile", "impulse", "none"))
     parser.add_argument("--push-time", type=float, default=5.5, help="arrival time [s]")
     parser.add_argument("--push-height", type=float, default=None,
@@ -45,6 +47,7 @@ def scenario_from_args(args: argparse.Namespace):
         step_cycle=args.step_cycle, step_width=args.step_width, controller=args.controller,
         epsac_base=args.epsac_base, adaptation=not args.no_adaptation, push=args.push,
         torque_feedforward=not args.no_torque_feedforward,
+        sole_correction=0.0 if args.no_sole_correction else 1.0,
         push_time=args.push_time, push_height=args.push_height, push_speed=args.push_speed,
         push_mass=args.push_mass, push_impulse=args.push_impulse,
         push_direction=tuple(args.push_direction), duration=args.duration)

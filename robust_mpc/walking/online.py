@@ -721,6 +721,15 @@ class OnlineWalker:
         configurations) as a feed-forward, so that they do not have to deflect to produce
         them (a sole carries load when it is within 1 mm of the floor in the IK
         configuration; a double support is split by the model ZMP)
+    sole_correction : float in [0, 1], gain per tick of the compensation of the IK's
+        horizontal sole residual: the IK is a weighted least-squares compromise with its
+        posture task and leaves the soles a few millimetres off their targets (the swing
+        sole 5-6 mm short of the plan at touch-down, which the real robot accumulates into a
+        drift of the feet from the plan); each tick the last tick's residual (target minus
+        the sole's position in the IK solution, x and y) is added to the next targets, an
+        integrator that drives the residual to zero. 0 turns it off. The vertical residual is
+        left alone (it is the swing foot's clearance).
+    sole_correction_limit : bound of each component of the accumulated correction [m]
     """
 
     def __init__(self, simulator, ik, plan: GaitPlan, generator: CartTableGenerator, *,
@@ -734,7 +743,19 @@ class OnlineWalker:
                  ik_iterations: int = 2,
                  ankle: AnkleCompliance | None = None,
                  fast_ik: bool = True,
-                 torque_feedforward=None) -> None:
+                 torque_feedforward=None,
+                 sole_correction: float = 1.0,
+                 sole_correction_limit: float = 0.02) -> None:
+        sole_correction = float(sole_correction)
+        if not 0.0 <= sole_correction <= 1.0:
+            raise ProblemDefinitionError(
+                f"sole_correction must be a gain in [0, 1] (got {sole_correction})")
+        sole_correction_limit = float(sole_correction_limit)
+        if not (math.isfinite(sole_correction_limit) and sole_correction_limit > 0.0):
+            raise ProblemDefinitionError(
+                f"sole_correction_limit must be a positive length [m] (got {sole_correction_limit})")
+        self.sole_correction = sole_correction
+        self.sole_correction_limit = sole_correction_limit
         self.fast_ik = bool(fast_ik)
         self.torque_ff = torque_feedforward
         self.ankle = ankle or AnkleCompliance()
@@ -842,7 +863,7 @@ class OnlineWalker:
             "double_support": (K,), "ankle_tilt": (K, 2, 2), "dcm_error": (K, 2),
             "base_pose": (K, 7), "projectile": (K, 3), "sole_pose": (K, 2, 3),
             "torque_ff": (K, n), "contact_planned": (K, 2), "sole_tilt": (K, 2),
-            "support_violation": (K,),
+            "support_violation": (K,), "sole_correction": (K, 2, 2),
         }
         pw = PlanWindows(Ts, H)
         log = {k: np.full(s, np.nan) for k, s in keys.items()}
@@ -867,6 +888,12 @@ class OnlineWalker:
 
         if self.torque_ff is not None:
             self.torque_ff.reset()
+        import pinocchio as pin
+
+        sole_offset = np.zeros((2, 2))   # accumulated horizontal sole target correction
+        ik_model = self.ik.model
+        ik_data = ik_model.createData()
+        sole_frames = (self.ik.left_task.frame_id, self.ik.right_task.frame_id)
         t_loop0 = time.perf_counter()
         for k in range(K):
             t = k * Ts
@@ -1075,12 +1102,24 @@ class OnlineWalker:
             com_t = np.array([X[0, 0], X[1, 0], self.com_height])
             lpose = self._foot_pose(cmd[0], float(feet_yaw[0]), *tilt[0])
             rpose = self._foot_pose(cmd[1], float(feet_yaw[1]), *tilt[1])
+            lpose[:2, 3] += sole_offset[0]
+            rpose[:2, 3] += sole_offset[1]
             if self.fast_ik:
                 self.q = fast_ik_solve(self.ik, self.q, com=com_t, left=lpose, right=rpose,
                                        max_iterations=self.ik_iterations)
             else:
                 self.q = self.ik.solve(self.q, com=com_t, left=lpose, right=rpose,
                                        max_iterations=self.ik_iterations).q
+            log["sole_correction"][k] = sole_offset
+            if self.sole_correction > 0.0:
+                # integral action on the IK's horizontal sole residual (see the docstring)
+                pin.forwardKinematics(ik_model, ik_data, self.q)
+                for f, fid in enumerate(sole_frames):
+                    pin.updateFramePlacement(ik_model, ik_data, fid)
+                    res = cmd[f, :2] - ik_data.oMf[fid].translation[:2]
+                    sole_offset[f] += self.sole_correction * res
+                np.clip(sole_offset, -self.sole_correction_limit, self.sole_correction_limit,
+                        out=sole_offset)
             t_ik += time.perf_counter() - t0
             qt = self.q[self.jq]
             log["q_target"][k] = qt
