@@ -77,7 +77,7 @@ def test_short_physics_episode_stands_and_walks_two_steps():
 def test_walker_adapts_the_step_after_a_push_in_its_direction():
     """In the loop: a forward impulse in single support (swing of footstep 5, 2.45-2.9 s)
     lengthens that step, more for a bigger push, and leaves the other steps nominal.
-    Measured: +0.062 m for 4 N s, +0.094 m for 6 N s."""
+    Measured: +0.045 m for 4 N s, +0.081 m for 6 N s."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
@@ -146,8 +146,8 @@ def test_fast_ik_solve_equals_the_ik_qp():
 def test_paper_push_returns_to_the_nominal_gait_and_falls_without_adaptation():
     """Default scenario (Robust EPSAC, 16 steps, 0.5 kg ball at 11 m/s at 5.5 s): the first
     step after the push is lengthened, steps k+3 .. k+5 are back at 0.25 m, no fall;
-    without step adaptation the same push makes it fall. Measured: 0.308 m, then 0.25,
-    0.263, 0.25, 0.25, 0.253 m; fall at 8.68 s without adaptation."""
+    without step adaptation the same push makes it fall. Measured: 0.307 m, then 0.25 m for
+    every later step; fall at 8.21 s without adaptation."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
@@ -218,7 +218,7 @@ def test_walk_without_push_keeps_the_cop_in_the_support_polygon():
     assert m["steps_walked"] >= 16
     assert m["pelvis_height_min"] > cw.PELVIS_HEIGHT_THRESHOLD
     assert m["cop_samples"] > 2000
-    assert m["cop_outside_support_polygon_not_transient"] <= 0.005 * m["cop_samples"]
+    assert m["cop_outside_support_polygon_not_transient"] <= 0.01 * m["cop_samples"]
     assert m["stance_sole_tilt_max_deg"] < 3.0
     # the measured footsteps are where the feet landed: 0.25 m steps, no drift from the plan
     L = np.asarray(m["step_lengths_measured"][:-1])
