@@ -478,7 +478,8 @@ class WalkLog:
     signed distance of the CoP to the hull of the soles in planned contact at their measured
     poses (>0 outside), ``contact_planned`` (K, 2) planned contact flags (1 = in contact),
     ``sole_tilt`` (K, 2) angle of each sole's normal from the vertical [rad],
-    ``sole_pose`` (K, 2, 3) measured sole ``(x, y, yaw)``, ``foot_forces`` (K, 2),
+    ``sole_pose`` (K, 2, 3) measured sole ``(x, y, yaw)``, ``sole_correction`` (K, 2, 2)
+    the horizontal offset added to each sole's IK target, ``foot_forces`` (K, 2),
     ``base_height`` (K,), ``base_tilt`` (K,), ``q_target`` / ``q_measured`` (K, n),
     ``feet_command`` (K, 2, 3), ``next_step_length`` (K,) and ``next_step_width`` (K,)
     of the footstep to land next relative to the stance foot, ``dcm`` (K, 2) measured,
