@@ -90,10 +90,47 @@ def _cart_table_setup(cfg: dict[str, Any]):
     return ct, params, conf
 
 
+def _preview_run(ct, params, ref_all, traj, X, K, kicks, noise, rng, c_p, divergence):
+    """Kajita preview control on the two cart-table axes with the scenario's pushes and
+    measurement noise, timing each step: ``(PreviewResult, step times, samples, diverged)``."""
+    from robust_mpc.walking.preview import PreviewController, PreviewResult
+
+    gains = ct.preview_gains(params)
+    prev = PreviewController(gains, n_axes=2)
+    pad = np.vstack([ref_all, np.repeat(ref_all[-1:], gains.NL + 1, axis=0)])
+    Ts = params.Ts
+    Ad = np.array([[1.0, Ts, Ts**2 / 2], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
+    bd = np.array([Ts**3 / 6, Ts**2 / 2, Ts])
+    states, jerks, times = np.zeros((K, 2, 3)), np.zeros((K, 2)), np.zeros(K)
+    diverged, n = False, K
+    for k in range(K):
+        if k in kicks:
+            X = X.copy()
+            X[:, 1] += kicks[k]
+        states[k] = X
+        zmp = X[:, 0] - c_p * X[:, 2]
+        if np.any(np.abs(zmp - ref_all[k]) > divergence) or not np.all(np.isfinite(X)):
+            diverged, n = True, k
+            break
+        Xm = X
+        if noise > 0.0:
+            Xm = X.copy()
+            Xm[:, 0] += noise * rng.standard_normal(2)
+        t0 = time.perf_counter()
+        u = prev.step(Xm, Xm[:, 0] - c_p * Xm[:, 2], pad[k:k + gains.NL + 1])
+        times[k] = time.perf_counter() - t0
+        jerks[k] = u
+        X = X @ Ad.T + np.asarray(u)[:, None] * bd
+    n = max(n, 1)
+    st = states[:n]
+    res = PreviewResult(t=traj.t[:n], state=st, zmp=st[..., 0] - c_p * st[..., 2],
+                        zmp_reference=ref_all[:n], jerk=jerks[:n], plant_zc=params.zc_plant)
+    return res, times[:n], n, diverged
+
+
 def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
     """One cart-table walk of a validated scenario; flat metrics."""
-    from robust_mpc.walking.preview import PreviewController, PreviewResult
-    from robust_mpc.walking.zmp_mpc import WalkingResult, dcm_reference, walking_metrics
+    from robust_mpc.walking.zmp_mpc import simulate_walking, walking_metrics
 
     ct, params, conf = _cart_table_setup(cfg)
     sim, dist = cfg["simulation"], cfg["disturbance"]
@@ -113,69 +150,21 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
             kicks[k] = kicks.get(k, np.zeros(2)) + dv
     rng = np.random.default_rng(cfg["scenario"]["seed"])
     noise = float(dist["measurement_noise"])
-    Ts, grav = params.Ts, params.g
-    Ad = np.array([[1.0, Ts, Ts**2 / 2], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
-    bd = np.array([Ts**3 / 6, Ts**2 / 2, Ts])
-    c_p = params.zc_plant / grav
+    Ts = params.Ts
+    c_p = params.zc_plant / params.g
     X = np.zeros((2, 3))
     X[:, 0] = ref_all[0]
 
     if conf is None:
-        gains = ct.preview_gains(params)
-        prev = PreviewController(gains, n_axes=2)
-        pad = np.vstack([ref_all, np.repeat(ref_all[-1:], gains.NL + 1, axis=0)])
-        ctrl = None
+        res, times, n, diverged = _preview_run(ct, params, ref_all, traj, X, K, kicks, noise, rng,
+                                               c_p, sim["divergence"])
+        counts: dict[str, int] = {}
     else:
         ctrl = ct.build_controller(conf, params)
-        ctrl.reset(X)
-        dcm_ref = dcm_reference(ref_all, Ts, zc=ctrl.zc, g=ctrl.g) if ctrl.dcm_output else None
-
-    states, jerks, raw = np.zeros((K, 2, 3)), np.zeros((K, 2)), np.zeros((K, 2))
-    times, axis_times, slack = np.zeros(K), np.zeros((K, 2)), np.zeros((K, 2))
-    sat = np.zeros((K, 2), dtype=bool)
-    counts: dict[str, int] = {}
-    diverged, n = False, K
-    for k in range(K):
-        if k in kicks:
-            X = X.copy()
-            X[:, 1] += kicks[k]
-        states[k] = X
-        zmp = X[:, 0] - c_p * X[:, 2]
-        if np.any(np.abs(zmp - ref_all[k]) > sim["divergence"]) or not np.all(np.isfinite(X)):
-            diverged, n = True, k
-            break
-        Xm = X
-        if noise > 0.0:
-            Xm = X.copy()
-            Xm[:, 0] += noise * rng.standard_normal(2)
-        zm = Xm[:, 0] - c_p * Xm[:, 2]
-        t0 = time.perf_counter()
-        if ctrl is None:
-            u = prev.step(Xm, zm, pad[k:k + gains.NL + 1])
-            times[k] = time.perf_counter() - t0
-            raw[k] = u
-        else:
-            u, info = ctrl.step(k, Xm, zm, traj, dcm_ref)
-            times[k] = time.perf_counter() - t0
-            for a, r in enumerate(info["results"]):
-                axis_times[k, a] = r.solve_time
-                slack[k, a] = float(np.max(r.slack, initial=0.0))
-                counts[r.status.value] = counts.get(r.status.value, 0) + 1
-            raw[k], sat[k] = info["u_unsaturated"], info["saturated"]
-        jerks[k] = u
-        X = X @ Ad.T + np.asarray(u)[:, None] * bd
-    n = max(n, 1)
-    st = states[:n]
-    zmp_all = st[..., 0] - c_p * st[..., 2]
-    if ctrl is None:
-        res: Any = PreviewResult(t=traj.t[:n], state=st, zmp=zmp_all, zmp_reference=ref_all[:n],
-                                 jerk=jerks[:n], plant_zc=params.zc_plant)
-    else:
-        res = WalkingResult(t=traj.t[:n], state=st, zmp=zmp_all, zmp_reference=ref_all[:n],
-                            zmp_bounds=traj.zmp_bounds[:n], jerk=jerks[:n], jerk_unsaturated=raw[:n],
-                            step_time=times[:n], axis_step_time=axis_times[:n], slack=slack[:n],
-                            saturated=sat[:n], status_counts=counts, plant_zc=params.zc_plant,
-                            diverged=diverged)
+        res = simulate_walking(ctrl, traj, plant_zc=params.zc_plant, x0=X, n_samples=K,
+                               divergence=sim["divergence"], velocity_kicks=kicks,
+                               measurement_noise=noise, rng=rng)
+        times, n, diverged, counts = res.step_time, len(res.t), res.diverged, res.status_counts
     met = walking_metrics(res, plan)
     out: dict[str, Any] = {
         "tracking_rms_mm": 1e3 * met["zmp_rms_m"],
@@ -198,7 +187,7 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
         "model_zc_m": params.zc_model,
         "plant_zc_m": params.zc_plant,
     }
-    if ctrl is not None:
+    if conf is not None:
         out.update({
             "time_axis_step_median_ms": met["axis_step_median_ms"],
             "time_axis_step_p99_ms": met["axis_step_p99_ms"],

@@ -641,7 +641,10 @@ class Epsac:
         return lbx, ubx, lba, uba
 
     def _output_rows(self, ybase: np.ndarray, ylo: np.ndarray, yhi: np.ndarray):
-        """Candidate rows (A, lba, uba) of the output constraints over the horizon (nominal G)."""
+        """Candidate rows (A, lba, uba) of the output constraints over the horizon (nominal G);
+        no rows when the controller has no output constraints in its QP."""
+        if not self._has_out_rows:
+            return np.zeros((0, self._nz)), np.zeros(0), np.zeros(0)
         G = self._G
         nrow = G.shape[0]
         key = (id(G), self.output_constraints)
@@ -717,10 +720,7 @@ class Epsac:
                                   SolveStatus.OPTIMAL, "unconstrained optimum satisfies every constraint", 0, 0.0)
         H, g = self._qp_gradient(e)
         A_s = self._static_rows()
-        if self._has_out_rows:
-            A_c, lba_c, uba_c = self._output_rows(ybase, ylo, yhi)
-        else:
-            A_c, lba_c, uba_c = np.zeros((0, self._nz)), np.zeros(0), np.zeros(0)
+        A_c, lba_c, uba_c = self._output_rows(ybase, ylo, yhi)
         m_c = A_c.shape[0]
         capacity = min(m_c, max(3 * self._nz, 24))
         if self.screening and m_c > capacity:
@@ -882,10 +882,7 @@ class Epsac:
             owner, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx = self._last_parts
             H, g = owner._qp_gradient(e)
             A_s = owner._static_rows()
-            if owner._has_out_rows:
-                A_c, lba_c, uba_c = owner._output_rows(ybase, ylo, yhi)
-            else:
-                A_c, lba_c, uba_c = np.zeros((0, owner._nz)), np.zeros(0), np.zeros(0)
+            A_c, lba_c, uba_c = owner._output_rows(ybase, ylo, yhi)
             self._last_qp = {"H": H, "g": g, "A": np.vstack([A_s, A_c]), "lba": np.concatenate([lba_s, lba_c]),
                              "uba": np.concatenate([uba_s, uba_c]), "lbx": lbx, "ubx": ubx}
         return self._last_qp or {}

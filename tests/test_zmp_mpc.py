@@ -109,3 +109,30 @@ def test_eq16_saturation_keeps_the_next_acceleration_in_bounds():
     assert r.saturated.any()
     m_ = walking_metrics(r, plan)
     assert m_["saturated_samples"] > 0 and m_["samples"] == len(r.t)
+
+
+def test_simulate_walking_pushes_and_measurement_noise():
+    """A velocity kick shows in the plant state at its sample and changes the run; noise
+    reaches only what the controller sees (the plant starts identical, the jerks differ) and
+    is reproducible with a seeded generator; bad inputs are named."""
+    tr = walking_plan(2, step_width=0.145).sample(TS)
+    m = cart_table_model(0.41, TS)
+
+    def run(**kw):
+        z = ZmpEpsac([Epsac(m, 100, Nu=3, structure="realigned") for _ in range(2)], zc=0.41)
+        return simulate_walking(z, tr, plant_zc=0.41, n_samples=120, **kw)
+
+    base = run()
+    kicked = run(velocity_kicks={50: [0.1, -0.05]})
+    np.testing.assert_allclose(kicked.state[:50], base.state[:50])
+    np.testing.assert_allclose(kicked.state[50, :, 1] - base.state[50, :, 1], [0.1, -0.05], atol=1e-12)
+    assert np.abs(kicked.jerk[50:] - base.jerk[50:]).max() > 1e-3
+    noisy = run(measurement_noise=0.002, rng=np.random.default_rng(3))
+    again = run(measurement_noise=0.002, rng=np.random.default_rng(3))
+    np.testing.assert_array_equal(noisy.jerk, again.jerk)
+    np.testing.assert_allclose(noisy.state[0], base.state[0])
+    assert np.abs(noisy.jerk - base.jerk).max() > 1e-3
+    with pytest.raises(ProblemDefinitionError, match="measurement_noise"):
+        run(measurement_noise=-1.0)
+    with pytest.raises(ProblemDefinitionError, match="velocity_kicks"):
+        run(velocity_kicks={10: [0.1, np.nan]})

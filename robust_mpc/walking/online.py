@@ -801,7 +801,7 @@ class OnlineWalker:
         R = self._body_rotation(name)
         return math.atan2(R[1, 0], R[0, 0])
 
-    def _edge_margins(self, data: dict) -> None:
+    def _contact_margins(self, data: dict) -> None:
         """``cop_edge_margin`` and ``support_violation`` after the run
         (:func:`contact_polygon_margins`)."""
         margin, violation = contact_polygon_margins(
@@ -1149,7 +1149,7 @@ class OnlineWalker:
         t_loop = time.perf_counter() - t_loop0
         t0 = time.perf_counter()
         data = {key: val[:k_end] for key, val in log.items()}
-        self._edge_margins(data)
+        self._contact_margins(data)
         t_post = time.perf_counter() - t0
         hit = getattr(sim, "projectile_hit", None)
         if hit is not None:

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -427,6 +427,9 @@ def simulate_walking(
     x0: np.ndarray | None = None,
     n_samples: int | None = None,
     divergence: float = 1.0,
+    velocity_kicks: Mapping[int, Any] | None = None,
+    measurement_noise: float = 0.0,
+    rng: np.random.Generator | None = None,
 ) -> WalkingResult:
     """Run ``controller`` on two cart-table plants of height ``plant_zc``.
 
@@ -438,6 +441,11 @@ def simulate_walking(
     x0 : (2, 3) array or None, initial plant state; None: at rest on the first reference
     n_samples : int or None, number of samples to run (None: the whole plan)
     divergence : float, the run stops (``diverged=True``) when the ZMP error exceeds it [m]
+    velocity_kicks : mapping ``{sample: (2,) velocity change}`` or None: pushes, added to the
+        plant's COM velocity (x, y) before that sample [m/s]
+    measurement_noise : float, standard deviation of the Gaussian noise on the COM position
+        the controller sees (and its ZMP from it); the plant is not affected [m]
+    rng : numpy Generator for the noise (None: ``default_rng()``)
 
     Returns
     -------
@@ -451,6 +459,12 @@ def simulate_walking(
     divergence = _v.positive("divergence", divergence, " m")
     K = trajectory.n_samples if n_samples is None else min(_v.integer_at_least("n_samples", n_samples, 1),
                                                            trajectory.n_samples)
+    noise = float(measurement_noise)
+    if not (math.isfinite(noise) and noise >= 0.0):
+        raise ProblemDefinitionError(f"measurement_noise must be a finite value >= 0 m (got {measurement_noise!r})")
+    kicks = {int(k): _v.finite_array("velocity_kicks", v, shape=(2,)) for k, v in (velocity_kicks or {}).items()}
+    if noise > 0.0 and rng is None:
+        rng = np.random.default_rng()
     ref_all = trajectory.zmp_reference
     if x0 is None:
         X = np.zeros((2, 3))
@@ -474,13 +488,21 @@ def simulate_walking(
     diverged = False
     n = K
     for k in range(K):
+        if k in kicks:
+            X = X.copy()
+            X[:, 1] += kicks[k]
         states[k] = X
         zmp = X[:, 0] - c_p * X[:, 2]
         if np.any(np.abs(zmp - ref_all[k]) > divergence) or not np.all(np.isfinite(X)):
             diverged, n = True, k
             break
+        Xm = X
+        if noise > 0.0:
+            Xm = X.copy()
+            Xm[:, 0] += noise * rng.standard_normal(2)
+            zmp = Xm[:, 0] - c_p * Xm[:, 2]
         t0 = time.perf_counter()
-        u, info = controller.step(k, X, zmp, trajectory, dcm_ref)
+        u, info = controller.step(k, Xm, zmp, trajectory, dcm_ref)
         times[k] = time.perf_counter() - t0
         for a, r in enumerate(info["results"]):
             axis_times[k, a] = r.solve_time
