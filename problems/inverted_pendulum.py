@@ -335,7 +335,7 @@ def run_metrics(result: Any, scenario: StudyScenario, controller_: Epsac) -> dic
     """The study's metrics of one closed-loop run (cart position = plant state 0)."""
     t = np.asarray(result.t)
     X = np.asarray(result.x)
-    cart, phi = X[1:, 0], X[1:, 2]  # state after each applied input, at t + Ts
+    cart = X[1:, 0]  # cart position after each applied input, at t + Ts
     tt = t + TS
     u = np.asarray(result.u)[:, 0]
     du = np.diff(np.concatenate([[0.0], u]))

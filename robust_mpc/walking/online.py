@@ -20,8 +20,8 @@ Step adaptation (capture point / DCM). With ``omega = sqrt(g / zc)`` and the DCM
 touch-down gives ``xi_td = p_s + (xi - p_s) exp(omega T)``. Keeping the nominal DCM offset at
 touch-down moves the next footstep by ``exp(omega T) (xi - xi_nom)`` (eq. A2 of
 :mod:`robust_mpc.walking.step_adaptation`), where ``xi_nom`` is the DCM of the undisturbed
-gait (a nominal cart-table run on the nominal plan, translated by the adjustments already
-committed at earlier touch-downs). A soft dead band ``d`` keeps the nominal gait when the
+gait (a nominal cart-table run on the nominal plan), both taken relative to their stance
+foot, so that adjustments made at earlier touch-downs are no error. A soft dead band ``d`` keeps the nominal gait when the
 robot is not disturbed: ``delta <- sign(delta) max(|delta| - d, 0)`` per axis. The result is
 clipped in the stance frame by :class:`~robust_mpc.walking.step_adaptation.StepLimits`. The
 following footsteps are translated with the adapted one, so the step after it has the
@@ -57,7 +57,7 @@ import numpy as np
 from ..exceptions import ProblemDefinitionError
 from .cart_table import GRAVITY, CartTable, jerk_bounds
 from .gait import GaitPlan
-from .preview import design_preview_controller, preview_jerk_sequence, PreviewController
+from .preview import design_preview_controller, PreviewController
 from .step_adaptation import StepLimits, adapt_next_footstep
 from .support import convex_hull, polygon_violation, sole_corners
 
@@ -869,8 +869,6 @@ class OnlineWalker:
         pw = PlanWindows(Ts, H)
         log = {k: np.full(s, np.nan) for k, s in keys.items()}
         touchdowns: list = []
-        committed = np.zeros(2)          # translation committed at the last touch-down
-        shift_by_step: dict[int, np.ndarray] = {}
         plan_committed = plan            # plan at the start of the current swing
         current_swing: int | None = None
         pushes = sorted(self.pushes, key=lambda p: getattr(p, "t_hit", getattr(p, "t", 0.0)))
@@ -1011,9 +1009,6 @@ class OnlineWalker:
             if not swinging and current_swing is not None:
                 # touch-down of current_swing happened at the end of its swing phase
                 j = current_swing
-                moved = np.array(plan.footsteps[j].pose[:2]) - fs_nominal[j, :2]
-                committed = moved.copy()
-                shift_by_step[j] = moved
                 touchdowns.append((ph.t_start, j, float(plan.footsteps[j].x), float(plan.footsteps[j].y)))
                 current_swing = None
             ref, bnd = pw.windows(plan, k)
