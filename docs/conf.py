@@ -62,8 +62,10 @@ suppress_warnings = ["ref.python"]
 html_theme = "alabaster"
 html_title = f"robust-mpc {__version__}"
 html_static_path: list[str] = []
-html_theme_options = {"description": "EPSAC and Robust EPSAC MPC on CasADi; COMAN walking",
-                      "fixed_sidebar": True}
+html_theme_options = {
+    "description": "EPSAC and Robust EPSAC MPC on CasADi; COMAN walking",
+    "fixed_sidebar": True,
+}
 
 
 _NOT_A_PARAMETER = re.compile(r"^:param ((?:[^:]|:[a-z]+:`)*\s(?:[^:]|:[a-z]+:`)*):\s*$")

@@ -118,7 +118,9 @@ class CartTableParams:
             if not (isinstance(val, (int, float)) and val > 0):
                 raise ProblemDefinitionError(f"{name} must be > 0 (got {val!r})")
         if not (isinstance(self.N2, int) and isinstance(self.Nu, int) and 1 <= self.Nu <= self.N2):
-            raise ProblemDefinitionError(f"N2 and Nu must be integers with 1 <= Nu <= N2 (got Nu={self.Nu!r}, N2={self.N2!r})")
+            raise ProblemDefinitionError(
+                f"N2 and Nu must be integers with 1 <= Nu <= N2 (got Nu={self.Nu!r}, N2={self.N2!r})"
+            )
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -130,7 +132,9 @@ PARAMS = CartTableParams()
 
 def model(params: CartTableParams = PARAMS, *, zc: float | None = None, dcm_output: bool = False):
     """Prediction model (``zc = params.zc_model`` by default) as a LinearModel."""
-    return cart_table_model(params.zc_model if zc is None else zc, params.Ts, g=params.g, dcm_output=dcm_output)
+    return cart_table_model(
+        params.zc_model if zc is None else zc, params.Ts, g=params.g, dcm_output=dcm_output
+    )
 
 
 def plant_zc(kind: str, params: CartTableParams = PARAMS) -> float:
@@ -144,8 +148,12 @@ def plant_zc(kind: str, params: CartTableParams = PARAMS) -> float:
 
 def gait_plan(params: CartTableParams = PARAMS) -> GaitPlan:
     """The straight walk of the study."""
-    timing = GaitTiming(step_cycle=params.step_cycle, double_support_fraction=params.double_support_fraction)
-    return walking_plan(params.n_steps, step_length=params.step_length, step_width=params.step_width, timing=timing)
+    timing = GaitTiming(
+        step_cycle=params.step_cycle, double_support_fraction=params.double_support_fraction
+    )
+    return walking_plan(
+        params.n_steps, step_length=params.step_length, step_width=params.step_width, timing=timing
+    )
 
 
 def trajectory(params: CartTableParams = PARAMS) -> GaitTrajectory:
@@ -155,8 +163,14 @@ def trajectory(params: CartTableParams = PARAMS) -> GaitTrajectory:
 
 def preview_gains(params: CartTableParams = PARAMS) -> PreviewGains:
     """Kajita's preview controller on the model's ``zc``."""
-    return design_preview_controller(params.zc_model, params.Ts, Qe=params.Qe, R=params.R,
-                                     preview_time=params.preview_time, g=params.g)
+    return design_preview_controller(
+        params.zc_model,
+        params.Ts,
+        Qe=params.Qe,
+        R=params.R,
+        preview_time=params.preview_time,
+        g=params.g,
+    )
 
 
 @dataclass(frozen=True)
@@ -190,52 +204,140 @@ class Configuration:
 
     def __post_init__(self) -> None:
         if self.controller not in ("epsac", "robust"):
-            raise ProblemDefinitionError(f"controller must be 'epsac' or 'robust' (got {self.controller!r})")
+            raise ProblemDefinitionError(
+                f"controller must be 'epsac' or 'robust' (got {self.controller!r})"
+            )
         if self.moves not in ("epsac", "blocking", "laguerre"):
-            raise ProblemDefinitionError(f"moves must be 'epsac', 'blocking' or 'laguerre' (got {self.moves!r})")
+            raise ProblemDefinitionError(
+                f"moves must be 'epsac', 'blocking' or 'laguerre' (got {self.moves!r})"
+            )
         if self.controller == "robust" and self.moves != "epsac":
             raise ProblemDefinitionError(
-                f"controller='robust' (the eq. 12 map) needs moves='epsac' (got moves={self.moves!r})")
+                f"controller='robust' (the eq. 12 map) needs moves='epsac' (got moves={self.moves!r})"
+            )
 
 
 _P = Configuration
 #: the study's configurations (metrics.json keys = names)
 CONFIGURATIONS: tuple[Configuration, ...] = (
-    _P("paper/epsac/unconstrained", description="paper: EPSAC, hold base, 10 moves, no constraint", tags=("paper",)),
-    _P("paper/epsac/constrained", saturation="eq16", description="paper: EPSAC + eq. (16) saturation", tags=("paper",)),
-    _P("paper/robust/unconstrained", controller="robust", description="paper: Robust EPSAC, no constraint",
-       tags=("paper",)),
-    _P("paper/robust/constrained", controller="robust", saturation="eq16",
-       description="paper: Robust EPSAC + eq. (16) saturation", tags=("paper",)),
-    _P("paper/epsac/constrained/soft-0.03", saturation="eq16", zmp_bounds="reference",
-       description="paper EPSAC + eq. (16) + soft +/-0.03 m ZMP bound around the reference in the QP",
-       tags=("paper",)),
-    _P("paper/robust/constrained/soft-0.03", controller="robust", saturation="eq16", zmp_bounds="reference",
-       description="paper Robust EPSAC + eq. (16) + soft +/-0.03 m bound in the QP", tags=("paper",)),
-    _P("add/shifted-base", base="shifted", description="paper EPSAC + shifted previous optimal sequence as u_base"),
-    _P("add/move-blocking", moves="blocking", description="paper EPSAC + 10 blocks spread over the horizon"),
+    _P(
+        "paper/epsac/unconstrained",
+        description="paper: EPSAC, hold base, 10 moves, no constraint",
+        tags=("paper",),
+    ),
+    _P(
+        "paper/epsac/constrained",
+        saturation="eq16",
+        description="paper: EPSAC + eq. (16) saturation",
+        tags=("paper",),
+    ),
+    _P(
+        "paper/robust/unconstrained",
+        controller="robust",
+        description="paper: Robust EPSAC, no constraint",
+        tags=("paper",),
+    ),
+    _P(
+        "paper/robust/constrained",
+        controller="robust",
+        saturation="eq16",
+        description="paper: Robust EPSAC + eq. (16) saturation",
+        tags=("paper",),
+    ),
+    _P(
+        "paper/epsac/constrained/soft-0.03",
+        saturation="eq16",
+        zmp_bounds="reference",
+        description="paper EPSAC + eq. (16) + soft +/-0.03 m ZMP bound around the reference in the QP",
+        tags=("paper",),
+    ),
+    _P(
+        "paper/robust/constrained/soft-0.03",
+        controller="robust",
+        saturation="eq16",
+        zmp_bounds="reference",
+        description="paper Robust EPSAC + eq. (16) + soft +/-0.03 m bound in the QP",
+        tags=("paper",),
+    ),
+    _P(
+        "add/shifted-base",
+        base="shifted",
+        description="paper EPSAC + shifted previous optimal sequence as u_base",
+    ),
+    _P(
+        "add/move-blocking",
+        moves="blocking",
+        description="paper EPSAC + 10 blocks spread over the horizon",
+    ),
     _P("add/laguerre", moves="laguerre", description="paper EPSAC + 10 Laguerre functions"),
-    _P("add/terminal-dcm", terminal="dcm", description="paper EPSAC + terminal DCM row (soft, 1e6)"),
+    _P(
+        "add/terminal-dcm", terminal="dcm", description="paper EPSAC + terminal DCM row (soft, 1e6)"
+    ),
     _P("add/alpha", alpha=0.9, description="paper EPSAC + reference filter alpha = 0.9"),
-    _P("add/preview-feedforward", base="preview", description="paper EPSAC + preview-control roll-out as u_base"),
-    _P("add/support-bounds", zmp_bounds="support", description="paper EPSAC + soft support bounds over the horizon"),
-    _P("add/move-blocking+terminal-dcm", moves="blocking", terminal="dcm",
-       description="move blocking + terminal DCM row"),
-    _P("add/support-bounds-0.5s", zmp_bounds="support", bound_rows=100,
-       description="paper EPSAC + soft support bounds over the first 0.5 s"),
-    _P("combo/blocking+bounds", moves="blocking", zmp_bounds="support",
-       description="move blocking + soft support bounds over the whole horizon", tags=("combo",)),
-    _P("combo/blocking+bounds-0.5s+eq16", moves="blocking", zmp_bounds="support", bound_rows=100, saturation="eq16",
-       description="move blocking + soft support bounds over the first 0.5 s + eq. (16), no feed-forward",
-       tags=("combo", "best")),
-    _P("combo/feedforward+bounds+eq16", base="preview", zmp_bounds="support", saturation="eq16",
-       description="preview u_base + paper moves + support bounds + eq. (16)", tags=("combo", "best")),
-    _P("combo/robust/feedforward+bounds+eq16", controller="robust", base="preview", zmp_bounds="support",
-       saturation="eq16", description="Robust EPSAC + preview u_base + support bounds + eq. (16)",
-       tags=("combo", "best")),
-    _P("combo/feedforward+bounds+eq16/independent", base="preview", zmp_bounds="support", saturation="eq16",
-       structure="independent", description="as combo/feedforward+bounds+eq16 with the independent model",
-       tags=("combo",)),
+    _P(
+        "add/preview-feedforward",
+        base="preview",
+        description="paper EPSAC + preview-control roll-out as u_base",
+    ),
+    _P(
+        "add/support-bounds",
+        zmp_bounds="support",
+        description="paper EPSAC + soft support bounds over the horizon",
+    ),
+    _P(
+        "add/move-blocking+terminal-dcm",
+        moves="blocking",
+        terminal="dcm",
+        description="move blocking + terminal DCM row",
+    ),
+    _P(
+        "add/support-bounds-0.5s",
+        zmp_bounds="support",
+        bound_rows=100,
+        description="paper EPSAC + soft support bounds over the first 0.5 s",
+    ),
+    _P(
+        "combo/blocking+bounds",
+        moves="blocking",
+        zmp_bounds="support",
+        description="move blocking + soft support bounds over the whole horizon",
+        tags=("combo",),
+    ),
+    _P(
+        "combo/blocking+bounds-0.5s+eq16",
+        moves="blocking",
+        zmp_bounds="support",
+        bound_rows=100,
+        saturation="eq16",
+        description="move blocking + soft support bounds over the first 0.5 s + eq. (16), no feed-forward",
+        tags=("combo", "best"),
+    ),
+    _P(
+        "combo/feedforward+bounds+eq16",
+        base="preview",
+        zmp_bounds="support",
+        saturation="eq16",
+        description="preview u_base + paper moves + support bounds + eq. (16)",
+        tags=("combo", "best"),
+    ),
+    _P(
+        "combo/robust/feedforward+bounds+eq16",
+        controller="robust",
+        base="preview",
+        zmp_bounds="support",
+        saturation="eq16",
+        description="Robust EPSAC + preview u_base + support bounds + eq. (16)",
+        tags=("combo", "best"),
+    ),
+    _P(
+        "combo/feedforward+bounds+eq16/independent",
+        base="preview",
+        zmp_bounds="support",
+        saturation="eq16",
+        structure="independent",
+        description="as combo/feedforward+bounds+eq16 with the independent model",
+        tags=("combo",),
+    ),
 )
 
 
@@ -244,7 +346,9 @@ def configuration(name: str) -> Configuration:
     for c in CONFIGURATIONS:
         if c.name == name:
             return c
-    raise ProblemDefinitionError(f"unknown configuration {name!r}; known: {', '.join(c.name for c in CONFIGURATIONS)}")
+    raise ProblemDefinitionError(
+        f"unknown configuration {name!r}; known: {', '.join(c.name for c in CONFIGURATIONS)}"
+    )
 
 
 def _parameterization(cfg: Configuration, params: CartTableParams) -> InputParameterization:
@@ -255,8 +359,14 @@ def _parameterization(cfg: Configuration, params: CartTableParams) -> InputParam
     return EpsacMoves(params.Nu)
 
 
-def build_controller(cfg: Configuration, params: CartTableParams = PARAMS, *, solver: str | None = None,
-                     unconstrained_first: bool = True, **epsac_kw: Any) -> ZmpEpsac:
+def build_controller(
+    cfg: Configuration,
+    params: CartTableParams = PARAMS,
+    *,
+    solver: str | None = None,
+    unconstrained_first: bool = True,
+    **epsac_kw: Any,
+) -> ZmpEpsac:
     """The two-axis controller of a configuration.
 
     Parameters
@@ -287,15 +397,29 @@ def build_controller(cfg: Configuration, params: CartTableParams = PARAMS, *, so
     kw["unconstrained_first"] = unconstrained_first
     cls: type[Epsac] = RobustEpsac if cfg.controller == "robust" else Epsac
     ctrls = [cls(m, params.N2, **kw) for _ in range(2)]
-    return ZmpEpsac(ctrls, zc=params.zc_model, g=params.g, base=cfg.base, saturation=cfg.saturation,
-                    zmp_bounds=cfg.zmp_bounds, bound_margin=params.soft_bound, bound_rows=cfg.bound_rows,
-                    terminal=cfg.terminal,
-                    preview=preview_gains(params) if cfg.base == "preview" else None)
+    return ZmpEpsac(
+        ctrls,
+        zc=params.zc_model,
+        g=params.g,
+        base=cfg.base,
+        saturation=cfg.saturation,
+        zmp_bounds=cfg.zmp_bounds,
+        bound_margin=params.soft_bound,
+        bound_rows=cfg.bound_rows,
+        terminal=cfg.terminal,
+        preview=preview_gains(params) if cfg.base == "preview" else None,
+    )
 
 
-def run_configuration(cfg: Configuration, plant: str = "nominal", params: CartTableParams = PARAMS, *,
-                      n_samples: int | None = None, controller: ZmpEpsac | None = None,
-                      **build_kw: Any) -> tuple[WalkingResult, dict[str, Any], ZmpEpsac]:
+def run_configuration(
+    cfg: Configuration,
+    plant: str = "nominal",
+    params: CartTableParams = PARAMS,
+    *,
+    n_samples: int | None = None,
+    controller: ZmpEpsac | None = None,
+    **build_kw: Any,
+) -> tuple[WalkingResult, dict[str, Any], ZmpEpsac]:
     """Closed loop of one configuration on the ``"nominal"`` or ``"mismatch"`` plant
     (``controller``: a prebuilt :func:`build_controller` of ``cfg`` to reuse; it is reset).
 
@@ -308,18 +432,34 @@ def run_configuration(cfg: Configuration, plant: str = "nominal", params: CartTa
     plan = gait_plan(params)
     res = simulate_walking(ctrl, plan.sample(params.Ts), plant_zc=zc_p, n_samples=n_samples)
     met = walking_metrics(res, plan)
-    met.update({"configuration": cfg.name, "plant": plant, "plant_zc_m": zc_p, "model_zc_m": params.zc_model,
-                "description": cfg.description, "controller": cfg.controller, "moves": cfg.moves,
-                "base": cfg.base, "saturation": cfg.saturation, "zmp_bounds": cfg.zmp_bounds,
-                "terminal": cfg.terminal, "alpha": cfg.alpha, "structure": cfg.structure,
-                "bound_rows": cfg.bound_rows, "fallback_steps": res.status_counts.get("failed", 0)
-                + res.status_counts.get("infeasible", 0) + res.status_counts.get("max_iterations", 0),
-                "completed": res.t.shape[0] == (n_samples or plan.sample(params.Ts).n_samples)})
+    met.update(
+        {
+            "configuration": cfg.name,
+            "plant": plant,
+            "plant_zc_m": zc_p,
+            "model_zc_m": params.zc_model,
+            "description": cfg.description,
+            "controller": cfg.controller,
+            "moves": cfg.moves,
+            "base": cfg.base,
+            "saturation": cfg.saturation,
+            "zmp_bounds": cfg.zmp_bounds,
+            "terminal": cfg.terminal,
+            "alpha": cfg.alpha,
+            "structure": cfg.structure,
+            "bound_rows": cfg.bound_rows,
+            "fallback_steps": res.status_counts.get("failed", 0)
+            + res.status_counts.get("infeasible", 0)
+            + res.status_counts.get("max_iterations", 0),
+            "completed": res.t.shape[0] == (n_samples or plan.sample(params.Ts).n_samples),
+        }
+    )
     return res, met, ctrl
 
 
-def run_preview(plant: str = "nominal", params: CartTableParams = PARAMS, *,
-                n_samples: int | None = None) -> tuple[PreviewResult, dict[str, Any]]:
+def run_preview(
+    plant: str = "nominal", params: CartTableParams = PARAMS, *, n_samples: int | None = None
+) -> tuple[PreviewResult, dict[str, Any]]:
     """Kajita's preview control on the same plan and plant (the baseline)."""
     plan = gait_plan(params)
     ref = plan.sample(params.Ts).zmp_reference
@@ -329,14 +469,28 @@ def run_preview(plant: str = "nominal", params: CartTableParams = PARAMS, *,
     res = simulate_preview(gains, ref, plant_zc=plant_zc(plant, params))
     met = walking_metrics(res, plan)
     times = preview_step_times(gains, res, params)
-    met.update({"step_median_ms": float(np.median(times) * 1e3), "step_p99_ms": float(np.percentile(times, 99) * 1e3)})
-    met.update({"configuration": "preview", "plant": plant, "plant_zc_m": plant_zc(plant, params),
-                "model_zc_m": params.zc_model, "diverged": bool(np.abs(res.error).max() > 1.0),
-                "description": "Kajita 2003 preview control (Qe 1, R 1e-6, 1.6 s preview)"})
+    met.update(
+        {
+            "step_median_ms": float(np.median(times) * 1e3),
+            "step_p99_ms": float(np.percentile(times, 99) * 1e3),
+        }
+    )
+    met.update(
+        {
+            "configuration": "preview",
+            "plant": plant,
+            "plant_zc_m": plant_zc(plant, params),
+            "model_zc_m": params.zc_model,
+            "diverged": bool(np.abs(res.error).max() > 1.0),
+            "description": "Kajita 2003 preview control (Qe 1, R 1e-6, 1.6 s preview)",
+        }
+    )
     return res, met
 
 
-def preview_step_times(gains: PreviewGains, res: PreviewResult, params: CartTableParams = PARAMS) -> np.ndarray:
+def preview_step_times(
+    gains: PreviewGains, res: PreviewResult, params: CartTableParams = PARAMS
+) -> np.ndarray:
     """Wall time [s] of :meth:`PreviewController.step` (both axes) replayed on a run's states."""
     import time
 
@@ -346,7 +500,7 @@ def preview_step_times(gains: PreviewGains, res: PreviewResult, params: CartTabl
     pad = np.vstack([ref, np.repeat(ref[-1:], gains.NL + 1, axis=0)])
     out = np.empty(K)
     for k in range(K):
-        window = pad[k:k + gains.NL + 1]
+        window = pad[k : k + gains.NL + 1]
         t0 = time.perf_counter()
         ctrl.step(res.state[k], res.zmp[k], window)
         out[k] = time.perf_counter() - t0

@@ -22,8 +22,17 @@ import numpy as np
 
 from robust_mpc.exceptions import ProblemDefinitionError
 
-__all__ = ["WalkScenario", "DEFAULT", "build", "run", "metrics", "CONTROLLERS",
-           "PELVIS_HEIGHT_THRESHOLD", "SERVO_GAINS", "CONTACT"]
+__all__ = [
+    "WalkScenario",
+    "DEFAULT",
+    "build",
+    "run",
+    "metrics",
+    "CONTROLLERS",
+    "PELVIS_HEIGHT_THRESHOLD",
+    "SERVO_GAINS",
+    "CONTACT",
+]
 
 CONTROLLERS = ("robust-epsac", "epsac", "preview")
 
@@ -36,9 +45,19 @@ def _servo_gains():
     from robust_mpc.physics.model import ServoGains
 
     # legs stiff, upper body softer; armature ~ rotor inertia x gear ratio^2
-    return ServoGains(kp=1500.0, kd=30.0, armature=0.1, damping=0.5,
-                      overrides={"Waist": (800.0, 20.0), "RSh": (300.0, 6.0), "LSh": (300.0, 6.0),
-                                 "RElb": (300.0, 6.0), "LElb": (300.0, 6.0)})
+    return ServoGains(
+        kp=1500.0,
+        kd=30.0,
+        armature=0.1,
+        damping=0.5,
+        overrides={
+            "Waist": (800.0, 20.0),
+            "RSh": (300.0, 6.0),
+            "LSh": (300.0, 6.0),
+            "RElb": (300.0, 6.0),
+            "LElb": (300.0, 6.0),
+        },
+    )
 
 
 def _contact():
@@ -126,19 +145,26 @@ class WalkScenario:
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
-            raise ProblemDefinitionError(f"controller must be one of {CONTROLLERS} (got {self.controller!r})")
+            raise ProblemDefinitionError(
+                f"controller must be one of {CONTROLLERS} (got {self.controller!r})"
+            )
         if self.push not in ("projectile", "impulse", "none"):
             raise ProblemDefinitionError(
-                f"push must be 'projectile', 'impulse' or 'none' (got {self.push!r})")
+                f"push must be 'projectile', 'impulse' or 'none' (got {self.push!r})"
+            )
         if self.robot != "coman":
             raise ProblemDefinitionError(
                 f"robot must be 'coman' for physics walking (got {self.robot!r}): the other "
-                "registry robots have no MuJoCo description here")
+                "registry robots have no MuJoCo description here"
+            )
         if not 0 < self.physics_dt <= 0.001 + 1e-12:
-            raise ProblemDefinitionError(f"physics_dt must be in (0, 1 ms] (got {self.physics_dt!r})")
+            raise ProblemDefinitionError(
+                f"physics_dt must be in (0, 1 ms] (got {self.physics_dt!r})"
+            )
         if not 0.0 <= self.sole_correction <= 1.0:
             raise ProblemDefinitionError(
-                f"sole_correction must be a gain in [0, 1] (got {self.sole_correction!r})")
+                f"sole_correction must be a gain in [0, 1] (got {self.sole_correction!r})"
+            )
 
     def replace(self, **changes: Any) -> WalkScenario:
         return dataclasses.replace(self, **changes)
@@ -167,26 +193,38 @@ class Context:
 
 
 def _make_generator(sc: WalkScenario):
-    from robust_mpc.walking.online import EpsacGenerator, PreviewGenerator
+    from robust_mpc.walking.generator import EpsacGenerator, PreviewGenerator
 
     if sc.controller == "preview":
         return PreviewGenerator(sc.zc_model, sc.Ts)
-    return EpsacGenerator(sc.zc_model, sc.Ts, N2=sc.N2, Nu=sc.Nu,
-                          robust=sc.controller == "robust-epsac", base=sc.epsac_base)
+    return EpsacGenerator(
+        sc.zc_model,
+        sc.Ts,
+        N2=sc.N2,
+        Nu=sc.Nu,
+        robust=sc.controller == "robust-epsac",
+        base=sc.epsac_base,
+    )
 
 
 def build(sc: WalkScenario = DEFAULT) -> Context:
     """Robot, MuJoCo model, simulator, IK, gait plan, generator and the online walker."""
     import pinocchio as pin
+    from robust_mpc.robots import load
+    from robust_mpc.robots.coman import build_urdf
 
     from robust_mpc.kinematics.ik import IKWeights, WholeBodyIK
     from robust_mpc.physics.model import ProjectileSpec, build_model
     from robust_mpc.physics.sim import Simulator
-    from robust_mpc.robots import load
-    from robust_mpc.robots.coman import build_urdf
     from robust_mpc.walking.gait import GaitTiming, walking_plan
-    from robust_mpc.walking.online import (AdaptationOptions, FeedbackOptions, ImpulsePush,
-                                           OnlineWalker, ProjectilePush, AnkleCompliance)
+    from robust_mpc.walking.online import (
+        AdaptationOptions,
+        AnkleCompliance,
+        FeedbackOptions,
+        ImpulsePush,
+        OnlineWalker,
+        ProjectilePush,
+    )
     from robust_mpc.walking.support import SoleGeometry
 
     robot = load(sc.robot, com_height=sc.com_height)
@@ -199,31 +237,50 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
     rpos = data.oMf[model.getFrameId(robot.right_sole)].translation.copy()
     width = float(lpos[1] - rpos[1]) if sc.step_width is None else float(sc.step_width)
     com0 = pin.centerOfMass(model, data, q0)
-    sole = SoleGeometry(length=robot.foot_length, width=robot.foot_width,
-                        heel=-float(params.sole_x_min))
-    plan = walking_plan(sc.n_steps, step_length=sc.step_length, step_width=width,
-                        timing=GaitTiming(step_cycle=sc.step_cycle), sole=sole,
-                        swing_height=sc.swing_height)
+    sole = SoleGeometry(
+        length=robot.foot_length, width=robot.foot_width, heel=-float(params.sole_x_min)
+    )
+    plan = walking_plan(
+        sc.n_steps,
+        step_length=sc.step_length,
+        step_width=width,
+        timing=GaitTiming(step_cycle=sc.step_cycle),
+        sole=sole,
+        swing_height=sc.swing_height,
+    )
     projectile = ProjectileSpec(mass=sc.push_mass) if sc.push == "projectile" else None
-    physics = build_model(build_urdf(params, collision="all", floating_base=True),
-                          base_body=params.base_link, foot_bodies=("LFoot", "RFoot"),
-                          timestep=sc.physics_dt, servos=_servo_gains(), contact=_contact(),
-                          projectile=projectile)
+    physics = build_model(
+        build_urdf(params, collision="all", floating_base=True),
+        base_body=params.base_link,
+        foot_bodies=("LFoot", "RFoot"),
+        timestep=sc.physics_dt,
+        servos=_servo_gains(),
+        contact=_contact(),
+        projectile=projectile,
+    )
     sim = Simulator(physics)
     jq = np.array([model.joints[model.getJointId(n)].idx_q for n in physics.joint_names])
     sim.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[jq])
-    ik = WholeBodyIK(model, left_sole=robot.left_sole, right_sole=robot.right_sole,
-                     torso=robot.torso, q_nominal=q0,
-                     weights=IKWeights(torso=sc.ik_torso_weight, posture=sc.ik_posture_weight))
+    ik = WholeBodyIK(
+        model,
+        left_sole=robot.left_sole,
+        right_sole=robot.right_sole,
+        torso=robot.torso,
+        q_nominal=q0,
+        weights=IKWeights(torso=sc.ik_torso_weight, posture=sc.ik_posture_weight),
+    )
     if sc.ik_pelvis_weight > 0:
         # keep the pelvis upright too (the waist joints otherwise let it pitch and roll by
         # ~10 degrees while the torso stays upright): an extra orientation task
         from robust_mpc.kinematics.tasks import FrameOrientationTask
 
         fid = model.getFrameId(params.base_link)
-        pelvis = FrameOrientationTask(model, params.base_link,
-                                      target=data.oMf[fid].rotation.copy(),
-                                      weight=sc.ik_pelvis_weight)
+        pelvis = FrameOrientationTask(
+            model,
+            params.base_link,
+            target=data.oMf[fid].rotation.copy(),
+            weight=sc.ik_pelvis_weight,
+        )
         ik.tasks = (*ik.tasks, pelvis)
     gen = _make_generator(sc)
     # push height: the middle of the torso collision box
@@ -238,34 +295,70 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
     d = d / np.linalg.norm(d)
     pushes: list = []
     if sc.push == "projectile":
-        pushes.append(ProjectilePush(t_hit=sc.push_time, height=push_h, speed=sc.push_speed,
-                                     direction=(float(d[0]), float(d[1]))))
+        pushes.append(
+            ProjectilePush(
+                t_hit=sc.push_time,
+                height=push_h,
+                speed=sc.push_speed,
+                direction=(float(d[0]), float(d[1])),
+            )
+        )
     elif sc.push == "impulse":
-        pushes.append(ImpulsePush(t=sc.push_time, impulse=(float(sc.push_impulse * d[0]),
-                                                          float(sc.push_impulse * d[1]), 0.0)))
+        pushes.append(
+            ImpulsePush(
+                t=sc.push_time,
+                impulse=(float(sc.push_impulse * d[0]), float(sc.push_impulse * d[1]), 0.0),
+            )
+        )
     tff = None
     if sc.torque_feedforward:
         from robust_mpc.kinematics.dynamics import TorqueFeedForward
 
         tff = TorqueFeedForward(
-            model, (model.getFrameId(robot.left_sole), model.getFrameId(robot.right_sole)),
-            [model.joints[model.getJointId(n)].idx_v for n in physics.joint_names], sc.Ts,
-            accel_filter=sc.feedforward_accel_filter)
+            model,
+            (model.getFrameId(robot.left_sole), model.getFrameId(robot.right_sole)),
+            [model.joints[model.getJointId(n)].idx_v for n in physics.joint_names],
+            sc.Ts,
+            accel_filter=sc.feedforward_accel_filter,
+        )
     walker = OnlineWalker(
-        sim, ik, plan, gen, joint_q_index=jq, q0=q0, com_height=float(com0[2]),
-        feedback=FeedbackOptions(position_gain=sc.feedback_position,
-                                 velocity_gain=sc.feedback_velocity),
-        adaptation=AdaptationOptions(enabled=sc.adaptation, reference=sc.adaptation_reference,
-                                     lateral=sc.adaptation_lateral,
-                                     error_deadband=sc.adaptation_error_deadband,
-                                     baseline=sc.adaptation_baseline,
-                                     shift_following=sc.shift_following),
-        pushes=pushes, fall_height=PELVIS_HEIGHT_THRESHOLD,
-        sole_bodies=(robot.left_sole, robot.right_sole), ik_iterations=sc.ik_iterations,
+        sim,
+        ik,
+        plan,
+        gen,
+        joint_q_index=jq,
+        q0=q0,
+        com_height=float(com0[2]),
+        feedback=FeedbackOptions(
+            position_gain=sc.feedback_position, velocity_gain=sc.feedback_velocity
+        ),
+        adaptation=AdaptationOptions(
+            enabled=sc.adaptation,
+            reference=sc.adaptation_reference,
+            lateral=sc.adaptation_lateral,
+            error_deadband=sc.adaptation_error_deadband,
+            baseline=sc.adaptation_baseline,
+            shift_following=sc.shift_following,
+        ),
+        pushes=pushes,
+        fall_height=PELVIS_HEIGHT_THRESHOLD,
+        sole_bodies=(robot.left_sole, robot.right_sole),
+        ik_iterations=sc.ik_iterations,
         ankle=AnkleCompliance(enabled=sc.ankle_gain > 0, gain=max(sc.ankle_gain, 1e-9)),
-        torque_feedforward=tff, sole_correction=sc.sole_correction)
-    return Context(scenario=sc, robot=robot, physics=physics, sim=sim, ik=ik, plan=plan,
-                   generator=gen, walker=walker, push_height=push_h)
+        torque_feedforward=tff,
+        sole_correction=sc.sole_correction,
+    )
+    return Context(
+        scenario=sc,
+        robot=robot,
+        physics=physics,
+        sim=sim,
+        ik=ik,
+        plan=plan,
+        generator=gen,
+        walker=walker,
+        push_height=push_h,
+    )
 
 
 def run(sc: WalkScenario = DEFAULT, *, progress=None, on_tick=None):
@@ -342,20 +435,44 @@ def metrics(log, ctx: Context, wall: float) -> dict:
         "cop_outside_planned_polygon": int(outside.sum()),
         "cop_outside_planned_polygon_not_transient": int((outside & ~trans).sum()),
         "cop_outside_max_mm": float(1e3 * np.nanmax(viol)) if ok.any() else None,
-        "cop_outside_max_not_transient_mm": float(1e3 * np.max(np.where(outside & ~trans, viol, 0.0))) if ok.any() else None,
+        "cop_outside_max_not_transient_mm": float(
+            1e3 * np.max(np.where(outside & ~trans, viol, 0.0))
+        )
+        if ok.any()
+        else None,
         "cop_outside_support_polygon": int(sup_out.sum()),
         "cop_outside_support_polygon_not_transient": int((sup_out & ~trans).sum()),
-        "cop_outside_support_polygon_max_mm": float(1e3 * np.max(np.where(sup_ok, sup, -np.inf))) if sup_ok.any() else None,
-        "cop_outside_support_polygon_max_not_transient_mm": float(1e3 * np.max(np.where(sup_out & ~trans, sup, 0.0))) if sup_ok.any() else None,
-        "cop_edge_margin_min_mm": float(1e3 * np.nanmin(margin)) if np.isfinite(margin).any() else None,
+        "cop_outside_support_polygon_max_mm": float(1e3 * np.max(np.where(sup_ok, sup, -np.inf)))
+        if sup_ok.any()
+        else None,
+        "cop_outside_support_polygon_max_not_transient_mm": float(
+            1e3 * np.max(np.where(sup_out & ~trans, sup, 0.0))
+        )
+        if sup_ok.any()
+        else None,
+        "cop_edge_margin_min_mm": float(1e3 * np.nanmin(margin))
+        if np.isfinite(margin).any()
+        else None,
         "single_support_samples": int(ss_edge.sum()),
         "single_support_cop_within_2mm_of_edge": int((margin[ss_edge] < 2e-3).sum()),
         "stance_sole_tilt_max_deg": float(np.degrees(tilts.max())) if tilts.size else None,
-        "stance_sole_tilt_p99_deg": float(np.degrees(np.percentile(tilts, 99))) if tilts.size else None,
-        "cop_tracking_rms_mm": [float(1e3 * np.sqrt(np.nanmean((log.cop[:, i] - log.zmp_reference[:, i])**2))) for i in range(2)],
-        "com_tracking_rms_mm": [float(1e3 * np.sqrt(np.nanmean((log.com[:, i] - log.com_model[:, i, 0])**2))) for i in range(2)],
-        "joint_tracking_rms_deg": float(np.degrees(np.sqrt(np.nanmean((log.q_target - log.q_measured)**2)))),
-        "joint_tracking_max_deg": float(np.degrees(np.nanmax(np.abs(log.q_target - log.q_measured)))),
+        "stance_sole_tilt_p99_deg": float(np.degrees(np.percentile(tilts, 99)))
+        if tilts.size
+        else None,
+        "cop_tracking_rms_mm": [
+            float(1e3 * np.sqrt(np.nanmean((log.cop[:, i] - log.zmp_reference[:, i]) ** 2)))
+            for i in range(2)
+        ],
+        "com_tracking_rms_mm": [
+            float(1e3 * np.sqrt(np.nanmean((log.com[:, i] - log.com_model[:, i, 0]) ** 2)))
+            for i in range(2)
+        ],
+        "joint_tracking_rms_deg": float(
+            np.degrees(np.sqrt(np.nanmean((log.q_target - log.q_measured) ** 2)))
+        ),
+        "joint_tracking_max_deg": float(
+            np.degrees(np.nanmax(np.abs(log.q_target - log.q_measured)))
+        ),
         "step_lengths": lengths.tolist(),
         "step_lengths_nominal": lengths0.tolist(),
         "step_length_change_max": float(np.max(np.abs(changes))) if len(changes) else 0.0,
@@ -363,9 +480,14 @@ def metrics(log, ctx: Context, wall: float) -> dict:
         "step_widths": np.abs(np.diff(fs[:, 1])).tolist(),
         "push": log.push,
         "timing_s": log.timing,
-        "ms_per_tick": {k: 1e3 * v / max(1, log.timing["ticks"]) for k, v in log.timing.items()
-                        if k not in ("ticks", "plan_evaluations")},
-        "real_time_factor_loop": (sim_time / log.timing["loop"]) if log.timing.get("loop") else None,
+        "ms_per_tick": {
+            k: 1e3 * v / max(1, log.timing["ticks"])
+            for k, v in log.timing.items()
+            if k not in ("ticks", "plan_evaluations")
+        },
+        "real_time_factor_loop": (sim_time / log.timing["loop"])
+        if log.timing.get("loop")
+        else None,
         "generator": log.info.get("generator"),
     }
     out.update(_measured_footsteps(log))
@@ -395,12 +517,15 @@ def _measured_footsteps(log) -> dict:
     fs = log.footsteps
     idx = list(measured)
     err = [(1e3 * (measured[j][:2] - fs[j, :2])).tolist() for j in idx]
-    lengths = [float(measured[j][0] - measured[j - 1][0]) for j in idx
-               if j >= 2 and j - 1 in measured]
-    return {"footsteps_measured": [[j, *measured[j].tolist()] for j in idx],
-            "footstep_placement_error_mm": err,
-            "footstep_placement_error_last_mm": err[-1] if err else None,
-            "step_lengths_measured": lengths}
+    lengths = [
+        float(measured[j][0] - measured[j - 1][0]) for j in idx if j >= 2 and j - 1 in measured
+    ]
+    return {
+        "footsteps_measured": [[j, *measured[j].tolist()] for j in idx],
+        "footstep_placement_error_mm": err,
+        "footstep_placement_error_last_mm": err[-1] if err else None,
+        "step_lengths_measured": lengths,
+    }
 
 
 def _zmp_by_phase(log, ctx: Context) -> dict:
@@ -419,18 +544,22 @@ def _zmp_by_phase(log, ctx: Context) -> dict:
     cop = np.asarray(log.cop)
     ds = np.asarray(log.double_support) > 0.5
     keep = np.zeros(K, dtype=bool)
-    keep[20:K - 20] = True
+    keep[20 : K - 20] = True
     out: dict = {}
-    for name, diff in (("multibody_commanded_minus_model", mb - model_zmp),
-                       ("cop_minus_model", cop - model_zmp),
-                       ("cop_minus_multibody_commanded", cop - mb)):
+    for name, diff in (
+        ("multibody_commanded_minus_model", mb - model_zmp),
+        ("cop_minus_model", cop - model_zmp),
+        ("cop_minus_multibody_commanded", cop - mb),
+    ):
         out[name] = {}
         for phase, mask in (("single_support", keep & ~ds), ("double_support", keep & ds)):
             d = diff[mask & np.all(np.isfinite(diff), axis=1)]
             if not len(d):
                 continue
-            out[name][phase] = {"median_abs": (1e3 * np.median(np.abs(d), axis=0)).tolist(),
-                                "mean": (1e3 * d.mean(axis=0)).tolist(),
-                                "rms": (1e3 * np.sqrt((d ** 2).mean(axis=0))).tolist(),
-                                "samples": int(len(d))}
+            out[name][phase] = {
+                "median_abs": (1e3 * np.median(np.abs(d), axis=0)).tolist(),
+                "mean": (1e3 * d.mean(axis=0)).tolist(),
+                "rms": (1e3 * np.sqrt((d**2).mean(axis=0))).tolist(),
+                "samples": int(len(d)),
+            }
     return out

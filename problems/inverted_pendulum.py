@@ -98,7 +98,9 @@ class PendulumParams:
             else:
                 ok = np.isfinite(val) and val > 0
             if not ok:
-                raise ProblemDefinitionError(f"PendulumParams.{name} must be a finite number {'>= 0' if name == 'b' else '> 0'} (got {val!r})")
+                raise ProblemDefinitionError(
+                    f"PendulumParams.{name} must be a finite number {'>= 0' if name == 'b' else '> 0'} (got {val!r})"
+                )
 
     @property
     def q(self) -> float:
@@ -161,10 +163,14 @@ def ode(params: PendulumParams = NOMINAL) -> ca.Function:
     xd, phi, phid = s[1], s[2], s[3]
     th = ca.pi + phi
     c, sn = ca.cos(th), ca.sin(th)
-    Mm = ca.vertcat(ca.horzcat(p.M + p.m, p.m * p.l * c), ca.horzcat(p.m * p.l * c, p.I + p.m * p.l**2))
+    Mm = ca.vertcat(
+        ca.horzcat(p.M + p.m, p.m * p.l * c), ca.horzcat(p.m * p.l * c, p.I + p.m * p.l**2)
+    )
     rhs = ca.vertcat(F - p.b * xd + p.m * p.l * phid**2 * sn, -p.m * p.g * p.l * sn)
     acc = ca.solve(Mm, rhs)
-    return ca.Function("pendulum", [s, F], [ca.vertcat(xd, acc[0], phid, acc[1])], ["x", "u"], ["xdot"])
+    return ca.Function(
+        "pendulum", [s, F], [ca.vertcat(xd, acc[0], phid, acc[1])], ["x", "u"], ["xdot"]
+    )
 
 
 def oscillation_radius(params: PendulumParams = NOMINAL) -> float:
@@ -177,7 +183,9 @@ def output_matrix(outputs: str = "centre", r_o: float | None = None) -> np.ndarr
     """``C`` of the outputs: ``"centre"`` gives ``[x - r_o phi, phi]``, ``"cart"`` gives
     ``[x, phi]`` (``r_o`` defaults to :func:`oscillation_radius` of Table 1)."""
     if outputs not in OUTPUTS:
-        raise ProblemDefinitionError(f"outputs must be one of {', '.join(map(repr, OUTPUTS))} (got {outputs!r})")
+        raise ProblemDefinitionError(
+            f"outputs must be one of {', '.join(map(repr, OUTPUTS))} (got {outputs!r})"
+        )
     r = oscillation_radius(NOMINAL) if r_o is None else float(r_o)
     if outputs == "cart":
         r = 0.0
@@ -191,31 +199,55 @@ def _output(outputs: str, r_o: float | None) -> ca.Function:
     return ca.Function("y", [s, F], [ca.mtimes(ca.DM(C), s)], ["x", "u"], ["y"])
 
 
-def nonlinear_model(params: PendulumParams = NOMINAL, *, Ts: float = TS, substeps: int = PLANT_SUBSTEPS,
-                    integrator: str = "rk4", outputs: str = "centre", r_o: float | None = None) -> NonlinearModel:
+def nonlinear_model(
+    params: PendulumParams = NOMINAL,
+    *,
+    Ts: float = TS,
+    substeps: int = PLANT_SUBSTEPS,
+    integrator: str = "rk4",
+    outputs: str = "centre",
+    r_o: float | None = None,
+) -> NonlinearModel:
     """The nonlinear cart-pendulum with the outputs of :func:`output_matrix`."""
-    return NonlinearModel(ode(params), _output(outputs, r_o), nx=4, nu=1, Ts=Ts, integrator=integrator, substeps=substeps,
-                          name="cart-pendulum")
+    return NonlinearModel(
+        ode(params),
+        _output(outputs, r_o),
+        nx=4,
+        nu=1,
+        Ts=Ts,
+        integrator=integrator,
+        substeps=substeps,
+        name="cart-pendulum",
+    )
 
 
-def continuous_linearisation(params: PendulumParams = NOMINAL) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def continuous_linearisation(
+    params: PendulumParams = NOMINAL,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Analytic ``(A, B, C, D)`` of the linearisation about upright (module docstring)."""
     p = params
     q = p.q
     J = p.I + p.m * p.l**2
-    A = np.array([
-        [0.0, 1.0, 0.0, 0.0],
-        [0.0, -J * p.b / q, p.m**2 * p.g * p.l**2 / q, 0.0],
-        [0.0, 0.0, 0.0, 1.0],
-        [0.0, -p.m * p.l * p.b / q, (p.M + p.m) * p.m * p.g * p.l / q, 0.0],
-    ])
+    A = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, -J * p.b / q, p.m**2 * p.g * p.l**2 / q, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [0.0, -p.m * p.l * p.b / q, (p.M + p.m) * p.m * p.g * p.l / q, 0.0],
+        ]
+    )
     B = np.array([[0.0], [J / q], [0.0], [p.m * p.l / q]])
     C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
     return A, B, C, np.zeros((2, 1))
 
 
-def linear_model(params: PendulumParams = NOMINAL, *, Ts: float = TS, outputs: str = "centre",
-                 r_o: float | None = None) -> LinearModel:
+def linear_model(
+    params: PendulumParams = NOMINAL,
+    *,
+    Ts: float = TS,
+    outputs: str = "centre",
+    r_o: float | None = None,
+) -> LinearModel:
     """The prediction model: the CasADi linearisation of :func:`nonlinear_model` about
     upright (``x = 0``, ``F = 0``), discretised by ZOH at ``Ts``."""
     A, B, _, D = _jacobians(params)
@@ -227,19 +259,25 @@ def _jacobians(params: PendulumParams) -> tuple[np.ndarray, np.ndarray, np.ndarr
     f = ode(params)
     s = ca.SX.sym("s", 4)
     F = ca.SX.sym("F", 1)
-    jac = ca.Function("pendulum_jacobian", [s, F], [ca.jacobian(f(s, F), s), ca.jacobian(f(s, F), F)])
+    jac = ca.Function(
+        "pendulum_jacobian", [s, F], [ca.jacobian(f(s, F), s), ca.jacobian(f(s, F), F)]
+    )
     A, B = (np.asarray(M, dtype=float) for M in jac(np.zeros(4), 0.0))
     C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
     return A, B, C, np.zeros((2, 1))
 
 
-def transfer_functions(params: PendulumParams = NOMINAL) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def transfer_functions(
+    params: PendulumParams = NOMINAL,
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Textbook transfer functions of the linearised cart-pendulum (``num, den`` in ``s``,
     highest power first): ``"x"`` cart position / force, ``"phi"`` angle / force."""
     p = params
     q = p.q
     J = p.I + p.m * p.l**2
-    den_phi = np.array([1.0, p.b * J / q, -(p.M + p.m) * p.m * p.g * p.l / q, -p.b * p.m * p.g * p.l / q])
+    den_phi = np.array(
+        [1.0, p.b * J / q, -(p.M + p.m) * p.m * p.g * p.l / q, -p.b * p.m * p.g * p.l / q]
+    )
     num_phi = np.array([p.m * p.l / q, 0.0])
     den_x = np.concatenate([den_phi, [0.0]])
     num_x = np.array([J / q, 0.0, -p.m * p.g * p.l / q])
@@ -257,14 +295,21 @@ def plant(kind: str = "nominal", *, outputs: str = "centre") -> NonlinearModel:
     raise ProblemDefinitionError(f"plant kind must be one of 'nominal', 'mismatch' (got {kind!r})")
 
 
-def uncertainty_set(nominal: PendulumParams = NOMINAL, extreme: PendulumParams = MISMATCH,
-                    names: tuple[str, ...] = ("M", "m", "l"), *, outputs: str = "centre") -> list[LinearModel]:
+def uncertainty_set(
+    nominal: PendulumParams = NOMINAL,
+    extreme: PendulumParams = MISMATCH,
+    names: tuple[str, ...] = ("M", "m", "l"),
+    *,
+    outputs: str = "centre",
+) -> list[LinearModel]:
     """Linearised models at the ``2^len(names)`` vertices of the box spanned by the
     nominal and the extreme parameter values."""
     nom = asdict(nominal)
     ext = asdict(extreme)
     bounds = {n: (min(nom[n], ext[n]), max(nom[n], ext[n])) for n in names}
-    return model_set(lambda **p: linear_model(PendulumParams(**p), outputs=outputs), parameter_box(nom, bounds))
+    return model_set(
+        lambda **p: linear_model(PendulumParams(**p), outputs=outputs), parameter_box(nom, bounds)
+    )
 
 
 def controller(
@@ -287,8 +332,16 @@ def controller(
     if kind not in ("epsac", "robust"):
         raise ProblemDefinitionError(f"kind must be one of 'epsac', 'robust' (got {kind!r})")
     common: dict[str, Any] = dict(
-        alpha=alpha, output_weights=output_weights, u_min=-U_MAX, u_max=U_MAX, du_min=-DU_MAX, du_max=DU_MAX,
-        structure=structure, mode=mode, solver=solver, x0=np.zeros(4),
+        alpha=alpha,
+        output_weights=output_weights,
+        u_min=-U_MAX,
+        u_max=U_MAX,
+        du_min=-DU_MAX,
+        du_max=DU_MAX,
+        structure=structure,
+        mode=mode,
+        solver=solver,
+        x0=np.zeros(4),
     )
     common.update(options)
     model = linear_model(params, outputs=outputs)
@@ -318,7 +371,9 @@ STUDY_CONTROLLERS = (
 )
 
 
-def settling_time(t: np.ndarray, y: np.ndarray, w: float, y0: float, t_step: float, band: float = 0.02) -> float:
+def settling_time(
+    t: np.ndarray, y: np.ndarray, w: float, y0: float, t_step: float, band: float = 0.02
+) -> float:
     """First time after ``t_step`` from which ``|y - w| <= band |w - y0|`` for good [s]
     (``nan`` if it never settles within the run)."""
     after = t >= t_step - 1e-12
@@ -344,10 +399,14 @@ def run_metrics(result: Any, scenario: StudyScenario, controller_: Epsac) -> dic
     err = np.where(tt >= scenario.t_step, w, 0.0) - cart
     finite = bool(np.all(np.isfinite(X)))
     upright = finite and bool(np.max(np.abs(X[:, 2])) < UPRIGHT_LIMIT)
-    overshoot = float(max(0.0, np.max(cart[after]) - w) / abs(w) * 100.0) if finite else float("nan")
+    overshoot = (
+        float(max(0.0, np.max(cart[after]) - w) / abs(w) * 100.0) if finite else float("nan")
+    )
     undershoot = float(max(0.0, -np.min(cart[after])) / abs(w) * 100.0) if finite else float("nan")
     out: dict[str, Any] = {
-        "settling_time_s": settling_time(tt, cart, w, 0.0, scenario.t_step) if upright else float("nan"),
+        "settling_time_s": settling_time(tt, cart, w, 0.0, scenario.t_step)
+        if upright
+        else float("nan"),
         "overshoot_pct": overshoot,
         "undershoot_pct": undershoot,
         "iae_cart_m_s": float(np.sum(np.abs(err)) * TS) if finite else float("nan"),

@@ -37,7 +37,14 @@ import numpy as np
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.scenarios import Level
 
-__all__ = ["COMAN_MASS", "levels", "run_cart_table", "check_cart_table", "run_physics", "check_physics"]
+__all__ = [
+    "COMAN_MASS",
+    "levels",
+    "run_cart_table",
+    "check_cart_table",
+    "run_physics",
+    "check_physics",
+]
 
 #: COMAN's mass in our description [kg] (docs/walking_physics.md)
 COMAN_MASS = 28.893
@@ -54,16 +61,24 @@ def check_cart_table(cfg: dict[str, Any]) -> None:
     """What the cart-table level cannot do (raises :class:`ProblemDefinitionError`)."""
     r, g = cfg["robot"], cfg["gait"]
     if r["name"] != "coman":
-        missing = [k for k, v in (("robot.mass", r["mass"]), ("gait.step_width", g["step_width"])) if v is None]
+        missing = [
+            k
+            for k, v in (("robot.mass", r["mass"]), ("gait.step_width", g["step_width"]))
+            if v is None
+        ]
         if missing:
             raise ProblemDefinitionError(
                 f"the cart-table level knows COMAN's numbers only: robot.name={r['name']!r} needs "
-                f"{' and '.join(missing)}")
+                f"{' and '.join(missing)}"
+            )
     if not 0.0 < g["double_support_fraction"] < 1.0:
         raise ProblemDefinitionError(
-            f"gait.double_support_fraction must be in (0, 1) (got {g['double_support_fraction']!r})")
+            f"gait.double_support_fraction must be in (0, 1) (got {g['double_support_fraction']!r})"
+        )
     if any(p["height"] is not None for p in cfg["disturbance"]["pushes"]):
-        raise ProblemDefinitionError("disturbance.pushes.*.height does not apply to the cart-table level")
+        raise ProblemDefinitionError(
+            "disturbance.pushes.*.height does not apply to the cart-table level"
+        )
 
 
 def _cart_table_setup(cfg: dict[str, Any]):
@@ -73,20 +88,35 @@ def _cart_table_setup(cfg: dict[str, Any]):
     zc_model = c["model_zc"] if c["model_zc"] is not None else ct.PARAMS.zc_model
     zc_plant = p["zc"] if p["zc"] is not None else zc_model
     params = ct.with_params(
-        n_steps=g["n_steps"], step_length=g["step_length"],
+        n_steps=g["n_steps"],
+        step_length=g["step_length"],
         step_width=g["step_width"] if g["step_width"] is not None else ct.PARAMS.step_width,
-        step_cycle=g["step_cycle"], double_support_fraction=g["double_support_fraction"],
-        zc_model=zc_model, zc_plant=zc_plant, Ts=c["Ts"], N2=c["N2"], Nu=c["Nu"],
-        blocking_growth=c["blocking_growth"], laguerre_pole=c["laguerre_pole"],
-        solver=c["backend"] or ct.PARAMS.solver)
+        step_cycle=g["step_cycle"],
+        double_support_fraction=g["double_support_fraction"],
+        zc_model=zc_model,
+        zc_plant=zc_plant,
+        Ts=c["Ts"],
+        N2=c["N2"],
+        Nu=c["Nu"],
+        blocking_growth=c["blocking_growth"],
+        laguerre_pole=c["laguerre_pole"],
+        solver=c["backend"] or ct.PARAMS.solver,
+    )
     conf = None
     if c["type"] != "preview":
         conf = ct.Configuration(
-            name=cfg["scenario"]["name"], controller="robust" if c["type"] == "robust-epsac" else "epsac",
-            moves=c["parameterization"] or "epsac", base=c["base"] or "hold",
-            saturation=c["saturation"] or "none", zmp_bounds=c["zmp_bounds"] or "none",
-            terminal=c["terminal"] or "none", alpha=c["alpha"] or 0.0, bound_rows=c["bound_rows"],
-            structure=c["structure"] or "realigned", description=cfg["scenario"]["description"])
+            name=cfg["scenario"]["name"],
+            controller="robust" if c["type"] == "robust-epsac" else "epsac",
+            moves=c["parameterization"] or "epsac",
+            base=c["base"] or "hold",
+            saturation=c["saturation"] or "none",
+            zmp_bounds=c["zmp_bounds"] or "none",
+            terminal=c["terminal"] or "none",
+            alpha=c["alpha"] or 0.0,
+            bound_rows=c["bound_rows"],
+            structure=c["structure"] or "realigned",
+            description=cfg["scenario"]["description"],
+        )
     return ct, params, conf
 
 
@@ -117,14 +147,20 @@ def _preview_run(ct, params, ref_all, traj, X, K, kicks, noise, rng, c_p, diverg
             Xm = X.copy()
             Xm[:, 0] += noise * rng.standard_normal(2)
         t0 = time.perf_counter()
-        u = prev.step(Xm, Xm[:, 0] - c_p * Xm[:, 2], pad[k:k + gains.NL + 1])
+        u = prev.step(Xm, Xm[:, 0] - c_p * Xm[:, 2], pad[k : k + gains.NL + 1])
         times[k] = time.perf_counter() - t0
         jerks[k] = u
         X = X @ Ad.T + np.asarray(u)[:, None] * bd
     n = max(n, 1)
     st = states[:n]
-    res = PreviewResult(t=traj.t[:n], state=st, zmp=st[..., 0] - c_p * st[..., 2],
-                        zmp_reference=ref_all[:n], jerk=jerks[:n], plant_zc=params.zc_plant)
+    res = PreviewResult(
+        t=traj.t[:n],
+        state=st,
+        zmp=st[..., 0] - c_p * st[..., 2],
+        zmp_reference=ref_all[:n],
+        jerk=jerks[:n],
+        plant_zc=params.zc_plant,
+    )
     return res, times[:n], n, diverged
 
 
@@ -156,14 +192,23 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
     X[:, 0] = ref_all[0]
 
     if conf is None:
-        res, times, n, diverged = _preview_run(ct, params, ref_all, traj, X, K, kicks, noise, rng,
-                                               c_p, sim["divergence"])
+        res, times, n, diverged = _preview_run(
+            ct, params, ref_all, traj, X, K, kicks, noise, rng, c_p, sim["divergence"]
+        )
         counts: dict[str, int] = {}
     else:
         ctrl = ct.build_controller(conf, params)
-        res = simulate_walking(ctrl, traj, plant_zc=params.zc_plant, x0=X, n_samples=K,
-                               divergence=sim["divergence"], velocity_kicks=kicks,
-                               measurement_noise=noise, rng=rng)
+        res = simulate_walking(
+            ctrl,
+            traj,
+            plant_zc=params.zc_plant,
+            x0=X,
+            n_samples=K,
+            divergence=sim["divergence"],
+            velocity_kicks=kicks,
+            measurement_noise=noise,
+            rng=rng,
+        )
         times, n, diverged, counts = res.step_time, len(res.t), res.diverged, res.status_counts
     met = walking_metrics(res, plan)
     out: dict[str, Any] = {
@@ -188,21 +233,29 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
         "plant_zc_m": params.zc_plant,
     }
     if conf is not None:
-        out.update({
-            "time_axis_step_median_ms": met["axis_step_median_ms"],
-            "time_axis_step_p99_ms": met["axis_step_p99_ms"],
-            "saturated_samples": met["saturated_samples"],
-            "slack_max_m": met["slack_max_m"],
-            "fallback_steps": sum(counts.get(s, 0) for s in ("failed", "infeasible", "max_iterations")),
-        })
+        out.update(
+            {
+                "time_axis_step_median_ms": met["axis_step_median_ms"],
+                "time_axis_step_p99_ms": met["axis_step_p99_ms"],
+                "saturated_samples": met["saturated_samples"],
+                "slack_max_m": met["slack_max_m"],
+                "fallback_steps": sum(
+                    counts.get(s, 0) for s in ("failed", "infeasible", "max_iterations")
+                ),
+            }
+        )
     return out
 
 
 # ---------------------------------------------------------------------------------- physics
 
 _PHYSICS_FIXED = {  # controller keys the physics generator fixes: allowed values
-    "parameterization": ("epsac",), "saturation": ("eq16",), "zmp_bounds": ("support",),
-    "terminal": ("none",), "structure": ("realigned",), "backend": ("qpoases",),
+    "parameterization": ("epsac",),
+    "saturation": ("eq16",),
+    "zmp_bounds": ("support",),
+    "terminal": ("none",),
+    "structure": ("realigned",),
+    "backend": ("qpoases",),
 }
 
 
@@ -210,27 +263,39 @@ def check_physics(cfg: dict[str, Any]) -> None:
     """What the physics level cannot do (raises :class:`ProblemDefinitionError`)."""
     c = cfg["controller"]
     if cfg["robot"]["name"] != "coman":
-        raise ProblemDefinitionError(f"robot.name must be 'coman' for the physics level (got "
-                                     f"{cfg['robot']['name']!r}): only COMAN has a MuJoCo description")
+        raise ProblemDefinitionError(
+            f"robot.name must be 'coman' for the physics level (got "
+            f"{cfg['robot']['name']!r}): only COMAN has a MuJoCo description"
+        )
     for key, allowed in _PHYSICS_FIXED.items():
         if c[key] is not None and c[key] not in allowed:
-            raise ProblemDefinitionError(f"controller.{key} must be {allowed[0]!r} (or absent) for the "
-                                         f"physics level, whose generator fixes it (got {c[key]!r})")
+            raise ProblemDefinitionError(
+                f"controller.{key} must be {allowed[0]!r} (or absent) for the "
+                f"physics level, whose generator fixes it (got {c[key]!r})"
+            )
     for key, unset in (("bound_rows", (None,)), ("alpha", (None, 0.0))):
         if c[key] not in unset:
-            raise ProblemDefinitionError(f"controller.{key} does not apply to the physics level "
-                                         f"(got {c[key]!r})")
+            raise ProblemDefinitionError(
+                f"controller.{key} does not apply to the physics level (got {c[key]!r})"
+            )
     if cfg["robot"]["mass"] is not None or cfg["plant"]["mass_scale"] != 1.0:
-        raise ProblemDefinitionError("robot.mass and plant.mass_scale do not apply to the physics level "
-                                     "(the MuJoCo model has the URDF's masses)")
+        raise ProblemDefinitionError(
+            "robot.mass and plant.mass_scale do not apply to the physics level "
+            "(the MuJoCo model has the URDF's masses)"
+        )
     if cfg["disturbance"]["measurement_noise"] != 0.0:
-        raise ProblemDefinitionError("disturbance.measurement_noise does not apply to the physics level")
+        raise ProblemDefinitionError(
+            "disturbance.measurement_noise does not apply to the physics level"
+        )
     if len(cfg["disturbance"]["pushes"]) > 1:
-        raise ProblemDefinitionError(f"the physics level takes at most one push (got "
-                                     f"{len(cfg['disturbance']['pushes'])})")
+        raise ProblemDefinitionError(
+            f"the physics level takes at most one push (got {len(cfg['disturbance']['pushes'])})"
+        )
     if cfg["gait"]["double_support_fraction"] != 0.25:
-        raise ProblemDefinitionError("gait.double_support_fraction must be 0.25 for the physics level "
-                                     f"(got {cfg['gait']['double_support_fraction']!r})")
+        raise ProblemDefinitionError(
+            "gait.double_support_fraction must be 0.25 for the physics level "
+            f"(got {cfg['gait']['double_support_fraction']!r})"
+        )
 
 
 def _walk_scenario(cfg: dict[str, Any]):
@@ -238,17 +303,31 @@ def _walk_scenario(cfg: dict[str, Any]):
 
     g, c, p, sim = cfg["gait"], cfg["controller"], cfg["plant"], cfg["simulation"]
     kw: dict[str, Any] = dict(
-        robot=cfg["robot"]["name"], n_steps=g["n_steps"], step_length=g["step_length"],
-        step_width=g["step_width"], step_cycle=g["step_cycle"],
+        robot=cfg["robot"]["name"],
+        n_steps=g["n_steps"],
+        step_length=g["step_length"],
+        step_width=g["step_width"],
+        step_cycle=g["step_cycle"],
         com_height=p["zc"] if p["zc"] is not None else DEFAULT.com_height,
         zc_model=c["model_zc"] if c["model_zc"] is not None else DEFAULT.zc_model,
-        Ts=c["Ts"], controller=c["type"], epsac_base=c["base"] or DEFAULT.epsac_base,
-        N2=c["N2"], Nu=c["Nu"], adaptation=sim["step_adaptation"], duration=sim["duration"], push="none")
+        Ts=c["Ts"],
+        controller=c["type"],
+        epsac_base=c["base"] or DEFAULT.epsac_base,
+        N2=c["N2"],
+        Nu=c["Nu"],
+        adaptation=sim["step_adaptation"],
+        duration=sim["duration"],
+        push="none",
+    )
     pushes = cfg["disturbance"]["pushes"]
     if pushes:
         q = pushes[0]
-        kw.update(push=q["kind"], push_time=q["time"], push_height=q["height"],
-                  push_direction=tuple(q["direction"]))
+        kw.update(
+            push=q["kind"],
+            push_time=q["time"],
+            push_height=q["height"],
+            push_direction=tuple(q["direction"]),
+        )
         if q["kind"] == "projectile":
             kw.update(push_speed=q["speed"], push_mass=q["mass"])
         else:
@@ -293,8 +372,16 @@ def run_physics(cfg: dict[str, Any]) -> dict[str, Any]:
 def levels() -> dict[str, Level]:
     """The registry handed to :func:`robust_mpc.scenarios.run_benchmark`."""
     return {
-        "cart-table": Level("cart-table", run_cart_table, check_cart_table,
-                            "two cart-tables (x, y), EPSAC / Robust EPSAC / preview control"),
-        "physics": Level("physics", run_physics, check_physics,
-                         "COMAN in MuJoCo: gait generator, step adaptation, whole-body IK"),
+        "cart-table": Level(
+            "cart-table",
+            run_cart_table,
+            check_cart_table,
+            "two cart-tables (x, y), EPSAC / Robust EPSAC / preview control",
+        ),
+        "physics": Level(
+            "physics",
+            run_physics,
+            check_physics,
+            "COMAN in MuJoCo: gait generator, step adaptation, whole-body IK",
+        ),
     }

@@ -25,8 +25,7 @@ import numpy as np
 
 from robust_mpc.exceptions import ProblemDefinitionError, RobotDescriptionError
 
-__all__ = ["Robot", "load", "available", "example_robot_data_dir", "measure_footprint",
-           "load_urdf"]
+__all__ = ["Robot", "load", "available", "example_robot_data_dir", "measure_footprint", "load_urdf"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,29 +116,60 @@ class _ErdEntry:
 # (see measure_footprint and tests/test_registry.py).
 _ERD: dict[str, _ErdEntry] = {
     "talos": _ErdEntry(
-        "talos_data/robots/talos_reduced.urdf", "left_sole_link", "right_sole_link",
-        "torso_2_link", 0.213, 0.134, (-0.0065, 0.0),
-        srdf="talos_data/srdf/talos.srdf", posture="half_sitting"),
+        "talos_data/robots/talos_reduced.urdf",
+        "left_sole_link",
+        "right_sole_link",
+        "torso_2_link",
+        0.213,
+        0.134,
+        (-0.0065, 0.0),
+        srdf="talos_data/srdf/talos.srdf",
+        posture="half_sitting",
+    ),
     "talos_full": _ErdEntry(
-        "talos_data/robots/talos_full_v2.urdf", "left_sole_link", "right_sole_link",
-        "torso_2_link", 0.213, 0.134, (-0.0065, 0.0),
-        srdf="talos_data/srdf/talos.srdf", posture="half_sitting"),
+        "talos_data/robots/talos_full_v2.urdf",
+        "left_sole_link",
+        "right_sole_link",
+        "torso_2_link",
+        0.213,
+        0.134,
+        (-0.0065, 0.0),
+        srdf="talos_data/srdf/talos.srdf",
+        posture="half_sitting",
+    ),
     # the iCub collision mesh of the foot lies with its long side along the sole frame's y
     # axis; the rectangle below is that mesh's extent
     "icub": _ErdEntry(
-        "icub_description/robots/icub_reduced.urdf", "l_sole", "r_sole", "chest",
-        0.061, 0.157, (0.018, -0.031),
-        srdf="icub_description/srdf/icub.srdf", posture="half_sitting"),
+        "icub_description/robots/icub_reduced.urdf",
+        "l_sole",
+        "r_sole",
+        "chest",
+        0.061,
+        0.157,
+        (0.018, -0.031),
+        srdf="icub_description/srdf/icub.srdf",
+        posture="half_sitting",
+    ),
     # G1 has no sole frame: its feet touch the ground through four spheres (radius 5 mm)
     # 35 mm below the ankle roll axis; the sole frames are added there
     "g1": _ErdEntry(
-        "g1_description/urdf/g1_29dof_rev_1_0.urdf", "left_sole", "right_sole", "torso_link",
-        0.18, 0.07, (0.035, 0.0),
-        extra_frames=(("left_sole", "left_ankle_roll_link", (0.0, 0.0, -0.035)),
-                      ("right_sole", "right_ankle_roll_link", (0.0, 0.0, -0.035))),
-        joint_values=tuple((f"{s}_{j}_joint", v) for s in ("left", "right")
-                           for j, v in (("hip_pitch", -0.3), ("knee", 0.6),
-                                        ("ankle_pitch", -0.3)))),
+        "g1_description/urdf/g1_29dof_rev_1_0.urdf",
+        "left_sole",
+        "right_sole",
+        "torso_link",
+        0.18,
+        0.07,
+        (0.035, 0.0),
+        extra_frames=(
+            ("left_sole", "left_ankle_roll_link", (0.0, 0.0, -0.035)),
+            ("right_sole", "right_ankle_roll_link", (0.0, 0.0, -0.035)),
+        ),
+        joint_values=tuple(
+            (f"{s}_{j}_joint", v)
+            for s in ("left", "right")
+            for j, v in (("hip_pitch", -0.3), ("knee", 0.6), ("ankle_pitch", -0.3))
+        ),
+    ),
 }
 
 _NAMES = ("coman", *_ERD)
@@ -163,7 +193,8 @@ def example_robot_data_dir() -> Path:
     except importlib.metadata.PackageNotFoundError as err:
         raise RobotDescriptionError(
             "example-robot-data is not installed: pip install 'robust-mpc[walking]' "
-            "(or pip install example-robot-data)") from err
+            "(or pip install example-robot-data)"
+        ) from err
     for f in dist.files or ():
         parts = Path(str(f)).parts
         if "example-robot-data" in parts and "robots" in parts:
@@ -171,8 +202,9 @@ def example_robot_data_dir() -> Path:
             share = Path(str(dist.locate_file(Path(*parts[:k]))))
             if (share / "example-robot-data" / "robots").is_dir():
                 return share
-    raise RobotDescriptionError("example-robot-data is installed but its robots folder "
-                                "was not found among its files")
+    raise RobotDescriptionError(
+        "example-robot-data is installed but its robots folder was not found among its files"
+    )
 
 
 def _place_on_ground(model, q: np.ndarray, left: str, right: str) -> np.ndarray:
@@ -181,8 +213,9 @@ def _place_on_ground(model, q: np.ndarray, left: str, right: str) -> np.ndarray:
 
     data = model.createData()
     pin.framesForwardKinematics(model, data, q)
-    mid = 0.5 * (data.oMf[model.getFrameId(left)].translation
-                 + data.oMf[model.getFrameId(right)].translation)
+    mid = 0.5 * (
+        data.oMf[model.getFrameId(left)].translation + data.oMf[model.getFrameId(right)].translation
+    )
     q = q.copy()
     q[0:3] -= mid
     return q
@@ -212,10 +245,12 @@ def load_urdf(path: str | Path, *, package_dirs: tuple[str, ...] = ()):
         raise RobotDescriptionError(f"URDF file {str(path)!r} cannot be read: {err}") from err
     if "<robot" not in text:
         raise RobotDescriptionError(
-            f"URDF file {str(path)!r} must contain a <robot> element (it does not)")
+            f"URDF file {str(path)!r} must contain a <robot> element (it does not)"
+        )
     try:
         model, collision, visual = pin.buildModelsFromUrdf(
-            str(path), list(package_dirs), pin.JointModelFreeFlyer())
+            str(path), list(package_dirs), pin.JointModelFreeFlyer()
+        )
     except (RuntimeError, ValueError) as err:
         raise RobotDescriptionError(f"URDF file {str(path)!r} is not valid: {err}") from err
     return model, visual, collision
@@ -232,12 +267,14 @@ def _load_erd(name: str) -> Robot:
         pid = model.getFrameId(parent)
         pf = model.frames[pid]
         placement = pf.placement * pin.SE3(np.eye(3), np.asarray(xyz, dtype=float))
-        model.addFrame(pin.Frame(frame_name, pf.parentJoint, pid, placement,
-                                 pin.FrameType.OP_FRAME))
+        model.addFrame(
+            pin.Frame(frame_name, pf.parentJoint, pid, placement, pin.FrameType.OP_FRAME)
+        )
     for frame_name in (entry.left_sole, entry.right_sole, entry.torso):
         if not model.existFrame(frame_name):
-            raise RobotDescriptionError(f"{name}: frame {frame_name!r} is missing from "
-                                        f"{entry.urdf}")
+            raise RobotDescriptionError(
+                f"{name}: frame {frame_name!r} is missing from {entry.urdf}"
+            )
     q = pin.neutral(model)
     if entry.srdf is not None:
         pin.loadReferenceConfigurations(model, str(root / entry.srdf), False)
@@ -247,11 +284,21 @@ def _load_erd(name: str) -> Robot:
     q = _place_on_ground(model, q, entry.left_sole, entry.right_sole)
     q.setflags(write=False)
     model.name = name
-    return Robot(name=name, model=model, visual_model=visual, collision_model=collision,
-                 left_sole=entry.left_sole, right_sole=entry.right_sole, torso=entry.torso,
-                 q_nominal=q, foot_length=entry.foot_length, foot_width=entry.foot_width,
-                 foot_center=entry.foot_center, source=str(root / entry.urdf),
-                 package_dirs=(str(share),))
+    return Robot(
+        name=name,
+        model=model,
+        visual_model=visual,
+        collision_model=collision,
+        left_sole=entry.left_sole,
+        right_sole=entry.right_sole,
+        torso=entry.torso,
+        q_nominal=q,
+        foot_length=entry.foot_length,
+        foot_width=entry.foot_width,
+        foot_center=entry.foot_center,
+        source=str(root / entry.urdf),
+        package_dirs=(str(share),),
+    )
 
 
 def _load_coman(*, params=None, com_height: float = 0.50, collision: str = "all") -> Robot:
@@ -261,12 +308,21 @@ def _load_coman(*, params=None, com_height: float = 0.50, collision: str = "all"
     model, visual, coll = build_models(params, collision=collision)
     hs = half_sitting(model, com_height, params=params)
     length, x_min = params.sole_length, params.sole_x_min
-    return Robot(name="coman", model=model, visual_model=visual, collision_model=coll,
-                 left_sole=params.left_sole, right_sole=params.right_sole,
-                 torso=params.torso_frame, q_nominal=hs.q, foot_length=length,
-                 foot_width=params.sole_width, foot_center=(x_min + 0.5 * length, 0.0),
-                 source="robust_mpc.robots.coman",
-                 info={"com_height": hs.com_height, "knee": hs.knee, "params": params})
+    return Robot(
+        name="coman",
+        model=model,
+        visual_model=visual,
+        collision_model=coll,
+        left_sole=params.left_sole,
+        right_sole=params.right_sole,
+        torso=params.torso_frame,
+        q_nominal=hs.q,
+        foot_length=length,
+        foot_width=params.sole_width,
+        foot_center=(x_min + 0.5 * length, 0.0),
+        source="robust_mpc.robots.coman",
+        info={"com_height": hs.com_height, "knee": hs.knee, "params": params},
+    )
 
 
 def load(name: str, **options: Any) -> Robot:
@@ -296,7 +352,8 @@ def load(name: str, **options: Any) -> Robot:
         unknown = set(options) - {"params", "com_height", "collision"}
         if unknown:
             raise ProblemDefinitionError(
-                f"options of 'coman' are params, com_height, collision (got {sorted(unknown)})")
+                f"options of 'coman' are params, com_height, collision (got {sorted(unknown)})"
+            )
         return _load_coman(**options)
     if options:
         raise ProblemDefinitionError(f"robot {key!r} takes no options (got {sorted(options)})")

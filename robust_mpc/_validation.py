@@ -20,27 +20,39 @@ def _short(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def as_matrix(name: str, value: Any, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+def as_matrix(
+    name: str, value: Any, shape: tuple[int | None, int | None] | None = None
+) -> np.ndarray:
     """A finite 2-D float array (a scalar becomes 1x1, a vector a column is NOT guessed)."""
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ProblemDefinitionError(f"{name} must be a numeric matrix (got {_short(value)})") from exc
+        raise ProblemDefinitionError(
+            f"{name} must be a numeric matrix (got {_short(value)})"
+        ) from exc
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     if arr.ndim != 2:
-        raise ProblemDefinitionError(f"{name} must be a 2-D matrix (got an array of shape {arr.shape})")
+        raise ProblemDefinitionError(
+            f"{name} must be a 2-D matrix (got an array of shape {arr.shape})"
+        )
     if shape is not None:
         rows, cols = shape
-        if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
+        if (rows is not None and arr.shape[0] != rows) or (
+            cols is not None and arr.shape[1] != cols
+        ):
             want = f"({'any' if rows is None else rows}, {'any' if cols is None else cols})"
             raise ProblemDefinitionError(f"{name} must have shape {want} (got {arr.shape})")
     if not np.all(np.isfinite(arr)):
-        raise ProblemDefinitionError(f"{name} must contain only finite numbers (got {_short(value)})")
+        raise ProblemDefinitionError(
+            f"{name} must contain only finite numbers (got {_short(value)})"
+        )
     return arr
 
 
-def as_vector(name: str, value: Any, size: int | None = None, *, allow_inf: bool = False) -> np.ndarray:
+def as_vector(
+    name: str, value: Any, size: int | None = None, *, allow_inf: bool = False
+) -> np.ndarray:
     """A 1-D float array; a scalar is broadcast to ``size`` when given."""
     try:
         arr = np.array(value, dtype=float)
@@ -63,9 +75,13 @@ def positive_float(name: str, value: Any, *, unit: str = "") -> float:
     try:
         val = float(value)
     except (TypeError, ValueError) as exc:
-        raise ProblemDefinitionError(f"{name} must be a positive number (got {_short(value)})") from exc
+        raise ProblemDefinitionError(
+            f"{name} must be a positive number (got {_short(value)})"
+        ) from exc
     if not math.isfinite(val) or val <= 0.0:
-        raise ProblemDefinitionError(f"{name} must be a positive finite number{unit} (got {_short(value)})")
+        raise ProblemDefinitionError(
+            f"{name} must be a positive finite number{unit} (got {_short(value)})"
+        )
     return val
 
 
@@ -79,7 +95,9 @@ def nonneg_float(name: str, value: Any) -> float:
     return val
 
 
-def integer(name: str, value: Any, *, minimum: int | None = None, maximum: int | None = None) -> int:
+def integer(
+    name: str, value: Any, *, minimum: int | None = None, maximum: int | None = None
+) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise ProblemDefinitionError(f"{name} must be an integer (got {_short(value)})")
     val = int(value)
@@ -98,7 +116,9 @@ def choice(name: str, value: Any, options: Sequence[str]) -> str:
     return str(value)
 
 
-def bounds_pair(lo_name: str, lo: Any, hi_name: str, hi: Any, size: int) -> tuple[np.ndarray, np.ndarray]:
+def bounds_pair(
+    lo_name: str, lo: Any, hi_name: str, hi: Any, size: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Lower/upper bound vectors (None means unbounded); checks lower <= upper."""
     lo_arr = np.full(size, -np.inf) if lo is None else as_vector(lo_name, lo, size, allow_inf=True)
     hi_arr = np.full(size, np.inf) if hi is None else as_vector(hi_name, hi, size, allow_inf=True)

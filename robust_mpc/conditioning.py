@@ -75,7 +75,9 @@ def _ro(a: np.ndarray) -> np.ndarray:
 def _as_G(G: Any) -> np.ndarray:
     arr = np.asarray(G, dtype=float)
     if arr.ndim != 2 or arr.shape[0] < arr.shape[1] or arr.shape[1] == 0:
-        raise ProblemDefinitionError(f"G must be a 2-D matrix with rows >= columns >= 1 (got shape {arr.shape})")
+        raise ProblemDefinitionError(
+            f"G must be a 2-D matrix with rows >= columns >= 1 (got shape {arr.shape})"
+        )
     if not np.all(np.isfinite(arr)):
         raise ProblemDefinitionError("G must contain only finite numbers")
     return arr
@@ -100,7 +102,9 @@ def condition_number(sigma: Any) -> float:
     the square of it."""
     s = np.asarray(sigma, dtype=float).ravel()
     if s.size == 0:
-        raise ProblemDefinitionError("sigma must hold at least one singular value (got an empty array)")
+        raise ProblemDefinitionError(
+            "sigma must hold at least one singular value (got an empty array)"
+        )
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
@@ -120,10 +124,14 @@ def contribution_profile(G: Any, *, ny: int = 1) -> np.ndarray:
     """
     Gm = _as_G(G)
     if isinstance(ny, bool) or not isinstance(ny, (int, np.integer)) or ny < 1 or Gm.shape[0] % ny:
-        raise ProblemDefinitionError(f"ny must be a positive integer dividing the rows of G (got ny={ny!r}, rows={Gm.shape[0]})")
+        raise ProblemDefinitionError(
+            f"ny must be a positive integer dividing the rows of G (got ny={ny!r}, rows={Gm.shape[0]})"
+        )
     n_rows, Nu = Gm.shape[0] // ny, Gm.shape[1]
     if n_rows < Nu:
-        raise ProblemDefinitionError(f"each output block of G needs at least Nu rows (got {n_rows} rows, Nu={Nu})")
+        raise ProblemDefinitionError(
+            f"each output block of G needs at least Nu rows (got {n_rows} rows, Nu={Nu})"
+        )
     blocks = Gm.reshape(ny, n_rows, Nu)
     mag = np.sqrt(np.sum(blocks[:, :Nu, :] ** 2, axis=0))  # (Nu, Nu): |G(k, j)|
     h1 = mag[0, 0]
@@ -151,19 +159,32 @@ def contribution_profile_from_impulse(h: Any, Nu: int) -> np.ndarray:
         arr = arr[:, None]
     arr = arr.reshape(arr.shape[0], -1)
     if isinstance(Nu, bool) or not isinstance(Nu, (int, np.integer)) or not 1 <= Nu <= arr.shape[0]:
-        raise ProblemDefinitionError(f"Nu must satisfy 1 <= Nu <= len(h) (got Nu={Nu!r}, len(h)={arr.shape[0]})")
+        raise ProblemDefinitionError(
+            f"Nu must satisfy 1 <= Nu <= len(h) (got Nu={Nu!r}, len(h)={arr.shape[0]})"
+        )
     mag = np.sqrt(np.sum(arr[:Nu] ** 2, axis=1))
     if not mag[0] > 0:
-        raise ProblemDefinitionError("Cp (eq. 12) needs a non-zero first impulse coefficient (got h_1 = 0)")
+        raise ProblemDefinitionError(
+            "Cp (eq. 12) needs a non-zero first impulse coefficient (got h_1 = 0)"
+        )
     return mag[0] / np.cumsum(mag)
 
 
 def _check_profile(cp: np.ndarray, n: int) -> np.ndarray:
     cp = np.asarray(cp, dtype=float).ravel()
     if cp.size != n:
-        raise ProblemDefinitionError(f"cp must have one entry per singular value ({n}) (got {cp.size})")
-    if not np.all(np.isfinite(cp)) or abs(cp[0] - 1.0) > 1e-9 or np.any(np.diff(cp) > 1e-12) or np.any(cp <= 0):
-        raise ProblemDefinitionError(f"cp must start at 1, be positive and non-increasing (got {np.round(cp, 6).tolist()})")
+        raise ProblemDefinitionError(
+            f"cp must have one entry per singular value ({n}) (got {cp.size})"
+        )
+    if (
+        not np.all(np.isfinite(cp))
+        or abs(cp[0] - 1.0) > 1e-9
+        or np.any(np.diff(cp) > 1e-12)
+        or np.any(cp <= 0)
+    ):
+        raise ProblemDefinitionError(
+            f"cp must start at 1, be positive and non-increasing (got {np.round(cp, 6).tolist()})"
+        )
     return cp
 
 
@@ -189,13 +210,22 @@ def map_singular_values(
     for ``Nu = 1``). A flat profile (``Cp(1) = Cp(Nu)``) keeps the nominal inner values.
     """
     s = np.asarray(sigma, dtype=float).ravel()
-    if s.size == 0 or not np.all(np.isfinite(s)) or np.any(s < 0) or np.any(np.diff(s) > 1e-12 * max(s[0], 1.0)):
-        raise ProblemDefinitionError(f"sigma must be finite, >= 0 and decreasing (got {np.asarray(sigma).tolist()})")
+    if (
+        s.size == 0
+        or not np.all(np.isfinite(s))
+        or np.any(s < 0)
+        or np.any(np.diff(s) > 1e-12 * max(s[0], 1.0))
+    ):
+        raise ProblemDefinitionError(
+            f"sigma must be finite, >= 0 and decreasing (got {np.asarray(sigma).tolist()})"
+        )
     c = _check_profile(np.asarray(cp, dtype=float), s.size)
     hi = float(s[0]) if first is None else float(first)
     lo = float(s[-1]) if last is None else float(last)
     if not (np.isfinite(hi) and np.isfinite(lo)) or lo < 0 or hi < lo:
-        raise ProblemDefinitionError(f"the end points must satisfy 0 <= last <= first (got first={hi:g}, last={lo:g})")
+        raise ProblemDefinitionError(
+            f"the end points must satisfy 0 <= last <= first (got first={hi:g}, last={lo:g})"
+        )
     n = s.size
     if n == 1:
         out = np.array([hi])
@@ -316,12 +346,16 @@ def condition(
         ``sigma_C[Nu]`` of the hypersphere.
     """
     if sigma_map not in SIGMA_MAPS:
-        raise ProblemDefinitionError(f"sigma_map must be one of {', '.join(map(repr, SIGMA_MAPS))} (got {sigma_map!r})")
+        raise ProblemDefinitionError(
+            f"sigma_map must be one of {', '.join(map(repr, SIGMA_MAPS))} (got {sigma_map!r})"
+        )
     Gm = _as_G(G)
     T, s, V = thin_svd(Gm)
     if sigma_map == "identity":
         if sigma_set is not None:
-            raise ProblemDefinitionError("sigma_set (an uncertainty set) needs sigma_map='affine' (got 'identity')")
+            raise ProblemDefinitionError(
+                "sigma_set (an uncertainty set) needs sigma_map='affine' (got 'identity')"
+            )
         return ConditionedG(Gm, T, s, V, None, s.copy(), Gm)
     cp = contribution_profile(Gm, ny=ny)
     if sigma_set is None:
@@ -354,7 +388,9 @@ def epsac_G(
     if output_weights is not None:
         q = np.asarray(output_weights, dtype=float).ravel()
         if q.size != model.ny or np.any(q <= 0):
-            raise ProblemDefinitionError(f"output_weights must hold {model.ny} positive numbers (got {q.tolist()})")
+            raise ProblemDefinitionError(
+                f"output_weights must hold {model.ny} positive numbers (got {q.tolist()})"
+            )
         G = np.repeat(np.sqrt(q), N2 - N1 + 1)[:, None] * G
     return G
 
@@ -366,20 +402,28 @@ def set_singular_values(Gs: Sequence[Any]) -> np.ndarray:
         raise ProblemDefinitionError("the model set must hold at least one model (got none)")
     shapes = {m.shape for m in mats}
     if len(shapes) != 1:
-        raise ProblemDefinitionError(f"every G of the set must have the same shape (got {sorted(shapes)})")
+        raise ProblemDefinitionError(
+            f"every G of the set must have the same shape (got {sorted(shapes)})"
+        )
     return np.array([np.linalg.svd(m, compute_uv=False) for m in mats])
 
 
-def parameter_box(nominal: Mapping[str, float], bounds: Mapping[str, tuple[float, float]]) -> list[dict[str, float]]:
+def parameter_box(
+    nominal: Mapping[str, float], bounds: Mapping[str, tuple[float, float]]
+) -> list[dict[str, float]]:
     """The ``2^m`` vertices of a parameter box: ``nominal`` with each parameter of
     ``bounds`` at its lower or upper end (the others keep their nominal values)."""
     names = list(bounds)
     for name in names:
         if name not in nominal:
-            raise ProblemDefinitionError(f"bounds names a parameter absent from nominal: {name!r} (known: {sorted(nominal)})")
+            raise ProblemDefinitionError(
+                f"bounds names a parameter absent from nominal: {name!r} (known: {sorted(nominal)})"
+            )
         lo, hi = bounds[name]
         if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
-            raise ProblemDefinitionError(f"bounds[{name!r}] must be finite with lo <= hi (got {bounds[name]!r})")
+            raise ProblemDefinitionError(
+                f"bounds[{name!r}] must be finite with lo <= hi (got {bounds[name]!r})"
+            )
     out = []
     for corner in itertools.product(*[bounds[n] for n in names]):
         p = dict(nominal)

@@ -31,9 +31,21 @@ import numpy as np
 
 from . import _validation as v
 from .disturbance import DisturbanceModel
-from .exceptions import InfeasibleProblemError, MeasurementError, ProblemDefinitionError, SolverError
+from .exceptions import (
+    InfeasibleProblemError,
+    MeasurementError,
+    ProblemDefinitionError,
+    SolverError,
+)
 from .models import LinearModel, NonlinearModel
-from .prediction import EpsacMoves, ForcedResponse, InputParameterization, as_setpoint, build_G, reference_trajectory
+from .prediction import (
+    EpsacMoves,
+    ForcedResponse,
+    InputParameterization,
+    as_setpoint,
+    build_G,
+    reference_trajectory,
+)
 from .qp import INF, DenseQp, QpSolution, SolveStatus, get_backend
 from .results import StepResult
 
@@ -151,7 +163,9 @@ class Epsac:
         x0: Any = None,
     ) -> None:
         if not isinstance(model, (LinearModel, NonlinearModel)):
-            raise ProblemDefinitionError(f"model must be a LinearModel or a NonlinearModel (got {type(model).__name__})")
+            raise ProblemDefinitionError(
+                f"model must be a LinearModel or a NonlinearModel (got {type(model).__name__})"
+            )
         self.model = model
         self.nonlinear = isinstance(model, NonlinearModel)
         nu, ny = model.nu, model.ny
@@ -160,7 +174,11 @@ class Epsac:
         self.N2 = v.integer("N2", N2, minimum=self.N1)
         if parameterization is None:
             n_free = self.N2 - self.N1 + 1
-            if isinstance(Nu, bool) or not isinstance(Nu, (int, np.integer)) or not 1 <= Nu <= n_free:
+            if (
+                isinstance(Nu, bool)
+                or not isinstance(Nu, (int, np.integer))
+                or not 1 <= Nu <= n_free
+            ):
                 raise ProblemDefinitionError(
                     f"control horizon must satisfy 1 <= Nu <= N2 - N1 + 1 (got Nu={Nu!r}, N1={self.N1}, N2={self.N2})"
                 )
@@ -178,7 +196,11 @@ class Epsac:
         if np.any(alpha_arr < 0) or np.any(alpha_arr >= 1):
             raise ProblemDefinitionError(f"alpha must lie in [0, 1) (got {alpha_arr.tolist()})")
         self.alpha = alpha_arr
-        q = np.ones(ny) if output_weights is None else v.as_vector("output_weights", output_weights, ny)
+        q = (
+            np.ones(ny)
+            if output_weights is None
+            else v.as_vector("output_weights", output_weights, ny)
+        )
         if np.any(q <= 0):
             raise ProblemDefinitionError(f"output_weights must be > 0 (got {q.tolist()})")
         self.output_weights = q
@@ -189,15 +211,23 @@ class Epsac:
         self.y_min, self.y_max = v.bounds_pair("y_min", y_min, "y_max", y_max, ny)
         self._ylo_default = np.repeat(self.y_min, self.N2 - self.N1 + 1)
         self._yhi_default = np.repeat(self.y_max, self.N2 - self.N1 + 1)
-        self.output_constraints = v.choice("output_constraints", output_constraints, ("soft", "hard"))
+        self.output_constraints = v.choice(
+            "output_constraints", output_constraints, ("soft", "hard")
+        )
         if not (isinstance(slack_weight, (tuple, list)) and len(slack_weight) == 2):
-            raise ProblemDefinitionError(f"slack_weight must be a pair (quadratic, linear) (got {slack_weight!r})")
-        self.slack_weight = (v.positive_float("slack_weight[0]", slack_weight[0]),
-                             v.nonneg_float("slack_weight[1]", slack_weight[1]))
+            raise ProblemDefinitionError(
+                f"slack_weight must be a pair (quadratic, linear) (got {slack_weight!r})"
+            )
+        self.slack_weight = (
+            v.positive_float("slack_weight[0]", slack_weight[0]),
+            v.nonneg_float("slack_weight[1]", slack_weight[1]),
+        )
         self.mode = v.choice("mode", mode, ("constrained", "clipping"))
         self.base = v.choice("base", base, ("hold", "shifted"))
         self.structure = v.choice("structure", structure, ("independent", "realigned"))
-        self.on_infeasible = v.choice("on_infeasible", on_infeasible, ("raise", "soften", "fallback"))
+        self.on_infeasible = v.choice(
+            "on_infeasible", on_infeasible, ("raise", "soften", "fallback")
+        )
         self.on_failure = v.choice("on_failure", on_failure, ("raise", "fallback"))
         self.nan_policy = v.choice("nan_policy", nan_policy, ("raise", "predict"))
         self.nepsac_tol = v.positive_float("nepsac_tol", nepsac_tol)
@@ -206,7 +236,9 @@ class Epsac:
         self.unconstrained_first = bool(unconstrained_first)
         if disturbance is None:
             disturbance = DisturbanceModel()
-        dists = [disturbance] * ny if isinstance(disturbance, DisturbanceModel) else list(disturbance)
+        dists = (
+            [disturbance] * ny if isinstance(disturbance, DisturbanceModel) else list(disturbance)
+        )
         if len(dists) != ny or not all(isinstance(d, DisturbanceModel) for d in dists):
             raise ProblemDefinitionError(
                 f"disturbance must be a DisturbanceModel or a sequence of {ny} of them (got {disturbance!r})"
@@ -215,7 +247,9 @@ class Epsac:
         self.solver = str(solver)
         if self.solver == "ipopt":
             if not self.nonlinear:
-                raise ProblemDefinitionError("solver 'ipopt' is for NonlinearModel (NEPSAC); use a QP back-end for linear models")
+                raise ProblemDefinitionError(
+                    "solver 'ipopt' is for NonlinearModel (NEPSAC); use a QP back-end for linear models"
+                )
             self._feas_tol = 1e-6
         else:
             self._feas_tol = get_backend(self.solver).feasibility_tol  # also validates the name
@@ -259,7 +293,11 @@ class Epsac:
         self._Hqp = None
         self._free_bounds: tuple[np.ndarray, ...] | None = None
         self._A_s: np.ndarray | None = None
-        self._n_out_rows = (2 if self.output_constraints == "soft" else 1) * ny * self.n_rows if self._has_out_rows else 0
+        self._n_out_rows = (
+            (2 if self.output_constraints == "soft" else 1) * ny * self.n_rows
+            if self._has_out_rows
+            else 0
+        )
         self._scr_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._rs_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.reset()
@@ -270,7 +308,9 @@ class Epsac:
         """The EPSAC matrix ``G`` (ny*(N2-N1+1), nu*Nu); for nonlinear models, the one of
         the last step (about its base trajectory)."""
         if self._G is None:
-            raise ProblemDefinitionError("G of a nonlinear model exists only after the first step()")
+            raise ProblemDefinitionError(
+                "G of a nonlinear model exists only after the first step()"
+            )
         return self._G
 
     @property
@@ -338,14 +378,18 @@ class Epsac:
                         is_bound.append(False)
                         targets.append(len(lin_rows))
                         full = np.zeros(self.nU)
-                        full[i * Nu:(i + 1) * Nu] = row
+                        full[i * Nu : (i + 1) * Nu] = row
                         lin_rows.append(full)
         self._ig_kind = np.array(kinds, dtype=int)
         self._ig_input = np.array(inputs, dtype=int)
         self._ig_target = np.array(targets, dtype=int)
         self._ig_bound = np.array(is_bound, dtype=bool)
         lengths = np.array([len(x) for x in samples], dtype=int)
-        self._ig_starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int) if samples else np.zeros(0, int)
+        self._ig_starts = (
+            np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
+            if samples
+            else np.zeros(0, int)
+        )
         self._ig_samples = np.concatenate(samples) if samples else np.zeros(0, int)
         self._ig_kind_rep = np.repeat(self._ig_kind, lengths)
         self._ig_input_rep = np.repeat(self._ig_input, lengths)
@@ -353,7 +397,9 @@ class Epsac:
         lims_hi = np.stack([self.u_max, self.du_max])
         self._ig_lo = lims_lo[self._ig_kind, self._ig_input] if samples else np.zeros(0)
         self._ig_hi = lims_hi[self._ig_kind, self._ig_input] if samples else np.zeros(0)
-        self._ig_flat = (self._ig_kind_rep * self.N2 + self._ig_samples) * self.nu + self._ig_input_rep
+        self._ig_flat = (
+            self._ig_kind_rep * self.N2 + self._ig_samples
+        ) * self.nu + self._ig_input_rep
         bnd_idx = np.flatnonzero(self._ig_bound)
         order = bnd_idx[np.argsort(self._ig_target[bnd_idx], kind="stable")]
         tgt = self._ig_target[order]
@@ -422,20 +468,28 @@ class Epsac:
         # ---------------------------------------------- model state and disturbance
         if self.structure == "realigned":
             if x is None:
-                raise MeasurementError("the realigned structure needs the measured plant state x in step()")
+                raise MeasurementError(
+                    "the realigned structure needs the measured plant state x in step()"
+                )
             x_arr = np.asarray(x, dtype=float).reshape(-1)
             if x_arr.size != self.model.nx:
-                raise MeasurementError(f"x must have {self.model.nx} entries (got shape {np.shape(x)})")
+                raise MeasurementError(
+                    f"x must have {self.model.nx} entries (got shape {np.shape(x)})"
+                )
             if not np.isfinite(x_arr).all():
                 if self.nan_policy == "raise":
-                    raise MeasurementError(f"x must be finite (got {x_arr.tolist()}); nan_policy='predict' replaces it")
+                    raise MeasurementError(
+                        f"x must be finite (got {x_arr.tolist()}); nan_policy='predict' replaces it"
+                    )
                 x_arr = np.where(np.isfinite(x_arr), x_arr, self._xm)
                 replaced = True
             self._xm = x_arr.copy()
         x_model_out = self.model.output(self._xm, self._u_prev)
         if not np.isfinite(y_arr).all():
             if self.nan_policy == "raise":
-                raise MeasurementError(f"y must be finite (got {y_arr.tolist()}); nan_policy='predict' replaces it")
+                raise MeasurementError(
+                    f"y must be finite (got {y_arr.tolist()}); nan_policy='predict' replaces it"
+                )
             y_arr = np.where(np.isfinite(y_arr), y_arr, x_model_out + self._n_prev)
             replaced = True
         n_t = y_arr - x_model_out
@@ -443,11 +497,11 @@ class Epsac:
         n_pred = np.empty(ny * self.n_rows)
         for i, pred in enumerate(self._predictors):
             pred.update(float(n_t[i]))
-            n_pred[i * self.n_rows:(i + 1) * self.n_rows] = pred.predict()[self.N1 - 1:]
+            n_pred[i * self.n_rows : (i + 1) * self.n_rows] = pred.predict()[self.N1 - 1 :]
 
         # ---------------------------------------------- reference
         W = as_setpoint("w", w, self.N2, ny)
-        R = reference_trajectory(y_arr, W, self.alpha)[self.N1 - 1:].T.reshape(-1)  # output-major
+        R = reference_trajectory(y_arr, W, self.alpha)[self.N1 - 1 :].T.reshape(-1)  # output-major
 
         # ---------------------------------------------- base input sequence
         held = False
@@ -456,7 +510,9 @@ class Epsac:
             if ub.ndim == 1 and nu == 1:
                 ub = ub[:, None]
             if ub.shape != (self.N2, nu) or not np.isfinite(ub).all():
-                raise ProblemDefinitionError(f"u_base must be a finite array of shape ({self.N2}, {nu}) (got {np.shape(u_base)})")
+                raise ProblemDefinitionError(
+                    f"u_base must be a finite array of shape ({self.N2}, {nu}) (got {np.shape(u_base)})"
+                )
         elif self.base == "shifted" and self._useq_prev is not None:
             ub = np.vstack([self._useq_prev[1:], self._useq_prev[-1:]])
         else:
@@ -484,10 +540,14 @@ class Epsac:
         if not sol_status.ok:
             policy = self.on_infeasible if sol_status is SolveStatus.INFEASIBLE else self.on_failure
             if policy == "raise":
-                cls = InfeasibleProblemError if sol_status is SolveStatus.INFEASIBLE else SolverError
+                cls = (
+                    InfeasibleProblemError if sol_status is SolveStatus.INFEASIBLE else SolverError
+                )
                 raise cls(
                     f"EPSAC step failed with solver {self.solver!r}: {sol_status.value} ({text})",
-                    solver=self.solver, status=text, qp_data=self._qp_data(),
+                    solver=self.solver,
+                    status=text,
+                    qp_data=self._qp_data(),
                 )
             fallback = True
             u_now = np.clip(ub[0], self.u_min, self.u_max)
@@ -501,11 +561,23 @@ class Epsac:
         self._u_prev = u_now.copy()
         self._useq_prev = useq
         return StepResult(
-            u=u_now, U=U, u_sequence=useq, u_base=ub,
-            y_pred=ypred.reshape(ny, self.n_rows).T, y_base=ybase.reshape(ny, self.n_rows).T,
-            reference=R.reshape(ny, self.n_rows).T, disturbance=n_t, cost=cost, status=sol_status,
-            status_text=text, iterations=iters, qp_iterations=qp_iters,
-            solve_time=time.perf_counter() - t_start, slack=slack, clipped=clipped, fallback=fallback,
+            u=u_now,
+            U=U,
+            u_sequence=useq,
+            u_base=ub,
+            y_pred=ypred.reshape(ny, self.n_rows).T,
+            y_base=ybase.reshape(ny, self.n_rows).T,
+            reference=R.reshape(ny, self.n_rows).T,
+            disturbance=n_t,
+            cost=cost,
+            status=sol_status,
+            status_text=text,
+            iterations=iters,
+            qp_iterations=qp_iters,
+            solve_time=time.perf_counter() - t_start,
+            slack=slack,
+            clipped=clipped,
+            fallback=fallback,
             measurement_replaced=replaced,
         )
 
@@ -523,9 +595,13 @@ class Epsac:
         if not ok.all():
             for name, b in (("y_min", lo), ("y_max", hi)):
                 if np.isnan(b).any():
-                    raise ProblemDefinitionError(f"{name} must not contain NaN (got NaN at row {int(np.flatnonzero(np.isnan(b))[0])})")
+                    raise ProblemDefinitionError(
+                        f"{name} must not contain NaN (got NaN at row {int(np.flatnonzero(np.isnan(b))[0])})"
+                    )
             k = int(np.flatnonzero(~ok)[0])
-            raise ProblemDefinitionError(f"y_min must be <= y_max at every predicted sample (row {k}: {lo[k]:g} > {hi[k]:g})")
+            raise ProblemDefinitionError(
+                f"y_min must be <= y_max at every predicted sample (row {k}: {lo[k]:g} > {hi[k]:g})"
+            )
         return lo, hi
 
     def _horizon_bound(self, name: str, b: Any) -> np.ndarray:
@@ -542,11 +618,15 @@ class Epsac:
         elif arr.ndim == 1 and ny == 1 and arr.size == n:
             arr = arr[:, None]
         if arr.shape != (n, ny):
-            raise ProblemDefinitionError(f"{name} must be ({ny},) or ({n}, {ny}) without NaN (got shape {np.shape(b)})")
+            raise ProblemDefinitionError(
+                f"{name} must be ({ny},) or ({n}, {ny}) without NaN (got shape {np.shape(b)})"
+            )
         return arr.T.reshape(-1).copy()
 
     # ------------------------------------------------------------------ EPSAC / NEPSAC
-    def _base_response(self, ub: np.ndarray, held: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    def _base_response(
+        self, ub: np.ndarray, held: bool = False
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """Model free response under ``ub`` (rows N1..N2, output-major) and, for nonlinear
         models, ``G`` about that base trajectory. ``held``: every row of ``ub`` is ``ub[0]``."""
         if not self.nonlinear:
@@ -585,16 +665,22 @@ class Epsac:
                 qp_iters += max(sol.iterations, 0)
                 status, text = sol.status, sol.status_text
                 U = sol.x[: self.nU]
-                slack = sol.x[self.nU:]
+                slack = sol.x[self.nU :]
                 if not status.ok:
                     break
             U_total = U_total + U
             ub_k = ub_k + (self._Mfull @ U).reshape(self.nu, self.N2).T
-            if not self.nonlinear or np.max(np.abs(U)) <= self.nepsac_tol or iters >= self.nepsac_max_iter:
+            if (
+                not self.nonlinear
+                or np.max(np.abs(U)) <= self.nepsac_tol
+                or iters >= self.nepsac_max_iter
+            ):
                 break
         useq = ub_k  # u_base + M U_total
         if self.nonlinear:
-            ypred = self._base_response(useq)[0] + n_pred  # nonlinear prediction of the final sequence
+            ypred = (
+                self._base_response(useq)[0] + n_pred
+            )  # nonlinear prediction of the final sequence
         else:
             ypred = ybase_first + self._G @ U_total
         err = R - ypred
@@ -602,18 +688,22 @@ class Epsac:
         if self.input_weight:
             cost += self.input_weight * float(U_total @ U_total)
         if slack.size:
-            cost += float(self.slack_weight[0] * (slack @ slack) + self.slack_weight[1] * slack.sum())
+            cost += float(
+                self.slack_weight[0] * (slack @ slack) + self.slack_weight[1] * slack.sum()
+            )
         return U_total, useq, ybase_first, ypred, status, text, iters, qp_iters, slack, cost
 
     # ------------------------------------------------------------------ the QP
-    def _input_bounds(self, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _input_bounds(
+        self, ub: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Variable bounds and static-row bounds for this step's base sequence."""
         nz = self._nz
         if self._ig_samples.size == 0:
             # no input or rate bound: the same (read-only) arrays at every step
             if self._free_bounds is None or self._free_bounds[0].size != nz:
                 lbx = np.full(nz, -np.inf)
-                lbx[self.nU:] = 0.0  # slacks
+                lbx[self.nU :] = 0.0  # slacks
                 parts = (lbx, np.full(nz, np.inf), np.empty(0), np.empty(0))
                 for a in parts:
                     a.flags.writeable = False
@@ -622,7 +712,7 @@ class Epsac:
         lbx = np.full(nz, -np.inf)
         ubx = np.full(nz, np.inf)
         if self._n_slack:
-            lbx[self.nU:] = 0.0
+            lbx[self.nU :] = 0.0
         lba = np.empty(self._n_lin)
         uba = np.empty(self._n_lin)
         offs = np.empty((2, self.N2, self.nu))
@@ -634,8 +724,12 @@ class Epsac:
         hi = self._ig_hi - np.maximum.reduceat(vals, self._ig_starts)
         if self._bt_targets.size:
             order = self._bt_order
-            lbx[self._bt_targets] = np.maximum(lbx[self._bt_targets], np.maximum.reduceat(lo[order], self._bt_starts))
-            ubx[self._bt_targets] = np.minimum(ubx[self._bt_targets], np.minimum.reduceat(hi[order], self._bt_starts))
+            lbx[self._bt_targets] = np.maximum(
+                lbx[self._bt_targets], np.maximum.reduceat(lo[order], self._bt_starts)
+            )
+            ubx[self._bt_targets] = np.minimum(
+                ubx[self._bt_targets], np.minimum.reduceat(hi[order], self._bt_starts)
+            )
         lba[self._lin_targets] = lo[self._lin_idx]
         uba[self._lin_targets] = hi[self._lin_idx]
         return lbx, ubx, lba, uba
@@ -668,12 +762,12 @@ class Epsac:
             H = np.zeros((self._nz, self._nz))
             H[: self.nU, : self.nU] = 2.0 * self.hessian
             if self._n_slack:
-                H[self.nU:, self.nU:] = 2.0 * self.slack_weight[0] * np.eye(self._n_slack)
+                H[self.nU :, self.nU :] = 2.0 * self.slack_weight[0] * np.eye(self._n_slack)
             self._Hqp = H
             self._GcTw = -2.0 * self._Gc.T * self._wrow[None, :]
         g = np.empty(self._nz)
         g[: self.nU] = self._GcTw @ e
-        g[self.nU:] = self.slack_weight[1]
+        g[self.nU :] = self.slack_weight[1]
         return self._Hqp, g
 
     def _get_qp(self, m: int, full: bool) -> DenseQp:
@@ -699,9 +793,19 @@ class Epsac:
         # and users' inspection (built only when asked for, see _qp_data)
         self._last_parts = (self, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx)
         self._last_qp = None
-        if self._ig_samples.size and ((lbx > ubx + 1e-12).any() or (self._n_lin and (lba_s > uba_s + 1e-12).any())):
-            return QpSolution(np.zeros(self._nz), np.nan, np.zeros(0), np.zeros(0), SolveStatus.INFEASIBLE,
-                              "input/rate bounds cannot hold together with the base sequence", 0, 0.0)
+        if self._ig_samples.size and (
+            (lbx > ubx + 1e-12).any() or (self._n_lin and (lba_s > uba_s + 1e-12).any())
+        ):
+            return QpSolution(
+                np.zeros(self._nz),
+                np.nan,
+                np.zeros(0),
+                np.zeros(0),
+                SolveStatus.INFEASIBLE,
+                "input/rate bounds cannot hold together with the base sequence",
+                0,
+                0.0,
+            )
         # The unconstrained optimum (the least-squares gain) is the QP's solution when it
         # satisfies every bound and row: zero multipliers, slacks at their bound 0 (their
         # linear weight is positive). Exact, and it skips the back-end in the many steps
@@ -716,15 +820,25 @@ class Epsac:
                 self._z_prev = z
                 _, g = self._qp_gradient(e)
                 # 0.5 U'HU + g'U at the unconstrained minimiser (H U0 = -g): -0.5 g'U0
-                return QpSolution(z, -0.5 * float(g[: self.nU] @ U0), np.zeros(self._n_lin + self._n_out_rows), np.zeros(self._nz),
-                                  SolveStatus.OPTIMAL, "unconstrained optimum satisfies every constraint", 0, 0.0)
+                return QpSolution(
+                    z,
+                    -0.5 * float(g[: self.nU] @ U0),
+                    np.zeros(self._n_lin + self._n_out_rows),
+                    np.zeros(self._nz),
+                    SolveStatus.OPTIMAL,
+                    "unconstrained optimum satisfies every constraint",
+                    0,
+                    0.0,
+                )
         H, g = self._qp_gradient(e)
         A_s = self._static_rows()
         A_c, lba_c, uba_c = self._output_rows(ybase, ylo, yhi)
         m_c = A_c.shape[0]
         capacity = min(m_c, max(3 * self._nz, 24))
         if self.screening and m_c > capacity:
-            sol = self._solve_screened(H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity)
+            sol = self._solve_screened(
+                H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity
+            )
         else:
             data = self._qp_data()
             qp = self._get_qp(A_s.shape[0] + m_c, full=True)
@@ -732,8 +846,12 @@ class Epsac:
             sol = self._checked(sol, data)
         if sol.status.ok:
             self._z_prev = sol.x.copy()
-        if (sol.status is SolveStatus.INFEASIBLE and self.on_infeasible == "soften"
-                and self.output_constraints == "hard" and self._has_out_rows):
+        if (
+            sol.status is SolveStatus.INFEASIBLE
+            and self.on_infeasible == "soften"
+            and self.output_constraints == "hard"
+            and self._has_out_rows
+        ):
             sol = self._soft_twin()._solve_qp_from(self, ub, e, ybase, ylo, yhi)
         return sol
 
@@ -777,9 +895,16 @@ class Epsac:
         sol = self._solve_qp(ub, e, ybase, ylo, yhi)
         owner._last_qp, owner._last_parts = self._last_qp, self._last_parts
         # the slacks stay in sol.x: the owner reports them as the step's slack
-        return QpSolution(sol.x, sol.cost, sol.lam_a, sol.lam_x, sol.status,
-                          f"hard output bounds infeasible, softened: {sol.status_text}",
-                          sol.iterations, sol.solve_time)
+        return QpSolution(
+            sol.x,
+            sol.cost,
+            sol.lam_a,
+            sol.lam_x,
+            sol.status,
+            f"hard output bounds infeasible, softened: {sol.status_text}",
+            sol.iterations,
+            sol.solve_time,
+        )
 
     def _checked(self, sol: QpSolution, data: dict[str, np.ndarray]) -> QpSolution:
         """Our own primal feasibility check of a solution the back-end called optimal."""
@@ -787,26 +912,41 @@ class Epsac:
             return sol
         viol = _violation(sol.x, data)
         if viol > self._feas_tol * (1.0 + float(np.max(np.abs(sol.x), initial=0.0))):
-            return QpSolution(sol.x, sol.cost, sol.lam_a, sol.lam_x, SolveStatus.FAILED,
-                              f"{sol.status_text}; returned point violates the constraints by {viol:.3g}",
-                              sol.iterations, sol.solve_time)
+            return QpSolution(
+                sol.x,
+                sol.cost,
+                sol.lam_a,
+                sol.lam_x,
+                SolveStatus.FAILED,
+                f"{sol.status_text}; returned point violates the constraints by {viol:.3g}",
+                sol.iterations,
+                sol.solve_time,
+            )
         return sol
 
-    def _at_bound(self, rows: np.ndarray, Az: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    def _at_bound(
+        self, rows: np.ndarray, Az: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> np.ndarray:
         """The rows (of ``rows``) at one of their bounds, within the row tolerance: the
         active rows, whatever the back-end reports as multipliers (interior-point methods
         leave small non-zero ones on every row)."""
         gap = np.minimum(Az[rows] - lo[rows], hi[rows] - Az[rows])
         return rows[gap <= 10.0 * max(_ROW_TOL, 1e-2 * self._feas_tol)]
 
-    def _solve_screened(self, H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity) -> QpSolution:
+    def _solve_screened(
+        self, H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity
+    ) -> QpSolution:
         """Row generation: solve with a working set of output rows; add violated rows."""
         m_s = A_s.shape[0]
         qp = self._get_qp(m_s + capacity, full=False)
         qp.set_hessian(H)
         work = self._work[self._work < A_c.shape[0]]
         if self._scr_buf is None or self._scr_buf[0].shape != (m_s + capacity, self._nz):
-            self._scr_buf = (np.zeros((m_s + capacity, self._nz)), np.empty(m_s + capacity), np.empty(m_s + capacity))
+            self._scr_buf = (
+                np.zeros((m_s + capacity, self._nz)),
+                np.empty(m_s + capacity),
+                np.empty(m_s + capacity),
+            )
         A_small, lba, uba = self._scr_buf  # reused every step (DenseQp copies what it is given)
         A_small[:m_s] = A_s
         lba[:m_s], uba[:m_s] = lba_s, uba_s
@@ -822,11 +962,11 @@ class Epsac:
         x0 = self._z_prev
         for _ in range(8):
             k = work.size
-            A_small[m_s:m_s + k] = A_c[work]
-            A_small[m_s + k:] = 0.0
-            lba[m_s:m_s + k], uba[m_s:m_s + k] = lba_c[work], uba_c[work]
-            lba[m_s + k:], uba[m_s + k:] = -np.inf, np.inf
-            rs_small[m_s:m_s + k] = rs_c[work]
+            A_small[m_s : m_s + k] = A_c[work]
+            A_small[m_s + k :] = 0.0
+            lba[m_s : m_s + k], uba[m_s : m_s + k] = lba_c[work], uba_c[work]
+            lba[m_s + k :], uba[m_s + k :] = -np.inf, np.inf
+            rs_small[m_s : m_s + k] = rs_c[work]
             sol = qp.solve(g, lba, uba, lbx, ubx, A=A_small, x0=x0, row_scale=rs_small)
             total_iters += max(sol.iterations, 0)
             total_time += sol.solve_time
@@ -842,17 +982,35 @@ class Epsac:
                 # every output row holds; the working rows and the bounds were the solver's job
                 lam_a = np.zeros(m_s + A_c.shape[0])
                 lam_a[:m_s] = sol.lam_a[:m_s]
-                lam_a[m_s + work] = sol.lam_a[m_s:m_s + k]
+                lam_a[m_s + work] = sol.lam_a[m_s : m_s + k]
                 active = self._at_bound(work, Az, lba_c, uba_c)
                 keep = np.zeros(A_c.shape[0] + 2, dtype=bool)
-                keep[active] = keep[active + 1] = keep[active + 2] = True  # rows active-1 .. active+1
+                keep[active] = keep[active + 1] = keep[active + 2] = (
+                    True  # rows active-1 .. active+1
+                )
                 self._work = np.flatnonzero(keep[1:-1])[:capacity]
                 x = sol.x
                 if max((lbx - x).max(), (x - ubx).max()) > self._feas_tol * (1.0 + np.abs(x).max()):
-                    return QpSolution(sol.x, sol.cost, lam_a, sol.lam_x, SolveStatus.FAILED,
-                                      f"{sol.status_text}; returned point violates its bounds", total_iters, total_time)
-                return QpSolution(sol.x, sol.cost, lam_a, sol.lam_x, sol.status, sol.status_text,
-                                  total_iters, total_time)
+                    return QpSolution(
+                        sol.x,
+                        sol.cost,
+                        lam_a,
+                        sol.lam_x,
+                        SolveStatus.FAILED,
+                        f"{sol.status_text}; returned point violates its bounds",
+                        total_iters,
+                        total_time,
+                    )
+                return QpSolution(
+                    sol.x,
+                    sol.cost,
+                    lam_a,
+                    sol.lam_x,
+                    sol.status,
+                    sol.status_text,
+                    total_iters,
+                    total_time,
+                )
             order = new[np.argsort(-viol[new])]
             if work.size + new.size > capacity:
                 # no room for every violated row: keep the working rows that are active,
@@ -873,8 +1031,19 @@ class Epsac:
         if sol.status.ok:
             rows = np.nonzero(np.abs(sol.lam_a[m_s:]) > 0)[0]
             self._work = rows[:capacity]
-        return self._checked(QpSolution(sol.x, sol.cost, sol.lam_a, sol.lam_x, sol.status, sol.status_text,
-                                        total_iters + max(sol.iterations, 0), total_time + sol.solve_time), data)
+        return self._checked(
+            QpSolution(
+                sol.x,
+                sol.cost,
+                sol.lam_a,
+                sol.lam_x,
+                sol.status,
+                sol.status_text,
+                total_iters + max(sol.iterations, 0),
+                total_time + sol.solve_time,
+            ),
+            data,
+        )
 
     # ------------------------------------------------------------------ inspection
     def _qp_data(self) -> dict[str, np.ndarray]:
@@ -883,8 +1052,15 @@ class Epsac:
             H, g = owner._qp_gradient(e)
             A_s = owner._static_rows()
             A_c, lba_c, uba_c = owner._output_rows(ybase, ylo, yhi)
-            self._last_qp = {"H": H, "g": g, "A": np.vstack([A_s, A_c]), "lba": np.concatenate([lba_s, lba_c]),
-                             "uba": np.concatenate([uba_s, uba_c]), "lbx": lbx, "ubx": ubx}
+            self._last_qp = {
+                "H": H,
+                "g": g,
+                "A": np.vstack([A_s, A_c]),
+                "lba": np.concatenate([lba_s, lba_c]),
+                "uba": np.concatenate([uba_s, uba_c]),
+                "lbx": lbx,
+                "ubx": ubx,
+            }
         return self._last_qp or {}
 
     def last_qp(self) -> dict[str, np.ndarray]:
@@ -913,8 +1089,14 @@ class Epsac:
         else:
             lbg, ubg = lba_s, uba_s
         p = np.concatenate([self._xm, ub.T.reshape(-1), R, n_pred])
-        sol = nlp(x0=self._z_prev, p=p, lbx=np.clip(lbx, -INF, INF), ubx=np.clip(ubx, -INF, INF),
-                  lbg=np.clip(lbg, -INF, INF), ubg=np.clip(ubg, -INF, INF))
+        sol = nlp(
+            x0=self._z_prev,
+            p=p,
+            lbx=np.clip(lbx, -INF, INF),
+            ubx=np.clip(ubx, -INF, INF),
+            lbg=np.clip(lbg, -INF, INF),
+            ubg=np.clip(ubg, -INF, INF),
+        )
         stats = nlp.stats()
         z = np.asarray(sol["x"], dtype=float).ravel()
         text = str(stats.get("return_status", ""))
@@ -931,7 +1113,7 @@ class Epsac:
         if status.ok:
             self._z_prev = z
         U = z[: self.nU]
-        slack = z[self.nU:]
+        slack = z[self.nU :]
         useq = ub + (self._Mfull @ U).reshape(self.nu, self.N2).T
         ybase_model, G0 = self._base_response(ub)
         if G0 is not None:
@@ -953,7 +1135,11 @@ class Epsac:
         Y = Y[self._rows.tolist()]
         err = R - (Y + npred)
         J = ca.sumsqr(ca.DM(self._sqrt_w) * err) + self.input_weight * ca.sumsqr(z[:nU])
-        g_rows = [ca.DM(np.hstack([self._A_static, np.zeros((self._n_lin, self._n_slack))])) @ z] if self._n_lin else []
+        g_rows = (
+            [ca.DM(np.hstack([self._A_static, np.zeros((self._n_lin, self._n_slack))])) @ z]
+            if self._n_lin
+            else []
+        )
         if self._has_out_rows:
             if self.output_constraints == "hard":
                 g_rows.append(Y)
@@ -961,13 +1147,24 @@ class Epsac:
                 S = np.zeros((self._rows.size, self._n_slack))
                 S[np.arange(self._rows.size), np.repeat(np.arange(self.ny), self.n_rows)] = 1.0
                 s = ca.DM(S) @ z[nU:]
-                J = J + self.slack_weight[0] * ca.sumsqr(z[nU:]) + self.slack_weight[1] * ca.sum1(z[nU:])
+                J = (
+                    J
+                    + self.slack_weight[0] * ca.sumsqr(z[nU:])
+                    + self.slack_weight[1] * ca.sum1(z[nU:])
+                )
                 g_rows += [Y + s, Y - s]
         g = ca.vertcat(*g_rows) if g_rows else ca.MX(0, 1)
-        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
-                "ipopt.max_iter": 200}
+        opts = {
+            "print_time": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.tol": 1e-10,
+            "ipopt.max_iter": 200,
+        }
         opts.update(self.solver_options)
-        nlp = ca.nlpsol("nepsac", "ipopt", {"x": z, "p": ca.vertcat(x0, ubv, R, npred), "f": J, "g": g}, opts)
+        nlp = ca.nlpsol(
+            "nepsac", "ipopt", {"x": z, "p": ca.vertcat(x0, ubv, R, npred), "f": J, "g": g}, opts
+        )
         self._nlp = nlp
 
 

@@ -85,12 +85,16 @@ class LinearModel:
 
     # ------------------------------------------------------------------ constructors
     @classmethod
-    def from_discrete(cls, A: Any, B: Any, C: Any, D: Any = None, *, Ts: float, name: str = "") -> LinearModel:
+    def from_discrete(
+        cls, A: Any, B: Any, C: Any, D: Any = None, *, Ts: float, name: str = ""
+    ) -> LinearModel:
         """The model from discrete-time matrices (same as the constructor)."""
         return cls(A, B, C, D, Ts=Ts, name=name)
 
     @classmethod
-    def from_continuous(cls, A: Any, B: Any, C: Any, D: Any = None, *, Ts: float, name: str = "") -> LinearModel:
+    def from_continuous(
+        cls, A: Any, B: Any, C: Any, D: Any = None, *, Ts: float, name: str = ""
+    ) -> LinearModel:
         """Discretise ``xdot = A x + B u``, ``y = C x + D u`` by zero-order hold at ``Ts`` [s]."""
         A_ = v.as_matrix("A", A)
         if A_.shape[0] != A_.shape[1]:
@@ -138,7 +142,9 @@ class LinearModel:
             for j in range(nu):
                 n_ij, d_ij = num_m[i][j], den_m[i][j]
                 if d_ij.size == 0 or d_ij[0] == 0:
-                    raise ProblemDefinitionError(f"den[{i}][{j}] must have a non-zero leading coefficient (got {d_ij.tolist()})")
+                    raise ProblemDefinitionError(
+                        f"den[{i}][{j}] must have a non-zero leading coefficient (got {d_ij.tolist()})"
+                    )
                 if np.trim_zeros(n_ij, "f").size > d_ij.size:
                     raise ProblemDefinitionError(
                         f"transfer function ({i}, {j}) must be proper: deg num <= deg den "
@@ -157,7 +163,7 @@ class LinearModel:
         C = np.zeros((ny, nx))
         col = 0
         for (i, c), a in zip(rows_C, blocks_A):
-            C[i, col:col + a.shape[0]] = c[0]
+            C[i, col : col + a.shape[0]] = c[0]
             col += a.shape[0]
         if nx == 0:  # static gain: keep one dummy state so that the matrices stay 2-D
             A, B, C = np.zeros((1, 1)), np.zeros((1, nu)), np.zeros((ny, 1))
@@ -216,8 +222,8 @@ class LinearModel:
             CAk = CAk @ self.A
         h = np.concatenate([self.D[None], self.impulse_response(n)], axis=0)  # h_0..h_n
         T = np.zeros((ny, n, nu, n))
-        for k in range(n):           # y(t+k+1)
-            for j in range(k + 2):   # u(t+j), j <= k+1 (j = k+1 is the feedthrough)
+        for k in range(n):  # y(t+k+1)
+            for j in range(k + 2):  # u(t+j), j <= k+1 (j = k+1 is the feedthrough)
                 # u(t+n) lies past the sequence: the last input is held
                 T[:, k, :, min(j, n - 1)] += h[k + 1 - j]
         return O.reshape(ny * n, nx), T.reshape(ny * n, nu * n)
@@ -258,7 +264,9 @@ def _tf_matrix(name: str, value: Any) -> list[list[np.ndarray]]:
     if isinstance(value, np.ndarray) and value.ndim == 1:
         value = value.tolist()
     if not isinstance(value, Sequence) or isinstance(value, str) or len(value) == 0:
-        raise ProblemDefinitionError(f"{name} must be a list of coefficients or a [ny][nu] nested list (got {value!r})")
+        raise ProblemDefinitionError(
+            f"{name} must be a list of coefficients or a [ny][nu] nested list (got {value!r})"
+        )
     first = value[0]
     try:
         if np.isscalar(first):
@@ -266,11 +274,18 @@ def _tf_matrix(name: str, value: Any) -> list[list[np.ndarray]]:
         if isinstance(first, Sequence | np.ndarray) and len(first) and np.isscalar(first[0]):
             # a list of polynomials: one per output, single input ([ny][1])
             return [[v.as_vector(f"{name}[{i}]", row)] for i, row in enumerate(value)]
-        rows = [[v.as_vector(f"{name}[{i}][{j}]", p) for j, p in enumerate(row)] for i, row in enumerate(value)]
+        rows = [
+            [v.as_vector(f"{name}[{i}][{j}]", p) for j, p in enumerate(row)]
+            for i, row in enumerate(value)
+        ]
     except TypeError as exc:
-        raise ProblemDefinitionError(f"{name} is not a valid polynomial layout (got {value!r})") from exc
+        raise ProblemDefinitionError(
+            f"{name} is not a valid polynomial layout (got {value!r})"
+        ) from exc
     if len({len(r) for r in rows}) != 1:
-        raise ProblemDefinitionError(f"{name} rows must all have nu entries (got {[len(r) for r in rows]})")
+        raise ProblemDefinitionError(
+            f"{name} rows must all have nu entries (got {[len(r) for r in rows]})"
+        )
     return rows
 
 
@@ -292,22 +307,30 @@ def _as_function(name: str, fn: Any, nx: int, nu: int, n_out: int | None) -> ca.
     """A CasADi Function (x, u) -> out from a Function or a Python callable on symbols."""
     if isinstance(fn, ca.Function):
         if fn.n_in() != 2 or fn.n_out() != 1:
-            raise ProblemDefinitionError(f"{name} must map (x, u) to one output (got {fn.n_in()} inputs, {fn.n_out()} outputs)")
+            raise ProblemDefinitionError(
+                f"{name} must map (x, u) to one output (got {fn.n_in()} inputs, {fn.n_out()} outputs)"
+            )
         if fn.size1_in(0) != nx or fn.size1_in(1) != nu:
             raise ProblemDefinitionError(
                 f"{name} inputs must be x ({nx},) and u ({nu},) (got {fn.size_in(0)} and {fn.size_in(1)})"
             )
         return fn
     if not callable(fn):
-        raise ProblemDefinitionError(f"{name} must be a casadi.Function or a callable f(x, u) (got {fn!r})")
+        raise ProblemDefinitionError(
+            f"{name} must be a casadi.Function or a callable f(x, u) (got {fn!r})"
+        )
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
     try:
         out = fn(x, u)
         out = ca.vertcat(*out) if isinstance(out, (list, tuple)) else ca.SX(out)
     except Exception as exc:  # noqa: BLE001 - the user's callable failed on symbols
-        raise ProblemDefinitionError(f"{name}(x, u) could not be evaluated on CasADi symbols: {exc}") from exc
+        raise ProblemDefinitionError(
+            f"{name}(x, u) could not be evaluated on CasADi symbols: {exc}"
+        ) from exc
     if out.size2() != 1 or (n_out is not None and out.size1() != n_out):
-        raise ProblemDefinitionError(f"{name}(x, u) must return a vector of length {n_out} (got shape {out.shape})")
+        raise ProblemDefinitionError(
+            f"{name}(x, u) must return a vector of length {n_out} (got shape {out.shape})"
+        )
     return ca.Function(name, [x, u], [out], ["x", "u"], [name])
 
 
@@ -353,7 +376,9 @@ class NonlinearModel:
         self.nx = v.integer("nx", nx, minimum=1)
         self.nu = v.integer("nu", nu, minimum=1)
         self.Ts = v.positive_float("Ts", Ts, unit=" [s]")
-        self.integrator = v.choice("integrator", integrator, ("rk4", "cvodes", "idas", "collocation"))
+        self.integrator = v.choice(
+            "integrator", integrator, ("rk4", "cvodes", "idas", "collocation")
+        )
         self.substeps = v.integer("substeps", substeps, minimum=1)
         self.name = str(name)
         self.f = _as_function("f", f, self.nx, self.nu, self.nx)
@@ -379,7 +404,9 @@ class NonlinearModel:
         else:
             xm, um = ca.MX.sym("x", self.nx), ca.MX.sym("u", self.nu)
             ode = {"x": xm, "p": um, "ode": self.f(xm, um)}
-            iopts = {"abstol": 1e-10, "reltol": 1e-10} if self.integrator in ("cvodes", "idas") else {}
+            iopts = (
+                {"abstol": 1e-10, "reltol": 1e-10} if self.integrator in ("cvodes", "idas") else {}
+            )
             iopts.update(integrator_options or {})
             intg = ca.integrator("integrator", self.integrator, ode, 0.0, self.Ts, iopts)
             self.F = ca.Function("F", [xm, um], [intg(x0=xm, p=um)["xf"]], ["x", "u"], ["x_next"])
@@ -418,10 +445,20 @@ class NonlinearModel:
         xs = v.as_vector("x0", x0, self.nx)
         us = v.as_vector("u0", u0, self.nu)
         x, u = ca.MX.sym("x", self.nx), ca.MX.sym("u", self.nu)
-        J = ca.Function("J", [x, u], [ca.jacobian(self.F(x, u), x), ca.jacobian(self.F(x, u), u),
-                                      ca.jacobian(self.h(x, u), x), ca.jacobian(self.h(x, u), u)])
+        J = ca.Function(
+            "J",
+            [x, u],
+            [
+                ca.jacobian(self.F(x, u), x),
+                ca.jacobian(self.F(x, u), u),
+                ca.jacobian(self.h(x, u), x),
+                ca.jacobian(self.h(x, u), u),
+            ],
+        )
         A, B, C, D = (np.asarray(m, dtype=float) for m in J(xs, us))
-        return LinearModel(A, B, C, D, Ts=self.Ts, name=f"{self.name} linearised" if self.name else "linearised")
+        return LinearModel(
+            A, B, C, D, Ts=self.Ts, name=f"{self.name} linearised" if self.name else "linearised"
+        )
 
     def prediction_function(self, n: int) -> ca.Function:
         """CasADi Function ``(x0, u[n*nu]) -> (Y[n*ny], dY/du)`` of the outputs
@@ -438,7 +475,9 @@ class NonlinearModel:
         hmap = self.h.map(n)
         Ymat = hmap(X, U_next)  # (ny, n): y(t+k+1) with u(t+k+1) (last input held beyond)
         Y = ca.reshape(Ymat.T, self.ny * n, 1)
-        fun = ca.Function("prediction", [x0, useq], [Y, ca.jacobian(Y, useq)], ["x0", "u"], ["Y", "dYdu"])
+        fun = ca.Function(
+            "prediction", [x0, useq], [Y, ca.jacobian(Y, useq)], ["x0", "u"], ["Y", "dYdu"]
+        )
         self._jac_cache[n] = fun
         return fun
 

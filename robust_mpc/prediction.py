@@ -59,11 +59,13 @@ class EpsacMoves(InputParameterization):
 
     def basis(self, N2: int) -> np.ndarray:
         if self.Nu > N2:
-            raise ProblemDefinitionError(f"control horizon must satisfy Nu <= N2 (got Nu={self.Nu}, N2={N2})")
+            raise ProblemDefinitionError(
+                f"control horizon must satisfy Nu <= N2 (got Nu={self.Nu}, N2={N2})"
+            )
         M = np.zeros((N2, self.Nu))
         for j in range(self.Nu - 1):
             M[j, j] = 1.0
-        M[self.Nu - 1:, self.Nu - 1] = 1.0
+        M[self.Nu - 1 :, self.Nu - 1] = 1.0
         return M
 
 
@@ -164,8 +166,17 @@ class ForcedResponse:
         self._pairs = [(i, j) for i in range(self.ny) for j in range(self.nu) if np.any(num[i, j])]
 
     @classmethod
-    def build(cls, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: np.ndarray, n: int, *,
-              rtol: float = 1e-9) -> ForcedResponse | None:
+    def build(
+        cls,
+        A: np.ndarray,
+        B: np.ndarray,
+        C: np.ndarray,
+        D: np.ndarray,
+        T: np.ndarray,
+        n: int,
+        *,
+        rtol: float = 1e-9,
+    ) -> ForcedResponse | None:
         ny, nu = D.shape
         nx = A.shape[0]
         if nx == 0:
@@ -237,7 +248,7 @@ except ImportError:  # pragma: no cover - depends on the scipy version
 def build_G(T: np.ndarray, M: np.ndarray, *, ny: int, nu: int, N1: int, N2: int) -> np.ndarray:
     """``G`` (ny*(N2-N1+1), nu*Nu) from the impulse Toeplitz matrix and the move basis."""
     Nu = M.shape[1]
-    T4 = T.reshape(ny, N2, nu, N2)[:, N1 - 1:, :, :]
+    T4 = T.reshape(ny, N2, nu, N2)[:, N1 - 1 :, :, :]
     G = np.einsum("ikjl,lm->ikjm", T4, M)  # (ny, n_rows, nu, Nu)
     return G.reshape(ny * (N2 - N1 + 1), nu * Nu)
 
@@ -280,9 +291,13 @@ def as_setpoint(name: str, w: Any, N2: int, ny: int) -> np.ndarray:
     elif arr.ndim == 1:
         arr = arr[None, :] if arr.size == ny and ny > 1 else (arr[:, None] if ny == 1 else None)  # type: ignore[assignment]
         if arr is None:
-            raise ProblemDefinitionError(f"{name} must be a scalar, ({ny},) or (n, {ny}) (got shape {np.shape(w)})")
+            raise ProblemDefinitionError(
+                f"{name} must be a scalar, ({ny},) or (n, {ny}) (got shape {np.shape(w)})"
+            )
     if arr.ndim != 2 or arr.shape[1] != ny or arr.shape[0] == 0:
-        raise ProblemDefinitionError(f"{name} must be a scalar, ({ny},) or (n, {ny}) (got shape {np.shape(w)})")
+        raise ProblemDefinitionError(
+            f"{name} must be a scalar, ({ny},) or (n, {ny}) (got shape {np.shape(w)})"
+        )
     if not np.all(np.isfinite(arr)):
         raise ProblemDefinitionError(f"{name} must contain only finite numbers")
     if arr.shape[0] >= N2:

@@ -75,15 +75,47 @@ BACKENDS: dict[str, Backend] = {
     b.name: b
     for b in (
         Backend("qpoases", "qpoases", {"printLevel": "none"}),
-        Backend("osqp", "osqp", {"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
-                                          "polish": True, "max_iter": 20000}}, feasibility_tol=1e-5),
+        Backend(
+            "osqp",
+            "osqp",
+            {
+                "osqp": {
+                    "verbose": False,
+                    "eps_abs": 1e-7,
+                    "eps_rel": 1e-7,
+                    "polish": True,
+                    "max_iter": 20000,
+                }
+            },
+            feasibility_tol=1e-5,
+        ),
         Backend("daqp", "daqp", {}),
-        Backend("proxqp", "proxqp", {"proxqp": {"eps_abs": 1e-9, "max_iter": 10000}}, feasibility_tol=1e-5),
-        Backend("hpipm", "hpipm", {"hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10,
-                                             "res_m_max": 1e-9, "iter_max": 300, "mode": "robust"},
-                                   "inf": 1e6}),
-        Backend("qrqp", "qrqp", {"print_iter": False, "print_header": False, "print_info": False,
-                                 "max_iter": 1000}),
+        Backend(
+            "proxqp",
+            "proxqp",
+            {"proxqp": {"eps_abs": 1e-9, "max_iter": 10000}},
+            feasibility_tol=1e-5,
+        ),
+        Backend(
+            "hpipm",
+            "hpipm",
+            {
+                "hpipm": {
+                    "res_g_max": 1e-10,
+                    "res_b_max": 1e-10,
+                    "res_d_max": 1e-10,
+                    "res_m_max": 1e-9,
+                    "iter_max": 300,
+                    "mode": "robust",
+                },
+                "inf": 1e6,
+            },
+        ),
+        Backend(
+            "qrqp",
+            "qrqp",
+            {"print_iter": False, "print_header": False, "print_info": False, "max_iter": 1000},
+        ),
         # HiGHS has been seen to hang on the screened walking QP: a time limit makes it fail instead
         Backend("highs", "highs", {"highs": {"output_flag": False, "time_limit": 2.0}}),
     )
@@ -110,10 +142,23 @@ def get_backend(name: str) -> Backend:
 
 
 _INT_STATUS = {
-    "daqp": {1: "optimal", 2: "soft optimal", -1: "infeasible", -2: "cycling", -3: "unbounded",
-             -4: "iteration limit", -5: "nonconvex", -6: "overdetermined initial active set"},
-    "hpipm": {0: "success", 1: "iteration limit", 2: "minimum step length", 3: "NaN in the solution",
-              4: "inconsistent equality constraints"},
+    "daqp": {
+        1: "optimal",
+        2: "soft optimal",
+        -1: "infeasible",
+        -2: "cycling",
+        -3: "unbounded",
+        -4: "iteration limit",
+        -5: "nonconvex",
+        -6: "overdetermined initial active set",
+    },
+    "hpipm": {
+        0: "success",
+        1: "iteration limit",
+        2: "minimum step length",
+        3: "NaN in the solution",
+        4: "inconsistent equality constraints",
+    },
 }
 
 
@@ -190,10 +235,24 @@ class DenseQp:
         n, m = self.n, self.m
         self._noisy = self.backend.plugin == "qpoases"  # banner until the first solve
         with _quiet_stdout(self._noisy):
-            self._conic = ca.conic("qp", self.backend.plugin,
-                                   {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)}, opts)
-        sizes = [("H", n * n), ("g", n), ("A", m * n), ("lba", m), ("uba", m), ("lbx", n), ("ubx", n),
-                 ("x0", n), ("lam_a0", m), ("lam_x0", n)]
+            self._conic = ca.conic(
+                "qp",
+                self.backend.plugin,
+                {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)},
+                opts,
+            )
+        sizes = [
+            ("H", n * n),
+            ("g", n),
+            ("A", m * n),
+            ("lba", m),
+            ("uba", m),
+            ("lbx", n),
+            ("ubx", n),
+            ("x0", n),
+            ("lam_a0", m),
+            ("lam_x0", n),
+        ]
         self._slices: dict[str, slice] = {}
         start = 0
         for key, size in sizes:
@@ -202,11 +261,20 @@ class DenseQp:
         p = ca.MX.sym("p", start)
         s = self._slices
         res = self._conic(
-            h=ca.reshape(p[s["H"]], n, n), g=p[s["g"]], a=ca.reshape(p[s["A"]], m, n),
-            lba=p[s["lba"]], uba=p[s["uba"]], lbx=p[s["lbx"]], ubx=p[s["ubx"]],
-            x0=p[s["x0"]], lam_a0=p[s["lam_a0"]], lam_x0=p[s["lam_x0"]],
+            h=ca.reshape(p[s["H"]], n, n),
+            g=p[s["g"]],
+            a=ca.reshape(p[s["A"]], m, n),
+            lba=p[s["lba"]],
+            uba=p[s["uba"]],
+            lbx=p[s["lbx"]],
+            ubx=p[s["ubx"]],
+            x0=p[s["x0"]],
+            lam_a0=p[s["lam_a0"]],
+            lam_x0=p[s["lam_x0"]],
         )
-        self._fun = ca.Function("qp_step", [p], [ca.vertcat(res["x"], res["cost"], res["lam_a"], res["lam_x"])])
+        self._fun = ca.Function(
+            "qp_step", [p], [ca.vertcat(res["x"], res["cost"], res["lam_a"], res["lam_x"])]
+        )
         self._pin = np.zeros(start)
         self._row_scale = np.ones(m)
         self._H_last: np.ndarray | None = None
@@ -297,11 +365,13 @@ class DenseQp:
         return QpSolution(
             x=out[:n].copy(),
             cost=float(out[n]),
-            lam_a=out[n + 1:n + 1 + m] * rs,
-            lam_x=out[n + 1 + m:].copy(),
+            lam_a=out[n + 1 : n + 1 + m] * rs,
+            lam_x=out[n + 1 + m :].copy(),
             status=status,
             status_text=text,
-            iterations=int(stats.get("iter_count", -1)) if isinstance(stats.get("iter_count", -1), (int, float)) else -1,
+            iterations=int(stats.get("iter_count", -1))
+            if isinstance(stats.get("iter_count", -1), (int, float))
+            else -1,
             solve_time=elapsed,
         )
 

@@ -21,7 +21,17 @@ def _ro(a: Any) -> np.ndarray:
     return arr
 
 
-_STEP_ARRAYS = ("u", "U", "u_sequence", "u_base", "y_pred", "y_base", "reference", "disturbance", "slack")
+_STEP_ARRAYS = (
+    "u",
+    "U",
+    "u_sequence",
+    "u_base",
+    "y_pred",
+    "y_base",
+    "reference",
+    "disturbance",
+    "slack",
+)
 
 
 @dataclass(frozen=True)
@@ -117,7 +127,9 @@ class ClosedLoopResult:
     def __post_init__(self) -> None:
         for name in ("t", "y", "y_true", "u", "w", "x", "solve_time", "iterations", "y_pred"):
             object.__setattr__(self, name, _ro(getattr(self, name)))
-        object.__setattr__(self, "flags", {k: np.array(v, dtype=bool) for k, v in self.flags.items()})
+        object.__setattr__(
+            self, "flags", {k: np.array(v, dtype=bool) for k, v in self.flags.items()}
+        )
         for arr in self.flags.values():
             arr.setflags(write=False)
 
@@ -127,7 +139,11 @@ class ClosedLoopResult:
 
     def _names(self) -> tuple[list[str], list[str]]:
         ny, nu = self.y.shape[1], self.u.shape[1]
-        yn = list(self.output_names) if len(self.output_names) == ny else [f"y{i}" for i in range(ny)]
+        yn = (
+            list(self.output_names)
+            if len(self.output_names) == ny
+            else [f"y{i}" for i in range(ny)]
+        )
         un = list(self.input_names) if len(self.input_names) == nu else [f"u{i}" for i in range(nu)]
         return yn, un
 
@@ -160,21 +176,44 @@ class ClosedLoopResult:
         """One row per sample: t, outputs, true outputs, inputs, set-points, status, time."""
         path = Path(path)
         yn, un = self._names()
-        header = ["t", *yn, *[f"{n}_true" for n in yn], *un, *[f"{n}_setpoint" for n in yn],
-                  "status", "solve_time_s", "iterations", *sorted(self.flags)]
+        header = [
+            "t",
+            *yn,
+            *[f"{n}_true" for n in yn],
+            *un,
+            *[f"{n}_setpoint" for n in yn],
+            "status",
+            "solve_time_s",
+            "iterations",
+            *sorted(self.flags),
+        ]
         with path.open("w", newline="") as fh:
             wr = csv.writer(fh)
             wr.writerow(header)
             for k in range(self.n_steps):
-                wr.writerow([f"{self.t[k]:.9g}", *self.y[k], *self.y_true[k], *self.u[k], *self.w[k],
-                             self.status[k].value, f"{self.solve_time[k]:.6g}", int(self.iterations[k]),
-                             *[int(self.flags[f][k]) for f in sorted(self.flags)]])
+                wr.writerow(
+                    [
+                        f"{self.t[k]:.9g}",
+                        *self.y[k],
+                        *self.y_true[k],
+                        *self.u[k],
+                        *self.w[k],
+                        self.status[k].value,
+                        f"{self.solve_time[k]:.6g}",
+                        int(self.iterations[k]),
+                        *[int(self.flags[f][k]) for f in sorted(self.flags)],
+                    ]
+                )
         return path
 
     def timing(self) -> dict[str, float]:
         """Median, p99 and max of the per-step controller time [s]."""
         st = self.solve_time
-        return {"median_s": float(np.median(st)), "p99_s": float(np.percentile(st, 99)), "max_s": float(st.max())}
+        return {
+            "median_s": float(np.median(st)),
+            "p99_s": float(np.percentile(st, 99)),
+            "max_s": float(st.max()),
+        }
 
 
 def _nan_to_none(obj: Any) -> Any:

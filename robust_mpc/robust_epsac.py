@@ -66,7 +66,9 @@ class RobustEpsac(Epsac):
         if not isinstance(clamp, (bool, np.bool_)):
             raise ProblemDefinitionError(f"clamp must be a bool (got {clamp!r})")
         self.clamp = bool(clamp)
-        self.last_singular_value = v.choice("last_singular_value", last_singular_value, ("nominal", "max"))
+        self.last_singular_value = v.choice(
+            "last_singular_value", last_singular_value, ("nominal", "max")
+        )
         if self.sigma_map == "affine":
             if getattr(model, "nu", 1) != 1:
                 raise ProblemDefinitionError(
@@ -82,19 +84,27 @@ class RobustEpsac(Epsac):
         self.uncertainty: tuple[LinearModel, ...] | None = None
         if uncertainty is not None:
             if self.sigma_map != "affine":
-                raise ProblemDefinitionError("uncertainty (the hypersphere) needs sigma_map='affine' (got 'identity')")
+                raise ProblemDefinitionError(
+                    "uncertainty (the hypersphere) needs sigma_map='affine' (got 'identity')"
+                )
             models = tuple(uncertainty)
             if not models:
-                raise ProblemDefinitionError("uncertainty must hold at least one LinearModel (got an empty sequence)")
+                raise ProblemDefinitionError(
+                    "uncertainty must hold at least one LinearModel (got an empty sequence)"
+                )
             for i, m in enumerate(models):
                 if not isinstance(m, LinearModel):
-                    raise ProblemDefinitionError(f"uncertainty[{i}] must be a LinearModel (got {type(m).__name__})")
+                    raise ProblemDefinitionError(
+                        f"uncertainty[{i}] must be a LinearModel (got {type(m).__name__})"
+                    )
                 if (m.nu, m.ny) != (model.nu, model.ny):
                     raise ProblemDefinitionError(
                         f"uncertainty[{i}] must have nu={model.nu}, ny={model.ny} (got nu={m.nu}, ny={m.ny})"
                     )
                 if abs(m.Ts - model.Ts) > 1e-12 * model.Ts:
-                    raise ProblemDefinitionError(f"uncertainty[{i}].Ts must equal the model's Ts={model.Ts} (got {m.Ts})")
+                    raise ProblemDefinitionError(
+                        f"uncertainty[{i}].Ts must equal the model's Ts={model.Ts} (got {m.Ts})"
+                    )
             self.uncertainty = models
         self._sigma_set: np.ndarray | None = None
         self._conditioning: ConditionedG | None = None
@@ -103,12 +113,20 @@ class RobustEpsac(Epsac):
     # ------------------------------------------------------------------ the hook
     def _cost_matrix(self, G: np.ndarray) -> np.ndarray:
         if self.sigma_map == "identity":
-            self._conditioning = condition(G * self._sqrt_w[:, None], ny=self.ny, sigma_map="identity")
+            self._conditioning = condition(
+                G * self._sqrt_w[:, None], ny=self.ny, sigma_map="identity"
+            )
             return G  # plain EPSAC, bit for bit
         if self.uncertainty is not None and self._sigma_set is None:
             self._sigma_set = self._uncertainty_singular_values()
-        cond = condition(G * self._sqrt_w[:, None], ny=self.ny, sigma_map="affine", clamp=self.clamp,
-                         sigma_set=self._sigma_set, last=self.last_singular_value)
+        cond = condition(
+            G * self._sqrt_w[:, None],
+            ny=self.ny,
+            sigma_map="affine",
+            clamp=self.clamp,
+            sigma_set=self._sigma_set,
+            last=self.last_singular_value,
+        )
         self._conditioning = cond
         return cond.G_C / self._sqrt_w[:, None]
 
@@ -126,7 +144,9 @@ class RobustEpsac(Epsac):
         """The last decomposition (``T``, ``sigma``, ``V``, ``cp``, ``sigma_C``, ``G_C`` of the
         weighted ``G``); for nonlinear models, the one of the last NEPSAC iteration."""
         if self._conditioning is None:
-            raise ProblemDefinitionError("the conditioning of a nonlinear model exists only after the first step()")
+            raise ProblemDefinitionError(
+                "the conditioning of a nonlinear model exists only after the first step()"
+            )
         return self._conditioning
 
     @property

@@ -117,78 +117,149 @@ _K = Key
 #: section -> key -> :class:`Key`. ``None`` defaults mean "the level's default".
 SCHEMA: dict[str, dict[str, Key]] = {
     "scenario": {
-        "name": _K("str", None, "unique name of the scenario (rows are keyed by it)", required=True),
+        "name": _K(
+            "str", None, "unique name of the scenario (rows are keyed by it)", required=True
+        ),
         "description": _K("str", "", "one line for the report"),
-        "level": _K("str", "cart-table", "simulation level: a registered level name "
-                    "('cart-table', 'physics')"),
+        "level": _K(
+            "str",
+            "cart-table",
+            "simulation level: a registered level name ('cart-table', 'physics')",
+        ),
         "seed": _K("int", 0, "seed of every random element of the run (noise)", low=0),
         "tags": _K("str-list", [], "labels, e.g. 'paper', 'best', 'baseline'"),
         "sweep_mode": _K("str", "product", "how [sweep] lists combine", choices=("product", "zip")),
     },
     "robot": {
         "name": _K("str", "coman", "robot of the registry"),
-        "mass": _K("float", None, "robot mass the pushes act on [kg] (None: the robot's)",
-                   low=0.0, low_open=True),
+        "mass": _K(
+            "float",
+            None,
+            "robot mass the pushes act on [kg] (None: the robot's)",
+            low=0.0,
+            low_open=True,
+        ),
     },
     "gait": {
         "n_steps": _K("int", 10, "advancing steps of the plan", low=1, high=200),
         "step_length": _K("float", 0.25, "[m]", low=-0.5, high=0.6),
-        "step_width": _K("float", None, "distance between the feet [m] (None: the level's)",
-                         low=0.0, low_open=True, high=0.6),
+        "step_width": _K(
+            "float",
+            None,
+            "distance between the feet [m] (None: the level's)",
+            low=0.0,
+            low_open=True,
+            high=0.6,
+        ),
         "step_cycle": _K("float", 0.6, "duration of one step [s]", low=0.1, high=5.0),
-        "double_support_fraction": _K("float", 0.25, "share of the cycle in double support",
-                                      low=0.0, low_open=True, high=0.9),
+        "double_support_fraction": _K(
+            "float", 0.25, "share of the cycle in double support", low=0.0, low_open=True, high=0.9
+        ),
     },
     "plant": {
-        "zc": _K("float", None, "plant COM height [m] (None: the model's: no mismatch)",
-                 low=0.0, low_open=True, high=2.0),
-        "mass_scale": _K("float", 1.0, "plant mass / robot mass (pushes act on it)",
-                         low=0.0, low_open=True, high=10.0),
+        "zc": _K(
+            "float",
+            None,
+            "plant COM height [m] (None: the model's: no mismatch)",
+            low=0.0,
+            low_open=True,
+            high=2.0,
+        ),
+        "mass_scale": _K(
+            "float",
+            1.0,
+            "plant mass / robot mass (pushes act on it)",
+            low=0.0,
+            low_open=True,
+            high=10.0,
+        ),
     },
     "controller": {
         "type": _K("str", "epsac", "gait generator", choices=("epsac", "robust-epsac", "preview")),
         "N2": _K("int", 400, "prediction horizon [samples]", low=1, high=5000),
         "Nu": _K("int", 10, "number of moves", low=1, high=400),
         "Ts": _K("float", 0.005, "sampling period [s]", low=0.0, low_open=True, high=0.1),
-        "model_zc": _K("float", None, "COM height of the prediction model [m] (None: level's)",
-                       low=0.0, low_open=True, high=2.0),
-        "base": _K("str", None, "base input u_base (None: level's)",
-                   choices=("hold", "shifted", "preview")),
-        "parameterization": _K("str", None, "moves U (None: the paper's pulses + held step)",
-                               choices=("epsac", "blocking", "laguerre")),
+        "model_zc": _K(
+            "float",
+            None,
+            "COM height of the prediction model [m] (None: level's)",
+            low=0.0,
+            low_open=True,
+            high=2.0,
+        ),
+        "base": _K(
+            "str", None, "base input u_base (None: level's)", choices=("hold", "shifted", "preview")
+        ),
+        "parameterization": _K(
+            "str",
+            None,
+            "moves U (None: the paper's pulses + held step)",
+            choices=("epsac", "blocking", "laguerre"),
+        ),
         "blocking_growth": _K("float", 1.7, "MoveBlocking.spread growth", low=1.0, high=5.0),
         "laguerre_pole": _K("float", 0.98, "Laguerre pole a", low=0.0, low_open=True, high=0.9999),
-        "saturation": _K("str", None, "per-sample saturation (None: level's)", choices=("none", "eq16")),
-        "zmp_bounds": _K("str", None, "soft ZMP rows in the QP (None: level's)",
-                         choices=("none", "support", "reference")),
+        "saturation": _K(
+            "str", None, "per-sample saturation (None: level's)", choices=("none", "eq16")
+        ),
+        "zmp_bounds": _K(
+            "str",
+            None,
+            "soft ZMP rows in the QP (None: level's)",
+            choices=("none", "support", "reference"),
+        ),
         "bound_rows": _K("int", None, "bound only the first predicted samples (None: all)", low=1),
         "terminal": _K("str", None, "terminal row (None: level's)", choices=("none", "dcm")),
         "alpha": _K("float", None, "reference filter (None: 0)", low=0.0, high=0.9999),
-        "structure": _K("str", None, "model structure (None: realigned)",
-                        choices=("realigned", "independent")),
-        "backend": _K("str", None, "QP back-end (None: qpoases)",
-                      choices=("qpoases", "osqp", "daqp", "proxqp", "hpipm", "highs", "qrqp")),
+        "structure": _K(
+            "str", None, "model structure (None: realigned)", choices=("realigned", "independent")
+        ),
+        "backend": _K(
+            "str",
+            None,
+            "QP back-end (None: qpoases)",
+            choices=("qpoases", "osqp", "daqp", "proxqp", "hpipm", "highs", "qrqp"),
+        ),
     },
     "disturbance": {
-        "measurement_noise": _K("float", 0.0, "std of white noise on the measured COM position "
-                                "[m] (seeded by scenario.seed)", low=0.0, high=0.1),
+        "measurement_noise": _K(
+            "float",
+            0.0,
+            "std of white noise on the measured COM position [m] (seeded by scenario.seed)",
+            low=0.0,
+            high=0.1,
+        ),
     },
     "push": {  # the tables of [[disturbance.pushes]]
         "time": _K("float", None, "arrival time [s]", low=0.0, required=True),
-        "kind": _K("str", "impulse", "'impulse' (impulse given) or 'projectile' (mass x speed)",
-                   choices=("impulse", "projectile")),
+        "kind": _K(
+            "str",
+            "impulse",
+            "'impulse' (impulse given) or 'projectile' (mass x speed)",
+            choices=("impulse", "projectile"),
+        ),
         "impulse": _K("float", None, "impulse [N s] (kind='impulse')", low=0.0),
         "speed": _K("float", 11.0, "projectile speed [m/s]", low=0.0),
         "mass": _K("float", 0.5, "projectile mass [kg]", low=0.0, low_open=True),
         "direction": _K("vec2", [1.0, 0.0], "horizontal direction (+x: from behind)"),
-        "height": _K("float", None, "height of the hit [m] (None: the middle of the torso)",
-                     low=0.0, low_open=True),
+        "height": _K(
+            "float",
+            None,
+            "height of the hit [m] (None: the middle of the torso)",
+            low=0.0,
+            low_open=True,
+        ),
     },
     "simulation": {
-        "duration": _K("float", None, "simulated time [s] (None: the whole plan)", low=0.0,
-                       low_open=True),
-        "divergence": _K("float", 1.0, "cart-table: stop when the ZMP error exceeds it [m]",
-                         low=0.0, low_open=True),
+        "duration": _K(
+            "float", None, "simulated time [s] (None: the whole plan)", low=0.0, low_open=True
+        ),
+        "divergence": _K(
+            "float",
+            1.0,
+            "cart-table: stop when the ZMP error exceeds it [m]",
+            low=0.0,
+            low_open=True,
+        ),
         "step_adaptation": _K("bool", True, "physics: DCM step adaptation"),
     },
 }
@@ -232,8 +303,11 @@ def _check_value(source: str, where: str, spec: Key, value: Any) -> Any:
         if not isinstance(value, str):
             raise _fail(source, f"{where} must be a string (got {value!r})")
         if spec.choices is not None and value not in spec.choices:
-            raise _fail(source, f"{where} must be one of {', '.join(map(repr, spec.choices))} "
-                                f"(got {value!r}){_suggest(value, spec.choices)}")
+            raise _fail(
+                source,
+                f"{where} must be one of {', '.join(map(repr, spec.choices))} "
+                f"(got {value!r}){_suggest(value, spec.choices)}",
+            )
         return value
     if kind == "bool":
         if not isinstance(value, bool):
@@ -244,8 +318,11 @@ def _check_value(source: str, where: str, spec: Key, value: Any) -> Any:
             raise _fail(source, f"{where} must be a list of strings (got {value!r})")
         return list(value)
     if kind == "vec2":
-        ok = (isinstance(value, (list, tuple)) and len(value) == 2
-              and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value))
+        ok = (
+            isinstance(value, (list, tuple))
+            and len(value) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        )
         if not ok or not all(math.isfinite(v) for v in value):
             raise _fail(source, f"{where} must be a list of two numbers (got {value!r})")
         if math.hypot(*value) == 0.0:
@@ -276,7 +353,9 @@ def _check_value(source: str, where: str, spec: Key, value: Any) -> Any:
     return value
 
 
-def _check_section(source: str, section: str, table: Any, where: str | None = None) -> dict[str, Any]:
+def _check_section(
+    source: str, section: str, table: Any, where: str | None = None
+) -> dict[str, Any]:
     where = where or section
     spec = SCHEMA[section]
     if not isinstance(table, Mapping):
@@ -286,25 +365,36 @@ def _check_section(source: str, section: str, table: Any, where: str | None = No
     if section == "disturbance":
         extra.discard("pushes")
     for key in sorted(extra):
-        raise _fail(source, f"unknown key {key!r} in [{where}] (known: {', '.join(sorted(spec))})"
-                            f"{_suggest(key, spec)}")
+        raise _fail(
+            source,
+            f"unknown key {key!r} in [{where}] (known: {', '.join(sorted(spec))})"
+            f"{_suggest(key, spec)}",
+        )
     for key, ks in spec.items():
-        out[key] = _check_value(source, f"{where}.{key}", ks, copy.deepcopy(table.get(key, ks.default)))
+        out[key] = _check_value(
+            source, f"{where}.{key}", ks, copy.deepcopy(table.get(key, ks.default))
+        )
     return out
 
 
 def _check_pushes(source: str, pushes: Any) -> list[dict[str, Any]]:
     if not isinstance(pushes, list):
-        raise _fail(source, f"disturbance.pushes must be an array of tables ([[disturbance.pushes]]) "
-                            f"(got {pushes!r})")
+        raise _fail(
+            source,
+            f"disturbance.pushes must be an array of tables ([[disturbance.pushes]]) "
+            f"(got {pushes!r})",
+        )
     out = []
     for i, p in enumerate(pushes):
         q = _check_section(source, "push", p, where=f"disturbance.pushes.{i}")
         if q["kind"] == "impulse" and q["impulse"] is None:
             raise _fail(source, f"disturbance.pushes.{i}.impulse is required for kind='impulse'")
         if q["kind"] == "projectile" and q["impulse"] is not None:
-            raise _fail(source, f"disturbance.pushes.{i}.impulse must not be given for "
-                                f"kind='projectile' (the impulse is mass x speed)")
+            raise _fail(
+                source,
+                f"disturbance.pushes.{i}.impulse must not be given for "
+                f"kind='projectile' (the impulse is mass x speed)",
+            )
         out.append(q)
     times = [p["time"] for p in out]
     if times != sorted(times):
@@ -315,18 +405,36 @@ def _check_pushes(source: str, pushes: Any) -> list[dict[str, Any]]:
 def _check_cross(source: str, d: dict[str, Any]) -> None:
     c = d["controller"]
     if c["Nu"] > c["N2"]:
-        raise _fail(source, f"controller.Nu must satisfy 1 <= Nu <= N2 (got Nu={c['Nu']}, N2={c['N2']})")
+        raise _fail(
+            source, f"controller.Nu must satisfy 1 <= Nu <= N2 (got Nu={c['Nu']}, N2={c['N2']})"
+        )
     if c["type"] == "robust-epsac" and c["parameterization"] not in (None, "epsac"):
-        raise _fail(source, "controller.parameterization must be 'epsac' for type='robust-epsac' "
-                            f"(the eq. 12 map needs the paper's moves; got {c['parameterization']!r})")
+        raise _fail(
+            source,
+            "controller.parameterization must be 'epsac' for type='robust-epsac' "
+            f"(the eq. 12 map needs the paper's moves; got {c['parameterization']!r})",
+        )
     if c["bound_rows"] is not None and c["bound_rows"] > c["N2"]:
-        raise _fail(source, f"controller.bound_rows must be <= N2 (got bound_rows={c['bound_rows']}, "
-                            f"N2={c['N2']})")
+        raise _fail(
+            source,
+            f"controller.bound_rows must be <= N2 (got bound_rows={c['bound_rows']}, N2={c['N2']})",
+        )
     if c["type"] == "preview":
-        for k in ("base", "parameterization", "saturation", "zmp_bounds", "terminal", "bound_rows",
-                  "alpha", "structure", "backend"):
+        for k in (
+            "base",
+            "parameterization",
+            "saturation",
+            "zmp_bounds",
+            "terminal",
+            "bound_rows",
+            "alpha",
+            "structure",
+            "backend",
+        ):
             if c[k] is not None:
-                raise _fail(source, f"controller.{k} does not apply to type='preview' (got {c[k]!r})")
+                raise _fail(
+                    source, f"controller.{k} does not apply to type='preview' (got {c[k]!r})"
+                )
 
 
 # ---------------------------------------------------------------------------------------
@@ -395,7 +503,10 @@ def _validate_config(data: Mapping[str, Any], source: str) -> dict[str, Any]:
         raise _fail(source, f"a scenario must be a table (got {type(data).__name__})")
     for sec in data:
         if sec not in SECTIONS:
-            raise _fail(source, f"unknown section [{sec}] (known: {', '.join(SECTIONS)}){_suggest(sec, SECTIONS)}")
+            raise _fail(
+                source,
+                f"unknown section [{sec}] (known: {', '.join(SECTIONS)}){_suggest(sec, SECTIONS)}",
+            )
     if "scenario" not in data:
         raise _fail(source, "the [scenario] section with at least 'name' is required")
     out: dict[str, Any] = {}
@@ -403,7 +514,9 @@ def _validate_config(data: Mapping[str, Any], source: str) -> dict[str, Any]:
         if sec == "push":
             continue
         out[sec] = _check_section(source, sec, data.get(sec, {}))
-    out["disturbance"]["pushes"] = _check_pushes(source, (data.get("disturbance") or {}).get("pushes", []))
+    out["disturbance"]["pushes"] = _check_pushes(
+        source, (data.get("disturbance") or {}).get("pushes", [])
+    )
     if not out["scenario"]["name"].strip():
         raise _fail(source, "scenario.name must not be empty")
     _check_cross(source, out)
@@ -415,11 +528,17 @@ def _range_values(source: str, path: str, spec: Mapping[str, Any]) -> list[Any]:
     allowed = {"start", "stop", "step", "num"}
     if keys - allowed:
         bad = sorted(keys - allowed)[0]
-        raise _fail(source, f"unknown key {bad!r} in the range of sweep {path!r} "
-                            f"(a range is {{start, stop, step}} or {{start, stop, num}})")
+        raise _fail(
+            source,
+            f"unknown key {bad!r} in the range of sweep {path!r} "
+            f"(a range is {{start, stop, step}} or {{start, stop, num}})",
+        )
     if not {"start", "stop"} <= keys or len(keys & {"step", "num"}) != 1:
-        raise _fail(source, f"the range of sweep {path!r} needs start, stop and exactly one of "
-                            f"step or num (got {dict(spec)!r})")
+        raise _fail(
+            source,
+            f"the range of sweep {path!r} needs start, stop and exactly one of "
+            f"step or num (got {dict(spec)!r})",
+        )
     start, stop = spec["start"], spec["stop"]
     for k in keys:
         v = spec[k]
@@ -435,8 +554,11 @@ def _range_values(source: str, path: str, spec: Mapping[str, Any]) -> list[Any]:
     else:
         step = spec["step"]
         if step == 0 or (stop - start) * step < 0:
-            raise _fail(source, f"sweep {path!r}: step must be non-zero and go from start to stop "
-                                f"(got start={start!r}, stop={stop!r}, step={step!r})")
+            raise _fail(
+                source,
+                f"sweep {path!r}: step must be non-zero and go from start to stop "
+                f"(got start={start!r}, stop={stop!r}, step={step!r})",
+            )
         n = int(math.floor((stop - start) / step + 1e-9)) + 1
         if n > 10000:
             raise _fail(source, f"sweep {path!r} has {n} values (at most 10000)")
@@ -461,44 +583,62 @@ def _flatten_sweep(source: str, table: Any, prefix: str = "") -> list[tuple[str,
         elif isinstance(val, Mapping):
             out.extend(_flatten_sweep(source, val, prefix=f"{path}."))
         else:
-            raise _fail(source, f"sweep {path!r} must be a list of values or a range "
-                                f"{{start, stop, step|num}} (got {val!r})")
+            raise _fail(
+                source,
+                f"sweep {path!r} must be a list of values or a range "
+                f"{{start, stop, step|num}} (got {val!r})",
+            )
     return out
 
 
 def _set_path(source: str, data: dict[str, Any], path: str, value: Any) -> None:
     parts = path.split(".")
     if parts[0] == "sweep" or parts[0] not in SECTIONS:
-        raise _fail(source, f"sweep {path!r}: unknown section {parts[0]!r} (known: "
-                            f"{', '.join(s for s in SECTIONS if s != 'sweep')}){_suggest(parts[0], SECTIONS)}")
+        raise _fail(
+            source,
+            f"sweep {path!r}: unknown section {parts[0]!r} (known: "
+            f"{', '.join(s for s in SECTIONS if s != 'sweep')}){_suggest(parts[0], SECTIONS)}",
+        )
     if parts[:2] == ["scenario", "name"]:
         raise _fail(source, "sweep 'scenario.name' is not allowed (the name keys the rows)")
     node: Any = data
     for i, p in enumerate(parts[:-1]):
         if isinstance(node, list):
             if not p.isdigit() or int(p) >= len(node):
-                raise _fail(source, f"sweep {path!r}: {'.'.join(parts[:i])} has no item {p!r} "
-                                    f"({len(node)} given)")
+                raise _fail(
+                    source,
+                    f"sweep {path!r}: {'.'.join(parts[:i])} has no item {p!r} ({len(node)} given)",
+                )
             node = node[int(p)]
         else:
             nxt = parts[i + 1]
             if nxt.isdigit() and not isinstance(node.get(p), list):
-                raise _fail(source, f"sweep {path!r}: {'.'.join(parts[:i + 1])} has no item {nxt!r} "
-                                    "(0 given)")
+                raise _fail(
+                    source,
+                    f"sweep {path!r}: {'.'.join(parts[: i + 1])} has no item {nxt!r} (0 given)",
+                )
             if p not in node or not isinstance(node[p], (dict, list)):
                 node[p] = {}
             node = node[p]
     last = parts[-1]
     if isinstance(node, list):
         raise _fail(source, f"sweep {path!r} must name a key, not an item")
-    if len(parts) == 2 and last not in SCHEMA.get(parts[0], {}) and not (parts == ["disturbance", "pushes"]):
-        raise _fail(source, f"sweep {path!r}: unknown key {last!r} in [{parts[0]}] "
-                            f"(known: {', '.join(sorted(SCHEMA[parts[0]]))}){_suggest(last, SCHEMA[parts[0]])}")
+    if (
+        len(parts) == 2
+        and last not in SCHEMA.get(parts[0], {})
+        and not (parts == ["disturbance", "pushes"])
+    ):
+        raise _fail(
+            source,
+            f"sweep {path!r}: unknown key {last!r} in [{parts[0]}] "
+            f"(known: {', '.join(sorted(SCHEMA[parts[0]]))}){_suggest(last, SCHEMA[parts[0]])}",
+        )
     node[last] = value
 
 
-def parse_scenario(data: Mapping[str, Any], *, source: str = "<dict>",
-                   levels: Mapping[str, Any] | None = None) -> Scenario:
+def parse_scenario(
+    data: Mapping[str, Any], *, source: str = "<dict>", levels: Mapping[str, Any] | None = None
+) -> Scenario:
     """Validate a scenario given as a dict (the parsed TOML).
 
     Parameters
@@ -527,8 +667,13 @@ def parse_scenario(data: Mapping[str, Any], *, source: str = "<dict>",
     if mode == "zip" and len({len(v) for _, v in sweep}) > 1:
         lens = ", ".join(f"{p}: {len(v)}" for p, v in sweep)
         raise _fail(source, f"sweep_mode='zip' needs lists of equal length (got {lens})")
-    sc = Scenario(name=base["scenario"]["name"], config=base,
-                  sweep=tuple((p, tuple(v)) for p, v in sweep), sweep_mode=mode, source=source)
+    sc = Scenario(
+        name=base["scenario"]["name"],
+        config=base,
+        sweep=tuple((p, tuple(v)) for p, v in sweep),
+        sweep_mode=mode,
+        source=source,
+    )
     # validate every sweep point now, and the level
     runs = _expand(sc, raw)
     if levels is not None:
@@ -536,8 +681,11 @@ def parse_scenario(data: Mapping[str, Any], *, source: str = "<dict>",
         for r in runs:
             lv = r.config["scenario"]["level"]
             if lv not in reg:
-                raise _fail(source, f"scenario.level must be one of {', '.join(map(repr, reg))} "
-                                    f"(got {lv!r}){_suggest(lv, reg)}")
+                raise _fail(
+                    source,
+                    f"scenario.level must be one of {', '.join(map(repr, reg))} "
+                    f"(got {lv!r}){_suggest(lv, reg)}",
+                )
             if reg[lv].check is not None:
                 try:
                     reg[lv].check(r.config)
@@ -598,8 +746,9 @@ def _read_toml(path: Path) -> dict[str, Any]:
         try:
             import tomli as tomllib  # type: ignore[no-redef]
         except ModuleNotFoundError as exc:  # pragma: no cover
-            raise ScenarioError(f"{path}: reading TOML on Python 3.10 needs tomli "
-                                "(pip install tomli)") from exc
+            raise ScenarioError(
+                f"{path}: reading TOML on Python 3.10 needs tomli (pip install tomli)"
+            ) from exc
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
@@ -609,7 +758,9 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
 
 
-def load_scenario(path: str | os.PathLike[str], *, levels: Mapping[str, Any] | None = None) -> Scenario:
+def load_scenario(
+    path: str | os.PathLike[str], *, levels: Mapping[str, Any] | None = None
+) -> Scenario:
     """Read and validate one TOML scenario file (see :func:`parse_scenario`)."""
     p = Path(path)
     return parse_scenario(_read_toml(p), source=str(p), levels=levels)
@@ -648,16 +799,18 @@ def _levels(levels: Mapping[str, Any]) -> dict[str, Level]:
         elif callable(lv):
             out[name] = Level(name=name, run=lv)
         else:
-            raise ProblemDefinitionError(f"level {name!r} must be a Level or a callable (got {lv!r})")
+            raise ProblemDefinitionError(
+                f"level {name!r} must be a Level or a callable (got {lv!r})"
+            )
     return out
 
 
 @functools.lru_cache(maxsize=1)
 def environment() -> dict[str, Any]:
     """Versions, git revision and machine of this process (cached)."""
-    from ._version import __version__
-
     from importlib import metadata
+
+    from ._version import __version__
 
     vers = {"version.robust_mpc": __version__, "version.python": platform.python_version()}
     for dist in ("numpy", "scipy", "casadi", "mujoco", "pin", "distributed"):
@@ -668,12 +821,20 @@ def environment() -> dict[str, Any]:
     rev = "unknown"
     try:
         here = Path(__file__).resolve().parent.parent
-        out = subprocess.run(["git", "-C", str(here), "rev-parse", "--short=12", "HEAD"],
-                             capture_output=True, text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
         if out.returncode == 0:
             rev = out.stdout.strip()
-            dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
-                                   capture_output=True, text=True, timeout=5)
+            dirty = subprocess.run(
+                ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                capture_output=True,
+                text=True,
+                timeout=5,
+            )
             if dirty.returncode == 0 and dirty.stdout.strip():
                 rev += "+dirty"
     except (OSError, subprocess.SubprocessError):
@@ -691,12 +852,20 @@ def _scalar(v: Any) -> Any:
     return v
 
 
-def _execute(run: Run, fn: Callable[[dict[str, Any]], dict[str, Any]], index: int) -> dict[str, Any]:
+def _execute(
+    run: Run, fn: Callable[[dict[str, Any]], dict[str, Any]], index: int
+) -> dict[str, Any]:
     """Run one scenario point in this process (on a worker): one row."""
-    row: dict[str, Any] = {"run": index, "run_id": run.run_id, "scenario": run.scenario,
-                           "level": run.level, "seed": run.seed, "file": Path(run.source).name,
-                           "params": json.dumps(run.params, sort_keys=True),
-                           "config_digest": scenario_digest(run.config)}
+    row: dict[str, Any] = {
+        "run": index,
+        "run_id": run.run_id,
+        "scenario": run.scenario,
+        "level": run.level,
+        "seed": run.seed,
+        "file": Path(run.source).name,
+        "params": json.dumps(run.params, sort_keys=True),
+        "config_digest": scenario_digest(run.config),
+    }
     for k, v in run.params.items():
         row[f"param.{k}"] = v
     t0 = time.perf_counter()
@@ -706,8 +875,11 @@ def _execute(run: Run, fn: Callable[[dict[str, Any]], dict[str, Any]], index: in
             raise TypeError(f"level {run.level!r} returned {type(metrics).__name__}, not a dict")
         row["status"], row["error"] = "ok", ""
         for k, v in metrics.items():
-            row[str(k)] = _scalar(v) if not isinstance(v, (list, dict, tuple)) else json.loads(
-                json.dumps(v, default=float))
+            row[str(k)] = (
+                _scalar(v)
+                if not isinstance(v, (list, dict, tuple))
+                else json.loads(json.dumps(v, default=float))
+            )
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not a crash
         row["status"], row["error"] = "error", f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - t0
@@ -735,17 +907,26 @@ class _DaskExecutor:
         try:
             from distributed import Client, LocalCluster
         except ModuleNotFoundError as exc:
-            raise ProblemDefinitionError("scheduler=... needs dask.distributed: "
-                                         "pip install 'robust-mpc[bench]'") from exc
+            raise ProblemDefinitionError(
+                "scheduler=... needs dask.distributed: pip install 'robust-mpc[bench]'"
+            ) from exc
         self._cluster = None
         if address == "local":
-            self._cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                         processes=True, dashboard_address=None, silence_logs=40)
+            self._cluster = LocalCluster(
+                n_workers=workers or os.cpu_count() or 1,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=40,
+            )
             self.client = Client(self._cluster)
         else:
-            if not address.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://", "ucx://")):
+            if not address.startswith(
+                ("tcp://", "tls://", "inproc://", "ws://", "wss://", "ucx://")
+            ):
                 raise ProblemDefinitionError(
-                    f"scheduler must be 'local' or an address like 'tcp://host:8786' (got {address!r})")
+                    f"scheduler must be 'local' or an address like 'tcp://host:8786' (got {address!r})"
+                )
             self.client = Client(address, timeout=30)
         self.executor = self.client.get_executor(pure=False)
 
@@ -765,10 +946,14 @@ def _executor(backend: str, workers: int | None, scheduler: str | None, n_runs: 
         return _SerialExecutor()
     if backend == "process":
         n = workers or min(os.cpu_count() or 1, max(1, n_runs))
-        return cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+        return cf.ProcessPoolExecutor(
+            max_workers=n, mp_context=multiprocessing.get_context("spawn")
+        )
     if backend == "dask":
         return _DaskExecutor(scheduler or "local", workers)
-    raise ProblemDefinitionError(f"backend must be one of {', '.join(map(repr, BACKENDS))} (got {backend!r})")
+    raise ProblemDefinitionError(
+        f"backend must be one of {', '.join(map(repr, BACKENDS))} (got {backend!r})"
+    )
 
 
 @dataclass(frozen=True)
@@ -829,12 +1014,16 @@ def run_benchmark(
     seen: dict[str, str] = {}
     for r in runs:
         if r.run_id in seen:
-            raise ProblemDefinitionError(f"run {r.run_id!r} appears twice ({seen[r.run_id]} and {r.source}): "
-                                         "scenario names must be unique")
+            raise ProblemDefinitionError(
+                f"run {r.run_id!r} appears twice ({seen[r.run_id]} and {r.source}): "
+                "scenario names must be unique"
+            )
         seen[r.run_id] = r.source
         if r.level not in reg:
-            raise ProblemDefinitionError(f"{r.source}: scenario.level must be one of "
-                                         f"{', '.join(map(repr, reg))} (got {r.level!r})")
+            raise ProblemDefinitionError(
+                f"{r.source}: scenario.level must be one of "
+                f"{', '.join(map(repr, reg))} (got {r.level!r})"
+            )
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     t0 = time.perf_counter()
     bar = None
@@ -856,18 +1045,30 @@ def run_benchmark(
                 progress(done, len(runs))
     if bar is not None:
         bar.close()
-    meta = {"started": started, "backend": backend, "workers": workers, "scheduler": scheduler,
-            "runs": len(runs), "scenarios": sorted({r.source for r in runs}),
-            "wall_s": time.perf_counter() - t0, **environment()}
+    meta = {
+        "started": started,
+        "backend": backend,
+        "workers": workers,
+        "scheduler": scheduler,
+        "runs": len(runs),
+        "scenarios": sorted({r.source for r in runs}),
+        "wall_s": time.perf_counter() - t0,
+        **environment(),
+    }
     return ResultSet(rows=tuple(r for r in rows if r is not None), meta=meta)
 
 
 def deterministic_rows(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """The rows without wall-clock times, worker and environment columns: what must be
     identical between a serial, a process-pool and a Dask run of the same scenarios."""
-    return [{k: v for k, v in r.items()
-             if k not in _NON_DETERMINISTIC and not k.startswith(_NON_DETERMINISTIC_PREFIXES)}
-            for r in rows]
+    return [
+        {
+            k: v
+            for k, v in r.items()
+            if k not in _NON_DETERMINISTIC and not k.startswith(_NON_DETERMINISTIC_PREFIXES)
+        }
+        for r in rows
+    ]
 
 
 # ---------------------------------------------------------------------------------------
@@ -891,14 +1092,27 @@ def write_results(out: str | os.PathLike[str], results: ResultSet) -> tuple[Path
     d.mkdir(parents=True, exist_ok=True)
     cols = _columns(results.rows)
     jpath, cpath = d / "results.json", d / "results.csv"
-    jpath.write_text(json.dumps({"meta": results.meta, "columns": cols, "rows": list(results.rows)},
-                                indent=1, default=str, allow_nan=True) + "\n")
+    jpath.write_text(
+        json.dumps(
+            {"meta": results.meta, "columns": cols, "rows": list(results.rows)},
+            indent=1,
+            default=str,
+            allow_nan=True,
+        )
+        + "\n"
+    )
     with open(cpath, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
         for r in results.rows:
-            w.writerow(["" if r.get(c) is None else (json.dumps(r[c]) if isinstance(r.get(c), (list, dict))
-                                                     else r[c]) for c in cols])
+            w.writerow(
+                [
+                    ""
+                    if r.get(c) is None
+                    else (json.dumps(r[c]) if isinstance(r.get(c), (list, dict)) else r[c])
+                    for c in cols
+                ]
+            )
     return cpath, jpath
 
 
@@ -908,12 +1122,16 @@ def read_results(path: str | os.PathLike[str]) -> ResultSet:
     if p.is_dir():
         p = p / "results.json"
     if not p.exists():
-        raise ProblemDefinitionError(f"{path}: no results.json (run 'robust-mpc bench run ... --out DIR' first)")
+        raise ProblemDefinitionError(
+            f"{path}: no results.json (run 'robust-mpc bench run ... --out DIR' first)"
+        )
     try:
         data = json.loads(p.read_text())
         return ResultSet(rows=tuple(data["rows"]), meta=dict(data.get("meta", {})))
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise ProblemDefinitionError(f"{p}: not a results file of robust-mpc bench ({exc})") from None
+        raise ProblemDefinitionError(
+            f"{p}: not a results file of robust-mpc bench ({exc})"
+        ) from None
 
 
 # ---------------------------------------------------------------------------------------
@@ -946,7 +1164,9 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     h = "".join(f"<th>{html.escape(str(c))}</th>" for c in header)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows
+    )
     return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
 
 
@@ -958,7 +1178,9 @@ def _number(v: Any) -> float | None:
     return None
 
 
-def compare_results(a: ResultSet, b: ResultSet, *, metrics: Sequence[str] | None = None) -> dict[str, Any]:
+def compare_results(
+    a: ResultSet, b: ResultSet, *, metrics: Sequence[str] | None = None
+) -> dict[str, Any]:
     """The change from result set ``a`` (the baseline) to ``b``, run by run.
 
     Returns
@@ -1009,7 +1231,9 @@ def _plots(rows: Sequence[Mapping[str, Any]], figdir: Path) -> list[tuple[str, s
     out = []
     ids = [r["run_id"] for r in ok]
 
-    def bars(key: str, title: str, fname: str, *, log: bool = False, err_key: str | None = None) -> None:
+    def bars(
+        key: str, title: str, fname: str, *, log: bool = False, err_key: str | None = None
+    ) -> None:
         vals = [_number(r.get(key)) for r in ok]
         if not any(v is not None for v in vals):
             return
@@ -1034,14 +1258,22 @@ def _plots(rows: Sequence[Mapping[str, Any]], figdir: Path) -> list[tuple[str, s
 
     bars("tracking_rms_mm", "tracking error (ZMP or CoP RMS)", "tracking.png")
     bars("support_violation_max_mm", "largest distance outside the support polygon", "support.png")
-    bars("time_step_median_ms", "time per control step (median; | = p99)", "time_per_step.png", log=True,
-         err_key="time_step_p99_ms")
+    bars(
+        "time_step_median_ms",
+        "time per control step (median; | = p99)",
+        "time_per_step.png",
+        log=True,
+        err_key="time_step_p99_ms",
+    )
     pushed = [r for r in ok if _number(r.get("push_impulse_Ns"))]
     if pushed:
         fig, ax = plt.subplots(figsize=(7, 3.5))
         for name in sorted({r["scenario"] for r in pushed}):
-            pts = sorted((float(r["push_impulse_Ns"]), float(bool(r.get("survived"))))
-                         for r in pushed if r["scenario"] == name)
+            pts = sorted(
+                (float(r["push_impulse_Ns"]), float(bool(r.get("survived"))))
+                for r in pushed
+                if r["scenario"] == name
+            )
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=name)
         ax.set_yticks([0, 1], ["fell / diverged", "survived"])
         ax.set_xlabel("push impulse [N s]")
@@ -1055,8 +1287,13 @@ def _plots(rows: Sequence[Mapping[str, Any]], figdir: Path) -> list[tuple[str, s
     return out
 
 
-def render_report(results_dir: str | os.PathLike[str], *, baseline: str | os.PathLike[str] | None = None,
-                  out: str | os.PathLike[str] | None = None, plots: bool = True) -> dict[str, Path]:
+def render_report(
+    results_dir: str | os.PathLike[str],
+    *,
+    baseline: str | os.PathLike[str] | None = None,
+    out: str | os.PathLike[str] | None = None,
+    plots: bool = True,
+) -> dict[str, Path]:
     """Write ``report.md`` and ``report.html`` (tables, plots, the comparison with a baseline).
 
     Parameters
@@ -1076,44 +1313,78 @@ def render_report(results_dir: str | os.PathLike[str], *, baseline: str | os.Pat
     rows = list(res.rows)
     keys = [k for k in REPORT_METRICS if any(r.get(k) is not None for r in rows)]
     header = ["run", "level", "status"] + [REPORT_METRICS[k][0] for k in keys]
-    table = [[r["run_id"], r.get("level", ""), r.get("status", "")] + [_fmt(k, r.get(k)) for k in keys]
-             for r in rows]
+    table = [
+        [r["run_id"], r.get("level", ""), r.get("status", "")] + [_fmt(k, r.get(k)) for k in keys]
+        for r in rows
+    ]
     errors = [[r["run_id"], r.get("error", "")] for r in rows if r.get("status") != "ok"]
     m = res.meta
-    env = [[k, str(m.get(k, ""))] for k in ("started", "backend", "workers", "scheduler", "runs", "wall_s",
-                                            "git_revision", "machine") if k in m]
+    env = [
+        [k, str(m.get(k, ""))]
+        for k in (
+            "started",
+            "backend",
+            "workers",
+            "scheduler",
+            "runs",
+            "wall_s",
+            "git_revision",
+            "machine",
+        )
+        if k in m
+    ]
     env += [[k, str(v)] for k, v in m.items() if k.startswith("version.")]
     figs = _plots(rows, d / "figures") if plots else []
     cmp = compare_results(read_results(baseline), res) if baseline is not None else None
 
-    md = [f"# Benchmark report: {Path(results_dir).resolve().name}", "",
-          f"{len(rows)} runs, {sum(r.get('status') == 'ok' for r in rows)} ok. Step times are "
-          "wall-clock on the machine below (runs in parallel share its cores).", "",
-          "## Results", "", _md_table(header, table), ""]
+    md = [
+        f"# Benchmark report: {Path(results_dir).resolve().name}",
+        "",
+        f"{len(rows)} runs, {sum(r.get('status') == 'ok' for r in rows)} ok. Step times are "
+        "wall-clock on the machine below (runs in parallel share its cores).",
+        "",
+        "## Results",
+        "",
+        _md_table(header, table),
+        "",
+    ]
     if errors:
         md += ["## Failed runs", "", _md_table(["run", "error"], errors), ""]
     for title, rel in figs:
         md += [f"![{title}]({rel})", ""]
     if cmp is not None:
-        md += [f"## Against the baseline {Path(baseline).resolve().name}", "",  # type: ignore[arg-type]
-               "A = baseline, B = this run.", "", cmp["markdown"], ""]
+        md += [
+            f"## Against the baseline {Path(baseline).resolve().name}",
+            "",  # type: ignore[arg-type]
+            "A = baseline, B = this run.",
+            "",
+            cmp["markdown"],
+            "",
+        ]
     md += ["## Environment", "", _md_table(["", ""], env), ""]
     mdp = d / "report.md"
     mdp.write_text("\n".join(md))
 
-    parts = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>robust-mpc benchmark</title>",
-             "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;font-size:12px}"
-             "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}"
-             "td:first-child{text-align:left}</style></head><body>",
-             f"<h1>Benchmark report: {html.escape(Path(results_dir).resolve().name)}</h1>",
-             "<h2>Results</h2>", _html_table(header, table)]
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>robust-mpc benchmark</title>",
+        "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;font-size:12px}"
+        "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}"
+        "td:first-child{text-align:left}</style></head><body>",
+        f"<h1>Benchmark report: {html.escape(Path(results_dir).resolve().name)}</h1>",
+        "<h2>Results</h2>",
+        _html_table(header, table),
+    ]
     if errors:
         parts += ["<h2>Failed runs</h2>", _html_table(["run", "error"], errors)]
     for title, rel in figs:
-        parts.append(f"<h3>{html.escape(title)}</h3><img src='{html.escape(rel)}' alt='{html.escape(title)}'>")
+        parts.append(
+            f"<h3>{html.escape(title)}</h3><img src='{html.escape(rel)}' alt='{html.escape(title)}'>"
+        )
     if cmp is not None:
-        parts += ["<h2>Against the baseline</h2><p>A = baseline, B = this run.</p>",
-                  _html_table(cmp["header"], [[str(c) for c in r] for r in cmp["rows"]])]
+        parts += [
+            "<h2>Against the baseline</h2><p>A = baseline, B = this run.</p>",
+            _html_table(cmp["header"], [[str(c) for c in r] for r in cmp["rows"]]),
+        ]
     parts += ["<h2>Environment</h2>", _html_table(["", ""], env), "</body></html>"]
     hp = d / "report.html"
     hp.write_text("\n".join(parts))

@@ -33,7 +33,9 @@ def _signal(name: str, sig: Any, n: int, width: int, Ts: float) -> np.ndarray:
     if sig is None:
         return np.zeros((n, width))
     if callable(sig):
-        out = np.array([np.broadcast_to(np.asarray(sig(k * Ts), dtype=float), (width,)) for k in range(n)])
+        out = np.array(
+            [np.broadcast_to(np.asarray(sig(k * Ts), dtype=float), (width,)) for k in range(n)]
+        )
     else:
         arr = np.asarray(sig, dtype=float)
         if arr.ndim <= 1 and arr.size in (1, width):
@@ -91,16 +93,22 @@ def simulate(
     reset : reset the controller before the run.
     """
     if not isinstance(controller, Epsac):
-        raise ProblemDefinitionError(f"controller must be an Epsac controller (got {type(controller).__name__})")
+        raise ProblemDefinitionError(
+            f"controller must be an Epsac controller (got {type(controller).__name__})"
+        )
     if not isinstance(plant, (LinearModel, NonlinearModel)):
-        raise ProblemDefinitionError(f"plant must be a LinearModel or NonlinearModel (got {type(plant).__name__})")
+        raise ProblemDefinitionError(
+            f"plant must be a LinearModel or NonlinearModel (got {type(plant).__name__})"
+        )
     model = controller.model
     if (plant.nu, plant.ny) != (model.nu, model.ny):
         raise ProblemDefinitionError(
             f"plant must have the controller model's nu={model.nu}, ny={model.ny} (got nu={plant.nu}, ny={plant.ny})"
         )
     if abs(plant.Ts - model.Ts) > 1e-12 * model.Ts:
-        raise ProblemDefinitionError(f"plant.Ts must equal the model's Ts={model.Ts} (got {plant.Ts})")
+        raise ProblemDefinitionError(
+            f"plant.Ts must equal the model's Ts={model.Ts} (got {plant.Ts})"
+        )
     if controller.structure == "realigned" and plant.nx != model.nx:
         raise ProblemDefinitionError(
             f"the realigned structure needs a plant state of the model's size nx={model.nx} (got {plant.nx})"
@@ -143,7 +151,7 @@ def simulate(
         y_meas = y_true + sigma * rng.standard_normal(ny)
         if k in nan_set:
             y_meas = np.full(ny, np.nan)
-        w_k = W[k + 1:k + 1 + controller.N2] if preview else W[k]
+        w_k = W[k + 1 : k + 1 + controller.N2] if preview else W[k]
         res = controller.step(y_meas, w_k, x=x if controller.structure == "realigned" else None)
         u = res.u
         x = plant.step(x, u + d_in[k])
@@ -156,7 +164,18 @@ def simulate(
         flags["measurement_replaced"].append(res.measurement_replaced)
         u_prev = u
     return ClosedLoopResult(
-        t=np.arange(n) * Ts, y=Y, y_true=Yt, u=U, w=W[:n], x=X, status=tuple(status), solve_time=st,
-        iterations=its, y_pred=Yp, flags={k: np.array(val) for k, val in flags.items()}, Ts=Ts,
-        output_names=tuple(output_names), input_names=tuple(input_names),
+        t=np.arange(n) * Ts,
+        y=Y,
+        y_true=Yt,
+        u=U,
+        w=W[:n],
+        x=X,
+        status=tuple(status),
+        solve_time=st,
+        iterations=its,
+        y_pred=Yp,
+        flags={k: np.array(val) for k, val in flags.items()},
+        Ts=Ts,
+        output_names=tuple(output_names),
+        input_names=tuple(input_names),
     )

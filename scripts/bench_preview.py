@@ -20,7 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from robust_mpc.walking.gait import GaitTiming, walking_plan
-from robust_mpc.walking.preview import PreviewController, design_preview_controller, simulate_preview
+from robust_mpc.walking.preview import (
+    PreviewController,
+    design_preview_controller,
+    simulate_preview,
+)
 
 
 def time_controller_steps(gains, ref: np.ndarray, repeat: int) -> np.ndarray:
@@ -36,7 +40,7 @@ def time_controller_steps(gains, ref: np.ndarray, repeat: int) -> np.ndarray:
         X[:, 0] = ref[0]
         dt = np.empty(len(ref))
         for k in range(len(ref)):
-            window = padded[k:k + NL + 1]
+            window = padded[k : k + NL + 1]
             z = m.zmp(X)
             t0 = time.perf_counter()
             u = ctrl.step(X, z, window)
@@ -54,41 +58,62 @@ def main() -> int:
     args = ap.parse_args()
 
     Ts = 0.005
-    plan = walking_plan(args.steps, step_length=0.25, step_width=0.15, timing=GaitTiming(step_cycle=0.6))
+    plan = walking_plan(
+        args.steps, step_length=0.25, step_width=0.15, timing=GaitTiming(step_cycle=0.6)
+    )
     traj = plan.sample(Ts)
     t0 = time.perf_counter()
     gains = design_preview_controller(0.41, Ts, Qe=1.0, R=1e-6, preview_time=1.6)
     t_design = time.perf_counter() - t0
     report: dict = {
-        "machine": {"python": platform.python_version(), "numpy": np.__version__,
-                    "processor": platform.processor() or platform.machine()},
-        "plan": {"n_steps": args.steps, "step_length": 0.25, "step_cycle": 0.6, "Ts": Ts,
-                 "samples": traj.n_samples, "duration_s": plan.duration},
+        "machine": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "processor": platform.processor() or platform.machine(),
+        },
+        "plan": {
+            "n_steps": args.steps,
+            "step_length": 0.25,
+            "step_cycle": 0.6,
+            "Ts": Ts,
+            "samples": traj.n_samples,
+            "duration_s": plan.duration,
+        },
         "design": {"zc": 0.41, "Qe": 1.0, "R": 1e-6, "NL": gains.NL, "time_s": t_design},
         "tracking": {},
     }
     for zc in (0.41, 0.38):
         res = simulate_preview(gains, traj.zmp_reference, plant_zc=zc)
         margin = -plan.support_violation(res.t, res.zmp).max()
-        row = {"rms_mm": (1e3 * res.rms_error).round(3).tolist(),
-               "max_mm": (1e3 * res.max_error).round(3).tolist(),
-               "rms_norm_mm": round(1e3 * float(np.sqrt(np.mean(np.sum(res.error**2, axis=1)))), 3),
-               "min_support_margin_mm": round(1e3 * float(margin), 3),
-               "support_violation_samples": int(np.sum(plan.support_violation(res.t, res.zmp) > 0))}
+        row = {
+            "rms_mm": (1e3 * res.rms_error).round(3).tolist(),
+            "max_mm": (1e3 * res.max_error).round(3).tolist(),
+            "rms_norm_mm": round(1e3 * float(np.sqrt(np.mean(np.sum(res.error**2, axis=1)))), 3),
+            "min_support_margin_mm": round(1e3 * float(margin), 3),
+            "support_violation_samples": int(np.sum(plan.support_violation(res.t, res.zmp) > 0)),
+        }
         report["tracking"][f"plant_zc_{zc}"] = row
-        print(f"plant zc={zc}: ZMP error rms x/y = {row['rms_mm']} mm, max = {row['max_mm']} mm, "
-              f"min margin to the support polygon = {row['min_support_margin_mm']} mm, "
-              f"violations = {row['support_violation_samples']}")
+        print(
+            f"plant zc={zc}: ZMP error rms x/y = {row['rms_mm']} mm, max = {row['max_mm']} mm, "
+            f"min margin to the support polygon = {row['min_support_margin_mm']} mm, "
+            f"violations = {row['support_violation_samples']}"
+        )
     dt = time_controller_steps(gains, traj.zmp_reference, args.repeat)
     t0 = time.perf_counter()
     for _ in range(args.repeat):
         simulate_preview(gains, traj.zmp_reference)
     loop = (time.perf_counter() - t0) / (args.repeat * traj.n_samples)
-    report["timing_us"] = {"step_median": 1e6 * float(np.median(dt)), "step_p99": 1e6 * float(np.percentile(dt, 99)),
-                           "simulate_preview_per_sample": 1e6 * loop, "n": int(dt.size)}
-    print(f"PreviewController.step (x and y): median {report['timing_us']['step_median']:.2f} us, "
-          f"p99 {report['timing_us']['step_p99']:.2f} us over {dt.size} steps; "
-          f"simulate_preview {1e6 * loop:.2f} us per sample (controller + plant)")
+    report["timing_us"] = {
+        "step_median": 1e6 * float(np.median(dt)),
+        "step_p99": 1e6 * float(np.percentile(dt, 99)),
+        "simulate_preview_per_sample": 1e6 * loop,
+        "n": int(dt.size),
+    }
+    print(
+        f"PreviewController.step (x and y): median {report['timing_us']['step_median']:.2f} us, "
+        f"p99 {report['timing_us']['step_p99']:.2f} us over {dt.size} steps; "
+        f"simulate_preview {1e6 * loop:.2f} us per sample (controller + plant)"
+    )
     args.json.write_text(json.dumps(report, indent=2))
     print(f"wrote {args.json}")
     return 0

@@ -24,17 +24,33 @@ from robust_mpc import Epsac, LinearModel, SolverError, available_backends, simu
 
 
 def cart_table(zc: float = 0.41, Ts: float = 0.005) -> LinearModel:
-    return LinearModel.from_continuous([[0, 1, 0], [0, 0, 1], [0, 0, 0]], [[0], [0], [1]],
-                                       [[1, 0, -zc / 9.81]], Ts=Ts)
+    return LinearModel.from_continuous(
+        [[0, 1, 0], [0, 0, 1], [0, 0, 0]], [[0], [0], [1]], [[1, 0, -zc / 9.81]], Ts=Ts
+    )
 
 
-def run(solver: str, screening: bool, steps: int, warmup: int = 20, unconstrained_first: bool = True) -> dict:
+def run(
+    solver: str, screening: bool, steps: int, warmup: int = 20, unconstrained_first: bool = True
+) -> dict:
     m = cart_table()
     # a failed step applies the documented safe action and is counted, so that every
     # back-end runs the same 1000+ steps
-    c = Epsac(m, N2=400, Nu=10, u_min=-50, u_max=50, du_min=-10, du_max=10, y_min=-0.05, y_max=0.05,
-              solver=solver, screening=screening, unconstrained_first=unconstrained_first,
-              on_failure="fallback", on_infeasible="fallback")
+    c = Epsac(
+        m,
+        N2=400,
+        Nu=10,
+        u_min=-50,
+        u_max=50,
+        du_min=-10,
+        du_max=10,
+        y_min=-0.05,
+        y_max=0.05,
+        solver=solver,
+        screening=screening,
+        unconstrained_first=unconstrained_first,
+        on_failure="fallback",
+        on_infeasible="fallback",
+    )
     t = np.arange(steps + warmup) * m.Ts
     w = 0.04 * np.sign(np.sin(2 * np.pi * t / 1.2))
     W = np.concatenate([w, np.full(400, w[-1])])[:, None]
@@ -64,7 +80,9 @@ def _run_in_child(queue, solver: str, screening: bool, steps: int, uf: bool) -> 
     queue.put(run(solver, screening, steps, unconstrained_first=uf))
 
 
-def run_with_timeout(solver: str, screening: bool, steps: int, timeout: float, uf: bool = True) -> dict:
+def run_with_timeout(
+    solver: str, screening: bool, steps: int, timeout: float, uf: bool = True
+) -> dict:
     """One case in a child process, so that a back-end that hangs is reported, not waited for."""
     import multiprocessing as mp
 
@@ -76,20 +94,38 @@ def run_with_timeout(solver: str, screening: bool, steps: int, timeout: float, u
     if proc.is_alive():
         proc.kill()
         proc.join()
-        return {"solver": solver, "screening": screening, "error": f"timeout: more than {timeout:g} s for {steps} steps"}
-    return queue.get() if not queue.empty() else {"solver": solver, "screening": screening, "error": "child failed"}
+        return {
+            "solver": solver,
+            "screening": screening,
+            "error": f"timeout: more than {timeout:g} s for {steps} steps",
+        }
+    return (
+        queue.get()
+        if not queue.empty()
+        else {"solver": solver, "screening": screening, "error": "child failed"}
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=1200, help="timed steps per back-end (>= 1000 for the issue)")
+    ap.add_argument(
+        "--steps", type=int, default=1200, help="timed steps per back-end (>= 1000 for the issue)"
+    )
     ap.add_argument("--out", type=Path, default=Path("bench_step.json"))
     ap.add_argument("--solvers", nargs="*", default=None, help="back-ends (default: all available)")
-    ap.add_argument("--timeout", type=float, default=180.0, help="seconds per case before it is reported as hung")
+    ap.add_argument(
+        "--timeout",
+        type=float,
+        default=180.0,
+        help="seconds per case before it is reported as hung",
+    )
     args = ap.parse_args(argv)
     solvers = args.solvers or available_backends()
-    print(f"{'solver':10s} {'screening':>9s} {'LS first':>8s} {'median ms':>10s} {'p99 ms':>8s} {'x base':>7s}"
-          f" {'failed':>6s}  statuses", flush=True)
+    print(
+        f"{'solver':10s} {'screening':>9s} {'LS first':>8s} {'median ms':>10s} {'p99 ms':>8s} {'x base':>7s}"
+        f" {'failed':>6s}  statuses",
+        flush=True,
+    )
     rows: list[dict] = []
     # the first row is the baseline of the ratios: the defaults (qpOASES, screening, LS first)
     cases = [("qpoases", True, True), ("qpoases", True, False), ("qpoases", False, False)]
@@ -101,17 +137,26 @@ def main(argv: list[str] | None = None) -> int:
         r = run_with_timeout(solver, screening, args.steps, args.timeout, uf)
         rows.append(r)
         if "error" in r:
-            print(f"{r['solver']:10s} {str(r['screening']):>9s} {str(uf):>8s}  failed: {r['error'][:60]}", flush=True)
+            print(
+                f"{r['solver']:10s} {str(r['screening']):>9s} {str(uf):>8s}  failed: {r['error'][:60]}",
+                flush=True,
+            )
             continue
         r["ratio_to_baseline"] = r["median_ms"] / rows[0]["median_ms"]
-        print(f"{r['solver']:10s} {str(r['screening']):>9s} {str(uf):>8s} {r['median_ms']:10.3f} {r['p99_ms']:8.3f} "
-              f"{r['ratio_to_baseline']:7.2f} {r['failed_steps']:6d}  {','.join(r['statuses'])}", flush=True)
+        print(
+            f"{r['solver']:10s} {str(r['screening']):>9s} {str(uf):>8s} {r['median_ms']:10.3f} {r['p99_ms']:8.3f} "
+            f"{r['ratio_to_baseline']:7.2f} {r['failed_steps']:6d}  {','.join(r['statuses'])}",
+            flush=True,
+        )
     out = {
         "benchmark": "epsac_step_N2_400_Nu_10_constrained",
         "baseline": "qpoases with row screening and the unconstrained optimum first (the defaults)",
         "robust_mpc": robust_mpc.__version__,
-        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
-                    "system": platform.platform()},
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine(),
+            "system": platform.platform(),
+        },
         "results": rows,
     }
     args.out.write_text(json.dumps(out, indent=2))

@@ -36,20 +36,26 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from robust_mpc.problems import cart_table as ct
 
 import robust_mpc
 from robust_mpc import available_backends
-from robust_mpc.problems import cart_table as ct
 from robust_mpc.walking.zmp_mpc import simulate_walking
 
 
 def _stats(times: np.ndarray) -> dict[str, float]:
     t = np.asarray(times) * 1e3
-    return {"median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)), "max_ms": float(t.max()),
-            "samples": int(t.size)}
+    return {
+        "median_ms": float(np.median(t)),
+        "p99_ms": float(np.percentile(t, 99)),
+        "max_ms": float(t.max()),
+        "samples": int(t.size),
+    }
 
 
-def replay(zmp_ctrl: Any, res: Any, traj: Any, n: int, budget: float = np.inf) -> tuple[np.ndarray, dict[str, int]]:
+def replay(
+    zmp_ctrl: Any, res: Any, traj: Any, n: int, budget: float = np.inf
+) -> tuple[np.ndarray, dict[str, int]]:
     """Time the x-axis Epsac.step of ``zmp_ctrl`` replayed on the states of ``res``; stops
     after ``budget`` seconds of wall time (the times of the samples done are returned)."""
     zmp_ctrl.reset(np.asarray(res.state[0]))
@@ -80,8 +86,13 @@ def replay(zmp_ctrl: Any, res: Any, traj: Any, n: int, budget: float = np.inf) -
     return times[:done], {k: v for k, v in counts.items()}
 
 
-def run(samples: int | None, full_samples: int, solvers: list[str],
-        full_solvers: list[str] | None = None, budget: float = np.inf) -> dict[str, Any]:
+def run(
+    samples: int | None,
+    full_samples: int,
+    solvers: list[str],
+    full_solvers: list[str] | None = None,
+    budget: float = np.inf,
+) -> dict[str, Any]:
     params = ct.PARAMS
     plan = ct.gait_plan(params)
     traj = plan.sample(params.Ts)
@@ -89,25 +100,47 @@ def run(samples: int | None, full_samples: int, solvers: list[str],
     ref_res, _, _ = ct.run_configuration(cfg, "nominal", params)
     n = traj.n_samples if samples is None else min(samples, traj.n_samples)
     out: dict[str, Any] = {
-        "machine": {"python": platform.python_version(), "platform": platform.platform(),
-                    "processor": platform.processor(), "robust_mpc": robust_mpc.__version__,
-                    "numpy": np.__version__},
-        "problem": {"N2": params.N2, "Nu": params.Nu, "Ts": params.Ts, "output_rows": 2 * params.N2,
-                    "soft": True, "replayed_samples": n, "axis": "x"},
-        "epsac": {}, "epsac_active_bounds": {},
+        "machine": {
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+            "processor": platform.processor(),
+            "robust_mpc": robust_mpc.__version__,
+            "numpy": np.__version__,
+        },
+        "problem": {
+            "N2": params.N2,
+            "Nu": params.Nu,
+            "Ts": params.Ts,
+            "output_rows": 2 * params.N2,
+            "soft": True,
+            "replayed_samples": n,
+            "axis": "x",
+        },
+        "epsac": {},
+        "epsac_active_bounds": {},
     }
     # the paper's moves with the support bounds and the held base: bounds active at most
     # steps; its closed loop recorded once (qpOASES), every back-end replayed on it
     cfg2 = ct.configuration("add/support-bounds")
-    ref_res2 = simulate_walking(ct.build_controller(cfg2, params, solver="qpoases"), traj,
-                                plant_zc=params.zc_model, n_samples=n)
+    ref_res2 = simulate_walking(
+        ct.build_controller(cfg2, params, solver="qpoases"),
+        traj,
+        plant_zc=params.zc_model,
+        n_samples=n,
+    )
     for solver in solvers:
         for label, uf in (("library", False), ("unconstrained_first", True)):
-            for key, conf, rec in (("epsac", cfg, ref_res), ("epsac_active_bounds", cfg2, ref_res2)):
+            for key, conf, rec in (
+                ("epsac", cfg, ref_res),
+                ("epsac_active_bounds", cfg2, ref_res2),
+            ):
                 c = ct.build_controller(conf, params, solver=solver, unconstrained_first=uf)
                 t, counts = replay(c, rec, traj, n, budget)
-                out[key].setdefault(solver, {})[label] = {**_stats(t), "status_counts": counts,
-                                                          "complete": bool(t.size == n)}
+                out[key].setdefault(solver, {})[label] = {
+                    **_stats(t),
+                    "status_counts": counts,
+                    "complete": bool(t.size == n),
+                }
     # preview control
     gains = ct.preview_gains(params)
     tp = ct.preview_step_times(gains, ref_res, params)[:n]
@@ -123,11 +156,17 @@ def run(samples: int | None, full_samples: int, solvers: list[str],
     # ratios, same run
     best_full = min(v["median_ms"] for v in out["full_qp"].values())
     out["ratios"] = {
-        solver: {label: {"full_qp_best_median_over_epsac_median": best_full / v["median_ms"],
-                         "full_qp_same_backend_median_over_epsac_median":
-                             out["full_qp"][solver]["median_ms"] / v["median_ms"] if solver in out["full_qp"] else None,
-                         "epsac_median_over_preview_median": v["median_ms"] / out["preview"]["median_ms"]}
-                 for label, v in d.items()}
+        solver: {
+            label: {
+                "full_qp_best_median_over_epsac_median": best_full / v["median_ms"],
+                "full_qp_same_backend_median_over_epsac_median": out["full_qp"][solver]["median_ms"]
+                / v["median_ms"]
+                if solver in out["full_qp"]
+                else None,
+                "epsac_median_over_preview_median": v["median_ms"] / out["preview"]["median_ms"],
+            }
+            for label, v in d.items()
+        }
         for solver, d in out["epsac"].items()
     }
     return out
@@ -136,13 +175,26 @@ def run(samples: int | None, full_samples: int, solvers: list[str],
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
-    parser.add_argument("--samples", type=int, default=None, help="replayed samples (default: the whole walk)")
-    parser.add_argument("--full-samples", type=int, default=100, help="samples of the 400-variable QP")
-    parser.add_argument("--solvers", default=None, help="comma-separated back-ends (default: all available)")
-    parser.add_argument("--full-solvers", default=None,
-                        help="back-ends of the 400-variable QP (default: as --solvers)")
-    parser.add_argument("--budget", type=float, default=60.0,
-                        help="wall-time budget per back-end and case [s]; a case that runs out reports the samples done")
+    parser.add_argument(
+        "--samples", type=int, default=None, help="replayed samples (default: the whole walk)"
+    )
+    parser.add_argument(
+        "--full-samples", type=int, default=100, help="samples of the 400-variable QP"
+    )
+    parser.add_argument(
+        "--solvers", default=None, help="comma-separated back-ends (default: all available)"
+    )
+    parser.add_argument(
+        "--full-solvers",
+        default=None,
+        help="back-ends of the 400-variable QP (default: as --solvers)",
+    )
+    parser.add_argument(
+        "--budget",
+        type=float,
+        default=60.0,
+        help="wall-time budget per back-end and case [s]; a case that runs out reports the samples done",
+    )
     parser.add_argument("--smoke", action="store_true", help="tiny run for CI")
     args = parser.parse_args(argv)
     solvers = args.solvers.split(",") if args.solvers else list(available_backends())
@@ -157,12 +209,16 @@ def main(argv: list[str] | None = None) -> int:
     res = run(samples, full, solvers, full_solvers, args.budget)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(res, indent=2, sort_keys=True))
-    print(f"{'back-end':10s} {'EPSAC lib med/p99 [ms]':>24s} {'uncons.-first med/p99':>24s} {'full QP med/p99':>20s}")
+    print(
+        f"{'back-end':10s} {'EPSAC lib med/p99 [ms]':>24s} {'uncons.-first med/p99':>24s} {'full QP med/p99':>20s}"
+    )
     for s in solvers:
         e, u = res["epsac"][s]["library"], res["epsac"][s]["unconstrained_first"]
         f = res["full_qp"].get(s)
         fs = f"{f['median_ms']:9.2f}/{f['p99_ms']:<9.2f}" if f else "-"
-        print(f"{s:10s} {e['median_ms']:11.3f}/{e['p99_ms']:<11.3f} {u['median_ms']:11.3f}/{u['p99_ms']:<11.3f} {fs}")
+        print(
+            f"{s:10s} {e['median_ms']:11.3f}/{e['p99_ms']:<11.3f} {u['median_ms']:11.3f}/{u['p99_ms']:<11.3f} {fs}"
+        )
     print(f"preview    {res['preview']['median_ms']:.4f}/{res['preview']['p99_ms']:.4f} ms")
     return 0
 

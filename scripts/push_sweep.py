@@ -29,8 +29,9 @@ def _episode(job):
 
     ctrl, adapt, direction, impulse, mode, steps, push_time = job
     d = (math.cos(math.radians(direction)), math.sin(math.radians(direction)))
-    kw = dict(controller=ctrl, adaptation=adapt, n_steps=steps, push_time=push_time,
-              push_direction=d)
+    kw = dict(
+        controller=ctrl, adaptation=adapt, n_steps=steps, push_time=push_time, push_direction=d
+    )
     if impulse <= 0:
         kw["push"] = "none"
     elif mode == "impulse":
@@ -40,27 +41,47 @@ def _episode(job):
     t0 = time.perf_counter()
     log, ctx, wall = cw.run(cw.WalkScenario(**kw))
     m = cw.metrics(log, ctx, wall)
-    return {"controller": ctrl, "adaptation": adapt, "direction_deg": direction,
-            "impulse": impulse, "mode": mode, "fallen": m["fallen"], "fall_time": m["fall_time"],
-            "steps_walked": m["steps_walked"], "step_length_change_max": m["step_length_change_max"],
-            "wall_s": time.perf_counter() - t0}
+    return {
+        "controller": ctrl,
+        "adaptation": adapt,
+        "direction_deg": direction,
+        "impulse": impulse,
+        "mode": mode,
+        "fallen": m["fallen"],
+        "fall_time": m["fall_time"],
+        "steps_walked": m["steps_walked"],
+        "step_length_change_max": m["step_length_change_max"],
+        "wall_s": time.perf_counter() - t0,
+    }
 
 
 def summarise(results):
     out = []
     keys = sorted({(r["controller"], r["adaptation"], r["direction_deg"]) for r in results})
     for c, a, d in keys:
-        rs = sorted((r for r in results if (r["controller"], r["adaptation"], r["direction_deg"]) == (c, a, d)),
-                    key=lambda r: r["impulse"])
+        rs = sorted(
+            (
+                r
+                for r in results
+                if (r["controller"], r["adaptation"], r["direction_deg"]) == (c, a, d)
+            ),
+            key=lambda r: r["impulse"],
+        )
         best = 0.0
         for r in rs:
             if r["fallen"]:
                 break
             best = r["impulse"]
-        out.append({"controller": c, "adaptation": a, "direction_deg": d,
-                    "largest_impulse_survived": best,
-                    "survived": [r["impulse"] for r in rs if not r["fallen"]],
-                    "fell": [r["impulse"] for r in rs if r["fallen"]]})
+        out.append(
+            {
+                "controller": c,
+                "adaptation": a,
+                "direction_deg": d,
+                "largest_impulse_survived": best,
+                "survived": [r["impulse"] for r in rs if not r["fallen"]],
+                "fell": [r["impulse"] for r in rs if r["fallen"]],
+            }
+        )
     return out
 
 
@@ -75,19 +96,30 @@ def main(argv=None) -> int:
     p.add_argument("--push-time", type=float, default=5.5)
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = p.parse_args(argv)
-    jobs = [(c, a, d, i, args.mode, args.steps, args.push_time) for c, a, d, i in
-            itertools.product(args.controllers, (True, False), args.directions, args.impulses)]
+    jobs = [
+        (c, a, d, i, args.mode, args.steps, args.push_time)
+        for c, a, d, i in itertools.product(
+            args.controllers, (True, False), args.directions, args.impulses
+        )
+    ]
     t0 = time.perf_counter()
     with Pool(args.jobs) as pool:
         results = pool.map(_episode, jobs)
     summary = summarise(results)
-    doc = {"episodes": results, "summary": summary, "jobs": args.jobs,
-           "wall_s": time.perf_counter() - t0, "args": vars(args)}
+    doc = {
+        "episodes": results,
+        "summary": summary,
+        "jobs": args.jobs,
+        "wall_s": time.perf_counter() - t0,
+        "args": vars(args),
+    }
     with open(args.out, "w") as f:
         json.dump(doc, f, indent=2)
     for s in summary:
-        print(f"{s['controller']:13s} adaptation={str(s['adaptation']):5s} dir={s['direction_deg']:5.0f} "
-              f"largest survived {s['largest_impulse_survived']:.1f} N s")
+        print(
+            f"{s['controller']:13s} adaptation={str(s['adaptation']):5s} dir={s['direction_deg']:5.0f} "
+            f"largest survived {s['largest_impulse_survived']:.1f} N s"
+        )
     return 0
 
 

@@ -8,7 +8,9 @@ from robust_mpc import LinearModel
 
 
 def cart_table(zc: float = 0.41, Ts: float = 0.005) -> LinearModel:
-    return LinearModel.from_continuous([[0, 1, 0], [0, 0, 1], [0, 0, 0]], [[0], [0], [1]], [[1, 0, -zc / 9.81]], Ts=Ts)
+    return LinearModel.from_continuous(
+        [[0, 1, 0], [0, 0, 1], [0, 0, 0]], [[0], [0], [1]], [[1, 0, -zc / 9.81]], Ts=Ts
+    )
 
 
 def second_order(Ts: float = 0.1) -> LinearModel:

@@ -15,7 +15,9 @@ import pytest
 
 matplotlib.use("Agg")
 
-ARTIFACTS = Path(os.environ.get("ROBUST_MPC_TEST_ARTIFACTS", Path(__file__).parent.parent / "test-artifacts"))
+ARTIFACTS = Path(
+    os.environ.get("ROBUST_MPC_TEST_ARTIFACTS", Path(__file__).parent.parent / "test-artifacts")
+)
 
 
 @pytest.fixture(scope="session")

@@ -64,7 +64,9 @@ def test_transfer_function_zeros_match_the_paper():
     H = C @ np.linalg.solve(s * np.eye(3) - ct.A, ct.B[:, 0])
     assert np.polyval(num, s) / np.polyval(den, s) == pytest.approx(H)
     for zc in (0.2, 0.38, 0.8):
-        np.testing.assert_allclose(np.abs(CartTable(zc).zeros_poles_gain()[0]), math.sqrt(9.81 / zc))
+        np.testing.assert_allclose(
+            np.abs(CartTable(zc).zeros_poles_gain()[0]), math.sqrt(9.81 / zc)
+        )
 
 
 @pytest.mark.parametrize("zc", [0.38, 0.41])
@@ -135,10 +137,14 @@ def test_jerk_bounds_put_the_next_zmp_on_the_edges():
         (lambda: acceleration_bounds(0.0, 0.1, -0.1, zc=0.41), r"zmp_min must be <= zmp_max"),
         (lambda: acceleration_bounds(float("nan"), -0.1, 0.1, zc=0.41), r"x must be finite"),
         (lambda: acceleration_bounds(0.0, -0.1, 0.1, zc=0.0), r"zc must be > 0 m"),
-        (lambda: simulate(CartTable(0.41).discretize(0.005), np.zeros(2), np.ones(3)),
-         r"x0 must have shape \(3,\) or \(n_axes, 3\) \(got \(2,\)\)"),
-        (lambda: simulate(CartTable(0.41).discretize(0.005), np.zeros(3), [1.0, np.nan]),
-         r"jerk must be finite"),
+        (
+            lambda: simulate(CartTable(0.41).discretize(0.005), np.zeros(2), np.ones(3)),
+            r"x0 must have shape \(3,\) or \(n_axes, 3\) \(got \(2,\)\)",
+        ),
+        (
+            lambda: simulate(CartTable(0.41).discretize(0.005), np.zeros(3), [1.0, np.nan]),
+            r"jerk must be finite",
+        ),
     ],
 )
 def test_cart_table_validation(call, match):

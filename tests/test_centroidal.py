@@ -55,13 +55,17 @@ def test_a_swinging_leg_moves_the_zmp_by_its_angular_momentum(coman):
     Q = np.tile(coman.q_nominal, (K, 1))
     Q[:, idx] += 0.3 * np.sin(2 * np.pi * np.arange(K) * dt / 0.6)
     res = multibody_zmp(model, Q, dt)
-    point_mass = res.com[:, :2] - res.com[:, 2:3] * res.com_acceleration[:, :2] / (res.com_acceleration[:, 2:3] + 9.81)
+    point_mass = res.com[:, :2] - res.com[:, 2:3] * res.com_acceleration[:, :2] / (
+        res.com_acceleration[:, 2:3] + 9.81
+    )
     gap = np.abs(res.zmp - point_mass).max()
     assert gap > 0.01  # centimetres from the leg's angular momentum alone
     # the part from L is exactly the difference
     m = res.mass
     fz = res.com_acceleration[:, 2] + 9.81
-    np.testing.assert_allclose(res.zmp[:, 0] - point_mass[:, 0], -res.angular_momentum_rate[:, 1] / (m * fz), atol=1e-12)
+    np.testing.assert_allclose(
+        res.zmp[:, 0] - point_mass[:, 0], -res.angular_momentum_rate[:, 1] / (m * fz), atol=1e-12
+    )
 
 
 def test_bad_input_is_named(coman):

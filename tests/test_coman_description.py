@@ -40,8 +40,10 @@ def test_total_mass_is_the_reference_28_89_kg(models):
     mass = pin.computeTotalMass(model)
     assert mass == pytest.approx(28.893, rel=0.01)
     assert mass == pytest.approx(COMAN.total_mass, abs=1e-9)
-    legs = sum(COMAN.link(n).inertial.mass for n in
-               ("RHipMot", "RThighUpLeg", "RThighLowLeg", "RLowLeg", "RFootmot", "RFoot"))
+    legs = sum(
+        COMAN.link(n).inertial.mass
+        for n in ("RHipMot", "RThighUpLeg", "RThighLowLeg", "RLowLeg", "RFootmot", "RFoot")
+    )
     assert legs == pytest.approx(6.4235, abs=1e-3)
 
 
@@ -127,7 +129,8 @@ def test_mass_and_com_variants_change_the_model():
     m0 = build_models(COMAN)[0]
     m1 = build_models(heavy)[0]
     assert pin.computeTotalMass(m1) - pin.computeTotalMass(m0) == pytest.approx(
-        0.2 * 6.3617175, abs=1e-6)
+        0.2 * 6.3617175, abs=1e-6
+    )
     shifted = variant(COMAN, com_shift={"DWYTorso": (0.02, 0.0, 0.0)})
     m2 = build_models(shifted)[0]
     q = stance(m0)

@@ -90,7 +90,9 @@ def test_svd_of_G_C_returns_sigma_C_with_T_and_V_unchanged():
         np.testing.assert_allclose(s, c.sigma_C, rtol=1e-9)
         # same singular vectors: G_C V = T diag(sigma_C) and T' G_C = diag(sigma_C) V'
         np.testing.assert_allclose(c.G_C @ c.V, c.T * c.sigma_C, atol=1e-10 * c.sigma_C[0])
-        np.testing.assert_allclose(c.T.T @ c.G_C, c.sigma_C[:, None] * c.V.T, atol=1e-10 * c.sigma_C[0])
+        np.testing.assert_allclose(
+            c.T.T @ c.G_C, c.sigma_C[:, None] * c.V.T, atol=1e-10 * c.sigma_C[0]
+        )
         assert np.all(c.sigma_C > 0) and np.all(np.diff(c.sigma_C) <= 0)
         assert c.sigma_C[0] == c.sigma[0] and c.sigma_C[-1] == c.sigma[-1]
 
@@ -103,8 +105,12 @@ def test_property_random_systems_with_uncertainty_sets():
         Nu = int(rng.integers(1, 7))
         N2 = int(rng.integers(Nu, 20))
         G = epsac_G(m, N2=N2, Nu=Nu)
-        pert = [LinearModel(m.A * (1 + 0.05 * rng.normal()), m.B * (1 + 0.2 * rng.normal()), m.C, Ts=m.Ts)
-                for _ in range(4)]
+        pert = [
+            LinearModel(
+                m.A * (1 + 0.05 * rng.normal()), m.B * (1 + 0.2 * rng.normal()), m.C, Ts=m.Ts
+            )
+            for _ in range(4)
+        ]
         S = set_singular_values([epsac_G(p, N2=N2, Nu=Nu) for p in pert])
         for last in ("nominal", "max"):
             c = condition(G, sigma_set=S, last=last)
@@ -158,7 +164,10 @@ def test_parameter_box_and_samples():
         (lambda: thin_svd(np.ones((2, 3))), "rows >= columns"),
         (lambda: thin_svd([[np.nan]]), "finite"),
         (lambda: contribution_profile(np.array([[0.0], [1.0]])), "non-zero first impulse"),
-        (lambda: contribution_profile(np.ones((3, 1)), ny=2), "ny must be a positive integer dividing"),
+        (
+            lambda: contribution_profile(np.ones((3, 1)), ny=2),
+            "ny must be a positive integer dividing",
+        ),
         (lambda: contribution_profile(np.ones((4, 3)), ny=2), "at least Nu rows"),
         (lambda: contribution_profile_from_impulse([1.0, 2.0], 3), "1 <= Nu <= len"),
         (lambda: contribution_profile_from_impulse([0.0, 2.0], 2), "non-zero first impulse"),
@@ -166,15 +175,33 @@ def test_parameter_box_and_samples():
         (lambda: map_singular_values([2.0, 1.0], [1.0]), "one entry per singular value"),
         (lambda: map_singular_values([2.0, 1.0], [1.0, 1.5]), "non-increasing"),
         (lambda: map_singular_values([2.0, 1.0], [1.0, 0.5], first=0.5), "0 <= last <= first"),
-        (lambda: hypersphere_singular_values([2.0, 1.0], np.ones((2, 3)), [1.0, 0.5]), "sigma_set must have shape"),
-        (lambda: hypersphere_singular_values([2.0, 1.0], -np.ones((1, 2)), [1.0, 0.5]), "finite singular values"),
-        (lambda: hypersphere_singular_values([2.0, 1.0], np.ones((1, 2)), [1.0, 0.5], last="min"), "last must be"),
+        (
+            lambda: hypersphere_singular_values([2.0, 1.0], np.ones((2, 3)), [1.0, 0.5]),
+            "sigma_set must have shape",
+        ),
+        (
+            lambda: hypersphere_singular_values([2.0, 1.0], -np.ones((1, 2)), [1.0, 0.5]),
+            "finite singular values",
+        ),
+        (
+            lambda: hypersphere_singular_values(
+                [2.0, 1.0], np.ones((1, 2)), [1.0, 0.5], last="min"
+            ),
+            "last must be",
+        ),
         (lambda: condition(np.eye(2), sigma_map="log"), "sigma_map must be one of"),
-        (lambda: condition(np.eye(2), sigma_map="identity", sigma_set=np.ones((1, 2))), "needs sigma_map='affine'"),
+        (
+            lambda: condition(np.eye(2), sigma_map="identity", sigma_set=np.ones((1, 2))),
+            "needs sigma_map='affine'",
+        ),
         (lambda: condition_number([]), "at least one singular value"),
         (lambda: epsac_G("model", N2=3), "must be a LinearModel"),
-        (lambda: epsac_G(LinearModel([[0.5]], [[1.0]], [[1.0]], Ts=1.0), N2=3, output_weights=[0.0]),
-         "output_weights must hold 1 positive"),
+        (
+            lambda: epsac_G(
+                LinearModel([[0.5]], [[1.0]], [[1.0]], Ts=1.0), N2=3, output_weights=[0.0]
+            ),
+            "output_weights must hold 1 positive",
+        ),
         (lambda: set_singular_values([]), "at least one model"),
         (lambda: set_singular_values([np.ones((3, 2)), np.ones((4, 2))]), "same shape"),
         (lambda: parameter_box({"a": 1.0}, {"b": (0.0, 1.0)}), "absent from nominal"),

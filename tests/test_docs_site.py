@@ -17,8 +17,15 @@ pytest.importorskip("myst_parser")
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 # the pages of the site (README, tutorial.md and epsac.md run in test_docs_examples.py)
-PAGES = ["index.md", "installation.md", "pipeline.md", "paper_figures.md", "peers.md", "scenarios.md",
-         "api.md"]
+PAGES = [
+    "index.md",
+    "installation.md",
+    "pipeline.md",
+    "paper_figures.md",
+    "peers.md",
+    "scenarios.md",
+    "api.md",
+]
 BLOCKS = [
     pytest.param(code, id=f"{name}-{i}")
     for name in PAGES
@@ -27,16 +34,37 @@ BLOCKS = [
 
 
 def test_sphinx_build_with_warnings_as_errors(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-                          "-d", str(tmp_path / "doctrees"), str(DOCS), str(tmp_path / "html")],
-                         capture_output=True, text=True, timeout=300, cwd=ROOT)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sphinx",
+            "-W",
+            "--keep-going",
+            "-q",
+            "-b",
+            "html",
+            "-d",
+            str(tmp_path / "doctrees"),
+            str(DOCS),
+            str(tmp_path / "html"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
     assert out.returncode == 0, out.stderr[-5000:]
     html = tmp_path / "html"
     for page in PAGES:
         assert (html / page.replace(".md", ".html")).exists(), page
     api = (html / "api.html").read_text()
-    for name in ("robust_mpc.scenarios.run_benchmark", "robust_mpc.controllers.Epsac",
-                 "robust_mpc.walking.zmp_mpc.ZmpEpsac", "robust_mpc.problems.scenario_levels.levels"):
+    for name in (
+        "robust_mpc.scenarios.run_benchmark",
+        "robust_mpc.controllers.Epsac",
+        "robust_mpc.walking.zmp_mpc.ZmpEpsac",
+        "robust_mpc.problems.scenario_levels.levels",
+    ):
         assert f'id="{name}"' in api, name
     # every existing page is on the site
     for md in DOCS.glob("*.md"):

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from robust_mpc.robots import load
 
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.kinematics import TorqueFeedForward, contact_inverse_dynamics
-from robust_mpc.robots import load
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +88,7 @@ def test_online_feed_forward_of_a_still_configuration_is_the_static_torque(coman
     fr = _frames(coman)
     vidx = np.arange(6, m.nv)
     ff = TorqueFeedForward(m, fr, vidx, 0.005)
-    assert ff(q) is None and ff(q) is None          # needs three samples
+    assert ff(q) is None and ff(q) is None  # needs three samples
     tau = ff(q, zmp=None)
     assert ff.last_shares[0] == ff.last_shares[1] > 0  # both soles on the floor, no ZMP: equal
     z = np.zeros(m.nv)
@@ -117,18 +117,25 @@ def test_feed_forward_removes_the_servo_deflection_of_a_standing_robot():
         sim, w = ctx.sim, ctx.walker
         qt = w.q[w.jq]
         m = ctx.robot.model
-        ff = TorqueFeedForward(m, _frames(ctx.robot),
-                               [m.joints[m.getJointId(n)].idx_v for n in ctx.physics.joint_names],
-                               0.005)
-        for _ in range(200):                   # 1 s
+        ff = TorqueFeedForward(
+            m,
+            _frames(ctx.robot),
+            [m.joints[m.getJointId(n)].idx_v for n in ctx.physics.joint_names],
+            0.005,
+        )
+        for _ in range(200):  # 1 s
             tau = ff(w.q)
             sim.set_targets(qt, np.zeros_like(qt), torque=tau if on else None)
             sim.advance(0.005)
-        legs = [i for i, n in enumerate(ctx.physics.joint_names) if any(k in n for k in ("Hip", "Knee", "Ank"))]
+        legs = [
+            i
+            for i, n in enumerate(ctx.physics.joint_names)
+            if any(k in n for k in ("Hip", "Knee", "Ank"))
+        ]
         errs[on] = float(np.max(np.abs(sim.joint_positions()[legs] - qt[legs])))
         assert not sim.measure().other_contact
     assert errs[True] < 0.3 * errs[False], errs
-    assert errs[False] > 1e-3                    # the servos do deflect without it
+    assert errs[False] > 1e-3  # the servos do deflect without it
 
 
 def test_simulator_torque_input_is_validated():

@@ -52,7 +52,9 @@ def _kkt_check(qp: dict, z: np.ndarray, tol: float = 1e-6, stationarity: float =
         residual = res
     else:
         residual = np.linalg.norm(grad)
-    assert residual <= stationarity * (1.0 + np.linalg.norm(g)), f"stationarity residual {residual:g}"
+    assert residual <= stationarity * (1.0 + np.linalg.norm(g)), (
+        f"stationarity residual {residual:g}"
+    )
 
 
 @pytest.mark.parametrize("weights", [None, "weighted"])
@@ -78,8 +80,20 @@ def test_unconstrained_epsac_is_the_least_squares_minimiser(weights):
 
 
 def _constrained_problem(solver="qpoases", screening=True, output_constraints="soft"):
-    return Epsac(second_order(), N2=20, Nu=5, u_min=-1.5, u_max=1.5, du_min=-0.4, du_max=0.4,
-                 y_min=-0.2, y_max=1.02, output_constraints=output_constraints, solver=solver, screening=screening)
+    return Epsac(
+        second_order(),
+        N2=20,
+        Nu=5,
+        u_min=-1.5,
+        u_max=1.5,
+        du_min=-0.4,
+        du_max=0.4,
+        y_min=-0.2,
+        y_max=1.02,
+        output_constraints=output_constraints,
+        solver=solver,
+        screening=screening,
+    )
 
 
 @pytest.mark.parametrize("output_constraints", ["soft", "hard"])
@@ -112,8 +126,12 @@ def test_every_back_end_agrees_on_the_same_problem():
         sols[name] = np.asarray(res.U)
         # proxqp (augmented Lagrangian) stops at eps_abs = 1e-9 on the scaled problem: a looser
         # stationarity residual, the same point to 2e-5
-        _kkt_check(c.last_qp(), np.concatenate([res.U, res.slack]), tol=1e-5,
-                   stationarity=1e-3 if name == "proxqp" else 1e-5)
+        _kkt_check(
+            c.last_qp(),
+            np.concatenate([res.U, res.slack]),
+            tol=1e-5,
+            stationarity=1e-3 if name == "proxqp" else 1e-5,
+        )
     ref = sols["qpoases"]
     for name, U in sols.items():
         np.testing.assert_allclose(U, ref, atol=2e-5, err_msg=name)
@@ -125,7 +143,9 @@ def test_qrqp_on_an_input_constrained_problem():
     agrees with qpOASES where it solves."""
     res = {}
     for name in ("qrqp", "qpoases"):
-        c = Epsac(second_order(), N2=20, Nu=5, u_min=-1.5, u_max=1.5, du_min=-0.4, du_max=0.4, solver=name)
+        c = Epsac(
+            second_order(), N2=20, Nu=5, u_min=-1.5, u_max=1.5, du_min=-0.4, du_max=0.4, solver=name
+        )
         c.step(0.0, 1.0)
         res[name] = c.step(0.05, 1.0)
         assert res[name].status is SolveStatus.OPTIMAL
@@ -143,8 +163,18 @@ def test_row_screening_gives_the_full_qp_solution():
     W = np.concatenate([w, np.full(400, w[-1])])[:, None]
     runs = {}
     for screening in (True, False):
-        c = Epsac(m, N2=400, Nu=10, u_min=-50, u_max=50, du_min=-10, du_max=10, y_min=-0.05, y_max=0.05,
-                  screening=screening)
+        c = Epsac(
+            m,
+            N2=400,
+            Nu=10,
+            u_min=-50,
+            u_max=50,
+            du_min=-10,
+            du_max=10,
+            y_min=-0.05,
+            y_max=0.05,
+            screening=screening,
+        )
         runs[screening] = simulate(c, m, steps=300, setpoint=W, preview=True)
     np.testing.assert_allclose(runs[True].u, runs[False].u, atol=1e-7)
     assert all(s is SolveStatus.OPTIMAL for s in runs[True].status)
@@ -193,7 +223,11 @@ def test_hard_infeasible_step_raises_softens_or_falls_back():
     assert info.value.qp_data["A"].shape[0] >= 10 and info.value.solver == "qpoases"
     soft = Epsac(second_order(), on_infeasible="soften", **kw)
     res = soft.step(0.0, 1.0)
-    assert res.status is SolveStatus.OPTIMAL and res.slack.max() > 0.4 and "softened" in res.status_text
+    assert (
+        res.status is SolveStatus.OPTIMAL
+        and res.slack.max() > 0.4
+        and "softened" in res.status_text
+    )
     assert abs(res.u[0]) <= 0.1 + 1e-9
     fb = Epsac(second_order(), on_infeasible="fallback", u0=0.3, **kw)
     res = fb.step(0.0, 1.0)
@@ -202,7 +236,9 @@ def test_hard_infeasible_step_raises_softens_or_falls_back():
 
 
 def test_clipping_saturates_the_least_squares_move():
-    c = Epsac(second_order(), N2=10, Nu=3, u_min=-0.5, u_max=0.5, du_min=-0.2, du_max=0.2, mode="clipping")
+    c = Epsac(
+        second_order(), N2=10, Nu=3, u_min=-0.5, u_max=0.5, du_min=-0.2, du_max=0.2, mode="clipping"
+    )
     res = c.step(0.0, 1.0)
     assert res.clipped and res.u[0] == pytest.approx(0.2)  # rate limit from u(-1) = 0
     free = Epsac(second_order(), N2=10, Nu=3).step(0.0, 1.0)
@@ -213,9 +249,14 @@ def test_closed_loop_removes_a_constant_output_disturbance_only_with_the_integra
     m = second_order()
     plant = LinearModel.from_transfer_function([1.3], [1.0, 1.0, 1.0], Ts=0.1)  # gain mismatch too
     runs = {}
-    for name, dist in [("integrated", DisturbanceModel()), ("white", DisturbanceModel.white_noise())]:
+    for name, dist in [
+        ("integrated", DisturbanceModel()),
+        ("white", DisturbanceModel.white_noise()),
+    ]:
         c = Epsac(m, N2=15, Nu=2, disturbance=dist)
-        runs[name] = simulate(c, plant, steps=250, setpoint=1.0, output_disturbance=lambda t: 0.4 if t >= 5 else 0.0)
+        runs[name] = simulate(
+            c, plant, steps=250, setpoint=1.0, output_disturbance=lambda t: 0.4 if t >= 5 else 0.0
+        )
     assert abs(runs["integrated"].y[-1, 0] - 1.0) < 1e-3
     assert abs(runs["white"].y[-1, 0] - 1.0) > 0.05
 
@@ -237,7 +278,10 @@ def test_nan_measurements_are_rejected_or_predicted():
         c.step([0.0, 1.0], 1.0)
     p = Epsac(second_order(), N2=10, Nu=1, nan_policy="predict")
     r = simulate(p, second_order(), steps=60, setpoint=1.0, nan_at=[10, 11, 12])
-    assert r.flags["measurement_replaced"][10:13].all() and not r.flags["measurement_replaced"][:10].any()
+    assert (
+        r.flags["measurement_replaced"][10:13].all()
+        and not r.flags["measurement_replaced"][:10].any()
+    )
     assert abs(r.y_true[-1, 0] - 1.0) < 1e-3
     with pytest.raises(MeasurementError, match="needs the measured plant state"):
         Epsac(second_order(), N2=10, structure="realigned").step(0.0, 1.0)
@@ -250,15 +294,25 @@ def test_nan_measurements_are_rejected_or_predicted():
 
 def _linear_as_nonlinear(lm: LinearModel) -> NonlinearModel:
     A, B, C, D = (ca.DM(x) for x in (lm.A, lm.B, lm.C, lm.D))
-    return NonlinearModel(lambda x, u: A @ x + B @ u, lambda x, u: C @ x + D @ u, nx=lm.nx, nu=lm.nu, Ts=lm.Ts,
-                          discrete=True)
+    return NonlinearModel(
+        lambda x, u: A @ x + B @ u,
+        lambda x, u: C @ x + D @ u,
+        nx=lm.nx,
+        nu=lm.nu,
+        Ts=lm.Ts,
+        discrete=True,
+    )
 
 
 @pytest.mark.parametrize("constrained", [False, True])
 def test_nepsac_on_a_linear_model_equals_epsac(constrained):
     lm = mimo()
     nm = _linear_as_nonlinear(lm)
-    kw = dict(u_min=[-0.3, -1], u_max=[0.3, 1], du_min=-0.2, du_max=0.2, y_max=[0.9, 2.0]) if constrained else {}
+    kw = (
+        dict(u_min=[-0.3, -1], u_max=[0.3, 1], du_min=-0.2, du_max=0.2, y_max=[0.9, 2.0])
+        if constrained
+        else {}
+    )
     a, b = Epsac(lm, N2=12, Nu=3, **kw), Epsac(nm, N2=12, Nu=3, **kw)
     ra = simulate(a, lm, steps=20, setpoint=[1.0, -0.5])
     rb = simulate(b, lm, steps=20, setpoint=[1.0, -0.5])
@@ -269,8 +323,13 @@ def test_nepsac_on_a_linear_model_equals_epsac(constrained):
 
 def _tank() -> NonlinearModel:
     # a draining tank: h' = (u - 0.5 sqrt(h)) / 1.5, output the level
-    return NonlinearModel(lambda x, u: (u[0] - 0.5 * ca.sqrt(ca.fmax(x[0], 1e-9))) / 1.5, lambda x, u: x[0],
-                          nx=1, nu=1, Ts=0.5)
+    return NonlinearModel(
+        lambda x, u: (u[0] - 0.5 * ca.sqrt(ca.fmax(x[0], 1e-9))) / 1.5,
+        lambda x, u: x[0],
+        nx=1,
+        nu=1,
+        Ts=0.5,
+    )
 
 
 def test_nepsac_converges_on_a_nonlinear_model_and_matches_ipopt():
@@ -279,7 +338,9 @@ def test_nepsac_converges_on_a_nonlinear_model_and_matches_ipopt():
     res = c.step(0.2, 1.0)
     assert 2 <= res.iterations < 20 and res.status.ok
     _, ysim = nm.simulate(np.vstack([res.u_sequence, res.u_sequence[-1:]]), [0.2])
-    np.testing.assert_allclose(res.y_pred[:, 0], ysim[1:21, 0], atol=1e-9)  # converged prediction is exact
+    np.testing.assert_allclose(
+        res.y_pred[:, 0], ysim[1:21, 0], atol=1e-9
+    )  # converged prediction is exact
     ip = Epsac(nm, N2=20, Nu=3, x0=[0.2], u0=0.2236, solver="ipopt")
     rip = ip.step(0.2, 1.0)
     np.testing.assert_allclose(rip.U, res.U, rtol=1e-5, atol=1e-7)
@@ -306,32 +367,76 @@ def test_nepsac_closed_loop_reaches_the_level():
     [
         ({"N2": 10, "N1": 0}, ProblemDefinitionError, "N1 must be >= 1"),
         ({"N2": 3, "N1": 5}, ProblemDefinitionError, "N2 must be >= 5"),
-        ({"N2": 10, "Nu": 12}, ProblemDefinitionError, r"1 <= Nu <= N2 - N1 \+ 1 \(got Nu=12, N1=1, N2=10\)"),
+        (
+            {"N2": 10, "Nu": 12},
+            ProblemDefinitionError,
+            r"1 <= Nu <= N2 - N1 \+ 1 \(got Nu=12, N1=1, N2=10\)",
+        ),
         ({"N2": 10, "Nu": 0}, ProblemDefinitionError, "got Nu=0"),
         ({"N2": 10, "N1": 4, "Nu": 8}, ProblemDefinitionError, "got Nu=8, N1=4, N2=10"),
         ({"N2": 10, "Nu": 2.5}, ProblemDefinitionError, "got Nu=2.5"),
         ({"N2": 10, "alpha": 1.0}, ProblemDefinitionError, r"alpha must lie in \[0, 1\)"),
         ({"N2": 10, "output_weights": [0.0]}, ProblemDefinitionError, "output_weights must be > 0"),
-        ({"N2": 10, "input_weight": -1}, ProblemDefinitionError, "input_weight must be a finite number >= 0"),
-        ({"N2": 10, "u_min": 1, "u_max": 0}, ProblemDefinitionError, r"u_min must be <= u_max \(got u_min\[0\]=1"),
+        (
+            {"N2": 10, "input_weight": -1},
+            ProblemDefinitionError,
+            "input_weight must be a finite number >= 0",
+        ),
+        (
+            {"N2": 10, "u_min": 1, "u_max": 0},
+            ProblemDefinitionError,
+            r"u_min must be <= u_max \(got u_min\[0\]=1",
+        ),
         ({"N2": 10, "du_min": 1, "du_max": -1}, ProblemDefinitionError, "du_min must be <= du_max"),
         ({"N2": 10, "y_min": 2, "y_max": 1}, ProblemDefinitionError, "y_min must be <= y_max"),
         ({"N2": 10, "u_min": [0, 1]}, ProblemDefinitionError, "u_min must have 1 entries"),
         ({"N2": 10, "u_max": np.nan}, ProblemDefinitionError, "u_max must not contain NaN"),
-        ({"N2": 10, "solver": "gurobi"}, SolverNotAvailableError, "solver must be one of .*daqp.*qpoases"),
-        ({"N2": 10, "solver": "ipopt"}, ProblemDefinitionError, "solver 'ipopt' is for NonlinearModel"),
-        ({"N2": 10, "mode": "fast"}, ProblemDefinitionError, "mode must be one of 'constrained', 'clipping'"),
+        (
+            {"N2": 10, "solver": "gurobi"},
+            SolverNotAvailableError,
+            "solver must be one of .*daqp.*qpoases",
+        ),
+        (
+            {"N2": 10, "solver": "ipopt"},
+            ProblemDefinitionError,
+            "solver 'ipopt' is for NonlinearModel",
+        ),
+        (
+            {"N2": 10, "mode": "fast"},
+            ProblemDefinitionError,
+            "mode must be one of 'constrained', 'clipping'",
+        ),
         ({"N2": 10, "base": "zero"}, ProblemDefinitionError, "base must be one of"),
         ({"N2": 10, "structure": "kalman"}, ProblemDefinitionError, "structure must be one of"),
-        ({"N2": 10, "output_constraints": "maybe"}, ProblemDefinitionError, "output_constraints must be one of"),
-        ({"N2": 10, "on_infeasible": "ignore"}, ProblemDefinitionError, "on_infeasible must be one of"),
+        (
+            {"N2": 10, "output_constraints": "maybe"},
+            ProblemDefinitionError,
+            "output_constraints must be one of",
+        ),
+        (
+            {"N2": 10, "on_infeasible": "ignore"},
+            ProblemDefinitionError,
+            "on_infeasible must be one of",
+        ),
         ({"N2": 10, "on_failure": "ignore"}, ProblemDefinitionError, "on_failure must be one of"),
         ({"N2": 10, "nan_policy": "zero"}, ProblemDefinitionError, "nan_policy must be one of"),
         ({"N2": 10, "slack_weight": 5.0}, ProblemDefinitionError, "slack_weight must be a pair"),
-        ({"N2": 10, "slack_weight": (0.0, 1.0)}, ProblemDefinitionError, r"slack_weight\[0\] must be a positive"),
-        ({"N2": 10, "disturbance": [DisturbanceModel()] * 2}, ProblemDefinitionError, "sequence of 1 of them"),
+        (
+            {"N2": 10, "slack_weight": (0.0, 1.0)},
+            ProblemDefinitionError,
+            r"slack_weight\[0\] must be a positive",
+        ),
+        (
+            {"N2": 10, "disturbance": [DisturbanceModel()] * 2},
+            ProblemDefinitionError,
+            "sequence of 1 of them",
+        ),
         ({"N2": 10, "x0": [1.0]}, ProblemDefinitionError, "x0 must have 2 entries"),
-        ({"N2": 10, "parameterization": "blocks"}, ProblemDefinitionError, "parameterization must be an InputParameterization"),
+        (
+            {"N2": 10, "parameterization": "blocks"},
+            ProblemDefinitionError,
+            "parameterization must be an InputParameterization",
+        ),
         ({"N2": 10, "nepsac_max_iter": 0}, ProblemDefinitionError, "nepsac_max_iter must be >= 1"),
     ],
 )
@@ -341,21 +446,29 @@ def test_every_validation_branch(kwargs, exc, match):
 
 
 def test_model_type_and_step_argument_errors():
-    with pytest.raises(ProblemDefinitionError, match="model must be a LinearModel or a NonlinearModel"):
+    with pytest.raises(
+        ProblemDefinitionError, match="model must be a LinearModel or a NonlinearModel"
+    ):
         Epsac("model", N2=5)  # type: ignore[arg-type]
     c = Epsac(second_order(), N2=10, Nu=2)
     with pytest.raises(ProblemDefinitionError, match="w must be a scalar"):
         c.step(0.0, np.ones((3, 2)))
-    with pytest.raises(ProblemDefinitionError, match=r"u_base must be a finite array of shape \(10, 1\)"):
+    with pytest.raises(
+        ProblemDefinitionError, match=r"u_base must be a finite array of shape \(10, 1\)"
+    ):
         c.step(0.0, 1.0, u_base=np.ones(4))
     with pytest.raises(ProblemDefinitionError, match="declared at construction"):
         c.step(0.0, 1.0, y_max=1.0)
     d = Epsac(second_order(), N2=10, Nu=2, y_max=np.inf)
-    with pytest.raises(ProblemDefinitionError, match=r"y_min must be <= y_max at every predicted sample"):
+    with pytest.raises(
+        ProblemDefinitionError, match=r"y_min must be <= y_max at every predicted sample"
+    ):
         d.step(0.0, 1.0, y_min=2.0, y_max=1.0)
     with pytest.raises(ProblemDefinitionError, match=r"y_max must be \(1,\) or \(10, 1\)"):
         d.step(0.0, 1.0, y_max=np.ones(3))
-    with pytest.raises(ProblemDefinitionError, match=r"y_min must not contain NaN \(got NaN at row 3\)"):
+    with pytest.raises(
+        ProblemDefinitionError, match=r"y_min must not contain NaN \(got NaN at row 3\)"
+    ):
         d.step(0.0, 1.0, y_min=np.where(np.arange(10) == 3, np.nan, -1.0))
     with pytest.raises(ProblemDefinitionError, match=r"y_max must not contain NaN"):
         d.step(0.0, 1.0, y_max=np.nan)
@@ -365,7 +478,15 @@ def test_model_type_and_step_argument_errors():
 
 def test_per_step_output_bounds_over_the_horizon_hold():
     m = cart_table()
-    c = Epsac(m, N2=200, Nu=10, y_min=-np.inf, y_max=np.inf, output_constraints="hard", on_infeasible="soften")
+    c = Epsac(
+        m,
+        N2=200,
+        Nu=10,
+        y_min=-np.inf,
+        y_max=np.inf,
+        output_constraints="hard",
+        on_infeasible="soften",
+    )
     lo = np.linspace(-0.02, 0.03, 200)
     res = c.step(0.0, 0.05, y_min=lo, y_max=lo + 0.04)
     yp = np.asarray(res.y_pred)[:, 0]
@@ -375,7 +496,9 @@ def test_per_step_output_bounds_over_the_horizon_hold():
 
 def test_simulate_validates_its_arguments():
     c = Epsac(second_order(), N2=10)
-    with pytest.raises(ProblemDefinitionError, match="plant must have the controller model's nu=1, ny=1"):
+    with pytest.raises(
+        ProblemDefinitionError, match="plant must have the controller model's nu=1, ny=1"
+    ):
         simulate(c, mimo(), steps=5, setpoint=1.0)
     with pytest.raises(ProblemDefinitionError, match="plant.Ts must equal"):
         simulate(c, second_order(Ts=0.2), steps=5, setpoint=1.0)
@@ -389,14 +512,24 @@ def test_simulate_validates_its_arguments():
 
 def test_closed_loop_result_exports(tmp_path):
     c = Epsac(second_order(), N2=10, Nu=2, u_min=-2, u_max=2)
-    r = simulate(c, second_order(), steps=30, setpoint=1.0, noise_std=0.01, seed=4, output_names=["level"],
-                 input_names=["valve"])
+    r = simulate(
+        c,
+        second_order(),
+        steps=30,
+        setpoint=1.0,
+        noise_std=0.01,
+        seed=4,
+        output_names=["level"],
+        input_names=["valve"],
+    )
     import json
 
     data = json.loads(r.to_json(tmp_path / "r.json").read_text())
     assert data["outputs"] == ["level"] and len(data["u"]) == 30 and data["status"][0] == "optimal"
     lines = r.to_csv(tmp_path / "r.csv").read_text().splitlines()
-    assert lines[0].startswith("t,level,level_true,valve,level_setpoint,status") and len(lines) == 31
+    assert (
+        lines[0].startswith("t,level,level_true,valve,level_setpoint,status") and len(lines) == 31
+    )
     r2 = simulate(c, second_order(), steps=30, setpoint=1.0, noise_std=0.01, seed=4)
     np.testing.assert_array_equal(r.u, r2.u)  # seeded runs are reproducible
     assert set(r.timing()) == {"median_s", "p99_s", "max_s"}

@@ -43,7 +43,9 @@ def test_footstep_positions_follow_step_length_and_width(plan):
     np.testing.assert_allclose(fs[2:12, 0], 0.25 * np.arange(1, 11))
     np.testing.assert_allclose(np.abs(fs[:, 1]), 0.075)
     assert np.all(np.sign(fs[2:12:2, 1]) == -1) and np.all(np.sign(fs[3:12:2, 1]) == 1)
-    np.testing.assert_allclose(fs[11:13, :2], [[2.5, 0.075], [2.5, -0.075]])  # closing step: side by side
+    np.testing.assert_allclose(
+        fs[11:13, :2], [[2.5, 0.075], [2.5, -0.075]]
+    )  # closing step: side by side
     sides = [f.side for f in plan.footsteps]
     assert sides[0] is Side.RIGHT and all(a != b for a, b in zip(sides, sides[1:]))
     assert plan.n_steps == 11
@@ -57,7 +59,9 @@ def test_turning_footsteps_keep_step_width_across_the_heading():
     # step_length apart
     centres = []
     for f in steps[2:8]:
-        centres.append([f.x + math.sin(f.yaw) * f.side.sign * 0.08, f.y - math.cos(f.yaw) * f.side.sign * 0.08])
+        centres.append(
+            [f.x + math.sin(f.yaw) * f.side.sign * 0.08, f.y - math.cos(f.yaw) * f.side.sign * 0.08]
+        )
     d = np.linalg.norm(np.diff(np.array(centres), axis=0), axis=1)
     np.testing.assert_allclose(d, 0.2, atol=1e-12)
 
@@ -113,8 +117,9 @@ def test_hull_bounds_are_the_bounding_box_of_the_polygon():
     ph = next(p for p in plan.phases if p.label == "double")
     t = 0.5 * (ph.t_start + ph.t_end)
     poly = plan.support_polygon(t)
-    np.testing.assert_allclose(plan.zmp_bounds(t),
-                               [poly[:, 0].min(), poly[:, 0].max(), poly[:, 1].min(), poly[:, 1].max()])
+    np.testing.assert_allclose(
+        plan.zmp_bounds(t), [poly[:, 0].min(), poly[:, 0].max(), poly[:, 1].min(), poly[:, 1].max()]
+    )
     # and the box pokes out of the hull (it is only a necessary condition)
     x0, x1, y0, y1 = plan.zmp_bounds(t)
     assert polygon_violation(poly, np.array([[x0, y0], [x1, y1]])).min() > 0.05
@@ -138,10 +143,12 @@ def test_preview_window_is_k_plus_one_to_k_plus_n2_padded(plan):
     w = traj.zmp_window(10, 400)
     np.testing.assert_array_equal(w, traj.zmp_reference[11:411])
     w_end = traj.zmp_window(K - 5, 400)
-    np.testing.assert_array_equal(w_end[:4], traj.zmp_reference[K - 4:])
+    np.testing.assert_array_equal(w_end[:4], traj.zmp_reference[K - 4 :])
     np.testing.assert_array_equal(w_end[4:], np.repeat(traj.zmp_reference[-1:], 396, axis=0))
     np.testing.assert_allclose(plan.zmp_window(K - 5, 400, Ts=TS), w_end, atol=1e-12)
-    np.testing.assert_allclose(plan.bounds_window(200, 50, Ts=TS), traj.bounds_window(200, 50), atol=1e-12)
+    np.testing.assert_allclose(
+        plan.bounds_window(200, 50, Ts=TS), traj.bounds_window(200, 50), atol=1e-12
+    )
 
 
 def test_support_polygon_is_the_hull_of_the_soles_in_contact(plan):
@@ -153,7 +160,9 @@ def test_support_polygon_is_the_hull_of_the_soles_in_contact(plan):
     ds = next(p for p in plan.phases if p.label == "double")
     poly = plan.support_polygon(0.5 * (ds.t_start + ds.t_end))
     assert len(poly) == 6  # two offset rectangles
-    area = 0.5 * abs(np.dot(poly[:, 0], np.roll(poly[:, 1], -1)) - np.dot(poly[:, 1], np.roll(poly[:, 0], -1)))
+    area = 0.5 * abs(
+        np.dot(poly[:, 0], np.roll(poly[:, 1], -1)) - np.dot(poly[:, 1], np.roll(poly[:, 0], -1))
+    )
     # two soles 0.25 m apart in x and 0.15 m in y: hull = 2 soles + the parallelogram between
     assert area > 2 * 0.02
 
@@ -183,8 +192,9 @@ def test_sole_geometry_corners_and_box():
 def test_swing_trajectory_boundary_conditions_and_apex():
     T, h = 0.45, 0.05
     start, end = (0.0, -0.075, 0.0), (0.5, -0.075, 0.2)
-    sw = swing_foot_trajectory(np.array([1.0, 1.0 + T / 2, 1.0 + T]), start, end, t_lift=1.0,
-                               duration=T, height=h)
+    sw = swing_foot_trajectory(
+        np.array([1.0, 1.0 + T / 2, 1.0 + T]), start, end, t_lift=1.0, duration=T, height=h
+    )
     np.testing.assert_allclose(sw.position[0], [0.0, -0.075, 0.0], atol=1e-15)
     np.testing.assert_allclose(sw.position[2], [0.5, -0.075, 0.0], atol=1e-15)
     np.testing.assert_allclose(sw.velocity[[0, 2]], 0.0, atol=1e-12)
@@ -197,8 +207,12 @@ def test_swing_trajectory_boundary_conditions_and_apex():
     s = swing_foot_trajectory(t, start, end, t_lift=1.0, duration=T, height=h)
     assert s.position[:, 2].max() <= h + 1e-15
     dt = t[1] - t[0]
-    np.testing.assert_allclose(np.gradient(s.position[:, 0], dt)[5:-5], s.velocity[5:-5, 0], atol=1e-4)
-    np.testing.assert_allclose(np.gradient(s.velocity[:, 2], dt)[5:-5], s.acceleration[5:-5, 2], atol=1e-2)
+    np.testing.assert_allclose(
+        np.gradient(s.position[:, 0], dt)[5:-5], s.velocity[5:-5, 0], atol=1e-4
+    )
+    np.testing.assert_allclose(
+        np.gradient(s.velocity[:, 2], dt)[5:-5], s.acceleration[5:-5, 2], atol=1e-2
+    )
 
 
 def test_plan_feet_swing_and_rest(plan):
@@ -252,7 +266,9 @@ def test_moving_a_footstep_changes_only_what_it_should(plan):
     assert np.any(fdiff[(t > t_first) & (t < t_first + 0.1)])
     # shifting with the following footsteps keeps the later step lengths
     sh = plan.with_footstep(j, x=plan.footsteps[j].x + 0.05, shift_following=True)
-    np.testing.assert_allclose(np.diff(sh.footstep_array[j:, 0]), np.diff(plan.footstep_array[j:, 0]))
+    np.testing.assert_allclose(
+        np.diff(sh.footstep_array[j:, 0]), np.diff(plan.footstep_array[j:, 0])
+    )
     np.testing.assert_allclose(sh.footstep_array[:j], plan.footstep_array[:j])
 
 
@@ -263,7 +279,10 @@ def test_moving_a_footstep_changes_only_what_it_should(plan):
         ({"step_length": float("nan")}, r"step_length must be finite \(got nan\)"),
         ({"step_width": 0.0}, r"step_width must be > 0 m \(got 0.0\)"),
         ({"step_width": float("nan")}, r"step_width must be finite"),
-        ({"yaw_per_step": [0.1, 0.2]}, r"yaw_per_step must have shape \(n\)|yaw_per_step must have shape \(3,?\)"),
+        (
+            {"yaw_per_step": [0.1, 0.2]},
+            r"yaw_per_step must have shape \(n\)|yaw_per_step must have shape \(3,?\)",
+        ),
         ({"first_swing": "middle"}, r"first_swing must be 'left' or 'right'"),
         ({"swing_height": -0.01}, r"swing_height must be >= 0 m \(got -0.01\)"),
         ({"zmp_transition": "cubic"}, r"zmp_transition must be 'linear' or 'smooth'"),
@@ -278,12 +297,16 @@ def test_walking_plan_validation(kwargs, match):
 
 @pytest.mark.parametrize("n", [0, -2])
 def test_step_count_must_be_at_least_one(n):
-    with pytest.raises(ProblemDefinitionError, match=rf"n_steps must be an integer >= 1 \(got {n}\)"):
+    with pytest.raises(
+        ProblemDefinitionError, match=rf"n_steps must be an integer >= 1 \(got {n}\)"
+    ):
         footstep_sequence(n)
 
 
 def test_step_count_must_be_an_integer():
-    with pytest.raises(ProblemDefinitionError, match=r"n_steps must be an integer >= 1 \(got 2.5\)"):
+    with pytest.raises(
+        ProblemDefinitionError, match=r"n_steps must be an integer >= 1 \(got 2.5\)"
+    ):
         footstep_sequence(2.5)  # type: ignore[arg-type]
 
 
@@ -292,8 +315,14 @@ def test_step_count_must_be_an_integer():
     [
         ({"step_cycle": 0.0}, r"step_cycle must be > 0 s \(got 0.0\)"),
         ({"step_cycle": float("nan")}, r"step_cycle must be finite \(got nan\)"),
-        ({"double_support_fraction": 0.0}, r"double_support_fraction must lie in the open interval \(0, 1\) \(got 0.0\)"),
-        ({"double_support_fraction": 1.0}, r"double_support_fraction must lie in the open interval \(0, 1\) \(got 1.0\)"),
+        (
+            {"double_support_fraction": 0.0},
+            r"double_support_fraction must lie in the open interval \(0, 1\) \(got 0.0\)",
+        ),
+        (
+            {"double_support_fraction": 1.0},
+            r"double_support_fraction must lie in the open interval \(0, 1\) \(got 1.0\)",
+        ),
         ({"double_support_fraction": float("nan")}, r"double_support_fraction must be finite"),
         ({"hold_start": -0.1}, r"hold_start must be >= 0 s \(got -0.1\)"),
         ({"hold_end": float("inf")}, r"hold_end must be finite \(got inf\)"),
@@ -330,7 +359,9 @@ def test_plan_structure_validation(plan):
         Footstep(float("nan"), 0.0)
     with pytest.raises(ProblemDefinitionError, match=r"footstep side must be 'left' or 'right'"):
         Footstep(0.0, 0.0, side="up")  # type: ignore[arg-type]
-    with pytest.raises(ProblemDefinitionError, match=r"index must be an integer in 0 .. 12 \(got 13\)"):
+    with pytest.raises(
+        ProblemDefinitionError, match=r"index must be an integer in 0 .. 12 \(got 13\)"
+    ):
         plan.with_footstep(13, x=0.0)
     with pytest.raises(ProblemDefinitionError, match=r"x must be finite \(got nan\)"):
         plan.with_footstep(3, x=float("nan"))
@@ -351,7 +382,9 @@ def test_gait_figures_render(plan, artifacts_dir):
     traj = plan.sample(TS)
     fig = plot_gait_top_view(plan, zmp=traj.zmp_reference, com=traj.zmp_reference, title="plan")
     ax = fig.axes[0]
-    assert len(ax.patches) == len(plan.footsteps) + sum(p.label in ("double", "start", "stop") for p in plan.phases)
+    assert len(ax.patches) == len(plan.footsteps) + sum(
+        p.label in ("double", "start", "stop") for p in plan.phases
+    )
     fig.savefig(artifacts_dir / "gait_top_view.png", dpi=80)
     fig2 = plot_zmp_time(plan, zmp=traj.zmp_reference)
     assert len(fig2.axes) == 2

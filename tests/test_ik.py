@@ -18,8 +18,14 @@ def coman():
 
 
 def make_ik(robot, **kw):
-    return WholeBodyIK(robot.model, left_sole=robot.left_sole, right_sole=robot.right_sole,
-                       torso=robot.torso, q_nominal=robot.q_nominal, **kw)
+    return WholeBodyIK(
+        robot.model,
+        left_sole=robot.left_sole,
+        right_sole=robot.right_sole,
+        torso=robot.torso,
+        q_nominal=robot.q_nominal,
+        **kw,
+    )
 
 
 def poses(robot, q):
@@ -37,12 +43,12 @@ def test_task_jacobians_match_finite_differences(coman, seed):
     model = coman.model
     ik = make_ik(coman)
     # random configuration inside the limits, random base pose, off-target targets
-    q = pin.randomConfiguration(model, model.lowerPositionLimit.clip(-1, 1),
-                                model.upperPositionLimit.clip(-1, 1))
+    q = pin.randomConfiguration(
+        model, model.lowerPositionLimit.clip(-1, 1), model.upperPositionLimit.clip(-1, 1)
+    )
     q[:3] = rng.normal(size=3) * 0.1
     com, left, right = poses(coman, coman.q_nominal)
-    ik.set_targets(com=com + rng.normal(size=3) * 0.05, left=left, right=right,
-                   torso_yaw=0.3)
+    ik.set_targets(com=com + rng.normal(size=3) * 0.05, left=left, right=right, torso_yaw=0.3)
     jac = ik.jacobians(q)
     eps = 1e-6
     for k in range(model.nv):
@@ -81,14 +87,17 @@ def test_unreachable_com_stops_at_the_knee_limit_and_reports_it(coman):
     times = np.arange(n) * 0.01
     target = np.tile(com, (n, 1))
     target[:, 2] = np.linspace(com[2], 0.30, n)  # below what the legs reach (0.40 m)
-    traj = make_ik(coman).track(times, target, np.tile(left, (n, 1, 1)),
-                                np.tile(right, (n, 1, 1)))
+    traj = make_ik(coman).track(times, target, np.tile(left, (n, 1, 1)), np.tile(right, (n, 1, 1)))
     assert traj.limit_violation <= 1e-12
     assert {"LKneeSag", "RKneeSag"} <= set(traj.joints_at_limits)
     assert traj.com_error[-1] > 0.03  # reported, not hidden
     knee = traj.q[-1, coman.model.joints[coman.model.getJointId("LKneeSag")].idx_q]
-    assert knee == pytest.approx(coman.model.upperPositionLimit[
-        coman.model.joints[coman.model.getJointId("LKneeSag")].idx_q], abs=1e-6)
+    assert knee == pytest.approx(
+        coman.model.upperPositionLimit[
+            coman.model.joints[coman.model.getJointId("LKneeSag")].idx_q
+        ],
+        abs=1e-6,
+    )
 
 
 def test_mismatched_trajectory_shapes_are_refused(coman):
@@ -111,17 +120,22 @@ def test_mismatched_trajectory_shapes_are_refused(coman):
 
 def test_bad_ik_construction_is_refused(coman):
     with pytest.raises(ProblemDefinitionError, match="frame 'nose' must exist"):
-        WholeBodyIK(coman.model, left_sole="nose", right_sole="r_sole", torso="torso",
-                    q_nominal=coman.q_nominal)
+        WholeBodyIK(
+            coman.model,
+            left_sole="nose",
+            right_sole="r_sole",
+            torso="torso",
+            q_nominal=coman.q_nominal,
+        )
     with pytest.raises(ProblemDefinitionError, match=r"q_nominal must have shape \(30,\)"):
         make_ik(type("R", (), {**coman.__dict__, "q_nominal": np.zeros(3)})())
     fixed = pin.buildModelFromXML(
         '<robot name="arm"><link name="a"/><link name="b"/><joint name="j" type="revolute">'
         '<parent link="a"/><child link="b"/><axis xyz="0 0 1"/>'
-        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>')
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'
+    )
     with pytest.raises(ProblemDefinitionError, match="free-flyer first joint"):
-        WholeBodyIK(fixed, left_sole="b", right_sole="b", torso="b",
-                    q_nominal=pin.neutral(fixed))
+        WholeBodyIK(fixed, left_sole="b", right_sole="b", torso="b", q_nominal=pin.neutral(fixed))
     with pytest.raises(ProblemDefinitionError, match="max_iterations"):
         IKOptions(max_iterations=0)
 
@@ -143,8 +157,10 @@ def test_ten_seconds_at_5_ms_run_faster_than_real_time(coman):
     assert walk.times[-1] >= 10.0
     traj = make_ik(coman).track(walk.times, walk.com, walk.left, walk.right)
     s = traj.summary()
-    print(f"\n10 s walk, {s['ticks']} ticks: {s['mean_tick_ms']:.2f} ms/tick mean, "
-          f"{s['max_tick_ms']:.2f} max, worst COM {1e3 * s['worst_com_error_m']:.4f} mm, "
-          f"worst foot {1e3 * s['worst_foot_error_m']:.4f} mm")
+    print(
+        f"\n10 s walk, {s['ticks']} ticks: {s['mean_tick_ms']:.2f} ms/tick mean, "
+        f"{s['max_tick_ms']:.2f} max, worst COM {1e3 * s['worst_com_error_m']:.4f} mm, "
+        f"worst foot {1e3 * s['worst_foot_error_m']:.4f} mm"
+    )
     assert traj.worst_com_error < 1e-3 and traj.worst_foot_error < 1e-3
     assert traj.mean_tick_seconds < 5e-3  # real time at Ts = 5 ms

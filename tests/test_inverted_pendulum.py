@@ -6,10 +6,10 @@ import casadi as ca
 import numpy as np
 import pytest
 import scipy.signal
+from robust_mpc.problems import inverted_pendulum as ip
 
 from robust_mpc import LinearModel, simulate
 from robust_mpc.exceptions import ProblemDefinitionError
-from robust_mpc.problems import inverted_pendulum as ip
 
 
 def test_ode_satisfies_eq13_as_printed():
@@ -23,8 +23,18 @@ def test_ode_satisfies_eq13_as_printed():
         d = np.asarray(f(s, F)).ravel()
         xdd, thdd = d[1], d[3]
         th = np.pi + phi
-        r1 = (p.M + p.m) * xdd + p.b * xd + p.m * p.l * thdd * np.cos(th) - p.m * p.l * phid**2 * np.sin(th) - F
-        r2 = (p.I + p.m * p.l**2) * thdd + p.m * p.g * p.l * np.sin(th) + p.m * p.l * xdd * np.cos(th)
+        r1 = (
+            (p.M + p.m) * xdd
+            + p.b * xd
+            + p.m * p.l * thdd * np.cos(th)
+            - p.m * p.l * phid**2 * np.sin(th)
+            - F
+        )
+        r2 = (
+            (p.I + p.m * p.l**2) * thdd
+            + p.m * p.g * p.l * np.sin(th)
+            + p.m * p.l * xdd * np.cos(th)
+        )
         assert abs(r1) < 1e-10 and abs(r2) < 1e-10
         assert d[0] == xd and d[2] == phid
 
@@ -34,9 +44,15 @@ def test_linearisation_matches_finite_differences(params):
     f = ip.ode(params)
     A, B, C, D = ip.continuous_linearisation(params)
     eps = 1e-6
-    Afd = np.column_stack([(np.asarray(f(eps * e, 0.0)) - np.asarray(f(-eps * e, 0.0))).ravel() / (2 * eps)
-                           for e in np.eye(4)])
-    Bfd = ((np.asarray(f(np.zeros(4), eps)) - np.asarray(f(np.zeros(4), -eps))).ravel() / (2 * eps))[:, None]
+    Afd = np.column_stack(
+        [
+            (np.asarray(f(eps * e, 0.0)) - np.asarray(f(-eps * e, 0.0))).ravel() / (2 * eps)
+            for e in np.eye(4)
+        ]
+    )
+    Bfd = (
+        (np.asarray(f(np.zeros(4), eps)) - np.asarray(f(np.zeros(4), -eps))).ravel() / (2 * eps)
+    )[:, None]
     np.testing.assert_allclose(Afd, A, rtol=1e-7, atol=1e-8)
     np.testing.assert_allclose(Bfd, B, rtol=1e-7, atol=1e-8)
     # the prediction model is the ZOH of that linearisation
@@ -60,8 +76,12 @@ def test_textbook_transfer_functions():
     # Table 1 numbers: q = 0.0132, unstable pole ~ 5.6 rad/s, non-minimum-phase zero of x/F ~ 4.95 rad/s
     assert ip.NOMINAL.q == pytest.approx(0.0132)
     # friction moves the unstable pole a little below sqrt((M + m) m g l / q) = 5.587 rad/s
-    assert np.max(np.roots(tf["phi"][1]).real) == pytest.approx(np.sqrt(0.7 * 0.2 * 9.81 * 0.3 / 0.0132), rel=1e-2)
-    assert np.max(np.roots(tf["x"][0]).real) == pytest.approx(np.sqrt(0.2 * 9.81 * 0.3 / 0.024), rel=1e-12)
+    assert np.max(np.roots(tf["phi"][1]).real) == pytest.approx(
+        np.sqrt(0.7 * 0.2 * 9.81 * 0.3 / 0.0132), rel=1e-2
+    )
+    assert np.max(np.roots(tf["x"][0]).real) == pytest.approx(
+        np.sqrt(0.2 * 9.81 * 0.3 / 0.024), rel=1e-12
+    )
     assert ip.oscillation_radius() == pytest.approx(0.4)
 
 
@@ -86,7 +106,9 @@ def _nominal_run(kind, Nu):
     return sc, res, ip.run_metrics(res, sc, c)
 
 
-@pytest.mark.parametrize(("kind", "Nu", "t_reach"), [("epsac", 1, 1.5), ("epsac", 5, 0.8), ("robust", 5, 0.8)])
+@pytest.mark.parametrize(
+    ("kind", "Nu", "t_reach"), [("epsac", 1, 1.5), ("epsac", 5, 0.8), ("robust", 5, 0.8)]
+)
 def test_closed_loop_nominal(kind, Nu, t_reach):
     sc, res, m = _nominal_run(kind, Nu)
     assert m["upright"] and m["max_abs_phi_rad"] < 0.25
@@ -109,7 +131,12 @@ def test_closed_loop_nominal(kind, Nu, t_reach):
 def test_literal_outputs_fall_at_N2_10():
     sc = ip.StudyScenario(duration=4.0)
     c = ip.controller("epsac", 5, outputs="cart", solver="daqp", on_failure="fallback")
-    res = simulate(c, ip.plant("nominal", outputs="cart"), steps=sc.steps, setpoint=ip.reference(sc)[: sc.steps])
+    res = simulate(
+        c,
+        ip.plant("nominal", outputs="cart"),
+        steps=sc.steps,
+        setpoint=ip.reference(sc)[: sc.steps],
+    )
     assert not ip.run_metrics(res, sc, c)["upright"]
 
 

@@ -15,8 +15,13 @@ from robust_mpc.viz.kinematics_plots import plot_ik_errors, plot_joint_trajector
 def traj():
     r = load("coman")
     walk = demo_walk(r, steps=2, dt=0.02)
-    ik = WholeBodyIK(r.model, left_sole=r.left_sole, right_sole=r.right_sole, torso=r.torso,
-                     q_nominal=r.q_nominal)
+    ik = WholeBodyIK(
+        r.model,
+        left_sole=r.left_sole,
+        right_sole=r.right_sole,
+        torso=r.torso,
+        q_nominal=r.q_nominal,
+    )
     return ik.track(walk.times, walk.com, walk.left, walk.right)
 
 
@@ -37,6 +42,7 @@ def test_ik_error_figure_plots_the_reported_errors(traj, artifacts_dir):
     fig = plot_ik_errors(traj)
     com_line = fig.axes[0].get_lines()[0]
     assert np.asarray(com_line.get_ydata()) == pytest.approx(
-        np.maximum(traj.com_error * 1e3, 1e-12))
+        np.maximum(traj.com_error * 1e3, 1e-12)
+    )
     assert "worst COM" in fig.axes[0].get_title()
     fig.savefig(artifacts_dir / "ik_errors.png", dpi=70)

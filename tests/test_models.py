@@ -21,7 +21,12 @@ def test_zoh_of_first_order_lag_matches_closed_form():
 
 def test_zoh_matches_scipy_cont2discrete_for_a_mimo_model():
     rng = np.random.default_rng(3)
-    A, B, C, D = rng.normal(size=(4, 4)), rng.normal(size=(4, 2)), rng.normal(size=(3, 4)), rng.normal(size=(3, 2))
+    A, B, C, D = (
+        rng.normal(size=(4, 4)),
+        rng.normal(size=(4, 2)),
+        rng.normal(size=(3, 4)),
+        rng.normal(size=(3, 2)),
+    )
     m = LinearModel.from_continuous(A, B, C, D, Ts=0.05)
     Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((A, B, C, D), 0.05, method="zoh")
     np.testing.assert_allclose(m.A, Ad, atol=1e-12)
@@ -36,7 +41,9 @@ def test_transfer_function_siso_and_mimo():
     Ts = 0.1
     m = LinearModel.from_transfer_function([1.0], [0.5, 1.0], Ts=Ts)  # 1 / (0.5 s + 1)
     a = np.exp(-Ts / 0.5)
-    np.testing.assert_allclose(m.impulse_response(4).ravel(), (1 - a) * a ** np.arange(4), rtol=1e-10)
+    np.testing.assert_allclose(
+        m.impulse_response(4).ravel(), (1 - a) * a ** np.arange(4), rtol=1e-10
+    )
     # 2 outputs x 2 inputs, one of them with a direct feedthrough
     num = [[[1.0], [2.0]], [[1.0, 0.0], [3.0]]]
     den = [[[1.0, 1.0], [1.0, 2.0]], [[1.0, 3.0], [1.0]]]
@@ -66,7 +73,9 @@ def test_nonlinear_model_rk4_and_linearisation_against_finite_differences():
     x0, u0 = np.array([0.3, -0.1]), np.array([0.5])
     lin = nm.linearize(x0, u0)
     eps = 1e-6
-    J = np.column_stack([(nm.step(x0 + eps * e, u0) - nm.step(x0 - eps * e, u0)) / (2 * eps) for e in np.eye(2)])
+    J = np.column_stack(
+        [(nm.step(x0 + eps * e, u0) - nm.step(x0 - eps * e, u0)) / (2 * eps) for e in np.eye(2)]
+    )
     np.testing.assert_allclose(lin.A, J, atol=1e-8)
     Bfd = (nm.step(x0, u0 + eps) - nm.step(x0, u0 - eps)) / (2 * eps)
     np.testing.assert_allclose(lin.B.ravel(), Bfd, atol=1e-8)
@@ -77,7 +86,9 @@ def test_nonlinear_model_rk4_and_linearisation_against_finite_differences():
 
 
 def test_prediction_function_and_jacobian():
-    nm = NonlinearModel(lambda x, u: ca.vertcat(x[1], -x[0] ** 3 + u[0]), lambda x, u: x[0], nx=2, nu=1, Ts=0.05)
+    nm = NonlinearModel(
+        lambda x, u: ca.vertcat(x[1], -(x[0] ** 3) + u[0]), lambda x, u: x[0], nx=2, nu=1, Ts=0.05
+    )
     fun = nm.prediction_function(6)
     x0 = np.array([0.2, 0.0])
     useq = np.linspace(-1, 1, 6)
@@ -86,8 +97,15 @@ def test_prediction_function_and_jacobian():
     X, _ = nm.simulate(useq[:, None], x0)
     np.testing.assert_allclose(np.asarray(Y).ravel(), X[1:, 0], atol=1e-12)
     eps = 1e-6
-    Jfd = np.column_stack([(np.asarray(fun(x0, useq + eps * e)[0]) - np.asarray(fun(x0, useq - eps * e)[0])).ravel() / (2 * eps)
-                           for e in np.eye(6)])
+    Jfd = np.column_stack(
+        [
+            (
+                np.asarray(fun(x0, useq + eps * e)[0]) - np.asarray(fun(x0, useq - eps * e)[0])
+            ).ravel()
+            / (2 * eps)
+            for e in np.eye(6)
+        ]
+    )
     np.testing.assert_allclose(np.asarray(J), Jfd, atol=1e-7)
 
 

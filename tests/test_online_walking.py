@@ -10,27 +10,37 @@ import pytest
 def test_quintic_to_target_meets_the_boundary_conditions_and_is_consistent():
     from robust_mpc.walking.online import quintic_to_target
 
-    p0, v0, a0, tgt, T = np.array([0.1, 0.0]), np.array([0.3, -0.1]), np.array([1.0, 0.5]), np.array([0.5, 0.1]), 0.4
+    p0, v0, a0, tgt, T = (
+        np.array([0.1, 0.0]),
+        np.array([0.3, -0.1]),
+        np.array([1.0, 0.5]),
+        np.array([0.5, 0.1]),
+        0.4,
+    )
     p, v, a = quintic_to_target(p0, v0, a0, tgt, T, T)
     np.testing.assert_allclose(p, tgt, atol=1e-12)
     np.testing.assert_allclose(v, 0, atol=1e-12)
     np.testing.assert_allclose(a, 0, atol=1e-10)
     p1, v1, a1 = quintic_to_target(p0, v0, a0, tgt, T, 0.1)
-    p2, _, _ = quintic_to_target(p1, v1, a1, tgt, T - 0.1, 0.1)   # re-plan from the middle
+    p2, _, _ = quintic_to_target(p1, v1, a1, tgt, T - 0.1, 0.1)  # re-plan from the middle
     p3, _, _ = quintic_to_target(p0, v0, a0, tgt, T, 0.2)
     np.testing.assert_allclose(p2, p3, atol=1e-12)
 
 
 def test_fast_rollout_equals_preview_jerk_sequence():
-    from robust_mpc.walking.online import PreviewRollout
+    from robust_mpc.walking.generator import PreviewRollout
     from robust_mpc.walking.preview import design_preview_controller, preview_jerk_sequence
 
     g = design_preview_controller(0.5, 0.005)
     rng = np.random.default_rng(3)
     X = rng.normal(size=(2, 3)) * 0.01
     ref = np.cumsum(rng.normal(size=(700, 2)) * 1e-3, axis=0)
-    a = preview_jerk_sequence(g, X, ref, n_samples=400, error_integral=[0.01, -0.02], offset=[0.1, 0.2])
-    b = PreviewRollout(g, 400)(X, ref, error_integral=np.array([0.01, -0.02]), offset=np.array([0.1, 0.2]))
+    a = preview_jerk_sequence(
+        g, X, ref, n_samples=400, error_integral=[0.01, -0.02], offset=[0.1, 0.2]
+    )
+    b = PreviewRollout(g, 400)(
+        X, ref, error_integral=np.array([0.01, -0.02]), offset=np.array([0.1, 0.2])
+    )
     np.testing.assert_allclose(b, a, atol=1e-9 * np.abs(a).max())
 
 
@@ -46,11 +56,18 @@ def test_step_adaptation_moves_the_footstep_along_the_push_and_grows_with_it(dir
     stance, nxt = np.array([0.0, 0.07]), np.array([0.25, -0.07])
     moves = []
     for dv in (0.05, 0.1, 0.2):
-        res = adapt_next_footstep(np.array([0.05, 0.03]), np.array([0.4, -0.1]) + dv * d,
-                                  stance=stance, nominal_next=nxt, time_to_touchdown=T, zc=zc,
-                                  nominal_dcm=np.array([0.05, 0.03]) + np.array([0.4, -0.1]) / om,
-                                  limits=StepLimits(max_step_length=2, min_step_length=-2,
-                                                    min_step_width=0.0, max_step_width=2))
+        res = adapt_next_footstep(
+            np.array([0.05, 0.03]),
+            np.array([0.4, -0.1]) + dv * d,
+            stance=stance,
+            nominal_next=nxt,
+            time_to_touchdown=T,
+            zc=zc,
+            nominal_dcm=np.array([0.05, 0.03]) + np.array([0.4, -0.1]) / om,
+            limits=StepLimits(
+                max_step_length=2, min_step_length=-2, min_step_width=0.0, max_step_width=2
+            ),
+        )
         move = np.asarray(res.footstep) - nxt
         moves.append(move)
         np.testing.assert_allclose(move, np.exp(om * T) * dv * d / om, atol=1e-9)
@@ -70,7 +87,7 @@ def test_short_physics_episode_stands_and_walks_two_steps():
     assert m["steps_walked"] >= 2
     assert m["pelvis_height_min"] > cw.PELVIS_HEIGHT_THRESHOLD
     assert np.nanmax(log.base_tilt) < np.radians(10)
-    assert log.com[-1, 0] > 0.2          # it moved forward
+    assert log.com[-1, 0] > 0.2  # it moved forward
 
 
 @pytest.mark.physics
@@ -83,8 +100,14 @@ def test_walker_adapts_the_step_after_a_push_in_its_direction():
 
     moves = []
     for imp in (4.0, 6.0):
-        sc = cw.WalkScenario(n_steps=5, controller="preview", push="impulse", push_time=2.5,
-                             push_impulse=imp, duration=3.0)
+        sc = cw.WalkScenario(
+            n_steps=5,
+            controller="preview",
+            push="impulse",
+            push_time=2.5,
+            push_impulse=imp,
+            duration=3.0,
+        )
         log, ctx, wall = cw.run(sc)
         d = np.diff(log.footsteps[:, 0]) - np.diff(log.footsteps_nominal[:, 0])
         assert not log.fallen
@@ -92,6 +115,7 @@ def test_walker_adapts_the_step_after_a_push_in_its_direction():
         np.testing.assert_allclose(d[:4], 0.0, atol=0.01)
         moves.append(d[4])
     assert moves[1] > moves[0]
+
 
 def test_plan_windows_equal_the_plan_evaluated_every_tick():
     """The cached windows (one vectorised evaluation per chunk, refreshed on a re-plan)
@@ -117,19 +141,26 @@ def test_plan_windows_equal_the_plan_evaluated_every_tick():
         assert pw.phase_at(p, k) is p.evaluate(k * Ts).phase
         z = np.array([0.1 + 0.001 * k, 0.02])
         assert pw.support_violation(p, k, z) == pytest.approx(
-            float(p.support_violation(np.array([k * Ts]), z[None])[0]), abs=1e-12)
+            float(p.support_violation(np.array([k * Ts]), z[None])[0]), abs=1e-12
+        )
 
 
 def test_fast_ik_solve_equals_the_ik_qp():
     """Unconstrained minimiser when inside the joint-step box = the QP's solution."""
-    from robust_mpc.kinematics.ik import WholeBodyIK
-    from robust_mpc.robots import load
-    from robust_mpc.walking.online import fast_ik_solve
     import pinocchio as pin
+    from robust_mpc.robots import load
+
+    from robust_mpc.kinematics.ik import WholeBodyIK
+    from robust_mpc.walking.online import fast_ik_solve
 
     robot = load("coman")
-    ik = WholeBodyIK(robot.model, left_sole=robot.left_sole, right_sole=robot.right_sole,
-                     torso=robot.torso, q_nominal=robot.q_nominal)
+    ik = WholeBodyIK(
+        robot.model,
+        left_sole=robot.left_sole,
+        right_sole=robot.right_sole,
+        torso=robot.torso,
+        q_nominal=robot.q_nominal,
+    )
     d = robot.model.createData()
     q0 = np.array(robot.q_nominal)
     pin.framesForwardKinematics(robot.model, d, q0)
@@ -156,9 +187,9 @@ def test_paper_push_returns_to_the_nominal_gait_and_falls_without_adaptation():
     assert not log.fallen, m["fall_reason"]
     assert m["steps_walked"] == 17
     L = np.asarray(m["step_lengths"])
-    k = m["first_step_after_push"] - 1          # index in the step lengths
-    assert L[k] > 0.27                            # the pushed step grows
-    after = L[k + 3:k + 6]
+    k = m["first_step_after_push"] - 1  # index in the step lengths
+    assert L[k] > 0.27  # the pushed step grows
+    after = L[k + 3 : k + 6]
     assert abs(after.mean() - 0.25) < 0.02
     assert np.all(np.abs(after - 0.25) < 0.03)
     log2, _, _ = cw.run(cw.DEFAULT.replace(adaptation=False))
@@ -175,11 +206,15 @@ def test_contact_polygon_margins_use_the_planned_contacts_at_the_measured_poses(
 
     sole = SoleGeometry(length=0.20, width=0.10, heel=0.07)
     poses = np.tile([[0.0, 0.07, 0.0], [0.25, -0.07, 0.0]], (5, 1, 1))
-    cop = np.array([[0.01, 0.07],       # centre of the left sole, left planned and loaded
-                    [0.01, 0.07],       # same CoP, but the plan has only the right sole
-                    [0.12, 0.0],        # between the soles, double support
-                    [0.128, 0.07],      # 2 mm from the left toe
-                    [np.nan, np.nan]])  # nothing touches
+    cop = np.array(
+        [
+            [0.01, 0.07],  # centre of the left sole, left planned and loaded
+            [0.01, 0.07],  # same CoP, but the plan has only the right sole
+            [0.12, 0.0],  # between the soles, double support
+            [0.128, 0.07],  # 2 mm from the left toe
+            [np.nan, np.nan],
+        ]
+    )  # nothing touches
     forces = np.array([[300, 0], [300, 0], [150, 150], [300, 0], [0, 0]], dtype=float)
     contact = np.array([[1, 0], [0, 1], [1, 1], [1, 0], [1, 0]], dtype=float)
     margin, viol = contact_polygon_margins(cop, forces, poses, contact, sole)
@@ -195,7 +230,7 @@ def test_contact_polygon_margins_use_the_planned_contacts_at_the_measured_poses(
     shifted = poses.copy()
     shifted[:, 0, 0] += 0.10
     _, viol2 = contact_polygon_margins(cop, forces, shifted, contact, sole)
-    assert viol2[0] == pytest.approx(0.02)      # 2 cm behind the moved heel
+    assert viol2[0] == pytest.approx(0.02)  # 2 cm behind the moved heel
     with pytest.raises(ProblemDefinitionError, match="sole_poses"):
         contact_polygon_margins(cop, forces, poses[:, :, :2], contact, sole)
 
@@ -226,16 +261,20 @@ def test_walk_without_push_keeps_the_cop_in_the_support_polygon():
     assert abs(m["footstep_placement_error_mm"][-2][0]) < 10.0
 
 
-@pytest.mark.parametrize("changes, match", [
-    ({"sole_correction": 1.5}, "sole_correction"),
-    ({"sole_correction": -0.1}, "sole_correction"),
-    ({"controller": "pid"}, "controller"),
-    ({"push": "kick"}, "push"),
-    ({"physics_dt": 0.002}, "physics_dt"),
-])
+@pytest.mark.parametrize(
+    "changes, match",
+    [
+        ({"sole_correction": 1.5}, "sole_correction"),
+        ({"sole_correction": -0.1}, "sole_correction"),
+        ({"controller": "pid"}, "controller"),
+        ({"push": "kick"}, "push"),
+        ({"physics_dt": 0.002}, "physics_dt"),
+    ],
+)
 def test_walk_scenario_rejects_bad_options_by_name(changes, match):
-    from robust_mpc.exceptions import ProblemDefinitionError
     from robust_mpc.problems import coman_walk as cw
+
+    from robust_mpc.exceptions import ProblemDefinitionError
 
     with pytest.raises(ProblemDefinitionError, match=match):
         cw.WalkScenario(**changes)
@@ -244,8 +283,9 @@ def test_walk_scenario_rejects_bad_options_by_name(changes, match):
 @pytest.mark.physics
 def test_online_walker_rejects_a_bad_sole_correction():
     pytest.importorskip("mujoco")
-    from robust_mpc.exceptions import ProblemDefinitionError
     from robust_mpc.problems import coman_walk as cw
+
+    from robust_mpc.exceptions import ProblemDefinitionError
     from robust_mpc.walking.online import OnlineWalker
 
     ctx = cw.build(cw.WalkScenario(n_steps=2, push="none", controller="preview"))
@@ -278,7 +318,7 @@ def test_sole_correction_lands_the_feet_where_the_plan_puts_them():
         assert len(L) == 4
         out[gain] = (L - 0.25, m["footstep_placement_error_mm"][5][0])
         if gain > 0:
-            assert np.nanmax(np.abs(log.sole_correction)) < 0.02     # inside its bound
+            assert np.nanmax(np.abs(log.sole_correction)) < 0.02  # inside its bound
     short, drift = out[0.0]
     exact, drift1 = out[1.0]
     assert short.mean() < -0.003

@@ -7,9 +7,22 @@ import json
 from pathlib import Path
 
 SCRIPT = Path(__file__).parent.parent / "scripts" / "pendulum_study.py"
-KEYS = {"settling_time_s", "overshoot_pct", "iae_cart_m_s", "peak_abs_u_N", "peak_abs_du_N", "total_variation_u_N",
-        "u_violations", "du_violations", "upright", "singular_values", "condition_number",
-        "robust_singular_values", "robust_condition_number", "structure"}
+KEYS = {
+    "settling_time_s",
+    "overshoot_pct",
+    "iae_cart_m_s",
+    "peak_abs_u_N",
+    "peak_abs_du_N",
+    "total_variation_u_N",
+    "u_violations",
+    "du_violations",
+    "upright",
+    "singular_values",
+    "condition_number",
+    "robust_singular_values",
+    "robust_condition_number",
+    "structure",
+}
 
 
 def test_study_smoke(tmp_path):

@@ -20,13 +20,19 @@ def coman():
 
 
 def _sim(coman, projectile=None):
-    from robust_mpc.physics.model import build_model
-    from robust_mpc.physics.sim import Simulator
     from robust_mpc.problems.coman_walk import SERVO_GAINS
 
+    from robust_mpc.physics.model import build_model
+    from robust_mpc.physics.sim import Simulator
+
     robot, urdf = coman
-    pm = build_model(urdf, base_body="Waist", foot_bodies=("LFoot", "RFoot"),
-                     servos=SERVO_GAINS(), projectile=projectile)
+    pm = build_model(
+        urdf,
+        base_body="Waist",
+        foot_bodies=("LFoot", "RFoot"),
+        servos=SERVO_GAINS(),
+        projectile=projectile,
+    )
     sim = Simulator(pm)
     m = robot.model
     q = robot.q_nominal
@@ -54,7 +60,7 @@ def test_standing_contacts_only_soles_and_cop_under_com(coman):
     assert not m.other_contact
     assert m.normal_force == pytest.approx(28.8934 * 9.81, rel=0.02)
     assert m.foot_forces.min() > 0.4 * m.normal_force
-    assert np.linalg.norm(m.cop - m.com[:2]) < 0.01      # static: CoP under the COM
+    assert np.linalg.norm(m.cop - m.com[:2]) < 0.01  # static: CoP under the COM
     assert m.base_height > 0.45 and m.base_tilt < 0.02
 
 
@@ -74,7 +80,7 @@ def test_projectile_reaches_the_robot_with_the_requested_speed_and_momentum(coma
             break
     hit = sim.projectile_hit
     assert hit is not None
-    assert hit.velocity[0] == pytest.approx(11.0, abs=1e-6)     # horizontal speed kept
+    assert hit.velocity[0] == pytest.approx(11.0, abs=1e-6)  # horizontal speed kept
     assert hit.speed == pytest.approx(11.0, abs=0.01)
     assert hit.momentum[0] == pytest.approx(5.5, abs=1e-5)
     sim.advance(0.02)

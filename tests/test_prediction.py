@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 from _systems import cart_table, mimo, second_order
 
-from robust_mpc import DisturbanceModel, Epsac, Laguerre, MoveBlocking, ProblemDefinitionError
-from robust_mpc import LinearModel
+from robust_mpc import (
+    DisturbanceModel,
+    Epsac,
+    Laguerre,
+    LinearModel,
+    MoveBlocking,
+    ProblemDefinitionError,
+)
 from robust_mpc.prediction import EpsacMoves, ForcedResponse
 
 
@@ -16,7 +22,7 @@ def _response_to(model, useq, x0):
     N = useq.shape[0]
     u_ext = np.vstack([useq, useq[-1:]])
     _, y = model.simulate(u_ext, x0)
-    return y[1:N + 1]
+    return y[1 : N + 1]
 
 
 @pytest.mark.parametrize("N1", [1, 3])
@@ -33,7 +39,7 @@ def test_G_columns_are_the_responses_to_pulses_and_a_final_step(N1):
             u[j] = 1.0  # a pulse
         else:
             u[j:] = 1.0  # the last move is held
-        y = _response_to(m, u, np.zeros(m.nx))[N1 - 1:, 0]
+        y = _response_to(m, u, np.zeros(m.nx))[N1 - 1 :, 0]
         np.testing.assert_allclose(G[:, j], y, atol=1e-12)
     # the conventions' closed form: G[k, j] = h_(k-j+1), last column g_(k-Nu+1)
     h = m.impulse_response(N2).ravel()
@@ -56,8 +62,16 @@ def test_G_columns_are_the_responses_to_pulses_and_a_final_step(N1):
 def test_superposition_ybase_plus_GU_equals_full_simulation(param, base):
     m = mimo()
     rng = np.random.default_rng(1)
-    c = Epsac(m, N2=30, Nu=3, parameterization=param, base=base, x0=rng.normal(size=3), u0=[0.3, -0.2],
-              disturbance=DisturbanceModel.white_noise())
+    c = Epsac(
+        m,
+        N2=30,
+        Nu=3,
+        parameterization=param,
+        base=base,
+        x0=rng.normal(size=3),
+        u0=[0.3, -0.2],
+        disturbance=DisturbanceModel.white_noise(),
+    )
     # a few steps so that the model state and the shifted base sequence are non-trivial
     for k in range(4):
         y = m.output(c.model_state, c.last_input)  # the plant equals the model: n = 0
@@ -87,7 +101,7 @@ def test_reference_trajectory_alpha():
     c = Epsac(m, N2=10, Nu=1, alpha=0.8)
     res = c.step(0.2, 1.0)
     k = np.arange(1, 11)
-    np.testing.assert_allclose(res.reference.ravel(), 1.0 + (0.2 - 1.0) * 0.8 ** k, atol=1e-12)
+    np.testing.assert_allclose(res.reference.ravel(), 1.0 + (0.2 - 1.0) * 0.8**k, atol=1e-12)
 
 
 def test_disturbance_predictors():
@@ -136,7 +150,11 @@ def test_cart_table_G_is_ill_conditioned_as_the_paper_says():
     assert np.linalg.cond(c.hessian) > 1e8
 
 
-@pytest.mark.parametrize("system,N2", [(mimo, 30), (cart_table, 400), (second_order, 50)], ids=["mimo", "cart-table", "second-order"])
+@pytest.mark.parametrize(
+    "system,N2",
+    [(mimo, 30), (cart_table, 400), (second_order, 50)],
+    ids=["mimo", "cart-table", "second-order"],
+)
 def test_forced_response_equals_the_toeplitz_product(system, N2):
     m = system()
     _, T = m.free_response_matrices(N2)
@@ -145,7 +163,9 @@ def test_forced_response_equals_the_toeplitz_product(system, N2):
     rng = np.random.default_rng(5)
     for u in (rng.standard_normal((N2, m.nu)), np.cumsum(rng.standard_normal((N2, m.nu)), axis=0)):
         exact = T @ u.T.reshape(-1)
-        np.testing.assert_allclose(fr(u), exact, rtol=0, atol=1e-9 * np.abs(T).max() * np.abs(u).sum())
+        np.testing.assert_allclose(
+            fr(u), exact, rtol=0, atol=1e-9 * np.abs(T).max() * np.abs(u).sum()
+        )
 
 
 def _clustered(nx: int) -> LinearModel:
@@ -165,11 +185,16 @@ def test_forced_response_declines_what_it_cannot_reproduce_and_epsac_keeps_the_p
     _, T = m.free_response_matrices(N2)
     assert ForcedResponse.build(m.A, m.B, m.C, m.D, T, N2) is None
     m3 = _clustered(3)  # the same chain, short: reproduced
-    assert ForcedResponse.build(m3.A, m3.B, m3.C, m3.D, m3.free_response_matrices(N2)[1], N2) is not None
+    assert (
+        ForcedResponse.build(m3.A, m3.B, m3.C, m3.D, m3.free_response_matrices(N2)[1], N2)
+        is not None
+    )
     # the controller falls back to T vec(u): its base response still equals a simulation
     rng = np.random.default_rng(2)
     x0 = rng.normal(size=m.nx)
     c = Epsac(m, N2=N2, Nu=3, x0=x0, disturbance=DisturbanceModel.white_noise())
     ub = np.sin(np.arange(N2) / 20.0)[:, None]
     res = c.step(m.output(x0), 1.0, u_base=ub)
-    np.testing.assert_allclose(res.y_base, _response_to(m, ub, x0), rtol=0, atol=1e-8 * np.abs(res.y_base).max())
+    np.testing.assert_allclose(
+        res.y_base, _response_to(m, ub, x0), rtol=0, atol=1e-8 * np.abs(res.y_base).max()
+    )

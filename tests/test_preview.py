@@ -62,8 +62,9 @@ def test_preview_gains_decay_to_zero_by_the_end_of_the_preview(gains):
 def test_closed_loop_equals_the_batch_least_squares_optimum():
     """Preview control is the exact infinite-horizon optimum when the reference is constant
     after the preview: compare the whole closed-loop input with a batch solution."""
-    g = design_preview_controller(0.41, TS, Qe=1.0, R=1e-5, Qx=np.diag([0.0, 0.0, 1e-3]),
-                                  preview_time=0.5)
+    g = design_preview_controller(
+        0.41, TS, Qe=1.0, R=1e-5, Qx=np.diag([0.0, 0.0, 1e-3]), preview_time=0.5
+    )
     A, B, C = g.model.Ad, g.model.Bd, g.model.Cd
     N, s = 300, 30
     r = np.zeros(N + 1)
@@ -143,15 +144,21 @@ def test_stateful_controller_and_feedforward_agree_with_the_simulation(gains, wa
     X = res.state[0].copy()
     m = gains.model
     for k in range(200):
-        u = ctrl.step(X, m.zmp(X), padded[k:k + NL + 1])
+        u = ctrl.step(X, m.zmp(X), padded[k : k + NL + 1])
         np.testing.assert_allclose(u, res.jerk[k], rtol=1e-9, atol=1e-9)
         X = X @ m.Ad.T + u[:, None] * m.Bd[:, 0]
     # the feed-forward from sample 200 reproduces the next 100 closed-loop jerks
     seq = ctrl.rollout(X, padded[200:], n_samples=100)
     np.testing.assert_allclose(seq, res.jerk[200:300], rtol=1e-8, atol=1e-8)
     esum = (res.zmp[:200] - ref[:200]).sum(axis=0)
-    seq2 = preview_jerk_sequence(gains, res.state[200], ref[200:], n_samples=100,
-                                 error_integral=esum, offset=start_offset(gains, res.state[0], ref))
+    seq2 = preview_jerk_sequence(
+        gains,
+        res.state[200],
+        ref[200:],
+        n_samples=100,
+        error_integral=esum,
+        offset=start_offset(gains, res.state[0], ref),
+    )
     np.testing.assert_allclose(seq2, res.jerk[200:300], rtol=1e-8, atol=1e-8)
     one = preview_jerk_sequence(gains, res.state[0, 1], ref[:, 1], n_samples=50)
     np.testing.assert_allclose(one, res.jerk[:50, 1], rtol=1e-9, atol=1e-9)
@@ -167,7 +174,10 @@ def test_stateful_controller_and_feedforward_agree_with_the_simulation(gains, wa
         ({"Qe": 0.0}, r"Qe must be > 0 \(got 0.0\)"),
         ({"R": -1e-6}, r"R must be > 0 \(got -1e-06\)"),
         ({"R": float("nan")}, r"R must be finite \(got nan\)"),
-        ({"preview_time": 0.001}, r"preview_time must be >= Ts \(got preview_time=0.001, Ts=0.005\)"),
+        (
+            {"preview_time": 0.001},
+            r"preview_time must be >= Ts \(got preview_time=0.001, Ts=0.005\)",
+        ),
         ({"preview_time": 0.0}, r"preview_time must be > 0 s \(got 0.0\)"),
         ({"Qx": -np.eye(3)}, r"Qx must be symmetric positive semi-definite"),
         ({"Qx": np.eye(2)}, r"Qx must have shape \(3, 3\) \(got \(2, 2\)\)"),
@@ -192,7 +202,9 @@ def test_simulation_and_feedforward_validation(gains):
         simulate_preview(gains, np.full((5, 2), np.nan))
     with pytest.raises(ProblemDefinitionError, match=r"x0 must have shape \(2, 3\) \(got \(3,\)\)"):
         simulate_preview(gains, ref, x0=np.zeros(3))
-    with pytest.raises(ProblemDefinitionError, match=r"n_samples must be an integer >= 1 \(got 0\)"):
+    with pytest.raises(
+        ProblemDefinitionError, match=r"n_samples must be an integer >= 1 \(got 0\)"
+    ):
         preview_jerk_sequence(gains, np.zeros(3), np.zeros(5), n_samples=0)
     with pytest.raises(ProblemDefinitionError, match=r"zmp_reference must have shape \(M, 2\)"):
         preview_jerk_sequence(gains, np.zeros((2, 3)), np.zeros(5), n_samples=3)

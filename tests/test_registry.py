@@ -24,7 +24,8 @@ def test_each_robot_has_a_free_flyer_soles_on_the_ground_and_a_foot_size(robot):
     model = robot.model
     assert model.joints[1].shortname() == "JointModelFreeFlyer"
     assert [model.joints[j].shortname() for j in range(2, model.njoints)].count(
-        "JointModelFreeFlyer") == 0
+        "JointModelFreeFlyer"
+    ) == 0
     assert robot.q_nominal.shape == (model.nq,)
     assert not robot.q_nominal.flags.writeable
     data = model.createData()
@@ -86,8 +87,10 @@ def test_missing_and_broken_urdf_files_are_refused(tmp_path):
     with pytest.raises(RobotDescriptionError, match=r"must contain a <robot> element"):
         load_urdf(text)
     broken = tmp_path / "broken.urdf"
-    broken.write_text('<robot name="x"><link name="a"/><joint name="j" type="revolute">'
-                      '<parent link="a"/><child link="missing"/></joint></robot>')
+    broken.write_text(
+        '<robot name="x"><link name="a"/><joint name="j" type="revolute">'
+        '<parent link="a"/><child link="missing"/></joint></robot>'
+    )
     with pytest.raises(RobotDescriptionError, match="is not valid"):
         load_urdf(broken)
     binary = tmp_path / "binary.urdf"

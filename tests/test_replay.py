@@ -96,16 +96,22 @@ def test_motion_of_another_robot_is_refused(demo, talos_full):
 # ------------------------------------------------------------------ scene numbers
 def _compose(cmds, t_key: float):
     """World matrix of every robot geometry from the commands, at key-frame time t_key."""
-    static = {c["path"]: np.array(c["matrix"]).reshape(4, 4).T for c in cmds
-              if c["type"] == "set_transform"}
+    static = {
+        c["path"]: np.array(c["matrix"]).reshape(4, 4).T
+        for c in cmds
+        if c["type"] == "set_transform"
+    }
     anim = next(c for c in cmds if c["type"] == "set_animation")["animations"]
     joint_pose = {}
     for a in anim:
         tracks = {tr["name"]: tr for tr in a["clip"]["tracks"]}
         if ".quaternion" not in tracks:
             continue
-        key = next(k for k in range(len(tracks[".position"]["keys"]))
-                   if abs(tracks[".position"]["keys"][k]["time"] - t_key) < 1e-9)
+        key = next(
+            k
+            for k in range(len(tracks[".position"]["keys"]))
+            if abs(tracks[".position"]["keys"][k]["time"] - t_key) < 1e-9
+        )
         p = tracks[".position"]["keys"][key]["value"]
         x, y, z, w = tracks[".quaternion"]["keys"][key]["value"]
         m = np.eye(4)
@@ -130,8 +136,7 @@ def test_scene_places_mirrored_and_offset_talos_meshes_exactly(talos_full):
     model, vis = talos_full.model, talos_full.visual_model
     motion = talos_motion(talos_full)
     mirrored = [o.name for o in vis.geometryObjects if np.prod(o.meshScale) < 0]
-    offset = [o.name for o in vis.geometryObjects
-              if np.linalg.norm(o.placement.translation) > 0.01]
+    offset = [o.name for o in vis.geometryObjects if np.linalg.norm(o.placement.translation) > 0.01]
     assert len(mirrored) >= 10 and len(offset) >= 5  # the case the issue is about
     opts = SceneOptions(fps=10)
     k = 5  # key frame 5 = t 0.5 s
@@ -141,9 +146,11 @@ def test_scene_places_mirrored_and_offset_talos_meshes_exactly(talos_full):
     pin.updateGeometryPlacements(model, data, vis, gdata)
     # pinocchio's display matrix oMg @ diag(scale); Three.js cylinders also turn y to z
     y_to_z = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1.0]])
-    truth = {o.name: gdata.oMg[i].homogeneous @ (
-        y_to_z if type(o.geometry).__name__ == "Cylinder" else np.diag([*o.meshScale, 1.0]))
-        for i, o in enumerate(vis.geometryObjects)}
+    truth = {
+        o.name: gdata.oMg[i].homogeneous
+        @ (y_to_z if type(o.geometry).__name__ == "Cylinder" else np.diag([*o.meshScale, 1.0]))
+        for i, o in enumerate(vis.geometryObjects)
+    }
     ours = _compose(scene_commands(motion, model, vis, options=opts), t_key=5.0)
     assert set(ours) == set(truth)
     worst = max(np.abs(ours[n] - truth[n]).max() for n in truth)
@@ -157,8 +164,11 @@ def test_scene_places_mirrored_and_offset_talos_meshes_exactly(talos_full):
 def test_html_is_standalone(demo, coman, tmp_path):
     path = export_html(demo, coman.model, coman.visual_model, tmp_path / "r.html")
     text = path.read_text()
-    assert "<script src" not in text and "<link" not in text and "fetch(" not in text.split(
-        "var REPLAY_COMMANDS")[1]
+    assert (
+        "<script src" not in text
+        and "<link" not in text
+        and "fetch(" not in text.split("var REPLAY_COMMANDS")[1]
+    )
     assert text.count("\n") > 10 and path.stat().st_size > 500_000  # viewer inlined
     with pytest.raises(ProblemDefinitionError, match="HTML output folder must exist"):
         export_html(demo, coman.model, coman.visual_model, tmp_path / "no" / "r.html")
@@ -170,13 +180,25 @@ def screenshot(chromium: str, page: Path, fragment: str, out: Path) -> np.ndarra
     from PIL import Image
 
     with tempfile.TemporaryDirectory() as profile:
-        cmd = [chromium, "--headless", "--no-sandbox", "--disable-gpu",
-               "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-               "--disable-background-networking", "--no-first-run",
-               "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
-               "--host-resolver-rules=MAP * ~NOTFOUND", f"--window-size={W},{H}",
-               "--hide-scrollbars", "--virtual-time-budget=4000", f"--screenshot={out}",
-               f"{page.resolve().as_uri()}#{fragment}"]
+        cmd = [
+            chromium,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--enable-unsafe-swiftshader",
+            "--use-angle=swiftshader",
+            "--disable-background-networking",
+            "--no-first-run",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={profile}",
+            "--host-resolver-rules=MAP * ~NOTFOUND",
+            f"--window-size={W},{H}",
+            "--hide-scrollbars",
+            "--virtual-time-budget=4000",
+            f"--screenshot={out}",
+            f"{page.resolve().as_uri()}#{fragment}",
+        ]
         subprocess.run(cmd, check=True, capture_output=True, timeout=120)
     return np.asarray(Image.open(out).convert("RGB"), dtype=int)
 
@@ -186,19 +208,23 @@ def changed(a: np.ndarray, b: np.ndarray, threshold: int = 40) -> np.ndarray:
 
 
 @pytest.mark.browser
-def test_html_replay_draws_the_walking_coman_in_chromium(chromium_path, artifacts_dir,
-                                                          demo, coman, tmp_path):
+def test_html_replay_draws_the_walking_coman_in_chromium(
+    chromium_path, artifacts_dir, demo, coman, tmp_path
+):
     page = export_html(demo, coman.model, coman.visual_model, artifacts_dir / "coman_demo.html")
     t1, t2 = 0.3, 2.4
     a = screenshot(chromium_path, page, f"t={t1}&controls=0", artifacts_dir / "coman_t1.png")
     b = screenshot(chromium_path, page, f"t={t2}&controls=0", artifacts_dir / "coman_t2.png")
-    bg = screenshot(chromium_path, page, f"t={t1}&controls=0&robot=0",
-                    artifacts_dir / "coman_background.png")
+    bg = screenshot(
+        chromium_path, page, f"t={t1}&controls=0&robot=0", artifacts_dir / "coman_background.png"
+    )
     assert a.shape == (H, W, 3)
     robot1, robot2 = changed(a, bg), changed(b, bg)
     n1, n2 = int(robot1.sum()), int(robot2.sum())
-    print(f"\nrobot pixels: {n1} at t={t1} s, {n2} at t={t2} s; moved pixels "
-          f"{int(changed(a, b).sum())}")
+    print(
+        f"\nrobot pixels: {n1} at t={t1} s, {n2} at t={t2} s; moved pixels "
+        f"{int(changed(a, b).sum())}"
+    )
     assert n1 > 0.02 * W * H and n2 > 0.02 * W * H  # the robot is drawn
     # where the robot is: the middle of the picture (the camera looks at the COM path)
     ys, xs = np.nonzero(robot1)
@@ -210,35 +236,46 @@ def test_html_replay_draws_the_walking_coman_in_chromium(chromium_path, artifact
 
 @pytest.mark.browser
 def test_html_replay_places_mirrored_talos_meshes_like_a_static_scene(
-        chromium_path, artifacts_dir, talos_full, tmp_path):
+    chromium_path, artifacts_dir, talos_full, tmp_path
+):
     model, vis = talos_full.model, talos_full.visual_model
     motion = talos_motion(talos_full)
     opts = SceneOptions(fps=10, camera_offset=(0.5, -1.9, 0.2), camera_target=(0.15, 0, 0.75))
     anim = export_html(motion, model, vis, tmp_path / "anim.html", options=opts)
     naive = export_html(motion, model, vis, tmp_path / "naive.html", options=opts, naive=True)
     # reference: the robot at q(0.5 s) with plain static transforms (pinocchio display)
-    base = [c for c in scene_commands(motion, model, vis, options=opts, animate=False)
-            if not c["path"].startswith("/robot")]
+    base = [
+        c
+        for c in scene_commands(motion, model, vis, options=opts, animate=False)
+        if not c["path"].startswith("/robot")
+    ]
     ref = tmp_path / "static.html"
-    ref.write_text(html_document(base + static_robot_commands(model, vis, motion.q[5]),
-                                 camera_target=opts.camera_target))
+    ref.write_text(
+        html_document(
+            base + static_robot_commands(model, vis, motion.q[5]), camera_target=opts.camera_target
+        )
+    )
     a = screenshot(chromium_path, anim, "t=0.5&controls=0", artifacts_dir / "talos_anim.png")
     r = screenshot(chromium_path, ref, "controls=0", artifacts_dir / "talos_static.png")
     n = screenshot(chromium_path, naive, "t=0.5&controls=0", artifacts_dir / "talos_naive.png")
-    bg = screenshot(chromium_path, anim, "t=0.5&controls=0&robot=0",
-                    artifacts_dir / "talos_background.png")
+    bg = screenshot(
+        chromium_path, anim, "t=0.5&controls=0&robot=0", artifacts_dir / "talos_background.png"
+    )
     robot = int(changed(r, bg).sum())
     ours, theirs = int(changed(a, r).sum()), int(changed(n, r).sum())
-    print(f"\ntalos robot pixels {robot}; differing from the static reference: ours {ours}, "
-          f"naive {theirs}")
+    print(
+        f"\ntalos robot pixels {robot}; differing from the static reference: ours {ours}, "
+        f"naive {theirs}"
+    )
     assert robot > 0.03 * W * H
     assert ours < 0.01 * robot
     assert theirs > 0.03 * robot  # the misplaced mirrored arm shows
 
 
 @pytest.mark.browser
-def test_live_server_serves_the_same_scene_to_chromium(chromium_path, artifacts_dir, demo, coman,
-                                                       tmp_path):
+def test_live_server_serves_the_same_scene_to_chromium(
+    chromium_path, artifacts_dir, demo, coman, tmp_path
+):
     from robust_mpc.viz.replay import LiveReplay
 
     opts = SceneOptions(autoplay=False)
@@ -252,8 +289,9 @@ def test_live_server_serves_the_same_scene_to_chromium(chromium_path, artifacts_
     live_img = screenshot(chromium_path, page, "", artifacts_dir / "coman_live.png")
     # the same commands in a standalone page (the server's page has no camera-target script)
     ours = tmp_path / "ours.html"
-    ours.write_text(html_document(scene_commands(demo, coman.model, coman.visual_model,
-                                                 options=opts)))
+    ours.write_text(
+        html_document(scene_commands(demo, coman.model, coman.visual_model, options=opts))
+    )
     ref = screenshot(chromium_path, ours, "t=0", tmp_path / "ours.png")
     bg = screenshot(chromium_path, ours, "t=0&robot=0", tmp_path / "bg.png")
     robot = int(changed(ref, bg).sum())

@@ -34,16 +34,21 @@ def test_affine_map_changes_only_the_cost():
     e = Epsac(STABLE, 15, 5, alpha=0.5)
     np.testing.assert_array_equal(c.G, e.G)  # predictions keep the nominal G
     assert not np.allclose(c.cost_G, c.G)
-    np.testing.assert_allclose(np.linalg.svd(c.cost_G, compute_uv=False), c.robust_singular_values, rtol=1e-10)
+    np.testing.assert_allclose(
+        np.linalg.svd(c.cost_G, compute_uv=False), c.robust_singular_values, rtol=1e-10
+    )
     np.testing.assert_allclose(c.hessian, c.cost_G.T @ c.cost_G, rtol=1e-12)
     np.testing.assert_allclose(c.singular_values, np.linalg.svd(c.G, compute_uv=False), rtol=1e-12)
     assert c.condition_number == pytest.approx(c.singular_values[0] / c.singular_values[-1])
-    assert c.robust_condition_number == pytest.approx(c.robust_singular_values[0] / c.robust_singular_values[-1])
+    assert c.robust_condition_number == pytest.approx(
+        c.robust_singular_values[0] / c.robust_singular_values[-1]
+    )
     r = c.step(0.0, 1.0)
     np.testing.assert_allclose(r.y_pred[:, 0], r.y_base[:, 0] + c.G @ r.U, atol=1e-12)
     # unconstrained: the least-squares solution of the conditioned problem
-    np.testing.assert_allclose(r.U, np.linalg.lstsq(c.cost_G, r.reference[:, 0] - r.y_base[:, 0], rcond=None)[0],
-                               rtol=1e-8)
+    np.testing.assert_allclose(
+        r.U, np.linalg.lstsq(c.cost_G, r.reference[:, 0] - r.y_base[:, 0], rcond=None)[0], rtol=1e-8
+    )
     assert not np.allclose(r.U, e.step(0.0, 1.0).U)
 
 
@@ -52,8 +57,12 @@ def test_weighted_outputs_decompose_the_weighted_G():
     m = LinearModel(A, [[0.0], [1.0]], np.eye(2), Ts=0.1)
     c = RobustEpsac(m, 10, 4, output_weights=[1.0, 9.0], alpha=[0.5, 0.5])
     sw = np.repeat([1.0, 3.0], 10)[:, None]
-    np.testing.assert_allclose(np.linalg.svd(sw * c.cost_G, compute_uv=False), c.robust_singular_values, rtol=1e-10)
-    np.testing.assert_allclose(np.linalg.svd(sw * c.G, compute_uv=False), c.singular_values, rtol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.svd(sw * c.cost_G, compute_uv=False), c.robust_singular_values, rtol=1e-10
+    )
+    np.testing.assert_allclose(
+        np.linalg.svd(sw * c.G, compute_uv=False), c.singular_values, rtol=1e-12
+    )
 
 
 def test_uncertainty_set_raises_first_singular_value():
@@ -81,7 +90,9 @@ def test_every_backend_agrees(solver):
     ref = _run(RobustEpsac(UNSTABLE, 10, 3, **kw), UNSTABLE, steps=25)
     # proxqp: the core's default eps_abs = 1e-11 hits its iteration limit here (plain Epsac too)
     opts = {"proxqp": {"eps_abs": 1e-9, "max_iter": 10000}} if solver == "proxqp" else None
-    got = _run(RobustEpsac(UNSTABLE, 10, 3, solver=solver, solver_options=opts, **kw), UNSTABLE, steps=25)
+    got = _run(
+        RobustEpsac(UNSTABLE, 10, 3, solver=solver, solver_options=opts, **kw), UNSTABLE, steps=25
+    )
     assert np.max(np.abs(np.diff(ref.u[:, 0]))) == pytest.approx(0.05)  # the rate bound is active
     assert np.all(np.abs(got.u) <= 0.3 + 1e-6)
     np.testing.assert_allclose(got.u, ref.u, atol=2e-4)
@@ -108,8 +119,14 @@ def test_nonlinear_model_reconditions_each_iteration():
         (dict(sigma_map="identity", uncertainty=[STABLE]), "needs sigma_map='affine'"),
         (dict(uncertainty=[]), "at least one LinearModel"),
         (dict(uncertainty=["model"]), r"uncertainty\[0\] must be a LinearModel"),
-        (dict(uncertainty=[LinearModel(np.eye(2) * 0.5, np.ones((2, 1)), np.eye(2), Ts=0.1)]), "must have nu=1, ny=1"),
-        (dict(uncertainty=[LinearModel([[0.5]], [[1.0]], [[1.0]], Ts=0.2)]), r"Ts must equal the model's Ts=0.1"),
+        (
+            dict(uncertainty=[LinearModel(np.eye(2) * 0.5, np.ones((2, 1)), np.eye(2), Ts=0.1)]),
+            "must have nu=1, ny=1",
+        ),
+        (
+            dict(uncertainty=[LinearModel([[0.5]], [[1.0]], [[1.0]], Ts=0.2)]),
+            r"Ts must equal the model's Ts=0.1",
+        ),
     ],
 )
 def test_validation(kwargs, match):

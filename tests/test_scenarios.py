@@ -6,9 +6,9 @@ import copy
 import json
 
 import pytest
+from robust_mpc.problems import scenario_levels as L
 
 from robust_mpc import scenarios as S
-from robust_mpc.problems import scenario_levels as L
 from robust_mpc.scenarios import ScenarioError
 
 LEVELS = L.levels()
@@ -34,9 +34,14 @@ BAD = [
     ({"controller": {"type": "mpc"}}, ["controller.type", "'epsac'", "'mpc'"]),
     ({"controller": {"base": "held"}}, ["controller.base", "did you mean 'hold'"]),
     ({"controller": {"backend": "gurobi"}}, ["controller.backend", "'gurobi'"]),
-    ({"controller": {"type": "robust-epsac", "parameterization": "laguerre"}},
-     ["controller.parameterization", "robust-epsac"]),
-    ({"controller": {"type": "preview", "saturation": "eq16"}}, ["controller.saturation", "preview"]),
+    (
+        {"controller": {"type": "robust-epsac", "parameterization": "laguerre"}},
+        ["controller.parameterization", "robust-epsac"],
+    ),
+    (
+        {"controller": {"type": "preview", "saturation": "eq16"}},
+        ["controller.saturation", "preview"],
+    ),
     ({"controller": {"bound_rows": 500}}, ["controller.bound_rows", "<= N2"]),
     ({"plant": {"zc": -0.4}}, ["plant.zc", "> 0", "-0.4"]),
     ({"plant": {"zc": "high"}}, ["plant.zc", "number", "'high'"]),
@@ -49,29 +54,56 @@ BAD = [
     ({"disturbance": {"pushes": {"time": 1}}}, ["disturbance.pushes", "array of tables"]),
     ({"disturbance": {"pushes": [{"time": 1.0}]}}, ["disturbance.pushes.0.impulse", "required"]),
     ({"disturbance": {"pushes": [{"impulse": 1.0}]}}, ["disturbance.pushes.0.time", "required"]),
-    ({"disturbance": {"pushes": [{"time": 1.0, "impulse": 2.0, "force": 3}]}},
-     ["unknown key 'force'", "[disturbance.pushes.0]"]),
-    ({"disturbance": {"pushes": [{"time": 1.0, "impulse": 2.0, "direction": [0, 0]}]}},
-     ["disturbance.pushes.0.direction", "zero vector"]),
-    ({"disturbance": {"pushes": [{"time": 1.0, "impulse": 2.0, "direction": [1]}]}},
-     ["disturbance.pushes.0.direction", "two numbers"]),
-    ({"disturbance": {"pushes": [{"time": 1.0, "kind": "projectile", "impulse": 2.0}]}},
-     ["disturbance.pushes.0.impulse", "projectile"]),
-    ({"disturbance": {"pushes": [{"time": 2.0, "impulse": 1.0}, {"time": 1.0, "impulse": 1.0}]}},
-     ["time order"]),
+    (
+        {"disturbance": {"pushes": [{"time": 1.0, "impulse": 2.0, "force": 3}]}},
+        ["unknown key 'force'", "[disturbance.pushes.0]"],
+    ),
+    (
+        {"disturbance": {"pushes": [{"time": 1.0, "impulse": 2.0, "direction": [0, 0]}]}},
+        ["disturbance.pushes.0.direction", "zero vector"],
+    ),
+    (
+        {"disturbance": {"pushes": [{"time": 1.0, "impulse": 2.0, "direction": [1]}]}},
+        ["disturbance.pushes.0.direction", "two numbers"],
+    ),
+    (
+        {"disturbance": {"pushes": [{"time": 1.0, "kind": "projectile", "impulse": 2.0}]}},
+        ["disturbance.pushes.0.impulse", "projectile"],
+    ),
+    (
+        {"disturbance": {"pushes": [{"time": 2.0, "impulse": 1.0}, {"time": 1.0, "impulse": 1.0}]}},
+        ["time order"],
+    ),
     ({"disturbance": {"noise": 0.1}}, ["unknown key 'noise'", "[disturbance]"]),
     ({"sweep": {"controller.N3": [1, 2]}}, ["sweep 'controller.N3'", "unknown key 'N3'"]),
-    ({"sweep": {"contoller.N2": [1, 2]}}, ["sweep 'contoller.N2'", "unknown section", "did you mean 'controller'"]),
+    (
+        {"sweep": {"contoller.N2": [1, 2]}},
+        ["sweep 'contoller.N2'", "unknown section", "did you mean 'controller'"],
+    ),
     ({"sweep": {"controller.N2": 100}}, ["sweep 'controller.N2'", "list of values or a range"]),
     ({"sweep": {"controller.N2": []}}, ["sweep 'controller.N2'", "no values"]),
-    ({"sweep": {"controller.N2": [100, 0]}}, ["controller.N2", "got 0", "sweep point controller.N2=0"]),
-    ({"sweep": {"controller.N2": {"start": 100, "stop": 200}}}, ["sweep 'controller.N2'", "step or num"]),
-    ({"sweep": {"controller.N2": {"start": 100, "stop": 200, "step": -10}}}, ["sweep 'controller.N2'", "step"]),
+    (
+        {"sweep": {"controller.N2": [100, 0]}},
+        ["controller.N2", "got 0", "sweep point controller.N2=0"],
+    ),
+    (
+        {"sweep": {"controller.N2": {"start": 100, "stop": 200}}},
+        ["sweep 'controller.N2'", "step or num"],
+    ),
+    (
+        {"sweep": {"controller.N2": {"start": 100, "stop": 200, "step": -10}}},
+        ["sweep 'controller.N2'", "step"],
+    ),
     ({"sweep": {"controller.N2": {"start": 1, "stop": 2, "stride": 1}}}, ["unknown key 'stride'"]),
     ({"sweep": {"scenario.name": ["a", "b"]}}, ["scenario.name", "not allowed"]),
     ({"sweep": {"disturbance.pushes.3.impulse": [1.0]}}, ["disturbance.pushes", "no item '3'"]),
-    ({"scenario": {"sweep_mode": "zip"}, "sweep": {"plant.zc": [0.4, 0.38], "controller.N2": [100]}},
-     ["sweep_mode='zip'", "equal length"]),
+    (
+        {
+            "scenario": {"sweep_mode": "zip"},
+            "sweep": {"plant.zc": [0.4, 0.38], "controller.N2": [100]},
+        },
+        ["sweep_mode='zip'", "equal length"],
+    ),
 ]
 
 
@@ -98,10 +130,12 @@ def test_each_bad_key_or_value_gives_an_error_naming_it(change, words):
 
 def test_level_checks_name_the_key():
     phys = base(scenario={"level": "physics"})
-    for change, word in [({"controller": {"parameterization": "blocking"}}, "controller.parameterization"),
-                         ({"plant": {"mass_scale": 1.2}}, "plant.mass_scale"),
-                         ({"disturbance": {"measurement_noise": 0.01}}, "measurement_noise"),
-                         ({"robot": {"name": "talos"}}, "robot.name")]:
+    for change, word in [
+        ({"controller": {"parameterization": "blocking"}}, "controller.parameterization"),
+        ({"plant": {"mass_scale": 1.2}}, "plant.mass_scale"),
+        ({"disturbance": {"measurement_noise": 0.01}}, "measurement_noise"),
+        ({"robot": {"name": "talos"}}, "robot.name"),
+    ]:
         with pytest.raises(ScenarioError, match=word.replace(".", r"\.")):
             S.parse_scenario(_merge(phys, change), levels=LEVELS)
     with pytest.raises(ScenarioError, match="robot.mass and gait.step_width"):
@@ -133,20 +167,36 @@ def test_defaults_are_filled_and_the_input_is_not_changed():
 
 
 def test_sweep_product_zip_ranges_and_nested_tables():
-    sc = S.parse_scenario(base(sweep={"plant.zc": [0.41, 0.38], "controller": {"N2": {"start": 100, "stop": 300,
-                                                                                        "step": 100}}}))
+    sc = S.parse_scenario(
+        base(
+            sweep={
+                "plant.zc": [0.41, 0.38],
+                "controller": {"N2": {"start": 100, "stop": 300, "step": 100}},
+            }
+        )
+    )
     runs = sc.runs()
     assert len(runs) == 6
-    assert [r.params for r in runs[:3]] == [{"plant.zc": 0.41, "controller.N2": n} for n in (100, 200, 300)]
+    assert [r.params for r in runs[:3]] == [
+        {"plant.zc": 0.41, "controller.N2": n} for n in (100, 200, 300)
+    ]
     assert runs[0].run_id == "t[plant.zc=0.41,controller.N2=100]"
     assert runs[-1].config["controller"]["N2"] == 300 and runs[-1].config["plant"]["zc"] == 0.38
-    z = S.parse_scenario(base(scenario={"sweep_mode": "zip"},
-                              sweep={"plant.zc": [0.41, 0.38], "scenario.seed": [1, 2]})).runs()
+    z = S.parse_scenario(
+        base(
+            scenario={"sweep_mode": "zip"},
+            sweep={"plant.zc": [0.41, 0.38], "scenario.seed": [1, 2]},
+        )
+    ).runs()
     assert [(r.config["plant"]["zc"], r.seed) for r in z] == [(0.41, 1), (0.38, 2)]
     lin = S.parse_scenario(base(sweep={"plant.zc": {"start": 0.36, "stop": 0.42, "num": 4}})).runs()
     assert [r.config["plant"]["zc"] for r in lin] == pytest.approx([0.36, 0.38, 0.40, 0.42])
-    push = S.parse_scenario(base(disturbance={"pushes": [{"time": 0.5, "impulse": 0.0}]},
-                                 sweep={"disturbance.pushes.0.impulse": {"start": 0.0, "stop": 1.0, "step": 0.5}}))
+    push = S.parse_scenario(
+        base(
+            disturbance={"pushes": [{"time": 0.5, "impulse": 0.0}]},
+            sweep={"disturbance.pushes.0.impulse": {"start": 0.0, "stop": 1.0, "step": 0.5}},
+        )
+    )
     assert [r.config["disturbance"]["pushes"][0]["impulse"] for r in push.runs()] == [0.0, 0.5, 1.0]
 
 
@@ -154,8 +204,13 @@ def test_every_shipped_scenario_validates():
     from robust_mpc.commands.bench import shipped
 
     files = shipped()
-    assert {"paper_epsac_unconstrained", "paper_robust_constrained", "best_feedforward", "preview",
-            "physics_paper_push"} <= set(files)
+    assert {
+        "paper_epsac_unconstrained",
+        "paper_robust_constrained",
+        "best_feedforward",
+        "preview",
+        "physics_paper_push",
+    } <= set(files)
     names = set()
     for path in files.values():
         sc = S.load_scenario(path, levels=LEVELS)
@@ -164,8 +219,13 @@ def test_every_shipped_scenario_validates():
         assert sc.runs()
     # the paper's six configurations are all there, nominal and mismatched
     assert {n for n in names if n.startswith("paper/")} == {
-        "paper/epsac/unconstrained", "paper/epsac/constrained", "paper/robust/unconstrained",
-        "paper/robust/constrained", "paper/epsac/constrained/soft-0.03", "paper/robust/constrained/soft-0.03"}
+        "paper/epsac/unconstrained",
+        "paper/epsac/constrained",
+        "paper/robust/unconstrained",
+        "paper/robust/constrained",
+        "paper/epsac/constrained/soft-0.03",
+        "paper/robust/constrained/soft-0.03",
+    }
 
 
 # ---------------------------------------------------------------------------- the levels
@@ -175,23 +235,45 @@ def test_cart_table_level_equals_the_study_runs():
     from robust_mpc.problems import cart_table as ct
 
     p = ct.with_params(n_steps=2)
-    sc = S.parse_scenario(base(scenario={"name": "combo/feedforward+bounds+eq16"}, plant={"zc": 0.38},
-                               controller={"base": "preview", "zmp_bounds": "support", "saturation": "eq16"}),
-                          levels=LEVELS)
+    sc = S.parse_scenario(
+        base(
+            scenario={"name": "combo/feedforward+bounds+eq16"},
+            plant={"zc": 0.38},
+            controller={"base": "preview", "zmp_bounds": "support", "saturation": "eq16"},
+        ),
+        levels=LEVELS,
+    )
     m = L.run_cart_table(sc.config)
-    _, ref, _ = ct.run_configuration(ct.configuration("combo/feedforward+bounds+eq16"), "mismatch", p)
+    _, ref, _ = ct.run_configuration(
+        ct.configuration("combo/feedforward+bounds+eq16"), "mismatch", p
+    )
     assert m["tracking_rms_mm"] == pytest.approx(1e3 * ref["zmp_rms_m"], rel=1e-12)
-    assert m["support_violation_max_mm"] == pytest.approx(1e3 * ref["support_violation_max_m"], abs=1e-12)
+    assert m["support_violation_max_mm"] == pytest.approx(
+        1e3 * ref["support_violation_max_m"], abs=1e-12
+    )
     assert m["samples"] == ref["samples"] and m["plant"] == "mismatch"
-    pv = L.run_cart_table(S.parse_scenario(base(controller={"type": "preview"}), levels=LEVELS).config)
+    pv = L.run_cart_table(
+        S.parse_scenario(base(controller={"type": "preview"}), levels=LEVELS).config
+    )
     _, pref = ct.run_preview("nominal", p)
     assert pv["tracking_rms_mm"] == pytest.approx(1e3 * pref["zmp_rms_m"], rel=1e-9)
 
 
 def test_a_push_changes_the_run_and_a_zero_push_does_not():
-    cfg = lambda imp: S.parse_scenario(base(controller={"type": "preview"}, disturbance={  # noqa: E731
-        "pushes": [{"time": 1.0, "impulse": imp}]}), levels=LEVELS).config
-    m0 = L.run_cart_table(S.parse_scenario(base(controller={"type": "preview"}), levels=LEVELS).config)
+    cfg = lambda imp: (
+        S.parse_scenario(
+            base(
+                controller={"type": "preview"},
+                disturbance={  # noqa: E731
+                    "pushes": [{"time": 1.0, "impulse": imp}]
+                },
+            ),
+            levels=LEVELS,
+        ).config
+    )
+    m0 = L.run_cart_table(
+        S.parse_scenario(base(controller={"type": "preview"}), levels=LEVELS).config
+    )
     z = L.run_cart_table(cfg(0.0))
     assert z["tracking_rms_mm"] == m0["tracking_rms_mm"]
     small, huge = L.run_cart_table(cfg(5.0)), L.run_cart_table(cfg(200.0))
@@ -203,10 +285,18 @@ def test_a_push_changes_the_run_and_a_zero_push_does_not():
 # ---------------------------------------------------------------------------- runners
 
 TWO = [
-    base(scenario={"name": "a/preview", "seed": 3}, controller={"type": "preview"},
-         disturbance={"measurement_noise": 0.001}, sweep={"plant.zc": [0.41, 0.38]}),
-    base(scenario={"name": "b/epsac"}, gait={"n_steps": 2}, controller={"N2": 200},
-         sweep={"controller.parameterization": ["epsac", "blocking"]}),
+    base(
+        scenario={"name": "a/preview", "seed": 3},
+        controller={"type": "preview"},
+        disturbance={"measurement_noise": 0.001},
+        sweep={"plant.zc": [0.41, 0.38]},
+    ),
+    base(
+        scenario={"name": "b/epsac"},
+        gait={"n_steps": 2},
+        controller={"N2": 200},
+        sweep={"controller.parameterization": ["epsac", "blocking"]},
+    ),
 ]
 
 
@@ -222,13 +312,18 @@ def test_a_two_scenario_sweep_gives_the_same_rows_serially_on_the_pool_and_on_da
     assert dask.meta["backend"] == "dask" and pool.meta["backend"] == "process"
     rows = S.deterministic_rows(serial.rows)
     assert len(rows) == 4 and all(r["status"] == "ok" for r in rows), rows
-    assert [r["run_id"] for r in rows] == ["a/preview[plant.zc=0.41]", "a/preview[plant.zc=0.38]",
-                                           "b/epsac[controller.parameterization=epsac]",
-                                           "b/epsac[controller.parameterization=blocking]"]
+    assert [r["run_id"] for r in rows] == [
+        "a/preview[plant.zc=0.41]",
+        "a/preview[plant.zc=0.38]",
+        "b/epsac[controller.parameterization=epsac]",
+        "b/epsac[controller.parameterization=blocking]",
+    ]
     assert S.deterministic_rows(pool.rows) == rows
     assert S.deterministic_rows(dask.rows) == rows
     # different workers really ran them
-    assert len({r["worker"] for r in pool.rows}) >= 1 and all(r["time_step_median_ms"] > 0 for r in pool.rows)
+    assert len({r["worker"] for r in pool.rows}) >= 1 and all(
+        r["time_step_median_ms"] > 0 for r in pool.rows
+    )
     # a different seed changes the noisy run, the same seed does not
     d = copy.deepcopy(TWO[0])
     d["scenario"]["seed"] = 4
@@ -260,8 +355,16 @@ def test_results_round_trip_report_and_compare(tmp_path):
     back = S.read_results(tmp_path / "a")
     assert S.deterministic_rows(back.rows) == json.loads(json.dumps(S.deterministic_rows(res.rows)))
     header = csv_path.read_text().splitlines()[0].split(",")
-    for col in ("run_id", "tracking_rms_mm", "time_step_median_ms", "time_step_p99_ms", "git_revision",
-                "machine", "version.robust_mpc", "version.casadi"):
+    for col in (
+        "run_id",
+        "tracking_rms_mm",
+        "time_step_median_ms",
+        "time_step_p99_ms",
+        "git_revision",
+        "machine",
+        "version.robust_mpc",
+        "version.casadi",
+    ):
         assert col in header
     assert back.meta["git_revision"] and back.meta["machine"]
     # B: same runs, one metric changed

@@ -46,36 +46,56 @@ def test_dcm_prediction_matches_the_lipm_closed_form():
     x0, v0, p = np.array([0.1, -0.02]), np.array([0.4, 0.1]), np.array([0.05, 0.0])
     for t in (0.0, 0.1, 0.37):
         x, v = _lipm(x0, v0, p, t)
-        np.testing.assert_allclose(divergent_component(x, v, zc=ZC),
-                                   predict_dcm(divergent_component(x0, v0, zc=ZC), p, t, zc=ZC), atol=1e-12)
+        np.testing.assert_allclose(
+            divergent_component(x, v, zc=ZC),
+            predict_dcm(divergent_component(x0, v0, zc=ZC), p, t, zc=ZC),
+            atol=1e-12,
+        )
 
 
 def test_periodic_gait_keeps_the_nominal_footstep():
     for t in (0.0, 0.2, 0.45):
         x, v = _periodic_state(t)
-        res = adapt_next_footstep(x, v, stance=STANCE, nominal_next=NEXT, time_to_touchdown=T_STEP - t,
-                                  zc=ZC, step_duration=T_STEP)
+        res = adapt_next_footstep(
+            x,
+            v,
+            stance=STANCE,
+            nominal_next=NEXT,
+            time_to_touchdown=T_STEP - t,
+            zc=ZC,
+            step_duration=T_STEP,
+        )
         np.testing.assert_allclose(res.footstep, NEXT, atol=1e-12)
         assert not res.clipped
         # and the DCM at touch-down is at the periodic offset from it
         np.testing.assert_allclose(res.dcm_touchdown - NEXT, res.dcm_offset, atol=1e-12)
 
 
-@pytest.mark.parametrize("direction", [np.array([1.0, 0.0]), np.array([0.0, -1.0]), np.array([0.6, -0.8])])
+@pytest.mark.parametrize(
+    "direction", [np.array([1.0, 0.0]), np.array([0.0, -1.0]), np.array([0.6, -0.8])]
+)
 def test_next_footstep_moves_with_the_push_and_grows_with_it(direction):
     x, v = _periodic_state(0.2)
     T = T_STEP - 0.2
     moves = []
     for dv in (0.0, 0.05, 0.1, 0.2):
-        res = adapt_next_footstep(x, v + dv * direction, stance=STANCE, nominal_next=NEXT,
-                                  time_to_touchdown=T, zc=ZC, limits=StepLimits(max_step_length=1.0,
-                                                                                  max_step_width=1.0))
+        res = adapt_next_footstep(
+            x,
+            v + dv * direction,
+            stance=STANCE,
+            nominal_next=NEXT,
+            time_to_touchdown=T,
+            zc=ZC,
+            limits=StepLimits(max_step_length=1.0, max_step_width=1.0),
+        )
         moves.append(res.footstep - NEXT)
     moves = np.array(moves)
     np.testing.assert_allclose(moves[0], 0.0, atol=1e-12)
     # along the push, by exp(omega T) dv / omega, strictly growing
     along = moves @ direction
-    np.testing.assert_allclose(along, math.exp(OMEGA * T) / OMEGA * np.array([0.0, 0.05, 0.1, 0.2]), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        along, math.exp(OMEGA * T) / OMEGA * np.array([0.0, 0.05, 0.1, 0.2]), rtol=1e-9, atol=1e-12
+    )
     assert np.all(np.diff(along) > 0)
     np.testing.assert_allclose(moves - along[:, None] * direction, 0.0, atol=1e-12)
 
@@ -85,25 +105,46 @@ def test_nominal_dcm_form_equals_the_deviation_law():
     push = np.array([0.03, -0.01])
     x = np.array([0.52, 0.05])
     v = (xi_nom + push - x) * OMEGA
-    res = adapt_next_footstep(x, v, stance=STANCE, nominal_next=NEXT, time_to_touchdown=0.3, zc=ZC,
-                              nominal_dcm=xi_nom)
+    res = adapt_next_footstep(
+        x, v, stance=STANCE, nominal_next=NEXT, time_to_touchdown=0.3, zc=ZC, nominal_dcm=xi_nom
+    )
     np.testing.assert_allclose(res.footstep, NEXT + math.exp(OMEGA * 0.3) * push, atol=1e-12)
 
 
 def test_limits_clip_a_large_push():
     x, v = _periodic_state(0.2)
     lim = StepLimits(max_step_length=0.35, min_step_width=0.1, max_step_width=0.25)
-    big = adapt_next_footstep(x, v + np.array([1.0, 0.0]), stance=STANCE, nominal_next=NEXT,
-                              time_to_touchdown=0.4, zc=ZC, limits=lim)
+    big = adapt_next_footstep(
+        x,
+        v + np.array([1.0, 0.0]),
+        stance=STANCE,
+        nominal_next=NEXT,
+        time_to_touchdown=0.4,
+        zc=ZC,
+        limits=lim,
+    )
     assert big.clipped and big.footstep[0] == pytest.approx(STANCE[0] + 0.35)
     assert big.unclipped[0] > big.footstep[0]
     # a push towards the stance foot cannot make the legs cross
-    inward = adapt_next_footstep(x, v + np.array([0.0, 1.0]), stance=STANCE, nominal_next=NEXT,
-                                 time_to_touchdown=0.4, zc=ZC, limits=lim)
+    inward = adapt_next_footstep(
+        x,
+        v + np.array([0.0, 1.0]),
+        stance=STANCE,
+        nominal_next=NEXT,
+        time_to_touchdown=0.4,
+        zc=ZC,
+        limits=lim,
+    )
     assert inward.clipped and STANCE[1] - inward.footstep[1] == pytest.approx(0.1)
-    cap = adapt_next_footstep(x, v + np.array([0.5, 0.0]), stance=STANCE, nominal_next=NEXT,
-                              time_to_touchdown=0.4, zc=ZC,
-                              limits=StepLimits(max_step_length=2.0, max_adjustment=0.05))
+    cap = adapt_next_footstep(
+        x,
+        v + np.array([0.5, 0.0]),
+        stance=STANCE,
+        nominal_next=NEXT,
+        time_to_touchdown=0.4,
+        zc=ZC,
+        limits=StepLimits(max_step_length=2.0, max_adjustment=0.05),
+    )
     assert np.linalg.norm(cap.footstep - NEXT) == pytest.approx(0.05)
 
 
@@ -111,9 +152,16 @@ def test_turned_stance_frame_limits():
     yaw = math.pi / 2  # walking along +y; the next (right) foot is at +x of the stance
     stance = np.array([0.0, 0.0])
     nominal = np.array([0.15, 0.25])
-    res = adapt_next_footstep(stance, np.array([0.0, 3.0]), stance=stance, nominal_next=nominal,
-                              time_to_touchdown=0.4, zc=ZC, stance_yaw=yaw,
-                              limits=StepLimits(max_step_length=0.4))
+    res = adapt_next_footstep(
+        stance,
+        np.array([0.0, 3.0]),
+        stance=stance,
+        nominal_next=nominal,
+        time_to_touchdown=0.4,
+        zc=ZC,
+        stance_yaw=yaw,
+        limits=StepLimits(max_step_length=0.4),
+    )
     assert res.clipped and res.footstep[1] == pytest.approx(0.4)
 
 
@@ -130,15 +178,24 @@ def test_turned_stance_frame_limits():
     ],
 )
 def test_adaptation_validation(kwargs, match):
-    args = {"com_position": [0.5, 0.0], "com_velocity": [0.3, 0.0], "stance": STANCE,
-            "nominal_next": NEXT, "time_to_touchdown": 0.3, "zc": ZC} | kwargs
+    args = {
+        "com_position": [0.5, 0.0],
+        "com_velocity": [0.3, 0.0],
+        "stance": STANCE,
+        "nominal_next": NEXT,
+        "time_to_touchdown": 0.3,
+        "zc": ZC,
+    } | kwargs
     x, v = args.pop("com_position"), args.pop("com_velocity")
     with pytest.raises(ProblemDefinitionError, match=match):
         adapt_next_footstep(x, v, **args)
 
 
 def test_limits_validation():
-    with pytest.raises(ProblemDefinitionError, match=r"min_step_length must be <= max_step_length \(got 0.5 and 0.4\)"):
+    with pytest.raises(
+        ProblemDefinitionError,
+        match=r"min_step_length must be <= max_step_length \(got 0.5 and 0.4\)",
+    ):
         StepLimits(min_step_length=0.5)
     with pytest.raises(ProblemDefinitionError, match=r"min_step_width must be >= 0 m \(got -0.1\)"):
         StepLimits(min_step_width=-0.1)

@@ -7,12 +7,19 @@ import json
 from pathlib import Path
 
 import pytest
-
 from robust_mpc.problems import cart_table as ct
 
 SCRIPTS = Path(__file__).parent.parent / "scripts"
-KEYS = {"zmp_rms_m", "zmp_max_error_m", "support_violation_max_m", "jerk_peak", "com_final_x_m", "diverged",
-        "step_median_ms", "step_p99_ms"}
+KEYS = {
+    "zmp_rms_m",
+    "zmp_max_error_m",
+    "support_violation_max_m",
+    "jerk_peak",
+    "com_final_x_m",
+    "diverged",
+    "step_median_ms",
+    "step_p99_ms",
+}
 
 
 def _load(name):

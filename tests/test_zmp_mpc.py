@@ -50,18 +50,28 @@ def test_preview_feedforward_equals_the_rollout():
     ref = rng.normal(size=(ff.n_reference, 2)) * 0.05
     esum, off = rng.normal(size=2), rng.normal(size=2)
     want = preview_jerk_sequence(gains, X, ref, n_samples=50, error_integral=esum, offset=off)
-    assert np.allclose(ff.sequence(X, ref, error_integral=esum, offset=off), want, rtol=1e-9, atol=1e-9)
+    assert np.allclose(
+        ff.sequence(X, ref, error_integral=esum, offset=off), want, rtol=1e-9, atol=1e-9
+    )
 
 
 def test_unconstrained_first_is_the_same_qp_solution():
     plan = walking_plan(2, step_width=0.145)
     tr = plan.sample(TS)
     m = cart_table_model(0.41, TS)
-    kw = dict(parameterization=MoveBlocking.spread(10, 200, growth=1.7), structure="realigned",
-              y_min=-np.inf, y_max=np.inf)
+    kw = dict(
+        parameterization=MoveBlocking.spread(10, 200, growth=1.7),
+        structure="realigned",
+        y_min=-np.inf,
+        y_max=np.inf,
+    )
     runs = []
     for uf in (False, True):
-        z = ZmpEpsac([Epsac(m, 200, unconstrained_first=uf, **kw) for _ in range(2)], zc=0.41, zmp_bounds="support")
+        z = ZmpEpsac(
+            [Epsac(m, 200, unconstrained_first=uf, **kw) for _ in range(2)],
+            zc=0.41,
+            zmp_bounds="support",
+        )
         runs.append(simulate_walking(z, tr, plant_zc=0.41, n_samples=150))
     assert np.allclose(runs[0].jerk, runs[1].jerk, atol=1e-6 * np.abs(runs[0].jerk).max())
     assert "optimal" in runs[1].status_counts
@@ -96,15 +106,17 @@ def test_eq16_saturation_keeps_the_next_acceleration_in_bounds():
     plan = walking_plan(2, step_width=0.145)
     tr = plan.sample(TS)
     m = cart_table_model(0.41, TS)
-    z = ZmpEpsac([Epsac(m, 400, Nu=10, structure="realigned") for _ in range(2)], zc=0.41, saturation="eq16")
+    z = ZmpEpsac(
+        [Epsac(m, 400, Nu=10, structure="realigned") for _ in range(2)], zc=0.41, saturation="eq16"
+    )
     r = simulate_walking(z, tr, plant_zc=0.41, n_samples=300)
     g, zc = 9.81, 0.41
     X, b = r.state, r.zmp_bounds
     n = len(r.t) - 1
     acc_next = X[1:, :, 2]
     for a in range(2):
-        lo = (X[:n, a, 0] - b[1:n + 1, 2 * a + 1]) * g / zc
-        hi = (X[:n, a, 0] - b[1:n + 1, 2 * a]) * g / zc
+        lo = (X[:n, a, 0] - b[1 : n + 1, 2 * a + 1]) * g / zc
+        hi = (X[:n, a, 0] - b[1 : n + 1, 2 * a]) * g / zc
         assert np.all(acc_next[:, a] >= lo - 1e-9) and np.all(acc_next[:, a] <= hi + 1e-9)
     assert r.saturated.any()
     m_ = walking_metrics(r, plan)
@@ -125,7 +137,9 @@ def test_simulate_walking_pushes_and_measurement_noise():
     base = run()
     kicked = run(velocity_kicks={50: [0.1, -0.05]})
     np.testing.assert_allclose(kicked.state[:50], base.state[:50])
-    np.testing.assert_allclose(kicked.state[50, :, 1] - base.state[50, :, 1], [0.1, -0.05], atol=1e-12)
+    np.testing.assert_allclose(
+        kicked.state[50, :, 1] - base.state[50, :, 1], [0.1, -0.05], atol=1e-12
+    )
     assert np.abs(kicked.jerk[50:] - base.jerk[50:]).max() > 1e-3
     noisy = run(measurement_noise=0.002, rng=np.random.default_rng(3))
     again = run(measurement_noise=0.002, rng=np.random.default_rng(3))

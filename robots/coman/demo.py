@@ -16,8 +16,9 @@ from robust_mpc.kinematics.scripted import ScriptedWalk, scripted_walk
 __all__ = ["demo_walk", "demo_motion", "projectile"]
 
 
-def demo_walk(robot, *, steps: int = 3, step_length: float = 0.10, dt: float = 0.01,
-              step_time: float = 0.6) -> ScriptedWalk:
+def demo_walk(
+    robot, *, steps: int = 3, step_length: float = 0.10, dt: float = 0.01, step_time: float = 0.6
+) -> ScriptedWalk:
     """The scripted walk of the demo for a loaded registry robot (COM at its nominal height)."""
     import pinocchio as pin
 
@@ -28,16 +29,30 @@ def demo_walk(robot, *, steps: int = 3, step_length: float = 0.10, dt: float = 0
     ly = data.oMf[model.getFrameId(robot.left_sole)].translation[1]
     ry = data.oMf[model.getFrameId(robot.right_sole)].translation[1]
     return scripted_walk(
-        com_height=float(com0[2]), foot_spacing=float(ly - ry),
-        foot_length=robot.foot_length, foot_width=robot.foot_width,
-        foot_center=robot.foot_center, steps=steps, step_length=step_length, dt=dt,
-        step_time=step_time, com_offset=(float(com0[0]), float(com0[1])), smoothing=0.18,
+        com_height=float(com0[2]),
+        foot_spacing=float(ly - ry),
+        foot_length=robot.foot_length,
+        foot_width=robot.foot_width,
+        foot_center=robot.foot_center,
+        steps=steps,
+        step_length=step_length,
+        dt=dt,
+        step_time=step_time,
+        com_offset=(float(com0[0]), float(com0[1])),
+        smoothing=0.18,
         step_height=0.04,
     )
 
 
-def projectile(times: np.ndarray, *, target, t_hit: float, speed: float = 11.0,
-               from_direction=(-1.0, 0.0, 0.0), flight_time: float = 0.2) -> np.ndarray:
+def projectile(
+    times: np.ndarray,
+    *,
+    target,
+    t_hit: float,
+    speed: float = 11.0,
+    from_direction=(-1.0, 0.0, 0.0),
+    flight_time: float = 0.2,
+) -> np.ndarray:
     """Positions (T, 3) of a ball flying at ``speed`` [m/s] to ``target`` at ``t_hit`` [s].
 
     It comes from ``from_direction`` (default: from behind, -x), appears ``flight_time`` [s]
@@ -59,8 +74,9 @@ def projectile(times: np.ndarray, *, target, t_hit: float, speed: float = 11.0,
     return pos
 
 
-def demo_motion(*, steps: int = 3, dt: float = 0.01, push: bool = True,
-                robot=None) -> tuple[Motion, IKTrajectory]:
+def demo_motion(
+    *, steps: int = 3, dt: float = 0.01, push: bool = True, robot=None
+) -> tuple[Motion, IKTrajectory]:
     """The demo: COMAN walks ``steps`` steps; optionally a 0.5 kg ball hits its back.
 
     Returns
@@ -75,8 +91,13 @@ def demo_motion(*, steps: int = 3, dt: float = 0.01, push: bool = True,
 
     robot = load("coman") if robot is None else robot
     walk = demo_walk(robot, steps=steps, dt=dt)
-    ik = WholeBodyIK(robot.model, left_sole=robot.left_sole, right_sole=robot.right_sole,
-                     torso=robot.torso, q_nominal=robot.q_nominal)
+    ik = WholeBodyIK(
+        robot.model,
+        left_sole=robot.left_sole,
+        right_sole=robot.right_sole,
+        torso=robot.torso,
+        q_nominal=robot.q_nominal,
+    )
     traj = ik.track(walk.times, walk.com, walk.left, walk.right)
     data = robot.model.createData()
     com = np.array([pin.centerOfMass(robot.model, data, q) for q in traj.q])
@@ -86,12 +107,20 @@ def demo_motion(*, steps: int = 3, dt: float = 0.01, push: bool = True,
         k = int(np.searchsorted(walk.times, t_hit))
         pin.framesForwardKinematics(robot.model, data, traj.q[k])
         back = data.oMf[robot.model.getFrameId(robot.torso)].translation + [-0.09, 0.0, -0.05]
-        bodies = (ExtraBody("projectile", projectile(walk.times, target=back, t_hit=t_hit),
-                            radius=0.045),)
+        bodies = (
+            ExtraBody("projectile", projectile(walk.times, target=back, t_hit=t_hit), radius=0.045),
+        )
     motion = Motion(
-        robot=robot.name, times=walk.times, q=traj.q, com=com, zmp=walk.zmp,
-        footsteps=walk.footsteps, footstep_sides=walk.footstep_sides,
-        support_polygons=walk.support_polygons, bodies=bodies,
-        foot_size=(robot.foot_length, robot.foot_width), foot_center=robot.foot_center,
+        robot=robot.name,
+        times=walk.times,
+        q=traj.q,
+        com=com,
+        zmp=walk.zmp,
+        footsteps=walk.footsteps,
+        footstep_sides=walk.footstep_sides,
+        support_polygons=walk.support_polygons,
+        bodies=bodies,
+        foot_size=(robot.foot_length, robot.foot_width),
+        foot_center=robot.foot_center,
     )
     return motion, traj

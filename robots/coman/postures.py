@@ -23,9 +23,12 @@ __all__ = ["HalfSitting", "ARM_POSTURE", "stance", "com_height_for_knee", "half_
 #: joint angles of the arms in the standing postures [rad]: slightly away from the body,
 #: elbows bent
 ARM_POSTURE: dict[str, float] = {
-    "RShSag": 0.1, "LShSag": 0.1,
-    "RShLat": -0.15, "LShLat": 0.15,
-    "RElbj": -0.5, "LElbj": -0.5,
+    "RShSag": 0.1,
+    "LShSag": 0.1,
+    "RShLat": -0.15,
+    "LShLat": 0.15,
+    "RElbj": -0.5,
+    "LElbj": -0.5,
 }
 
 
@@ -61,8 +64,9 @@ def _set(model, q: np.ndarray, name: str, value: float) -> None:
     q[model.joints[model.getJointId(name)].idx_q] = value
 
 
-def stance(model, *, knee: float = 0.0, arms: bool = True,
-           params: ComanParameters = COMAN) -> np.ndarray:
+def stance(
+    model, *, knee: float = 0.0, arms: bool = True, params: ComanParameters = COMAN
+) -> np.ndarray:
     """A symmetric standing configuration with both soles flat on the ground.
 
     Parameters
@@ -93,8 +97,9 @@ def stance(model, *, knee: float = 0.0, arms: bool = True,
             _set(model, q, name, value)
     data = model.createData()
     pin.framesForwardKinematics(model, data, q)
-    soles = [data.oMf[model.getFrameId(n)].translation for n in (params.left_sole,
-                                                                 params.right_sole)]
+    soles = [
+        data.oMf[model.getFrameId(n)].translation for n in (params.left_sole, params.right_sole)
+    ]
     mid = 0.5 * (soles[0] + soles[1])
     q[0:3] -= mid
     return q
@@ -109,8 +114,9 @@ def com_height_for_knee(model, knee: float, *, params: ComanParameters = COMAN) 
     return float(pin.centerOfMass(model, data, q)[2])
 
 
-def half_sitting(model, com_height: float, *, params: ComanParameters = COMAN,
-                 tol: float = 1e-7) -> HalfSitting:
+def half_sitting(
+    model, com_height: float, *, params: ComanParameters = COMAN, tol: float = 1e-7
+) -> HalfSitting:
     """The half-sitting posture whose COM is ``com_height`` above the sole.
 
     Parameters
@@ -141,12 +147,17 @@ def half_sitting(model, com_height: float, *, params: ComanParameters = COMAN,
         raise ProblemDefinitionError(
             f"com_height must be within [{h_low:.4f}, {h_top:.4f}] m above the sole, between "
             f"straight legs and the knee limit of {np.degrees(knee_max):.0f} degrees "
-            f"(got {com_height!r})")
+            f"(got {com_height!r})"
+        )
     if com_height == h_top:
         knee = 0.0
     else:
-        knee = brentq(lambda k: com_height_for_knee(model, k, params=params) - com_height,
-                      0.0, knee_max, xtol=tol * 1e-2)
+        knee = brentq(
+            lambda k: com_height_for_knee(model, k, params=params) - com_height,
+            0.0,
+            knee_max,
+            xtol=tol * 1e-2,
+        )
     q = stance(model, knee=knee, params=params)
     import pinocchio as pin
 

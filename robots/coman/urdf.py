@@ -31,17 +31,20 @@ def _geometry(parent: ET.Element, shape: Shape) -> None:
     if shape.kind == "box":
         ET.SubElement(geom, "box", size=_fmt(shape.size))
     elif shape.kind == "cylinder":
-        ET.SubElement(geom, "cylinder", radius=f"{shape.size[0]:.10g}",
-                      length=f"{shape.size[1]:.10g}")
+        ET.SubElement(
+            geom, "cylinder", radius=f"{shape.size[0]:.10g}", length=f"{shape.size[1]:.10g}"
+        )
     elif shape.kind == "sphere":
         ET.SubElement(geom, "sphere", radius=f"{shape.size[0]:.10g}")
     else:
         raise ProblemDefinitionError(
-            f"shape kind must be 'box', 'cylinder' or 'sphere' (got {shape.kind!r})")
+            f"shape kind must be 'box', 'cylinder' or 'sphere' (got {shape.kind!r})"
+        )
 
 
-def build_urdf(params: ComanParameters = COMAN, *, collision: str = "all",
-               floating_base: bool = False) -> str:
+def build_urdf(
+    params: ComanParameters = COMAN, *, collision: str = "all", floating_base: bool = False
+) -> str:
     """The URDF text of the description.
 
     Parameters
@@ -63,7 +66,8 @@ def build_urdf(params: ComanParameters = COMAN, *, collision: str = "all",
     """
     if collision not in _COLLISION_MODES:
         raise ProblemDefinitionError(
-            f"collision must be one of {_COLLISION_MODES} (got {collision!r})")
+            f"collision must be one of {_COLLISION_MODES} (got {collision!r})"
+        )
     robot = ET.Element("robot", name=params.name)
     for name, rgba in params.materials.items():
         mat = ET.SubElement(robot, "material", name=name)
@@ -75,9 +79,16 @@ def build_urdf(params: ComanParameters = COMAN, *, collision: str = "all",
             _origin(inertial, link.inertial.com)
             ET.SubElement(inertial, "mass", value=f"{link.inertial.mass:.10g}")
             ixx, ixy, ixz, iyy, iyz, izz = link.inertial.inertia
-            ET.SubElement(inertial, "inertia", ixx=f"{ixx:.10g}", ixy=f"{ixy:.10g}",
-                          ixz=f"{ixz:.10g}", iyy=f"{iyy:.10g}", iyz=f"{iyz:.10g}",
-                          izz=f"{izz:.10g}")
+            ET.SubElement(
+                inertial,
+                "inertia",
+                ixx=f"{ixx:.10g}",
+                ixy=f"{ixy:.10g}",
+                ixz=f"{ixz:.10g}",
+                iyy=f"{iyy:.10g}",
+                iyz=f"{iyz:.10g}",
+                izz=f"{izz:.10g}",
+            )
         for k, shape in enumerate(link.shapes):
             visual = ET.SubElement(el, "visual", name=f"{link.name}_visual_{k}")
             _origin(visual, shape.xyz, shape.rpy)
@@ -91,15 +102,22 @@ def build_urdf(params: ComanParameters = COMAN, *, collision: str = "all",
     for frame in params.frames:
         ET.SubElement(robot, "link", name=frame.name)
     for joint in params.joints:
-        el = ET.SubElement(robot, "joint", name=joint.name,
-                           type="fixed" if joint.fixed else "revolute")
+        el = ET.SubElement(
+            robot, "joint", name=joint.name, type="fixed" if joint.fixed else "revolute"
+        )
         ET.SubElement(el, "parent", link=joint.parent)
         ET.SubElement(el, "child", link=joint.child)
         _origin(el, joint.xyz)
         if not joint.fixed:
             ET.SubElement(el, "axis", xyz=_fmt(joint.axis))
-            ET.SubElement(el, "limit", lower=f"{joint.lower:.10g}", upper=f"{joint.upper:.10g}",
-                          velocity=f"{joint.velocity:.10g}", effort=f"{joint.effort:.10g}")
+            ET.SubElement(
+                el,
+                "limit",
+                lower=f"{joint.lower:.10g}",
+                upper=f"{joint.upper:.10g}",
+                velocity=f"{joint.velocity:.10g}",
+                effort=f"{joint.effort:.10g}",
+            )
             ET.SubElement(el, "dynamics", damping=f"{joint.damping:.10g}", friction="0")
     for frame in params.frames:
         el = ET.SubElement(robot, "joint", name=f"{frame.name}_joint", type="fixed")

@@ -60,7 +60,8 @@ def resolve(items: list[str]) -> list[Path]:
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ProblemDefinitionError(
                 f"{item!r} is neither a file, a folder nor a shipped scenario (see "
-                f"'robust-mpc bench list'){hint}")
+                f"'robust-mpc bench list'){hint}"
+            )
     return files
 
 
@@ -120,34 +121,65 @@ def load(files: list[Path], overrides: list[tuple[str, Any]] = ()):  # type: ign
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="bench_command", metavar="{run,report,compare,list}")
-    p = sub.add_parser("run", help="run scenarios (and their sweeps); write results.csv/json",
-                       description="Run scenario files and write DIR/results.csv and DIR/results.json.")
-    p.add_argument("scenarios", nargs="+", metavar="SCENARIO",
-                   help="TOML files, folders of them, shipped names (see 'bench list') or 'all'")
+    p = sub.add_parser(
+        "run",
+        help="run scenarios (and their sweeps); write results.csv/json",
+        description="Run scenario files and write DIR/results.csv and DIR/results.json.",
+    )
+    p.add_argument(
+        "scenarios",
+        nargs="+",
+        metavar="SCENARIO",
+        help="TOML files, folders of them, shipped names (see 'bench list') or 'all'",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="results folder")
-    p.add_argument("--workers", type=int, default=None,
-                   help="processes of the pool / workers of a local Dask cluster (default: CPUs)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes of the pool / workers of a local Dask cluster (default: CPUs)",
+    )
     p.add_argument("--serial", action="store_true", help="run in this process, one after the other")
-    p.add_argument("--scheduler", default=None, metavar="ADDR",
-                   help="Dask scheduler address tcp://host:port, or 'local' for a LocalCluster")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a key of every scenario, e.g. --set gait.n_steps=2 (repeatable)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDR",
+        help="Dask scheduler address tcp://host:port, or 'local' for a LocalCluster",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a key of every scenario, e.g. --set gait.n_steps=2 (repeatable)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--report", action="store_true", help="also render the report")
     p.add_argument("--dry-run", action="store_true", help="validate and list the runs only")
-    p = sub.add_parser("report", help="render report.md / report.html with plots",
-                       description="Render DIR/report.md and DIR/report.html from DIR/results.json.")
+    p = sub.add_parser(
+        "report",
+        help="render report.md / report.html with plots",
+        description="Render DIR/report.md and DIR/report.html from DIR/results.json.",
+    )
     p.add_argument("results", metavar="DIR")
     p.add_argument("--baseline", default=None, metavar="DIR", help="results to compare against")
     p.add_argument("--out", default=None, metavar="DIR", help="report folder (default: DIR)")
     p.add_argument("--no-plots", action="store_true")
-    p = sub.add_parser("compare", help="the change from result set A to B",
-                       description="Print the change of the report metrics from A (baseline) to B.")
+    p = sub.add_parser(
+        "compare",
+        help="the change from result set A to B",
+        description="Print the change of the report metrics from A (baseline) to B.",
+    )
     p.add_argument("a", metavar="A")
     p.add_argument("b", metavar="B")
-    p.add_argument("--metrics", nargs="+", default=None, help="metrics to compare (default: the report's)")
+    p.add_argument(
+        "--metrics", nargs="+", default=None, help="metrics to compare (default: the report's)"
+    )
     p.add_argument("--out", default=None, metavar="FILE", help="also write the Markdown table here")
-    sub.add_parser("list", help="list the shipped scenarios", description="List the shipped scenarios.")
+    sub.add_parser(
+        "list", help="list the shipped scenarios", description="List the shipped scenarios."
+    )
     parser.set_defaults(_bench_parser=parser)
 
 
@@ -162,11 +194,19 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{len(runs)} runs")
         return 0
     backend = "serial" if args.serial else ("dask" if args.scheduler else "process")
-    res = run_benchmark(scs, reg, backend=backend, workers=args.workers, scheduler=args.scheduler,
-                        progress=not args.no_progress)
+    res = run_benchmark(
+        scs,
+        reg,
+        backend=backend,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+    )
     csv_path, json_path = write_results(args.out, res)
     bad = [r for r in res.rows if r["status"] != "ok"]
-    print(f"{len(res.rows)} runs ({backend}) in {res.meta['wall_s']:.1f} s -> {csv_path}, {json_path}")
+    print(
+        f"{len(res.rows)} runs ({backend}) in {res.meta['wall_s']:.1f} s -> {csv_path}, {json_path}"
+    )
     for r in bad:
         print(f"  failed: {r['run_id']}: {r['error']}", file=sys.stderr)
     if args.report:
@@ -184,7 +224,9 @@ def run(args: argparse.Namespace) -> int:
         if cmd == "run":
             return _run(args)
         if cmd == "report":
-            paths = render_report(args.results, baseline=args.baseline, out=args.out, plots=not args.no_plots)
+            paths = render_report(
+                args.results, baseline=args.baseline, out=args.out, plots=not args.no_plots
+            )
             print(f"report: {paths['markdown']}, {paths['html']}")
             return 0
         if cmd == "compare":
@@ -199,8 +241,10 @@ def run(args: argparse.Namespace) -> int:
             for stem, path in shipped().items():
                 sc = load_scenario(path)
                 n = len(sc.runs())
-                print(f"{stem:32s} {sc.level:10s} {n:3d} run{'s' if n != 1 else ' '}  "
-                      f"{sc.config['scenario']['description']}")
+                print(
+                    f"{stem:32s} {sc.level:10s} {n:3d} run{'s' if n != 1 else ' '}  "
+                    f"{sc.config['scenario']['description']}"
+                )
             return 0
     except ProblemDefinitionError as exc:
         print(f"robust-mpc bench: error: {exc}", file=sys.stderr)

@@ -9,17 +9,27 @@ HELP = "replay a recorded motion (.npz) in Meshcat, live or as a standalone HTML
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", nargs="?", help="motion file written by Motion.save (.npz)")
-    parser.add_argument("--demo", action="store_true",
-                        help="replay the built-in short COMAN walk instead of a file")
-    parser.add_argument("--html", metavar="OUT.html",
-                        help="write a standalone HTML replay (plays from file://, no network)")
+    parser.add_argument(
+        "--demo", action="store_true", help="replay the built-in short COMAN walk instead of a file"
+    )
+    parser.add_argument(
+        "--html",
+        metavar="OUT.html",
+        help="write a standalone HTML replay (plays from file://, no network)",
+    )
     parser.add_argument("--save", metavar="OUT.npz", help="also save the (demo) motion")
     parser.add_argument("--fps", type=float, default=50.0, help="animation key frames per s")
     parser.add_argument("--no-push", action="store_true", help="demo without the projectile")
-    parser.add_argument("--no-wait", action="store_true",
-                        help="live: load the scene and return instead of serving until Ctrl-C")
-    parser.add_argument("--stream", action="store_true",
-                        help="live: push the poses from Python at real time (no animation)")
+    parser.add_argument(
+        "--no-wait",
+        action="store_true",
+        help="live: load the scene and return instead of serving until Ctrl-C",
+    )
+    parser.add_argument(
+        "--stream",
+        action="store_true",
+        help="live: push the poses from Python at real time (no animation)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,17 +40,20 @@ def run(args: argparse.Namespace) -> int:
     from ..viz.scene import SceneOptions
 
     if args.demo == bool(args.file):
-        raise ProblemDefinitionError("replay needs either FILE or --demo (got "
-                                     f"file={args.file!r}, demo={args.demo})")
+        raise ProblemDefinitionError(
+            f"replay needs either FILE or --demo (got file={args.file!r}, demo={args.demo})"
+        )
     if args.demo:
         from ..robots.coman.demo import demo_motion
 
         robot = load("coman")
         motion, traj = demo_motion(robot=robot, push=not args.no_push)
         s = traj.summary()
-        print(f"demo: {s['ticks']} IK ticks, worst COM error {1e3 * s['worst_com_error_m']:.4f}"
-              f" mm, worst foot error {1e3 * s['worst_foot_error_m']:.4f} mm, "
-              f"{s['mean_tick_ms']:.2f} ms per tick")
+        print(
+            f"demo: {s['ticks']} IK ticks, worst COM error {1e3 * s['worst_com_error_m']:.4f}"
+            f" mm, worst foot error {1e3 * s['worst_foot_error_m']:.4f} mm, "
+            f"{s['mean_tick_ms']:.2f} ms per tick"
+        )
     else:
         motion = Motion.load(args.file)
         robot = load(motion.robot)
@@ -51,8 +64,9 @@ def run(args: argparse.Namespace) -> int:
         path = export_html(motion, robot.model, robot.visual_model, args.html, options=options)
         print(f"HTML replay written to {path} ({path.stat().st_size / 1e6:.1f} MB)")
         return 0
-    live = LiveReplay(motion, robot.model, robot.visual_model, options=options,
-                      animate=not args.stream)
+    live = LiveReplay(
+        motion, robot.model, robot.visual_model, options=options, animate=not args.stream
+    )
     print(f"Meshcat viewer: {live.url}  (panel: Animations > play / pause / time)")
     try:
         if args.stream:

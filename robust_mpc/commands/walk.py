@@ -8,49 +8,91 @@ HELP = "COMAN walks in MuJoCo physics (online step adaptation, push recovery, Fi
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="walk-out", metavar="DIR",
-                        help="output folder (metrics.json, fig13.png, plots, replay.html)")
+    parser.add_argument(
+        "--out",
+        default="walk-out",
+        metavar="DIR",
+        help="output folder (metrics.json, fig13.png, plots, replay.html)",
+    )
     parser.add_argument("--robot", default="coman", help="robot (only coman has physics)")
     parser.add_argument("--steps", type=int, default=16, help="advancing steps of the plan")
     parser.add_argument("--step-length", type=float, default=0.25, help="[m]")
     parser.add_argument("--step-cycle", type=float, default=0.6, help="[s]")
     parser.add_argument("--step-width", type=float, default=None, help="[m] (default: hips)")
-    parser.add_argument("--controller", default="robust-epsac",
-                        choices=("robust-epsac", "epsac", "preview"), help="gait generator")
-    parser.add_argument("--epsac-base", default="preview", choices=("preview", "shifted", "hold"),
-                        help="EPSAC base input sequence")
+    parser.add_argument(
+        "--controller",
+        default="robust-epsac",
+        choices=("robust-epsac", "epsac", "preview"),
+        help="gait generator",
+    )
+    parser.add_argument(
+        "--epsac-base",
+        default="preview",
+        choices=("preview", "shifted", "hold"),
+        help="EPSAC base input sequence",
+    )
     parser.add_argument("--no-adaptation", action="store_true", help="fixed footsteps")
-    parser.add_argument("--no-torque-feedforward", action="store_true",
-                        help="servos without the inverse-dynamics torque feed-forward")
-    parser.add_argument("--no-sole-correction", action="store_true",
-                        help="no compensation of the IK's horizontal sole residual")
+    parser.add_argument(
+        "--no-torque-feedforward",
+        action="store_true",
+        help="servos without the inverse-dynamics torque feed-forward",
+    )
+    parser.add_argument(
+        "--no-sole-correction",
+        action="store_true",
+        help="no compensation of the IK's horizontal sole residual",
+    )
     parser.add_argument("--push", default="projectile", choices=("projectile", "impulse", "none"))
     parser.add_argument("--push-time", type=float, default=5.5, help="arrival time [s]")
-    parser.add_argument("--push-height", type=float, default=None,
-                        help="height of the hit [m] (default: middle of the torso)")
+    parser.add_argument(
+        "--push-height",
+        type=float,
+        default=None,
+        help="height of the hit [m] (default: middle of the torso)",
+    )
     parser.add_argument("--push-speed", type=float, default=11.0, help="projectile [m/s]")
     parser.add_argument("--push-mass", type=float, default=0.5, help="projectile [kg]")
     parser.add_argument("--push-impulse", type=float, default=5.5, help="impulse mode [N s]")
-    parser.add_argument("--push-direction", type=float, nargs=2, default=(1.0, 0.0),
-                        metavar=("DX", "DY"), help="horizontal push direction (+x: from behind)")
+    parser.add_argument(
+        "--push-direction",
+        type=float,
+        nargs=2,
+        default=(1.0, 0.0),
+        metavar=("DX", "DY"),
+        help="horizontal push direction (+x: from behind)",
+    )
     parser.add_argument("--duration", type=float, default=None, help="[s] (default: the plan)")
     parser.add_argument("--no-html", action="store_true", help="skip replay.html")
-    parser.add_argument("--view", action="store_true",
-                        help="watch live in Meshcat (streams the physics while it runs)")
+    parser.add_argument(
+        "--view",
+        action="store_true",
+        help="watch live in Meshcat (streams the physics while it runs)",
+    )
 
 
 def scenario_from_args(args: argparse.Namespace):
     from ..problems.coman_walk import WalkScenario
 
     return WalkScenario(
-        robot=args.robot, n_steps=args.steps, step_length=args.step_length,
-        step_cycle=args.step_cycle, step_width=args.step_width, controller=args.controller,
-        epsac_base=args.epsac_base, adaptation=not args.no_adaptation, push=args.push,
+        robot=args.robot,
+        n_steps=args.steps,
+        step_length=args.step_length,
+        step_cycle=args.step_cycle,
+        step_width=args.step_width,
+        controller=args.controller,
+        epsac_base=args.epsac_base,
+        adaptation=not args.no_adaptation,
+        push=args.push,
         torque_feedforward=not args.no_torque_feedforward,
         sole_correction=0.0 if args.no_sole_correction else 1.0,
-        push_time=args.push_time, push_height=args.push_height, push_speed=args.push_speed,
-        push_mass=args.push_mass, push_impulse=args.push_impulse,
-        push_direction=tuple(args.push_direction), duration=args.duration)
+        push_time=args.push_time,
+        push_height=args.push_height,
+        push_speed=args.push_speed,
+        push_mass=args.push_mass,
+        push_impulse=args.push_impulse,
+        push_direction=tuple(args.push_direction),
+        duration=args.duration,
+    )
 
 
 def motion_from_log(log, ctx):
@@ -76,13 +118,25 @@ def motion_from_log(log, ctx):
     plan = ctx.walker.plan
     for ph in plan.phases:
         if ph.t_start < log.t[-1]:
-            polys.append(SupportPolygon(ph.t_start, ph.t_end, plan.support_polygon(
-                0.5 * (ph.t_start + ph.t_end))))
+            polys.append(
+                SupportPolygon(
+                    ph.t_start, ph.t_end, plan.support_polygon(0.5 * (ph.t_start + ph.t_end))
+                )
+            )
     cop = np.where(np.isfinite(log.cop), log.cop, log.zmp_reference)
-    return Motion(robot=robot.name, times=log.t, q=q, com=log.com, zmp=cop,
-                  footsteps=log.footsteps, footstep_sides=log.footstep_sides,
-                  support_polygons=tuple(polys), bodies=bodies,
-                  foot_size=(robot.foot_length, robot.foot_width), foot_center=robot.foot_center)
+    return Motion(
+        robot=robot.name,
+        times=log.t,
+        q=q,
+        com=log.com,
+        zmp=cop,
+        footsteps=log.footsteps,
+        footstep_sides=log.footstep_sides,
+        support_polygons=tuple(polys),
+        bodies=bodies,
+        foot_size=(robot.foot_length, robot.foot_width),
+        foot_center=robot.foot_center,
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -103,8 +157,13 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     ctx = coman_walk.build(sc)
     duration = ctx.plan.duration if sc.duration is None else sc.duration
-    bar = tqdm(total=round(duration, 3), unit="sim s", desc="walk", leave=True,
-               bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+    bar = tqdm(
+        total=round(duration, 3),
+        unit="sim s",
+        desc="walk",
+        leave=True,
+        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]",
+    )
     state = {"last": 0.0}
 
     def progress(t: float) -> None:
@@ -174,9 +233,11 @@ def run(args: argparse.Namespace) -> int:
 
         export_html(motion, ctx.robot.model, ctx.robot.visual_model, out / "replay.html")
     status = "FELL at %.2f s (%s)" % (log.fall_time, log.fall_reason) if log.fallen else "no fall"
-    print(f"{status}; {m['steps_walked']} steps; simulated {m['simulated_s']:.2f} s in "
-          f"{wall:.2f} s (real-time factor {m['real_time_factor']:.2f}); "
-          f"step length change max {m['step_length_change_max']:.3f} m; CoP outside the "
-          f"support polygon on {m['cop_outside_support_polygon_not_transient']} samples "
-          f"outside transients (of {m['cop_samples']}); outputs in {out}")
+    print(
+        f"{status}; {m['steps_walked']} steps; simulated {m['simulated_s']:.2f} s in "
+        f"{wall:.2f} s (real-time factor {m['real_time_factor']:.2f}); "
+        f"step length change max {m['step_length_change_max']:.3f} m; CoP outside the "
+        f"support polygon on {m['cop_outside_support_polygon_not_transient']} samples "
+        f"outside transients (of {m['cop_samples']}); outputs in {out}"
+    )
     return 1 if log.fallen else 0

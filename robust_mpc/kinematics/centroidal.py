@@ -49,7 +49,9 @@ class CentroidalTrajectory:
     mass: float
 
 
-def multibody_zmp(model, q, dt: float, *, floor_height: float = 0.0, gravity: float = 9.81) -> CentroidalTrajectory:
+def multibody_zmp(
+    model, q, dt: float, *, floor_height: float = 0.0, gravity: float = 9.81
+) -> CentroidalTrajectory:
     """Whole-body ZMP of the configurations ``q`` (K, nq) sampled every ``dt`` seconds.
 
     Velocities and accelerations are central differences on the configuration manifold
@@ -59,9 +61,13 @@ def multibody_zmp(model, q, dt: float, *, floor_height: float = 0.0, gravity: fl
 
     Q = np.asarray(q, dtype=float)
     if Q.ndim != 2 or Q.shape[1] != model.nq:
-        raise ProblemDefinitionError(f"q must have shape (K, {model.nq}) for this model (got {np.shape(q)})")
+        raise ProblemDefinitionError(
+            f"q must have shape (K, {model.nq}) for this model (got {np.shape(q)})"
+        )
     if Q.shape[0] < 3:
-        raise ProblemDefinitionError(f"q needs at least 3 samples for accelerations (got {Q.shape[0]})")
+        raise ProblemDefinitionError(
+            f"q needs at least 3 samples for accelerations (got {Q.shape[0]})"
+        )
     if not np.all(np.isfinite(Q)):
         raise ProblemDefinitionError("q must contain only finite numbers")
     if not (np.isfinite(dt) and dt > 0):
@@ -98,6 +104,6 @@ def multibody_zmp(model, q, dt: float, *, floor_height: float = 0.0, gravity: fl
     arrays = [zmp, com, acc, L, Ld]
     for arr in arrays:
         arr.flags.writeable = False
-    return CentroidalTrajectory(zmp=zmp, com=com, com_acceleration=acc, angular_momentum=L,
-                                angular_momentum_rate=Ld, mass=m)
-
+    return CentroidalTrajectory(
+        zmp=zmp, com=com, com_acceleration=acc, angular_momentum=L, angular_momentum_rate=Ld, mass=m
+    )

@@ -16,8 +16,8 @@ second difference spike), and the torques of the actuated joints in a chosen ord
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -43,8 +43,9 @@ class ContactDynamics:
     residual: float
 
 
-def contact_inverse_dynamics(model, data, q, v, a, frames: Sequence[int],
-                             shares: Sequence[float]) -> ContactDynamics:
+def contact_inverse_dynamics(
+    model, data, q, v, a, frames: Sequence[int], shares: Sequence[float]
+) -> ContactDynamics:
     """Joint torques and contact wrenches of the motion ``(q, v, a)`` of a free-flyer model.
 
     Parameters
@@ -63,13 +64,15 @@ def contact_inverse_dynamics(model, data, q, v, a, frames: Sequence[int],
     if q.shape != (model.nq,) or v.shape != (model.nv,) or a.shape != (model.nv,):
         raise ProblemDefinitionError(
             f"q, v, a must have shapes ({model.nq},), ({model.nv},), ({model.nv},) "
-            f"(got {q.shape}, {v.shape}, {a.shape})")
+            f"(got {q.shape}, {v.shape}, {a.shape})"
+        )
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v)) and np.all(np.isfinite(a))):
         raise ProblemDefinitionError("q, v and a must contain only finite numbers")
     s = np.asarray(shares, dtype=float).reshape(-1)
     if len(frames) == 0 or s.shape != (len(frames),):
         raise ProblemDefinitionError(
-            f"shares must have one entry per contact frame ({len(frames)}) (got {s.shape})")
+            f"shares must have one entry per contact frame ({len(frames)}) (got {s.shape})"
+        )
     if not (np.all(np.isfinite(s)) and np.all(s >= 0) and s.sum() > 0):
         raise ProblemDefinitionError(f"shares must be >= 0 and not all 0 (got {s.tolist()})")
     tau_full = pin.rnea(model, data, q, v, a)
@@ -77,7 +80,7 @@ def contact_inverse_dynamics(model, data, q, v, a, frames: Sequence[int],
     pin.updateFramePlacements(model, data)
     active = [i for i in range(len(frames)) if s[i] > 0]
     J = [pin.getFrameJacobian(model, data, int(frames[i]), pin.LOCAL_WORLD_ALIGNED) for i in active]
-    A = np.hstack([Ji[:, :6].T for Ji in J])            # 6 x 6m: base rows of J'
+    A = np.hstack([Ji[:, :6].T for Ji in J])  # 6 x 6m: base rows of J'
     w = np.concatenate([np.full(6, s[i]) for i in active])
     # min sum_i |f_i|^2 / s_i  s.t.  A f = (M a + h)_base
     f = w * (A.T @ np.linalg.solve((A * w) @ A.T, tau_full[:6]))
@@ -85,9 +88,10 @@ def contact_inverse_dynamics(model, data, q, v, a, frames: Sequence[int],
     gen = tau_full - Jc.T @ f
     wrenches = np.zeros((len(frames), 6))
     for n, i in enumerate(active):
-        wrenches[i] = f[6 * n:6 * n + 6]
-    return ContactDynamics(tau=gen[6:].copy(), wrenches=wrenches,
-                           residual=float(np.linalg.norm(gen[:6])))
+        wrenches[i] = f[6 * n : 6 * n + 6]
+    return ContactDynamics(
+        tau=gen[6:].copy(), wrenches=wrenches, residual=float(np.linalg.norm(gen[:6]))
+    )
 
 
 class TorqueFeedForward:
@@ -113,9 +117,17 @@ class TorqueFeedForward:
     floor_height : [m]
     """
 
-    def __init__(self, model, frames: Sequence[int], joint_v_index: Sequence[int], dt: float,
-                 *, accel_filter: float = 0.02, contact_height: float = 1e-3,
-                 floor_height: float = 0.0) -> None:
+    def __init__(
+        self,
+        model,
+        frames: Sequence[int],
+        joint_v_index: Sequence[int],
+        dt: float,
+        *,
+        accel_filter: float = 0.02,
+        contact_height: float = 1e-3,
+        floor_height: float = 0.0,
+    ) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ProblemDefinitionError(f"dt must be a positive period in seconds (got {dt!r})")
         if not (np.isfinite(accel_filter) and accel_filter >= 0):
@@ -149,7 +161,7 @@ class TorqueFeedForward:
         pos = [self.data.oMf[f].translation for f in self.frames]
         s = np.array([1.0 if p[2] - self.floor_height < self.contact_height else 0.0 for p in pos])
         if s.sum() == 0:
-            s[:] = 1.0          # nothing near the floor: let every frame share
+            s[:] = 1.0  # nothing near the floor: let every frame share
         on = np.flatnonzero(s)
         if len(on) == 2 and zmp is not None and np.all(np.isfinite(zmp)):
             a_, b_ = pos[on[0]][:2], pos[on[1]][:2]
@@ -179,6 +191,7 @@ class TorqueFeedForward:
         else:
             self._a = self._a + self.alpha * (a - self._a)
         self.last_shares = self.shares(q0, zmp)
-        res = contact_inverse_dynamics(self.model, self.data, q0, v0, self._a, self.frames,
-                                       self.last_shares)
+        res = contact_inverse_dynamics(
+            self.model, self.data, q0, v0, self._a, self.frames, self.last_shares
+        )
         return res.tau[self.vidx - 6]

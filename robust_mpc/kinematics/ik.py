@@ -37,8 +37,7 @@ from .tasks import (
     yaw_rotation,
 )
 
-__all__ = ["IKWeights", "IKOptions", "IKTick", "IKTrajectory", "WholeBodyIK",
-           "feet_yaw"]
+__all__ = ["IKWeights", "IKOptions", "IKTick", "IKTrajectory", "WholeBodyIK", "feet_yaw"]
 
 
 @dataclass(frozen=True)
@@ -99,7 +98,8 @@ class IKOptions:
         if int(self.max_iterations) < 1 or int(self.first_iterations) < 1:
             raise ProblemDefinitionError(
                 f"max_iterations and first_iterations must be >= 1 (got "
-                f"{self.max_iterations}, {self.first_iterations})")
+                f"{self.max_iterations}, {self.first_iterations})"
+            )
         if not self.max_step > 0:
             raise ProblemDefinitionError(f"max_step must be > 0 (got {self.max_step!r})")
 
@@ -232,8 +232,17 @@ class WholeBodyIK:
     options : IKOptions
     """
 
-    def __init__(self, model, *, left_sole: str, right_sole: str, torso: str, q_nominal,
-                 weights: IKWeights | None = None, options: IKOptions | None = None) -> None:
+    def __init__(
+        self,
+        model,
+        *,
+        left_sole: str,
+        right_sole: str,
+        torso: str,
+        q_nominal,
+        weights: IKWeights | None = None,
+        options: IKOptions | None = None,
+    ) -> None:
         import casadi as ca
         import pinocchio as pin
 
@@ -242,12 +251,14 @@ class WholeBodyIK:
         self.weights = weights or IKWeights()
         self.options = options or IKOptions()
         if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
-            raise ProblemDefinitionError("model must have a free-flyer first joint "
-                                         "(build it with pin.JointModelFreeFlyer())")
+            raise ProblemDefinitionError(
+                "model must have a free-flyer first joint (build it with pin.JointModelFreeFlyer())"
+            )
         q_nominal = np.asarray(q_nominal, dtype=float)
         if q_nominal.shape != (model.nq,):
             raise ProblemDefinitionError(
-                f"q_nominal must have shape ({model.nq},) (got {q_nominal.shape})")
+                f"q_nominal must have shape ({model.nq},) (got {q_nominal.shape})"
+            )
         self.q_nominal = q_nominal.copy()
         w = self.weights
         self.com_task = ComTask(weight=w.com)
@@ -255,8 +266,13 @@ class WholeBodyIK:
         self.right_task = FramePoseTask(model, right_sole, weight=w.feet)
         self.torso_task = FrameOrientationTask(model, torso, weight=w.torso)
         self.posture_task = PostureTask(model, self.q_nominal, weight=w.posture)
-        self.tasks: tuple[Task, ...] = (self.com_task, self.left_task, self.right_task,
-                                        self.torso_task, self.posture_task)
+        self.tasks: tuple[Task, ...] = (
+            self.com_task,
+            self.left_task,
+            self.right_task,
+            self.torso_task,
+            self.posture_task,
+        )
         # "upright": the nominal torso orientation with its yaw removed
         pin.framesForwardKinematics(model, self.data, self.q_nominal)
         r0 = self.data.oMf[self.torso_task.frame_id].rotation
@@ -283,12 +299,17 @@ class WholeBodyIK:
         elif self.options.solver == "osqp":
             opts.update({"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10}})
         try:
-            self._qp = ca.conic("wbik", self.options.solver,
-                                {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity(0, nv)}, opts)
+            self._qp = ca.conic(
+                "wbik",
+                self.options.solver,
+                {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity(0, nv)},
+                opts,
+            )
         except RuntimeError as err:
             raise ProblemDefinitionError(
                 f"solver must be a CasADi conic plug-in available here (got "
-                f"{self.options.solver!r}): {err}") from err
+                f"{self.options.solver!r}): {err}"
+            ) from err
 
     # ------------------------------------------------------------------ targets
     def set_targets(self, *, com, left, right, torso_yaw: float | None = None) -> None:
@@ -350,16 +371,27 @@ class WholeBodyIK:
         sol = self._qp(h=qp["H"], g=qp["g"], lbx=qp["lbx"], ubx=qp["ubx"])
         stats = self._qp.stats()
         if not stats.get("success", False):
-            raise SolverError(f"IK QP failed ({stats.get('return_status', '?')})",
-                              solver=self.options.solver,
-                              status=str(stats.get("return_status", "")), qp_data=qp)
+            raise SolverError(
+                f"IK QP failed ({stats.get('return_status', '?')})",
+                solver=self.options.solver,
+                status=str(stats.get("return_status", "")),
+                qp_data=qp,
+            )
         dv = np.asarray(sol["x"]).ravel()
         # the QP may end a hair outside a bound: project
         dv = np.clip(dv, qp["lbx"], qp["ubx"])
         return pin.integrate(self.model, np.asarray(q, dtype=float), dv), dv
 
-    def solve(self, q, *, com, left, right, torso_yaw: float | None = None,
-              max_iterations: int | None = None) -> IKTick:
+    def solve(
+        self,
+        q,
+        *,
+        com,
+        left,
+        right,
+        torso_yaw: float | None = None,
+        max_iterations: int | None = None,
+    ) -> IKTick:
         """Iterate from ``q`` towards the targets; errors measured at the result."""
         t0 = time.perf_counter()
         self.set_targets(com=com, left=left, right=right, torso_yaw=torso_yaw)
@@ -376,9 +408,11 @@ class WholeBodyIK:
         d = self.data
         qj = q[self._iq]
         m = self.options.limit_margin
-        hits = tuple(nm for nm, x, lo, hi in zip(self.bounded_joints, qj, self.lower,
-                                                 self.upper, strict=True)
-                     if x <= lo + m or x >= hi - m)
+        hits = tuple(
+            nm
+            for nm, x, lo, hi in zip(self.bounded_joints, qj, self.lower, self.upper, strict=True)
+            if x <= lo + m or x >= hi - m
+        )
         return IKTick(
             q=q,
             com_error=float(np.linalg.norm(self.com_task.residual(self.model, d))),
@@ -404,7 +438,8 @@ class WholeBodyIK:
             return a
         raise ProblemDefinitionError(
             f"{name} must have shape ({n}, 3) (positions, flat soles) or ({n}, 4, 4) "
-            f"(poses) to match times (got {a.shape})")
+            f"(poses) to match times (got {a.shape})"
+        )
 
     def track(self, times, com, left, right, *, torso_yaw=None, q0=None) -> IKTrajectory:
         """Joint trajectory following COM and sole trajectories.
@@ -429,26 +464,28 @@ class WholeBodyIK:
         """
         times = np.asarray(times, dtype=float)
         if times.ndim != 1 or len(times) < 1:
-            raise ProblemDefinitionError(f"times must be a 1-D array of length >= 1 "
-                                         f"(got shape {times.shape})")
+            raise ProblemDefinitionError(
+                f"times must be a 1-D array of length >= 1 (got shape {times.shape})"
+            )
         n = len(times)
         if n > 1 and not np.all(np.diff(times) > 0):
             raise ProblemDefinitionError("times must be strictly increasing")
         com = np.asarray(com, dtype=float)
         if com.shape != (n, 3):
             raise ProblemDefinitionError(
-                f"com must have shape ({n}, 3) to match times (got {com.shape})")
+                f"com must have shape ({n}, 3) to match times (got {com.shape})"
+            )
         lp = self._poses("left", left, n)
         rp = self._poses("right", right, n)
         if torso_yaw is not None:
             torso_yaw = np.asarray(torso_yaw, dtype=float)
             if torso_yaw.shape != (n,):
                 raise ProblemDefinitionError(
-                    f"torso_yaw must have shape ({n},) to match times (got {torso_yaw.shape})")
+                    f"torso_yaw must have shape ({n},) to match times (got {torso_yaw.shape})"
+                )
         q = self.q_nominal.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
         if q.shape != (self.model.nq,):
-            raise ProblemDefinitionError(
-                f"q0 must have shape ({self.model.nq},) (got {q.shape})")
+            raise ProblemDefinitionError(f"q0 must have shape ({self.model.nq},) (got {q.shape})")
         nb = len(self.bounded_joints)
         out_q = np.empty((n, self.model.nq))
         errs = np.empty((n, 6))
@@ -457,22 +494,42 @@ class WholeBodyIK:
         at_limit = np.zeros((n, nb), dtype=bool)
         index = {nm: k for k, nm in enumerate(self.bounded_joints)}
         for k in range(n):
-            tick = self.solve(q, com=com[k], left=lp[k], right=rp[k],
-                              torso_yaw=None if torso_yaw is None else torso_yaw[k],
-                              max_iterations=self.options.first_iterations if k == 0 else None)
+            tick = self.solve(
+                q,
+                com=com[k],
+                left=lp[k],
+                right=rp[k],
+                torso_yaw=None if torso_yaw is None else torso_yaw[k],
+                max_iterations=self.options.first_iterations if k == 0 else None,
+            )
             q = tick.q
             out_q[k] = q
-            errs[k] = (tick.com_error, tick.left_error, tick.right_error,
-                       tick.left_rotation_error, tick.right_rotation_error, tick.torso_error)
+            errs[k] = (
+                tick.com_error,
+                tick.left_error,
+                tick.right_error,
+                tick.left_rotation_error,
+                tick.right_rotation_error,
+                tick.torso_error,
+            )
             iters[k] = tick.iterations
             secs[k] = tick.seconds
             for nm in tick.limits_hit:
                 at_limit[k, index[nm]] = True
         return IKTrajectory(
-            times=_ro(times), q=_ro(out_q), com_error=_ro(errs[:, 0]),
-            left_error=_ro(errs[:, 1]), right_error=_ro(errs[:, 2]),
-            left_rotation_error=_ro(errs[:, 3]), right_rotation_error=_ro(errs[:, 4]),
-            torso_error=_ro(errs[:, 5]), iterations=_ro(iters, int), seconds=_ro(secs),
-            at_limit=_ro(at_limit, bool), bounded_joints=self.bounded_joints,
-            lower=_ro(self.lower), upper=_ro(self.upper), q_index=_ro(self._iq, int),
+            times=_ro(times),
+            q=_ro(out_q),
+            com_error=_ro(errs[:, 0]),
+            left_error=_ro(errs[:, 1]),
+            right_error=_ro(errs[:, 2]),
+            left_rotation_error=_ro(errs[:, 3]),
+            right_rotation_error=_ro(errs[:, 4]),
+            torso_error=_ro(errs[:, 5]),
+            iterations=_ro(iters, int),
+            seconds=_ro(secs),
+            at_limit=_ro(at_limit, bool),
+            bounded_joints=self.bounded_joints,
+            lower=_ro(self.lower),
+            upper=_ro(self.upper),
+            q_index=_ro(self._iq, int),
         )

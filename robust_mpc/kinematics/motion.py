@@ -29,8 +29,9 @@ FORMAT_VERSION = 1
 
 def _ro(a, shape_name: str, shape: tuple, dtype=float) -> np.ndarray:
     arr = np.array(a, dtype=dtype)
-    if arr.ndim != len(shape) or any(s is not None and s != d
-                                     for s, d in zip(shape, arr.shape, strict=False)):
+    if arr.ndim != len(shape) or any(
+        s is not None and s != d for s, d in zip(shape, arr.shape, strict=False)
+    ):
         expect = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
         raise ProblemDefinitionError(f"{shape_name} must have shape {expect} (got {arr.shape})")
     arr.setflags(write=False)
@@ -51,8 +52,9 @@ class SupportPolygon:
     def __post_init__(self) -> None:
         object.__setattr__(self, "vertices", _ro(self.vertices, "polygon vertices", (None, 2)))
         if not self.t_end >= self.t_start:
-            raise ProblemDefinitionError(f"polygon t_end must be >= t_start (got "
-                                         f"{self.t_start}, {self.t_end})")
+            raise ProblemDefinitionError(
+                f"polygon t_end must be >= t_start (got {self.t_start}, {self.t_end})"
+            )
 
 
 @dataclass(frozen=True)
@@ -128,10 +130,8 @@ class Motion:
         if self.footsteps is not None:
             steps = _ro(self.footsteps, "footsteps", (None, 3))
             object.__setattr__(self, "footsteps", steps)
-            sides = (np.ones(len(steps)) if self.footstep_sides is None
-                     else self.footstep_sides)
-            object.__setattr__(self, "footstep_sides",
-                               _ro(sides, "footstep_sides", (len(steps),)))
+            sides = np.ones(len(steps)) if self.footstep_sides is None else self.footstep_sides
+            object.__setattr__(self, "footstep_sides", _ro(sides, "footstep_sides", (len(steps),)))
         object.__setattr__(self, "support_polygons", tuple(self.support_polygons))
         bodies = []
         for b in self.bodies:
@@ -180,8 +180,9 @@ class Motion:
             verts = np.full((len(self.support_polygons), k, 2), np.nan)
             for i, p in enumerate(self.support_polygons):
                 verts[i, : len(p.vertices)] = p.vertices
-            arrays["polygon_times"] = np.array([[p.t_start, p.t_end]
-                                                for p in self.support_polygons])
+            arrays["polygon_times"] = np.array(
+                [[p.t_start, p.t_end] for p in self.support_polygons]
+            )
             arrays["polygon_vertices"] = verts
         for i, b in enumerate(self.bodies):
             arrays[f"body{i}_name"] = np.array(b.name)
@@ -209,29 +210,40 @@ class Motion:
                 f = {k: z[k] for k in z.files}
         except (OSError, ValueError, zipfile.BadZipFile) as err:
             raise ProblemDefinitionError(
-                f"motion file {str(path)!r} must be a .npz archive written by Motion.save "
-                f"({err})") from err
+                f"motion file {str(path)!r} must be a .npz archive written by Motion.save ({err})"
+            ) from err
         missing = [k for k in ("robot", "times", "q") if k not in f]
         if missing:
             raise ProblemDefinitionError(
-                f"motion file {str(path)!r} must contain robot, times and q (missing "
-                f"{missing})")
+                f"motion file {str(path)!r} must contain robot, times and q (missing {missing})"
+            )
         polygons = ()
         if "polygon_times" in f:
             polygons = tuple(
                 SupportPolygon(float(t[0]), float(t[1]), v[~np.isnan(v).any(axis=1)])
-                for t, v in zip(f["polygon_times"], f["polygon_vertices"], strict=False))
+                for t, v in zip(f["polygon_times"], f["polygon_vertices"], strict=False)
+            )
         bodies = []
         i = 0
         while f"body{i}_name" in f:
-            bodies.append(ExtraBody(str(f[f"body{i}_name"]), f[f"body{i}_positions"],
-                                    float(f[f"body{i}_radius"]),
-                                    tuple(float(c) for c in f[f"body{i}_color"])))
+            bodies.append(
+                ExtraBody(
+                    str(f[f"body{i}_name"]),
+                    f[f"body{i}_positions"],
+                    float(f[f"body{i}_radius"]),
+                    tuple(float(c) for c in f[f"body{i}_color"]),
+                )
+            )
             i += 1
         return cls(
-            robot=str(f["robot"]), times=f["times"], q=f["q"], com=f.get("com"),
-            zmp=f.get("zmp"), footsteps=f.get("footsteps"),
-            footstep_sides=f.get("footstep_sides"), support_polygons=polygons,
+            robot=str(f["robot"]),
+            times=f["times"],
+            q=f["q"],
+            com=f.get("com"),
+            zmp=f.get("zmp"),
+            footsteps=f.get("footsteps"),
+            footstep_sides=f.get("footstep_sides"),
+            support_polygons=polygons,
             bodies=tuple(bodies),
             foot_size=tuple(f["foot_size"]) if "foot_size" in f else None,
             foot_center=tuple(f["foot_center"]) if "foot_center" in f else (0.0, 0.0),

@@ -119,7 +119,8 @@ def scripted_walk(
         raise ProblemDefinitionError(f"double_support must be in (0, 1) (got {double_support})")
     if not dt > 0 or not step_time > 10 * dt:
         raise ProblemDefinitionError(
-            f"dt must be > 0 and step_time > 10 dt (got dt={dt}, step_time={step_time})")
+            f"dt must be > 0 and step_time > 10 dt (got dt={dt}, step_time={step_time})"
+        )
     half = 0.5 * foot_spacing
     t_ss = (1.0 - double_support) * step_time
     t_ds = double_support * step_time
@@ -195,8 +196,10 @@ def scripted_walk(
         return out
 
     # support polygons
-    corners = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]) * [
-        foot_length, foot_width] + fc
+    corners = (
+        np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]) * [foot_length, foot_width]
+        + fc
+    )
     polys = []
     cur = {+1: holds[0][1].copy(), -1: holds[1][1].copy()}
     for t0, t1, kind, d in phases:
@@ -205,8 +208,11 @@ def scripted_walk(
             polys.append(SupportPolygon(t0, t1, corners + stance_xy))
             cur[side] = target.copy()
         else:
-            polys.append(SupportPolygon(t0, t1, convex_hull(
-                np.vstack([corners + cur[+1], corners + cur[-1]]))))
+            polys.append(
+                SupportPolygon(
+                    t0, t1, convex_hull(np.vstack([corners + cur[+1], corners + cur[-1]]))
+                )
+            )
     steps_arr = np.array([[p[0], p[1], 0.0] for _, p in holds])
     sides = np.array([s for s, _ in holds], dtype=float)
     arrays = [times, com, poses(pos[+1]), poses(pos[-1]), zmp, steps_arr, sides]

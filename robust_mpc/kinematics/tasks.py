@@ -115,8 +115,9 @@ class FramePoseTask(Task):
 
         t = np.asarray(target, dtype=float)
         if t.shape != (4, 4):
-            raise ProblemDefinitionError(f"{self.name} target must be a 4x4 homogeneous matrix "
-                                         f"(got shape {t.shape})")
+            raise ProblemDefinitionError(
+                f"{self.name} target must be a 4x4 homogeneous matrix (got shape {t.shape})"
+            )
         self.target = pin.SE3(t)
         self._target_inv = self.target.inverse()
 
@@ -136,8 +137,7 @@ class FramePoseTask(Task):
 
     def position_error(self, data) -> float:
         """Distance between the frame and its target [m]."""
-        return float(np.linalg.norm(data.oMf[self.frame_id].translation
-                                    - self.target.translation))
+        return float(np.linalg.norm(data.oMf[self.frame_id].translation - self.target.translation))
 
     def rotation_error(self, data) -> float:
         """Angle between the frame and its target orientation [rad]."""
@@ -162,8 +162,9 @@ class FrameOrientationTask(Task):
     def set_target(self, target) -> None:
         t = np.asarray(target, dtype=float)
         if t.shape != (3, 3):
-            raise ProblemDefinitionError(f"{self.name} target must be a 3x3 rotation "
-                                         f"(got shape {t.shape})")
+            raise ProblemDefinitionError(
+                f"{self.name} target must be a 3x3 rotation (got shape {t.shape})"
+            )
         self.target = t
 
     def residual(self, model, data) -> np.ndarray:
@@ -196,7 +197,8 @@ class PostureTask(Task):
         q_ref = np.asarray(q_ref, dtype=float)
         if q_ref.shape != (model.nq,):
             raise ProblemDefinitionError(
-                f"posture q_ref must have shape ({model.nq},) (got {q_ref.shape})")
+                f"posture q_ref must have shape ({model.nq},) (got {q_ref.shape})"
+            )
         self.q_ref = q_ref
         self.dim = model.nv - 6
         self._jac = np.hstack([np.zeros((self.dim, 6)), np.eye(self.dim)])

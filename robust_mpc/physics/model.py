@@ -31,8 +31,14 @@ import numpy as np
 
 from ..exceptions import ProblemDefinitionError
 
-__all__ = ["ContactParameters", "ServoGains", "ProjectileSpec", "PhysicsModel", "build_model",
-           "PARK_POSITION"]
+__all__ = [
+    "ContactParameters",
+    "ServoGains",
+    "ProjectileSpec",
+    "PhysicsModel",
+    "build_model",
+    "PARK_POSITION",
+]
 
 #: where the projectile rests before it is launched (world frame) [m]
 PARK_POSITION = (-3.0, 3.0)
@@ -73,7 +79,9 @@ class ContactParameters:
         if self.condim not in (1, 3, 4, 6):
             raise ProblemDefinitionError(f"condim must be 1, 3, 4 or 6 (got {self.condim!r})")
         if self.cone not in ("pyramidal", "elliptic"):
-            raise ProblemDefinitionError(f"cone must be 'pyramidal' or 'elliptic' (got {self.cone!r})")
+            raise ProblemDefinitionError(
+                f"cone must be 'pyramidal' or 'elliptic' (got {self.cone!r})"
+            )
 
 
 @dataclass(frozen=True)
@@ -136,7 +144,8 @@ class ProjectileSpec:
     def __post_init__(self) -> None:
         if not self.mass > 0 or not self.radius > 0:
             raise ProblemDefinitionError(
-                f"projectile mass and radius must be > 0 (got {self.mass!r}, {self.radius!r})")
+                f"projectile mass and radius must be > 0 (got {self.mass!r}, {self.radius!r})"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,8 +212,10 @@ class PhysicsModel:
         try:
             return np.array([lookup[n] for n in names], dtype=int)
         except KeyError as err:
-            raise ProblemDefinitionError(f"joint {err.args[0]!r} is not an actuated joint of the "
-                                         f"physics model ({list(self.joint_names)})") from None
+            raise ProblemDefinitionError(
+                f"joint {err.args[0]!r} is not an actuated joint of the "
+                f"physics model ({list(self.joint_names)})"
+            ) from None
 
 
 def _subtree(model, root: int) -> np.ndarray:
@@ -215,10 +226,18 @@ def _subtree(model, root: int) -> np.ndarray:
     return np.array(out, dtype=int)
 
 
-def build_model(urdf: str, *, base_body: str, foot_bodies: Sequence[str],
-                timestep: float = 0.001, contact: ContactParameters | None = None,
-                servos: ServoGains | None = None, projectile: ProjectileSpec | None = None,
-                integrator: str = "implicitfast", floor_size: float = 20.0) -> PhysicsModel:
+def build_model(
+    urdf: str,
+    *,
+    base_body: str,
+    foot_bodies: Sequence[str],
+    timestep: float = 0.001,
+    contact: ContactParameters | None = None,
+    servos: ServoGains | None = None,
+    projectile: ProjectileSpec | None = None,
+    integrator: str = "implicitfast",
+    floor_size: float = 20.0,
+) -> PhysicsModel:
     """Compile a URDF (with a floating joint) into a MuJoCo model for walking.
 
     Parameters
@@ -253,30 +272,40 @@ def build_model(urdf: str, *, base_body: str, foot_bodies: Sequence[str],
     marker = text.find(">", text.find("<robot"))
     if marker < 0:
         raise ProblemDefinitionError("urdf must contain a <robot> element")
-    ext = ('<mujoco><compiler discardvisual="true" fusestatic="false" '
-           'balanceinertia="true" strippath="false"/></mujoco>')
-    text = text[:marker + 1] + ext + text[marker + 1:]
+    ext = (
+        '<mujoco><compiler discardvisual="true" fusestatic="false" '
+        'balanceinertia="true" strippath="false"/></mujoco>'
+    )
+    text = text[: marker + 1] + ext + text[marker + 1 :]
     try:
         spec = mujoco.MjSpec.from_string(text)
     except ValueError as err:
         raise ProblemDefinitionError(f"MuJoCo cannot parse the URDF: {err}") from err
 
     spec.option.timestep = float(timestep)
-    spec.option.integrator = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
-                              "rk4": mujoco.mjtIntegrator.mjINT_RK4,
-                              "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-                              "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}[integrator.lower()]
-    spec.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if contact.cone == "elliptic"
-                        else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    spec.option.integrator = {
+        "euler": mujoco.mjtIntegrator.mjINT_EULER,
+        "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+        "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+        "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    }[integrator.lower()]
+    spec.option.cone = (
+        mujoco.mjtCone.mjCONE_ELLIPTIC
+        if contact.cone == "elliptic"
+        else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    )
 
     names = {b.name for b in spec.bodies}
     for nm in (base_body, *foot_bodies):
         if nm not in names:
-            raise ProblemDefinitionError(f"body {nm!r} is not in the URDF (bodies: {sorted(names)})")
+            raise ProblemDefinitionError(
+                f"body {nm!r} is not in the URDF (bodies: {sorted(names)})"
+            )
     base = spec.body(base_body)
     if not any(j.type == mujoco.mjtJoint.mjJNT_FREE for j in base.joints):
         raise ProblemDefinitionError(
-            f"{base_body!r} has no floating joint: build the URDF with a floating base")
+            f"{base_body!r} has no floating joint: build the URDF with a floating base"
+        )
 
     # robot geoms: collide with the floor and the projectile only
     for g in spec.geoms:
@@ -316,7 +345,11 @@ def build_model(urdf: str, *, base_body: str, foot_bodies: Sequence[str],
         kp, kd = servos.gains_for(j.name)
         lim = servos.effort
         if lim is None:
-            lim = float(j.actfrcrange[1]) if j.actfrclimited == mujoco.mjtLimited.mjLIMITED_TRUE else None
+            lim = (
+                float(j.actfrcrange[1])
+                if j.actfrclimited == mujoco.mjtLimited.mjLIMITED_TRUE
+                else None
+            )
         for kind, gain in (("pos", kp), ("vel", kd)):
             a = spec.add_actuator()
             a.name = f"{j.name}_{kind}"
@@ -369,7 +402,9 @@ def build_model(urdf: str, *, base_body: str, foot_bodies: Sequence[str],
     foot_geoms = frozenset(g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in foot_set)
     robot_geoms = frozenset(g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in robot_set)
     if not foot_geoms:
-        raise ProblemDefinitionError(f"the foot bodies {list(foot_bodies)} have no collision geometry")
+        raise ProblemDefinitionError(
+            f"the foot bodies {list(foot_bodies)} have no collision geometry"
+        )
     floor_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     pbody = pq = pd = None
     if projectile is not None:
@@ -378,13 +413,27 @@ def build_model(urdf: str, *, base_body: str, foot_bodies: Sequence[str],
         pq, pd = int(model.jnt_qposadr[pj]), int(model.jnt_dofadr[pj])
     gains = np.array([servos.gains_for(n) for n in jnames], dtype=float).reshape(-1, 2)
     return PhysicsModel(
-        model=model, joint_names=tuple(jnames),
+        model=model,
+        joint_names=tuple(jnames),
         qpos_adr=np.array([model.jnt_qposadr[j] for j in jid], dtype=int),
         dof_adr=np.array([model.jnt_dofadr[j] for j in jid], dtype=int),
-        position_actuators=np.array(pos_act, dtype=int), velocity_actuators=np.array(vel_act, dtype=int),
-        kp=gains[:, 0].copy(), kd=gains[:, 1].copy(), base_body=base_id,
-        base_qpos_adr=int(model.jnt_qposadr[base_j]), base_dof_adr=int(model.jnt_dofadr[base_j]),
-        robot_bodies=bodies, foot_bodies=feet, foot_geoms=foot_geoms, robot_geoms=robot_geoms,
-        floor_geom=floor_id, projectile_body=pbody, projectile_qpos_adr=pq, projectile_dof_adr=pd,
-        contact=contact, servos=servos, projectile=projectile, xml=xml,
+        position_actuators=np.array(pos_act, dtype=int),
+        velocity_actuators=np.array(vel_act, dtype=int),
+        kp=gains[:, 0].copy(),
+        kd=gains[:, 1].copy(),
+        base_body=base_id,
+        base_qpos_adr=int(model.jnt_qposadr[base_j]),
+        base_dof_adr=int(model.jnt_dofadr[base_j]),
+        robot_bodies=bodies,
+        foot_bodies=feet,
+        foot_geoms=foot_geoms,
+        robot_geoms=robot_geoms,
+        floor_geom=floor_id,
+        projectile_body=pbody,
+        projectile_qpos_adr=pq,
+        projectile_dof_adr=pd,
+        contact=contact,
+        servos=servos,
+        projectile=projectile,
+        xml=xml,
     )

@@ -85,8 +85,9 @@ class ProjectileHit:
     geom: int
 
 
-def aim_projectile(target, *, speed: float, direction=(1.0, 0.0), flight_time: float,
-                   gravity: float = 9.81) -> tuple[np.ndarray, np.ndarray]:
+def aim_projectile(
+    target, *, speed: float, direction=(1.0, 0.0), flight_time: float, gravity: float = 9.81
+) -> tuple[np.ndarray, np.ndarray]:
     """Start position and velocity of a ball reaching ``target`` after ``flight_time``.
 
     The ball moves horizontally along ``direction`` at ``speed`` [m/s]; its vertical launch
@@ -165,11 +166,12 @@ class Simulator:
         q = np.asarray(joints, dtype=float).reshape(-1)
         if q.size != len(p.joint_names):
             raise ProblemDefinitionError(
-                f"joints must have {len(p.joint_names)} entries (got {q.size})")
+                f"joints must have {len(p.joint_names)} entries (got {q.size})"
+            )
         a = p.base_qpos_adr
-        self.data.qpos[a:a + 3] = np.asarray(base_position, dtype=float)
+        self.data.qpos[a : a + 3] = np.asarray(base_position, dtype=float)
         quat = np.asarray(base_quaternion_wxyz, dtype=float)
-        self.data.qpos[a + 3:a + 7] = quat / np.linalg.norm(quat)
+        self.data.qpos[a + 3 : a + 7] = quat / np.linalg.norm(quat)
         self.data.qpos[p.qpos_adr] = q
         self.data.qvel[:] = 0.0
         self.park_projectile()
@@ -193,7 +195,7 @@ class Simulator:
     def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """``(position (3,), quaternion w x y z (4,))`` of the base."""
         a = self.physics.base_qpos_adr
-        return self.data.qpos[a:a + 3].copy(), self.data.qpos[a + 3:a + 7].copy()
+        return self.data.qpos[a : a + 3].copy(), self.data.qpos[a + 3 : a + 7].copy()
 
     # ------------------------------------------------------------------ servos
     def set_targets(self, q_target, qd_target=None, torque=None) -> None:
@@ -211,7 +213,8 @@ class Simulator:
             tau = np.asarray(torque, dtype=float).reshape(-1)
             if tau.size != n or not np.all(np.isfinite(tau)):
                 raise ProblemDefinitionError(
-                    f"torque must have {n} finite entries (got shape {np.shape(torque)})")
+                    f"torque must have {n} finite entries (got shape {np.shape(torque)})"
+                )
             kp = self.physics.kp
             if np.any(kp <= 0):
                 raise ProblemDefinitionError("a torque feed-forward needs kp > 0 on every servo")
@@ -225,7 +228,9 @@ class Simulator:
 
     def _apply_ctrl(self, s: float) -> None:
         p = self.physics
-        self.data.ctrl[p.position_actuators] = self._q_target_prev + s * (self._q_target - self._q_target_prev)
+        self.data.ctrl[p.position_actuators] = self._q_target_prev + s * (
+            self._q_target - self._q_target_prev
+        )
         self.data.ctrl[p.velocity_actuators] = self._qd_target
 
     # ------------------------------------------------------------------ stepping
@@ -245,7 +250,7 @@ class Simulator:
                     self._force_body = None
             if pb is not None and self._proj_launched and self._hit is None:
                 a = self.physics.projectile_dof_adr
-                self._proj_prev_vel = d.qvel[a:a + 3].copy()
+                self._proj_prev_vel = d.qvel[a : a + 3].copy()
                 self._proj_prev_pos = d.xpos[pb].copy()
                 self._proj_prev_t = float(d.time)
             mj.mj_step(m, d)
@@ -264,9 +269,14 @@ class Simulator:
                 if self._robot_geoms[other]:
                     v = self._proj_prev_vel
                     mass = float(self.physics.projectile.mass)  # type: ignore[union-attr]
-                    self._hit = ProjectileHit(t=self._proj_prev_t, velocity=v.copy(),
-                                              speed=float(np.linalg.norm(v)), momentum=mass * v,
-                                              position=self._proj_prev_pos, geom=other)
+                    self._hit = ProjectileHit(
+                        t=self._proj_prev_t,
+                        velocity=v.copy(),
+                        speed=float(np.linalg.norm(v)),
+                        momentum=mass * v,
+                        position=self._proj_prev_pos,
+                        geom=other,
+                    )
                     return
 
     # ------------------------------------------------------------------ measurements
@@ -308,13 +318,19 @@ class Simulator:
                 feet[k] += fn
         cop = mom / fz_sum if fz_sum > 0 else np.full(2, np.nan)
         a = p.base_qpos_adr
-        w, x, y, z = d.qpos[a + 3:a + 7]
+        w, x, y, z = d.qpos[a + 3 : a + 7]
         cos_tilt = 1.0 - 2.0 * (x * x + y * y)
-        return Measurement(t=float(d.time), com=com, com_velocity=vel, cop=cop,
-                           normal_force=fz_sum, foot_forces=feet,
-                           base_height=float(d.qpos[a + 2]),
-                           base_tilt=float(math.acos(max(-1.0, min(1.0, cos_tilt)))),
-                           other_contact=other)
+        return Measurement(
+            t=float(d.time),
+            com=com,
+            com_velocity=vel,
+            cop=cop,
+            normal_force=fz_sum,
+            foot_forces=feet,
+            base_height=float(d.qpos[a + 2]),
+            base_tilt=float(math.acos(max(-1.0, min(1.0, cos_tilt)))),
+            other_contact=other,
+        )
 
     def robot_momentum(self) -> np.ndarray:
         """Linear momentum of the robot (without the projectile) [N s]."""
@@ -343,8 +359,8 @@ class Simulator:
             return
         a, v = p.projectile_qpos_adr, p.projectile_dof_adr
         r = p.projectile.radius  # type: ignore[union-attr]
-        self.data.qpos[a:a + 7] = [PARK_POSITION[0], PARK_POSITION[1], r, 1, 0, 0, 0]
-        self.data.qvel[v:v + 6] = 0.0
+        self.data.qpos[a : a + 7] = [PARK_POSITION[0], PARK_POSITION[1], r, 1, 0, 0, 0]
+        self.data.qvel[v : v + 6] = 0.0
         self._proj_launched = False
         self._hit = None
 
@@ -352,13 +368,14 @@ class Simulator:
         """Place the projectile at ``position`` with linear ``velocity`` (no spin)."""
         p = self.physics
         if p.projectile_body is None:
-            raise ProblemDefinitionError("the physics model has no projectile "
-                                         "(build it with projectile=ProjectileSpec())")
+            raise ProblemDefinitionError(
+                "the physics model has no projectile (build it with projectile=ProjectileSpec())"
+            )
         a, v = p.projectile_qpos_adr, p.projectile_dof_adr
-        self.data.qpos[a:a + 3] = np.asarray(position, dtype=float)
-        self.data.qpos[a + 3:a + 7] = [1, 0, 0, 0]
-        self.data.qvel[v:v + 3] = np.asarray(velocity, dtype=float)
-        self.data.qvel[v + 3:v + 6] = 0.0
+        self.data.qpos[a : a + 3] = np.asarray(position, dtype=float)
+        self.data.qpos[a + 3 : a + 7] = [1, 0, 0, 0]
+        self.data.qvel[v : v + 3] = np.asarray(velocity, dtype=float)
+        self.data.qvel[v + 3 : v + 6] = 0.0
         self._proj_launched = True
         self._hit = None
         self._proj_prev_vel = np.asarray(velocity, dtype=float).copy()
@@ -381,7 +398,7 @@ class Simulator:
         if p.projectile_body is None:
             return None
         a = p.projectile_dof_adr
-        return self.data.qvel[a:a + 3].copy()
+        return self.data.qvel[a : a + 3].copy()
 
     def apply_impulse(self, body: str, impulse, *, duration: float = 0.01) -> None:
         """Apply ``impulse`` (3,) [N s] to a body's COM as a constant force over ``duration``."""

@@ -63,16 +63,32 @@ def plot_gait_top_view(
     fig, ax = _axes(ax, (10.0, 4.0))
     for i, f in enumerate(plan.footsteps):
         corners = sole_corners(f.x, f.y, f.yaw, plan.sole)
-        ax.add_patch(Polygon(corners, closed=True, fill=False, lw=1.2, ec=_FOOT_COLOURS[f.side],
-                             label=f"{f.side.value} sole" if i < 2 else None))
+        ax.add_patch(
+            Polygon(
+                corners,
+                closed=True,
+                fill=False,
+                lw=1.2,
+                ec=_FOOT_COLOURS[f.side],
+                label=f"{f.side.value} sole" if i < 2 else None,
+            )
+        )
         ax.plot(f.x, f.y, "+", color=_FOOT_COLOURS[f.side], ms=6)
     if show_support:
         first = True
         for ph in plan.phases:
             if ph.kind is SupportKind.DOUBLE and ph.label in ("double", "start", "stop"):
                 poly = plan.support_polygon(0.5 * (ph.t_start + ph.t_end))
-                ax.add_patch(Polygon(poly, closed=True, alpha=0.12, fc="tab:green", ec="none",
-                                     label="double-support polygon" if first else None))
+                ax.add_patch(
+                    Polygon(
+                        poly,
+                        closed=True,
+                        alpha=0.12,
+                        fc="tab:green",
+                        ec="none",
+                        label="double-support polygon" if first else None,
+                    )
+                )
                 first = False
     ref = plan.sample(Ts).zmp_reference
     ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1.0, label="ZMP reference")

@@ -11,8 +11,13 @@ from ..kinematics.ik import IKTrajectory
 __all__ = ["plot_joint_trajectories", "plot_ik_errors"]
 
 
-def plot_joint_trajectories(traj: IKTrajectory, *, joints: tuple[str, ...] | None = None,
-                            ncols: int = 4, degrees: bool = True):
+def plot_joint_trajectories(
+    traj: IKTrajectory,
+    *,
+    joints: tuple[str, ...] | None = None,
+    ncols: int = 4,
+    degrees: bool = True,
+):
     """One panel per bounded joint: angle over time with its limits (dashed).
 
     Parameters
@@ -34,8 +39,9 @@ def plot_joint_trajectories(traj: IKTrajectory, *, joints: tuple[str, ...] | Non
     names = list(traj.bounded_joints if joints is None else joints)
     col = {n: k for k, n in enumerate(traj.bounded_joints)}
     nrows = max(1, math.ceil(len(names) / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 2.0 * nrows), sharex=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(3.2 * ncols, 2.0 * nrows), sharex=True, squeeze=False
+    )
     k_unit = 180.0 / np.pi if degrees else 1.0
     unit = "deg" if degrees else "rad"
     for ax, name in zip(axes.flat, names, strict=False):
@@ -49,7 +55,7 @@ def plot_joint_trajectories(traj: IKTrajectory, *, joints: tuple[str, ...] | Non
             ax.plot(traj.times[hit], q[hit], "r.", ms=3)
         ax.set_title(name, fontsize=8)
         ax.tick_params(labelsize=7)
-    for ax in list(axes.flat)[len(names):]:
+    for ax in list(axes.flat)[len(names) :]:
         ax.set_visible(False)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]", fontsize=8)
@@ -69,13 +75,19 @@ def plot_ik_errors(traj: IKTrajectory):
 
     fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
     floor = 1e-12
-    for label, e in (("COM", traj.com_error), ("left sole", traj.left_error),
-                     ("right sole", traj.right_error)):
+    for label, e in (
+        ("COM", traj.com_error),
+        ("left sole", traj.left_error),
+        ("right sole", traj.right_error),
+    ):
         ax1.semilogy(traj.times, np.maximum(e * 1e3, floor), label=label, lw=1)
     ax1.set_ylabel("position error [mm]")
     ax1.legend(fontsize=8)
-    for label, e in (("left sole", traj.left_rotation_error),
-                     ("right sole", traj.right_rotation_error), ("torso", traj.torso_error)):
+    for label, e in (
+        ("left sole", traj.left_rotation_error),
+        ("right sole", traj.right_rotation_error),
+        ("torso", traj.torso_error),
+    ):
         ax2.semilogy(traj.times, np.maximum(e, floor), label=label, lw=1)
     ax2.set_ylabel("orientation error [rad]")
     ax2.legend(fontsize=8)
@@ -86,8 +98,10 @@ def plot_ik_errors(traj: IKTrajectory):
     ax3b.set_ylabel("iterations", color="tab:gray")
     ax3.set_xlabel("time [s]")
     s = traj.summary()
-    ax1.set_title(f"worst COM {1e3 * s['worst_com_error_m']:.2e} mm, worst foot "
-                  f"{1e3 * s['worst_foot_error_m']:.2e} mm, {s['mean_tick_ms']:.2f} ms/tick",
-                  fontsize=9)
+    ax1.set_title(
+        f"worst COM {1e3 * s['worst_com_error_m']:.2e} mm, worst foot "
+        f"{1e3 * s['worst_foot_error_m']:.2e} mm, {s['mean_tick_ms']:.2f} ms/tick",
+        fontsize=9,
+    )
     fig.tight_layout()
     return fig

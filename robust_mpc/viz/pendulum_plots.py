@@ -94,12 +94,20 @@ def plot_singular_values(
     for name, S in (sets or {}).items():
         S = np.atleast_2d(S)
         for i, row in enumerate(S):
-            ax.semilogy(np.arange(1, row.size + 1), row, color="grey", lw=0.7, alpha=0.6,
-                        label=name if i == 0 else None)
+            ax.semilogy(
+                np.arange(1, row.size + 1),
+                row,
+                color="grey",
+                lw=0.7,
+                alpha=0.6,
+                label=name if i == 0 else None,
+            )
     markers = "osD^v"
     for i, (name, s) in enumerate(curves.items()):
         s = np.asarray(s, dtype=float)
-        ax.semilogy(np.arange(1, s.size + 1), s, marker=markers[i % len(markers)], lw=1.4, label=name)
+        ax.semilogy(
+            np.arange(1, s.size + 1), s, marker=markers[i % len(markers)], lw=1.4, label=name
+        )
     ax.set_xlabel("index i")
     ax.set_ylabel("singular value sigma_i")
     ax.grid(True, which="both", alpha=0.3)

@@ -111,19 +111,21 @@ def _pack(cmd: Command) -> bytes:
     return umsgpack.packb(cmd)
 
 
-def html_document(commands: list[Command], *, title: str = "robust-mpc replay",
-                  camera_target=None) -> str:
+def html_document(
+    commands: list[Command], *, title: str = "robust-mpc replay", camera_target=None
+) -> str:
     """A standalone HTML page running ``commands`` in Meshcat's viewer (no network).
 
     ``camera_target`` (3,) [m, world] is the point the orbit controls look at.
     """
     viewer = viewer_script().replace("</script", "<\\/script")
-    encoded = ",\n".join('"' + base64.b64encode(_pack(c)).decode("ascii") + '"'
-                         for c in commands)
-    target = ("null" if camera_target is None
-              else "[" + ", ".join(f"{float(x):.6g}" for x in camera_target) + "]")
-    return _PAGE.format(title=html.escape(title), viewer=viewer, commands=encoded,
-                        target=target)
+    encoded = ",\n".join('"' + base64.b64encode(_pack(c)).decode("ascii") + '"' for c in commands)
+    target = (
+        "null"
+        if camera_target is None
+        else "[" + ", ".join(f"{float(x):.6g}" for x in camera_target) + "]"
+    )
+    return _PAGE.format(title=html.escape(title), viewer=viewer, commands=encoded, target=target)
 
 
 def export_html(
@@ -160,9 +162,14 @@ def export_html(
     if not path.parent.is_dir():
         raise ProblemDefinitionError(f"HTML output folder must exist (got {str(path.parent)!r})")
     cmds = scene_commands(motion, model, visual_model, options=options, naive=naive)
-    path.write_text(html_document(cmds, title=title or f"{motion.robot} replay",
-                                  camera_target=camera_target(motion, options)),
-                    encoding="utf-8")
+    path.write_text(
+        html_document(
+            cmds,
+            title=title or f"{motion.robot} replay",
+            camera_target=camera_target(motion, options),
+        ),
+        encoding="utf-8",
+    )
     return path
 
 
@@ -182,9 +189,16 @@ class LiveReplay:
     Use :attr:`url` in a browser; :meth:`close` stops the server this object started.
     """
 
-    def __init__(self, motion: Motion, model, visual_model, *,
-                 options: SceneOptions | None = None, zmq_url: str | None = None,
-                 animate: bool = True) -> None:
+    def __init__(
+        self,
+        motion: Motion,
+        model,
+        visual_model,
+        *,
+        options: SceneOptions | None = None,
+        zmq_url: str | None = None,
+        animate: bool = True,
+    ) -> None:
         import io
         from contextlib import redirect_stdout
 
@@ -198,8 +212,9 @@ class LiveReplay:
             self.visualizer = meshcat.Visualizer(zmq_url=zmq_url)
         self._window = self.visualizer.window
         self._sent = 0
-        for cmd in scene_commands(motion, model, visual_model, options=self.options,
-                                  animate=animate):
+        for cmd in scene_commands(
+            motion, model, visual_model, options=self.options, animate=animate
+        ):
             self.send(cmd)
 
     @property
@@ -210,8 +225,9 @@ class LiveReplay:
     def send(self, cmd: Command) -> None:
         """Send one lowered command to the server."""
         w = self._window
-        w.zmq_socket.send_multipart([cmd["type"].encode("utf-8"), cmd["path"].encode("utf-8"),
-                                     _pack(cmd)])
+        w.zmq_socket.send_multipart(
+            [cmd["type"].encode("utf-8"), cmd["path"].encode("utf-8"), _pack(cmd)]
+        )
         w.zmq_socket.recv()
         self._sent += 1
 
@@ -220,12 +236,14 @@ class LiveReplay:
         from .scene import _set_transform
 
         k = int(np.clip(np.searchsorted(self.motion.times, t), 0, len(self.motion.times) - 1))
-        for path, m in robot_node_transforms(self.model, self.visual_model,
-                                             self.motion.q[k]).items():
+        for path, m in robot_node_transforms(
+            self.model, self.visual_model, self.motion.q[k]
+        ).items():
             self.send(_set_transform(path, m))
 
-    def stream(self, *, rate: float = 1.0, fps: float | None = None,
-               duration: float | None = None) -> float:
+    def stream(
+        self, *, rate: float = 1.0, fps: float | None = None, duration: float | None = None
+    ) -> float:
         """Play the motion from Python at ``rate`` x real time; returns the wall time [s].
 
         Meant for a scene loaded with ``animate=False`` (a loaded animation overrides the

@@ -30,13 +30,20 @@ import numpy as np
 from ..exceptions import ProblemDefinitionError
 from ..kinematics.motion import Motion
 
-__all__ = ["SceneOptions", "camera_target", "scene_commands", "robot_node_transforms",
-           "static_robot_commands", "sample_indices"]
+__all__ = [
+    "SceneOptions",
+    "camera_target",
+    "scene_commands",
+    "robot_node_transforms",
+    "static_robot_commands",
+    "sample_indices",
+]
 
 Command = dict[str, Any]
 
-_CYLINDER_TO_THREE = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0],
-                               [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+_CYLINDER_TO_THREE = np.array(
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
 
 
 @dataclass(frozen=True)
@@ -87,8 +94,11 @@ def _color(rgba) -> int:
 def _material(rgba, *, kind: str = "phong", **extra):
     import meshcat.geometry as mg
 
-    cls = {"phong": mg.MeshPhongMaterial, "basic": mg.MeshBasicMaterial,
-           "line": mg.LineBasicMaterial}[kind]
+    cls = {
+        "phong": mg.MeshPhongMaterial,
+        "basic": mg.MeshBasicMaterial,
+        "line": mg.LineBasicMaterial,
+    }[kind]
     opacity = float(rgba[3]) if len(rgba) > 3 else 1.0
     kw = {"color": _color(rgba)}
     if opacity < 1.0:
@@ -102,8 +112,11 @@ def _set_object(path: str, obj) -> Command:
 
 
 def _set_transform(path: str, matrix: np.ndarray) -> Command:
-    return {"type": "set_transform", "path": path,
-            "matrix": [float(x) for x in np.asarray(matrix, dtype=float).T.flatten()]}
+    return {
+        "type": "set_transform",
+        "path": path,
+        "matrix": [float(x) for x in np.asarray(matrix, dtype=float).T.flatten()],
+    }
 
 
 def _set_property(path: str, key: str, value) -> Command:
@@ -126,8 +139,9 @@ def _geometry(obj) -> tuple[Any, np.ndarray] | None:
     if isinstance(g, coal.Cylinder):
         return mg.Cylinder(2.0 * float(g.halfLength), float(g.radius)), _CYLINDER_TO_THREE
     if isinstance(g, coal.Capsule):  # drawn as its cylinder part plus two spheres? keep simple
-        return mg.Cylinder(2.0 * float(g.halfLength) + 2.0 * float(g.radius),
-                           float(g.radius)), _CYLINDER_TO_THREE
+        return mg.Cylinder(
+            2.0 * float(g.halfLength) + 2.0 * float(g.radius), float(g.radius)
+        ), _CYLINDER_TO_THREE
     if isinstance(g, coal.Ellipsoid):
         return mg.Ellipsoid(list(np.asarray(g.radii))), np.eye(4)
     if suffix == ".stl":
@@ -153,8 +167,9 @@ def _moving_joints(model, visual_model) -> list[int]:
     return sorted({int(o.parentJoint) for o in visual_model.geometryObjects})
 
 
-def robot_node_transforms(model, visual_model, q: np.ndarray, *, naive: bool = False
-                          ) -> dict[str, np.ndarray]:
+def robot_node_transforms(
+    model, visual_model, q: np.ndarray, *, naive: bool = False
+) -> dict[str, np.ndarray]:
     """World transform (4x4) of every robot node of the scene at configuration ``q``.
 
     With ``naive=False`` the keys are ``robot/<joint>`` (rigid joint placements); with
@@ -255,8 +270,11 @@ def _line(points: np.ndarray, rgba, linewidth: float = 2.0):
 
 
 def _track(name: str, jstype: str, times: list[float], values: list) -> dict:
-    return {"name": "." + name, "type": jstype,
-            "keys": [{"time": t, "value": v} for t, v in zip(times, values, strict=False)]}
+    return {
+        "name": "." + name,
+        "type": jstype,
+        "keys": [{"time": t, "value": v} for t, v in zip(times, values, strict=False)],
+    }
 
 
 def _clip(path: str, tracks: list[dict], fps: float) -> dict:
@@ -307,7 +325,8 @@ def scene_commands(
     if motion.nq != model.nq:
         raise ProblemDefinitionError(
             f"motion q must have {model.nq} columns for model {model.name!r} "
-            f"(got {motion.nq}; recorded for robot {motion.robot!r})")
+            f"(got {motion.nq}; recorded for robot {motion.robot!r})"
+        )
     import meshcat.geometry as mg
 
     cmds, _ = _robot_objects(model, visual_model, naive=naive)
@@ -318,17 +337,26 @@ def scene_commands(
     # ----- robot
     per_node: dict[str, list[np.ndarray]] = {}
     for i in idx:
-        for path, m in robot_node_transforms(model, visual_model, motion.q[i],
-                                             naive=naive).items():
+        for path, m in robot_node_transforms(model, visual_model, motion.q[i], naive=naive).items():
             per_node.setdefault(path, []).append(m)
     for path, mats in per_node.items():
         cmds.append(_set_transform(path, mats[0]))
         quat = _matrix_quat_xyzw if naive else _quat_xyzw
-        clips.append(_clip(path, [
-            _track("position", "vector3", key_times,
-                   [[float(x) for x in m[:3, 3]] for m in mats]),
-            _track("quaternion", "quaternion", key_times, [quat(m) for m in mats]),
-        ], opts.fps))
+        clips.append(
+            _clip(
+                path,
+                [
+                    _track(
+                        "position",
+                        "vector3",
+                        key_times,
+                        [[float(x) for x in m[:3, 3]] for m in mats],
+                    ),
+                    _track("quaternion", "quaternion", key_times, [quat(m) for m in mats]),
+                ],
+                opts.fps,
+            )
+        )
     # ----- footsteps
     if opts.footsteps and motion.footsteps is not None:
         length, width = motion.foot_size or (0.2, 0.1)
@@ -337,8 +365,7 @@ def scene_commands(
             left = motion.footstep_sides[k] > 0
             rgba = (0.2, 0.45, 0.95, 0.55) if left else (0.95, 0.35, 0.25, 0.55)
             path = _path("footsteps", f"step_{k:03d}")
-            cmds.append(_set_object(path, mg.Mesh(mg.Box([length, width, 0.004]),
-                                                  _material(rgba))))
+            cmds.append(_set_object(path, mg.Mesh(mg.Box([length, width, 0.004]), _material(rgba))))
             c, s = np.cos(yaw), np.sin(yaw)
             m = np.eye(4)
             m[:2, :2] = [[c, -s], [s, c]]
@@ -353,8 +380,13 @@ def scene_commands(
             cmds.append(_set_object(path, _line(pts, (0.1, 0.75, 0.3, 1.0), 3.0)))
             first = poly.t_start <= t0 < poly.t_end
             cmds.append(_set_property(path, "visible", bool(first)))
-            ts = sorted({0.0, max(0.0, (poly.t_start - t0) * opts.fps),
-                         max(0.0, (poly.t_end - t0) * opts.fps)})
+            ts = sorted(
+                {
+                    0.0,
+                    max(0.0, (poly.t_start - t0) * opts.fps),
+                    max(0.0, (poly.t_end - t0) * opts.fps),
+                }
+            )
             vals = [bool(poly.t_start <= t0 + t / opts.fps < poly.t_end) for t in ts]
             clips.append(_clip(path, [_track("visible", "boolean", ts, vals)], opts.fps))
     # ----- COM and ZMP traces with moving markers
@@ -374,9 +406,20 @@ def scene_commands(
             m = np.eye(4)
             m[:3, 3] = pts[idx[0]]
             cmds.append(_set_transform(mpath, m))
-            clips.append(_clip(mpath, [_track("position", "vector3", key_times,
-                                              [[float(x) for x in pts[i]] for i in idx])],
-                               opts.fps))
+            clips.append(
+                _clip(
+                    mpath,
+                    [
+                        _track(
+                            "position",
+                            "vector3",
+                            key_times,
+                            [[float(x) for x in pts[i]] for i in idx],
+                        )
+                    ],
+                    opts.fps,
+                )
+            )
     # ----- extra bodies (NaN = not there)
     if opts.bodies:
         for b in motion.bodies:
@@ -398,11 +441,21 @@ def scene_commands(
                 m[:3, 3] = filled[idx[0]]
                 cmds.append(_set_transform(path, m))
                 cmds.append(_set_property(path, "visible", bool(ok[idx[0]])))
-                clips.append(_clip(path, [
-                    _track("position", "vector3", key_times,
-                           [[float(x) for x in filled[i]] for i in idx]),
-                    _track("visible", "boolean", key_times, [bool(ok[i]) for i in idx]),
-                ], opts.fps))
+                clips.append(
+                    _clip(
+                        path,
+                        [
+                            _track(
+                                "position",
+                                "vector3",
+                                key_times,
+                                [[float(x) for x in filled[i]] for i in idx],
+                            ),
+                            _track("visible", "boolean", key_times, [bool(ok[i]) for i in idx]),
+                        ],
+                        opts.fps,
+                    )
+                )
     # ----- camera
     target = camera_target(motion, opts)
     m = np.eye(4)
@@ -410,10 +463,21 @@ def scene_commands(
     cmds.append(_set_transform("/Cameras/default", m))
     ox, oy, oz = opts.camera_offset
     # the camera node is rotated (y up): world offset (x, y, z) is (x, z, -y) there
-    cmds.append(_set_property("/Cameras/default/rotated/<object>", "position",
-                              [float(ox), float(oz), float(-oy)]))
+    cmds.append(
+        _set_property(
+            "/Cameras/default/rotated/<object>", "position", [float(ox), float(oz), float(-oy)]
+        )
+    )
     if animate:
-        cmds.append({"type": "set_animation", "path": "", "animations": clips,
-                     "options": {"play": bool(opts.autoplay),
-                                 "repetitions": 1_000_000 if opts.loop else 1}})
+        cmds.append(
+            {
+                "type": "set_animation",
+                "path": "",
+                "animations": clips,
+                "options": {
+                    "play": bool(opts.autoplay),
+                    "repetitions": 1_000_000 if opts.loop else 1,
+                },
+            }
+        )
     return cmds

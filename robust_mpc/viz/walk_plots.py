@@ -48,8 +48,14 @@ def fig13(log, *, title: str = ""):
         ax.plot(t, log.cop[:, i], color="C1", lw=0.8, alpha=0.8, label="measured ZMP (CoP)")
         ax.plot(t, log.com[:, i], color="C2", lw=1.5, label="measured COM")
         ax.plot(t, log.com_model[:, i, 0], color="C4", lw=1, ls="--", label="generator COM")
-        ax.fill_between(t, log.bounds[:, 2 * i], log.bounds[:, 2 * i + 1], color="C0", alpha=0.12,
-                        label="ZMP bounds")
+        ax.fill_between(
+            t,
+            log.bounds[:, 2 * i],
+            log.bounds[:, 2 * i + 1],
+            color="C0",
+            alpha=0.12,
+            label="ZMP bounds",
+        )
         _mark_push(ax, log)
         ax.set_ylabel(f"{name} [m]")
         ax.legend(loc="upper left", fontsize=7, ncol=3)
@@ -57,8 +63,9 @@ def fig13(log, *, title: str = ""):
     if log.fallen:
         for ax in axes:
             ax.axvline(log.fall_time, color="k", lw=2)
-    fig.suptitle(title or f"COMAN in MuJoCo: {log.info.get('generator')}"
-                 + (" (FELL)" if log.fallen else ""))
+    fig.suptitle(
+        title or f"COMAN in MuJoCo: {log.info.get('generator')}" + (" (FELL)" if log.fallen else "")
+    )
     fig.tight_layout()
     return fig
 
@@ -71,8 +78,10 @@ def plot_com_zmp_footsteps(log, *, sole=(0.20, 0.10, 0.07)):
     length, width, heel = sole
     fig, axes = plt.subplots(2, 1, figsize=(11, 7), gridspec_kw={"height_ratios": [1.3, 1]})
     ax = axes[0]
-    for fs, style in ((log.footsteps_nominal, dict(fill=False, ec="gray", ls=":")),
-                      (log.footsteps, dict(fill=True, alpha=0.25))):
+    for fs, style in (
+        (log.footsteps_nominal, dict(fill=False, ec="gray", ls=":")),
+        (log.footsteps, dict(fill=True, alpha=0.25)),
+    ):
         for (x, y, _yaw), side in zip(fs, log.footstep_sides, strict=False):
             color = "C0" if side > 0 else "C3"
             kw = dict(style)
@@ -85,12 +94,24 @@ def plot_com_zmp_footsteps(log, *, sole=(0.20, 0.10, 0.07)):
         for _j, (x, y, yaw) in log.measured_footsteps().items():
             c, s = np.cos(yaw), np.sin(yaw)
             corner = (x - heel * c + width / 2 * s, y - heel * s - width / 2 * c)
-            ax.add_patch(Rectangle(corner, length, width, angle=np.degrees(yaw), fill=False,
-                                   ec="k", lw=0.7, label="measured sole" if first else None))
+            ax.add_patch(
+                Rectangle(
+                    corner,
+                    length,
+                    width,
+                    angle=np.degrees(yaw),
+                    fill=False,
+                    ec="k",
+                    lw=0.7,
+                    label="measured sole" if first else None,
+                )
+            )
             first = False
     ax.plot(log.com[:, 0], log.com[:, 1], color="C2", label="COM (measured)")
     ax.plot(log.cop[:, 0], log.cop[:, 1], color="C1", lw=0.6, alpha=0.7, label="CoP (measured)")
-    ax.plot(log.zmp_reference[:, 0], log.zmp_reference[:, 1], color="k", lw=0.8, label="ZMP reference")
+    ax.plot(
+        log.zmp_reference[:, 0], log.zmp_reference[:, 1], color="k", lw=0.8, label="ZMP reference"
+    )
     tp = _push_time(log)
     if tp is not None:
         k = int(np.searchsorted(log.t, tp))
@@ -100,16 +121,33 @@ def plot_com_zmp_footsteps(log, *, sole=(0.20, 0.10, 0.07)):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.legend(fontsize=8, loc="upper left")
-    ax.set_title("footsteps (dotted: nominal; filled: plan as adapted, blue left, red right; "
-                 "black: measured)")
+    ax.set_title(
+        "footsteps (dotted: nominal; filled: plan as adapted, blue left, red right; "
+        "black: measured)"
+    )
     ax = axes[1]
-    ax.plot(log.t, 1e3 * log.cop_violation, color="C1", lw=0.8,
-            label="CoP outside the plan's support polygon, plan's world poses [mm] (<0 inside)")
+    ax.plot(
+        log.t,
+        1e3 * log.cop_violation,
+        color="C1",
+        lw=0.8,
+        label="CoP outside the plan's support polygon, plan's world poses [mm] (<0 inside)",
+    )
     if "support_violation" in log.data:
-        ax.plot(log.t, 1e3 * log.support_violation, color="C3", lw=0.8,
-                label="CoP outside the planned contacts' soles at their measured poses [mm]")
-    ax.plot(log.t, 1e3 * log.cop_edge_margin, color="C0", lw=0.8,
-            label="CoP margin inside the soles in contact [mm]")
+        ax.plot(
+            log.t,
+            1e3 * log.support_violation,
+            color="C3",
+            lw=0.8,
+            label="CoP outside the planned contacts' soles at their measured poses [mm]",
+        )
+    ax.plot(
+        log.t,
+        1e3 * log.cop_edge_margin,
+        color="C0",
+        lw=0.8,
+        label="CoP margin inside the soles in contact [mm]",
+    )
     ax.axhline(0, color="k", lw=0.8)
     _mark_push(ax, log)
     ax.set_xlabel("t [s]")
@@ -125,8 +163,11 @@ def plot_joint_tracking(log, *, joints: tuple[str, ...] | None = None):
 
     names = list(log.joint_names)
     if joints is None:
-        joints = tuple(n for n in names if n.startswith(("R", "L")) and
-                       any(k in n for k in ("Hip", "Knee", "Ank")))[:12]
+        joints = tuple(
+            n
+            for n in names
+            if n.startswith(("R", "L")) and any(k in n for k in ("Hip", "Knee", "Ank"))
+        )[:12]
     idx = [names.index(j) for j in joints]
     n = len(idx)
     cols = 3

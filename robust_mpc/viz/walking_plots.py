@@ -57,8 +57,14 @@ def _fig(rows: int, figsize: tuple[float, float]) -> tuple[Figure, np.ndarray]:
     return fig, axes
 
 
-def plot_step_response(t: np.ndarray, zmp: np.ndarray, *, nmp_time: float, nmp_time_discrete: float | None = None,
-                       title: str | None = None) -> Figure:
+def plot_step_response(
+    t: np.ndarray,
+    zmp: np.ndarray,
+    *,
+    nmp_time: float,
+    nmp_time_discrete: float | None = None,
+    title: str | None = None,
+) -> Figure:
     """ZMP response of the cart-table to a unit jerk step (Fig. 5), with the
     non-minimum-phase interval shaded.
 
@@ -71,11 +77,21 @@ def plot_step_response(t: np.ndarray, zmp: np.ndarray, *, nmp_time: float, nmp_t
     """
     fig, (ax,) = _fig(1, (7.0, 3.6))
     ax.plot(t, zmp, color="tab:blue", lw=1.4, label="ZMP (unit jerk step)")
-    ax.axvspan(0.0, nmp_time, color="tab:red", alpha=0.12,
-               label=f"non-minimum phase: sqrt(6 zc/g) = {nmp_time:.3f} s")
+    ax.axvspan(
+        0.0,
+        nmp_time,
+        color="tab:red",
+        alpha=0.12,
+        label=f"non-minimum phase: sqrt(6 zc/g) = {nmp_time:.3f} s",
+    )
     if nmp_time_discrete is not None:
-        ax.axvline(nmp_time_discrete, color="tab:red", lw=0.8, ls=":",
-                   label=f"last negative sample: {nmp_time_discrete:.3f} s")
+        ax.axvline(
+            nmp_time_discrete,
+            color="tab:red",
+            lw=0.8,
+            ls=":",
+            label=f"last negative sample: {nmp_time_discrete:.3f} s",
+        )
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("ZMP [m]")
@@ -102,9 +118,15 @@ def plot_control_effort(traces: Sequence[WalkingTrace], *, title: str | None = N
     return fig
 
 
-def plot_zmp_responses(traces: Sequence[WalkingTrace], *, t: np.ndarray, zmp_reference: np.ndarray,
-                       zmp_bounds: np.ndarray | None = None, ylim_margin: float = 0.15,
-                       title: str | None = None) -> Figure:
+def plot_zmp_responses(
+    traces: Sequence[WalkingTrace],
+    *,
+    t: np.ndarray,
+    zmp_reference: np.ndarray,
+    zmp_bounds: np.ndarray | None = None,
+    ylim_margin: float = 0.15,
+    title: str | None = None,
+) -> Figure:
     """ZMP per axis against the reference and the support bounds (Figs. 7, 10, 11).
 
     Diverging traces are clipped to the reference range +/- ``ylim_margin`` [m].
@@ -112,8 +134,15 @@ def plot_zmp_responses(traces: Sequence[WalkingTrace], *, t: np.ndarray, zmp_ref
     fig, axes = _fig(2, (9.0, 5.2))
     for a, ax in enumerate(axes):
         if zmp_bounds is not None:
-            ax.fill_between(t, zmp_bounds[:, 2 * a], zmp_bounds[:, 2 * a + 1], color="tab:green", alpha=0.13, lw=0,
-                            label="support bounds")
+            ax.fill_between(
+                t,
+                zmp_bounds[:, 2 * a],
+                zmp_bounds[:, 2 * a + 1],
+                color="tab:green",
+                alpha=0.13,
+                lw=0,
+                label="support bounds",
+            )
         ax.plot(t, zmp_reference[:, a], "k--", lw=1.0, label="ZMP reference")
         for tr in traces:
             ax.plot(tr.t, tr.zmp[:, a], lw=0.9, label=tr.name)
@@ -128,8 +157,13 @@ def plot_zmp_responses(traces: Sequence[WalkingTrace], *, t: np.ndarray, zmp_ref
     return fig
 
 
-def plot_zmp_errors(traces: Sequence[WalkingTrace], *, band: float | None = 0.03, ylim: float = 0.2,
-                    title: str | None = None) -> Figure:
+def plot_zmp_errors(
+    traces: Sequence[WalkingTrace],
+    *,
+    band: float | None = 0.03,
+    ylim: float = 0.2,
+    title: str | None = None,
+) -> Figure:
     """ZMP error ``p - p_ref`` per axis (Figs. 8, 12), with the +/- ``band`` bound [m]."""
     fig, axes = _fig(2, (9.0, 5.0))
     for a, ax in enumerate(axes):
@@ -141,7 +175,9 @@ def plot_zmp_errors(traces: Sequence[WalkingTrace], *, band: float | None = 0.03
         ax.set_ylabel(f"error {_AXES[a]} [m]")
         ax.grid(True, lw=0.3)
     if len(traces) > 4:  # long names: one legend below the axes instead of over the curves
-        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=7)
+        fig.legend(
+            *axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=7
+        )
     else:
         axes[0].legend(fontsize=7, loc="upper left", ncol=3)
     axes[-1].set_xlabel("t [s]")
@@ -156,7 +192,9 @@ def plot_singular_values(values: Mapping[str, np.ndarray], *, title: str | None 
     markers = "osd^v"
     for i, (label, s) in enumerate(values.items()):
         s = np.asarray(s, dtype=float)
-        ax.semilogy(np.arange(1, s.size + 1), s, marker=markers[i % len(markers)], lw=1.0, label=label)
+        ax.semilogy(
+            np.arange(1, s.size + 1), s, marker=markers[i % len(markers)], lw=1.0, label=label
+        )
     ax.set_xlabel("index")
     ax.set_ylabel("singular value")
     ax.grid(True, which="both", lw=0.3)

@@ -6,7 +6,12 @@ The sub-modules are the owners; the most used names are re-exported here.
 
 from .cart_table import CartTable, acceleration_bounds, jerk_bounds
 from .gait import Footstep, GaitPlan, GaitTiming, GaitTrajectory, footstep_sequence, walking_plan
-from .preview import PreviewController, design_preview_controller, preview_jerk_sequence, simulate_preview
+from .preview import (
+    PreviewController,
+    design_preview_controller,
+    preview_jerk_sequence,
+    simulate_preview,
+)
 from .step_adaptation import StepLimits, adapt_next_footstep, divergent_component
 from .support import SoleGeometry
 

@@ -60,7 +60,9 @@ def integer_at_least(name: str, value: Any, low: int) -> int:
     return int(value)
 
 
-def finite_array(name: str, value: Any, *, shape: tuple[int | None, ...] | None = None) -> np.ndarray:
+def finite_array(
+    name: str, value: Any, *, shape: tuple[int | None, ...] | None = None
+) -> np.ndarray:
     """A float array with only finite entries and (optionally) a given shape.
 
     ``None`` in ``shape`` accepts any length on that axis.
@@ -68,7 +70,9 @@ def finite_array(name: str, value: Any, *, shape: tuple[int | None, ...] | None 
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ProblemDefinitionError(f"{name} must be an array of real numbers (got {value!r})") from None
+        raise ProblemDefinitionError(
+            f"{name} must be an array of real numbers (got {value!r})"
+        ) from None
     if shape is not None:
         ok = arr.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, arr.shape))
         if not ok:

@@ -123,8 +123,10 @@ class CartTable:
         -------
         num, den : polynomial coefficients in decreasing powers of s
         """
-        return (_v.read_only(np.array([-self.zc / self.g, 0.0, 1.0])),
-                _v.read_only(np.array([1.0, 0.0, 0.0, 0.0])))
+        return (
+            _v.read_only(np.array([-self.zc / self.g, 0.0, 1.0])),
+            _v.read_only(np.array([1.0, 0.0, 0.0, 0.0])),
+        )
 
     def zeros_poles_gain(self) -> tuple[np.ndarray, np.ndarray, float]:
         """Zeros ``+/- sqrt(g/zc)``, poles ``(0, 0, 0)`` and gain ``-zc/g`` of the transfer
@@ -147,8 +149,15 @@ class CartTable:
         Ts = _v.positive("Ts", Ts, " s")
         Ad = np.array([[1.0, Ts, Ts**2 / 2.0], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
         Bd = np.array([[Ts**3 / 6.0], [Ts**2 / 2.0], [Ts]])
-        return DiscreteCartTable(zc=self.zc, Ts=Ts, g=self.g, Ad=_v.read_only(Ad), Bd=_v.read_only(Bd),
-                                 Cd=self.C, Dd=self.D)
+        return DiscreteCartTable(
+            zc=self.zc,
+            Ts=Ts,
+            g=self.g,
+            Ad=_v.read_only(Ad),
+            Bd=_v.read_only(Bd),
+            Cd=self.C,
+            Dd=self.D,
+        )
 
 
 def acceleration_bounds(
@@ -258,7 +267,9 @@ def simulate(model: DiscreteCartTable, x0: np.ndarray, jerk: np.ndarray) -> Cart
             raise ProblemDefinitionError(f"x0 must have shape (3,) or (n_axes, 3) (got {X0.shape})")
         X0 = X0[None, :]
         if u.ndim != 1:
-            raise ProblemDefinitionError(f"jerk must have shape (K,) for x0 of shape (3,) (got {u.shape})")
+            raise ProblemDefinitionError(
+                f"jerk must have shape (K,) for x0 of shape (3,) (got {u.shape})"
+            )
         u = u[:, None]
     elif X0.ndim != 2 or X0.shape[1] != 3 or u.ndim != 2 or u.shape[1] != X0.shape[0]:
         raise ProblemDefinitionError(
@@ -274,5 +285,9 @@ def simulate(model: DiscreteCartTable, x0: np.ndarray, jerk: np.ndarray) -> Cart
     zmp = model.zmp(X)
     if single:
         X, zmp, u = X[:, 0], zmp[:, 0], u[:, 0]
-    return CartTableTrajectory(t=_v.read_only(np.arange(K + 1) * model.Ts), state=_v.read_only(X),
-                               zmp=_v.read_only(zmp), jerk=_v.read_only(u))
+    return CartTableTrajectory(
+        t=_v.read_only(np.arange(K + 1) * model.Ts),
+        state=_v.read_only(X),
+        zmp=_v.read_only(zmp),
+        jerk=_v.read_only(u),
+    )

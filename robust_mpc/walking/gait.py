@@ -166,8 +166,11 @@ class GaitTiming:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "step_cycle", _v.positive("step_cycle", self.step_cycle, " s"))
-        set_(self, "double_support_fraction",
-             _v.open_unit("double_support_fraction", self.double_support_fraction))
+        set_(
+            self,
+            "double_support_fraction",
+            _v.open_unit("double_support_fraction", self.double_support_fraction),
+        )
         set_(self, "hold_start", _v.non_negative("hold_start", self.hold_start, " s"))
         set_(self, "hold_end", _v.non_negative("hold_end", self.hold_end, " s"))
         for name in ("start_duration", "stop_duration"):
@@ -389,7 +392,9 @@ class GaitPlan:
             )
         for i, f in enumerate(steps):
             if not isinstance(f, Footstep):
-                raise ProblemDefinitionError(f"footsteps[{i}] must be a Footstep (got {type(f).__name__})")
+                raise ProblemDefinitionError(
+                    f"footsteps[{i}] must be a Footstep (got {type(f).__name__})"
+                )
         for i in range(1, len(steps)):
             if steps[i].side == steps[i - 1].side:
                 raise ProblemDefinitionError(
@@ -398,9 +403,13 @@ class GaitPlan:
                 )
         set_(self, "footsteps", steps)
         if not isinstance(self.timing, GaitTiming):
-            raise ProblemDefinitionError(f"timing must be a GaitTiming (got {type(self.timing).__name__})")
+            raise ProblemDefinitionError(
+                f"timing must be a GaitTiming (got {type(self.timing).__name__})"
+            )
         if not isinstance(self.sole, SoleGeometry):
-            raise ProblemDefinitionError(f"sole must be a SoleGeometry (got {type(self.sole).__name__})")
+            raise ProblemDefinitionError(
+                f"sole must be a SoleGeometry (got {type(self.sole).__name__})"
+            )
         set_(self, "swing_height", _v.non_negative("swing_height", self.swing_height, " m"))
         off = _v.finite_array("zmp_offset", self.zmp_offset, shape=(2,))
         set_(self, "zmp_offset", (float(off[0]), float(off[1])))
@@ -430,7 +439,9 @@ class GaitPlan:
 
         raw: list[tuple] = []  # (label, kind, duration, contacts, swing, z0, z1, b0, b1)
 
-        def both(a: int, b: int, b_from: np.ndarray, b_to: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        def both(
+            a: int, b: int, b_from: np.ndarray, b_to: np.ndarray
+        ) -> tuple[np.ndarray, np.ndarray]:
             if hull_mode:
                 h = _box_hull([box[a], box[b]])
                 return h, h
@@ -439,23 +450,84 @@ class GaitPlan:
         c0 = 0.5 * (zp[0] + zp[1])
         avg01 = 0.5 * (box[0] + box[1])
         if tm.hold_start > 0.0:
-            raw.append(("start_hold", SupportKind.DOUBLE, tm.hold_start, (0, 1), None, c0, c0,
-                        *both(0, 1, avg01, avg01)))
-        raw.append(("start", SupportKind.DOUBLE, tm.start, (0, 1), None, c0, zp[1],
-                    *both(0, 1, avg01, box[1])))
+            raw.append(
+                (
+                    "start_hold",
+                    SupportKind.DOUBLE,
+                    tm.hold_start,
+                    (0, 1),
+                    None,
+                    c0,
+                    c0,
+                    *both(0, 1, avg01, avg01),
+                )
+            )
+        raw.append(
+            (
+                "start",
+                SupportKind.DOUBLE,
+                tm.start,
+                (0, 1),
+                None,
+                c0,
+                zp[1],
+                *both(0, 1, avg01, box[1]),
+            )
+        )
         for j in range(2, M + 1):
-            raw.append(("single", SupportKind.SINGLE, tm.single_support, (j - 1,), (j - 2, j),
-                        zp[j - 1], zp[j - 1], box[j - 1], box[j - 1]))
+            raw.append(
+                (
+                    "single",
+                    SupportKind.SINGLE,
+                    tm.single_support,
+                    (j - 1,),
+                    (j - 2, j),
+                    zp[j - 1],
+                    zp[j - 1],
+                    box[j - 1],
+                    box[j - 1],
+                )
+            )
             if j < M:
-                raw.append(("double", SupportKind.DOUBLE, tm.double_support, (j - 1, j), None,
-                            zp[j - 1], zp[j], *both(j - 1, j, box[j - 1], box[j])))
+                raw.append(
+                    (
+                        "double",
+                        SupportKind.DOUBLE,
+                        tm.double_support,
+                        (j - 1, j),
+                        None,
+                        zp[j - 1],
+                        zp[j],
+                        *both(j - 1, j, box[j - 1], box[j]),
+                    )
+                )
         cM = 0.5 * (zp[M - 1] + zp[M])
         avgM = 0.5 * (box[M - 1] + box[M])
-        raw.append(("stop", SupportKind.DOUBLE, tm.stop, (M - 1, M), None, zp[M - 1], cM,
-                    *both(M - 1, M, box[M - 1], avgM)))
+        raw.append(
+            (
+                "stop",
+                SupportKind.DOUBLE,
+                tm.stop,
+                (M - 1, M),
+                None,
+                zp[M - 1],
+                cM,
+                *both(M - 1, M, box[M - 1], avgM),
+            )
+        )
         if tm.hold_end > 0.0:
-            raw.append(("end_hold", SupportKind.DOUBLE, tm.hold_end, (M - 1, M), None, cM, cM,
-                        *both(M - 1, M, avgM, avgM)))
+            raw.append(
+                (
+                    "end_hold",
+                    SupportKind.DOUBLE,
+                    tm.hold_end,
+                    (M - 1, M),
+                    None,
+                    cM,
+                    cM,
+                    *both(M - 1, M, avgM, avgM),
+                )
+            )
 
         phases = []
         t = 0.0
@@ -465,12 +537,21 @@ class GaitPlan:
         rest = []
         current = {steps[0].side: 0, steps[1].side: 1}
         for p, (label, kind, dur, contacts, swing, z0, z1, b0, b1) in enumerate(raw):
-            phases.append(Phase(
-                index=p, label=label, kind=kind, t_start=t, t_end=t + dur, contacts=contacts,
-                swing=swing, zmp_start=(float(z0[0]), float(z0[1])), zmp_end=(float(z1[0]), float(z1[1])),
-                bounds_start=tuple(float(v) for v in b0),  # type: ignore[arg-type]
-                bounds_end=tuple(float(v) for v in b1),  # type: ignore[arg-type]
-            ))
+            phases.append(
+                Phase(
+                    index=p,
+                    label=label,
+                    kind=kind,
+                    t_start=t,
+                    t_end=t + dur,
+                    contacts=contacts,
+                    swing=swing,
+                    zmp_start=(float(z0[0]), float(z0[1])),
+                    zmp_end=(float(z1[0]), float(z1[1])),
+                    bounds_start=tuple(float(v) for v in b0),  # type: ignore[arg-type]
+                    bounds_end=tuple(float(v) for v in b1),  # type: ignore[arg-type]
+                )
+            )
             rest.append((current[Side.LEFT], current[Side.RIGHT]))
             if swing is not None:
                 current[steps[swing[1]].side] = swing[1]
@@ -583,14 +664,18 @@ class GaitPlan:
         tt = np.atleast_1d(self._clamp(t))
         z = np.asarray(zmp, dtype=float).reshape(-1, 2)
         if len(z) != len(tt):
-            raise ProblemDefinitionError(f"zmp must have shape ({len(tt)}, 2) (got {np.shape(zmp)})")
+            raise ProblemDefinitionError(
+                f"zmp must have shape ({len(tt)}, 2) (got {np.shape(zmp)})"
+            )
         idx = self.phase_index(tt)
         out = np.empty(len(tt))
         cache: dict[int, np.ndarray] = {}
         for p in np.unique(idx):
             ph = self._phases[int(p)]
             if p not in cache:
-                pts = np.vstack([sole_corners(*self.footsteps[i].pose, self.sole) for i in ph.contacts])
+                pts = np.vstack(
+                    [sole_corners(*self.footsteps[i].pose, self.sole) for i in ph.contacts]
+                )
                 cache[int(p)] = convex_hull(pts)
             m = idx == p
             out[m] = polygon_violation(cache[int(p)], z[m])
@@ -616,15 +701,26 @@ class GaitPlan:
                 continue
             a, b = ph.swing
             col = self.footsteps[b].side.index
-            sw = swing_foot_trajectory(tt[mask], self.footsteps[a].pose, self.footsteps[b].pose,
-                                       t_lift=ph.t_start, duration=ph.duration, height=self.swing_height)
+            sw = swing_foot_trajectory(
+                tt[mask],
+                self.footsteps[a].pose,
+                self.footsteps[b].pose,
+                t_lift=ph.t_start,
+                duration=ph.duration,
+                height=self.swing_height,
+            )
             pos[mask, col] = sw.position
             vel[mask, col] = sw.velocity
             acc[mask, col] = sw.acceleration
             yaw[mask, col] = sw.yaw
             contact[mask, col] = False
-        return FeetState(position=_ro(pos), velocity=_ro(vel), acceleration=_ro(acc),
-                         yaw=_ro(yaw), contact=_ro(contact, bool))
+        return FeetState(
+            position=_ro(pos),
+            velocity=_ro(vel),
+            acceleration=_ro(acc),
+            yaw=_ro(yaw),
+            contact=_ro(contact, bool),
+        )
 
     def next_touchdown(self, t: float) -> tuple[int, float] | None:
         """Next footstep to touch down after ``t`` and its touch-down time.
@@ -638,7 +734,7 @@ class GaitPlan:
         (footstep index, touch-down time [s]) or None
         """
         tt = float(self._clamp(float(t)))
-        for ph in self._phases[int(self.phase_index(tt)):]:
+        for ph in self._phases[int(self.phase_index(tt)) :]:
             if ph.swing is not None:
                 return ph.swing[1], ph.t_end
         return None
@@ -718,8 +814,14 @@ class GaitPlan:
         GaitPlan
         """
         n = len(self.footsteps)
-        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
-            raise ProblemDefinitionError(f"index must be an integer in 0 .. {n - 1} (got {index!r})")
+        if (
+            isinstance(index, bool)
+            or not isinstance(index, (int, np.integer))
+            or not 0 <= index < n
+        ):
+            raise ProblemDefinitionError(
+                f"index must be an integer in 0 .. {n - 1} (got {index!r})"
+            )
         old = self.footsteps[index]
         nx = old.x if x is None else _v.finite("x", x)
         ny = old.y if y is None else _v.finite("y", y)
@@ -777,12 +879,18 @@ def footstep_sequence(
     try:
         side = Side(first_swing)
     except ValueError:
-        raise ProblemDefinitionError(f"first_swing must be 'left' or 'right' (got {first_swing!r})") from None
+        raise ProblemDefinitionError(
+            f"first_swing must be 'left' or 'right' (got {first_swing!r})"
+        ) from None
     sx, sy, heading = (float(v) for v in _v.finite_array("start", start, shape=(3,)))
 
     def place(cx: float, cy: float, th: float, s: Side) -> Footstep:
-        return Footstep(x=cx - math.sin(th) * s.sign * w / 2, y=cy + math.cos(th) * s.sign * w / 2,
-                        yaw=th, side=s)
+        return Footstep(
+            x=cx - math.sin(th) * s.sign * w / 2,
+            y=cy + math.cos(th) * s.sign * w / 2,
+            yaw=th,
+            side=s,
+        )
 
     steps = [place(sx, sy, heading, side), place(sx, sy, heading, side.other)]
     cx, cy, th = sx, sy, heading
@@ -823,9 +931,20 @@ def walking_plan(
     >>> traj.zmp_window(0, 400).shape
     (400, 2)
     """
-    steps = footstep_sequence(n_steps, step_length=step_length, step_width=step_width,
-                              yaw_per_step=yaw_per_step, first_swing=first_swing,
-                              close_feet=close_feet)
-    return GaitPlan(steps, timing=timing or GaitTiming(), sole=sole or SoleGeometry(),
-                    swing_height=swing_height, zmp_offset=zmp_offset,
-                    zmp_transition=zmp_transition, bounds_mode=bounds_mode)
+    steps = footstep_sequence(
+        n_steps,
+        step_length=step_length,
+        step_width=step_width,
+        yaw_per_step=yaw_per_step,
+        first_swing=first_swing,
+        close_feet=close_feet,
+    )
+    return GaitPlan(
+        steps,
+        timing=timing or GaitTiming(),
+        sole=sole or SoleGeometry(),
+        swing_height=swing_height,
+        zmp_offset=zmp_offset,
+        zmp_transition=zmp_transition,
+        bounds_mode=bounds_mode,
+    )

@@ -55,18 +55,14 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ProblemDefinitionError
-from .cart_table import GRAVITY, CartTable, jerk_bounds
+from .cart_table import GRAVITY
 from .gait import GaitPlan
-from .preview import design_preview_controller, PreviewController
+from .generator import CartTableGenerator, nominal_com_trajectory
 from .step_adaptation import StepLimits, adapt_next_footstep
 from .support import convex_hull, polygon_violation, sole_corners
 
 __all__ = [
-    "CartTableGenerator",
-    "PreviewGenerator",
-    "EpsacGenerator",
     "SwingReplanner",
-    "PreviewRollout",
     "AdaptationOptions",
     "FeedbackOptions",
     "AnkleCompliance",
@@ -75,227 +71,8 @@ __all__ = [
     "WalkLog",
     "OnlineWalker",
     "quintic_to_target",
-    "nominal_com_trajectory",
     "contact_polygon_margins",
 ]
-
-
-# ============================================================================ generators
-class CartTableGenerator:
-    """Base class: two decoupled cart-table axes (x, y), jerk input, ZMP output.
-
-    Subclasses implement :meth:`jerk`. ``zc`` [m] and ``Ts`` [s] define the model.
-    """
-
-    name = "base"
-
-    def __init__(self, zc: float, Ts: float) -> None:
-        self.zc = float(zc)
-        self.Ts = float(Ts)
-        self.model = CartTable(self.zc).discretize(self.Ts)
-        self.horizon = 1
-
-    def reset(self, state: np.ndarray, zmp_reference: np.ndarray) -> None:
-        """Start from ``state`` (2, 3) with the window ``zmp_reference`` (n, 2)."""
-
-    def jerk(self, state: np.ndarray, zmp_reference: np.ndarray, bounds: np.ndarray) -> np.ndarray:
-        """Jerk (2,) to apply now.
-
-        Parameters
-        ----------
-        state : (2, 3) model state ``[x, xdot, xddot]`` per axis (after feedback)
-        zmp_reference : (horizon + 1, 2) ``p_ref(k) .. p_ref(k + horizon)`` [m]
-        bounds : (horizon + 1, 4) ZMP bounds ``[x_min, x_max, y_min, y_max]`` at the same
-            samples [m]
-        """
-        raise NotImplementedError
-
-    def zmp(self, state: np.ndarray) -> np.ndarray:
-        """Model ZMP (2,) of a state (2, 3)."""
-        return state[:, 0] - (self.zc / self.model.g) * state[:, 2]
-
-
-class PreviewGenerator(CartTableGenerator):
-    """Kajita's preview control (:mod:`robust_mpc.walking.preview`), the fallback generator.
-
-    The integral of the ZMP error uses the model ZMP of the (fed-back) state.
-    """
-
-    name = "preview"
-
-    def __init__(self, zc: float, Ts: float, *, preview_time: float = 1.6, R: float = 1e-6) -> None:
-        super().__init__(zc, Ts)
-        self.gains = design_preview_controller(zc, Ts, preview_time=preview_time, R=R)
-        self.controller = PreviewController(self.gains, n_axes=2)
-        self.horizon = self.gains.NL
-
-    def reset(self, state, zmp_reference) -> None:
-        self.controller.reset(state, zmp_reference)
-
-    def jerk(self, state, zmp_reference, bounds) -> np.ndarray:
-        return self.controller.step(state, self.zmp(state), zmp_reference)
-
-
-class PreviewRollout:
-    """Fast roll-out of the preview-control closed loop: the same jerks as
-    :func:`~robust_mpc.walking.preview.preview_jerk_sequence`, by superposition.
-
-    With ``s_k = [sum_{i<k} e(i), X_k]`` the loop is linear:
-    ``u_k = -K s_k + f_k``, ``s_(k+1) = M s_k + N f_k + E r_k`` where
-    ``f_k = c + Gi r_k - Gd . r(k+1 .. k+NL)``, ``K = [Gi, Gi C + Gx]``. The responses of
-    ``u`` to ``s_0``, to ``f`` and to ``r`` are computed once (``Phi``, ``Psi_f``,
-    ``Psi_r``); a roll-out is then three products instead of a Python loop of ``n`` steps.
-    """
-
-    def __init__(self, gains, n_samples: int) -> None:
-        m = gains.model
-        C = np.asarray(m.Cd, dtype=float).reshape(3)
-        A = np.asarray(m.Ad, dtype=float)
-        B = np.asarray(m.Bd, dtype=float).reshape(3)
-        Gi, Gx = float(gains.Gi), np.asarray(gains.Gx, dtype=float).reshape(3)
-        K = np.concatenate([[Gi], Gi * C + Gx])
-        M = np.zeros((4, 4))
-        M[0, 0], M[0, 1:] = 1.0, C
-        M[1:, 1:] = A
-        M[1:, :] -= np.outer(B, K)
-        Nv = np.concatenate([[0.0], B])
-        E = np.array([-1.0, 0.0, 0.0, 0.0])
-        n = int(n_samples)
-        Phi = np.empty((n, 4))
-        S = np.eye(4)
-        h_f = np.empty(n)   # u response to a unit f at time 0
-        h_r = np.empty(n)
-        sf, sr = np.zeros(4), np.zeros(4)
-        for k in range(n):
-            Phi[k] = -K @ S
-            S = M @ S
-            h_f[k] = (1.0 if k == 0 else 0.0) - K @ sf
-            h_r[k] = -K @ sr
-            sf = M @ sf + (Nv if k == 0 else 0.0)
-            sr = M @ sr + (E if k == 0 else 0.0)
-        idx = np.subtract.outer(np.arange(n), np.arange(n))
-        low = idx >= 0
-        self.Phi = Phi
-        self.Psi_f = np.where(low, h_f[np.clip(idx, 0, n - 1)], 0.0)
-        self.Psi_r = np.where(low, h_r[np.clip(idx, 0, n - 1)], 0.0)
-        self.gains = gains
-        self.n = n
-        self.Gi = Gi
-
-    def __call__(self, state: np.ndarray, zmp_reference: np.ndarray, *, error_integral,
-                 offset) -> np.ndarray:
-        """Jerks (n, n_axes) like ``preview_jerk_sequence`` (same arguments)."""
-        from numpy.lib.stride_tricks import sliding_window_view
-
-        g = self.gains
-        X = np.asarray(state, dtype=float).reshape(-1, 3)
-        na = X.shape[0]
-        ref = np.asarray(zmp_reference, dtype=float).reshape(-1, na)
-        need = self.n + g.NL
-        if len(ref) < need:
-            ref = np.vstack([ref, np.repeat(ref[-1:], need - len(ref), axis=0)])
-        out = np.empty((self.n, na))
-        esum = np.broadcast_to(np.asarray(error_integral, dtype=float), (na,))
-        c0 = np.broadcast_to(np.asarray(offset, dtype=float), (na,))
-        for i in range(na):
-            r = ref[:need, i]
-            win = sliding_window_view(r[1:], g.NL)[:self.n]
-            f = c0[i] + self.Gi * r[:self.n] - win @ g.Gd
-            s0 = np.concatenate([[esum[i]], X[i]])
-            out[:, i] = self.Phi @ s0 + self.Psi_f @ f + self.Psi_r @ r[:self.n]
-        return out
-
-
-class EpsacGenerator(CartTableGenerator):
-    """(Robust) EPSAC on each cart-table axis, ZMP bounds soft in the QP, eq. (16) saturation.
-
-    Parameters
-    ----------
-    zc, Ts : model height [m] and period [s]
-    N2, Nu : prediction and control horizons (paper: 400, 10)
-    robust : bool, Robust EPSAC (``sigma_map="affine"``) or plain EPSAC
-    base : {"preview", "shifted", "hold"}
-        base input sequence ``u_base``: the preview controller's roll-out on the model
-        (feed-forward), the shifted previous optimum, or the last input held
-    saturate : bool, clip the applied jerk to the interval that keeps the next model ZMP
-        inside the bounds (the paper's "dynamically adjusted input constraint", eq. 16)
-    soft_bounds : bool, ZMP bounds as soft output constraints over the horizon
-    alpha : reference filter
-    """
-
-    name = "epsac"
-
-    def __init__(self, zc: float, Ts: float, *, N2: int = 400, Nu: int = 10, robust: bool = True,
-                 base: str = "preview", saturate: bool = True, soft_bounds: bool = True,
-                 alpha: float = 0.0, solver: str = "qpoases") -> None:
-        super().__init__(zc, Ts)
-        from ..models import LinearModel
-        from ..robust_epsac import RobustEpsac
-
-        if base not in ("preview", "shifted", "hold"):
-            raise ProblemDefinitionError(f"base must be 'preview', 'shifted' or 'hold' (got {base!r})")
-        m = self.model
-        lm = LinearModel.from_discrete(m.Ad, m.Bd, m.Cd, m.Dd, Ts=Ts, name="cart-table")
-        kw: dict[str, Any] = dict(sigma_map="affine" if robust else "identity", alpha=alpha,
-                                  structure="realigned", solver=solver,
-                                  base="shifted" if base == "shifted" else "hold",
-                                  on_failure="fallback", on_infeasible="fallback")
-        if soft_bounds:
-            kw.update(y_min=-np.inf, y_max=np.inf, output_constraints="soft")
-        self.axes = [RobustEpsac(lm, N2, Nu, **kw) for _ in range(2)]
-        self.N2, self.Nu = int(N2), int(Nu)
-        self.base = base
-        self.saturate = bool(saturate)
-        self.soft_bounds = bool(soft_bounds)
-        self.robust = bool(robust)
-        self.name = ("robust-epsac" if robust else "epsac")
-        self.horizon = self.N2
-        self.preview: PreviewController | None = None
-        if base == "preview":
-            self.preview = PreviewController(design_preview_controller(zc, Ts), n_axes=2)
-            self.horizon = max(self.N2, self.N2 + self.preview.gains.NL)
-            self.rollout = PreviewRollout(self.preview.gains, self.N2)
-        self.saturated = 0
-        self.fallbacks = 0
-
-    def reset(self, state, zmp_reference) -> None:
-        for a, x in zip(self.axes, state, strict=True):
-            a.reset(x0=x)
-        if self.preview is not None:
-            self.preview.reset(state, zmp_reference)
-
-    def jerk(self, state, zmp_reference, bounds) -> np.ndarray:
-        N2 = self.N2
-        ub = None
-        if self.preview is not None:
-            zmp = self.zmp(state)
-            # advance the preview controller's integral as if it ran, then roll it out
-            if self.preview.offset is None:
-                self.preview.reset(state, zmp_reference)
-            ub = self.rollout(state, zmp_reference, error_integral=self.preview.integral,
-                              offset=self.preview.offset)
-            self.preview.integral = self.preview.integral + (zmp - zmp_reference[0])
-        out = np.empty(2)
-        y_now = self.zmp(state)
-        for i, ctl in enumerate(self.axes):
-            kw: dict[str, Any] = {}
-            if self.soft_bounds:
-                kw["y_min"] = bounds[1:N2 + 1, 2 * i]
-                kw["y_max"] = bounds[1:N2 + 1, 2 * i + 1]
-            if ub is not None:
-                kw["u_base"] = ub[:, i]
-            res = ctl.step(y_now[i], zmp_reference[1:N2 + 1, i], x=state[i], **kw)
-            u = float(res.u[0])
-            if res.fallback:
-                self.fallbacks += 1
-            if self.saturate:
-                lo, hi = jerk_bounds(state[i], float(bounds[1, 2 * i]), float(bounds[1, 2 * i + 1]),
-                                     model=self.model)
-                if u < lo or u > hi:
-                    self.saturated += 1
-                    u = min(max(u, lo), hi)
-            out[i] = u
-        return out
 
 
 # ============================================================================ swing feet
@@ -330,8 +107,17 @@ class SwingReplanner:
     def __init__(self) -> None:
         self.state: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def command(self, foot: int, plan_feet_pos: np.ndarray, *, swinging: bool, target,
-                t_touchdown: float, t: float, Ts: float) -> np.ndarray:
+    def command(
+        self,
+        foot: int,
+        plan_feet_pos: np.ndarray,
+        *,
+        swinging: bool,
+        target,
+        t_touchdown: float,
+        t: float,
+        Ts: float,
+    ) -> np.ndarray:
         """Commanded position (3,) of ``foot`` at ``t + Ts``.
 
         ``plan_feet_pos`` is the plan's position at ``t + Ts`` (its z is kept).
@@ -341,8 +127,9 @@ class SwingReplanner:
             self.state[foot] = (out[:2].copy(), np.zeros(2), np.zeros(2))
             return out
         p0, v0, a0 = self.state.get(foot, (out[:2].copy(), np.zeros(2), np.zeros(2)))
-        p, v, a = quintic_to_target(p0, v0, a0, np.asarray(target, dtype=float)[:2],
-                                    max(t_touchdown - t, 0.0), Ts)
+        p, v, a = quintic_to_target(
+            p0, v0, a0, np.asarray(target, dtype=float)[:2], max(t_touchdown - t, 0.0), Ts
+        )
         self.state[foot] = (p, v, a)
         out[:2] = p
         return out
@@ -379,8 +166,11 @@ class AdaptationOptions:
     lateral: bool = True
     deadband: float = 0.01
     freeze_time: float = 0.12
-    limits: StepLimits = field(default_factory=lambda: StepLimits(
-        max_step_length=0.40, min_step_length=-0.15, min_step_width=0.12, max_step_width=0.30))
+    limits: StepLimits = field(
+        default_factory=lambda: StepLimits(
+            max_step_length=0.40, min_step_length=-0.15, min_step_width=0.12, max_step_width=0.30
+        )
+    )
     max_rate: float = 0.01
     baseline: bool = False
     baseline_rate: float = 0.3
@@ -400,7 +190,7 @@ class FeedbackOptions:
 
     position_gain: float = 0.0
     velocity_gain: float = 0.0
-    velocity_filter: float = 0.03   # time constant of the measured-velocity low-pass [s]
+    velocity_filter: float = 0.03  # time constant of the measured-velocity low-pass [s]
 
 
 @dataclass(frozen=True)
@@ -532,27 +322,6 @@ class WalkLog:
         raise AttributeError(name)
 
 
-def nominal_com_trajectory(plan: GaitPlan, *, zc: float, Ts: float, com0) -> np.ndarray:
-    """Preview-control COM state (K, 2, 3) on the nominal plan from ``com0`` (2,) at rest."""
-    gains = design_preview_controller(zc, Ts)
-    ctl = PreviewController(gains, n_axes=2)
-    traj = plan.sample(Ts)
-    K = traj.n_samples
-    NL = gains.NL
-    ref = np.vstack([traj.zmp_reference, np.repeat(traj.zmp_reference[-1:], NL + 1, axis=0)])
-    X = np.zeros((2, 3))
-    X[:, 0] = com0
-    out = np.empty((K, 2, 3))
-    m = gains.model
-    c = zc / m.g
-    for k in range(K):
-        out[k] = X
-        u = ctl.step(X, X[:, 0] - c * X[:, 2], ref[k:k + NL + 1])
-        X = X @ m.Ad.T + u[:, None] * m.Bd[:, 0]
-    return out
-
-
-
 # ============================================================================ plan cache
 class PlanWindows:
     """The plan's ZMP reference, ZMP bounds, feet and phase index on the tick grid,
@@ -599,7 +368,7 @@ class PlanWindows:
     def windows(self, plan: GaitPlan, k: int) -> tuple[np.ndarray, np.ndarray]:
         """``(zmp_reference, zmp_bounds)`` at ticks ``k .. k + horizon``."""
         i = self.at(plan, k)
-        return self.ref[i:i + self.H + 1], self.bnd[i:i + self.H + 1]
+        return self.ref[i : i + self.H + 1], self.bnd[i : i + self.H + 1]
 
     def phase_at(self, plan: GaitPlan, k: int):
         i = self.at(plan, k)
@@ -622,8 +391,9 @@ class PlanWindows:
         return float(polygon_violation(hull, np.asarray(p, dtype=float)[None])[0])
 
 
-def contact_polygon_margins(cop, foot_forces, sole_poses, contact_planned, sole,
-                            *, load_threshold: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+def contact_polygon_margins(
+    cop, foot_forces, sole_poses, contact_planned, sole, *, load_threshold: float = 5.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Where the measured CoP lies in the support polygons of the real feet, per sample.
 
     Parameters
@@ -651,9 +421,12 @@ def contact_polygon_margins(cop, foot_forces, sole_poses, contact_planned, sole,
     poses = np.asarray(sole_poses, dtype=float)
     contact = np.asarray(contact_planned, dtype=float)
     K = len(cop)
-    for name, arr, shape in (("cop", cop, (K, 2)), ("foot_forces", forces, (K, 2)),
-                             ("sole_poses", poses, (K, 2, 3)),
-                             ("contact_planned", contact, (K, 2))):
+    for name, arr, shape in (
+        ("cop", cop, (K, 2)),
+        ("foot_forces", forces, (K, 2)),
+        ("sole_poses", poses, (K, 2, 3)),
+        ("contact_planned", contact, (K, 2)),
+    ):
         if arr.shape != shape:
             raise ProblemDefinitionError(f"{name} must have shape {shape} (got {arr.shape})")
     margin = np.full(K, np.nan)
@@ -667,8 +440,9 @@ def contact_polygon_margins(cop, foot_forces, sole_poses, contact_planned, sole,
             margin[k] = -float(polygon_violation(convex_hull(np.vstack(loaded)), cop[k][None])[0])
         planned = [corners[f] for f in range(2) if contact[k, f] > 0.5]
         if planned:
-            violation[k] = float(polygon_violation(convex_hull(np.vstack(planned)),
-                                                   cop[k][None])[0])
+            violation[k] = float(
+                polygon_violation(convex_hull(np.vstack(planned)), cop[k][None])[0]
+            )
     return margin, violation
 
 
@@ -695,6 +469,7 @@ def fast_ik_solve(ik, q, *, com, left, right, max_iterations: int) -> np.ndarray
         if np.max(np.abs(dv)) < tol:
             break
     return q
+
 
 # ============================================================================ the loop
 class OnlineWalker:
@@ -733,28 +508,40 @@ class OnlineWalker:
     sole_correction_limit : bound of each component of the accumulated correction [m]
     """
 
-    def __init__(self, simulator, ik, plan: GaitPlan, generator: CartTableGenerator, *,
-                 joint_q_index: Sequence[int], q0, com_height: float,
-                 feedback: FeedbackOptions | None = None,
-                 adaptation: AdaptationOptions | None = None,
-                 pushes: Sequence[ProjectilePush | ImpulsePush] = (),
-                 fall_height: float = 0.3, fall_tilt: float = 0.8,
-                 foot_bodies: tuple[str, str] = ("LFoot", "RFoot"),
-                 sole_bodies: tuple[str, str] | None = None,
-                 ik_iterations: int = 2,
-                 ankle: AnkleCompliance | None = None,
-                 fast_ik: bool = True,
-                 torque_feedforward=None,
-                 sole_correction: float = 1.0,
-                 sole_correction_limit: float = 0.02) -> None:
+    def __init__(
+        self,
+        simulator,
+        ik,
+        plan: GaitPlan,
+        generator: CartTableGenerator,
+        *,
+        joint_q_index: Sequence[int],
+        q0,
+        com_height: float,
+        feedback: FeedbackOptions | None = None,
+        adaptation: AdaptationOptions | None = None,
+        pushes: Sequence[ProjectilePush | ImpulsePush] = (),
+        fall_height: float = 0.3,
+        fall_tilt: float = 0.8,
+        foot_bodies: tuple[str, str] = ("LFoot", "RFoot"),
+        sole_bodies: tuple[str, str] | None = None,
+        ik_iterations: int = 2,
+        ankle: AnkleCompliance | None = None,
+        fast_ik: bool = True,
+        torque_feedforward=None,
+        sole_correction: float = 1.0,
+        sole_correction_limit: float = 0.02,
+    ) -> None:
         sole_correction = float(sole_correction)
         if not 0.0 <= sole_correction <= 1.0:
             raise ProblemDefinitionError(
-                f"sole_correction must be a gain in [0, 1] (got {sole_correction})")
+                f"sole_correction must be a gain in [0, 1] (got {sole_correction})"
+            )
         sole_correction_limit = float(sole_correction_limit)
         if not (math.isfinite(sole_correction_limit) and sole_correction_limit > 0.0):
             raise ProblemDefinitionError(
-                f"sole_correction_limit must be a positive length [m] (got {sole_correction_limit})")
+                f"sole_correction_limit must be a positive length [m] (got {sole_correction_limit})"
+            )
         self.sole_correction = sole_correction
         self.sole_correction_limit = sole_correction_limit
         self.fast_ik = bool(fast_ik)
@@ -780,8 +567,9 @@ class OnlineWalker:
         self.omega = math.sqrt(GRAVITY / generator.zc)
 
     # ------------------------------------------------------------------ helpers
-    def _foot_pose(self, pos: np.ndarray, yaw: float, roll: float = 0.0,
-                   pitch: float = 0.0) -> np.ndarray:
+    def _foot_pose(
+        self, pos: np.ndarray, yaw: float, roll: float = 0.0, pitch: float = 0.0
+    ) -> np.ndarray:
         T = np.eye(4)
         c, s = math.cos(yaw), math.sin(yaw)
         Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -795,7 +583,9 @@ class OnlineWalker:
 
     def _body_rotation(self, name: str) -> np.ndarray:
         mj = self.sim._mj
-        return self.sim.data.xmat[mj.mj_name2id(self.sim.model, mj.mjtObj.mjOBJ_BODY, name)].reshape(3, 3)
+        return self.sim.data.xmat[
+            mj.mj_name2id(self.sim.model, mj.mjtObj.mjOBJ_BODY, name)
+        ].reshape(3, 3)
 
     def _body_yaw(self, name: str) -> float:
         R = self._body_rotation(name)
@@ -805,8 +595,12 @@ class OnlineWalker:
         """``cop_edge_margin`` and ``support_violation`` after the run
         (:func:`contact_polygon_margins`)."""
         margin, violation = contact_polygon_margins(
-            data["cop"], data["foot_forces"], data["sole_pose"], data["contact_planned"],
-            self.plan.sole)
+            data["cop"],
+            data["foot_forces"],
+            data["sole_pose"],
+            data["contact_planned"],
+            self.plan.sole,
+        )
         data["cop_edge_margin"][:] = margin
         data["support_violation"][:] = violation
 
@@ -817,7 +611,9 @@ class OnlineWalker:
         for k, nm in enumerate(self.sole_bodies):
             if meas.foot_forces[k] > 5.0:
                 p = self.sim.body_position(nm)
-                R = self.sim.data.xmat[self.sim._mj.mj_name2id(self.sim.model, self.sim._mj.mjtObj.mjOBJ_BODY, nm)].reshape(3, 3)
+                R = self.sim.data.xmat[
+                    self.sim._mj.mj_name2id(self.sim.model, self.sim._mj.mjtObj.mjOBJ_BODY, nm)
+                ].reshape(3, 3)
                 yaw = math.atan2(R[1, 0], R[0, 0])
                 pts.append(sole_corners(float(p[0]), float(p[1]), yaw, self.plan.sole))
         if not pts:
@@ -825,8 +621,13 @@ class OnlineWalker:
         return convex_hull(np.vstack(pts))
 
     # ------------------------------------------------------------------ run
-    def run(self, duration: float | None = None, *, progress: Callable[[float], None] | None = None,
-            on_tick: Callable[[float, np.ndarray], None] | None = None) -> WalkLog:
+    def run(
+        self,
+        duration: float | None = None,
+        *,
+        progress: Callable[[float], None] | None = None,
+        on_tick: Callable[[float, np.ndarray], None] | None = None,
+    ) -> WalkLog:
         """Walk for ``duration`` [s] (default: the plan's duration); stops early on a fall."""
         Ts = self.Ts
         plan = self.plan
@@ -851,25 +652,48 @@ class OnlineWalker:
         gen.reset(X.copy(), plan.zmp_reference(np.arange(0, H + 1) * Ts))
         swing = SwingReplanner()
         v_filt = meas.com_velocity[:2].copy()
-        vm_filt = X[:, 1].copy()         # model velocity through the same low-pass
+        vm_filt = X[:, 1].copy()  # model velocity through the same low-pass
         alpha_v = Ts / (fb.velocity_filter + Ts) if fb.velocity_filter > 0 else 1.0
 
         keys = {
-            "t": (K,), "com": (K, 3), "com_velocity": (K, 3), "com_model": (K, 2, 3),
-            "zmp_model": (K, 2), "zmp_reference": (K, 2), "cop": (K, 2), "bounds": (K, 4),
-            "cop_violation": (K,), "cop_edge_margin": (K,), "foot_forces": (K, 2),
-            "base_height": (K,), "base_tilt": (K,), "q_target": (K, n), "q_measured": (K, n),
-            "feet_command": (K, 2, 3), "next_step_length": (K,), "next_step_width": (K,),
-            "dcm": (K, 2), "dcm_nominal": (K, 2), "q": (K, self.q.size), "jerk": (K, 2),
-            "double_support": (K,), "ankle_tilt": (K, 2, 2), "dcm_error": (K, 2),
-            "base_pose": (K, 7), "projectile": (K, 3), "sole_pose": (K, 2, 3),
-            "torque_ff": (K, n), "contact_planned": (K, 2), "sole_tilt": (K, 2),
-            "support_violation": (K,), "sole_correction": (K, 2, 2),
+            "t": (K,),
+            "com": (K, 3),
+            "com_velocity": (K, 3),
+            "com_model": (K, 2, 3),
+            "zmp_model": (K, 2),
+            "zmp_reference": (K, 2),
+            "cop": (K, 2),
+            "bounds": (K, 4),
+            "cop_violation": (K,),
+            "cop_edge_margin": (K,),
+            "foot_forces": (K, 2),
+            "base_height": (K,),
+            "base_tilt": (K,),
+            "q_target": (K, n),
+            "q_measured": (K, n),
+            "feet_command": (K, 2, 3),
+            "next_step_length": (K,),
+            "next_step_width": (K,),
+            "dcm": (K, 2),
+            "dcm_nominal": (K, 2),
+            "q": (K, self.q.size),
+            "jerk": (K, 2),
+            "double_support": (K,),
+            "ankle_tilt": (K, 2, 2),
+            "dcm_error": (K, 2),
+            "base_pose": (K, 7),
+            "projectile": (K, 3),
+            "sole_pose": (K, 2, 3),
+            "torque_ff": (K, n),
+            "contact_planned": (K, 2),
+            "sole_tilt": (K, 2),
+            "support_violation": (K,),
+            "sole_correction": (K, 2, 2),
         }
         pw = PlanWindows(Ts, H)
         log = {k: np.full(s, np.nan) for k, s in keys.items()}
         touchdowns: list = []
-        plan_committed = plan            # plan at the start of the current swing
+        plan_committed = plan  # plan at the start of the current swing
         current_swing: int | None = None
         pushes = sorted(self.pushes, key=lambda p: getattr(p, "t_hit", getattr(p, "t", 0.0)))
         done_push = [False] * len(pushes)
@@ -883,13 +707,13 @@ class OnlineWalker:
         nb = int(round(self.plan0.timing.single_support / Ts)) + 2
         baseline = np.zeros((2, nb, 2))
         seen = np.zeros((2, nb), dtype=int)
-        tilt = np.zeros((2, 2))          # (foot, [roll, pitch]) ankle compliance rotations
+        tilt = np.zeros((2, 2))  # (foot, [roll, pitch]) ankle compliance rotations
 
         if self.torque_ff is not None:
             self.torque_ff.reset()
         import pinocchio as pin
 
-        sole_offset = np.zeros((2, 2))   # accumulated horizontal sole target correction
+        sole_offset = np.zeros((2, 2))  # accumulated horizontal sole target correction
         ik_model = self.ik.model
         ik_data = ik_model.createData()
         sole_frames = (self.ik.left_task.frame_id, self.ik.right_task.frame_id)
@@ -905,17 +729,33 @@ class OnlineWalker:
                     done_push[i] = True
                 elif isinstance(p, ImpulsePush) and t >= p.t - 1e-9:
                     sim.apply_impulse(p.body, p.impulse, duration=p.duration)
-                    push_info.update({"kind": "impulse", "t": t, "impulse": list(p.impulse),
-                                      "body": p.body, "duration": p.duration})
+                    push_info.update(
+                        {
+                            "kind": "impulse",
+                            "t": t,
+                            "impulse": list(p.impulse),
+                            "body": p.body,
+                            "duration": p.duration,
+                        }
+                    )
                     done_push[i] = True
             # ------------------------------------------------ measure
             meas = sim.measure()
             v_filt = v_filt + alpha_v * (meas.com_velocity[:2] - v_filt)
             vm_filt = vm_filt + alpha_v * (X[:, 1] - vm_filt)
-            if meas.other_contact or meas.base_height < self.fall_height or meas.base_tilt > self.fall_tilt:
+            if (
+                meas.other_contact
+                or meas.base_height < self.fall_height
+                or meas.base_tilt > self.fall_tilt
+            ):
                 fallen, fall_t = True, t
-                reason = ("contact other than the soles" if meas.other_contact else
-                          "base too low" if meas.base_height < self.fall_height else "base tilted")
+                reason = (
+                    "contact other than the soles"
+                    if meas.other_contact
+                    else "base too low"
+                    if meas.base_height < self.fall_height
+                    else "base tilted"
+                )
                 k_end = k
                 break
             # ------------------------------------------------ feedback
@@ -991,9 +831,16 @@ class OnlineWalker:
                     if not ad.lateral:
                         delta[1] = 0.0
                     res = adapt_next_footstep(
-                        np.zeros(2), np.zeros(2), stance=stance, nominal_next=fn,
-                        time_to_touchdown=0.0, zc=zc, dcm_offset=-(fn + delta),
-                        stance_yaw=plan_committed.footsteps[j - 1].yaw, limits=ad.limits)
+                        np.zeros(2),
+                        np.zeros(2),
+                        stance=stance,
+                        nominal_next=fn,
+                        time_to_touchdown=0.0,
+                        zc=zc,
+                        dcm_offset=-(fn + delta),
+                        stance_yaw=plan_committed.footsteps[j - 1].yaw,
+                        limits=ad.limits,
+                    )
                     target = np.asarray(res.footstep)
                     cur = np.array(plan.footsteps[j].pose[:2])
                     step = target - cur
@@ -1002,14 +849,17 @@ class OnlineWalker:
                         step *= ad.max_rate / nrm
                     if nrm > 5e-4:
                         new = cur + step
-                        plan = plan_committed.with_footstep(j, x=float(new[0]), y=float(new[1]),
-                                                            shift_following=ad.shift_following)
+                        plan = plan_committed.with_footstep(
+                            j, x=float(new[0]), y=float(new[1]), shift_following=ad.shift_following
+                        )
             else:
                 log_err = np.full(2, np.nan)
             if not swinging and current_swing is not None:
                 # touch-down of current_swing happened at the end of its swing phase
                 j = current_swing
-                touchdowns.append((ph.t_start, j, float(plan.footsteps[j].x), float(plan.footsteps[j].y)))
+                touchdowns.append(
+                    (ph.t_start, j, float(plan.footsteps[j].x), float(plan.footsteps[j].y))
+                )
                 current_swing = None
             ref, bnd = pw.windows(plan, k)
             t_plan += time.perf_counter() - t0
@@ -1063,22 +913,41 @@ class OnlineWalker:
             for f in range(2):
                 if swinging and not feet_contact[f]:
                     jj = ph.swing[1]
-                    cmd[f] = swing.command(f, feet_position[f], swinging=True,
-                                           target=plan.footsteps[jj].pose[:2],
-                                           t_touchdown=ph.t_end, t=t, Ts=Ts)
+                    cmd[f] = swing.command(
+                        f,
+                        feet_position[f],
+                        swinging=True,
+                        target=plan.footsteps[jj].pose[:2],
+                        t_touchdown=ph.t_end,
+                        t=t,
+                        Ts=Ts,
+                    )
                 else:
-                    cmd[f] = swing.command(f, feet_position[f], swinging=False, target=None,
-                                           t_touchdown=0.0, t=t, Ts=Ts)
+                    cmd[f] = swing.command(
+                        f,
+                        feet_position[f],
+                        swinging=False,
+                        target=None,
+                        t_touchdown=0.0,
+                        t=t,
+                        Ts=Ts,
+                    )
             log["feet_command"][k] = cmd
             # ------------------------------------------------ ankle compliance
             if ank.enabled:
                 stance_foot = None
                 if swinging:
-                    stance_foot = 0 if bool(feet_contact[0]) and not bool(feet_contact[1]) else (
-                        1 if bool(feet_contact[1]) and not bool(feet_contact[0]) else None)
+                    stance_foot = (
+                        0
+                        if bool(feet_contact[0]) and not bool(feet_contact[1])
+                        else (1 if bool(feet_contact[1]) and not bool(feet_contact[0]) else None)
+                    )
                 for f in range(2):
-                    if (f == stance_foot and np.all(np.isfinite(meas.cop))
-                            and meas.foot_forces[f] > 0.5 * meas.normal_force):
+                    if (
+                        f == stance_foot
+                        and np.all(np.isfinite(meas.cop))
+                        and meas.foot_forces[f] > 0.5 * meas.normal_force
+                    ):
                         fx, fy, fyaw = (float(v) for v in plan.footsteps[ph.contacts[0]].pose)
                         c, s_ = math.cos(fyaw), math.sin(fyaw)
                         rot = np.array([[c, s_], [-s_, c]])
@@ -1101,11 +970,18 @@ class OnlineWalker:
             lpose[:2, 3] += sole_offset[0]
             rpose[:2, 3] += sole_offset[1]
             if self.fast_ik:
-                self.q = fast_ik_solve(self.ik, self.q, com=com_t, left=lpose, right=rpose,
-                                       max_iterations=self.ik_iterations)
+                self.q = fast_ik_solve(
+                    self.ik,
+                    self.q,
+                    com=com_t,
+                    left=lpose,
+                    right=rpose,
+                    max_iterations=self.ik_iterations,
+                )
             else:
-                self.q = self.ik.solve(self.q, com=com_t, left=lpose, right=rpose,
-                                       max_iterations=self.ik_iterations).q
+                self.q = self.ik.solve(
+                    self.q, com=com_t, left=lpose, right=rpose, max_iterations=self.ik_iterations
+                ).q
             log["sole_correction"][k] = sole_offset
             if self.sole_correction > 0.0:
                 # integral action on the IK's horizontal sole residual (see the docstring)
@@ -1114,8 +990,12 @@ class OnlineWalker:
                     pin.updateFramePlacement(ik_model, ik_data, fid)
                     res = cmd[f, :2] - ik_data.oMf[fid].translation[:2]
                     sole_offset[f] += self.sole_correction * res
-                np.clip(sole_offset, -self.sole_correction_limit, self.sole_correction_limit,
-                        out=sole_offset)
+                np.clip(
+                    sole_offset,
+                    -self.sole_correction_limit,
+                    self.sole_correction_limit,
+                    out=sole_offset,
+                )
             t_ik += time.perf_counter() - t0
             qt = self.q[self.jq]
             log["q_target"][k] = qt
@@ -1148,22 +1028,46 @@ class OnlineWalker:
         t_post = time.perf_counter() - t0
         hit = getattr(sim, "projectile_hit", None)
         if hit is not None:
-            push_info.update({"hit_t": hit.t, "hit_speed": hit.speed,
-                              "hit_velocity": hit.velocity.tolist(),
-                              "hit_momentum": hit.momentum.tolist(),
-                              "hit_position": hit.position.tolist()})
+            push_info.update(
+                {
+                    "hit_t": hit.t,
+                    "hit_speed": hit.speed,
+                    "hit_velocity": hit.velocity.tolist(),
+                    "hit_momentum": hit.momentum.tolist(),
+                    "hit_position": hit.position.tolist(),
+                }
+            )
         return WalkLog(
-            data=data, footsteps=plan.footstep_array.copy(), footsteps_nominal=fs_nominal,
-            footstep_sides=np.array([1.0 if f.side.value == "left" else -1.0 for f in plan.footsteps]),
-            touchdowns=touchdowns, fallen=fallen, fall_time=fall_t, fall_reason=reason,
+            data=data,
+            footsteps=plan.footstep_array.copy(),
+            footsteps_nominal=fs_nominal,
+            footstep_sides=np.array(
+                [1.0 if f.side.value == "left" else -1.0 for f in plan.footsteps]
+            ),
+            touchdowns=touchdowns,
+            fallen=fallen,
+            fall_time=fall_t,
+            fall_reason=reason,
             push=push_info,
-            timing={"plan": t_plan, "generator": t_gen, "ik": t_ik, "feedforward": t_ff,
-                    "physics": t_sim,
-                    "loop": t_loop, "postprocess": t_post, "ticks": k_end,
-                    "plan_evaluations": pw.evaluations},
+            timing={
+                "plan": t_plan,
+                "generator": t_gen,
+                "ik": t_ik,
+                "feedforward": t_ff,
+                "physics": t_sim,
+                "loop": t_loop,
+                "postprocess": t_post,
+                "ticks": k_end,
+                "plan_evaluations": pw.evaluations,
+            },
             joint_names=tuple(getattr(sim.physics, "joint_names", ())),
-            info={"generator": gen.name, "zc": zc, "Ts": Ts, "com_height": self.com_height,
-                  "double_support": float(self.plan0.timing.double_support)},
+            info={
+                "generator": gen.name,
+                "zc": zc,
+                "Ts": Ts,
+                "com_height": self.com_height,
+                "double_support": float(self.plan0.timing.double_support),
+            },
         )
 
     def _launch(self, p: ProjectilePush) -> dict:
@@ -1193,10 +1097,21 @@ class OnlineWalker:
         lateral = centre[:2] + vel[:2] * p.flight_time
         along = rear_at - r
         target_xy = lateral - (lateral @ d) * d + along * d
-        pos, v = aim_projectile([target_xy[0], target_xy[1], p.height], speed=p.speed,
-                                direction=d, flight_time=p.flight_time)
+        pos, v = aim_projectile(
+            [target_xy[0], target_xy[1], p.height],
+            speed=p.speed,
+            direction=d,
+            flight_time=p.flight_time,
+        )
         sim.launch_projectile(pos, v)
-        return {"kind": "projectile", "launch_t": sim.t, "t_hit_planned": p.t_hit,
-                "launch_position": pos.tolist(), "launch_velocity": v.tolist(),
-                "height": p.height, "speed": p.speed, "mass": sim.physics.projectile.mass,
-                "body": p.body}
+        return {
+            "kind": "projectile",
+            "launch_t": sim.t,
+            "t_hit_planned": p.t_hit,
+            "launch_position": pos.tolist(),
+            "launch_velocity": v.tolist(),
+            "height": p.height,
+            "speed": p.speed,
+            "mass": sim.physics.projectile.mass,
+            "body": p.body,
+        }

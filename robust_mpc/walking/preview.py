@@ -138,7 +138,9 @@ def design_preview_controller(
     else:
         Qx_ = _v.finite_array("Qx", Qx, shape=(3, 3))
         if not np.allclose(Qx_, Qx_.T) or np.linalg.eigvalsh(0.5 * (Qx_ + Qx_.T)).min() < -1e-12:
-            raise ProblemDefinitionError("Qx must be symmetric positive semi-definite (got a matrix that is not)")
+            raise ProblemDefinitionError(
+                "Qx must be symmetric positive semi-definite (got a matrix that is not)"
+            )
     A, B, C = model.Ad, model.Bd, model.Cd
     At = np.block([[np.eye(1), C @ A], [np.zeros((3, 1)), A]])
     Bt = np.vstack([C @ B, B])
@@ -148,7 +150,9 @@ def design_preview_controller(
     try:
         P = scipy.linalg.solve_discrete_are(At, Bt, Qt, Rm)
     except (np.linalg.LinAlgError, ValueError) as exc:  # pragma: no cover - defensive
-        raise ProblemDefinitionError(f"the preview-control Riccati equation has no solution ({exc})") from None
+        raise ProblemDefinitionError(
+            f"the preview-control Riccati equation has no solution ({exc})"
+        ) from None
     W = R + float((Bt.T @ P @ Bt)[0, 0])
     K = (Bt.T @ P @ At) / W  # (1, 4)
     Gi = float(K[0, 0])
@@ -160,9 +164,18 @@ def design_preview_controller(
     for j in range(1, NL):
         Gd[j] = float((Bt.T @ X)[0, 0]) / W
         X = Ac.T @ X
-    return PreviewGains(model=model, Qe=Qe, Qx=_v.read_only(Qx_), R=R, NL=NL, Gi=Gi,
-                        Gx=_v.read_only(Gx), Gd=_v.read_only(Gd), P=_v.read_only(P),
-                        Ac=_v.read_only(Ac))
+    return PreviewGains(
+        model=model,
+        Qe=Qe,
+        Qx=_v.read_only(Qx_),
+        R=R,
+        NL=NL,
+        Gi=Gi,
+        Gx=_v.read_only(Gx),
+        Gd=_v.read_only(Gd),
+        P=_v.read_only(P),
+        Ac=_v.read_only(Ac),
+    )
 
 
 def closed_loop_eigenvalues(gains: PreviewGains, *, plant_zc: float | None = None) -> np.ndarray:
@@ -195,8 +208,13 @@ def _as_axes(name: str, arr: np.ndarray) -> tuple[np.ndarray, bool]:
     return a, False
 
 
-def start_offset(gains: PreviewGains, state: np.ndarray, zmp_reference: np.ndarray,
-                 *, u_prev: np.ndarray | float = 0.0) -> np.ndarray:
+def start_offset(
+    gains: PreviewGains,
+    state: np.ndarray,
+    zmp_reference: np.ndarray,
+    *,
+    u_prev: np.ndarray | float = 0.0,
+) -> np.ndarray:
     """Constant of the preview law for a controller that starts now.
 
     Kajita's law is the sum over time of the incremental optimum
@@ -241,14 +259,21 @@ class PreviewController:
 
     def __init__(self, gains: PreviewGains, *, n_axes: int = 2) -> None:
         if not isinstance(gains, PreviewGains):
-            raise ProblemDefinitionError(f"gains must be a PreviewGains (got {type(gains).__name__})")
+            raise ProblemDefinitionError(
+                f"gains must be a PreviewGains (got {type(gains).__name__})"
+            )
         self.gains = gains
         self.n_axes = _v.integer_at_least("n_axes", n_axes, 1)
         self.integral = np.zeros(self.n_axes)
         self.offset: np.ndarray | None = None
 
-    def reset(self, state: np.ndarray | None = None, zmp_reference: np.ndarray | None = None,
-              *, u_prev: np.ndarray | float = 0.0) -> None:
+    def reset(
+        self,
+        state: np.ndarray | None = None,
+        zmp_reference: np.ndarray | None = None,
+        *,
+        u_prev: np.ndarray | float = 0.0,
+    ) -> None:
         """Forget the past: zero integral; the offset is recomputed from ``state`` and
         ``zmp_reference`` (``p_ref(k) ..``) if given, else at the next :meth:`step`."""
         self.integral = np.zeros(self.n_axes)
@@ -277,14 +302,27 @@ class PreviewController:
         self.integral = self.integral + (np.asarray(zmp, dtype=float).reshape(self.n_axes) - r[0])
         return self.offset - g.Gi * self.integral - X @ g.Gx - g.Gd @ r[1:]
 
-    def rollout(self, state: np.ndarray, zmp_reference: np.ndarray, *, n_samples: int) -> np.ndarray:
+    def rollout(
+        self, state: np.ndarray, zmp_reference: np.ndarray, *, n_samples: int
+    ) -> np.ndarray:
         """What this controller would apply over the next ``n_samples`` on its design model
         (its own state is not changed); see :func:`preview_jerk_sequence`."""
         X = np.asarray(state, dtype=float).reshape(self.n_axes, 3)
-        offset = self.offset if self.offset is not None else start_offset(
-            self.gains, X, np.asarray(zmp_reference, dtype=float).reshape(-1, self.n_axes))
-        return preview_jerk_sequence(self.gains, X, zmp_reference, n_samples=n_samples,
-                                     error_integral=self.integral, offset=offset)
+        offset = (
+            self.offset
+            if self.offset is not None
+            else start_offset(
+                self.gains, X, np.asarray(zmp_reference, dtype=float).reshape(-1, self.n_axes)
+            )
+        )
+        return preview_jerk_sequence(
+            self.gains,
+            X,
+            zmp_reference,
+            n_samples=n_samples,
+            error_integral=self.integral,
+            offset=offset,
+        )
 
 
 class ZmpTrace:
@@ -378,7 +416,9 @@ def simulate_preview(
     m = gains.model
     zc_p = m.zc if plant_zc is None else _v.positive("plant_zc", plant_zc, " m")
     if zmp_feedback not in ("plant", "model"):
-        raise ProblemDefinitionError(f"zmp_feedback must be 'plant' or 'model' (got {zmp_feedback!r})")
+        raise ProblemDefinitionError(
+            f"zmp_feedback must be 'plant' or 'model' (got {zmp_feedback!r})"
+        )
     if start not in ("rest", "plain"):
         raise ProblemDefinitionError(f"start must be 'rest' or 'plain' (got {start!r})")
     if x0 is None:
@@ -407,9 +447,14 @@ def simulate_preview(
         jerks[k] = u
         X = X @ AT + u[:, None] * b
     zmp = states[..., 0] - c_out * states[..., 2]
-    return PreviewResult(t=_v.read_only(np.arange(K) * m.Ts), state=_v.read_only(states),
-                         zmp=_v.read_only(zmp), zmp_reference=_v.read_only(ref),
-                         jerk=_v.read_only(jerks), plant_zc=zc_p)
+    return PreviewResult(
+        t=_v.read_only(np.arange(K) * m.Ts),
+        state=_v.read_only(states),
+        zmp=_v.read_only(zmp),
+        zmp_reference=_v.read_only(ref),
+        jerk=_v.read_only(jerks),
+        plant_zc=zc_p,
+    )
 
 
 def preview_jerk_sequence(
@@ -456,7 +501,11 @@ def preview_jerk_sequence(
             f"zmp_reference must have shape (M,{'' if single else f' {n}'}) with M >= 1 "
             f"(got {np.shape(zmp_reference)})"
         )
-    esum = np.broadcast_to(_v.finite_array("error_integral", error_integral), (n,)).astype(float).copy()
+    esum = (
+        np.broadcast_to(_v.finite_array("error_integral", error_integral), (n,))
+        .astype(float)
+        .copy()
+    )
     rp = _padded(ref, n_samples + gains.NL)
     if offset is None:
         c0 = start_offset(gains, X, rp)
@@ -468,7 +517,7 @@ def preview_jerk_sequence(
     out = np.empty((n_samples, n))
     for k in range(n_samples):
         esum += X[:, 0] - c * X[:, 2] - rp[k]
-        u = c0 - gains.Gi * esum - X @ gains.Gx - gains.Gd @ rp[k + 1:k + 1 + gains.NL]
+        u = c0 - gains.Gi * esum - X @ gains.Gx - gains.Gd @ rp[k + 1 : k + 1 + gains.NL]
         out[k] = u
         X = X @ AT + u[:, None] * b
     return out[:, 0] if single else out

@@ -58,8 +58,9 @@ __all__ = [
 ]
 
 
-def divergent_component(x: np.ndarray | float, xdot: np.ndarray | float, *, zc: float,
-                        g: float = GRAVITY) -> np.ndarray:
+def divergent_component(
+    x: np.ndarray | float, xdot: np.ndarray | float, *, zc: float, g: float = GRAVITY
+) -> np.ndarray:
     """DCM / capture point ``xi = x + xdot / omega``, ``omega = sqrt(g / zc)``.
 
     Parameters
@@ -78,8 +79,9 @@ def divergent_component(x: np.ndarray | float, xdot: np.ndarray | float, *, zc: 
     return _v.finite_array("x", x) + _v.finite_array("xdot", xdot) / omega
 
 
-def predict_dcm(xi: np.ndarray | float, zmp: np.ndarray | float, dt: float, *, zc: float,
-                g: float = GRAVITY) -> np.ndarray:
+def predict_dcm(
+    xi: np.ndarray | float, zmp: np.ndarray | float, dt: float, *, zc: float, g: float = GRAVITY
+) -> np.ndarray:
     """DCM after ``dt`` with the ZMP held at ``zmp``: ``zmp + (xi - zmp) exp(omega dt)`` (A1)."""
     zc = _v.positive("zc", zc, " m")
     dt = _v.non_negative("dt", dt, " s")
@@ -92,8 +94,9 @@ def _frame(yaw: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])
 
 
-def periodic_dcm_offset(step: np.ndarray, *, step_duration: float, zc: float, yaw: float = 0.0,
-                        g: float = GRAVITY) -> np.ndarray:
+def periodic_dcm_offset(
+    step: np.ndarray, *, step_duration: float, zc: float, yaw: float = 0.0, g: float = GRAVITY
+) -> np.ndarray:
     """DCM offset at touch-down, ``xi_td - f_next``, of a periodic LIPM gait.
 
     Parameters
@@ -140,15 +143,18 @@ class StepLimits:
         hi = _v.finite("max_step_length", self.max_step_length)
         if lo > hi:
             raise ProblemDefinitionError(
-                f"min_step_length must be <= max_step_length (got {lo} and {hi})")
+                f"min_step_length must be <= max_step_length (got {lo} and {hi})"
+            )
         wlo = _v.non_negative("min_step_width", self.min_step_width, " m")
         whi = _v.finite("max_step_width", self.max_step_width)
         if wlo > whi:
             raise ProblemDefinitionError(
-                f"min_step_width must be <= max_step_width (got {wlo} and {whi})")
+                f"min_step_width must be <= max_step_width (got {wlo} and {whi})"
+            )
         if self.max_adjustment is not None:
-            object.__setattr__(self, "max_adjustment",
-                               _v.positive("max_adjustment", self.max_adjustment, " m"))
+            object.__setattr__(
+                self, "max_adjustment", _v.positive("max_adjustment", self.max_adjustment, " m")
+            )
 
 
 @dataclass(frozen=True)
@@ -245,5 +251,12 @@ def adapt_next_footstep(
     target = s + f_len * fwd + side * f_wid * lat
     clipped = bool(np.linalg.norm(target - raw) > 1e-12)
     ro = _v.read_only
-    return StepAdaptation(footstep=ro(target), unclipped=ro(raw), nominal=ro(fn), dcm=ro(xi),
-                          dcm_touchdown=ro(xi_td), dcm_offset=ro(b), clipped=clipped)
+    return StepAdaptation(
+        footstep=ro(target),
+        unclipped=ro(raw),
+        nominal=ro(fn),
+        dcm=ro(xi),
+        dcm_touchdown=ro(xi_td),
+        dcm_offset=ro(b),
+        clipped=clipped,
+    )

@@ -44,7 +44,9 @@ def quintic_blend(tau: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.n
     return s, ds, dds
 
 
-def swing_height_profile(tau: np.ndarray | float, height: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def swing_height_profile(
+    tau: np.ndarray | float, height: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Swing height ``z = 64 h tau^3 (1 - tau)^3`` and its derivatives in ``tau``.
 
     Parameters

@@ -69,7 +69,9 @@ _ZMP_BOUNDS = ("none", "support", "reference")
 _TERMINALS = ("none", "dcm")
 
 
-def cart_table_model(zc: float, Ts: float, *, g: float = GRAVITY, dcm_output: bool = False) -> LinearModel:
+def cart_table_model(
+    zc: float, Ts: float, *, g: float = GRAVITY, dcm_output: bool = False
+) -> LinearModel:
     """Exact ZOH cart-table model as a :class:`~robust_mpc.LinearModel`.
 
     Parameters
@@ -92,7 +94,9 @@ def cart_table_model(zc: float, Ts: float, *, g: float = GRAVITY, dcm_output: bo
     return LinearModel(d.Ad, d.Bd, C, np.zeros((C.shape[0], 1)), Ts=d.Ts, name=name)
 
 
-def dcm_reference(zmp_reference: np.ndarray, Ts: float, *, zc: float, g: float = GRAVITY) -> np.ndarray:
+def dcm_reference(
+    zmp_reference: np.ndarray, Ts: float, *, zc: float, g: float = GRAVITY
+) -> np.ndarray:
     """The bounded DCM trajectory of a ZMP reference (exact for a piecewise-linear ZMP).
 
     ``xi' = omega (xi - p)`` is unstable forward in time; its only bounded solution is
@@ -115,7 +119,9 @@ def dcm_reference(zmp_reference: np.ndarray, Ts: float, *, zc: float, g: float =
     """
     p = _v.finite_array("zmp_reference", zmp_reference)
     if p.ndim not in (1, 2) or p.shape[0] < 1:
-        raise ProblemDefinitionError(f"zmp_reference must have shape (K,) or (K, n_axes) with K >= 1 (got {p.shape})")
+        raise ProblemDefinitionError(
+            f"zmp_reference must have shape (K,) or (K, n_axes) with K >= 1 (got {p.shape})"
+        )
     Ts = _v.positive("Ts", Ts, " s")
     w = math.sqrt(_v.positive("g", g, " m/s^2") / _v.positive("zc", zc, " m"))
     a = math.exp(-w * Ts)
@@ -155,14 +161,22 @@ class PreviewFeedForward:
         offset[4] = 1.0
         ref = np.zeros((n_ref, m))
         ref[:, 5:] = np.eye(n_ref)
-        F = preview_jerk_sequence(gains, X, ref, n_samples=self.n_samples, error_integral=esum, offset=offset)
+        F = preview_jerk_sequence(
+            gains, X, ref, n_samples=self.n_samples, error_integral=esum, offset=offset
+        )
         self._Fx = np.ascontiguousarray(F[:, :3])
         self._Fe = F[:, 3].copy()
         self._Fc = F[:, 4].copy()
         self._Fr = np.ascontiguousarray(F[:, 5:])
 
-    def sequence(self, state: np.ndarray, zmp_reference: np.ndarray, *, error_integral: np.ndarray,
-                 offset: np.ndarray) -> np.ndarray:
+    def sequence(
+        self,
+        state: np.ndarray,
+        zmp_reference: np.ndarray,
+        *,
+        error_integral: np.ndarray,
+        offset: np.ndarray,
+    ) -> np.ndarray:
         """Jerks ``u(k .. k+n_samples-1)`` of the roll-out.
 
         Parameters
@@ -176,10 +190,12 @@ class PreviewFeedForward:
         -------
         (n_samples, n_axes) array [m/s^3]
         """
-        return (self._Fx @ state.T + np.outer(self._Fe, error_integral) + np.outer(self._Fc, offset)
-                + self._Fr @ zmp_reference)
-
-
+        return (
+            self._Fx @ state.T
+            + np.outer(self._Fe, error_integral)
+            + np.outer(self._Fc, offset)
+            + self._Fr @ zmp_reference
+        )
 
 
 class ZmpEpsac:
@@ -223,7 +239,9 @@ class ZmpEpsac:
     ) -> None:
         ctrls = tuple(controllers)
         if len(ctrls) != 2 or not all(isinstance(c, Epsac) for c in ctrls):
-            raise ProblemDefinitionError(f"controllers must be two Epsac controllers, x then y (got {controllers!r})")
+            raise ProblemDefinitionError(
+                f"controllers must be two Epsac controllers, x then y (got {controllers!r})"
+            )
         self.zc = _v.positive("zc", zc, " m")
         self.g = _v.positive("g", g, " m/s^2")
         self.omega = math.sqrt(self.g / self.zc)
@@ -238,32 +256,43 @@ class ZmpEpsac:
         for i, c in enumerate(ctrls):
             if c.nu != 1 or c.ny not in (1, 2):
                 raise ProblemDefinitionError(
-                    f"controllers[{i}] must have one input (jerk) and outputs [ZMP] or [ZMP, DCM] (got nu={c.nu}, ny={c.ny})")
+                    f"controllers[{i}] must have one input (jerk) and outputs [ZMP] or [ZMP, DCM] (got nu={c.nu}, ny={c.ny})"
+                )
             if c.N2 != N2 or c.N1 != 1 or abs(c.model.Ts - Ts) > 1e-12:
                 raise ProblemDefinitionError(
                     f"controllers must share N2, N1 = 1 and Ts (got N2={c.N2}, N1={c.N1}, Ts={c.model.Ts} "
-                    f"for controllers[{i}], N2={N2}, Ts={Ts} for controllers[0])")
+                    f"for controllers[{i}], N2={N2}, Ts={Ts} for controllers[0])"
+                )
             if c.ny != ctrls[0].ny:
                 raise ProblemDefinitionError("both controllers must have the same outputs")
         self.controllers = ctrls
         self.N2, self.Ts = N2, Ts
         self.dcm_output = ctrls[0].ny == 2
-        self.bound_rows = N2 if bound_rows is None else _v.integer_at_least("bound_rows", bound_rows, 1)
+        self.bound_rows = (
+            N2 if bound_rows is None else _v.integer_at_least("bound_rows", bound_rows, 1)
+        )
         if self.bound_rows > N2:
             raise ProblemDefinitionError(f"bound_rows must be <= N2 (got {bound_rows}, N2={N2})")
         self.terminal_rows = _v.integer_at_least("terminal_rows", terminal_rows, 1)
         if self.terminal_rows > N2:
-            raise ProblemDefinitionError(f"terminal_rows must be <= N2 (got {terminal_rows}, N2={N2})")
+            raise ProblemDefinitionError(
+                f"terminal_rows must be <= N2 (got {terminal_rows}, N2={N2})"
+            )
         if self.terminal == "dcm" and not self.dcm_output:
-            raise ProblemDefinitionError("terminal='dcm' needs controllers on a [ZMP, DCM] model (cart_table_model(..., dcm_output=True))")
+            raise ProblemDefinitionError(
+                "terminal='dcm' needs controllers on a [ZMP, DCM] model (cart_table_model(..., dcm_output=True))"
+            )
         self._bounded = self.zmp_bounds != "none" or self.terminal != "none"
         if self._bounded and not all(c._y_declared and c.mode == "constrained" for c in ctrls):
             raise ProblemDefinitionError(
                 "zmp_bounds / terminal need constrained controllers with output bounds declared "
-                "(mode='constrained', y_min=-np.inf, y_max=np.inf)")
+                "(mode='constrained', y_min=-np.inf, y_max=np.inf)"
+            )
         if self.base == "preview":
             if not isinstance(preview, PreviewGains):
-                raise ProblemDefinitionError(f"base='preview' needs preview=PreviewGains (got {preview!r})")
+                raise ProblemDefinitionError(
+                    f"base='preview' needs preview=PreviewGains (got {preview!r})"
+                )
             if abs(preview.Ts - Ts) > 1e-12:
                 raise ProblemDefinitionError(f"preview gains must have Ts={Ts} (got {preview.Ts})")
             self._ff: PreviewFeedForward | None = PreviewFeedForward(preview, N2)
@@ -284,7 +313,9 @@ class ZmpEpsac:
         self._offset: np.ndarray | None = None
 
     # ------------------------------------------------------------------ one step
-    def _base_sequence(self, k: int, state: np.ndarray, zmp: np.ndarray, traj: GaitTrajectory) -> np.ndarray:
+    def _base_sequence(
+        self, k: int, state: np.ndarray, zmp: np.ndarray, traj: GaitTrajectory
+    ) -> np.ndarray:
         N2 = self.N2
         if self.base == "preview":
             ff = self._ff
@@ -301,8 +332,14 @@ class ZmpEpsac:
             return np.vstack([self._useq_prev[1:], self._useq_prev[-1:]])
         return np.repeat(self._u_applied[None, :], N2, axis=0)
 
-    def step(self, k: int, state: np.ndarray, zmp: np.ndarray, traj: GaitTrajectory,
-             dcm_ref: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def step(
+        self,
+        k: int,
+        state: np.ndarray,
+        zmp: np.ndarray,
+        traj: GaitTrajectory,
+        dcm_ref: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Jerk to apply at sample ``k``.
 
         Parameters
@@ -337,7 +374,7 @@ class ZmpEpsac:
                 w = np.column_stack([w_zmp[:, a], w_dcm[:, a]])
             else:
                 y = np.array([zmp[a]])
-                w = w_zmp[:, a:a + 1]
+                w = w_zmp[:, a : a + 1]
             kw: dict[str, Any] = {}
             if self._bounded:
                 lo = np.full((N2, c.ny), -np.inf)
@@ -349,7 +386,7 @@ class ZmpEpsac:
                     lo[:, 0] = w_zmp[:, a] - self.bound_margin
                     hi[:, 0] = w_zmp[:, a] + self.bound_margin
                 if self.bound_rows < N2:
-                    lo[self.bound_rows:, 0], hi[self.bound_rows:, 0] = -np.inf, np.inf
+                    lo[self.bound_rows :, 0], hi[self.bound_rows :, 0] = -np.inf, np.inf
                 if self.terminal == "dcm":
                     n = self.terminal_rows
                     lo[-n:, 1] = w_dcm[-n:, a] - self.terminal_tolerance
@@ -357,7 +394,7 @@ class ZmpEpsac:
                 kw = {"y_min": lo, "y_max": hi}
             if c.structure == "realigned":
                 kw["x"] = X
-            r = c.step(y, w, u_base=ub[:, a:a + 1], **kw)
+            r = c.step(y, w, u_base=ub[:, a : a + 1], **kw)
             results.append(r)
             u[a] = r.u[0]
         u_raw = u.copy()
@@ -367,7 +404,9 @@ class ZmpEpsac:
             for a in range(2):
                 acc_lo = (state[a, 0] - b[2 * a + 1]) * self.g / self.zc
                 acc_hi = (state[a, 0] - b[2 * a]) * self.g / self.zc
-                u[a] = min(max(u[a], (acc_lo - state[a, 2]) / self.Ts), (acc_hi - state[a, 2]) / self.Ts)
+                u[a] = min(
+                    max(u[a], (acc_lo - state[a, 2]) / self.Ts), (acc_hi - state[a, 2]) / self.Ts
+                )
         self._u_applied = u.copy()
         useq = np.column_stack([r.u_sequence[:, 0] for r in results])
         useq[0] = u
@@ -377,7 +416,9 @@ class ZmpEpsac:
 
 def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
     if value not in options:
-        raise ProblemDefinitionError(f"{name} must be one of {', '.join(map(repr, options))} (got {value!r})")
+        raise ProblemDefinitionError(
+            f"{name} must be one of {', '.join(map(repr, options))} (got {value!r})"
+        )
     return str(value)
 
 
@@ -452,17 +493,29 @@ def simulate_walking(
     WalkingResult
     """
     if not isinstance(controller, ZmpEpsac):
-        raise ProblemDefinitionError(f"controller must be a ZmpEpsac (got {type(controller).__name__})")
+        raise ProblemDefinitionError(
+            f"controller must be a ZmpEpsac (got {type(controller).__name__})"
+        )
     if abs(trajectory.Ts - controller.Ts) > 1e-12:
-        raise ProblemDefinitionError(f"trajectory.Ts must equal the controller's Ts={controller.Ts} (got {trajectory.Ts})")
+        raise ProblemDefinitionError(
+            f"trajectory.Ts must equal the controller's Ts={controller.Ts} (got {trajectory.Ts})"
+        )
     zc_p = _v.positive("plant_zc", plant_zc, " m")
     divergence = _v.positive("divergence", divergence, " m")
-    K = trajectory.n_samples if n_samples is None else min(_v.integer_at_least("n_samples", n_samples, 1),
-                                                           trajectory.n_samples)
+    K = (
+        trajectory.n_samples
+        if n_samples is None
+        else min(_v.integer_at_least("n_samples", n_samples, 1), trajectory.n_samples)
+    )
     noise = float(measurement_noise)
     if not (math.isfinite(noise) and noise >= 0.0):
-        raise ProblemDefinitionError(f"measurement_noise must be a finite value >= 0 m (got {measurement_noise!r})")
-    kicks = {int(k): _v.finite_array("velocity_kicks", v, shape=(2,)) for k, v in (velocity_kicks or {}).items()}
+        raise ProblemDefinitionError(
+            f"measurement_noise must be a finite value >= 0 m (got {measurement_noise!r})"
+        )
+    kicks = {
+        int(k): _v.finite_array("velocity_kicks", v, shape=(2,))
+        for k, v in (velocity_kicks or {}).items()
+    }
     if noise > 0.0 and rng is None:
         rng = np.random.default_rng()
     ref_all = trajectory.zmp_reference
@@ -472,7 +525,11 @@ def simulate_walking(
     else:
         X = _v.finite_array("x0", x0, shape=(2, 3)).copy()
     controller.reset(X)
-    dcm_ref = dcm_reference(ref_all, trajectory.Ts, zc=controller.zc, g=controller.g) if controller.dcm_output else None
+    dcm_ref = (
+        dcm_reference(ref_all, trajectory.Ts, zc=controller.zc, g=controller.g)
+        if controller.dcm_output
+        else None
+    )
     Ts, g = trajectory.Ts, controller.g
     Ad = np.array([[1.0, Ts, Ts**2 / 2], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
     bd = np.array([Ts**3 / 6, Ts**2 / 2, Ts])
@@ -516,10 +573,20 @@ def simulate_walking(
     sat_ro = np.array(sat[:n])
     sat_ro.setflags(write=False)
     return WalkingResult(
-        t=ro(trajectory.t[:n]), state=ro(st), zmp=ro(zmp_all), zmp_reference=ro(ref_all[:n]),
-        zmp_bounds=ro(trajectory.zmp_bounds[:n]), jerk=ro(jerks[:n]), jerk_unsaturated=ro(raw[:n]),
-        step_time=ro(times[:n]), axis_step_time=ro(axis_times[:n]), slack=ro(slack[:n]), saturated=sat_ro,
-        status_counts=counts, plant_zc=zc_p, diverged=diverged,
+        t=ro(trajectory.t[:n]),
+        state=ro(st),
+        zmp=ro(zmp_all),
+        zmp_reference=ro(ref_all[:n]),
+        zmp_bounds=ro(trajectory.zmp_bounds[:n]),
+        jerk=ro(jerks[:n]),
+        jerk_unsaturated=ro(raw[:n]),
+        step_time=ro(times[:n]),
+        axis_step_time=ro(axis_times[:n]),
+        slack=ro(slack[:n]),
+        saturated=sat_ro,
+        status_counts=counts,
+        plant_zc=zc_p,
+        diverged=diverged,
     )
 
 
@@ -557,14 +624,16 @@ def walking_metrics(result: Any, plan: GaitPlan) -> dict[str, Any]:
         "com_final_x_m": float(result.state[-1, 0, 0]),
     }
     if isinstance(result, WalkingResult):
-        out.update({
-            "diverged": bool(result.diverged),
-            "step_median_ms": float(np.median(result.step_time) * 1e3),
-            "step_p99_ms": float(np.percentile(result.step_time, 99) * 1e3),
-            "axis_step_median_ms": float(np.median(result.axis_step_time) * 1e3),
-            "axis_step_p99_ms": float(np.percentile(result.axis_step_time, 99) * 1e3),
-            "saturated_samples": int(result.saturated.any(axis=1).sum()),
-            "slack_max_m": float(result.slack.max(initial=0.0)),
-            "status_counts": dict(result.status_counts),
-        })
+        out.update(
+            {
+                "diverged": bool(result.diverged),
+                "step_median_ms": float(np.median(result.step_time) * 1e3),
+                "step_p99_ms": float(np.percentile(result.step_time, 99) * 1e3),
+                "axis_step_median_ms": float(np.median(result.axis_step_time) * 1e3),
+                "axis_step_p99_ms": float(np.percentile(result.axis_step_time, 99) * 1e3),
+                "saturated_samples": int(result.saturated.any(axis=1).sum()),
+                "slack_max_m": float(result.slack.max(initial=0.0)),
+                "status_counts": dict(result.status_counts),
+            }
+        )
     return out
