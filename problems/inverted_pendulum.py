@@ -99,12 +99,13 @@ class PendulumParams:
                 ok = np.isfinite(val) and val > 0
             if not ok:
                 raise ProblemDefinitionError(
-                    f"PendulumParams.{name} must be a finite number {'>= 0' if name == 'b' else '> 0'} (got {val!r})"
+                    f"PendulumParams.{name} must be a finite number "
+                    f"{'>= 0' if name == 'b' else '> 0'} (got {val!r})"
                 )
 
     @property
     def q(self) -> float:
-        """``(M + m)(I + m l^2) - (m l)^2`` [kg^2 m^2], the determinant of the mass matrix upright."""
+        """``(M + m)(I + m l^2) - (m l)^2`` [kg^2 m^2], the mass matrix's determinant upright."""
         return (self.M + self.m) * (self.I + self.m * self.l**2) - (self.m * self.l) ** 2
 
     def replace(self, **changes: float) -> PendulumParams:
@@ -113,7 +114,8 @@ class PendulumParams:
 
 #: Table 1
 NOMINAL = PendulumParams()
-#: the plant of the robustness test (Fig. 4); I, b, g keep their Table 1 values (the paper does not change them)
+#: the plant of the robustness test (Fig. 4); I, b, g keep their Table 1 values (the paper
+#: does not change them)
 MISMATCH = PendulumParams(M=0.9, m=0.6, l=0.4)
 #: sampling period [s]
 TS = 0.01

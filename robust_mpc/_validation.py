@@ -126,6 +126,7 @@ def bounds_pair(
     if bad.size:
         i = int(bad[0])
         raise ProblemDefinitionError(
-            f"{lo_name} must be <= {hi_name} (got {lo_name}[{i}]={lo_arr[i]:g} > {hi_name}[{i}]={hi_arr[i]:g})"
+            f"{lo_name} must be <= {hi_name} "
+            f"(got {lo_name}[{i}]={lo_arr[i]:g} > {hi_name}[{i}]={hi_arr[i]:g})"
         )
     return lo_arr, hi_arr

@@ -12,7 +12,7 @@ Names from the paper:
 
 The default map is affine in ``Cp`` and keeps both end points stated in the paper::
 
-    sigma_C[k] = sigma_C[Nu] + (sigma_C[1] - sigma_C[Nu]) (Cp(k) - Cp(Nu)) / (Cp(1) - Cp(Nu))
+    sigma_C[k] = sigma_C[Nu] + (sigma_C[1] - sigma_C[Nu])(Cp(k) - Cp(Nu)) / (Cp(1) - Cp(Nu))
 
 with ``sigma_C[1] = sigma_1`` and ``sigma_C[Nu] = sigma_Nu`` for one model. For ``Nu <= 2``
 it changes nothing. The clamp option takes ``max(sigma_C, sigma)`` elementwise.
@@ -125,7 +125,8 @@ def contribution_profile(G: Any, *, ny: int = 1) -> np.ndarray:
     Gm = _as_G(G)
     if isinstance(ny, bool) or not isinstance(ny, (int, np.integer)) or ny < 1 or Gm.shape[0] % ny:
         raise ProblemDefinitionError(
-            f"ny must be a positive integer dividing the rows of G (got ny={ny!r}, rows={Gm.shape[0]})"
+            "ny must be a positive integer dividing the rows of G "
+            f"(got ny={ny!r}, rows={Gm.shape[0]})"
         )
     n_rows, Nu = Gm.shape[0] // ny, Gm.shape[1]
     if n_rows < Nu:
@@ -270,7 +271,8 @@ def hypersphere_singular_values(
         S = S[:, None]
     if S.ndim != 2 or S.shape[1] != s.size or S.shape[0] == 0:
         raise ProblemDefinitionError(
-            f"sigma_set must have shape (n_models, {s.size}) with n_models >= 1 (got {np.shape(sigma_set)})"
+            f"sigma_set must have shape (n_models, {s.size}) with n_models >= 1 "
+            f"(got {np.shape(sigma_set)})"
         )
     if not np.all(np.isfinite(S)) or np.any(S < 0):
         raise ProblemDefinitionError("sigma_set must hold finite singular values >= 0")
@@ -427,7 +429,7 @@ def parameter_box(
     out = []
     for corner in itertools.product(*[bounds[n] for n in names]):
         p = dict(nominal)
-        p.update({n: float(val) for n, val in zip(names, corner)})
+        p.update({n: float(val) for n, val in zip(names, corner, strict=True)})
         out.append(p)
     return out
 

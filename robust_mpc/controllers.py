@@ -180,12 +180,14 @@ class Epsac:
                 or not 1 <= Nu <= n_free
             ):
                 raise ProblemDefinitionError(
-                    f"control horizon must satisfy 1 <= Nu <= N2 - N1 + 1 (got Nu={Nu!r}, N1={self.N1}, N2={self.N2})"
+                    "control horizon must satisfy 1 <= Nu <= N2 - N1 + 1 "
+                    f"(got Nu={Nu!r}, N1={self.N1}, N2={self.N2})"
                 )
             parameterization = EpsacMoves(int(Nu))
         elif not isinstance(parameterization, InputParameterization):
             raise ProblemDefinitionError(
-                f"parameterization must be an InputParameterization (got {type(parameterization).__name__})"
+                "parameterization must be an InputParameterization "
+                f"(got {type(parameterization).__name__})"
             )
         self.parameterization = parameterization
         self.Nu = int(parameterization.Nu)
@@ -241,14 +243,16 @@ class Epsac:
         )
         if len(dists) != ny or not all(isinstance(d, DisturbanceModel) for d in dists):
             raise ProblemDefinitionError(
-                f"disturbance must be a DisturbanceModel or a sequence of {ny} of them (got {disturbance!r})"
+                f"disturbance must be a DisturbanceModel or a sequence of {ny} of them "
+                f"(got {disturbance!r})"
             )
         self.disturbance = tuple(dists)
         self.solver = str(solver)
         if self.solver == "ipopt":
             if not self.nonlinear:
                 raise ProblemDefinitionError(
-                    "solver 'ipopt' is for NonlinearModel (NEPSAC); use a QP back-end for linear models"
+                    "solver 'ipopt' is for NonlinearModel (NEPSAC); "
+                    "use a QP back-end for linear models"
                 )
             self._feas_tol = 1e-6
         else:
@@ -266,8 +270,8 @@ class Epsac:
         self._wrow = np.repeat(q, self.n_rows)  # weight per stacked row
         self._sqrt_w = np.sqrt(self._wrow)
         if not self.nonlinear:
-            O, T = model.free_response_matrices(self.N2)  # type: ignore[union-attr]
-            self._O = O[rows]
+            Obs, T = model.free_response_matrices(self.N2)  # type: ignore[union-attr]
+            self._O = Obs[rows]
             self._T = T[rows]
             self._S_hold = self._T @ np.kron(np.eye(nu), np.ones((self.N2, 1)))  # (rows, nu)
             # T vec(u_base) by recursive filtering where it reproduces T (None: the product)
@@ -320,7 +324,7 @@ class Epsac:
 
     @property
     def cost_G(self) -> np.ndarray:
-        """The matrix entering the Hessian and gradient (``G`` for EPSAC, ``G_C`` for Robust EPSAC)."""
+        """The matrix in the Hessian and gradient (``G`` for EPSAC, ``G_C`` for Robust EPSAC)."""
         return self._Gc
 
     @property
@@ -511,7 +515,8 @@ class Epsac:
                 ub = ub[:, None]
             if ub.shape != (self.N2, nu) or not np.isfinite(ub).all():
                 raise ProblemDefinitionError(
-                    f"u_base must be a finite array of shape ({self.N2}, {nu}) (got {np.shape(u_base)})"
+                    f"u_base must be a finite array of shape ({self.N2}, {nu}) "
+                    f"(got {np.shape(u_base)})"
                 )
         elif self.base == "shifted" and self._useq_prev is not None:
             ub = np.vstack([self._useq_prev[1:], self._useq_prev[-1:]])
@@ -596,7 +601,8 @@ class Epsac:
             for name, b in (("y_min", lo), ("y_max", hi)):
                 if np.isnan(b).any():
                     raise ProblemDefinitionError(
-                        f"{name} must not contain NaN (got NaN at row {int(np.flatnonzero(np.isnan(b))[0])})"
+                        f"{name} must not contain NaN "
+                        f"(got NaN at row {int(np.flatnonzero(np.isnan(b))[0])})"
                     )
             k = int(np.flatnonzero(~ok)[0])
             raise ProblemDefinitionError(

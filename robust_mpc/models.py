@@ -130,7 +130,9 @@ class LinearModel:
         domain = v.choice("domain", domain, ("s", "z"))
         Ts_ = v.positive_float("Ts", Ts, unit=" [s]")
         num_m, den_m = _tf_matrix("num", num), _tf_matrix("den", den)
-        if len(num_m) != len(den_m) or any(len(a) != len(b) for a, b in zip(num_m, den_m)):
+        if len(num_m) != len(den_m) or any(
+            len(a) != len(b) for a, b in zip(num_m, den_m, strict=True)
+        ):
             raise ProblemDefinitionError(
                 "num and den must have the same [ny][nu] layout "
                 f"(got num {[len(r) for r in num_m]}, den {[len(r) for r in den_m]})"
@@ -143,7 +145,8 @@ class LinearModel:
                 n_ij, d_ij = num_m[i][j], den_m[i][j]
                 if d_ij.size == 0 or d_ij[0] == 0:
                     raise ProblemDefinitionError(
-                        f"den[{i}][{j}] must have a non-zero leading coefficient (got {d_ij.tolist()})"
+                        f"den[{i}][{j}] must have a non-zero leading coefficient "
+                        f"(got {d_ij.tolist()})"
                     )
                 if np.trim_zeros(n_ij, "f").size > d_ij.size:
                     raise ProblemDefinitionError(
@@ -162,7 +165,7 @@ class LinearModel:
         nx = A.shape[0]
         C = np.zeros((ny, nx))
         col = 0
-        for (i, c), a in zip(rows_C, blocks_A):
+        for (i, c), a in zip(rows_C, blocks_A, strict=True):
             C[i, col : col + a.shape[0]] = c[0]
             col += a.shape[0]
         if nx == 0:  # static gain: keep one dummy state so that the matrices stay 2-D
@@ -215,10 +218,10 @@ class LinearModel:
         ``D u(t+k)``, with ``u(t+n) = u(t+n-1)`` (last input held)."""
         n = v.integer("n", n, minimum=1)
         ny, nu, nx = self.ny, self.nu, self.nx
-        O = np.empty((ny, n, nx))
+        Obs = np.empty((ny, n, nx))  # the O of Y = O x(t) + T vec(u)
         CAk = self.C @ self.A
         for k in range(n):
-            O[:, k, :] = CAk
+            Obs[:, k, :] = CAk
             CAk = CAk @ self.A
         h = np.concatenate([self.D[None], self.impulse_response(n)], axis=0)  # h_0..h_n
         T = np.zeros((ny, n, nu, n))
@@ -226,7 +229,7 @@ class LinearModel:
             for j in range(k + 2):  # u(t+j), j <= k+1 (j = k+1 is the feedthrough)
                 # u(t+n) lies past the sequence: the last input is held
                 T[:, k, :, min(j, n - 1)] += h[k + 1 - j]
-        return O.reshape(ny * n, nx), T.reshape(ny * n, nu * n)
+        return Obs.reshape(ny * n, nx), T.reshape(ny * n, nu * n)
 
     # ------------------------------------------------------------------ simulation
     def step(self, x: Any, u: Any) -> np.ndarray:
@@ -256,7 +259,8 @@ class LinearModel:
         return X, Y
 
     def __repr__(self) -> str:
-        return f"LinearModel(nx={self.nx}, nu={self.nu}, ny={self.ny}, Ts={self.Ts}{', name=' + repr(self.name) if self.name else ''})"
+        name = f", name={self.name!r}" if self.name else ""
+        return f"LinearModel(nx={self.nx}, nu={self.nu}, ny={self.ny}, Ts={self.Ts}{name})"
 
 
 def _tf_matrix(name: str, value: Any) -> list[list[np.ndarray]]:
@@ -308,11 +312,13 @@ def _as_function(name: str, fn: Any, nx: int, nu: int, n_out: int | None) -> ca.
     if isinstance(fn, ca.Function):
         if fn.n_in() != 2 or fn.n_out() != 1:
             raise ProblemDefinitionError(
-                f"{name} must map (x, u) to one output (got {fn.n_in()} inputs, {fn.n_out()} outputs)"
+                f"{name} must map (x, u) to one output "
+                f"(got {fn.n_in()} inputs, {fn.n_out()} outputs)"
             )
         if fn.size1_in(0) != nx or fn.size1_in(1) != nu:
             raise ProblemDefinitionError(
-                f"{name} inputs must be x ({nx},) and u ({nu},) (got {fn.size_in(0)} and {fn.size_in(1)})"
+                f"{name} inputs must be x ({nx},) and u ({nu},) "
+                f"(got {fn.size_in(0)} and {fn.size_in(1)})"
             )
         return fn
     if not callable(fn):
@@ -323,7 +329,7 @@ def _as_function(name: str, fn: Any, nx: int, nu: int, n_out: int | None) -> ca.
     try:
         out = fn(x, u)
         out = ca.vertcat(*out) if isinstance(out, (list, tuple)) else ca.SX(out)
-    except Exception as exc:  # noqa: BLE001 - the user's callable failed on symbols
+    except Exception as exc:
         raise ProblemDefinitionError(
             f"{name}(x, u) could not be evaluated on CasADi symbols: {exc}"
         ) from exc
@@ -482,7 +488,10 @@ class NonlinearModel:
         return fun
 
     def __repr__(self) -> str:
-        return f"NonlinearModel(nx={self.nx}, nu={self.nu}, ny={self.ny}, Ts={self.Ts}, integrator={self.integrator!r})"
+        return (
+            f"NonlinearModel(nx={self.nx}, nu={self.nu}, ny={self.ny}, Ts={self.Ts}, "
+            f"integrator={self.integrator!r})"
+        )
 
 
 Model = LinearModel | NonlinearModel

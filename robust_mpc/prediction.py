@@ -102,7 +102,8 @@ class MoveBlocking(InputParameterization):
     def basis(self, N2: int) -> np.ndarray:
         if sum(self.blocks[:-1]) >= N2:
             raise ProblemDefinitionError(
-                f"move blocks must start inside the horizon: sum(blocks[:-1]) < N2 (got {sum(self.blocks[:-1])}, N2={N2})"
+                "move blocks must start inside the horizon: sum(blocks[:-1]) < N2 "
+                f"(got {sum(self.blocks[:-1])}, N2={N2})"
             )
         M = np.zeros((N2, self.Nu))
         start = 0

@@ -67,7 +67,7 @@ class Backend:
     def available(self) -> bool:
         try:
             return bool(ca.has_conic(self.plugin))
-        except Exception:  # noqa: BLE001
+        except Exception:
             return False
 
 

@@ -99,7 +99,8 @@ class RobustEpsac(Epsac):
                     )
                 if (m.nu, m.ny) != (model.nu, model.ny):
                     raise ProblemDefinitionError(
-                        f"uncertainty[{i}] must have nu={model.nu}, ny={model.ny} (got nu={m.nu}, ny={m.ny})"
+                        f"uncertainty[{i}] must have nu={model.nu}, ny={model.ny} "
+                        f"(got nu={m.nu}, ny={m.ny})"
                     )
                 if abs(m.Ts - model.Ts) > 1e-12 * model.Ts:
                     raise ProblemDefinitionError(

@@ -46,7 +46,8 @@ def _signal(name: str, sig: Any, n: int, width: int, Ts: float) -> np.ndarray:
             out = arr[:n]
         else:
             raise ProblemDefinitionError(
-                f"{name} must be a constant, ({width},), ({n}, {width}) or a function of time (got shape {arr.shape})"
+                f"{name} must be a constant, ({width},), ({n}, {width}) or a function of time "
+                f"(got shape {arr.shape})"
             )
     if not np.all(np.isfinite(out)):
         raise ProblemDefinitionError(f"{name} must be finite")
@@ -103,7 +104,8 @@ def simulate(
     model = controller.model
     if (plant.nu, plant.ny) != (model.nu, model.ny):
         raise ProblemDefinitionError(
-            f"plant must have the controller model's nu={model.nu}, ny={model.ny} (got nu={plant.nu}, ny={plant.ny})"
+            f"plant must have the controller model's nu={model.nu}, ny={model.ny} "
+            f"(got nu={plant.nu}, ny={plant.ny})"
         )
     if abs(plant.Ts - model.Ts) > 1e-12 * model.Ts:
         raise ProblemDefinitionError(
@@ -111,7 +113,8 @@ def simulate(
         )
     if controller.structure == "realigned" and plant.nx != model.nx:
         raise ProblemDefinitionError(
-            f"the realigned structure needs a plant state of the model's size nx={model.nx} (got {plant.nx})"
+            "the realigned structure needs a plant state of the model's size "
+            f"nx={model.nx} (got {plant.nx})"
         )
     n = v.integer("steps", steps, minimum=1)
     Ts, ny, nu = model.Ts, model.ny, model.nu

@@ -122,8 +122,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     solvers = args.solvers or available_backends()
     print(
-        f"{'solver':10s} {'screening':>9s} {'LS first':>8s} {'median ms':>10s} {'p99 ms':>8s} {'x base':>7s}"
-        f" {'failed':>6s}  statuses",
+        f"{'solver':10s} {'screening':>9s} {'LS first':>8s} {'median ms':>10s} {'p99 ms':>8s}"
+        f" {'x base':>7s} {'failed':>6s}  statuses",
         flush=True,
     )
     rows: list[dict] = []
@@ -138,14 +138,16 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(r)
         if "error" in r:
             print(
-                f"{r['solver']:10s} {str(r['screening']):>9s} {str(uf):>8s}  failed: {r['error'][:60]}",
+                f"{r['solver']:10s} {str(r['screening']):>9s} {str(uf):>8s}  "
+                f"failed: {r['error'][:60]}",
                 flush=True,
             )
             continue
         r["ratio_to_baseline"] = r["median_ms"] / rows[0]["median_ms"]
         print(
-            f"{r['solver']:10s} {str(r['screening']):>9s} {str(uf):>8s} {r['median_ms']:10.3f} {r['p99_ms']:8.3f} "
-            f"{r['ratio_to_baseline']:7.2f} {r['failed_steps']:6d}  {','.join(r['statuses'])}",
+            f"{r['solver']:10s} {str(r['screening']):>9s} {str(uf):>8s} "
+            f"{r['median_ms']:10.3f} {r['p99_ms']:8.3f} {r['ratio_to_baseline']:7.2f} "
+            f"{r['failed_steps']:6d}  {','.join(r['statuses'])}",
             flush=True,
         )
     out = {

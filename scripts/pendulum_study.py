@@ -24,11 +24,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import numpy as np  # noqa: E402
-from robust_mpc.problems import inverted_pendulum as ip  # noqa: E402
+import numpy as np
 
-from robust_mpc import simulate  # noqa: E402
-from robust_mpc.viz.pendulum_plots import PendulumRun, plot_pendulum_runs, plot_singular_values  # noqa: E402
+from robust_mpc import simulate
+from robust_mpc.problems import inverted_pendulum as ip
+from robust_mpc.viz.pendulum_plots import PendulumRun, plot_pendulum_runs, plot_singular_values
 
 
 def _clean(obj: Any) -> Any:
@@ -154,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     metrics = run(args.out, duration)
     for key, m in metrics.items():
         print(
-            f"{key:45s} settle={m['settling_time_s']} upright={m['upright']} TV={m['total_variation_u_N']:.1f}"
+            f"{key:45s} settle={m['settling_time_s']} upright={m['upright']} "
+            f"TV={m['total_variation_u_N']:.1f}"
         )
     return 0
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from robust_mpc.robots import load
 
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.kinematics import multibody_zmp
+from robust_mpc.robots import load
 
 
 @pytest.fixture(scope="module")

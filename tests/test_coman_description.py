@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+
+from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.robots.coman import (
     COMAN,
     build_models,
@@ -14,8 +16,6 @@ from robust_mpc.robots.coman import (
     stance,
     variant,
 )
-
-from robust_mpc.exceptions import ProblemDefinitionError
 
 
 @pytest.fixture(scope="module")

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from robust_mpc.robots import load
 
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.kinematics import TorqueFeedForward, contact_inverse_dynamics
+from robust_mpc.robots import load
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +58,7 @@ def test_the_torques_satisfy_the_equations_of_motion(coman):
     pin.computeJointJacobians(m, d2, q)
     pin.updateFramePlacements(m, d2)
     rhs = np.concatenate([np.zeros(6), r.tau])
-    for f, w in zip(fr, r.wrenches):
+    for f, w in zip(fr, r.wrenches, strict=True):
         rhs += pin.getFrameJacobian(m, d2, f, pin.LOCAL_WORLD_ALIGNED).T @ w
     np.testing.assert_allclose(lhs, rhs, atol=1e-8)
 

@@ -6,8 +6,8 @@ import casadi as ca
 import numpy as np
 import pytest
 import scipy.optimize
-from _systems import cart_table, mimo, second_order
 
+from _systems import cart_table, mimo, second_order
 from robust_mpc import (
     DisturbanceModel,
     Epsac,
@@ -201,7 +201,7 @@ def test_screening_overflow_swaps_rows_instead_of_solving_the_full_qp(solver, mo
         sizes.append(self.m)
         return orig(self, *a, **k)
 
-    for k in range(3):
+    for _ in range(3):
         monkeypatch.setattr(qp_module.DenseQp, "solve", spy)
         r_s = screened.step(0.0, 0.05, y_min=band - 0.005, y_max=band + 0.005)
         monkeypatch.undo()

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from robust_mpc.robots import load
-from robust_mpc.robots.coman.demo import demo_walk
 
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.kinematics import IKOptions, WholeBodyIK
+from robust_mpc.robots import load
+from robust_mpc.robots.coman.demo import demo_walk
 
 
 @pytest.fixture(scope="module")

@@ -6,10 +6,10 @@ import casadi as ca
 import numpy as np
 import pytest
 import scipy.signal
-from robust_mpc.problems import inverted_pendulum as ip
 
 from robust_mpc import LinearModel, simulate
 from robust_mpc.exceptions import ProblemDefinitionError
+from robust_mpc.problems import inverted_pendulum as ip
 
 
 def test_ode_satisfies_eq13_as_printed():
@@ -73,7 +73,8 @@ def test_textbook_transfer_functions():
             got = np.polyval(num[i], s) / np.polyval(den, s)
             want = np.polyval(n_ref, s) / np.polyval(d_ref, s)
             assert got == pytest.approx(want, rel=1e-9)
-    # Table 1 numbers: q = 0.0132, unstable pole ~ 5.6 rad/s, non-minimum-phase zero of x/F ~ 4.95 rad/s
+    # Table 1 numbers: q = 0.0132, unstable pole ~ 5.6 rad/s,
+    # non-minimum-phase zero of x/F ~ 4.95 rad/s
     assert ip.NOMINAL.q == pytest.approx(0.0132)
     # friction moves the unstable pole a little below sqrt((M + m) m g l / q) = 5.587 rad/s
     assert np.max(np.roots(tf["phi"][1]).real) == pytest.approx(

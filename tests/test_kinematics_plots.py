@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from robust_mpc.robots import load
-from robust_mpc.robots.coman.demo import demo_walk
 
 from robust_mpc.kinematics import WholeBodyIK
+from robust_mpc.robots import load
+from robust_mpc.robots.coman.demo import demo_walk
 from robust_mpc.viz.kinematics_plots import plot_ik_errors, plot_joint_trajectories
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _systems import cart_table, mimo, second_order
 
+from _systems import cart_table, mimo, second_order
 from robust_mpc import (
     DisturbanceModel,
     Epsac,

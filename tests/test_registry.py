@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from robust_mpc.robots import available, load
-from robust_mpc.robots.registry import load_urdf, measure_footprint
 
 from robust_mpc.exceptions import ProblemDefinitionError, RobotDescriptionError
+from robust_mpc.robots import available, load
+from robust_mpc.robots.registry import load_urdf, measure_footprint
 
 
 @pytest.fixture(scope="module", params=["coman", "talos", "icub", "g1"])

@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from robust_mpc.robots import load
-from robust_mpc.robots.coman.demo import demo_motion
 
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.kinematics import ExtraBody, Motion, SupportPolygon
+from robust_mpc.robots import load
+from robust_mpc.robots.coman.demo import demo_motion
 from robust_mpc.viz.replay import export_html, html_document
 from robust_mpc.viz.scene import SceneOptions, scene_commands, static_robot_commands
 

@@ -136,7 +136,7 @@ def plot_zmp_time(
     traj = plan.sample(Ts)
     fig = Figure(figsize=fig_kw.pop("figsize", (9.0, 5.0)), layout="constrained", **fig_kw)
     axes = fig.subplots(2, 1, sharex=True)
-    for a, (ax, name) in enumerate(zip(axes, ("x", "y"))):
+    for a, (ax, name) in enumerate(zip(axes, ("x", "y"), strict=True)):
         lo, hi = traj.zmp_bounds[:, 2 * a], traj.zmp_bounds[:, 2 * a + 1]
         ax.fill_between(traj.t, lo, hi, color="tab:green", alpha=0.15, lw=0, label="support bounds")
         ax.plot(traj.t, traj.zmp_reference[:, a], "k--", lw=1.0, label="ZMP reference")
