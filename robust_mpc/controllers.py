@@ -269,6 +269,8 @@ class Epsac:
         self._rows = rows
         self._wrow = np.repeat(q, self.n_rows)  # weight per stacked row
         self._sqrt_w = np.sqrt(self._wrow)
+        # the dynamic matrix G of a linear model; None for NEPSAC (no fixed G)
+        self._G: np.ndarray | None = None
         if not self.nonlinear:
             Obs, T = model.free_response_matrices(self.N2)  # type: ignore[union-attr]
             self._O = Obs[rows]
@@ -276,11 +278,9 @@ class Epsac:
             self._S_hold = self._T @ np.kron(np.eye(nu), np.ones((self.N2, 1)))  # (rows, nu)
             # T vec(u_base) by recursive filtering where it reproduces T (None: the product)
             self._forced = ForcedResponse.build(model.A, model.B, model.C, model.D, T, self.N2)  # type: ignore[union-attr]
-            self._G = build_G(T, self.M, ny=ny, nu=nu, N1=self.N1, N2=self.N2)
-            self._set_G(self._G)
+            self._set_G(build_G(T, self.M, ny=ny, nu=nu, N1=self.N1, N2=self.N2))
         else:
             self._pred_fun = model.prediction_function(self.N2)  # type: ignore[union-attr]
-            self._G = None
 
         self._build_input_rows()
         self._has_out_rows = self._y_declared and self.mode == "constrained"
@@ -294,8 +294,8 @@ class Epsac:
         self._work = np.zeros(0, dtype=int)
         self._last_qp: dict[str, Any] | None = None
         self._last_parts: tuple[Any, ...] | None = None
-        self._Hqp = None
-        self._free_bounds: tuple[np.ndarray, ...] | None = None
+        self._Hqp: np.ndarray | None = None
+        self._free_bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._A_s: np.ndarray | None = None
         self._n_out_rows = (
             (2 if self.output_constraints == "soft" else 1) * ny * self.n_rows
@@ -338,7 +338,7 @@ class Epsac:
 
     def _set_G(self, G: np.ndarray) -> None:
         self._Ac_cache = None
-        self._Hqp: np.ndarray | None = None
+        self._Hqp = None
         self._G = G
         self._Gc = self._cost_matrix(G)
         # unconstrained solution U = K (R - Ybar): least squares through the SVD (pinv)
@@ -363,7 +363,12 @@ class Epsac:
             self._groups[kind] = [(R[idx[0]].copy(), np.array(idx)) for idx in groups.values()]
         # per (kind, input): unit rows become variable bounds, the others linear rows.
         # Flattened so that a step computes every group's offset with two reduceat calls.
-        kinds, inputs, targets, is_bound, samples, lin_rows = [], [], [], [], [], []
+        kinds: list[int] = []
+        inputs: list[int] = []
+        targets: list[int] = []
+        is_bound: list[bool] = []
+        samples: list[np.ndarray] = []
+        lin_rows: list[np.ndarray] = []
         for code, kind in enumerate(("u", "du")):
             lo = self.u_min if kind == "u" else self.du_min
             hi = self.u_max if kind == "u" else self.du_max
@@ -688,7 +693,7 @@ class Epsac:
                 self._base_response(useq)[0] + n_pred
             )  # nonlinear prediction of the final sequence
         else:
-            ypred = ybase_first + self._G @ U_total
+            ypred = ybase_first + self.G @ U_total
         err = R - ypred
         cost = float(err @ (self._wrow * err))
         if self.input_weight:
@@ -745,7 +750,7 @@ class Epsac:
         no rows when the controller has no output constraints in its QP."""
         if not self._has_out_rows:
             return np.zeros((0, self._nz)), np.zeros(0), np.zeros(0)
-        G = self._G
+        G = self.G
         nrow = G.shape[0]
         key = (id(G), self.output_constraints)
         if self._Ac_cache is None or self._Ac_cache[0] != key:
@@ -872,7 +877,7 @@ class Epsac:
             if max((lba_s - AU).max(), (AU - uba_s).max()) > tol:
                 return False
         if self._has_out_rows:
-            y = ybase + self._G @ U
+            y = ybase + self.G @ U
             if max((ylo - y).max(), (y - yhi).max()) > tol:
                 return False
         return True
@@ -1160,7 +1165,7 @@ class Epsac:
                 )
                 g_rows += [Y + s, Y - s]
         g = ca.vertcat(*g_rows) if g_rows else ca.MX(0, 1)
-        opts = {
+        opts: dict[str, Any] = {
             "print_time": False,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",

@@ -11,7 +11,7 @@ Conventions (see ``docs/conventions.md``):
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -65,6 +65,7 @@ class LinearModel:
     D: np.ndarray
     Ts: float
     name: str = ""
+    _has_feedthrough: bool = field(init=False, repr=False, compare=False)
 
     def __init__(self, A: Any, B: Any, C: Any, D: Any = None, *, Ts: float, name: str = "") -> None:
         A_ = v.as_matrix("A", A)

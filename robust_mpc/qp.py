@@ -281,8 +281,10 @@ class DenseQp:
         self._tmp_m = np.empty(m)
         self._pout = np.zeros(2 * n + m + 1)
         self._buf, self._trigger = self._fun.buffer()
-        self._buf.set_arg(0, memoryview(self._pin))
-        self._buf.set_res(0, memoryview(self._pout))
+        # two wrong stubs: casadi's lists the SWIG (buffer, size) pair as two arguments (Python
+        # passes the buffer only), numpy's ndarray declares __buffer__ only for Python >= 3.12
+        self._buf.set_arg(0, memoryview(self._pin))  # type: ignore[call-arg, arg-type]
+        self._buf.set_res(0, memoryview(self._pout))  # type: ignore[call-arg, arg-type]
         # views in CasADi's column-major layout: view[j, i] = M[i, j]
         self._H_view = self._pin[s["H"]].reshape(n, n)
         self._A_view = self._pin[s["A"]].reshape(n, m)

@@ -1,4 +1,4 @@
-"""Whole-body IK: Jacobians by finite differences, tracking, limits, errors, timing."""
+"""Whole-body IK: Jacobians by finite differences, tracking, limits, errors."""
 
 from __future__ import annotations
 
@@ -152,15 +152,18 @@ def test_generic_ik_on_talos(coman):
     assert traj.limit_violation == 0.0
 
 
-def test_ten_seconds_at_5_ms_run_faster_than_real_time(coman):
+def test_ten_seconds_of_walking_at_5_ms_are_tracked_within_limits(coman):
+    # the time per tick is measured by scripts/bench_ik.py, not asserted here
     walk = demo_walk(coman, steps=16, dt=0.005)
     assert walk.times[-1] >= 10.0
-    traj = make_ik(coman).track(walk.times, walk.com, walk.left, walk.right)
-    s = traj.summary()
-    print(
-        f"\n10 s walk, {s['ticks']} ticks: {s['mean_tick_ms']:.2f} ms/tick mean, "
-        f"{s['max_tick_ms']:.2f} max, worst COM {1e3 * s['worst_com_error_m']:.4f} mm, "
-        f"worst foot {1e3 * s['worst_foot_error_m']:.4f} mm"
-    )
+    ik = make_ik(coman)
+    traj = ik.track(walk.times, walk.com, walk.left, walk.right)
+    assert len(traj.times) == len(walk.times)
     assert traj.worst_com_error < 1e-3 and traj.worst_foot_error < 1e-3
-    assert traj.mean_tick_seconds < 5e-3  # real time at Ts = 5 ms
+    assert traj.worst_foot_rotation_error < 1e-3
+    assert traj.limit_violation == 0.0
+    assert np.all(np.isfinite(traj.q))
+    assert float(traj.torso_error.max()) < 1e-3
+    # warm-started from the previous tick, every tick after the first stops on the step
+    # tolerance (2 or 3 Gauss-Newton iterations), never on the max_iterations cap
+    assert traj.iterations[1:].max() < ik.options.max_iterations

@@ -44,7 +44,7 @@ class ContactDynamics:
 
 
 def contact_inverse_dynamics(
-    model, data, q, v, a, frames: Sequence[int], shares: Sequence[float]
+    model, data, q, v, a, frames: Sequence[int], shares: Sequence[float] | np.ndarray
 ) -> ContactDynamics:
     """Joint torques and contact wrenches of the motion ``(q, v, a)`` of a free-flyer model.
 

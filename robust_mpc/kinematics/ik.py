@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -181,8 +182,8 @@ class IKTrajectory:
     @property
     def joints_at_limits(self) -> tuple[str, ...]:
         """Joints that touched a bound at some tick."""
-        hit = self.at_limit.any(axis=0)
-        return tuple(n for n, h in zip(self.bounded_joints, hit, strict=False) if h)
+        hit = np.any(self.at_limit, axis=0).reshape(-1)
+        return tuple(n for n, h in zip(self.bounded_joints, hit, strict=True) if h)
 
     @property
     def limit_violation(self) -> float:
@@ -293,7 +294,7 @@ class WholeBodyIK:
         self.lower = model.lowerPositionLimit[self._iq].copy()
         self.upper = model.upperPositionLimit[self._iq].copy()
         nv = model.nv
-        opts = {"error_on_fail": False}
+        opts: dict[str, Any] = {"error_on_fail": False}
         if self.options.solver == "qpoases":
             opts.update({"printLevel": "none", "sparse": False})
         elif self.options.solver == "osqp":

@@ -17,6 +17,7 @@ from __future__ import annotations
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,6 +37,15 @@ def _ro(a, shape_name: str, shape: tuple, dtype=float) -> np.ndarray:
         raise ProblemDefinitionError(f"{shape_name} must have shape {expect} (got {arr.shape})")
     arr.setflags(write=False)
     return arr
+
+
+def _rgb(color, name: str) -> tuple[float, float, float]:
+    c = np.asarray(color, dtype=float).ravel()
+    if c.shape != (3,):
+        raise ProblemDefinitionError(
+            f"{name} color must be RGB (3 numbers) (got {np.shape(color)})"
+        )
+    return float(c[0]), float(c[1]), float(c[2])
 
 
 @dataclass(frozen=True)
@@ -136,7 +146,9 @@ class Motion:
         bodies = []
         for b in self.bodies:
             pos = _ro(b.positions, f"body {b.name!r} positions", (n, 3))
-            bodies.append(ExtraBody(b.name, pos, float(b.radius), tuple(b.color)))
+            bodies.append(
+                ExtraBody(b.name, pos, float(b.radius), _rgb(b.color, f"body {b.name!r}"))
+            )
         object.__setattr__(self, "bodies", tuple(bodies))
         if self.foot_size is not None:
             object.__setattr__(self, "foot_size", tuple(float(x) for x in self.foot_size))
@@ -159,7 +171,8 @@ class Motion:
     def save(self, path: str | Path) -> Path:
         """Write the motion to ``path`` (``.npz``); returns the path."""
         path = Path(path)
-        arrays: dict[str, np.ndarray] = {
+        # Any, not ndarray: numpy's stub would match the arrays against savez's allow_pickle
+        arrays: dict[str, Any] = {
             "version": np.array(FORMAT_VERSION),
             "robot": np.array(self.robot),
             "times": np.asarray(self.times),
@@ -172,7 +185,7 @@ class Motion:
             arrays["zmp"] = self.zmp
         if self.footsteps is not None:
             arrays["footsteps"] = self.footsteps
-            arrays["footstep_sides"] = self.footstep_sides
+            arrays["footstep_sides"] = np.asarray(self.footstep_sides)
         if self.foot_size is not None:
             arrays["foot_size"] = np.asarray(self.foot_size, dtype=float)
         if self.support_polygons:
@@ -217,7 +230,7 @@ class Motion:
             raise ProblemDefinitionError(
                 f"motion file {str(path)!r} must contain robot, times and q (missing {missing})"
             )
-        polygons = ()
+        polygons: tuple[SupportPolygon, ...] = ()
         if "polygon_times" in f:
             polygons = tuple(
                 SupportPolygon(float(t[0]), float(t[1]), v[~np.isnan(v).any(axis=1)])
@@ -231,7 +244,7 @@ class Motion:
                     str(f[f"body{i}_name"]),
                     f[f"body{i}_positions"],
                     float(f[f"body{i}_radius"]),
-                    tuple(float(c) for c in f[f"body{i}_color"]),
+                    _rgb(f[f"body{i}_color"], f"body{i}"),
                 )
             )
             i += 1

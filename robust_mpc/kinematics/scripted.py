@@ -10,6 +10,7 @@ dynamically consistent with the ZMP; it is a kinematic test input.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -128,7 +129,8 @@ def scripted_walk(
     feet = {+1: np.array([0.0, half]), -1: np.array([0.0, -half])}
     holds = [(+1, feet[+1].copy()), (-1, feet[-1].copy())]
     swing = +1
-    phases = []  # (t0, t1, kind, data)
+    # (t0, t1, kind, data): data is (a, b) for "ds", (swing, start, target, stance) for "ss"
+    phases: list[tuple[float, float, str, tuple[Any, ...]]] = []
     t = start_time
     phases.append((0.0, t, "ds", (np.zeros(2), feet[-swing].copy())))
     for k in range(steps):
@@ -215,7 +217,18 @@ def scripted_walk(
             )
     steps_arr = np.array([[p[0], p[1], 0.0] for _, p in holds])
     sides = np.array([s for s, _ in holds], dtype=float)
-    arrays = [times, com, poses(pos[+1]), poses(pos[-1]), zmp, steps_arr, sides]
-    for a in arrays:
+    walk = ScriptedWalk(
+        times=times,
+        com=com,
+        left=poses(pos[+1]),
+        right=poses(pos[-1]),
+        zmp=zmp,
+        footsteps=steps_arr,
+        footstep_sides=sides,
+        support_polygons=tuple(polys),
+    )
+    for a in (walk.times, walk.com, walk.left, walk.right, walk.zmp):
         a.setflags(write=False)
-    return ScriptedWalk(*arrays, support_polygons=tuple(polys))
+    walk.footsteps.setflags(write=False)
+    walk.footstep_sides.setflags(write=False)
+    return walk

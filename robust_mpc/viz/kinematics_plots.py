@@ -97,10 +97,9 @@ def plot_ik_errors(traj: IKTrajectory):
     ax3b.step(traj.times, traj.iterations, where="mid", color="tab:gray", lw=0.8)
     ax3b.set_ylabel("iterations", color="tab:gray")
     ax3.set_xlabel("time [s]")
-    s = traj.summary()
     ax1.set_title(
-        f"worst COM {1e3 * s['worst_com_error_m']:.2e} mm, worst foot "
-        f"{1e3 * s['worst_foot_error_m']:.2e} mm, {s['mean_tick_ms']:.2f} ms/tick",
+        f"worst COM {1e3 * traj.worst_com_error:.2e} mm, worst foot "
+        f"{1e3 * traj.worst_foot_error:.2e} mm, {1e3 * traj.mean_tick_seconds:.2f} ms/tick",
         fontsize=9,
     )
     fig.tight_layout()

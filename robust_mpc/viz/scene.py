@@ -100,7 +100,7 @@ def _material(rgba, *, kind: str = "phong", **extra):
         "line": mg.LineBasicMaterial,
     }[kind]
     opacity = float(rgba[3]) if len(rgba) > 3 else 1.0
-    kw = {"color": _color(rgba)}
+    kw: dict[str, Any] = {"color": _color(rgba)}
     if opacity < 1.0:
         kw.update(transparent=True, opacity=opacity)
     kw.update(extra)
@@ -361,8 +361,9 @@ def scene_commands(
     if opts.footsteps and motion.footsteps is not None:
         length, width = motion.foot_size or (0.2, 0.1)
         cx, cy = motion.foot_center
+        sides = motion.footstep_sides
         for k, (x, y, yaw) in enumerate(motion.footsteps):
-            left = motion.footstep_sides[k] > 0
+            left = sides is None or sides[k] > 0
             rgba = (0.2, 0.45, 0.95, 0.55) if left else (0.95, 0.35, 0.25, 0.55)
             path = _path("footsteps", f"step_{k:03d}")
             cmds.append(_set_object(path, mg.Mesh(mg.Box([length, width, 0.004]), _material(rgba))))
