@@ -5,19 +5,44 @@ Each sub-command lives in :mod:`robust_mpc.commands` as a module with ``HELP`` (
 command runs, so ``robust-mpc --help`` stays fast and needs no optional dependency.
 This is the one place of the library allowed to reach :mod:`robust_mpc.problems` and
 :mod:`robust_mpc.robots` (through the command modules).
+
+Errors are reported here, once: a mistake in the arguments, an error raised on purpose by
+robust-mpc (:class:`~robust_mpc.exceptions.RobustMPCError`, or a ``ValueError`` raised in
+robust-mpc's own code) and an ``OSError`` (a path that does not exist, cannot be written,
+is a folder...) print one line ``robust-mpc: error: <message>`` on stderr and exit with
+status 2, without a traceback; ``robust-mpc --debug COMMAND ...`` shows the traceback
+instead. Ctrl-C exits with status 130. Any other exception is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
+from types import TracebackType
+from typing import NoReturn
 
 from ._version import __version__
+from .exceptions import RobustMPCError
+
+PROG = "robust-mpc"
+
+#: exit status of a usage or input error (the one of argparse)
+EXIT_ERROR = 2
+#: exit status after Ctrl-C (128 + SIGINT)
+EXIT_INTERRUPTED = 130
 
 #: sub-command name -> module in robust_mpc.commands
 COMMANDS: dict[str, str] = {}
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """An ``argparse`` parser whose errors are one line (no usage block) on stderr."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_ERROR, f"{self.prog}: error: {_one_line(message)}\n")
 
 
 def _discover() -> dict[str, str]:
@@ -33,14 +58,20 @@ def _discover() -> dict[str, str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="robust-mpc",
+    parser = ArgumentParser(
+        prog=PROG,
         description=(
             "EPSAC and Robust EPSAC model predictive control, cart-table ZMP walking of "
             "the COMAN humanoid, benchmarks and Meshcat replay."
         ),
     )
-    parser.add_argument("--version", action="version", version=f"robust-mpc {__version__}")
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="on an error, show the Python traceback instead of the one-line message "
+        "(give it before the command: robust-mpc --debug walk ...)",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     COMMANDS.update(_discover())
     for name, modname in sorted(COMMANDS.items()):
@@ -51,13 +82,78 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(message: str) -> str:
+    lines = [line.strip() for line in str(message).splitlines() if line.strip()]
+    return "; ".join(lines)
+
+
+def _raised_by_robust_mpc(tb: TracebackType | None) -> bool:
+    """Whether the innermost frame of ``tb`` is robust-mpc's code (library, problems,
+    robots, commands) rather than a third-party library's."""
+    last = None
+    while tb is not None:
+        last = tb
+        tb = tb.tb_next
+    if last is None:
+        return False
+    name = last.tb_frame.f_globals.get("__name__", "")
+    return name == "robust_mpc" or name.startswith("robust_mpc.")
+
+
+def error_message(exc: BaseException) -> str | None:
+    """The one-line message of an error the command line reports without a traceback, or
+    ``None`` for an error that is a bug (it keeps its traceback)."""
+    if isinstance(exc, OSError):
+        names = [str(f) for f in (exc.filename, exc.filename2) if f is not None]
+        if exc.strerror and names:
+            return _one_line(f"{exc.strerror}: " + " -> ".join(repr(n) for n in names))
+        return _one_line(str(exc) or type(exc).__name__)
+    if isinstance(exc, RobustMPCError) or (
+        isinstance(exc, ValueError) and _raised_by_robust_mpc(exc.__traceback__)
+    ):
+        return _one_line(str(exc) or type(exc).__name__)
+    return None
+
+
+def _close_progress_bars() -> None:
+    """Close the tqdm bars left open by the error, so that the message gets its own line."""
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", ())):
+        bar.close()
+
+
+def _report(message: str) -> None:
+    _close_progress_bars()
+    print(f"{PROG}: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "_run", None) is None:
-        parser.print_help()
-        return 0
-    return int(args._run(args) or 0)
+    """Run the command line; returns the exit status."""
+    debug = "--debug" in (sys.argv[1:] if argv is None else list(argv))
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        debug = bool(args.debug)
+        if getattr(args, "_run", None) is None:
+            parser.print_help()
+            return 0
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        _report("interrupted")
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # the reader of our output went away (robust-mpc bench list | head): not an error
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
+    except (RobustMPCError, OSError, ValueError) as exc:
+        message = None if debug else error_message(exc)
+        if message is None:
+            raise
+        _report(f"error: {message}")
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -32,33 +32,59 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def run(args: argparse.Namespace) -> int:
+def check_arguments(args: argparse.Namespace):
+    """Check the arguments before any slow set-up; returns the motion read from FILE (or
+    ``None`` with ``--demo``).
+
+    Raises
+    ------
+    ProblemDefinitionError
+        FILE and ``--demo`` both or neither given, FILE not a motion file, an output path
+        that cannot be written, ``--fps`` not > 0, a live-only option with ``--html``.
+    """
+    import math
+
     from ..exceptions import ProblemDefinitionError
     from ..kinematics.motion import Motion
-    from ..robots import load
-    from ..viz.replay import LiveReplay, export_html
-    from ..viz.scene import SceneOptions
+    from . import check_output_file
 
     if args.demo == bool(args.file):
         raise ProblemDefinitionError(
             f"replay needs either FILE or --demo (got file={args.file!r}, demo={args.demo})"
         )
-    if args.demo:
+    if args.no_push and not args.demo:
+        raise ProblemDefinitionError("--no-push applies to --demo only")
+    if not (math.isfinite(args.fps) and args.fps > 0):
+        raise ProblemDefinitionError(f"--fps must be > 0 (got {args.fps})")
+    if args.html and (args.stream or args.no_wait):
+        raise ProblemDefinitionError("--stream and --no-wait are for the live viewer, not --html")
+    if args.html:
+        check_output_file(args.html, option="--html")
+    if args.save:
+        check_output_file(args.save, option="--save")
+    return None if args.demo else Motion.load(args.file)
+
+
+def run(args: argparse.Namespace) -> int:
+    motion = check_arguments(args)
+
+    from ..robots import load
+    from ..viz.replay import LiveReplay, export_html
+    from ..viz.scene import SceneOptions
+
+    if motion is None:
         from ..robots.coman.demo import demo_motion
 
         robot = load("coman")
         motion, traj = demo_motion(robot=robot, push=not args.no_push)
-        s = traj.summary()
         print(
-            f"demo: {s['ticks']} IK ticks, worst COM error {1e3 * s['worst_com_error_m']:.4f}"
-            f" mm, worst foot error {1e3 * s['worst_foot_error_m']:.4f} mm, "
-            f"{s['mean_tick_ms']:.2f} ms per tick"
+            f"demo: {len(traj.times)} IK ticks, worst COM error "
+            f"{1e3 * traj.worst_com_error:.4f} mm, worst foot error "
+            f"{1e3 * traj.worst_foot_error:.4f} mm, "
+            f"{1e3 * traj.mean_tick_seconds:.2f} ms per tick"
         )
     else:
-        motion = Motion.load(args.file)
         robot = load(motion.robot)
-    if args.save:
-        print(f"motion saved to {motion.save(args.save)}")
     options = SceneOptions(fps=args.fps)
     if args.html:
         path = export_html(motion, robot.model, robot.visual_model, args.html, options=options)

@@ -216,8 +216,15 @@ class Motion:
             the file is missing, not an ``.npz`` archive, or lacks ``robot``/``times``/``q``.
         """
         path = Path(path)
+        if path.is_dir():
+            raise ProblemDefinitionError(f"motion file must be a file (got folder {str(path)!r})")
         if not path.is_file():
             raise ProblemDefinitionError(f"motion file must exist (got {str(path)!r})")
+        if not zipfile.is_zipfile(path):
+            raise ProblemDefinitionError(
+                f"motion file {str(path)!r} must be a .npz archive written by Motion.save "
+                "(it is not a zip archive)"
+            )
         try:
             with np.load(path, allow_pickle=False) as z:
                 f = {k: z[k] for k in z.files}
