@@ -176,8 +176,13 @@ def test_an_error_is_checked_before_the_slow_set_up(tmp_path):
 def test_a_missing_optional_dependency_names_the_extra(tmp_path):
     # dask.distributed made unimportable in this process only: the bench extra is missing
     code = (
-        "import sys; sys.modules['distributed'] = None; "
-        "from robust_mpc.cli import main; "
+        "import sys\n"
+        "class Refuse:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in ('dask', 'distributed'):\n"
+        "            raise ModuleNotFoundError(f'No module named {name!r}', name=name)\n"
+        "sys.meta_path.insert(0, Refuse())\n"
+        "from robust_mpc.cli import main\n"
         "sys.exit(main(['bench', 'run', 'best_blocking', '--scheduler', 'local', "
         "'--no-progress', '--out', sys.argv[1]]))"
     )
