@@ -1,0 +1,715 @@
+"""The walking spec: one frozen, validated description of a walk.
+
+A :class:`WalkSpec` has one section per concern::
+
+    gait        footsteps and timing           (GaitSpec)
+    generator   the cart-table gait generator  (GeneratorSpec: EPSAC / Robust EPSAC / preview)
+    adaptation  DCM step adaptation            (AdaptationSpec)
+    feedback    measured-COM feedback          (FeedbackSpec)
+    ankle       stance-ankle compliance        (AnkleSpec)
+    ik          whole-body IK and servo feed-forward (IKSpec)
+    push        the disturbance                (PushSpec)
+    plant       robot and physics              (PlantSpec)
+
+Every field carries its documentation, unit, range or choices (:func:`option`), and every
+section validates itself at construction: a choice that is not allowed names the allowed
+values with a "did you mean", a number out of range names its range. The same field has
+the same name everywhere: ``spec.gait.step_length`` in Python, ``step_length`` in the
+``[gait]`` table of a scenario TOML file and ``--gait.step_length`` on the ``robust-mpc
+walk`` command line. The TOML schema (:func:`schema`), the command-line flags
+(:func:`add_arguments`, :func:`from_arguments`) and the table of the documentation
+(:func:`markdown_table`) are all derived from these classes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import difflib
+import math
+import types
+import typing
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, TypeVar
+
+from ..exceptions import ProblemDefinitionError
+
+__all__ = [
+    "AdaptationSpec",
+    "AnkleSpec",
+    "FeedbackSpec",
+    "FieldInfo",
+    "GaitSpec",
+    "GeneratorSpec",
+    "IKSpec",
+    "PlantSpec",
+    "PushSpec",
+    "Spec",
+    "SpecField",
+    "WalkSpec",
+    "add_arguments",
+    "did_you_mean",
+    "fields_of",
+    "from_arguments",
+    "markdown_table",
+    "option",
+    "schema",
+]
+
+S = TypeVar("S", bound="Spec")
+
+
+def did_you_mean(value: str, allowed: Sequence[str]) -> str:
+    """``"; did you mean 'x'?"`` for the closest allowed value, or ``""``."""
+    close = difflib.get_close_matches(str(value), [str(a) for a in allowed], n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+@dataclass(frozen=True)
+class FieldInfo:
+    """What a spec field accepts.
+
+    Attributes
+    ----------
+    doc : one line
+    unit : SI unit, e.g. ``"m"`` (empty: none)
+    choices : allowed strings, or None
+    low, high : bounds of a number (None: unbounded); ``low_open`` / ``high_open`` make
+        them strict
+    """
+
+    doc: str
+    unit: str = ""
+    choices: tuple[str, ...] | None = None
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+
+    def range_text(self, name: str = "x") -> str:
+        """``"0 <= name <= 1"``-style text of the bounds (empty without bounds)."""
+        lo = "" if self.low is None else f"{self.low:g} {'<' if self.low_open else '<='} "
+        hi = "" if self.high is None else f" {'<' if self.high_open else '<='} {self.high:g}"
+        return f"{lo}{name}{hi}" if lo or hi else ""
+
+
+def option(default: Any, doc: str, **info: Any) -> Any:
+    """A spec field: ``default`` and its :class:`FieldInfo` (``doc``, ``unit``, ``choices``,
+    ``low``, ``high``, ``low_open``, ``high_open``)."""
+    meta = {"spec": FieldInfo(doc=doc, **info)}
+    if isinstance(default, list):
+        raise TypeError("spec defaults must be immutable (use a tuple)")
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class SpecField:
+    """One field of a section as the derivations see it.
+
+    Attributes
+    ----------
+    name : field name
+    kind : ``"bool"``, ``"int"``, ``"float"``, ``"str"`` or ``"vec2"``
+    optional : None is allowed
+    default : default value
+    info : FieldInfo
+    """
+
+    name: str
+    kind: str
+    optional: bool
+    default: Any
+    info: FieldInfo
+
+
+_KINDS = {bool: "bool", int: "int", float: "float", str: "str"}
+
+
+def _kind_of(tp: Any) -> tuple[str, bool]:
+    """``(kind, optional)`` of a resolved annotation."""
+    args = typing.get_args(tp)
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        rest = [a for a in args if a is not type(None)]
+        kind, _ = _kind_of(rest[0])
+        return kind, len(rest) < len(args)
+    if origin is tuple:
+        return f"vec{len(args)}", False
+    if tp in _KINDS:
+        return _KINDS[tp], False
+    raise TypeError(f"unsupported spec field type {tp!r}")
+
+
+_FIELD_CACHE: dict[type, tuple[SpecField, ...]] = {}
+
+
+def fields_of(cls: type[Spec]) -> tuple[SpecField, ...]:
+    """The :class:`SpecField` of each field of a section class, in order."""
+    cached = _FIELD_CACHE.get(cls)
+    if cached is not None:
+        return cached
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        info = f.metadata.get("spec")
+        if info is None:
+            continue
+        kind, optional = _kind_of(hints[f.name])
+        out.append(SpecField(f.name, kind, optional, f.default, info))
+    _FIELD_CACHE[cls] = tuple(out)
+    return _FIELD_CACHE[cls]
+
+
+def _fail(path: str, expected: str, value: Any, hint: str = "") -> ProblemDefinitionError:
+    return ProblemDefinitionError(f"{path} must be {expected} (got {value!r}{hint})")
+
+
+def _check_number(path: str, f: SpecField, value: Any) -> float | int:
+    is_num = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if f.kind == "int":
+        if not is_num or float(value) != int(value):
+            raise _fail(path, "an integer", value)
+        num: float | int = int(value)
+    else:
+        if not is_num or not math.isfinite(float(value)):
+            raise _fail(
+                path, "a finite number" + (f" [{f.info.unit}]" if f.info.unit else ""), value
+            )
+        num = float(value)
+    i = f.info
+    bad_lo = i.low is not None and (num <= i.low if i.low_open else num < i.low)
+    bad_hi = i.high is not None and (num >= i.high if i.high_open else num > i.high)
+    if bad_lo or bad_hi:
+        unit = f" [{i.unit}]" if i.unit else ""
+        raise ProblemDefinitionError(
+            f"{path} must satisfy {i.range_text(f.name)}{unit} (got {value!r})"
+        )
+    return num
+
+
+def _check_value(path: str, f: SpecField, value: Any) -> Any:
+    """The normalised value of one field, or a named error."""
+    if value is None:
+        if f.optional:
+            return None
+        raise _fail(path, f"a {f.kind} value (None is not allowed)", value)
+    if f.kind == "bool":
+        if not isinstance(value, bool):
+            raise _fail(path, "true or false", value)
+        return value
+    if f.kind == "str":
+        choices = f.info.choices
+        if not isinstance(value, str):
+            raise _fail(path, "a string", value)
+        if choices is not None and value not in choices:
+            allowed = "one of " + ", ".join(repr(c) for c in choices)
+            raise _fail(path, allowed, value, did_you_mean(value, choices))
+        return value
+    if f.kind.startswith("vec"):
+        n = int(f.kind[3:])
+        if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) != n:
+            raise _fail(path, f"a sequence of {n} finite numbers", value)
+        sub = SpecField(f.name, "float", False, None, FieldInfo(doc=f.info.doc, unit=f.info.unit))
+        return tuple(float(_check_number(path, sub, v)) for v in value)
+    return _check_number(path, f, value)
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Base of the sections: validates every field at construction (see the module)."""
+
+    section: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        for f in fields_of(type(self)):
+            value = _check_value(f"{self.section}.{f.name}", f, getattr(self, f.name))
+            object.__setattr__(self, f.name, value)
+        self._check()
+
+    def _check(self) -> None:
+        """Checks across fields (overridden by the sections that need them)."""
+
+    @classmethod
+    def from_dict(cls: type[S], data: Mapping[str, Any]) -> S:
+        """A section from a mapping of field values; unknown keys are named errors."""
+        if not isinstance(data, Mapping):
+            raise _fail(cls.section, "a table of values", data)
+        names = [f.name for f in fields_of(cls)]
+        for key in data:
+            if key not in names:
+                raise ProblemDefinitionError(
+                    f"{cls.section} has no key {key!r}{did_you_mean(key, names)} "
+                    f"(keys: {', '.join(names)})"
+                )
+        return cls(**dict(data))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The field values (vectors as lists, for TOML and JSON)."""
+        out: dict[str, Any] = {}
+        for f in fields_of(type(self)):
+            v = getattr(self, f.name)
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise ProblemDefinitionError(message)
+
+
+@dataclass(frozen=True)
+class GaitSpec(Spec):
+    """Footsteps and timing of a straight walk (the paper: 0.25 m steps, 0.6 s cycle)."""
+
+    section: ClassVar[str] = "gait"
+    n_steps: int = option(16, "advancing steps of the plan", low=1, high=200)
+    step_length: float = option(
+        0.25, "forward distance between footsteps", unit="m", low=-0.5, high=0.6
+    )
+    step_width: float | None = option(
+        None,
+        "lateral distance between the feet (None: the robot's hip width)",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=0.6,
+    )
+    step_cycle: float = option(
+        0.6, "duration of one step, single plus double support", unit="s", low=0.1, high=5.0
+    )
+    double_support_fraction: float = option(
+        0.25, "share of the step cycle in double support", low=0.0, low_open=True, high=0.9
+    )
+    swing_height: float = option(0.04, "apex height of the swing foot", unit="m", low=0.0, high=0.3)
+
+
+@dataclass(frozen=True)
+class GeneratorSpec(Spec):
+    """The cart-table gait generator (paper section 4: N2 = 400, Nu = 10 at 5 ms)."""
+
+    section: ClassVar[str] = "generator"
+    kind: str = option(
+        "robust-epsac", "gait generator", choices=("robust-epsac", "epsac", "preview")
+    )
+    Ts: float = option(
+        0.005, "control period (one tick of the walk)", unit="s", low=0.0, low_open=True, high=0.05
+    )
+    model_zc: float = option(
+        0.50,
+        "COM height of the cart-table model above the floor",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=2.0,
+    )
+    N2: int = option(400, "prediction horizon", unit="samples", low=1, high=5000)
+    Nu: int = option(10, "control horizon (number of moves)", low=1, high=400)
+    base: str = option(
+        "preview",
+        "EPSAC base input u_base: the preview controller's "
+        "roll-out, the shifted previous optimum or the last input held",
+        choices=("preview", "shifted", "hold"),
+    )
+    zmp_bounds: str = option(
+        "support",
+        "ZMP rows in the QP: the support polygon's bounds, the reference +/- bound_margin, or none",
+        choices=("support", "reference", "none"),
+    )
+    bound_margin: float = option(
+        0.03, "half-width of the 'reference' ZMP bounds", unit="m", low=0.0, low_open=True, high=0.5
+    )
+    constraints: str = option(
+        "soft", "ZMP rows as soft (slack-penalised) or hard constraints", choices=("soft", "hard")
+    )
+    saturation: str = option(
+        "eq16",
+        "per-sample saturation of the applied jerk (the paper's eq. 16) or none",
+        choices=("eq16", "none"),
+    )
+    alpha: float = option(0.0, "reference filter of EPSAC", low=0.0, high=1.0, high_open=True)
+    preview_time: float = option(
+        1.6, "preview window of the preview controller", unit="s", low=0.0, low_open=True, high=5.0
+    )
+    solver: str = option(
+        "qpoases",
+        "QP back-end of EPSAC",
+        choices=("qpoases", "osqp", "daqp", "proxqp", "hpipm", "highs", "qrqp"),
+    )
+
+    def _check(self) -> None:
+        _require(
+            self.Nu <= self.N2,
+            f"generator.Nu must satisfy 1 <= Nu <= N2 (got Nu={self.Nu}, N2={self.N2})",
+        )
+
+
+@dataclass(frozen=True)
+class AdaptationSpec(Spec):
+    """DCM step adaptation: the next footstep moves by exp(omega T) times the DCM error."""
+
+    section: ClassVar[str] = "adaptation"
+    enabled: bool = option(True, "adapt the next footstep during single support")
+    reference: str = option(
+        "relative",
+        "the DCM the measured one is compared with: the "
+        "model DCM relative to the planned stance foot, the model DCM in "
+        "the world, or the nominal gait's",
+        choices=("relative", "model", "nominal"),
+    )
+    lateral: bool = option(True, "also adapt the step width")
+    deadband: float = option(
+        0.01, "soft dead band on the footstep change per axis", unit="m", low=0.0, high=0.2
+    )
+    error_deadband: float = option(
+        0.01,
+        "soft dead band on the DCM error per axis, before the exp(omega T) amplification",
+        unit="m",
+        low=0.0,
+        high=0.2,
+    )
+    freeze_time: float = option(
+        0.12, "no change in the last part of the swing", unit="s", low=0.0, high=1.0
+    )
+    max_rate: float = option(
+        0.01, "largest change of the target per tick", unit="m", low=0.0, low_open=True, high=0.1
+    )
+    shift_following: bool = option(True, "translate the later footsteps with the adapted one")
+    baseline: bool = option(False, "subtract the learned periodic DCM-error baseline")
+    baseline_rate: float = option(
+        0.3, "update rate per step of the learned baseline", low=0.0, low_open=True, high=1.0
+    )
+    max_step_length: float = option(
+        0.40, "largest forward step, stance frame", unit="m", low=-1.0, high=1.0
+    )
+    min_step_length: float = option(
+        -0.15, "most backward step, stance frame", unit="m", low=-1.0, high=1.0
+    )
+    min_step_width: float = option(
+        0.12, "smallest lateral distance of the feet", unit="m", low=0.0, high=1.0
+    )
+    max_step_width: float = option(
+        0.30, "largest lateral distance of the feet", unit="m", low=0.0, high=1.0
+    )
+
+    def _check(self) -> None:
+        _require(
+            self.min_step_length <= self.max_step_length,
+            "adaptation.min_step_length must be <= adaptation.max_step_length "
+            f"(got {self.min_step_length} and {self.max_step_length})",
+        )
+        _require(
+            self.min_step_width <= self.max_step_width,
+            "adaptation.min_step_width must be <= adaptation.max_step_width "
+            f"(got {self.min_step_width} and {self.max_step_width})",
+        )
+
+
+@dataclass(frozen=True)
+class FeedbackSpec(Spec):
+    """Measured-COM feedback into the cart-table state, per tick (0: open loop)."""
+
+    section: ClassVar[str] = "feedback"
+    position_gain: float = option(
+        0.0, "X[0] += gain (x_measured - X[0]) per tick", low=0.0, high=1.0
+    )
+    velocity_gain: float = option(
+        0.0, "X[1] += gain (v_measured - X[1]) per tick", low=0.0, high=1.0
+    )
+    velocity_filter: float = option(
+        0.03, "time constant of the measured-velocity low-pass", unit="s", low=0.0, high=1.0
+    )
+
+
+@dataclass(frozen=True)
+class AnkleSpec(Spec):
+    """Foot damping control of the stance ankle (a CoP stabiliser for position servos)."""
+
+    section: ClassVar[str] = "ankle"
+    enabled: bool = option(True, "rotate the stance sole's target by the CoP error")
+    gain: float = option(
+        2.0,
+        "rotation rate per metre of CoP error",
+        unit="rad/(s m)",
+        low=0.0,
+        low_open=True,
+        high=100.0,
+    )
+    leak: float = option(
+        0.3, "time constant of the return to zero", unit="s", low=0.0, low_open=True, high=10.0
+    )
+    max_angle: float = option(0.1, "largest rotation", unit="rad", low=0.0, low_open=True, high=0.5)
+    margin: float = option(
+        0.02, "the model ZMP is clipped to the sole shrunk by this", unit="m", low=0.0, high=0.1
+    )
+
+
+@dataclass(frozen=True)
+class IKSpec(Spec):
+    """Whole-body IK per tick and the servo feed-forward."""
+
+    section: ClassVar[str] = "ik"
+    iterations: int = option(2, "IK iterations per tick", low=1, high=50)
+    posture_weight: float = option(
+        1e-3, "weight of the posture task", low=0.0, low_open=True, high=1e3
+    )
+    torso_weight: float = option(1e-1, "weight of the torso orientation task", low=0.0, high=1e3)
+    pelvis_weight: float = option(
+        1e-1, "weight of the pelvis orientation task (0: none)", low=0.0, high=1e3
+    )
+    sole_correction: float = option(
+        1.0,
+        "gain per tick of the compensation of the IK's horizontal sole residual (0: off)",
+        low=0.0,
+        high=1.0,
+    )
+    sole_correction_limit: float = option(
+        0.02,
+        "bound of each component of the accumulated sole correction",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=0.2,
+    )
+    torque_feedforward: bool = option(
+        True, "servo torque feed-forward from the inverse dynamics of the commanded motion"
+    )
+    feedforward_accel_filter: float = option(
+        0.02,
+        "low-pass time constant of the feed-forward's accelerations",
+        unit="s",
+        low=0.0,
+        high=1.0,
+    )
+
+
+@dataclass(frozen=True)
+class PushSpec(Spec):
+    """The disturbance: a projectile thrown at the torso or an applied impulse."""
+
+    section: ClassVar[str] = "push"
+    kind: str = option(
+        "projectile", "what pushes the robot", choices=("projectile", "impulse", "none")
+    )
+    time: float = option(5.5, "time the push arrives", unit="s", low=0.0, high=1e4)
+    height: float | None = option(
+        None,
+        "height of the hit above the floor (None: the middle of the torso)",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=3.0,
+    )
+    speed: float = option(11.0, "projectile speed", unit="m/s", low=0.0, low_open=True, high=100.0)
+    mass: float = option(0.5, "projectile mass", unit="kg", low=0.0, low_open=True, high=50.0)
+    impulse: float = option(5.5, "impulse of the 'impulse' push", unit="N s", low=0.0, high=500.0)
+    direction: tuple[float, float] = option(
+        (1.0, 0.0), "horizontal direction of the push (+x: from behind)"
+    )
+
+    def _check(self) -> None:
+        _require(
+            math.hypot(*self.direction) > 1e-9,
+            f"push.direction must be a non-zero vector (got {self.direction})",
+        )
+
+
+@dataclass(frozen=True)
+class PlantSpec(Spec):
+    """The robot and its physics simulation."""
+
+    section: ClassVar[str] = "plant"
+    robot: str = option(
+        "coman", "robot (the registry robot with a physics model)", choices=("coman",)
+    )
+    com_height: float = option(
+        0.50, "COM height above the sole commanded to the IK", unit="m", low=0.1, high=2.0
+    )
+    physics_dt: float = option(0.001, "physics step", unit="s", low=0.0, low_open=True, high=0.001)
+    duration: float | None = option(
+        None,
+        "simulated time (None: the plan's duration)",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        high=1e4,
+    )
+    fall_height: float = option(
+        0.30, "the robot has fallen when the pelvis is below this", unit="m", low=0.0, high=2.0
+    )
+
+
+_SECTIONS: dict[str, type[Spec]] = {
+    "gait": GaitSpec,
+    "generator": GeneratorSpec,
+    "adaptation": AdaptationSpec,
+    "feedback": FeedbackSpec,
+    "ankle": AnkleSpec,
+    "ik": IKSpec,
+    "push": PushSpec,
+    "plant": PlantSpec,
+}
+
+
+@dataclass(frozen=True)
+class WalkSpec:
+    """A whole walk: one instance of each section (defaults: the paper's walk with its push).
+
+    ``WalkSpec.from_dict({"gait": {"step_length": 0.3}})`` builds one from TOML-like tables;
+    :meth:`with_values` changes fields by their dotted names.
+    """
+
+    gait: GaitSpec = field(default_factory=GaitSpec)
+    generator: GeneratorSpec = field(default_factory=GeneratorSpec)
+    adaptation: AdaptationSpec = field(default_factory=AdaptationSpec)
+    feedback: FeedbackSpec = field(default_factory=FeedbackSpec)
+    ankle: AnkleSpec = field(default_factory=AnkleSpec)
+    ik: IKSpec = field(default_factory=IKSpec)
+    push: PushSpec = field(default_factory=PushSpec)
+    plant: PlantSpec = field(default_factory=PlantSpec)
+
+    sections: ClassVar[dict[str, type[Spec]]] = _SECTIONS
+
+    def __post_init__(self) -> None:
+        for name, cls in _SECTIONS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise _fail(name, f"a {cls.__name__}", getattr(self, name))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> WalkSpec:
+        """From ``{section: {key: value}}``; unknown sections and keys are named errors."""
+        if not isinstance(data, Mapping):
+            raise _fail("walk spec", "a table of sections", data)
+        for key in data:
+            if key not in _SECTIONS:
+                raise ProblemDefinitionError(
+                    f"the walk spec has no section {key!r}{did_you_mean(key, list(_SECTIONS))} "
+                    f"(sections: {', '.join(_SECTIONS)})"
+                )
+        sections: dict[str, Any] = {k: _SECTIONS[k].from_dict(v) for k, v in data.items()}
+        return cls(**sections)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """``{section: {key: value}}`` of every field."""
+        return {name: getattr(self, name).to_dict() for name in _SECTIONS}
+
+    def with_values(self, values: Mapping[str, Any]) -> WalkSpec:
+        """A copy with fields changed by dotted name, e.g. ``{"gait.step_length": 0.3}``."""
+        tables: dict[str, dict[str, Any]] = {}
+        for path, value in values.items():
+            section, _, key = str(path).partition(".")
+            if section not in _SECTIONS or not key:
+                raise ProblemDefinitionError(
+                    f"a walk spec field is named 'section.key' with a section of "
+                    f"{', '.join(_SECTIONS)} (got {path!r}{did_you_mean(section, list(_SECTIONS))})"
+                )
+            tables.setdefault(section, {})[key] = value
+        changed: dict[str, Any] = {}
+        for section, table in tables.items():
+            current = getattr(self, section).to_dict()
+            names = list(current)
+            for key in table:
+                if key not in names:
+                    raise ProblemDefinitionError(
+                        f"{section} has no key {key!r}{did_you_mean(key, names)} "
+                        f"(keys: {', '.join(names)})"
+                    )
+            current.update(table)
+            changed[section] = _SECTIONS[section](**current)
+        return dataclasses.replace(self, **changed)
+
+    def items(self) -> Iterator[tuple[str, Any]]:
+        """``("section.key", value)`` of every field."""
+        for section, table in self.to_dict().items():
+            for key, value in table.items():
+                yield f"{section}.{key}", value
+
+
+# ------------------------------------------------------------------------------- derived
+def schema() -> dict[str, tuple[SpecField, ...]]:
+    """``{section: fields}``: the scenario TOML schema of a walk."""
+    return {name: fields_of(cls) for name, cls in _SECTIONS.items()}
+
+
+def _format_default(f: SpecField) -> str:
+    v = f.default
+    if v is None:
+        return "None"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, tuple):
+        return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+    return f"{v:g}"
+
+
+def _accepts(f: SpecField) -> str:
+    if f.info.choices is not None:
+        text = ", ".join(f'"{c}"' for c in f.info.choices)
+    elif f.kind == "bool":
+        text = "true, false"
+    elif f.kind.startswith("vec"):
+        text = f"{f.kind[3:]} numbers"
+    else:
+        text = f.info.range_text(f.kind) or f.kind
+    return text + (" or None" if f.optional else "")
+
+
+def markdown_table() -> str:
+    """The documentation table of every field (key, default, accepted values, unit, doc)."""
+    lines = [
+        "| key | default | accepted | unit | meaning |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for section, fields in schema().items():
+        for f in fields:
+            lines.append(
+                f"| `{section}.{f.name}` | `{_format_default(f)}` | {_accepts(f)} | "
+                f"{f.info.unit} | {f.info.doc} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def _parse_bool(text: str) -> bool:
+    low = text.strip().lower()
+    if low in ("true", "yes", "on", "1"):
+        return True
+    if low in ("false", "no", "off", "0"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false (got {text!r})")
+
+
+def _parser_of(f: SpecField) -> Any:
+    base: Any = {"bool": _parse_bool, "int": int, "float": float, "str": str}.get(f.kind, float)
+    if not f.optional:
+        return base
+
+    def parse(text: str) -> Any:
+        return None if text.strip().lower() == "none" else base(text)
+
+    return parse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """One ``--section.key`` flag per spec field (absent flags keep the spec's default)."""
+    for section, fields in schema().items():
+        group = parser.add_argument_group(f"[{section}]", _SECTIONS[section].__doc__)
+        for f in fields:
+            kw: dict[str, Any] = {"type": _parser_of(f), "default": argparse.SUPPRESS}
+            if f.kind.startswith("vec"):
+                kw["nargs"] = int(f.kind[3:])
+            metavar = {"bool": "{true,false}", "int": "N", "float": "X", "str": "NAME"}
+            if f.info.choices is not None:
+                kw["metavar"] = "{" + ",".join(f.info.choices) + "}"
+            elif not f.kind.startswith("vec"):
+                kw["metavar"] = metavar[f.kind]
+            unit = f" [{f.info.unit}]" if f.info.unit else ""
+            kw["help"] = f"{f.info.doc}{unit} (default {_format_default(f)})".replace("%", "%%")
+            group.add_argument(f"--{section}.{f.name}", dest=f"spec:{section}.{f.name}", **kw)
+
+
+def from_arguments(args: argparse.Namespace, base: WalkSpec | None = None) -> WalkSpec:
+    """The spec of parsed ``--section.key`` flags over ``base`` (default :class:`WalkSpec`)."""
+    values = {k.removeprefix("spec:"): v for k, v in vars(args).items() if k.startswith("spec:")}
+    return (base or WalkSpec()).with_values(values)
