@@ -141,3 +141,15 @@ def test_cli_rejects_a_bad_boolean_and_takes_none_for_optional_fields():
     args = parser.parse_args(["--gait.step_width", "none", "--plant.duration", "2.5"])
     spec = ws.from_arguments(args)
     assert spec.gait.step_width is None and spec.plant.duration == 2.5
+
+
+def test_toml_round_trip_and_file_errors(tmp_path):
+    spec = ws.WalkSpec().with_values({"push.direction": (0.0, 1.0), "gait.step_width": 0.2})
+    path = tmp_path / "walk.toml"
+    path.write_text(spec.to_toml())
+    assert ws.WalkSpec.from_toml(path) == spec
+    with pytest.raises(ProblemDefinitionError, match="does not exist"):
+        ws.WalkSpec.from_toml(tmp_path / "missing.toml")
+    (tmp_path / "bad.toml").write_text("[gait\nn_steps = 3\n")
+    with pytest.raises(ProblemDefinitionError, match="not valid TOML"):
+        ws.WalkSpec.from_toml(tmp_path / "bad.toml")

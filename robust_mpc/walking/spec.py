@@ -27,13 +27,21 @@ import argparse
 import dataclasses
 import difflib
 import math
+import os
+import sys
 import types
 import typing
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 from ..exceptions import ProblemDefinitionError
+
+if sys.version_info >= (3, 11):
+    import tomllib as _toml
+else:  # pragma: no cover - Python 3.10
+    import tomli as _toml
 
 __all__ = [
     "AdaptationSpec",
@@ -617,6 +625,39 @@ class WalkSpec:
             current.update(table)
             changed[section] = _SECTIONS[section](**current)
         return dataclasses.replace(self, **changed)
+
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike[str]) -> WalkSpec:
+        """From a TOML file of ``[section]`` tables (see :meth:`to_toml`)."""
+        p = Path(path)
+        if not p.is_file():
+            raise ProblemDefinitionError(f"walk spec file {str(p)!r} does not exist")
+        try:
+            data = _toml.loads(p.read_text())
+        except (_toml.TOMLDecodeError, UnicodeDecodeError) as e:
+            raise ProblemDefinitionError(
+                f"walk spec file {str(p)!r} is not valid TOML: {e}"
+            ) from None
+        return cls.from_dict(data)
+
+    def to_toml(self) -> str:
+        """The spec as TOML, one ``[section]`` table each (None values as comments)."""
+        out: list[str] = []
+        for section, table in self.to_dict().items():
+            out.append(f"[{section}]")
+            for key, value in table.items():
+                if value is None:
+                    out.append(f"# {key} = (None)")
+                elif isinstance(value, bool):
+                    out.append(f"{key} = {'true' if value else 'false'}")
+                elif isinstance(value, str):
+                    out.append(f'{key} = "{value}"')
+                elif isinstance(value, list):
+                    out.append(f"{key} = [{', '.join(repr(float(v)) for v in value)}]")
+                else:
+                    out.append(f"{key} = {value!r}")
+            out.append("")
+        return "\n".join(out)
 
     def items(self) -> Iterator[tuple[str, Any]]:
         """``("section.key", value)`` of every field."""
