@@ -24,6 +24,7 @@ PAGES = [
     "paper_figures.md",
     "peers.md",
     "scenarios.md",
+    "walk_spec.md",
     "api.md",
 ]
 BLOCKS = [

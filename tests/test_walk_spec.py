@@ -153,3 +153,14 @@ def test_toml_round_trip_and_file_errors(tmp_path):
     (tmp_path / "bad.toml").write_text("[gait\nn_steps = 3\n")
     with pytest.raises(ProblemDefinitionError, match="not valid TOML"):
         ws.WalkSpec.from_toml(tmp_path / "bad.toml")
+
+
+def test_the_docs_page_shows_the_table_the_code_defines():
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parent.parent / "docs" / "walk_spec.md").read_text()
+    start = page.index("<!-- spec-table -->\n") + len("<!-- spec-table -->\n")
+    shown = page[start : page.index("<!-- /spec-table -->")]
+    assert shown == ws.markdown_table(), (
+        "docs/walk_spec.md is out of date: paste robust_mpc.walking.spec.markdown_table()"
+    )
