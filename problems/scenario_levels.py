@@ -1,6 +1,9 @@
 """The simulation levels of ``robust-mpc bench``: validated scenarios -> walking runs.
 
-Two levels, registered by :func:`levels` for :func:`robust_mpc.scenarios.run_benchmark`:
+The walking client of the benchmark engine :mod:`robust_mpc.bench`: the scenarios' key
+schema (:data:`SCHEMA`: sections :data:`SECTIONS`, the pushes :data:`PUSH_KEYS` and the
+cross-key checks :func:`check_scenario`), the report's columns (:data:`REPORT_METRICS`)
+and two levels, registered by :func:`levels`:
 
 ``"cart-table"``
     :mod:`robust_mpc.problems.cart_table`: two decoupled cart-tables (x, y), the study's
@@ -15,7 +18,8 @@ Two levels, registered by :func:`levels` for :func:`robust_mpc.scenarios.run_ben
 ``"physics"``
     :mod:`robust_mpc.problems.coman_walk`: COMAN in MuJoCo with whole-body IK and step
     adaptation (defaults ``model_zc = plant.zc = 0.50`` m above the floor, preview base,
-    eq. 16 and soft support bounds fixed by the generator); at most one push.
+    eq. 16 and soft support bounds fixed by the generator); at most one push, an impulse
+    (a 10 ms force on the torso) or a projectile; a push of zero impulse is no push.
     "Survived" means: did not fall. ``plant.zc`` is the COM height the robot keeps,
     ``controller.model_zc`` the generator's cart-table height.
 
@@ -34,11 +38,16 @@ from typing import Any
 
 import numpy as np
 
+from robust_mpc.bench import Key, Level, Metric, Schema
 from robust_mpc.exceptions import ProblemDefinitionError
-from robust_mpc.scenarios import Level
 
 __all__ = [
     "COMAN_MASS",
+    "PUSH_KEYS",
+    "REPORT_METRICS",
+    "SCHEMA",
+    "SECTIONS",
+    "check_scenario",
     "levels",
     "run_cart_table",
     "check_cart_table",
@@ -48,6 +57,268 @@ __all__ = [
 
 #: COMAN's mass in our description [kg] (docs/walking_physics.md)
 COMAN_MASS = 28.893
+
+# ------------------------------------------------------------------------------- the schema
+
+_K = Key
+#: section -> key -> :class:`~robust_mpc.bench.Key` of the walking scenarios. ``None``
+#: defaults mean "the level's default".
+SECTIONS: dict[str, dict[str, Key]] = {
+    "robot": {
+        "name": _K("str", "coman", "robot of the registry"),
+        "mass": _K(
+            "float",
+            None,
+            "robot mass the pushes act on [kg] (None: the robot's)",
+            low=0.0,
+            low_open=True,
+        ),
+    },
+    "gait": {
+        "n_steps": _K("int", 10, "advancing steps of the plan", low=1, high=200),
+        "step_length": _K("float", 0.25, "[m]", low=-0.5, high=0.6),
+        "step_width": _K(
+            "float",
+            None,
+            "distance between the feet [m] (None: the level's)",
+            low=0.0,
+            low_open=True,
+            high=0.6,
+        ),
+        "step_cycle": _K("float", 0.6, "duration of one step [s]", low=0.1, high=5.0),
+        "double_support_fraction": _K(
+            "float", 0.25, "share of the cycle in double support", low=0.0, low_open=True, high=0.9
+        ),
+    },
+    "plant": {
+        "zc": _K(
+            "float",
+            None,
+            "plant COM height [m] (None: the model's: no mismatch)",
+            low=0.0,
+            low_open=True,
+            high=2.0,
+        ),
+        "mass_scale": _K(
+            "float",
+            1.0,
+            "plant mass / robot mass (pushes act on it)",
+            low=0.0,
+            low_open=True,
+            high=10.0,
+        ),
+    },
+    "controller": {
+        "type": _K("str", "epsac", "gait generator", choices=("epsac", "robust-epsac", "preview")),
+        "N2": _K("int", 400, "prediction horizon [samples]", low=1, high=5000),
+        "Nu": _K("int", 10, "number of moves", low=1, high=400),
+        "Ts": _K("float", 0.005, "sampling period [s]", low=0.0, low_open=True, high=0.1),
+        "model_zc": _K(
+            "float",
+            None,
+            "COM height of the prediction model [m] (None: level's)",
+            low=0.0,
+            low_open=True,
+            high=2.0,
+        ),
+        "base": _K(
+            "str", None, "base input u_base (None: level's)", choices=("hold", "shifted", "preview")
+        ),
+        "parameterization": _K(
+            "str",
+            None,
+            "moves U (None: the paper's pulses + held step)",
+            choices=("epsac", "blocking", "laguerre"),
+        ),
+        "blocking_growth": _K("float", 1.7, "MoveBlocking.spread growth", low=1.0, high=5.0),
+        "laguerre_pole": _K("float", 0.98, "Laguerre pole a", low=0.0, low_open=True, high=0.9999),
+        "saturation": _K(
+            "str", None, "per-sample saturation (None: level's)", choices=("none", "eq16")
+        ),
+        "zmp_bounds": _K(
+            "str",
+            None,
+            "soft ZMP rows in the QP (None: level's)",
+            choices=("none", "support", "reference"),
+        ),
+        "bound_rows": _K("int", None, "bound only the first predicted samples (None: all)", low=1),
+        "terminal": _K("str", None, "terminal row (None: level's)", choices=("none", "dcm")),
+        "alpha": _K("float", None, "reference filter (None: 0)", low=0.0, high=0.9999),
+        "structure": _K(
+            "str", None, "model structure (None: realigned)", choices=("realigned", "independent")
+        ),
+        "backend": _K(
+            "str",
+            None,
+            "QP back-end (None: qpoases)",
+            choices=("qpoases", "osqp", "daqp", "proxqp", "hpipm", "highs", "qrqp"),
+        ),
+    },
+    "disturbance": {
+        "measurement_noise": _K(
+            "float",
+            0.0,
+            "std of white noise on the measured COM position [m] (seeded by scenario.seed)",
+            low=0.0,
+            high=0.1,
+        ),
+    },
+    "simulation": {
+        "duration": _K(
+            "float", None, "simulated time [s] (None: the whole plan)", low=0.0, low_open=True
+        ),
+        "divergence": _K(
+            "float",
+            1.0,
+            "cart-table: stop when the ZMP error exceeds it [m]",
+            low=0.0,
+            low_open=True,
+        ),
+        "step_adaptation": _K("bool", True, "physics: DCM step adaptation"),
+    },
+}
+
+#: the keys of each table of ``[[disturbance.pushes]]``
+PUSH_KEYS: dict[str, Key] = {
+    "time": _K("float", None, "arrival time [s]", low=0.0, required=True),
+    "kind": _K(
+        "str",
+        "impulse",
+        "'impulse' (impulse given) or 'projectile' (mass x speed)",
+        choices=("impulse", "projectile"),
+    ),
+    "impulse": _K("float", None, "impulse [N s] (kind='impulse')", low=0.0),
+    "speed": _K("float", 11.0, "projectile speed [m/s]", low=0.0),
+    "mass": _K("float", 0.5, "projectile mass [kg]", low=0.0, low_open=True),
+    "direction": _K(
+        "vec2", None, "horizontal direction (+x: from behind; None: direction_deg, else [1, 0])"
+    ),
+    "direction_deg": _K(
+        "float",
+        None,
+        "horizontal direction as an angle from +x [deg] (90: towards +y); instead of direction",
+        low=-360.0,
+        high=360.0,
+    ),
+    "height": _K(
+        "float",
+        None,
+        "height of the hit [m] (None: the middle of the torso)",
+        low=0.0,
+        low_open=True,
+    ),
+}
+
+
+def _check_pushes(pushes: list[dict[str, Any]]) -> None:
+    for i, q in enumerate(pushes):
+        if q["kind"] == "impulse" and q["impulse"] is None:
+            raise ProblemDefinitionError(
+                f"disturbance.pushes.{i}.impulse is required for kind='impulse'"
+            )
+        if q["kind"] == "projectile" and q["impulse"] is not None:
+            raise ProblemDefinitionError(
+                f"disturbance.pushes.{i}.impulse must not be given for "
+                f"kind='projectile' (the impulse is mass x speed)"
+            )
+        deg = q.pop("direction_deg", None)
+        if deg is not None:
+            if q["direction"] is not None:
+                raise ProblemDefinitionError(
+                    f"disturbance.pushes.{i}: give direction or direction_deg, not both "
+                    f"(got direction={q['direction']!r}, direction_deg={deg!r})"
+                )
+            rad = math.radians(deg)
+            q["direction"] = [round(math.cos(rad), 12) + 0.0, round(math.sin(rad), 12) + 0.0]
+        elif q["direction"] is None:
+            q["direction"] = [1.0, 0.0]
+    times = [p["time"] for p in pushes]
+    if times != sorted(times):
+        raise ProblemDefinitionError(
+            f"disturbance.pushes must be in time order (got times {times})"
+        )
+
+
+_NOT_FOR_PREVIEW = (
+    "base",
+    "parameterization",
+    "saturation",
+    "zmp_bounds",
+    "terminal",
+    "bound_rows",
+    "alpha",
+    "structure",
+    "backend",
+)
+
+
+def check_scenario(cfg: dict[str, Any]) -> None:
+    """The cross-key checks of a walking scenario (raises :class:`ProblemDefinitionError`).
+
+    Also normalises the pushes: ``direction_deg`` becomes the unit ``direction`` vector
+    (and leaves the configuration), an absent direction is ``[1, 0]`` (from behind).
+    """
+    _check_pushes(cfg["disturbance"]["pushes"])
+    c = cfg["controller"]
+    if c["Nu"] > c["N2"]:
+        raise ProblemDefinitionError(
+            f"controller.Nu must satisfy 1 <= Nu <= N2 (got Nu={c['Nu']}, N2={c['N2']})"
+        )
+    if c["type"] == "robust-epsac" and c["parameterization"] not in (None, "epsac"):
+        raise ProblemDefinitionError(
+            "controller.parameterization must be 'epsac' for type='robust-epsac' "
+            f"(the eq. 12 map needs the paper's moves; got {c['parameterization']!r})"
+        )
+    if c["bound_rows"] is not None and c["bound_rows"] > c["N2"]:
+        raise ProblemDefinitionError(
+            f"controller.bound_rows must be <= N2 (got bound_rows={c['bound_rows']}, N2={c['N2']})"
+        )
+    if c["type"] == "preview":
+        for k in _NOT_FOR_PREVIEW:
+            if c[k] is not None:
+                raise ProblemDefinitionError(
+                    f"controller.{k} does not apply to type='preview' (got {c[k]!r})"
+                )
+
+
+#: the walking scenarios' schema: the sections above, the pushes, the cross-key checks
+SCHEMA = Schema(
+    sections=SECTIONS,
+    arrays={"disturbance.pushes": PUSH_KEYS},
+    check=check_scenario,
+    default_level="cart-table",
+)
+
+#: the columns the report and ``bench compare`` show
+REPORT_METRICS: tuple[Metric, ...] = (
+    Metric(
+        "tracking_rms_mm",
+        "ZMP/CoP RMS [mm]",
+        "{:.2f}",
+        plot="tracking error (ZMP or CoP RMS)",
+        figure="tracking.png",
+    ),
+    Metric("tracking_max_mm", "max err [mm]", "{:.1f}"),
+    Metric(
+        "support_violation_max_mm",
+        "outside polygon [mm]",
+        "{:.1f}",
+        plot="largest distance outside the support polygon",
+        figure="support.png",
+    ),
+    Metric("survived", "survived", "{}"),
+    Metric("push_impulse_Ns", "push [N s]", "{:.2f}"),
+    Metric(
+        "time_step_median_ms",
+        "step median [ms]",
+        "{:.3f}",
+        plot="time per control step (median; | = p99)",
+        figure="time_per_step.png",
+        log=True,
+        whisker="time_step_p99_ms",
+    ),
+    Metric("time_step_p99_ms", "step p99 [ms]", "{:.3f}"),
+)
 
 
 def _impulse(p: dict[str, Any]) -> float:
@@ -320,7 +591,7 @@ def _walk_scenario(cfg: dict[str, Any]):
         push="none",
     )
     pushes = cfg["disturbance"]["pushes"]
-    if pushes:
+    if pushes and _impulse(pushes[0]) > 0.0:  # a zero push is no push
         q = pushes[0]
         kw.update(
             push=q["kind"],
@@ -370,18 +641,23 @@ def run_physics(cfg: dict[str, Any]) -> dict[str, Any]:
 
 
 def levels() -> dict[str, Level]:
-    """The registry handed to :func:`robust_mpc.scenarios.run_benchmark`."""
+    """The registry handed to :func:`robust_mpc.bench.run_benchmark`: both levels take
+    the scenarios of :data:`SCHEMA` and report :data:`REPORT_METRICS`."""
     return {
         "cart-table": Level(
             "cart-table",
             run_cart_table,
             check_cart_table,
             "two cart-tables (x, y), EPSAC / Robust EPSAC / preview control",
+            schema=SCHEMA,
+            metrics=REPORT_METRICS,
         ),
         "physics": Level(
             "physics",
             run_physics,
             check_physics,
             "COMAN in MuJoCo: gait generator, step adaptation, whole-body IK",
+            schema=SCHEMA,
+            metrics=REPORT_METRICS,
         ),
     }

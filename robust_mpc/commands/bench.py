@@ -6,14 +6,18 @@ serially, or on a Dask cluster with ``--scheduler``) and writes ``DIR/results.cs
 ``DIR/results.json``. ``bench report DIR`` renders ``report.md`` / ``report.html`` with
 plots; ``bench compare A B`` prints the change between two result sets.
 
-This module is the application layer: it registers the cart-table and physics levels of
-:mod:`robust_mpc.problems.scenario_levels` with the generic :mod:`robust_mpc.scenarios`.
+This module is the application layer: it hands the walking schema, report columns and the
+cart-table and physics levels of :mod:`robust_mpc.problems.scenario_levels` to the generic
+engine :mod:`robust_mpc.bench`. Bad arguments (unknown scenarios, override syntax or keys,
+back-end options, missing results folders) raise a
+:class:`~robust_mpc.exceptions.ProblemDefinitionError` subclass before anything runs.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,18 +36,41 @@ def shipped() -> dict[str, Path]:
     return {p.stem: p for p in sorted(shipped_dir().glob("*.toml"))}
 
 
+def shipped_names() -> dict[str, Path]:
+    """Shipped scenario files by their ``[scenario] name`` (files that do not parse skipped)."""
+    from ..bench import ScenarioError, read_toml
+
+    out: dict[str, Path] = {}
+    for path in shipped().values():
+        try:
+            name = read_toml(path).get("scenario", {}).get("name")
+        except ScenarioError:
+            continue
+        if isinstance(name, str):
+            out.setdefault(name, path)
+    return out
+
+
 def resolve(items: list[str]) -> list[Path]:
-    """Scenario arguments -> files: a file, a folder (its ``*.toml``), a shipped name, or ``all``."""
-    from ..exceptions import ProblemDefinitionError
+    """Scenario arguments -> files: a file, a folder (its ``*.toml``), a shipped file stem or
+    scenario name (e.g. ``physics_push_sweep`` or ``physics/push-sweep``), or ``all``.
+
+    Raises
+    ------
+    ScenarioNotFoundError
+        for an argument that is none of these (with the closest shipped name)
+    """
+    from ..bench import ScenarioNotFoundError
 
     files: list[Path] = []
     known = shipped()
+    names = shipped_names() if not all(Path(i).exists() or i in known for i in items) else {}
     for item in items:
         p = Path(item)
         if p.is_dir():
             found = sorted(p.glob("*.toml"))
             if not found:
-                raise ProblemDefinitionError(f"{item}: no *.toml scenario in this folder")
+                raise ScenarioNotFoundError(f"{item}: no *.toml scenario in this folder")
             files.extend(found)
         elif p.is_file():
             files.append(p)
@@ -51,71 +78,29 @@ def resolve(items: list[str]) -> list[Path]:
             files.extend(known.values())
         elif item in known:
             files.append(known[item])
+        elif item in names:
+            files.append(names[item])
         elif item.endswith(".toml"):
-            raise ProblemDefinitionError(f"{item}: no such scenario file")
+            raise ScenarioNotFoundError(f"{item}: no such scenario file")
         else:
             import difflib
 
-            close = difflib.get_close_matches(item, list(known), n=1)
+            close = difflib.get_close_matches(item, [*known, *names], n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ProblemDefinitionError(
+            raise ScenarioNotFoundError(
                 f"{item!r} is neither a file, a folder nor a shipped scenario (see "
                 f"'robust-mpc bench list'){hint}"
             )
     return files
 
 
-def _parse_value(text: str) -> Any:
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
-
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
-def parse_overrides(items: list[str]) -> list[tuple[str, Any]]:
-    """``section.key=value`` (value in TOML syntax; bare words are strings)."""
-    from ..exceptions import ProblemDefinitionError
-
-    out = []
-    for it in items:
-        if "=" not in it:
-            raise ProblemDefinitionError(f"--set needs section.key=value (got {it!r})")
-        k, v = it.split("=", 1)
-        if "." not in k.strip():
-            raise ProblemDefinitionError(f"--set needs section.key=value (got {it!r})")
-        out.append((k.strip(), _parse_value(v.strip())))
-    return out
-
-
-def load(files: list[Path], overrides: list[tuple[str, Any]] = ()):  # type: ignore[assignment]
-    """Read, override (``--set``) and validate scenario files with the registered levels."""
-    from ..problems.scenario_levels import levels
-    from ..scenarios import _read_toml, parse_scenario
+def load(files: list[Path], overrides: Sequence[tuple[str, Any]] = ()) -> tuple[list[Any], Any]:
+    """Read, override (``--set``) and validate scenario files with the walking levels."""
+    from ..bench import load_scenario
+    from ..problems.scenario_levels import SCHEMA, levels
 
     reg = levels()
-    scs = []
-    for f in files:
-        data = _read_toml(f)
-        for key, val in overrides:
-            node = data
-            parts = key.split(".")
-            for p in parts[:-1]:
-                node = node.setdefault(p, {})
-                if not isinstance(node, dict):
-                    from ..exceptions import ProblemDefinitionError
-
-                    raise ProblemDefinitionError(f"--set {key}: {p!r} is not a table in {f}")
-            node[parts[-1]] = val
-            # an override replaces a sweep over the same key
-            sw = data.get("sweep", {})
-            if isinstance(sw, dict):
-                sw.pop(key, None)
-        scs.append(parse_scenario(data, source=str(f), levels=reg))
+    scs = [load_scenario(f, levels=reg, schema=SCHEMA, overrides=overrides) for f in files]
     return scs, reg
 
 
@@ -134,7 +119,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="results folder")
     p.add_argument(
+        "--jobs",
+        "-j",
         "--workers",
+        dest="workers",
         type=int,
         default=None,
         help="processes of the pool / workers of a local Dask cluster (default: CPUs)",
@@ -183,17 +171,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(_bench_parser=parser)
 
 
-def _run(args: argparse.Namespace) -> int:
-    from ..scenarios import render_report, run_benchmark, write_results
+def _check_out(path: str | None) -> None:
+    if path is not None and Path(path).exists() and not Path(path).is_dir():
+        from ..bench import ResultsError
 
-    scs, reg = load(resolve(args.scenarios), parse_overrides(args.overrides))
+        raise ResultsError(f"--out {path}: a file, not a folder")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..bench import check_backend, parse_overrides, render_report, run_benchmark, write_results
+    from ..problems.scenario_levels import REPORT_METRICS
+
+    backend = "serial" if args.serial else "process"
+    backend = check_backend(backend, args.workers, args.scheduler)
+    _check_out(args.out)
+    overrides = parse_overrides(args.overrides)
+    scs, reg = load(resolve(args.scenarios), overrides)
     runs = [r for s in scs for r in s.runs()]
     if args.dry_run:
         for r in runs:
             print(f"{r.run_id}  ({r.level}, {r.source})")
         print(f"{len(runs)} runs")
         return 0
-    backend = "serial" if args.serial else ("dask" if args.scheduler else "process")
     res = run_benchmark(
         scs,
         reg,
@@ -210,44 +209,80 @@ def _run(args: argparse.Namespace) -> int:
     for r in bad:
         print(f"  failed: {r['run_id']}: {r['error']}", file=sys.stderr)
     if args.report:
-        paths = render_report(args.out)
+        paths = render_report(args.out, metrics=REPORT_METRICS)
         print(f"report: {paths['markdown']}, {paths['html']}")
     return 1 if bad else 0
 
 
-def run(args: argparse.Namespace) -> int:
-    from ..exceptions import ProblemDefinitionError
-    from ..scenarios import compare_results, read_results, render_report
+def _report(args: argparse.Namespace) -> int:
+    from ..bench import render_report
+    from ..bench.results import results_file
+    from ..problems.scenario_levels import REPORT_METRICS
 
-    cmd = getattr(args, "bench_command", None)
-    try:
-        if cmd == "run":
-            return _run(args)
-        if cmd == "report":
-            paths = render_report(
-                args.results, baseline=args.baseline, out=args.out, plots=not args.no_plots
-            )
-            print(f"report: {paths['markdown']}, {paths['html']}")
-            return 0
-        if cmd == "compare":
-            cmp = compare_results(read_results(args.a), read_results(args.b), metrics=args.metrics)
-            print(cmp["markdown"])
-            if args.out:
-                Path(args.out).write_text(cmp["markdown"] + "\n")
-            return 0
-        if cmd == "list":
-            from ..scenarios import load_scenario
+    results_file(args.results)
+    if args.baseline is not None:
+        results_file(args.baseline)
+    _check_out(args.out)
+    paths = render_report(
+        args.results,
+        baseline=args.baseline,
+        out=args.out,
+        plots=not args.no_plots,
+        metrics=REPORT_METRICS,
+    )
+    print(f"report: {paths['markdown']}, {paths['html']}")
+    return 0
 
-            for stem, path in shipped().items():
-                sc = load_scenario(path)
-                n = len(sc.runs())
-                print(
-                    f"{stem:32s} {sc.level:10s} {n:3d} run{'s' if n != 1 else ' '}  "
-                    f"{sc.config['scenario']['description']}"
+
+def _compare(args: argparse.Namespace) -> int:
+    from ..bench import ResultsError, compare_results, read_results
+    from ..bench.schema import suggest
+    from ..problems.scenario_levels import REPORT_METRICS
+
+    a, b = read_results(args.a), read_results(args.b)
+    metrics = args.metrics
+    if metrics is None:
+        metrics = [m.key for m in REPORT_METRICS]
+    else:
+        known = sorted({k for r in (*a.rows, *b.rows) for k in r})
+        for m in metrics:
+            if m not in known:
+                raise ResultsError(
+                    f"--metrics {m!r} is not a column of {args.a} or {args.b}{suggest(m, known)}"
                 )
-            return 0
-    except ProblemDefinitionError as exc:
-        print(f"robust-mpc bench: error: {exc}", file=sys.stderr)
-        return 2
+    cmp = compare_results(a, b, metrics=metrics)
+    print(cmp["markdown"])
+    if args.out:
+        Path(args.out).write_text(cmp["markdown"] + "\n")
+    return 0
+
+
+def _list() -> int:
+    from ..bench import load_scenario
+    from ..problems.scenario_levels import SCHEMA, levels
+
+    reg = levels()
+    for stem, path in shipped().items():
+        sc = load_scenario(path, levels=reg, schema=SCHEMA)
+        n = len(sc.runs())
+        print(
+            f"{stem:32s} {sc.level:10s} {n:3d} run{'s' if n != 1 else ' '}  "
+            f"{sc.config['scenario']['description']}"
+        )
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the ``bench`` sub-command; bad arguments raise a
+    :class:`~robust_mpc.exceptions.ProblemDefinitionError` subclass before anything runs."""
+    cmd = getattr(args, "bench_command", None)
+    if cmd == "run":
+        return _run(args)
+    if cmd == "report":
+        return _report(args)
+    if cmd == "compare":
+        return _compare(args)
+    if cmd == "list":
+        return _list()
     args._bench_parser.print_help()
     return 0
