@@ -6,13 +6,27 @@ import json
 
 import pytest
 
-from robust_mpc.cli import main
+from robust_mpc.bench import (
+    BackendError,
+    OverrideError,
+    ResultsError,
+    ScenarioError,
+    ScenarioNotFoundError,
+)
+from robust_mpc.cli import build_parser, main
+from robust_mpc.exceptions import ProblemDefinitionError
 
 
 def test_bench_list_shows_the_shipped_scenarios(capsys):
     assert main(["bench", "list"]) == 0
     out = capsys.readouterr().out
-    for stem in ("paper_epsac_constrained", "best_feedforward", "preview", "physics_paper_push"):
+    for stem in (
+        "paper_epsac_constrained",
+        "best_feedforward",
+        "preview",
+        "physics_paper_push",
+        "physics_push_sweep",
+    ):
         assert stem in out
 
 
@@ -88,21 +102,100 @@ type = "preview"
     assert "Against the baseline" in (tmp_path / "rep" / "report.md").read_text()
 
 
-def test_bench_dry_run_and_errors(tmp_path, capsys):
-    assert (
-        main(["bench", "run", "paper_epsac_unconstrained", "--out", str(tmp_path), "--dry-run"])
-        == 0
-    )
+def bench(*argv: str) -> int:
+    """``robust-mpc bench ...`` through the command itself: its errors propagate (the
+    command line prints them as one line with exit status 2)."""
+    args = build_parser().parse_args(["bench", *argv])
+    return args._run(args)
+
+
+def test_bench_dry_run_lists_the_runs(tmp_path, capsys):
+    assert bench("run", "paper_epsac_unconstrained", "--out", str(tmp_path), "--dry-run") == 0
     assert "2 runs" in capsys.readouterr().out
+    # a shipped scenario by its [scenario] name, with the sweep reduced by overrides
+    argv = ["run", "physics/push-sweep", "--out", str(tmp_path), "--dry-run"]
+    argv += ["--set", "disturbance.pushes.0.direction_deg=90", "--set", "simulation.duration=1"]
+    assert bench(*argv) == 0
+    out = capsys.readouterr().out
+    assert "12 runs" in out and "physics/push-sweep[disturbance.pushes.0.speed=0," in out
+
+
+def _mistakes(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[scenario]\nname = "x"\n[controller]\nNu = 0\n')
-    assert main(["bench", "run", str(bad), "--out", str(tmp_path / "o"), "--serial"]) == 2
-    err = capsys.readouterr().err
-    assert "bad.toml" in err and "controller.Nu" in err
-    assert main(["bench", "run", "paper_epsac_unconstraind", "--out", str(tmp_path / "o")]) == 2
-    assert "did you mean 'paper_epsac_unconstrained'" in capsys.readouterr().err
-    assert main(["bench", "run", "preview", "--set", "nodot=1", "--out", str(tmp_path / "o")]) == 2
-    assert main(["bench", "report", str(tmp_path / "missing")]) == 2
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    out = ["--out", str(tmp_path / "o")]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    return [
+        # (arguments, error class, words of the message)
+        (["run", "paper_epsac_unconstraind", *out], ScenarioNotFoundError, ["did you mean"]),
+        (["run", str(tmp_path / "nope.toml"), *out], ScenarioNotFoundError, ["no such scenario"]),
+        (["run", str(empty), *out], ScenarioNotFoundError, ["no *.toml scenario"]),
+        (["run", str(bad), *out], ScenarioError, ["bad.toml", "controller.Nu", ">= 1"]),
+        (["run", "preview", "--set", "nodot=1", *out], OverrideError, ["section.key=value"]),
+        (["run", "preview", "--set", "gait.n_steps", *out], OverrideError, ["section.key=value"]),
+        (
+            ["run", "preview", "--set", "gait.n_stepz=2", *out],
+            ScenarioError,
+            ["unknown key 'n_stepz' in [gait]", "did you mean 'n_steps'"],
+        ),
+        (
+            ["run", "preview", "--set", "controller.type=mpc", *out],
+            ScenarioError,
+            ["controller.type must be one of"],
+        ),
+        (
+            ["run", "preview", "--set", "gait.n_steps.x=1", *out],
+            OverrideError,
+            ["gait.n_steps is not a table"],
+        ),
+        (["run", "preview", "--scheduler", "localhost", *out], BackendError, ["scheduler"]),
+        (["run", "preview", "--jobs", "0", *out], BackendError, ["workers must be", "got 0"]),
+        (["run", "preview", "-j", "-2", *out], BackendError, ["got -2"]),
+        (["run", "preview", "--out", str(afile)], ResultsError, ["a file, not a folder"]),
+        (["report", str(tmp_path / "missing")], ResultsError, ["no results.json"]),
+        (["compare", str(tmp_path / "m1"), str(tmp_path / "m2")], ResultsError, ["m1"]),
+    ]
+
+
+def test_bench_mistakes_raise_named_one_line_errors_before_anything_runs(tmp_path, monkeypatch):
+    import robust_mpc.bench
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("the benchmark ran despite a bad argument")
+
+    monkeypatch.setattr(robust_mpc.bench, "run_benchmark", must_not_run)
+    for argv, cls, words in _mistakes(tmp_path):
+        with pytest.raises(cls) as err:
+            bench(*argv)
+        msg = str(err.value)
+        assert isinstance(err.value, ProblemDefinitionError) and "\n" not in msg, msg
+        for w in words:
+            assert w in msg, (argv, msg)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.physics
+def test_the_push_sweep_runs_through_the_command_with_a_short_duration(tmp_path):
+    pytest.importorskip("mujoco")
+    argv = ["run", "physics_push_sweep", "--out", str(tmp_path / "s"), "--serial"]
+    argv += ["--no-progress", "--report"]
+    for kv in (
+        "gait.n_steps=2",
+        "simulation.duration=0.3",
+        "simulation.step_adaptation=true",
+        "disturbance.pushes.0.direction_deg=0",
+        "disturbance.pushes.0.speed=0",
+    ):
+        argv += ["--set", kv]
+    assert bench(*argv) == 0
+    rows = json.loads((tmp_path / "s" / "results.json").read_text())["rows"]
+    assert [r["run_id"] for r in rows] == ["physics/push-sweep"]
+    md = (tmp_path / "s" / "report.md").read_text()
+    assert "## Summary: physics/push-sweep" in md
+    assert "largest push_impulse_Ns with every smaller one survived" in md
 
 
 @pytest.mark.physics

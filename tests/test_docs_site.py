@@ -60,7 +60,7 @@ def test_sphinx_build_with_warnings_as_errors(tmp_path):
         assert (html / page.replace(".md", ".html")).exists(), page
     api = (html / "api.html").read_text()
     for name in (
-        "robust_mpc.scenarios.run_benchmark",
+        "robust_mpc.bench.run_benchmark",
         "robust_mpc.controllers.Epsac",
         "robust_mpc.walking.zmp_mpc.ZmpEpsac",
         "robust_mpc.problems.scenario_levels.levels",
@@ -81,13 +81,15 @@ def test_there_are_examples_on_the_new_pages():
 
 
 def test_the_scenario_reference_lists_every_key():
-    from robust_mpc.scenarios import SCHEMA
+    from robust_mpc.bench import SCENARIO_KEYS, SUMMARY_KEYS
+    from robust_mpc.problems.scenario_levels import SCHEMA
 
     text = (DOCS / "scenarios.md").read_text()
-    for section, keys in SCHEMA.items():
-        title = "[[disturbance.pushes]]" if section == "push" else f"[{section}]"
+    tables = {"scenario": SCENARIO_KEYS, "summary": SUMMARY_KEYS, **SCHEMA.sections}
+    tables.update({f"[{path}]": keys for path, keys in SCHEMA.arrays.items()})
+    for section, keys in tables.items():
         for key in keys:
-            assert f"| `{title}` | `{key}` |" in text, (section, key)
+            assert f"| `[{section}]` | `{key}` |" in text, (section, key)
 
 
 def test_every_paper_figure_is_on_the_figures_page():

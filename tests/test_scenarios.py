@@ -1,4 +1,5 @@
-"""Scenario files: validation messages, sweeps, runners (serial = pool = Dask), results I/O."""
+"""The walking scenarios through the engine: validation messages, sweeps, the levels,
+runners (serial = pool = Dask), results I/O, the shipped scenario files."""
 
 from __future__ import annotations
 
@@ -8,10 +9,11 @@ import json
 import pytest
 from robust_mpc.problems import scenario_levels as L
 
-from robust_mpc import scenarios as S
-from robust_mpc.scenarios import ScenarioError
+from robust_mpc import bench as S
+from robust_mpc.bench import ScenarioError
 
 LEVELS = L.levels()
+SCHEMA = L.SCHEMA
 
 
 def base(**sections):
@@ -144,7 +146,7 @@ def test_level_checks_name_the_key():
 
 def test_missing_name_and_missing_file_and_bad_toml(tmp_path):
     with pytest.raises(ScenarioError, match="scenario.name is required"):
-        S.parse_scenario({"scenario": {}})
+        S.parse_scenario({"scenario": {}}, schema=SCHEMA)
     with pytest.raises(ScenarioError, match="no such scenario file"):
         S.load_scenario(tmp_path / "nope.toml")
     f = tmp_path / "x.toml"
@@ -160,7 +162,8 @@ def test_defaults_are_filled_and_the_input_is_not_changed():
     assert d == before
     assert sc.config["controller"]["N2"] == 400 and sc.config["controller"]["base"] is None
     assert sc.config["disturbance"]["pushes"] == []
-    assert set(sc.config) == {s for s in S.SCHEMA if s != "push"}
+    assert set(sc.config) == {"scenario", *L.SECTIONS}
+    assert sc.config["scenario"]["level"] == "cart-table"  # the walking schema's default
 
 
 # ---------------------------------------------------------------------------- sweeps
@@ -173,7 +176,8 @@ def test_sweep_product_zip_ranges_and_nested_tables():
                 "plant.zc": [0.41, 0.38],
                 "controller": {"N2": {"start": 100, "stop": 300, "step": 100}},
             }
-        )
+        ),
+        schema=SCHEMA,
     )
     runs = sc.runs()
     assert len(runs) == 6
@@ -186,16 +190,20 @@ def test_sweep_product_zip_ranges_and_nested_tables():
         base(
             scenario={"sweep_mode": "zip"},
             sweep={"plant.zc": [0.41, 0.38], "scenario.seed": [1, 2]},
-        )
+        ),
+        schema=SCHEMA,
     ).runs()
     assert [(r.config["plant"]["zc"], r.seed) for r in z] == [(0.41, 1), (0.38, 2)]
-    lin = S.parse_scenario(base(sweep={"plant.zc": {"start": 0.36, "stop": 0.42, "num": 4}})).runs()
+    lin = S.parse_scenario(
+        base(sweep={"plant.zc": {"start": 0.36, "stop": 0.42, "num": 4}}), schema=SCHEMA
+    ).runs()
     assert [r.config["plant"]["zc"] for r in lin] == pytest.approx([0.36, 0.38, 0.40, 0.42])
     push = S.parse_scenario(
         base(
             disturbance={"pushes": [{"time": 0.5, "impulse": 0.0}]},
             sweep={"disturbance.pushes.0.impulse": {"start": 0.0, "stop": 1.0, "step": 0.5}},
-        )
+        ),
+        schema=SCHEMA,
     )
     assert [r.config["disturbance"]["pushes"][0]["impulse"] for r in push.runs()] == [0.0, 0.5, 1.0]
 
@@ -210,6 +218,8 @@ def test_every_shipped_scenario_validates():
         "best_feedforward",
         "preview",
         "physics_paper_push",
+        "physics_push_sweep",
+        "physics_push_sweep_impulse",
     } <= set(files)
     names = set()
     for path in files.values():
@@ -217,6 +227,28 @@ def test_every_shipped_scenario_validates():
         assert sc.name not in names
         names.add(sc.name)
         assert sc.runs()
+    # the push sweeps: impulses x directions x adaptation, with their threshold summaries
+    sweeps = {
+        stem: S.load_scenario(files[stem], levels=LEVELS)
+        for stem in ("physics_push_sweep", "physics_push_sweep_impulse", "cart_table_push_sweep")
+    }
+    ball = sweeps["physics_push_sweep"]
+    runs = ball.runs()
+    assert ball.level == "physics" and len(runs) == 6 * 4 * 2
+    assert ball.summary == {
+        "threshold_of": "push_impulse_Ns",
+        "ok": "survived",
+        "by": ["disturbance.pushes.0.direction_deg", "simulation.step_adaptation"],
+    }
+    pushes = {tuple(r.config["disturbance"]["pushes"][0]["direction"]) for r in runs}
+    assert pushes == {(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)}
+    assert {r.config["disturbance"]["pushes"][0]["kind"] for r in runs} == {"projectile"}
+    imp = sweeps["physics_push_sweep_impulse"]
+    assert len(imp.runs()) == 2 * 2 * 7
+    assert imp.summary is not None
+    assert imp.summary["by"] == ["controller.type", "simulation.step_adaptation"]
+    assert {r.config["controller"]["type"] for r in imp.runs()} == {"robust-epsac", "epsac"}
+    assert sweeps["cart_table_push_sweep"].summary is not None
     # the paper's six configurations are all there, nominal and mismatched
     assert {n for n in names if n.startswith("paper/")} == {
         "paper/epsac/unconstrained",
@@ -226,6 +258,33 @@ def test_every_shipped_scenario_validates():
         "paper/epsac/constrained/soft-0.03",
         "paper/robust/constrained/soft-0.03",
     }
+
+
+def test_a_push_direction_in_degrees_becomes_the_unit_vector():
+    def push(**kw):
+        d = base(disturbance={"pushes": [{"time": 1.0, "impulse": 2.0, **kw}]})
+        return S.parse_scenario(d, levels=LEVELS).config["disturbance"]["pushes"][0]
+
+    assert push()["direction"] == [1.0, 0.0]
+    assert push(direction=[0.0, -2.0])["direction"] == [0.0, -2.0]
+    assert push(direction_deg=90.0)["direction"] == [0.0, 1.0]
+    assert push(direction_deg=225.0)["direction"] == pytest.approx([-(0.5**0.5), -(0.5**0.5)])
+    # the angle is not left in the configuration: the run is the one of the vector
+    assert "direction_deg" not in push(direction_deg=90.0)
+    with pytest.raises(ScenarioError, match="direction or direction_deg, not both"):
+        push(direction=[1.0, 0.0], direction_deg=90.0)
+    with pytest.raises(ScenarioError, match=r"direction_deg must be >= -360 and <= 360"):
+        push(direction_deg=400.0)
+    sw = base(
+        disturbance={"pushes": [{"time": 1.0, "impulse": 2.0}]},
+        sweep={"disturbance.pushes.0.direction_deg": [0.0, 180.0]},
+    )
+    runs = S.parse_scenario(sw, levels=LEVELS).runs()
+    assert [r.run_id for r in runs] == [
+        "t[disturbance.pushes.0.direction_deg=0]",
+        "t[disturbance.pushes.0.direction_deg=180]",
+    ]
+    assert runs[1].config["disturbance"]["pushes"][0]["direction"] == [-1.0, 0.0]
 
 
 # ---------------------------------------------------------------------------- the levels
@@ -260,17 +319,12 @@ def test_cart_table_level_equals_the_study_runs():
 
 
 def test_a_push_changes_the_run_and_a_zero_push_does_not():
-    cfg = lambda imp: (
-        S.parse_scenario(
-            base(
-                controller={"type": "preview"},
-                disturbance={  # noqa: E731
-                    "pushes": [{"time": 1.0, "impulse": imp}]
-                },
-            ),
-            levels=LEVELS,
-        ).config
-    )
+    def cfg(imp):
+        d = base(
+            controller={"type": "preview"}, disturbance={"pushes": [{"time": 1.0, "impulse": imp}]}
+        )
+        return S.parse_scenario(d, levels=LEVELS).config
+
     m0 = L.run_cart_table(
         S.parse_scenario(base(controller={"type": "preview"}), levels=LEVELS).config
     )
@@ -336,7 +390,7 @@ def _boom(cfg):
 
 
 def test_a_failing_run_is_a_row_and_duplicate_names_are_refused():
-    sc = S.parse_scenario(base(scenario={"level": "boom"}))
+    sc = S.parse_scenario(base(scenario={"level": "boom"}), schema=SCHEMA)
     res = S.run_benchmark([sc], {"boom": _boom}, backend="serial")
     assert res.rows[0]["status"] == "error" and "level exploded" in res.rows[0]["error"]
     with pytest.raises(ValueError, match="appears twice"):
@@ -379,5 +433,34 @@ def test_results_round_trip_report_and_compare(tmp_path):
     assert "ZMP/CoP RMS [mm]" in md and "Against the baseline" in md and "+100.0 %" in md
     assert (tmp_path / "b" / "figures" / "tracking.png").stat().st_size > 1000
     assert "<table>" in paths["html"].read_text()
-    with pytest.raises(ValueError, match="no results.json"):
+    with pytest.raises(S.ResultsError, match="no results.json"):
         S.read_results(tmp_path / "nothing")
+
+
+@pytest.mark.physics
+def test_the_physics_level_takes_the_push_sweep_with_its_direction_and_kind():
+    """Two short episodes of the shipped ball sweep, the ball from behind and from the
+    right: the push reaches the robot along the direction given in degrees."""
+    pytest.importorskip("mujoco")
+    from robust_mpc.commands.bench import shipped
+
+    overrides = [
+        ("gait.n_steps", 2),
+        ("simulation.duration", 1.2),
+        ("simulation.step_adaptation", True),
+        ("disturbance.pushes.0.time", 0.5),
+        ("disturbance.pushes.0.speed", 11.0),
+    ]
+    sc = S.load_scenario(shipped()["physics_push_sweep"], levels=LEVELS, overrides=overrides)
+    runs = [r for r in sc.runs() if r.params["disturbance.pushes.0.direction_deg"] in (0, 90)]
+    assert [r.config["disturbance"]["pushes"][0]["direction"] for r in runs] == [
+        [1.0, 0.0],
+        [0.0, 1.0],
+    ]
+    res = S.run_benchmark(runs, LEVELS, backend="serial")
+    rows = res.rows
+    assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows]
+    assert all(r["push_impulse_Ns"] == pytest.approx(5.5) for r in rows)
+    assert rows[0]["tracking_rms_mm"] != rows[1]["tracking_rms_mm"]
+    header, table = S.threshold_table(rows, {"scenario": sc.name, **(sc.summary or {})})
+    assert header[0] == "disturbance.pushes.0.direction_deg" and len(table) == 2

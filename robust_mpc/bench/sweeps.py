@@ -179,7 +179,7 @@ def _flatten_sweep(source: str, table: Any, prefix: str = "") -> list[tuple[str,
     return out
 
 
-def _walk_to(source: str, what: str, data: dict[str, Any], parts: list[str]) -> Any:
+def _holder(source: str, what: str, data: dict[str, Any], parts: list[str]) -> Any:
     """The table or array holding ``parts[-1]`` (tables created on the way)."""
     node: Any = data
     for i, p in enumerate(parts[:-1]):
@@ -217,7 +217,7 @@ def _set_path(
         )
     if parts[:2] == ["scenario", "name"]:
         raise fail(source, f"{what}: 'scenario.name' is not allowed (the name keys the rows)")
-    node = _walk_to(source, what, data, parts)
+    node = _holder(source, what, data, parts)
     sec, last = parts[0], parts[-1]
     keys = schema.keys(sec)
     if len(parts) == 2 and last not in keys and last not in schema.array_keys(sec):
