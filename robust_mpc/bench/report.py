@@ -296,8 +296,17 @@ def _plots(
 
 # ------------------------------------------------------------------------------ report
 
-_ENV_KEYS = ("started", "backend", "workers", "scheduler", "runs", "wall_s")
-_ENV_KEYS += ("git_revision", "machine")
+#: the launcher's environment in the report, in this order
+ENV_KEYS: tuple[str, ...] = (
+    "started",
+    "backend",
+    "workers",
+    "scheduler",
+    "runs",
+    "wall_s",
+    "git_revision",
+    "machine",
+)
 
 
 def _sections(
@@ -313,7 +322,7 @@ def _sections(
     ]
     errors = [[r["run_id"], r.get("error", "")] for r in rows if r.get("status") != "ok"]
     m = res.meta
-    env = [[k, str(m.get(k, ""))] for k in _ENV_KEYS if k in m]
+    env = [[k, str(m.get(k, ""))] for k in ENV_KEYS if k in m]
     env += [[k, str(v)] for k, v in m.items() if k.startswith("version.")]
     return header, table, errors, env
 

@@ -116,7 +116,7 @@ def _execute(
 class _SerialExecutor(cf.Executor):
     """``concurrent.futures`` interface, in this process, one call at a time (on submit)."""
 
-    def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def, override]
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future[Any]:
         fut: cf.Future[Any] = cf.Future()
         try:
             fut.set_result(fn(*args, **kwargs))
@@ -152,12 +152,11 @@ class _DaskExecutor:
     def __enter__(self) -> Any:
         return self.executor
 
-    def __exit__(self, *exc: object) -> bool:
+    def __exit__(self, *exc: object) -> None:
         self.executor.shutdown(wait=True)
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
-        return False
 
 
 def _executor(backend: str, workers: int | None, scheduler: str | None, n_runs: int) -> Any:

@@ -14,6 +14,7 @@ import copy
 import itertools
 import math
 import os
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +34,11 @@ from .schema import (
     suggest,
     validate_config,
 )
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 __all__ = [
     "Run",
@@ -397,10 +403,6 @@ def parse_scenario(
 
 def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read a TOML file; a missing file or bad TOML is a :class:`ScenarioError`."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
     p = Path(path)
     try:
         with open(p, "rb") as fh:
@@ -433,10 +435,6 @@ def load_scenario(
 
 
 def _toml_value(text: str) -> Any:
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
@@ -481,8 +479,9 @@ def apply_overrides(
     data: Mapping[str, Any], overrides: Sequence[tuple[str, Any]], *, source: str = "<dict>"
 ) -> dict[str, Any]:
     """A copy of the scenario ``data`` with each ``(path, value)`` set; an override
-    replaces a sweep over the same key (and leaves ``summary.by``). Unknown keys are left for :func:`parse_scenario`
-    to name; a path through something that is not a table is an :class:`OverrideError`."""
+    replaces a sweep over the same key (and leaves ``summary.by``). Unknown keys are left
+    for :func:`parse_scenario` to name; a path through something that is not a table is an
+    :class:`OverrideError`."""
     out = copy.deepcopy(dict(data))
     for key, val in overrides:
         parts = key.split(".")
