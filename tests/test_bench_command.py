@@ -152,7 +152,12 @@ def _mistakes(tmp_path):
             ["gait.n_steps is not a table"],
         ),
         (["run", "preview", "--scheduler", "localhost", *out], BackendError, ["scheduler"]),
-        (["run", "preview", "--jobs", "0", *out], BackendError, ["workers must be", "got 0"]),
+        (["run", "preview", "--jobs", "0", *out], BackendError, ["--jobs must be", "got 0"]),
+        (
+            ["run", "preview", "--set", "disturbance.pushes.0.speed=3", *out],
+            OverrideError,
+            ["disturbance.pushes has no item '0'"],
+        ),
         (["run", "preview", "-j", "-2", *out], BackendError, ["got -2"]),
         (["run", "preview", "--out", str(afile)], ResultsError, ["a file, not a folder"]),
         (["report", str(tmp_path / "missing")], ResultsError, ["no results.json"]),

@@ -495,6 +495,10 @@ def apply_overrides(
                         f"({len(node)} given)"
                     )
                 node = node[int(p)]
+            elif parts[i + 1].isdigit() and not isinstance(node.get(p), list):
+                raise OverrideError(
+                    f"{source}: override {key}: {here} has no item {parts[i + 1]!r} (0 given)"
+                )
             else:
                 node = node.setdefault(p, {})
             if not isinstance(node, (dict, list)):

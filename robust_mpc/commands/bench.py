@@ -179,9 +179,18 @@ def _check_out(path: str | None) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..bench import check_backend, parse_overrides, render_report, run_benchmark, write_results
+    from ..bench import (
+        BackendError,
+        check_backend,
+        parse_overrides,
+        render_report,
+        run_benchmark,
+        write_results,
+    )
     from ..problems.scenario_levels import REPORT_METRICS
 
+    if args.workers is not None and args.workers < 1:
+        raise BackendError(f"--jobs must be an integer >= 1 (got {args.workers})")
     backend = "serial" if args.serial else "process"
     backend = check_backend(backend, args.workers, args.scheduler)
     _check_out(args.out)
