@@ -119,17 +119,11 @@ PENDING = [
     pytest.param(
         ["bench", "run", "no-such-scenario", "--out", "{tmp}/b"],
         ["robust-mpc: error:"],
-        marks=pytest.mark.xfail(
-            strict=False, reason="bench: catches ProblemDefinitionError itself (its own prefix)"
-        ),
         id="bench-errors-through-the-cli",
     ),
     pytest.param(
         ["bench", "report", "/nonexistent"],
         ["robust-mpc: error:"],
-        marks=pytest.mark.xfail(
-            strict=False, reason="bench: catches ProblemDefinitionError itself (its own prefix)"
-        ),
         id="bench-report-through-the-cli",
     ),
 ]
