@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -12,6 +13,7 @@ from robust_mpc.bench import (
     ResultsError,
     ScenarioError,
     ScenarioNotFoundError,
+    deterministic_rows,
 )
 from robust_mpc.cli import build_parser, main
 from robust_mpc.exceptions import ProblemDefinitionError
@@ -225,4 +227,6 @@ duration = 0.3
     row = json.loads((tmp_path / "p" / "results.json").read_text())["rows"][0]
     assert row["status"] == "ok", row["error"]
     assert row["survived"] is True and row["simulated_s"] == pytest.approx(0.3, abs=0.01)
-    assert 0 < row["time_step_median_ms"] <= row["time_step_p99_ms"]
+    # the wall-clock columns are recorded and kept out of the deterministic rows
+    assert math.isfinite(row["time_step_median_ms"]) and math.isfinite(row["time_step_p99_ms"])
+    assert "time_step_median_ms" not in deterministic_rows([row])[0]

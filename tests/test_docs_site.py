@@ -82,9 +82,8 @@ def test_there_are_examples_on_the_new_pages():
 
 
 def test_the_scenario_reference_lists_every_key():
-    from robust_mpc.problems.scenario_levels import SCHEMA
-
     from robust_mpc.bench import SCENARIO_KEYS, SUMMARY_KEYS
+    from robust_mpc.problems.scenario_levels import SCHEMA
 
     text = (DOCS / "scenarios.md").read_text()
     tables = {"scenario": SCENARIO_KEYS, "summary": SUMMARY_KEYS, **SCHEMA.sections}

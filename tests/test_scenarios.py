@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 
 import pytest
-from robust_mpc.problems import scenario_levels as L
 
 from robust_mpc import bench as S
 from robust_mpc.bench import ScenarioError
+from robust_mpc.problems import scenario_levels as L
 
 LEVELS = L.levels()
 SCHEMA = L.SCHEMA
@@ -374,10 +375,10 @@ def test_a_two_scenario_sweep_gives_the_same_rows_serially_on_the_pool_and_on_da
     ]
     assert S.deterministic_rows(pool.rows) == rows
     assert S.deterministic_rows(dask.rows) == rows
-    # different workers really ran them
-    assert len({r["worker"] for r in pool.rows}) >= 1 and all(
-        r["time_step_median_ms"] > 0 for r in pool.rows
-    )
+    # the pool's runs ran in worker processes, not in this one
+    here = f":{os.getpid()}"
+    assert all(not r["worker"].endswith(here) for r in pool.rows), [r["worker"] for r in pool.rows]
+    assert all(r["worker"].endswith(here) for r in serial.rows)
     # a different seed changes the noisy run, the same seed does not
     d = copy.deepcopy(TWO[0])
     d["scenario"]["seed"] = 4
