@@ -101,7 +101,7 @@ class WalkScenario:
         commanded motion (:class:`~robust_mpc.kinematics.dynamics.TorqueFeedForward`)
     feedforward_accel_filter : low-pass time constant of its accelerations [s]
     sole_correction : gain of the compensation of the IK's horizontal sole residual (0: off;
-        see :class:`~robust_mpc.walking.online.OnlineWalker`)
+        see :class:`~robust_mpc.locomotion.Walker`)
     """
 
     robot: str = "coman"
@@ -208,37 +208,75 @@ def _make_generator(sc: WalkScenario):
 
 
 def build(sc: WalkScenario = DEFAULT) -> Context:
-    """Robot, MuJoCo model, simulator, IK, gait plan, generator and the online walker."""
-    import pinocchio as pin
+    """Robot, MuJoCo model, simulator, IK, gait plan, generator and the walker."""
     from robust_mpc.robots import load
-    from robust_mpc.robots.coman import build_urdf
 
-    from robust_mpc.kinematics.ik import IKWeights, WholeBodyIK
-    from robust_mpc.physics.model import ProjectileSpec, build_model
     from robust_mpc.physics.sim import Simulator
-    from robust_mpc.walking.gait import GaitTiming, walking_plan
-    from robust_mpc.walking.online import (
-        AdaptationOptions,
-        AnkleCompliance,
-        FeedbackOptions,
-        ImpulsePush,
-        OnlineWalker,
-        ProjectilePush,
-    )
-    from robust_mpc.walking.support import SoleGeometry
 
     robot = load(sc.robot, com_height=sc.com_height)
-    params = robot.info["params"]
-    model = robot.model
     q0 = np.array(robot.q_nominal)
-    data = model.createData()
+    data = robot.model.createData()
+    plan, com0 = _plan(sc, robot, data, q0)
+    physics = _physics(sc, robot.info["params"])
+    sim = Simulator(physics)
+    jq = _joint_q_index(robot.model, physics.joint_names)
+    sim.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[jq])
+    ik = _ik(sc, robot, data, q0)
+    gen = _make_generator(sc)
+    # push height: the middle of the torso collision box
+    if sc.push_height is None:
+        push_h = float(sim.body_geom_center("DWYTorso")[2])
+    else:
+        push_h = float(sc.push_height)
+    walker = _walker(
+        sc,
+        robot=robot,
+        sim=sim,
+        ik=ik,
+        plan=plan,
+        gen=gen,
+        jq=jq,
+        q0=q0,
+        com_height=float(com0[2]),
+        pushes=_pushes(sc, push_h),
+        torque_ff=_torque_feedforward(sc, robot, physics.joint_names),
+    )
+    return Context(
+        scenario=sc,
+        robot=robot,
+        physics=physics,
+        sim=sim,
+        ik=ik,
+        plan=plan,
+        generator=gen,
+        walker=walker,
+        push_height=push_h,
+    )
+
+
+def _joint_q_index(model, joint_names) -> np.ndarray:
+    """Index in the Pinocchio configuration of each physics joint."""
+    return np.array([model.joints[model.getJointId(n)].idx_q for n in joint_names])
+
+
+def _plan(sc: WalkScenario, robot, data, q0: np.ndarray):
+    """The nominal gait plan (feet width from the nominal posture unless given) and the
+    COM of ``q0``; leaves the frames of ``q0`` in ``data``."""
+    import pinocchio as pin
+
+    from robust_mpc.walking.gait import GaitTiming, walking_plan
+    from robust_mpc.walking.support import SoleGeometry
+
+    model = robot.model
     pin.framesForwardKinematics(model, data, q0)
     lpos = data.oMf[model.getFrameId(robot.left_sole)].translation.copy()
     rpos = data.oMf[model.getFrameId(robot.right_sole)].translation.copy()
     width = float(lpos[1] - rpos[1]) if sc.step_width is None else float(sc.step_width)
     com0 = pin.centerOfMass(model, data, q0)
     sole = SoleGeometry(
-        length=robot.foot_length, width=robot.foot_width, heel=-float(params.sole_x_min)
+        length=robot.foot_length,
+        width=robot.foot_width,
+        heel=-float(robot.info["params"].sole_x_min),
     )
     plan = walking_plan(
         sc.n_steps,
@@ -248,8 +286,17 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
         sole=sole,
         swing_height=sc.swing_height,
     )
+    return plan, com0
+
+
+def _physics(sc: WalkScenario, params):
+    """The MuJoCo model of COMAN (all collision geoms, floating base) with its servos."""
+    from robust_mpc.robots.coman import build_urdf
+
+    from robust_mpc.physics.model import ProjectileSpec, build_model
+
     projectile = ProjectileSpec(mass=sc.push_mass) if sc.push == "projectile" else None
-    physics = build_model(
+    return build_model(
         build_urdf(params, collision="all", floating_base=True),
         base_body=params.base_link,
         foot_bodies=("LFoot", "RFoot"),
@@ -258,9 +305,13 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
         contact=_contact(),
         projectile=projectile,
     )
-    sim = Simulator(physics)
-    jq = np.array([model.joints[model.getJointId(n)].idx_q for n in physics.joint_names])
-    sim.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[jq])
+
+
+def _ik(sc: WalkScenario, robot, data, q0: np.ndarray):
+    """Whole-body IK with the scenario's weights (and the pelvis orientation task)."""
+    from robust_mpc.kinematics.ik import IKWeights, WholeBodyIK
+
+    model = robot.model
     ik = WholeBodyIK(
         model,
         left_sole=robot.left_sole,
@@ -274,23 +325,22 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
         # ~10 degrees while the torso stays upright): an extra orientation task
         from robust_mpc.kinematics.tasks import FrameOrientationTask
 
-        fid = model.getFrameId(params.base_link)
+        base_link = robot.info["params"].base_link
+        fid = model.getFrameId(base_link)
         pelvis = FrameOrientationTask(
             model,
-            params.base_link,
+            base_link,
             target=data.oMf[fid].rotation.copy(),
             weight=sc.ik_pelvis_weight,
         )
         ik.tasks = (*ik.tasks, pelvis)
-    gen = _make_generator(sc)
-    # push height: the middle of the torso collision box
-    if sc.push_height is None:
-        mj = sim._mj
-        bid = mj.mj_name2id(physics.model, mj.mjtObj.mjOBJ_BODY, "DWYTorso")
-        g = [i for i in range(physics.model.ngeom) if physics.model.geom_bodyid[i] == bid][0]
-        push_h = float(sim.data.geom_xpos[g][2])
-    else:
-        push_h = float(sc.push_height)
+    return ik
+
+
+def _pushes(sc: WalkScenario, push_h: float) -> list:
+    """The scenario's push (none, a projectile at ``push_h`` [m], or an impulse)."""
+    from robust_mpc.locomotion import ImpulsePush, ProjectilePush
+
     d = np.asarray(sc.push_direction, dtype=float)
     d = d / np.linalg.norm(d)
     pushes: list = []
@@ -310,25 +360,37 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
                 impulse=(float(sc.push_impulse * d[0]), float(sc.push_impulse * d[1]), 0.0),
             )
         )
-    tff = None
-    if sc.torque_feedforward:
-        from robust_mpc.kinematics.dynamics import TorqueFeedForward
+    return pushes
 
-        tff = TorqueFeedForward(
-            model,
-            (model.getFrameId(robot.left_sole), model.getFrameId(robot.right_sole)),
-            [model.joints[model.getJointId(n)].idx_v for n in physics.joint_names],
-            sc.Ts,
-            accel_filter=sc.feedforward_accel_filter,
-        )
-    walker = OnlineWalker(
+
+def _torque_feedforward(sc: WalkScenario, robot, joint_names):
+    """The servo torque feed-forward of the commanded motion, or None."""
+    if not sc.torque_feedforward:
+        return None
+    from robust_mpc.kinematics.dynamics import TorqueFeedForward
+
+    model = robot.model
+    return TorqueFeedForward(
+        model,
+        (model.getFrameId(robot.left_sole), model.getFrameId(robot.right_sole)),
+        [model.joints[model.getJointId(n)].idx_v for n in joint_names],
+        sc.Ts,
+        accel_filter=sc.feedforward_accel_filter,
+    )
+
+
+def _walker(sc: WalkScenario, *, robot, sim, ik, plan, gen, jq, q0, com_height, pushes, torque_ff):
+    """The :class:`~robust_mpc.locomotion.Walker` with the scenario's options."""
+    from robust_mpc.locomotion import AdaptationOptions, AnkleCompliance, FeedbackOptions, Walker
+
+    return Walker(
         sim,
         ik,
         plan,
         gen,
         joint_q_index=jq,
         q0=q0,
-        com_height=float(com0[2]),
+        com_height=com_height,
         feedback=FeedbackOptions(
             position_gain=sc.feedback_position, velocity_gain=sc.feedback_velocity
         ),
@@ -345,19 +407,8 @@ def build(sc: WalkScenario = DEFAULT) -> Context:
         sole_bodies=(robot.left_sole, robot.right_sole),
         ik_iterations=sc.ik_iterations,
         ankle=AnkleCompliance(enabled=sc.ankle_gain > 0, gain=max(sc.ankle_gain, 1e-9)),
-        torque_feedforward=tff,
+        torque_feedforward=torque_ff,
         sole_correction=sc.sole_correction,
-    )
-    return Context(
-        scenario=sc,
-        robot=robot,
-        physics=physics,
-        sim=sim,
-        ik=ik,
-        plan=plan,
-        generator=gen,
-        walker=walker,
-        push_height=push_h,
     )
 
 
@@ -373,193 +424,17 @@ def run(sc: WalkScenario = DEFAULT, *, progress=None, on_tick=None):
 
 
 def metrics(log, ctx: Context, wall: float) -> dict:
-    """The numbers of the success criteria (see ``docs/walking_physics.md``)."""
+    """The numbers of the success criteria (see ``docs/walking_physics.md``;
+    :func:`robust_mpc.locomotion.recorder.walk_metrics`)."""
+    from robust_mpc.locomotion.recorder import walk_metrics
+
     sc = ctx.scenario
-    t = log.t
-    sim_time = float(len(t) * sc.Ts)
-    fs, fs0 = log.footsteps, log.footsteps_nominal
-    steps_done = [td for td in log.touchdowns]
-    viol = log.cop_violation
-    ok = np.isfinite(viol)
-    outside = ok & (viol > 0.0)
-    ds = log.double_support > 0.5
-    # transients: the 30 ms after each planned contact change (touch-down or lift-off) and
-    # the 0.3 s after the push
-    trans = np.zeros(len(t), dtype=bool)
-    for td in log.touchdowns:
-        trans |= (t >= td[0]) & (t < td[0] + 0.03)
-    contact = np.asarray(log.contact_planned)
-    if len(t) > 1:
-        changed = np.flatnonzero(np.any(contact[1:] != contact[:-1], axis=1)) + 1
-        for k in changed:
-            trans |= (t >= t[k]) & (t < t[k] + 0.03)
-    tp = log.push.get("hit_t", log.push.get("t"))
-    if tp is not None:
-        trans |= (t >= tp) & (t < tp + 0.3)
-    lengths = np.diff(fs[:, 0])
-    lengths0 = np.diff(fs0[:, 0])
-    changes = lengths - lengths0
-    first_pushed = None
-    if tp is not None:
-        for td in log.touchdowns:
-            if td[0] > tp:
-                first_pushed = td[1]
-                break
-    margin = log.cop_edge_margin
-    # the support polygon as the robot stands: the soles in planned contact at their
-    # measured poses (``cop_violation`` above compares with the plan's world poses, which
-    # the real feet drift away from; see docs/walking_physics.md)
-    sup = log.support_violation
-    sup_ok = np.isfinite(sup)
-    sup_out = sup_ok & (sup > 0.0)
-    # tilt of the main stance sole (carrying more than half the load): a rolling foot
-    forces = np.asarray(log.foot_forces)
-    tilt = np.asarray(log.sole_tilt)
-    total = forces.sum(axis=1)
-    main = (forces > 0.5 * total[:, None]) & (total[:, None] > 5.0) & np.isfinite(tilt)
-    tilts = tilt[main]
-    ss_edge = (~ds) & np.isfinite(margin)
-    out = {
-        "scenario": sc.to_dict(),
-        "fallen": bool(log.fallen),
-        "fall_time": log.fall_time,
-        "fall_reason": log.fall_reason,
-        "simulated_s": sim_time,
-        "wall_s": wall,
-        "real_time_factor": sim_time / wall if wall > 0 else None,
-        "steps_walked": len(steps_done),
-        "pelvis_height_min": float(np.nanmin(log.base_height)) if len(t) else None,
-        "pelvis_height_threshold": PELVIS_HEIGHT_THRESHOLD,
-        "base_tilt_max_deg": float(np.degrees(np.nanmax(log.base_tilt))) if len(t) else None,
-        "cop_samples": int(ok.sum()),
-        "cop_outside_planned_polygon": int(outside.sum()),
-        "cop_outside_planned_polygon_not_transient": int((outside & ~trans).sum()),
-        "cop_outside_max_mm": float(1e3 * np.nanmax(viol)) if ok.any() else None,
-        "cop_outside_max_not_transient_mm": float(
-            1e3 * np.max(np.where(outside & ~trans, viol, 0.0))
-        )
-        if ok.any()
-        else None,
-        "cop_outside_support_polygon": int(sup_out.sum()),
-        "cop_outside_support_polygon_not_transient": int((sup_out & ~trans).sum()),
-        "cop_outside_support_polygon_max_mm": float(1e3 * np.max(np.where(sup_ok, sup, -np.inf)))
-        if sup_ok.any()
-        else None,
-        "cop_outside_support_polygon_max_not_transient_mm": float(
-            1e3 * np.max(np.where(sup_out & ~trans, sup, 0.0))
-        )
-        if sup_ok.any()
-        else None,
-        "cop_edge_margin_min_mm": float(1e3 * np.nanmin(margin))
-        if np.isfinite(margin).any()
-        else None,
-        "single_support_samples": int(ss_edge.sum()),
-        "single_support_cop_within_2mm_of_edge": int((margin[ss_edge] < 2e-3).sum()),
-        "stance_sole_tilt_max_deg": float(np.degrees(tilts.max())) if tilts.size else None,
-        "stance_sole_tilt_p99_deg": float(np.degrees(np.percentile(tilts, 99)))
-        if tilts.size
-        else None,
-        "cop_tracking_rms_mm": [
-            float(1e3 * np.sqrt(np.nanmean((log.cop[:, i] - log.zmp_reference[:, i]) ** 2)))
-            for i in range(2)
-        ],
-        "com_tracking_rms_mm": [
-            float(1e3 * np.sqrt(np.nanmean((log.com[:, i] - log.com_model[:, i, 0]) ** 2)))
-            for i in range(2)
-        ],
-        "joint_tracking_rms_deg": float(
-            np.degrees(np.sqrt(np.nanmean((log.q_target - log.q_measured) ** 2)))
-        ),
-        "joint_tracking_max_deg": float(
-            np.degrees(np.nanmax(np.abs(log.q_target - log.q_measured)))
-        ),
-        "step_lengths": lengths.tolist(),
-        "step_lengths_nominal": lengths0.tolist(),
-        "step_length_change_max": float(np.max(np.abs(changes))) if len(changes) else 0.0,
-        "first_step_after_push": first_pushed,
-        "step_widths": np.abs(np.diff(fs[:, 1])).tolist(),
-        "push": log.push,
-        "timing_s": log.timing,
-        "ms_per_tick": {
-            k: 1e3 * v / max(1, log.timing["ticks"])
-            for k, v in log.timing.items()
-            if k not in ("ticks", "plan_evaluations")
-        },
-        "real_time_factor_loop": (sim_time / log.timing["loop"])
-        if log.timing.get("loop")
-        else None,
-        "generator": log.info.get("generator"),
-    }
-    out.update(_measured_footsteps(log))
-    out["zmp_by_phase_mm"] = _zmp_by_phase(log, ctx)
-    gen = ctx.generator
-    for key in ("saturated", "fallbacks"):
-        if hasattr(gen, key):
-            out[f"generator_{key}"] = int(getattr(gen, key))
-    if first_pushed is not None:
-        # steps of the walk after the push and their change from nominal
-        idx = np.arange(len(changes))
-        after = idx >= first_pushed - 1
-        out["step_length_changes_after_push"] = changes[after].tolist()
-        rec = None
-        for i in range(first_pushed, len(changes)):
-            if np.all(np.abs(changes[i:]) < 0.02):
-                rec = i - first_pushed + 1
-                break
-        out["steps_to_recover"] = rec
-    return out
-
-
-def _measured_footsteps(log) -> dict:
-    """Where the feet really landed (:meth:`WalkLog.measured_footsteps`), their error from
-    the final plan [mm] and the measured step lengths [m]."""
-    measured = log.measured_footsteps()
-    fs = log.footsteps
-    idx = list(measured)
-    err = [(1e3 * (measured[j][:2] - fs[j, :2])).tolist() for j in idx]
-    lengths = [
-        float(measured[j][0] - measured[j - 1][0]) for j in idx if j >= 2 and j - 1 in measured
-    ]
-    return {
-        "footsteps_measured": [[j, *measured[j].tolist()] for j in idx],
-        "footstep_placement_error_mm": err,
-        "footstep_placement_error_last_mm": err[-1] if err else None,
-        "step_lengths_measured": lengths,
-    }
-
-
-def _zmp_by_phase(log, ctx: Context) -> dict:
-    """Where the CoP error comes from, per support phase: the whole-body ZMP of the
-    commanded motion (IK configurations, :func:`robust_mpc.kinematics.multibody_zmp`)
-    against the cart-table model's ZMP, and the measured CoP against both. Median of the
-    absolute difference, mean and RMS per axis [mm], the 0.1 s at either end left out."""
-    from robust_mpc.kinematics import multibody_zmp
-
-    q = np.asarray(log.data["q"])
-    K = len(q)
-    if K < 60:
-        return {}
-    mb = multibody_zmp(ctx.robot.model, q, ctx.scenario.Ts).zmp
-    model_zmp = np.asarray(log.zmp_model)
-    cop = np.asarray(log.cop)
-    ds = np.asarray(log.double_support) > 0.5
-    keep = np.zeros(K, dtype=bool)
-    keep[20 : K - 20] = True
-    out: dict = {}
-    for name, diff in (
-        ("multibody_commanded_minus_model", mb - model_zmp),
-        ("cop_minus_model", cop - model_zmp),
-        ("cop_minus_multibody_commanded", cop - mb),
-    ):
-        out[name] = {}
-        for phase, mask in (("single_support", keep & ~ds), ("double_support", keep & ds)):
-            d = diff[mask & np.all(np.isfinite(diff), axis=1)]
-            if not len(d):
-                continue
-            out[name][phase] = {
-                "median_abs": (1e3 * np.median(np.abs(d), axis=0)).tolist(),
-                "mean": (1e3 * d.mean(axis=0)).tolist(),
-                "rms": (1e3 * np.sqrt((d**2).mean(axis=0))).tolist(),
-                "samples": int(len(d)),
-            }
-    return out
+    return walk_metrics(
+        log,
+        Ts=sc.Ts,
+        wall=wall,
+        scenario=sc.to_dict(),
+        pelvis_height_threshold=PELVIS_HEIGHT_THRESHOLD,
+        generator=ctx.generator,
+        robot_model=ctx.robot.model,
+    )

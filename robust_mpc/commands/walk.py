@@ -140,23 +140,40 @@ def motion_from_log(log, ctx):
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
     from pathlib import Path
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from tqdm import tqdm
-
     from ..problems import coman_walk
-    from ..viz import walk_plots
 
     sc = scenario_from_args(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ctx = coman_walk.build(sc)
     duration = ctx.plan.duration if sc.duration is None else sc.duration
+    bar, progress = _progress_bar(duration)
+    on_tick = _live_viewer(ctx, sc.Ts) if args.view else None
+    import time as _t
+
+    t0 = _t.perf_counter()
+    log = ctx.walker.run(sc.duration, progress=progress, on_tick=on_tick)
+    wall = _t.perf_counter() - t0
+    bar.close()
+    m = coman_walk.metrics(log, ctx, wall)
+    write_outputs(out, log, ctx, m, html=not args.no_html)
+    status = f"FELL at {log.fall_time:.2f} s ({log.fall_reason})" if log.fallen else "no fall"
+    print(
+        f"{status}; {m['steps_walked']} steps; simulated {m['simulated_s']:.2f} s in "
+        f"{wall:.2f} s (real-time factor {m['real_time_factor']:.2f}); "
+        f"step length change max {m['step_length_change_max']:.3f} m; CoP outside the "
+        f"support polygon on {m['cop_outside_support_polygon_not_transient']} samples "
+        f"outside transients (of {m['cop_samples']}); outputs in {out}"
+    )
+    return 1 if log.fallen else 0
+
+
+def _progress_bar(duration: float):
+    """A tqdm bar in simulated seconds and the walker's ``progress`` callback."""
+    from tqdm import tqdm
+
     bar = tqdm(
         total=round(duration, 3),
         unit="sim s",
@@ -171,73 +188,73 @@ def run(args: argparse.Namespace) -> int:
             bar.update(t - state["last"])
             state["last"] = t
 
-    on_tick = None
-    live = None
-    if args.view:
-        import time as _time
+    return bar, progress
 
-        import meshcat
-        import meshcat.geometry as mg
-        import pinocchio as pin
-        from pinocchio.visualize import MeshcatVisualizer
 
-        vis = MeshcatVisualizer(ctx.robot.model, ctx.robot.collision_model, ctx.robot.visual_model)
-        live = meshcat.Visualizer()
-        print(f"Meshcat viewer: {live.url()}")
-        vis.initViewer(viewer=live)
-        vis.loadViewerModel()
-        live["ball"].set_object(mg.Sphere(0.045), mg.MeshLambertMaterial(color=0xF09A1A))
-        model = ctx.robot.model
-        jq = [model.joints[model.getJointId(n)].idx_q for n in ctx.physics.joint_names]
-        q = ctx.robot.q_nominal.copy()
-        t_wall = {"t0": _time.perf_counter()}
+def _live_viewer(ctx, Ts: float):
+    """A Meshcat viewer streaming the physics (every 8th tick, paced to real time); returns
+    the walker's ``on_tick`` callback."""
+    import time as _time
 
-        def on_tick(t, _q_ik):
-            if round(t / sc.Ts) % 8:
-                return
-            bp, bq = ctx.sim.base_pose()
-            q[:3] = bp
-            q[3:7] = [bq[1], bq[2], bq[3], bq[0]]
-            q[jq] = ctx.sim.joint_positions()
-            vis.display(q)
-            pp = ctx.sim.projectile_position()
-            if pp is not None:
-                live["ball"].set_transform(pin.SE3(np.eye(3), pp).homogeneous)
-            lag = t - (_time.perf_counter() - t_wall["t0"])
-            if lag > 0:
-                _time.sleep(lag)
+    import meshcat
+    import meshcat.geometry as mg
+    import numpy as np
+    import pinocchio as pin
+    from pinocchio.visualize import MeshcatVisualizer
 
-        import numpy as np
+    vis = MeshcatVisualizer(ctx.robot.model, ctx.robot.collision_model, ctx.robot.visual_model)
+    live = meshcat.Visualizer()
+    print(f"Meshcat viewer: {live.url()}")
+    vis.initViewer(viewer=live)
+    vis.loadViewerModel()
+    live["ball"].set_object(mg.Sphere(0.045), mg.MeshLambertMaterial(color=0xF09A1A))
+    model = ctx.robot.model
+    jq = [model.joints[model.getJointId(n)].idx_q for n in ctx.physics.joint_names]
+    q = ctx.robot.q_nominal.copy()
+    t_wall = {"t0": _time.perf_counter()}
 
-    import time as _t
+    def on_tick(t, _q_ik):
+        if round(t / Ts) % 8:
+            return
+        bp, bq = ctx.sim.base_pose()
+        q[:3] = bp
+        q[3:7] = [bq[1], bq[2], bq[3], bq[0]]
+        q[jq] = ctx.sim.joint_positions()
+        vis.display(q)
+        pp = ctx.sim.projectile_position()
+        if pp is not None:
+            live["ball"].set_transform(pin.SE3(np.eye(3), pp).homogeneous)
+        lag = t - (_time.perf_counter() - t_wall["t0"])
+        if lag > 0:
+            _time.sleep(lag)
 
-    t0 = _t.perf_counter()
-    log = ctx.walker.run(sc.duration, progress=progress, on_tick=on_tick)
-    wall = _t.perf_counter() - t0
-    bar.close()
-    m = coman_walk.metrics(log, ctx, wall)
-    (out / "metrics.json").write_text(json.dumps(m, indent=2, default=float))
-    fig = walk_plots.fig13(log)
-    fig.savefig(out / "fig13.png", dpi=120)
-    plt.close(fig)
-    fig = walk_plots.plot_com_zmp_footsteps(log)
-    fig.savefig(out / "com_zmp_footsteps.png", dpi=120)
-    plt.close(fig)
-    fig = walk_plots.plot_joint_tracking(log)
-    fig.savefig(out / "joint_tracking.png", dpi=110)
-    plt.close(fig)
+    return on_tick
+
+
+def write_outputs(out, log, ctx, metrics: dict, *, html: bool = True) -> None:
+    """``metrics.json``, the figures (fig13, COM/ZMP/footsteps, joint tracking), the
+    motion (``motion.npz``) and, with ``html``, the replay page in the folder ``out``."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..viz import walk_plots
+
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
+    for name, plot, dpi in (
+        ("fig13.png", walk_plots.fig13, 120),
+        ("com_zmp_footsteps.png", walk_plots.plot_com_zmp_footsteps, 120),
+        ("joint_tracking.png", walk_plots.plot_joint_tracking, 110),
+    ):
+        fig = plot(log)
+        fig.savefig(out / name, dpi=dpi)
+        plt.close(fig)
     motion = motion_from_log(log, ctx)
     motion.save(out / "motion.npz")
-    if not args.no_html:
+    if html:
         from ..viz.replay import export_html
 
         export_html(motion, ctx.robot.model, ctx.robot.visual_model, out / "replay.html")
-    status = "FELL at %.2f s (%s)" % (log.fall_time, log.fall_reason) if log.fallen else "no fall"
-    print(
-        f"{status}; {m['steps_walked']} steps; simulated {m['simulated_s']:.2f} s in "
-        f"{wall:.2f} s (real-time factor {m['real_time_factor']:.2f}); "
-        f"step length change max {m['step_length_change_max']:.3f} m; CoP outside the "
-        f"support polygon on {m['cop_outside_support_polygon_not_transient']} samples "
-        f"outside transients (of {m['cop_samples']}); outputs in {out}"
-    )
-    return 1 if log.fallen else 0

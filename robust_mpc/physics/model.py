@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -172,7 +173,7 @@ class PhysicsModel:
     xml : str, the compiled model as MJCF (for inspection)
     """
 
-    model: object
+    model: Any
     joint_names: tuple[str, ...]
     qpos_adr: np.ndarray
     dof_adr: np.ndarray
@@ -199,12 +200,12 @@ class PhysicsModel:
     @property
     def timestep(self) -> float:
         """Physics step [s]."""
-        return float(self.model.opt.timestep)  # type: ignore[attr-defined]
+        return float(self.model.opt.timestep)
 
     @property
     def robot_mass(self) -> float:
         """Mass of the robot (without the projectile) [kg]."""
-        return float(np.sum(self.model.body_mass[self.robot_bodies]))  # type: ignore[attr-defined]
+        return float(np.sum(self.model.body_mass[self.robot_bodies]))
 
     def joint_index(self, names: Sequence[str]) -> np.ndarray:
         """Positions of ``names`` in :attr:`joint_names` (raises on an unknown name)."""
@@ -262,12 +263,40 @@ def build_model(
     ProblemDefinitionError
         the URDF does not parse, has no floating base, or a named body is missing.
     """
-    import mujoco
-
     contact = contact or ContactParameters()
     servos = servos or ServoGains()
     if not (0 < timestep <= 0.002):
         raise ProblemDefinitionError(f"timestep must be in (0, 0.002] s (got {timestep!r})")
+    spec = _parse_urdf(urdf)
+    _set_options(spec, timestep=timestep, integrator=integrator, contact=contact)
+    _check_bodies(spec, base_body, foot_bodies)
+    _add_floor(spec, contact, floor_size)
+    jnames = _add_servos(spec, servos)
+    if projectile is not None:
+        _add_projectile(spec, projectile)
+    try:
+        model = spec.compile()
+    except ValueError as err:
+        raise ProblemDefinitionError(f"MuJoCo cannot compile the model: {err}") from err
+    return _physics_model(
+        model,
+        jnames,
+        base_body=base_body,
+        foot_bodies=foot_bodies,
+        contact=contact,
+        servos=servos,
+        projectile=projectile,
+        xml=spec.to_xml(),
+    )
+
+
+_INTEGRATORS = ("euler", "rk4", "implicit", "implicitfast")
+
+
+def _parse_urdf(urdf: str) -> Any:
+    """A ``mujoco.MjSpec`` of the URDF (visuals discarded, static bodies kept)."""
+    import mujoco
+
     text = urdf
     marker = text.find(">", text.find("<robot"))
     if marker < 0:
@@ -278,10 +307,19 @@ def build_model(
     )
     text = text[: marker + 1] + ext + text[marker + 1 :]
     try:
-        spec = mujoco.MjSpec.from_string(text)
+        return mujoco.MjSpec.from_string(text)
     except ValueError as err:
         raise ProblemDefinitionError(f"MuJoCo cannot parse the URDF: {err}") from err
 
+
+def _set_options(spec: Any, *, timestep: float, integrator: str, contact: ContactParameters):
+    """Time step, integrator and friction cone of the model."""
+    import mujoco
+
+    if integrator.lower() not in _INTEGRATORS:
+        raise ProblemDefinitionError(
+            f"integrator must be one of {_INTEGRATORS} (any case) (got {integrator!r})"
+        )
     spec.option.timestep = float(timestep)
     spec.option.integrator = {
         "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -295,6 +333,11 @@ def build_model(
         else mujoco.mjtCone.mjCONE_PYRAMIDAL
     )
 
+
+def _check_bodies(spec: Any, base_body: str, foot_bodies: Sequence[str]) -> None:
+    """The named bodies exist and the base has a floating joint."""
+    import mujoco
+
     names = {b.name for b in spec.bodies}
     for nm in (base_body, *foot_bodies):
         if nm not in names:
@@ -307,7 +350,11 @@ def build_model(
             f"{base_body!r} has no floating joint: build the URDF with a floating base"
         )
 
-    # robot geoms: collide with the floor and the projectile only
+
+def _add_floor(spec: Any, contact: ContactParameters, floor_size: float) -> None:
+    """Robot geoms colliding with the floor and the projectile only; the floor; a light."""
+    import mujoco
+
     for g in spec.geoms:
         g.contype = _ROBOT_CONTYPE
         g.conaffinity = _ROBOT_CONAFFINITY
@@ -330,7 +377,12 @@ def build_model(
     light.pos = [0, 0, 3]
     light.dir = [0, 0, -1]
 
-    # joints and servos
+
+def _add_servos(spec: Any, servos: ServoGains) -> list[str]:
+    """Armature, damping, a position and a velocity servo per hinge joint, and the effort
+    limits; returns the hinge joint names."""
+    import mujoco
+
     joints = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE]
     jnames = []
     for j in joints:
@@ -338,9 +390,6 @@ def build_model(
         if servos.damping is not None:
             j.damping = [float(servos.damping), 0.0, 0.0]
         jnames.append(j.name)
-    efforts = {}
-    for a in list(spec.actuators):  # URDF efforts appear as actuator force ranges or not at all
-        efforts[a.target] = a.forcerange[1] if a.forcerangelimited else None
     for j in joints:
         kp, kd = servos.gains_for(j.name)
         lim = servos.effort
@@ -366,37 +415,55 @@ def build_model(
         if lim is not None and lim > 0:
             j.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
             j.actfrcrange = [-lim, lim]
+    return jnames
 
-    if projectile is not None:
-        pb = world.add_body()
-        pb.name = "projectile"
-        pb.pos = [PARK_POSITION[0], PARK_POSITION[1], projectile.radius]
-        pb.add_freejoint().name = "projectile_free"
-        pg = pb.add_geom()
-        pg.name = "projectile"
-        pg.type = mujoco.mjtGeom.mjGEOM_SPHERE
-        pg.size = [projectile.radius, 0, 0]
-        pg.mass = projectile.mass
-        pg.contype = _WORLD_CONTYPE
-        pg.conaffinity = _WORLD_CONAFFINITY
-        pg.friction = [projectile.friction, 0.005, 0.0001]
-        pg.solref = list(projectile.solref)
-        pg.condim = 3
-        pg.rgba = [0.95, 0.6, 0.1, 1]
 
-    try:
-        model = spec.compile()
-    except ValueError as err:
-        raise ProblemDefinitionError(f"MuJoCo cannot compile the model: {err}") from err
-    xml = spec.to_xml()
+def _add_projectile(spec: Any, projectile: ProjectileSpec) -> None:
+    """The free sphere, parked at :data:`PARK_POSITION`."""
+    import mujoco
 
-    jid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in jnames]
-    pos_act = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{n}_pos") for n in jnames]
-    vel_act = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{n}_vel") for n in jnames]
-    base_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, base_body)
+    pb = spec.worldbody.add_body()
+    pb.name = "projectile"
+    pb.pos = [PARK_POSITION[0], PARK_POSITION[1], projectile.radius]
+    pb.add_freejoint().name = "projectile_free"
+    pg = pb.add_geom()
+    pg.name = "projectile"
+    pg.type = mujoco.mjtGeom.mjGEOM_SPHERE
+    pg.size = [projectile.radius, 0, 0]
+    pg.mass = projectile.mass
+    pg.contype = _WORLD_CONTYPE
+    pg.conaffinity = _WORLD_CONAFFINITY
+    pg.friction = [projectile.friction, 0.005, 0.0001]
+    pg.solref = list(projectile.solref)
+    pg.condim = 3
+    pg.rgba = [0.95, 0.6, 0.1, 1]
+
+
+def _physics_model(
+    model: Any,
+    jnames: list[str],
+    *,
+    base_body: str,
+    foot_bodies: Sequence[str],
+    contact: ContactParameters,
+    servos: ServoGains,
+    projectile: ProjectileSpec | None,
+    xml: str,
+) -> PhysicsModel:
+    """The compiled model with the indices the simulator needs."""
+    import mujoco
+
+    def oid(kind: Any, name: str) -> int:
+        return int(mujoco.mj_name2id(model, kind, name))
+
+    obj = mujoco.mjtObj
+    jid = [oid(obj.mjOBJ_JOINT, n) for n in jnames]
+    pos_act = [oid(obj.mjOBJ_ACTUATOR, f"{n}_pos") for n in jnames]
+    vel_act = [oid(obj.mjOBJ_ACTUATOR, f"{n}_vel") for n in jnames]
+    base_id = oid(obj.mjOBJ_BODY, base_body)
     base_j = int(model.body_jntadr[base_id])
     bodies = _subtree(model, base_id)
-    feet = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in foot_bodies)
+    feet = tuple(oid(obj.mjOBJ_BODY, n) for n in foot_bodies)
     foot_set = set(feet)
     robot_set = set(bodies.tolist())
     foot_geoms = frozenset(g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in foot_set)
@@ -405,10 +472,9 @@ def build_model(
         raise ProblemDefinitionError(
             f"the foot bodies {list(foot_bodies)} have no collision geometry"
         )
-    floor_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     pbody = pq = pd = None
     if projectile is not None:
-        pbody = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "projectile")
+        pbody = oid(obj.mjOBJ_BODY, "projectile")
         pj = int(model.body_jntadr[pbody])
         pq, pd = int(model.jnt_qposadr[pj]), int(model.jnt_dofadr[pj])
     gains = np.array([servos.gains_for(n) for n in jnames], dtype=float).reshape(-1, 2)
@@ -428,7 +494,7 @@ def build_model(
         foot_bodies=feet,
         foot_geoms=foot_geoms,
         robot_geoms=robot_geoms,
-        floor_geom=floor_id,
+        floor_geom=oid(obj.mjOBJ_GEOM, "floor"),
         projectile_body=pbody,
         projectile_qpos_adr=pq,
         projectile_dof_adr=pd,

@@ -27,11 +27,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..exceptions import ProblemDefinitionError
-from .model import PARK_POSITION, PhysicsModel
+from .model import PARK_POSITION, PhysicsModel, ProjectileSpec
 
 __all__ = ["Measurement", "Simulator", "ProjectileHit", "aim_projectile"]
 
@@ -123,10 +124,10 @@ class Simulator:
     def __init__(self, physics: PhysicsModel) -> None:
         import mujoco
 
-        self._mj = mujoco
+        self._mj: Any = mujoco
         self.physics = physics
-        self.model = physics.model
-        self.data = mujoco.MjData(self.model)
+        self.model: Any = physics.model
+        self.data: Any = mujoco.MjData(self.model)
         n = len(physics.joint_names)
         self._q_target = np.zeros(n)
         self._q_target_prev = np.zeros(n)
@@ -137,11 +138,13 @@ class Simulator:
         self._hit: ProjectileHit | None = None
         self._proj_launched = False
         self._proj_prev_vel = np.zeros(3)
-        self._robot_geoms = np.zeros(self.model.ngeom, dtype=bool)
+        ngeom = int(self.model.ngeom)
+        self._robot_geoms = np.zeros(ngeom, dtype=np.bool_)
         self._robot_geoms[list(physics.robot_geoms)] = True
-        self._foot_geoms = np.zeros(self.model.ngeom, dtype=bool)
+        self._foot_geoms = np.zeros(ngeom, dtype=np.bool_)
         self._foot_geoms[list(physics.foot_geoms)] = True
-        self._geom_foot = np.full(self.model.ngeom, -1, dtype=int)
+        self._geom_foot = np.full(ngeom, -1, dtype=np.int64)
+        self._body_ids: dict[str, int] = {}
         for k, b in enumerate(physics.foot_bodies):
             self._geom_foot[self.model.geom_bodyid == b] = k
         self._cf = np.zeros(6)
@@ -249,7 +252,7 @@ class Simulator:
                     d.xfrc_applied[self._force_body, :3] = 0.0
                     self._force_body = None
             if pb is not None and self._proj_launched and self._hit is None:
-                a = self.physics.projectile_dof_adr
+                a = self._projectile_adr()[1]
                 self._proj_prev_vel = d.qvel[a : a + 3].copy()
                 self._proj_prev_pos = d.xpos[pb].copy()
                 self._proj_prev_t = float(d.time)
@@ -268,7 +271,7 @@ class Simulator:
                 other = g2 if g1 == pg else g1
                 if self._robot_geoms[other]:
                     v = self._proj_prev_vel
-                    mass = float(self.physics.projectile.mass)  # type: ignore[union-attr]
+                    mass = float(self._projectile_spec().mass)
                     self._hit = ProjectileHit(
                         t=self._proj_prev_t,
                         velocity=v.copy(),
@@ -337,12 +340,43 @@ class Simulator:
         self._mj.mj_subtreeVel(self.model, self.data)
         return self.physics.robot_mass * self.data.subtree_linvel[self.physics.base_body].copy()
 
+    def _body_id(self, name: str) -> int:
+        """MuJoCo id of a body (raises a named error for an unknown body)."""
+        i = self._body_ids.get(name)
+        if i is None:
+            i = int(self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_BODY, name))
+            if i < 0:
+                raise ProblemDefinitionError(f"no body {name!r} in the physics model")
+            self._body_ids[name] = i
+        return i
+
     def body_position(self, name: str) -> np.ndarray:
         """World position of a body's origin [m]."""
-        i = self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_BODY, name)
-        if i < 0:
-            raise ProblemDefinitionError(f"no body {name!r} in the physics model")
-        return self.data.xpos[i].copy()
+        return self.data.xpos[self._body_id(name)].copy()
+
+    def body_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(position (3,) [m], rotation matrix (3, 3))`` of a body's frame in the world."""
+        i = self._body_id(name)
+        return self.data.xpos[i].copy(), self.data.xmat[i].reshape(3, 3).copy()
+
+    def body_yaw(self, name: str) -> float:
+        """Heading of a body's x axis about the vertical [rad]."""
+        R = self.data.xmat[self._body_id(name)].reshape(3, 3)
+        return math.atan2(R[1, 0], R[0, 0])
+
+    def body_geom_center(self, name: str) -> np.ndarray:
+        """World position of the centre of a body's first collision geom [m] (e.g. the
+        middle of the torso box, the default height of a push)."""
+        bid = self._body_id(name)
+        geoms = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == bid]
+        if not geoms:
+            raise ProblemDefinitionError(f"body {name!r} has no collision geom")
+        return self.data.geom_xpos[geoms[0]].copy()
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Actuated joints in the order of targets and measurements."""
+        return tuple(self.physics.joint_names)
 
     def body_velocity(self, name: str) -> np.ndarray:
         """World linear velocity of a body's origin [m/s]."""
@@ -352,13 +386,30 @@ class Simulator:
         return out[3:].copy()
 
     # ------------------------------------------------------------------ pushes
+    def _projectile_spec(self) -> ProjectileSpec:
+        spec = self.physics.projectile
+        if spec is None or self.physics.projectile_body is None:
+            raise ProblemDefinitionError(
+                "the physics model has no projectile (build it with projectile=ProjectileSpec())"
+            )
+        return spec
+
+    def _projectile_adr(self) -> tuple[int, int]:
+        """``(qpos address, dof address)`` of the projectile's free joint."""
+        p = self.physics
+        if p.projectile_qpos_adr is None or p.projectile_dof_adr is None:
+            raise ProblemDefinitionError(
+                "the physics model has no projectile (build it with projectile=ProjectileSpec())"
+            )
+        return p.projectile_qpos_adr, p.projectile_dof_adr
+
     def park_projectile(self) -> None:
         """Put the projectile at rest on the floor far from the robot."""
         p = self.physics
         if p.projectile_body is None:
             return
-        a, v = p.projectile_qpos_adr, p.projectile_dof_adr
-        r = p.projectile.radius  # type: ignore[union-attr]
+        a, v = self._projectile_adr()
+        r = self._projectile_spec().radius
         self.data.qpos[a : a + 7] = [PARK_POSITION[0], PARK_POSITION[1], r, 1, 0, 0, 0]
         self.data.qvel[v : v + 6] = 0.0
         self._proj_launched = False
@@ -366,12 +417,7 @@ class Simulator:
 
     def launch_projectile(self, position, velocity) -> None:
         """Place the projectile at ``position`` with linear ``velocity`` (no spin)."""
-        p = self.physics
-        if p.projectile_body is None:
-            raise ProblemDefinitionError(
-                "the physics model has no projectile (build it with projectile=ProjectileSpec())"
-            )
-        a, v = p.projectile_qpos_adr, p.projectile_dof_adr
+        a, v = self._projectile_adr()
         self.data.qpos[a : a + 3] = np.asarray(position, dtype=float)
         self.data.qpos[a + 3 : a + 7] = [1, 0, 0, 0]
         self.data.qvel[v : v + 3] = np.asarray(velocity, dtype=float)
@@ -381,6 +427,68 @@ class Simulator:
         self._proj_prev_vel = np.asarray(velocity, dtype=float).copy()
         self._proj_prev_pos = np.asarray(position, dtype=float).copy()
         self._proj_prev_t = self.t
+
+    def launch_projectile_at(
+        self,
+        body: str,
+        *,
+        height: float,
+        speed: float,
+        direction=(1.0, 0.0),
+        flight_time: float = 0.05,
+    ) -> dict:
+        """Throw the projectile at the rear surface of ``body`` (predicted at arrival).
+
+        The rear surface along the direction of flight is the minimum over the corners of
+        the body's collision geoms' bounding boxes, moved with the body's velocity over
+        ``flight_time``; the ball (centre at ``height`` [m], horizontal ``speed`` [m/s]) is
+        aimed so that its surface touches it then (:func:`aim_projectile`).
+
+        Returns
+        -------
+        dict with ``launch_t`` [s], ``launch_position`` and ``launch_velocity`` (lists) and
+        the projectile ``mass`` [kg]
+        """
+        spec = self._projectile_spec()
+        mj = self._mj
+        bid = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_BODY, body)
+        if bid < 0:
+            raise ProblemDefinitionError(f"push body {body!r} is not in the physics model")
+        d = np.asarray(direction, dtype=float)
+        d = d / np.linalg.norm(d)
+        # rear surface along the direction of flight: min over the body's geoms' AABB corners
+        rear = np.inf
+        centre = self.data.xpos[bid].copy()
+        for g in range(self.model.ngeom):
+            if int(self.model.geom_bodyid[g]) != bid:
+                continue
+            R = self.data.geom_xmat[g].reshape(3, 3)
+            c = self.data.geom_xpos[g] + R @ self.model.geom_aabb[g, :3]
+            h = np.abs(R) @ self.model.geom_aabb[g, 3:]
+            rear = min(rear, float(c[:2] @ d - np.abs(h[:2]) @ np.abs(d)))
+        vel = self.body_velocity(body)
+        rear_at = rear + float(vel[:2] @ d) * flight_time
+        lateral = centre[:2] + vel[:2] * flight_time
+        along = rear_at - spec.radius
+        target_xy = lateral - (lateral @ d) * d + along * d
+        pos, v = aim_projectile(
+            [target_xy[0], target_xy[1], height],
+            speed=speed,
+            direction=d,
+            flight_time=flight_time,
+        )
+        self.launch_projectile(pos, v)
+        return {
+            "launch_t": self.t,
+            "launch_position": pos.tolist(),
+            "launch_velocity": v.tolist(),
+            "mass": spec.mass,
+        }
+
+    @property
+    def projectile_launched(self) -> bool:
+        """The projectile was launched and has not been parked since."""
+        return self._proj_launched
 
     @property
     def projectile_hit(self) -> ProjectileHit | None:
@@ -397,7 +505,7 @@ class Simulator:
         p = self.physics
         if p.projectile_body is None:
             return None
-        a = p.projectile_dof_adr
+        a = self._projectile_adr()[1]
         return self.data.qvel[a : a + 3].copy()
 
     def apply_impulse(self, body: str, impulse, *, duration: float = 0.01) -> None:

@@ -1,4 +1,4 @@
-"""Figures of a physics walk (:class:`~robust_mpc.walking.online.WalkLog`).
+"""Figures of a physics walk (:class:`~robust_mpc.locomotion.recorder.WalkLog`).
 
 ``fig13`` (paper Fig. 13: step length over time, COM and ZMP, the push marked),
 ``plot_com_zmp_footsteps`` (top view and x/y time plots) and ``plot_joint_tracking``.

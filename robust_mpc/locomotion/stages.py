@@ -1,0 +1,518 @@
+"""The stages of one control tick of :class:`~robust_mpc.locomotion.walker.Walker`.
+
+Each stage is a small function of explicit inputs (the mutable :class:`WalkState` where a
+stage updates the walker's state), testable without a physics engine::
+
+    fire_pushes        launch the projectile / apply the impulse when due
+    filter_velocities  30 ms low-pass of the measured COM velocity (and of the model's)
+    fall_reason        contact other than the soles, base too low or tilted
+    feedback           X <- X + K (X_measured - X) on the cart-table state
+    adapt              DCM error, dead bands, freeze time, rate limit (adapt_step), touch-downs
+    generate           jerk of the generator; model_step advances the cart-table state
+    swing_commands     the feet at t + Ts, swing re-planned towards the (moved) target
+    ankle              foot damping of the stance ankle (CoP stabiliser)
+    (ik)               sole targets, IK, sole-residual correction (:mod:`.ik`)
+    feed_forward, actuate  torque feed-forward, joint targets, advance the physics
+
+Step adaptation (capture point / DCM). With ``omega = sqrt(g / zc)`` and the DCM
+``xi = x + xdot / omega``, holding the ZMP on the stance foot for the time ``T`` left before
+touch-down gives ``xi_td = p_s + (xi - p_s) exp(omega T)``. Keeping the nominal DCM offset at
+touch-down moves the next footstep by ``exp(omega T) (xi - xi_nom)`` (eq. A2 of
+:mod:`robust_mpc.walking.step_adaptation`). A soft dead band ``d`` keeps the nominal gait
+when the robot is not disturbed: ``delta <- sign(delta) max(|delta| - d, 0)`` per axis. The
+result is clipped in the stance frame by
+:class:`~robust_mpc.walking.step_adaptation.StepLimits` and moves the target by at most
+``max_rate`` per tick. The following footsteps are translated with the adapted one
+(``shift_following``), so the step after it has the nominal length again.
+
+The DCM error compared (:data:`~.options.ADAPTATION_REFERENCES`): ``"relative"`` (default)
+the measured DCM relative to the measured stance sole, rotated by the planned minus the
+measured sole yaw, minus the model DCM relative to the planned stance foot (the model
+velocity through the same low-pass as the measurement): the servos only see joint angles,
+so a world offset of the real feet from the plan is no dynamic error; ``"model"`` the
+measured minus the model DCM in the world; ``"nominal"`` the measured DCM relative to the
+measured stance sole minus the nominal gait's DCM relative to the nominal stance foot. A
+soft dead band on the DCM error itself (``error_deadband``, before the ``exp(omega T)``
+amplification) keeps the undisturbed gait nominal; the learned periodic baseline
+(:class:`DcmBaseline`, ``baseline=True``) is off by default.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import ProblemDefinitionError
+from ..walking.gait import GaitPlan, Phase
+from ..walking.step_adaptation import adapt_next_footstep
+from .options import (
+    ADAPTATION_REFERENCES,
+    AdaptationOptions,
+    AnkleCompliance,
+    FeedbackOptions,
+    ImpulsePush,
+    ProjectilePush,
+)
+from .swing import SwingReplanner
+from .windows import PlanWindows
+
+__all__ = [
+    "WalkState",
+    "DcmBaseline",
+    "fire_pushes",
+    "filter_velocities",
+    "fall_reason",
+    "feedback",
+    "dcm",
+    "soft_deadband",
+    "dcm_error",
+    "adapt_step",
+    "adapt",
+    "generate",
+    "model_step",
+    "swing_commands",
+    "stance_foot",
+    "ankle",
+    "feed_forward",
+    "actuate",
+]
+
+
+@dataclass
+class WalkState:
+    """The walker's state between ticks.
+
+    Attributes
+    ----------
+    X : (2, 3) cart-table state ``[x, xdot, xddot]`` per axis
+    v_filt, vm_filt : (2,) measured and model COM velocity through the low-pass [m/s]
+    plan : current plan; ``plan_committed`` the plan at the start of the current swing
+    current_swing : index of the footstep in swing (None in double support)
+    tilt : (2, [roll, pitch]) ankle compliance rotations [rad]
+    sole_offset : (2, 2) horizontal sole target correction [m]
+    q_prev_target : (n,) joint targets of the last tick [rad]
+    windows : PlanWindows; ``swing`` SwingReplanner; ``baseline`` DcmBaseline
+    xi_nominal : (Kn, 2) DCM of the nominal gait per tick [m]
+    touchdowns : ``(t, index, x, y)`` of the touch-downs so far
+    push_info : record of the pushes; ``done_push`` per push
+    log : per-tick records (:mod:`.recorder`); ``timing`` seconds per stage
+    fall_time, fall_reason : set on a fall
+    """
+
+    X: np.ndarray
+    v_filt: np.ndarray
+    vm_filt: np.ndarray
+    plan: GaitPlan
+    plan_committed: GaitPlan
+    q_prev_target: np.ndarray
+    windows: PlanWindows
+    swing: SwingReplanner
+    baseline: DcmBaseline
+    xi_nominal: np.ndarray
+    log: dict[str, np.ndarray]
+    done_push: list[bool]
+    current_swing: int | None = None
+    tilt: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
+    sole_offset: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
+    touchdowns: list = field(default_factory=list)
+    push_info: dict = field(default_factory=dict)
+    timing: dict[str, float] = field(
+        default_factory=lambda: dict.fromkeys(
+            ("plan", "generator", "ik", "feedforward", "physics"), 0.0
+        )
+    )
+    fall_time: float | None = None
+    fall_reason: str = ""
+
+
+class DcmBaseline:
+    """Learned periodic DCM-error baseline, per foot and per sample of the swing.
+
+    The error pattern of the undisturbed gait (multibody effects the cart-table does not
+    model), learned over the previous steps: the first swing of each sample only learns
+    (the corrected error is zero), later ones move the baseline by ``rate`` of the new
+    error.
+
+    Parameters
+    ----------
+    n_samples : samples of a swing (longer swings share the last one)
+    """
+
+    def __init__(self, n_samples: int) -> None:
+        self.n = int(n_samples)
+        self.values = np.zeros((2, self.n, 2))
+        self.seen = np.zeros((2, self.n), dtype=int)
+
+    def correct(self, raw_error: np.ndarray, *, side: int, sample: int, rate: float):
+        """The error minus the baseline of ``(side, sample)`` (2,), and learn it."""
+        ib = (side, min(sample, self.n - 1))
+        err = raw_error - self.values[ib]
+        if self.seen[ib] == 0:
+            self.values[ib] = raw_error
+        else:
+            self.values[ib] += rate * (raw_error - self.values[ib])
+        self.seen[ib] += 1
+        if self.seen[ib] < 2:
+            err = np.zeros(2)
+        return err
+
+
+# ============================================================================ pushes, measure
+def fire_pushes(sim: Any, pushes: Sequence[Any], done: list[bool], t: float) -> dict:
+    """Launch the pushes that are due at ``t`` [s] (``done`` is updated); returns their
+    record (``kind``, times, launch state or impulse)."""
+    info: dict = {}
+    for i, p in enumerate(pushes):
+        if done[i]:
+            continue
+        if isinstance(p, ProjectilePush) and t >= p.t_hit - p.flight_time - 1e-9:
+            launch = sim.launch_projectile_at(
+                p.body,
+                height=p.height,
+                speed=p.speed,
+                direction=p.direction,
+                flight_time=p.flight_time,
+            )
+            info.update(
+                {
+                    "kind": "projectile",
+                    "launch_t": launch["launch_t"],
+                    "t_hit_planned": p.t_hit,
+                    "launch_position": launch["launch_position"],
+                    "launch_velocity": launch["launch_velocity"],
+                    "height": p.height,
+                    "speed": p.speed,
+                    "mass": launch["mass"],
+                    "body": p.body,
+                }
+            )
+            done[i] = True
+        elif isinstance(p, ImpulsePush) and t >= p.t - 1e-9:
+            sim.apply_impulse(p.body, p.impulse, duration=p.duration)
+            info.update(
+                {
+                    "kind": "impulse",
+                    "t": t,
+                    "impulse": list(p.impulse),
+                    "body": p.body,
+                    "duration": p.duration,
+                }
+            )
+            done[i] = True
+    return info
+
+
+def filter_velocities(
+    v_filt: np.ndarray,
+    vm_filt: np.ndarray,
+    measured: np.ndarray,
+    model: np.ndarray,
+    alpha: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """First-order low-pass (``alpha = Ts / (tau + Ts)``) of the measured COM velocity (2,)
+    and, identically, of the model's, so that both carry the same lag [m/s]."""
+    return v_filt + alpha * (measured - v_filt), vm_filt + alpha * (model - vm_filt)
+
+
+def fall_reason(meas: Any, *, fall_height: float, fall_tilt: float) -> str:
+    """Why the robot counts as fallen ("" when it does not): a contact other than the soles,
+    the base below ``fall_height`` [m], or tilted more than ``fall_tilt`` [rad]."""
+    if meas.other_contact:
+        return "contact other than the soles"
+    if meas.base_height < fall_height:
+        return "base too low"
+    if meas.base_tilt > fall_tilt:
+        return "base tilted"
+    return ""
+
+
+def feedback(
+    X: np.ndarray, com: np.ndarray, velocity: np.ndarray, options: FeedbackOptions
+) -> np.ndarray:
+    """The cart-table state (2, 3) pulled towards the measured COM position ``com[:2]`` and
+    (filtered) velocity (2,) by the gains of ``options`` (1: reset to the measurement)."""
+    X = X.copy()
+    X[:, 0] += options.position_gain * (com[:2] - X[:, 0])
+    X[:, 1] += options.velocity_gain * (velocity - X[:, 1])
+    return X
+
+
+def dcm(com: np.ndarray, velocity: np.ndarray, omega: float) -> np.ndarray:
+    """Divergent component of motion ``x + xdot / omega`` (2,) [m]."""
+    return com[:2] + velocity / omega
+
+
+# ============================================================================ step adaptation
+def soft_deadband(v: np.ndarray, width: float) -> np.ndarray:
+    """``sign(v) max(|v| - width, 0)`` per component."""
+    return np.sign(v) * np.maximum(np.abs(v) - width, 0.0)
+
+
+def dcm_error(
+    reference: str,
+    *,
+    xi: np.ndarray,
+    xi_nominal: np.ndarray,
+    X: np.ndarray,
+    vm_filt: np.ndarray,
+    omega: float,
+    stance_measured: np.ndarray,
+    stance_yaw_measured: float | None,
+    stance_planned: tuple[float, float, float],
+    stance_nominal: np.ndarray,
+) -> np.ndarray:
+    """The DCM error (2,) [m] the footstep adaptation acts on (module docstring).
+
+    ``stance_measured`` (2,) / ``stance_yaw_measured`` the measured stance sole (yaw None:
+    not measured, no rotation), ``stance_planned`` its planned ``(x, y, yaw)``,
+    ``stance_nominal`` (2,) the nominal plan's stance foot.
+    """
+    if reference == "model":
+        return xi - (X[:, 0] + X[:, 1] / omega)
+    if reference == "relative":
+        s_plan = np.array(stance_planned[:2])
+        rel = xi - stance_measured
+        if stance_yaw_measured is not None:
+            dpsi = float(stance_planned[2]) - stance_yaw_measured
+            c_, s_ = math.cos(dpsi), math.sin(dpsi)
+            rel = np.array([c_ * rel[0] - s_ * rel[1], s_ * rel[0] + c_ * rel[1]])
+        return rel - (X[:, 0] + vm_filt / omega - s_plan)
+    if reference == "nominal":
+        return (xi - stance_measured) - (xi_nominal - stance_nominal)
+    raise ProblemDefinitionError(
+        f"adaptation reference must be one of {ADAPTATION_REFERENCES} (got {reference!r})"
+    )
+
+
+def adapt_step(
+    plan: GaitPlan,
+    committed: GaitPlan,
+    j: int,
+    error: np.ndarray,
+    *,
+    time_left: float,
+    omega: float,
+    zc: float,
+    footsteps_nominal: np.ndarray,
+    options: AdaptationOptions,
+) -> GaitPlan:
+    """The DCM law on footstep ``j`` (in swing): ``plan`` with footstep ``j`` moved towards
+    the committed stance foot plus the nominal step plus ``exp(omega T) error`` (soft dead
+    band ``deadband``, clipped by ``limits`` in the stance frame), by at most ``max_rate``
+    [m] per call; unchanged when disabled, within ``freeze_time`` [s] of the touch-down, or
+    for a move under 0.5 mm."""
+    ad = options
+    if not (ad.enabled and time_left > ad.freeze_time):
+        return plan
+    stance = np.array(committed.footsteps[j - 1].pose[:2])
+    fn = stance + (footsteps_nominal[j, :2] - footsteps_nominal[j - 1, :2])
+    delta = math.exp(omega * time_left) * error
+    delta = soft_deadband(delta, ad.deadband)
+    if not ad.lateral:
+        delta[1] = 0.0
+    res = adapt_next_footstep(
+        np.zeros(2),
+        np.zeros(2),
+        stance=stance,
+        nominal_next=fn,
+        time_to_touchdown=0.0,
+        zc=zc,
+        dcm_offset=-(fn + delta),
+        stance_yaw=committed.footsteps[j - 1].yaw,
+        limits=ad.limits,
+    )
+    target = np.asarray(res.footstep)
+    cur = np.array(plan.footsteps[j].pose[:2])
+    step = target - cur
+    nrm = float(np.linalg.norm(step))
+    if nrm > ad.max_rate:
+        step *= ad.max_rate / nrm
+    if nrm > 5e-4:
+        new = cur + step
+        plan = committed.with_footstep(
+            j, x=float(new[0]), y=float(new[1]), shift_following=ad.shift_following
+        )
+    return plan
+
+
+def adapt(
+    state: WalkState,
+    *,
+    phase: Phase,
+    t: float,
+    Ts: float,
+    xi: np.ndarray,
+    xi_nominal: np.ndarray,
+    stance_sole: tuple[np.ndarray, float] | None,
+    footsteps_nominal: np.ndarray,
+    options: AdaptationOptions,
+    omega: float,
+    zc: float,
+) -> np.ndarray:
+    """The step-adaptation stage at ``t`` [s]: in single support the DCM error (dead band,
+    baseline) moves the swing footstep (:func:`adapt_step`; ``state.plan``); at the end of
+    a swing its touch-down is recorded. ``stance_sole`` is the measured stance sole
+    ``(position (2,), yaw)`` (None: the plan's). Returns the DCM error (2,) (NaN in double
+    support)."""
+    err = np.full(2, np.nan)
+    if phase.swing is not None:
+        j = phase.swing[1]
+        if state.current_swing != j:
+            state.current_swing = j
+            state.plan_committed = state.plan
+        stance = state.plan.footsteps[j - 1]
+        s_meas, yaw_meas = (np.array(stance.pose[:2]), None) if stance_sole is None else stance_sole
+        raw_err = dcm_error(
+            options.reference,
+            xi=xi,
+            xi_nominal=xi_nominal,
+            X=state.X,
+            vm_filt=state.vm_filt,
+            omega=omega,
+            stance_measured=s_meas,
+            stance_yaw_measured=yaw_meas,
+            stance_planned=stance.pose,
+            stance_nominal=footsteps_nominal[j - 1, :2],
+        )
+        if options.baseline:
+            sample = int(round((t - phase.t_start) / Ts))
+            err = state.baseline.correct(
+                raw_err, side=stance.side.index, sample=sample, rate=options.baseline_rate
+            )
+        else:
+            err = raw_err.copy()
+        if options.error_deadband > 0:
+            err = soft_deadband(err, options.error_deadband)
+        state.plan = adapt_step(
+            state.plan,
+            state.plan_committed,
+            j,
+            err,
+            time_left=phase.t_end - t,
+            omega=omega,
+            zc=zc,
+            footsteps_nominal=footsteps_nominal,
+            options=options,
+        )
+    elif state.current_swing is not None:
+        # touch-down of current_swing happened at the end of its swing phase
+        j = state.current_swing
+        fs = state.plan.footsteps[j]
+        state.touchdowns.append((phase.t_start, j, float(fs.x), float(fs.y)))
+        state.current_swing = None
+    return err
+
+
+# ============================================================================ generator
+def generate(generator: Any, X: np.ndarray, reference: np.ndarray, bounds: np.ndarray):
+    """Jerk (2,) of the gait generator for the state (2, 3) and the ZMP reference
+    (H+1, 2) and bounds (H+1, 4) windows."""
+    return generator.jerk(X, reference, bounds)
+
+
+def model_step(X: np.ndarray, u: np.ndarray, Ad: np.ndarray, Bd: np.ndarray) -> np.ndarray:
+    """Cart-table state after one tick of jerk ``u`` (2,): ``X Ad^T + u Bd^T``."""
+    return X @ Ad.T + u[:, None] * Bd[:, 0]
+
+
+# ============================================================================ feet
+def swing_commands(
+    swing: SwingReplanner,
+    plan: GaitPlan,
+    phase: Phase,
+    feet_position: np.ndarray,
+    feet_contact: np.ndarray,
+    *,
+    t: float,
+    Ts: float,
+) -> np.ndarray:
+    """Commanded sole positions (2, 3) at ``t + Ts``: the plan's ``feet_position``, the
+    swing foot re-planned towards its (possibly moved) footstep at the touch-down."""
+    cmd = np.empty((2, 3))
+    for f in range(2):
+        if phase.swing is not None and not feet_contact[f]:
+            cmd[f] = swing.command(
+                f,
+                feet_position[f],
+                swinging=True,
+                target=plan.footsteps[phase.swing[1]].pose[:2],
+                t_touchdown=phase.t_end,
+                t=t,
+                Ts=Ts,
+            )
+        else:
+            cmd[f] = swing.command(
+                f, feet_position[f], swinging=False, target=None, t_touchdown=0.0, t=t, Ts=Ts
+            )
+    return cmd
+
+
+def stance_foot(swinging: bool, feet_contact: np.ndarray) -> int | None:
+    """The only foot in contact in single support (None otherwise)."""
+    if not swinging:
+        return None
+    left, right = bool(feet_contact[0]), bool(feet_contact[1])
+    return 0 if left and not right else (1 if right and not left else None)
+
+
+def ankle(
+    tilt: np.ndarray,
+    *,
+    stance: int | None,
+    meas: Any,
+    zmp_model: np.ndarray,
+    stance_pose: tuple[float, float, float],
+    sole_box: tuple[float, float, float, float],
+    options: AnkleCompliance,
+    Ts: float,
+) -> np.ndarray:
+    """Ankle compliance (:class:`~.options.AnkleCompliance`): the new rotations (2, [roll,
+    pitch]) [rad] from the measured CoP against the model ZMP (2,) in the frame of the
+    loaded ``stance`` foot at ``stance_pose`` (planned ``(x, y, yaw)``), the model ZMP
+    clipped to the sole's ``local_box`` shrunk by the margin; the other foot leaks back."""
+    ank = options
+    tilt = np.array(tilt, dtype=float)
+    for f in range(2):
+        if (
+            f == stance
+            and np.all(np.isfinite(meas.cop))
+            and meas.foot_forces[f] > 0.5 * meas.normal_force
+        ):
+            fx, fy, fyaw = (float(v) for v in stance_pose)
+            c, s_ = math.cos(fyaw), math.sin(fyaw)
+            rot = np.array([[c, s_], [-s_, c]])
+            zdes = rot @ (zmp_model - np.array([fx, fy]))
+            lo_x, hi_x, lo_y, hi_y = sole_box
+            zdes[0] = min(max(zdes[0], lo_x + ank.margin), hi_x - ank.margin)
+            zdes[1] = min(max(zdes[1], lo_y + ank.margin), hi_y - ank.margin)
+            e = rot @ (meas.cop - np.array([fx, fy])) - zdes
+            tilt[f, 1] += Ts * (-ank.gain * e[0] - tilt[f, 1] / ank.leak)
+            tilt[f, 0] += Ts * (ank.gain * e[1] - tilt[f, 0] / ank.leak)
+            np.clip(tilt[f], -ank.max_angle, ank.max_angle, out=tilt[f])
+        else:
+            tilt[f] -= Ts * tilt[f] / ank.leak
+    return tilt
+
+
+# ============================================================================ actuation
+def feed_forward(torque_ff: Any, q: np.ndarray, zmp_model: np.ndarray) -> np.ndarray | None:
+    """Joint torques (n,) [N m] of the commanded motion (double support split by the model
+    ZMP), or None without a feed-forward."""
+    if torque_ff is None:
+        return None
+    return torque_ff(q, zmp_model)
+
+
+def actuate(
+    sim: Any, q_target: np.ndarray, q_prev_target: np.ndarray, tau: Any, *, Ts: float
+) -> np.ndarray:
+    """Joint targets (velocity: their difference over ``Ts``) and torque to the servos, one
+    tick of physics; returns the targets (the next tick's previous ones)."""
+    sim.set_targets(q_target, (q_target - q_prev_target) / Ts, torque=tau)
+    q_prev = q_target.copy()
+    sim.advance(Ts)
+    return q_prev

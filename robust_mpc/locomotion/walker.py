@@ -1,0 +1,386 @@
+"""The physics walker: a cart-table gait generator closed on the measured COM, step
+adaptation, swing re-planning and whole-body IK, driving a simulator.
+
+One control tick (period ``Ts``, 5 ms) of :class:`Walker` calls the stages of
+:mod:`.stages` in order::
+
+    pushes -> measure -> fall check -> feedback -> adapt -> generate -> log -> swing
+           -> ankle -> IK (sole correction) -> actuate (torque feed-forward, targets, advance)
+
+Everything robot-specific comes in through the objects passed to :class:`Walker`: a
+simulator with the :class:`~robust_mpc.physics.interface.WalkingSimulator` interface, a
+:class:`~robust_mpc.kinematics.WholeBodyIK`, the map from physics joints to ``q`` indices.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import ProblemDefinitionError
+from ..walking.cart_table import GRAVITY
+from ..walking.gait import GaitPlan, Phase
+from ..walking.generator import CartTableGenerator, nominal_com_trajectory
+from . import stages as st
+from .ik import SoleCorrection, sole_targets, solve_ik
+from .options import (
+    AdaptationOptions,
+    AnkleCompliance,
+    FeedbackOptions,
+    ImpulsePush,
+    ProjectilePush,
+)
+from .recorder import WalkLog, finish_log, new_log, write_tick
+from .swing import SwingReplanner
+from .windows import PlanWindows
+
+__all__ = ["Walker"]
+
+
+class Walker:
+    """The closed loop of the module docstring.
+
+    Parameters
+    ----------
+    simulator : WalkingSimulator (e.g. :class:`~robust_mpc.physics.sim.Simulator`)
+    ik : WholeBodyIK
+    plan : GaitPlan, the nominal plan (footsteps in the world, starting at ``t = 0``)
+    generator : CartTableGenerator
+    joint_q_index : (n,) int, index in the IK configuration ``q`` of each simulator joint
+    q0 : (nq,) initial IK configuration (both soles on the footsteps 0 and 1)
+    com_height : float, constant COM height commanded to the IK [m]
+    feedback, adaptation, ankle : options (:mod:`.options`)
+    pushes : sequence of ProjectilePush / ImpulsePush
+    fall_height : float, base height under which the robot counts as fallen [m]
+    fall_tilt : float, base tilt over which it counts as fallen [rad]
+    foot_bodies : (left, right) simulator body names of the feet (kept for reference)
+    sole_bodies : (left, right) simulator body names of the soles (measured poses), or None
+    ik_iterations : IK iterations per tick; ``fast_ik`` :func:`~.ik.fast_ik_solve`
+    torque_feedforward : :class:`~robust_mpc.kinematics.dynamics.TorqueFeedForward` or
+        None; the servos then get the joint torques of the commanded motion (the IK
+        configurations) as a feed-forward (a double support is split by the model ZMP)
+    sole_correction : float in [0, 1], gain per tick of the compensation of the IK's
+        horizontal sole residual (:class:`~.ik.SoleCorrection`; 0 turns it off): the IK is
+        a weighted least-squares compromise with its posture task and leaves the soles a
+        few millimetres off their targets, which the real robot accumulates into a drift
+        of the feet from the plan. The vertical residual (the clearance) is left alone.
+    sole_correction_limit : bound of each component of the accumulated correction [m]
+    """
+
+    def __init__(
+        self,
+        simulator: Any,
+        ik: Any,
+        plan: GaitPlan,
+        generator: CartTableGenerator,
+        *,
+        joint_q_index: Sequence[int],
+        q0: Any,
+        com_height: float,
+        feedback: FeedbackOptions | None = None,
+        adaptation: AdaptationOptions | None = None,
+        pushes: Sequence[ProjectilePush | ImpulsePush] = (),
+        fall_height: float = 0.3,
+        fall_tilt: float = 0.8,
+        foot_bodies: tuple[str, str] = ("LFoot", "RFoot"),
+        sole_bodies: tuple[str, str] | None = None,
+        ik_iterations: int = 2,
+        ankle: AnkleCompliance | None = None,
+        fast_ik: bool = True,
+        torque_feedforward: Any = None,
+        sole_correction: float = 1.0,
+        sole_correction_limit: float = 0.02,
+    ) -> None:
+        sole_correction = float(sole_correction)
+        if not 0.0 <= sole_correction <= 1.0:
+            raise ProblemDefinitionError(
+                f"sole_correction must be a gain in [0, 1] (got {sole_correction})"
+            )
+        sole_correction_limit = float(sole_correction_limit)
+        if not (math.isfinite(sole_correction_limit) and sole_correction_limit > 0.0):
+            raise ProblemDefinitionError(
+                f"sole_correction_limit must be a positive length [m] (got {sole_correction_limit})"
+            )
+        self.sole_correction = sole_correction
+        self.sole_correction_limit = sole_correction_limit
+        self.fast_ik = bool(fast_ik)
+        self.torque_ff = torque_feedforward
+        self.ankle = ankle or AnkleCompliance()
+        self.sim = simulator
+        self.ik = ik
+        self.plan0 = plan
+        self.plan = plan
+        self.gen = generator
+        self.Ts = generator.Ts
+        self.jq = np.asarray(joint_q_index, dtype=int)
+        self.q = np.asarray(q0, dtype=float).copy()
+        self.com_height = float(com_height)
+        self.feedback = feedback or FeedbackOptions()
+        self.adaptation = adaptation or AdaptationOptions()
+        self.pushes = tuple(pushes)
+        self.fall_height = float(fall_height)
+        self.fall_tilt = float(fall_tilt)
+        self.foot_bodies = foot_bodies
+        self.sole_bodies = sole_bodies
+        self.ik_iterations = int(ik_iterations)
+        self.omega = math.sqrt(GRAVITY / generator.zc)
+
+    # ------------------------------------------------------------------ run
+    def run(
+        self,
+        duration: float | None = None,
+        *,
+        progress: Callable[[float], None] | None = None,
+        on_tick: Callable[[float, np.ndarray], None] | None = None,
+    ) -> WalkLog:
+        """Walk for ``duration`` [s] (default: the plan's duration); stops early on a fall."""
+        dur = self.plan.duration if duration is None else float(duration)
+        K = int(round(dur / self.Ts))
+        state = self.start(K)
+        ticks = K
+        t_loop0 = time.perf_counter()
+        for k in range(K):
+            if not self.tick(k, state):
+                ticks = k
+                break
+            t1 = k * self.Ts + self.Ts
+            if progress is not None:
+                progress(t1)
+            if on_tick is not None:
+                on_tick(t1, self.q)
+        timing = {**state.timing, "loop": time.perf_counter() - t_loop0}
+        self.plan = state.plan
+        return finish_log(
+            state.log,
+            ticks,
+            plan=state.plan,
+            footsteps_nominal=self.plan0.footstep_array.copy(),
+            touchdowns=state.touchdowns,
+            fall_time=state.fall_time,
+            fall_reason=state.fall_reason,
+            push=state.push_info,
+            hit=self.sim.projectile_hit,
+            timing=timing,
+            counts={"ticks": ticks, "plan_evaluations": state.windows.evaluations},
+            joint_names=tuple(self.sim.joint_names),
+            info={
+                "generator": self.gen.name,
+                "zc": self.gen.zc,
+                "Ts": self.Ts,
+                "com_height": self.com_height,
+                "double_support": float(self.plan0.timing.double_support),
+            },
+        )
+
+    def start(self, K: int) -> st.WalkState:
+        """The state before the first of ``K`` ticks: the model on the measured COM, the
+        nominal DCM, the generator reset, the log allocated."""
+        Ts, gen, plan = self.Ts, self.gen, self.plan
+        meas = self.sim.measure()
+        X = np.zeros((2, 3))
+        X[:, 0] = meas.com[:2]
+        nominal = nominal_com_trajectory(self.plan0, zc=gen.zc, Ts=Ts, com0=X[:, 0].copy())
+        gen.reset(X.copy(), plan.zmp_reference(np.arange(0, gen.horizon + 1) * Ts))
+        fb = self.feedback
+        self._alpha = Ts / (fb.velocity_filter + Ts) if fb.velocity_filter > 0 else 1.0
+        self._pushes = sorted(self.pushes, key=lambda p: getattr(p, "t_hit", getattr(p, "t", 0.0)))
+        if self.torque_ff is not None:
+            self.torque_ff.reset()
+        self._correction = SoleCorrection(
+            self.ik, gain=self.sole_correction, limit=self.sole_correction_limit
+        )
+        return st.WalkState(
+            X=X,
+            v_filt=meas.com_velocity[:2].copy(),
+            vm_filt=X[:, 1].copy(),
+            plan=plan,
+            plan_committed=plan,
+            q_prev_target=self.q[self.jq].copy(),
+            windows=PlanWindows(Ts, gen.horizon),
+            swing=SwingReplanner(),
+            baseline=st.DcmBaseline(int(round(self.plan0.timing.single_support / Ts)) + 2),
+            xi_nominal=nominal[:, :, 0] + nominal[:, :, 1] / self.omega,
+            log=new_log(K, len(self.jq), self.q.size),
+            done_push=[False] * len(self._pushes),
+        )
+
+    # ------------------------------------------------------------------ one tick
+    def tick(self, k: int, s: st.WalkState) -> bool:
+        """Tick ``k`` (time ``k Ts``): every stage once; False (and nothing applied) when
+        the robot has fallen."""
+        sim, gen, Ts = self.sim, self.gen, self.Ts
+        t = k * Ts
+        s.push_info.update(st.fire_pushes(sim, self._pushes, s.done_push, t))
+        meas = sim.measure()
+        s.v_filt, s.vm_filt = st.filter_velocities(
+            s.v_filt, s.vm_filt, meas.com_velocity[:2], s.X[:, 1], self._alpha
+        )
+        reason = st.fall_reason(meas, fall_height=self.fall_height, fall_tilt=self.fall_tilt)
+        if reason:
+            s.fall_time, s.fall_reason = t, reason
+            return False
+        s.X = st.feedback(s.X, meas.com, s.v_filt, self.feedback)
+        xi = st.dcm(meas.com, s.v_filt, self.omega)
+        xi_nom = s.xi_nominal[min(k, len(s.xi_nominal) - 1)]
+        ph, nxt, err, ref, bnd = self._adapt(k, s, t=t, xi=xi, xi_nom=xi_nom)
+        t0 = time.perf_counter()
+        u = st.generate(gen, s.X, ref, bnd)
+        s.timing["generator"] += time.perf_counter() - t0
+        zmp_t = gen.zmp(s.X)
+        self._record(
+            k,
+            s,
+            t=t,
+            meas=meas,
+            zmp=zmp_t,
+            windows=(ref, bnd),
+            u=u,
+            ph=ph,
+            dcms=(xi, xi_nom, err),
+            nxt=nxt,
+        )
+        s.X = st.model_step(s.X, u, gen.model.Ad, gen.model.Bd)
+        cmd, feet_yaw = self._feet(k, s, ph=ph, meas=meas, t=t)
+        self._inverse_kinematics(k, s, cmd, feet_yaw)
+        self._actuate(k, s, zmp_t)
+        return True
+
+    def _adapt(self, k: int, s: st.WalkState, *, t: float, xi: np.ndarray, xi_nom: np.ndarray):
+        """Step adaptation on the plan's phase at tick ``k``; returns the phase, the next
+        touch-down (of the plan before the adaptation), the DCM error and the windows."""
+        t0 = time.perf_counter()
+        ph = s.windows.phase_at(s.plan, k)
+        nxt = s.plan.next_touchdown(t)
+        err = st.adapt(
+            s,
+            phase=ph,
+            t=t,
+            Ts=self.Ts,
+            xi=xi,
+            xi_nominal=xi_nom,
+            stance_sole=self._stance_sole(s.plan, ph),
+            footsteps_nominal=self.plan0.footstep_array,
+            options=self.adaptation,
+            omega=self.omega,
+            zc=self.gen.zc,
+        )
+        ref, bnd = s.windows.windows(s.plan, k)
+        s.timing["plan"] += time.perf_counter() - t0
+        return ph, nxt, err, ref, bnd
+
+    def _feet(self, k: int, s: st.WalkState, *, ph: Phase, meas: Any, t: float):
+        """Sole commands at ``t + Ts`` (swing re-planned) and the ankle compliance; returns
+        the commands (2, 3) and the plan's yaws (2,)."""
+        feet_position, feet_yaw, feet_contact = s.windows.feet_at(s.plan, k + 1)
+        cmd = st.swing_commands(s.swing, s.plan, ph, feet_position, feet_contact, t=t, Ts=self.Ts)
+        s.log["feet_command"][k] = cmd
+        if self.ankle.enabled:
+            s.tilt = st.ankle(
+                s.tilt,
+                stance=st.stance_foot(ph.swing is not None, feet_contact),
+                meas=meas,
+                zmp_model=self.gen.zmp(s.X),
+                stance_pose=s.plan.footsteps[ph.contacts[0]].pose,
+                sole_box=s.plan.sole.local_box,
+                options=self.ankle,
+                Ts=self.Ts,
+            )
+        s.log["ankle_tilt"][k] = s.tilt
+        return cmd, feet_yaw
+
+    # ------------------------------------------------------------------ stage helpers
+    def _stance_sole(self, plan: GaitPlan, ph: Phase) -> tuple[np.ndarray, float] | None:
+        """Measured ``(position (2,), yaw)`` of the stance sole in single support."""
+        if ph.swing is None or self.sole_bodies is None:
+            return None
+        side = plan.footsteps[ph.swing[1] - 1].side.index
+        p, R = self.sim.body_pose(self.sole_bodies[side])
+        return p[:2], math.atan2(R[1, 0], R[0, 0])
+
+    def _record(
+        self,
+        k: int,
+        s: st.WalkState,
+        *,
+        t: float,
+        meas: Any,
+        zmp: np.ndarray,
+        windows: tuple[np.ndarray, np.ndarray],
+        u: np.ndarray,
+        ph: Phase,
+        dcms: tuple[np.ndarray, np.ndarray, np.ndarray],
+        nxt: tuple[int, float] | None,
+    ) -> None:
+        """The log of tick ``k`` (state at ``t``, the plan after the adaptation); ``dcms``
+        the measured and nominal DCM and the DCM error."""
+        sim, plan = self.sim, s.plan
+        (ref, bnd), (xi, xi_nom, err) = windows, dcms
+        finite = bool(np.all(np.isfinite(meas.cop)))
+        soles = None
+        if finite and self.sole_bodies is not None:
+            soles = [sim.body_pose(nm) for nm in self.sole_bodies]
+        next_step = None
+        if nxt is not None:
+            a, b = plan.footsteps[nxt[0]], plan.footsteps[nxt[0] - 1]
+            next_step = (a.x - b.x, abs(a.y - b.y))
+        write_tick(
+            s.log,
+            k,
+            t=t,
+            meas=meas,
+            X=s.X,
+            zmp_model=zmp,
+            reference=ref,
+            bounds=bnd,
+            jerk=u,
+            swinging=ph.swing is not None,
+            cop_violation=s.windows.support_violation(plan, k, meas.cop) if finite else None,
+            sole_poses=soles,
+            contact_planned=s.windows.feet_at(plan, k)[2],
+            q_measured=sim.joint_positions(),
+            base_pose=sim.base_pose(),
+            projectile=sim.projectile_position() if sim.projectile_launched else None,
+            dcm=xi,
+            dcm_nominal=xi_nom,
+            dcm_error=err,
+            next_step=next_step,
+        )
+
+    def _inverse_kinematics(
+        self, k: int, s: st.WalkState, cmd: np.ndarray, feet_yaw: np.ndarray
+    ) -> None:
+        """IK for the model COM (at ``com_height``) and the corrected sole targets."""
+        t0 = time.perf_counter()
+        com_t = np.array([s.X[0, 0], s.X[1, 0], self.com_height])
+        lpose, rpose = sole_targets(cmd, feet_yaw, s.tilt, s.sole_offset)
+        self.q = solve_ik(
+            self.ik,
+            self.q,
+            com=com_t,
+            left=lpose,
+            right=rpose,
+            iterations=self.ik_iterations,
+            fast=self.fast_ik,
+        )
+        s.log["sole_correction"][k] = s.sole_offset
+        if self.sole_correction > 0.0:
+            s.sole_offset = self._correction.update(self.q, cmd, s.sole_offset)
+        s.timing["ik"] += time.perf_counter() - t0
+
+    def _actuate(self, k: int, s: st.WalkState, zmp_t: np.ndarray) -> None:
+        """Torque feed-forward, joint targets, one tick of physics."""
+        qt = self.q[self.jq]
+        s.log["q_target"][k] = qt
+        s.log["q"][k] = self.q
+        t0 = time.perf_counter()
+        tau = st.feed_forward(self.torque_ff, self.q, zmp_t)
+        if tau is not None:
+            s.log["torque_ff"][k] = tau
+        s.timing["feedforward"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        s.q_prev_target = st.actuate(self.sim, qt, s.q_prev_target, tau, Ts=self.Ts)
+        s.timing["physics"] += time.perf_counter() - t0

@@ -1,0 +1,79 @@
+"""The plan's windows on the tick grid, cached between re-plans."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..walking.gait import GaitPlan, Phase
+from ..walking.support import convex_hull, polygon_violation, sole_corners
+
+__all__ = ["PlanWindows"]
+
+
+class PlanWindows:
+    """The plan's ZMP reference, ZMP bounds, feet and phase index on the tick grid,
+    evaluated in one vectorised call per chunk of ticks and reused until the plan object
+    changes (a re-plan) or the window leaves the chunk. Equal to evaluating the plan at
+    every tick (tested): the plan is a pure function of time.
+
+    Parameters
+    ----------
+    Ts : tick period [s]
+    horizon : samples after the current one the windows need
+    chunk : ticks covered by one evaluation beyond the horizon
+    """
+
+    def __init__(self, Ts: float, horizon: int, chunk: int = 200) -> None:
+        self.Ts = float(Ts)
+        self.H = int(horizon)
+        self.chunk = int(chunk)
+        self.plan: GaitPlan | None = None
+        self.k0 = 0
+        self.n = 0
+        self.evaluations = 0
+        self._hulls: dict[int, np.ndarray] = {}
+
+    def _fill(self, plan: GaitPlan, k: int) -> None:
+        n = self.H + self.chunk + 2
+        t = (k + np.arange(n)) * self.Ts
+        self.ref = plan.zmp_reference(t)
+        self.bnd = plan.zmp_bounds(t)
+        f = plan.feet(t)
+        self.feet_pos, self.feet_yaw, self.feet_contact = f.position, f.yaw, f.contact
+        self.phase = plan.phase_index(t)
+        if plan is not self.plan:
+            self._hulls = {}
+        self.plan, self.k0, self.n = plan, int(k), n
+        self.evaluations += 1
+
+    def at(self, plan: GaitPlan, k: int) -> int:
+        """Offset of tick ``k`` in the arrays (re-evaluates when needed)."""
+        if plan is not self.plan or k < self.k0 or k + self.H + 1 >= self.k0 + self.n:
+            self._fill(plan, k)
+        return k - self.k0
+
+    def windows(self, plan: GaitPlan, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(zmp_reference, zmp_bounds)`` at ticks ``k .. k + horizon``."""
+        i = self.at(plan, k)
+        return self.ref[i : i + self.H + 1], self.bnd[i : i + self.H + 1]
+
+    def phase_at(self, plan: GaitPlan, k: int) -> Phase:
+        """The plan's phase at tick ``k``."""
+        i = self.at(plan, k)
+        return plan.phases[int(self.phase[i])]
+
+    def feet_at(self, plan: GaitPlan, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(position (2, 3), yaw (2,), contact (2,))`` at tick ``k``."""
+        i = self.at(plan, k)
+        return self.feet_pos[i], self.feet_yaw[i], self.feet_contact[i]
+
+    def support_violation(self, plan: GaitPlan, k: int, p: np.ndarray) -> float:
+        """Signed distance of ``p`` (2,) to the planned support polygon at tick ``k``."""
+        i = self.at(plan, k)
+        ip = int(self.phase[i])
+        hull = self._hulls.get(ip)
+        if hull is None:
+            ph = plan.phases[ip]
+            pts = np.vstack([sole_corners(*plan.footsteps[i].pose, plan.sole) for i in ph.contacts])
+            hull = self._hulls[ip] = convex_hull(pts)
+        return float(polygon_violation(hull, np.asarray(p, dtype=float)[None])[0])
