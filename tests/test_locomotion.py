@@ -1,5 +1,5 @@
-"""Online walking pieces: swing re-planning, fast preview roll-out, step adaptation
-direction and growth, and a short physics episode (stand + 2 steps) that must not fall."""
+"""The physics walker (robust_mpc.locomotion): swing re-planning, fast preview roll-out,
+step adaptation direction and growth, and physics episodes that must not fall."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 
 
 def test_quintic_to_target_meets_the_boundary_conditions_and_is_consistent():
-    from robust_mpc.walking.online import quintic_to_target
+    from robust_mpc.locomotion.swing import quintic_to_target
 
     p0, v0, a0, tgt, T = (
         np.array([0.1, 0.0]),
@@ -120,8 +120,8 @@ def test_walker_adapts_the_step_after_a_push_in_its_direction():
 def test_plan_windows_equal_the_plan_evaluated_every_tick():
     """The cached windows (one vectorised evaluation per chunk, refreshed on a re-plan)
     are the plan's own values at every tick."""
+    from robust_mpc.locomotion.windows import PlanWindows
     from robust_mpc.walking.gait import walking_plan
-    from robust_mpc.walking.online import PlanWindows
 
     plan = walking_plan(4, step_length=0.25, step_width=0.145)
     Ts, H = 0.005, 50
@@ -151,7 +151,7 @@ def test_fast_ik_solve_equals_the_ik_qp():
     from robust_mpc.robots import load
 
     from robust_mpc.kinematics.ik import WholeBodyIK
-    from robust_mpc.walking.online import fast_ik_solve
+    from robust_mpc.locomotion.ik import fast_ik_solve
 
     robot = load("coman")
     ik = WholeBodyIK(
@@ -201,7 +201,7 @@ def test_contact_polygon_margins_use_the_planned_contacts_at_the_measured_poses(
     The planned-contact polygon is placed where the soles are, not where the plan put
     them; a CoP on a sole the plan has lifted is outside by its distance to the other."""
     from robust_mpc.exceptions import ProblemDefinitionError
-    from robust_mpc.walking.online import contact_polygon_margins
+    from robust_mpc.locomotion.recorder import contact_polygon_margins
     from robust_mpc.walking.support import SoleGeometry
 
     sole = SoleGeometry(length=0.20, width=0.10, heel=0.07)
@@ -281,21 +281,21 @@ def test_walk_scenario_rejects_bad_options_by_name(changes, match):
 
 
 @pytest.mark.physics
-def test_online_walker_rejects_a_bad_sole_correction():
+def test_walker_rejects_a_bad_sole_correction():
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
     from robust_mpc.exceptions import ProblemDefinitionError
-    from robust_mpc.walking.online import OnlineWalker
+    from robust_mpc.locomotion import Walker
 
     ctx = cw.build(cw.WalkScenario(n_steps=2, push="none", controller="preview"))
     w = ctx.walker
     kw = dict(joint_q_index=w.jq, q0=w.q, com_height=w.com_height)
     for bad, match in ((2.0, "sole_correction must be"), (float("nan"), "sole_correction must be")):
         with pytest.raises(ProblemDefinitionError, match=match):
-            OnlineWalker(ctx.sim, ctx.ik, ctx.plan, ctx.generator, sole_correction=bad, **kw)
+            Walker(ctx.sim, ctx.ik, ctx.plan, ctx.generator, sole_correction=bad, **kw)
     with pytest.raises(ProblemDefinitionError, match="sole_correction_limit"):
-        OnlineWalker(ctx.sim, ctx.ik, ctx.plan, ctx.generator, sole_correction_limit=0.0, **kw)
+        Walker(ctx.sim, ctx.ik, ctx.plan, ctx.generator, sole_correction_limit=0.0, **kw)
 
 
 @pytest.mark.physics
