@@ -324,3 +324,56 @@ def test_sole_correction_lands_the_feet_where_the_plan_puts_them():
     assert short.mean() < -0.003
     assert np.all(np.abs(exact) < 0.003)
     assert drift < -10.0 and abs(drift1) < 5.0
+
+
+class _OnlyTheInterface:
+    """Forwards to a simulator only what :class:`WalkingSimulator` declares."""
+
+    def __init__(self, sim) -> None:
+        from robust_mpc.physics.interface import WalkingSimulator
+
+        self._sim = sim
+        self._allowed = {
+            n for n in dir(WalkingSimulator) if not n.startswith("_") and n != "register"
+        }
+        self.used: set[str] = set()
+
+    def __getattr__(self, name: str):
+        if name not in self._allowed:
+            raise AttributeError(f"the walker used {name!r}, not in WalkingSimulator")
+        self.used.add(name)
+        return getattr(self._sim, name)
+
+
+@pytest.mark.physics
+def test_the_walker_uses_only_the_walking_simulator_interface():
+    """A projectile push and 1.6 s of walking through a proxy that refuses everything the
+    protocol does not declare; the walk is the same as with the simulator itself."""
+    pytest.importorskip("mujoco")
+    from robust_mpc.problems import coman_walk as cw
+
+    from robust_mpc.locomotion import ProjectilePush
+
+    sc = cw.WalkScenario(n_steps=2, controller="preview", duration=1.6, push="projectile")
+    logs = []
+    for proxy in (False, True):
+        ctx = cw.build(sc)
+        w = ctx.walker
+        w.pushes = (ProjectilePush(t_hit=1.2, height=ctx.push_height, speed=3.0),)
+        if proxy:
+            w.sim = _OnlyTheInterface(ctx.sim)
+        logs.append(w.run(sc.duration))
+    assert {"measure", "set_targets", "advance", "body_pose", "launch_projectile_at"} <= (
+        w.sim.used
+    )
+    assert logs[1].push["kind"] == "projectile" and "hit_t" in logs[1].push
+    np.testing.assert_array_equal(logs[0].com, logs[1].com)
+    np.testing.assert_array_equal(logs[0].q_measured, logs[1].q_measured)
+
+
+def test_stage_errors_of_the_walker_options():
+    from robust_mpc.exceptions import ProblemDefinitionError
+    from robust_mpc.locomotion import AdaptationOptions
+
+    with pytest.raises(ProblemDefinitionError, match="one of"):
+        AdaptationOptions(reference="nominall")

@@ -98,3 +98,54 @@ def test_impulse_push_changes_the_robot_momentum(coman):
     dp = sim.robot_momentum() - p0
     # the feet push back through friction during the 10 ms: most of it remains
     assert 1.5 < dp[0] < 3.2
+
+
+def test_simulator_implements_the_walking_interface(coman):
+    from robust_mpc.physics.interface import WalkingSimulator
+
+    sim = _sim(coman)
+    assert isinstance(sim, WalkingSimulator)
+    assert sim.joint_names == sim.physics.joint_names
+    assert not sim.projectile_launched and sim.projectile_hit is None
+
+
+def test_body_pose_yaw_and_geom_centre(coman):
+    from robust_mpc.exceptions import ProblemDefinitionError
+
+    sim = _sim(coman)
+    p, R = sim.body_pose("LFoot")
+    np.testing.assert_array_equal(p, sim.body_position("LFoot"))
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-9)
+    assert sim.body_yaw("LFoot") == pytest.approx(np.arctan2(R[1, 0], R[0, 0]))
+    R[:] = 0.0  # a copy: the simulator's state is untouched
+    assert np.linalg.det(sim.body_pose("LFoot")[1]) == pytest.approx(1.0)
+    c = sim.body_geom_center("DWYTorso")
+    torso = sim.body_position("DWYTorso")
+    assert c.shape == (3,) and 0.0 < c[2] - torso[2] < 0.4  # the box above the torso joint
+    with pytest.raises(ProblemDefinitionError, match="'Nope'"):
+        sim.body_pose("Nope")
+
+
+def test_launch_projectile_at_hits_the_body_at_the_planned_time(coman):
+    from robust_mpc.exceptions import ProblemDefinitionError
+    from robust_mpc.physics.model import ProjectileSpec
+
+    with pytest.raises(ProblemDefinitionError, match="no projectile"):
+        _sim(coman).launch_projectile_at("DWYTorso", height=0.8, speed=11.0)
+    sim = _sim(coman, ProjectileSpec(mass=0.5))
+    sim.advance(0.05)
+    h = float(sim.body_geom_center("DWYTorso")[2])
+    rec = sim.launch_projectile_at("DWYTorso", height=h, speed=11.0, flight_time=0.05)
+    assert sim.projectile_launched
+    assert rec["launch_t"] == pytest.approx(0.05) and rec["mass"] == 0.5
+    assert rec["launch_velocity"][0] == pytest.approx(11.0)
+    for _ in range(30):
+        sim.advance(0.005)
+        if sim.projectile_hit is not None:
+            break
+    hit = sim.projectile_hit
+    assert hit is not None
+    assert hit.t == pytest.approx(0.10, abs=0.003)  # launch + flight time
+    assert hit.position[2] == pytest.approx(h, abs=0.01)
+    with pytest.raises(ProblemDefinitionError, match="'Nope'"):
+        sim.launch_projectile_at("Nope", height=h, speed=11.0)
