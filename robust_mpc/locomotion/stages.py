@@ -49,6 +49,7 @@ import numpy as np
 from ..exceptions import ProblemDefinitionError
 from ..walking.gait import GaitPlan, Phase
 from ..walking.step_adaptation import adapt_next_footstep
+from .ik import SoleCorrection
 from .options import (
     ADAPTATION_REFERENCES,
     AdaptationOptions,
@@ -98,7 +99,9 @@ class WalkState:
     windows : PlanWindows; ``swing`` SwingReplanner; ``baseline`` DcmBaseline
     xi_nominal : (Kn, 2) DCM of the nominal gait per tick [m]
     touchdowns : ``(t, index, x, y)`` of the touch-downs so far
-    push_info : record of the pushes; ``done_push`` per push
+    pushes : the pushes by time; ``done_push`` per push; ``push_info`` their record
+    velocity_alpha : gain ``Ts / (tau + Ts)`` of the velocity low-pass
+    correction : the sole-residual correction (:class:`~.ik.SoleCorrection`)
     log : per-tick records (:mod:`.recorder`); ``timing`` seconds per stage
     fall_time, fall_reason : set on a fall
     """
@@ -114,7 +117,10 @@ class WalkState:
     baseline: DcmBaseline
     xi_nominal: np.ndarray
     log: dict[str, np.ndarray]
-    done_push: list[bool]
+    pushes: list
+    velocity_alpha: float
+    correction: SoleCorrection
+    done_push: list[bool] = field(default_factory=list)
     current_swing: int | None = None
     tilt: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
     sole_offset: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))

@@ -186,13 +186,9 @@ class Walker:
         nominal = nominal_com_trajectory(self.plan0, zc=gen.zc, Ts=Ts, com0=X[:, 0].copy())
         gen.reset(X.copy(), plan.zmp_reference(np.arange(0, gen.horizon + 1) * Ts))
         fb = self.feedback
-        self._alpha = Ts / (fb.velocity_filter + Ts) if fb.velocity_filter > 0 else 1.0
-        self._pushes = sorted(self.pushes, key=lambda p: getattr(p, "t_hit", getattr(p, "t", 0.0)))
+        pushes = sorted(self.pushes, key=lambda p: getattr(p, "t_hit", getattr(p, "t", 0.0)))
         if self.torque_ff is not None:
             self.torque_ff.reset()
-        self._correction = SoleCorrection(
-            self.ik, gain=self.sole_correction, limit=self.sole_correction_limit
-        )
         return st.WalkState(
             X=X,
             v_filt=meas.com_velocity[:2].copy(),
@@ -205,7 +201,12 @@ class Walker:
             baseline=st.DcmBaseline(int(round(self.plan0.timing.single_support / Ts)) + 2),
             xi_nominal=nominal[:, :, 0] + nominal[:, :, 1] / self.omega,
             log=new_log(K, len(self.jq), self.q.size),
-            done_push=[False] * len(self._pushes),
+            pushes=pushes,
+            velocity_alpha=Ts / (fb.velocity_filter + Ts) if fb.velocity_filter > 0 else 1.0,
+            correction=SoleCorrection(
+                self.ik, gain=self.sole_correction, limit=self.sole_correction_limit
+            ),
+            done_push=[False] * len(pushes),
         )
 
     # ------------------------------------------------------------------ one tick
@@ -214,10 +215,10 @@ class Walker:
         the robot has fallen."""
         sim, gen, Ts = self.sim, self.gen, self.Ts
         t = k * Ts
-        s.push_info.update(st.fire_pushes(sim, self._pushes, s.done_push, t))
+        s.push_info.update(st.fire_pushes(sim, s.pushes, s.done_push, t))
         meas = sim.measure()
         s.v_filt, s.vm_filt = st.filter_velocities(
-            s.v_filt, s.vm_filt, meas.com_velocity[:2], s.X[:, 1], self._alpha
+            s.v_filt, s.vm_filt, meas.com_velocity[:2], s.X[:, 1], s.velocity_alpha
         )
         reason = st.fall_reason(meas, fall_height=self.fall_height, fall_tilt=self.fall_tilt)
         if reason:
@@ -368,7 +369,7 @@ class Walker:
         )
         s.log["sole_correction"][k] = s.sole_offset
         if self.sole_correction > 0.0:
-            s.sole_offset = self._correction.update(self.q, cmd, s.sole_offset)
+            s.sole_offset = s.correction.update(self.q, cmd, s.sole_offset)
         s.timing["ik"] += time.perf_counter() - t0
 
     def _actuate(self, k: int, s: st.WalkState, zmp_t: np.ndarray) -> None:
