@@ -23,7 +23,7 @@ from robust_mpc import __version__  # noqa: E402
 
 project = "robust-mpc"
 author = "robust-mpc developers"
-copyright = "robust-mpc developers, BSD-3-Clause"  # noqa: A001
+copyright = "robust-mpc developers, BSD-3-Clause"
 version = release = __version__
 
 extensions = [

@@ -209,9 +209,8 @@ def _make_generator(sc: WalkScenario):
 
 def build(sc: WalkScenario = DEFAULT) -> Context:
     """Robot, MuJoCo model, simulator, IK, gait plan, generator and the walker."""
-    from robust_mpc.robots import load
-
     from robust_mpc.physics.sim import Simulator
+    from robust_mpc.robots import load
 
     robot = load(sc.robot, com_height=sc.com_height)
     q0 = np.array(robot.q_nominal)
@@ -291,9 +290,8 @@ def _plan(sc: WalkScenario, robot, data, q0: np.ndarray):
 
 def _physics(sc: WalkScenario, params):
     """The MuJoCo model of COMAN (all collision geoms, floating base) with its servos."""
-    from robust_mpc.robots.coman import build_urdf
-
     from robust_mpc.physics.model import ProjectileSpec, build_model
+    from robust_mpc.robots.coman import build_urdf
 
     projectile = ProjectileSpec(mass=sc.push_mass) if sc.push == "projectile" else None
     return build_model(

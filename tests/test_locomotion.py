@@ -148,10 +148,10 @@ def test_plan_windows_equal_the_plan_evaluated_every_tick():
 def test_fast_ik_solve_equals_the_ik_qp():
     """Unconstrained minimiser when inside the joint-step box = the QP's solution."""
     import pinocchio as pin
-    from robust_mpc.robots import load
 
     from robust_mpc.kinematics.ik import WholeBodyIK
     from robust_mpc.locomotion.ik import fast_ik_solve
+    from robust_mpc.robots import load
 
     robot = load("coman")
     ik = WholeBodyIK(
@@ -272,9 +272,8 @@ def test_walk_without_push_keeps_the_cop_in_the_support_polygon():
     ],
 )
 def test_walk_scenario_rejects_bad_options_by_name(changes, match):
-    from robust_mpc.problems import coman_walk as cw
-
     from robust_mpc.exceptions import ProblemDefinitionError
+    from robust_mpc.problems import coman_walk as cw
 
     with pytest.raises(ProblemDefinitionError, match=match):
         cw.WalkScenario(**changes)
@@ -283,10 +282,9 @@ def test_walk_scenario_rejects_bad_options_by_name(changes, match):
 @pytest.mark.physics
 def test_walker_rejects_a_bad_sole_correction():
     pytest.importorskip("mujoco")
-    from robust_mpc.problems import coman_walk as cw
-
     from robust_mpc.exceptions import ProblemDefinitionError
     from robust_mpc.locomotion import Walker
+    from robust_mpc.problems import coman_walk as cw
 
     ctx = cw.build(cw.WalkScenario(n_steps=2, push="none", controller="preview"))
     w = ctx.walker
@@ -350,9 +348,8 @@ def test_the_walker_uses_only_the_walking_simulator_interface():
     """A projectile push and 1.6 s of walking through a proxy that refuses everything the
     protocol does not declare; the walk is the same as with the simulator itself."""
     pytest.importorskip("mujoco")
-    from robust_mpc.problems import coman_walk as cw
-
     from robust_mpc.locomotion import ProjectilePush
+    from robust_mpc.problems import coman_walk as cw
 
     sc = cw.WalkScenario(n_steps=2, controller="preview", duration=1.6, push="projectile")
     logs = []

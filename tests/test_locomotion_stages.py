@@ -346,10 +346,10 @@ def test_sole_targets_add_the_correction_and_the_tilt():
 def test_sole_correction_integrates_the_ik_residual_within_its_limit():
     pytest.importorskip("pinocchio")
     import pinocchio as pin
-    from robust_mpc.robots import load
 
     from robust_mpc.kinematics.ik import WholeBodyIK
     from robust_mpc.locomotion.ik import SoleCorrection
+    from robust_mpc.robots import load
 
     robot = load("coman")
     ik = WholeBodyIK(

@@ -20,10 +20,9 @@ def coman():
 
 
 def _sim(coman, projectile=None):
-    from robust_mpc.problems.coman_walk import SERVO_GAINS
-
     from robust_mpc.physics.model import build_model
     from robust_mpc.physics.sim import Simulator
+    from robust_mpc.problems.coman_walk import SERVO_GAINS
 
     robot, urdf = coman
     pm = build_model(

@@ -105,7 +105,7 @@ def _execute(
                 if not isinstance(v, (list, dict, tuple))
                 else json.loads(json.dumps(v, default=float))
             )
-    except Exception as exc:  # noqa: BLE001 - a failed run is a row, not a crash
+    except Exception as exc:
         row["status"], row["error"] = "error", f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - t0
     row["worker"] = f"{platform.node()}:{os.getpid()}"
@@ -120,7 +120,7 @@ class _SerialExecutor(cf.Executor):
         fut: cf.Future[Any] = cf.Future()
         try:
             fut.set_result(fn(*args, **kwargs))
-        except BaseException as exc:  # noqa: BLE001
+        except BaseException as exc:
             fut.set_exception(exc)
         return fut
 

@@ -110,7 +110,7 @@ def motion_from_log(log, ctx):
     w, x, y, z = (log.base_pose[:, 3 + i] for i in range(4))
     q[:, 3], q[:, 4], q[:, 5], q[:, 6] = x, y, z, w
     q[:, jq] = log.q_measured
-    bodies = ()
+    bodies: tuple[ExtraBody, ...] = ()
     if np.isfinite(log.projectile).any():
         r = ctx.physics.projectile.radius if ctx.physics.projectile else 0.045
         bodies = (ExtraBody("projectile", log.projectile, radius=r),)

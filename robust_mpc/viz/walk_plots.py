@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 __all__ = ["fig13", "plot_com_zmp_footsteps", "plot_joint_tracking"]
@@ -78,10 +80,11 @@ def plot_com_zmp_footsteps(log, *, sole=(0.20, 0.10, 0.07)):
     length, width, heel = sole
     fig, axes = plt.subplots(2, 1, figsize=(11, 7), gridspec_kw={"height_ratios": [1.3, 1]})
     ax = axes[0]
-    for fs, style in (
-        (log.footsteps_nominal, dict(fill=False, ec="gray", ls=":")),
-        (log.footsteps, dict(fill=True, alpha=0.25)),
-    ):
+    styles: tuple[tuple[Any, dict[str, Any]], ...] = (
+        (log.footsteps_nominal, {"fill": False, "ec": "gray", "ls": ":"}),
+        (log.footsteps, {"fill": True, "alpha": 0.25}),
+    )
+    for fs, style in styles:
         for (x, y, _yaw), side in zip(fs, log.footstep_sides, strict=False):
             color = "C0" if side > 0 else "C3"
             kw = dict(style)
