@@ -569,48 +569,54 @@ def check_physics(cfg: dict[str, Any]) -> None:
         )
 
 
-def _walk_scenario(cfg: dict[str, Any]):
-    from robust_mpc.problems.coman_walk import DEFAULT, WalkScenario
+def _walk_spec(cfg: dict[str, Any]):
+    """The :class:`~robust_mpc.walking.spec.WalkSpec` of a validated physics scenario."""
+    from robust_mpc.walking.spec import WalkSpec
 
     g, c, p, sim = cfg["gait"], cfg["controller"], cfg["plant"], cfg["simulation"]
-    kw: dict[str, Any] = dict(
-        robot=cfg["robot"]["name"],
-        n_steps=g["n_steps"],
-        step_length=g["step_length"],
-        step_width=g["step_width"],
-        step_cycle=g["step_cycle"],
-        com_height=p["zc"] if p["zc"] is not None else DEFAULT.com_height,
-        zc_model=c["model_zc"] if c["model_zc"] is not None else DEFAULT.zc_model,
-        Ts=c["Ts"],
-        controller=c["type"],
-        epsac_base=c["base"] or DEFAULT.epsac_base,
-        N2=c["N2"],
-        Nu=c["Nu"],
-        adaptation=sim["step_adaptation"],
-        duration=sim["duration"],
-        push="none",
-    )
+    values: dict[str, Any] = {
+        "plant.robot": cfg["robot"]["name"],
+        "gait.n_steps": g["n_steps"],
+        "gait.step_length": g["step_length"],
+        "gait.step_width": g["step_width"],
+        "gait.step_cycle": g["step_cycle"],
+        "generator.Ts": c["Ts"],
+        "generator.kind": c["type"],
+        "generator.N2": c["N2"],
+        "generator.Nu": c["Nu"],
+        "adaptation.enabled": sim["step_adaptation"],
+        "plant.duration": sim["duration"],
+        "push.kind": "none",
+    }
+    if p["zc"] is not None:
+        values["plant.com_height"] = p["zc"]
+    if c["model_zc"] is not None:
+        values["generator.model_zc"] = c["model_zc"]
+    if c["base"]:
+        values["generator.base"] = c["base"]
     pushes = cfg["disturbance"]["pushes"]
     if pushes and _impulse(pushes[0]) > 0.0:  # a zero push is no push
         q = pushes[0]
-        kw.update(
-            push=q["kind"],
-            push_time=q["time"],
-            push_height=q["height"],
-            push_direction=tuple(q["direction"]),
+        values.update(
+            {
+                "push.kind": q["kind"],
+                "push.time": q["time"],
+                "push.height": q["height"],
+                "push.direction": tuple(q["direction"]),
+            }
         )
         if q["kind"] == "projectile":
-            kw.update(push_speed=q["speed"], push_mass=q["mass"])
+            values.update({"push.speed": q["speed"], "push.mass": q["mass"]})
         else:
-            kw.update(push_impulse=q["impulse"])
-    return WalkScenario(**kw)
+            values["push.impulse"] = q["impulse"]
+    return WalkSpec().with_values(values)
 
 
 def run_physics(cfg: dict[str, Any]) -> dict[str, Any]:
     """One MuJoCo walk of a validated scenario; flat metrics."""
     from robust_mpc.problems import coman_walk
 
-    sc = _walk_scenario(cfg)
+    sc = _walk_spec(cfg)
     stamps: list[float] = [time.perf_counter()]
     log, ctx, wall = coman_walk.run(sc, on_tick=lambda t, q: stamps.append(time.perf_counter()))
     m = coman_walk.metrics(log, ctx, wall)

@@ -61,13 +61,24 @@ def _not_a_motion(tmp: Path) -> str:
 
 # (id, arguments, words the error line must contain); "{tmp}" is a fresh folder
 MISTAKES = [
-    ("walk-negative-steps", ["walk", "--steps", "-3", "--out", "{tmp}/w"], ["-3"]),
+    (
+        "walk-negative-steps",
+        ["walk", "--gait.n_steps", "-3", "--out", "{tmp}/w"],
+        ["gait.n_steps", "-3", "1 <= n_steps <= 200"],
+    ),
     (
         "walk-misspelled-controller",
-        ["walk", "--controller", "preveiw"],
-        ["--controller", "preveiw", "robust-epsac"],
+        ["walk", "--generator.kind", "preveiw"],
+        ["generator.kind", "preveiw", "did you mean 'preview'"],
     ),
-    ("walk-out-not-creatable", ["walk", "--out", "/proc/x", "--duration", "1"], ["/proc/x"]),
+    (
+        "walk-misspelled-choice-in-a-spec-file",
+        ["walk", "--spec", "{bad_spec}"],
+        ["adaptation.reference", "did you mean 'relative'"],
+    ),
+    ("walk-spec-file-missing", ["walk", "--spec", "{tmp}/none.toml"], ["none.toml", "exist"]),
+    ("walk-bad-boolean", ["walk", "--adaptation.enabled", "maybe"], ["adaptation.enabled"]),
+    ("walk-out-not-creatable", ["walk", "--out", "/proc/x"], ["/proc/x"]),
     ("walk-unknown-option", ["walk", "--stesp", "3"], ["--stesp"]),
     ("replay-missing-file", ["replay", "missing.npz"], ["missing.npz", "exist"]),
     ("replay-folder-as-file", ["replay", "{tmp}"], ["folder"]),
@@ -99,21 +110,8 @@ MISTAKES = [
 #: stricter expectations that depend on the other sub-commands' own argument checks
 PENDING = [
     pytest.param(
-        ["walk", "--steps", "-3", "--out", "{tmp}/w"],
-        ["--steps"],
-        marks=pytest.mark.xfail(
-            strict=False, reason="walk: the message names WalkScenario's n_steps, not --steps"
-        ),
-        id="walk-negative-steps-names-the-option",
-    ),
-    pytest.param(
-        ["walk", "--out", "/proc/x", "--duration", "1"],
-        ["--out"],
-        marks=pytest.mark.xfail(
-            strict=False,
-            reason="walk: --out is not checked before the set-up (the OSError of mkdir names "
-            "the path only)",
-        ),
+        ["walk", "--out", "/proc/x", "--plant.duration", "1"],
+        ["--out", "/proc/x"],
         id="walk-out-names-the-option",
     ),
     pytest.param(
@@ -130,7 +128,10 @@ PENDING = [
 
 
 def _expand(args: list[str], tmp: Path) -> list[str]:
-    values = {"tmp": str(tmp), "not_a_zip": "", "not_a_motion": ""}
+    values = {"tmp": str(tmp), "not_a_zip": "", "not_a_motion": "", "bad_spec": ""}
+    if any("{bad_spec}" in a for a in args):
+        (tmp / "bad.toml").write_text('[adaptation]\nreference = "relatve"\n')
+        values["bad_spec"] = str(tmp / "bad.toml")
     if any("{not_a_zip}" in a for a in args):
         values["not_a_zip"] = _not_a_zip(tmp)
     if any("{not_a_motion}" in a for a in args):

@@ -113,7 +113,7 @@ def test_feed_forward_removes_the_servo_deflection_of_a_standing_robot():
 
     errs = {}
     for on in (False, True):
-        ctx = cw.build(cw.DEFAULT.replace(push="none"))
+        ctx = cw.build(cw.DEFAULT.with_values({"push.kind": "none"}))
         sim, w = ctx.sim, ctx.walker
         qt = w.q[w.jq]
         m = ctx.robot.model
@@ -141,7 +141,7 @@ def test_feed_forward_removes_the_servo_deflection_of_a_standing_robot():
 def test_simulator_torque_input_is_validated():
     from robust_mpc.problems import coman_walk as cw
 
-    ctx = cw.build(cw.DEFAULT.replace(push="none"))
+    ctx = cw.build(cw.DEFAULT.with_values({"push.kind": "none"}))
     n = len(ctx.physics.joint_names)
     with pytest.raises(ProblemDefinitionError, match="torque"):
         ctx.sim.set_targets(np.zeros(n), None, torque=np.zeros(n - 1))

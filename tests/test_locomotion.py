@@ -80,12 +80,14 @@ def test_short_physics_episode_stands_and_walks_two_steps():
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
-    sc = cw.WalkScenario(n_steps=2, push="none", controller="preview", duration=2.0)
+    sc = cw.DEFAULT.with_values(
+        {"gait.n_steps": 2, "push.kind": "none", "generator.kind": "preview", "plant.duration": 2.0}
+    )
     log, ctx, wall = cw.run(sc)
     m = cw.metrics(log, ctx, wall)
     assert not log.fallen, m["fall_reason"]
     assert m["steps_walked"] >= 2
-    assert m["pelvis_height_min"] > cw.PELVIS_HEIGHT_THRESHOLD
+    assert m["pelvis_height_min"] > sc.plant.fall_height
     assert np.nanmax(log.base_tilt) < np.radians(10)
     assert log.com[-1, 0] > 0.2  # it moved forward
 
@@ -100,13 +102,15 @@ def test_walker_adapts_the_step_after_a_push_in_its_direction():
 
     moves = []
     for imp in (4.0, 6.0):
-        sc = cw.WalkScenario(
-            n_steps=5,
-            controller="preview",
-            push="impulse",
-            push_time=2.5,
-            push_impulse=imp,
-            duration=3.0,
+        sc = cw.DEFAULT.with_values(
+            {
+                "gait.n_steps": 5,
+                "generator.kind": "preview",
+                "push.kind": "impulse",
+                "push.time": 2.5,
+                "push.impulse": imp,
+                "plant.duration": 3.0,
+            }
         )
         log, ctx, wall = cw.run(sc)
         d = np.diff(log.footsteps[:, 0]) - np.diff(log.footsteps_nominal[:, 0])
@@ -192,7 +196,7 @@ def test_paper_push_returns_to_the_nominal_gait_and_falls_without_adaptation():
     after = L[k + 3 : k + 6]
     assert abs(after.mean() - 0.25) < 0.02
     assert np.all(np.abs(after - 0.25) < 0.03)
-    log2, _, _ = cw.run(cw.DEFAULT.replace(adaptation=False))
+    log2, _, _ = cw.run(cw.DEFAULT.with_values({"adaptation.enabled": False}))
     assert log2.fallen
 
 
@@ -247,11 +251,11 @@ def test_walk_without_push_keeps_the_cop_in_the_support_polygon():
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
-    log, ctx, wall = cw.run(cw.DEFAULT.replace(push="none"))
+    log, ctx, wall = cw.run(cw.DEFAULT.with_values({"push.kind": "none"}))
     m = cw.metrics(log, ctx, wall)
     assert not log.fallen, m["fall_reason"]
     assert m["steps_walked"] >= 16
-    assert m["pelvis_height_min"] > cw.PELVIS_HEIGHT_THRESHOLD
+    assert m["pelvis_height_min"] > cw.DEFAULT.plant.fall_height
     assert m["cop_samples"] > 2000
     assert m["cop_outside_support_polygon_not_transient"] <= 0.01 * m["cop_samples"]
     assert m["stance_sole_tilt_max_deg"] < 3.0
@@ -264,19 +268,20 @@ def test_walk_without_push_keeps_the_cop_in_the_support_polygon():
 @pytest.mark.parametrize(
     "changes, match",
     [
-        ({"sole_correction": 1.5}, "sole_correction"),
-        ({"sole_correction": -0.1}, "sole_correction"),
-        ({"controller": "pid"}, "controller"),
-        ({"push": "kick"}, "push"),
-        ({"physics_dt": 0.002}, "physics_dt"),
+        ({"ik.sole_correction": 1.5}, "ik.sole_correction"),
+        ({"ik.sole_correction": -0.1}, "ik.sole_correction"),
+        ({"generator.kind": "pid"}, "generator.kind"),
+        ({"push.kind": "kick"}, "push.kind"),
+        ({"plant.physics_dt": 0.002}, "plant.physics_dt"),
+        ({"generator.zmp_bounds": "reference"}, "zmp_bounds"),
     ],
 )
-def test_walk_scenario_rejects_bad_options_by_name(changes, match):
+def test_walk_spec_rejects_bad_options_by_name(changes, match):
     from robust_mpc.exceptions import ProblemDefinitionError
     from robust_mpc.problems import coman_walk as cw
 
     with pytest.raises(ProblemDefinitionError, match=match):
-        cw.WalkScenario(**changes)
+        cw._make_generator(cw.DEFAULT.with_values(changes))
 
 
 @pytest.mark.physics
@@ -286,7 +291,11 @@ def test_walker_rejects_a_bad_sole_correction():
     from robust_mpc.locomotion import Walker
     from robust_mpc.problems import coman_walk as cw
 
-    ctx = cw.build(cw.WalkScenario(n_steps=2, push="none", controller="preview"))
+    ctx = cw.build(
+        cw.DEFAULT.with_values(
+            {"gait.n_steps": 2, "push.kind": "none", "generator.kind": "preview"}
+        )
+    )
     w = ctx.walker
     kw = dict(joint_q_index=w.jq, q0=w.q, com_height=w.com_height)
     for bad, match in ((2.0, "sole_correction must be"), (float("nan"), "sole_correction must be")):
@@ -308,7 +317,9 @@ def test_sole_correction_lands_the_feet_where_the_plan_puts_them():
 
     out = {}
     for gain in (0.0, 1.0):
-        sc = cw.WalkScenario(n_steps=4, push="none", sole_correction=gain)
+        sc = cw.DEFAULT.with_values(
+            {"gait.n_steps": 4, "push.kind": "none", "ik.sole_correction": gain}
+        )
         log, ctx, wall = cw.run(sc)
         m = cw.metrics(log, ctx, wall)
         assert not log.fallen, m["fall_reason"]
@@ -351,7 +362,9 @@ def test_the_walker_uses_only_the_walking_simulator_interface():
     from robust_mpc.locomotion import ProjectilePush
     from robust_mpc.problems import coman_walk as cw
 
-    sc = cw.WalkScenario(n_steps=2, controller="preview", duration=1.6, push="projectile")
+    sc = cw.DEFAULT.with_values(
+        {"gait.n_steps": 2, "generator.kind": "preview", "plant.duration": 1.6}
+    )
     logs = []
     for proxy in (False, True):
         ctx = cw.build(sc)
@@ -359,7 +372,7 @@ def test_the_walker_uses_only_the_walking_simulator_interface():
         w.pushes = (ProjectilePush(t_hit=1.2, height=ctx.push_height, speed=3.0),)
         if proxy:
             w.sim = _OnlyTheInterface(ctx.sim)
-        logs.append(w.run(sc.duration))
+        logs.append(w.run(sc.plant.duration))
     assert {"measure", "set_targets", "advance", "body_pose", "launch_projectile_at"} <= (
         w.sim.used
     )
@@ -370,7 +383,14 @@ def test_the_walker_uses_only_the_walking_simulator_interface():
 
 def test_stage_errors_of_the_walker_options():
     from robust_mpc.exceptions import ProblemDefinitionError
-    from robust_mpc.locomotion import AdaptationOptions
+    from robust_mpc.locomotion import ImpulsePush, ProjectilePush
+    from robust_mpc.walking.spec import AdaptationSpec
 
-    with pytest.raises(ProblemDefinitionError, match="one of"):
-        AdaptationOptions(reference="nominall")
+    with pytest.raises(ProblemDefinitionError, match="one of.*did you mean 'nominal'"):
+        AdaptationSpec(reference="nominall")
+    with pytest.raises(ProblemDefinitionError, match="ProjectilePush.speed"):
+        ProjectilePush(t_hit=1.0, height=0.6, speed=-3.0)
+    with pytest.raises(ProblemDefinitionError, match="ProjectilePush.direction"):
+        ProjectilePush(t_hit=1.0, height=0.6, direction=(0.0, 0.0))
+    with pytest.raises(ProblemDefinitionError, match="ImpulsePush.impulse"):
+        ImpulsePush(t=1.0, impulse=(1.0, float("nan"), 0.0))

@@ -11,20 +11,19 @@ import pytest
 
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.locomotion import stages as st
-from robust_mpc.locomotion.options import (
-    AdaptationOptions,
-    AnkleCompliance,
-    FeedbackOptions,
-    ImpulsePush,
-    ProjectilePush,
-)
+from robust_mpc.locomotion.options import ImpulsePush, ProjectilePush
 from robust_mpc.locomotion.swing import SwingReplanner
 from robust_mpc.walking.gait import walking_plan
-from robust_mpc.walking.step_adaptation import StepLimits
+from robust_mpc.walking.spec import AdaptationSpec, AnkleSpec, FeedbackSpec
 
 ZC = 0.5
 OMEGA = math.sqrt(9.81 / ZC)
-WIDE = StepLimits(max_step_length=2.0, min_step_length=-2.0, min_step_width=0.0, max_step_width=2)
+WIDE = {
+    "max_step_length": 2.0,
+    "min_step_length": -2.0,
+    "min_step_width": 0.0,
+    "max_step_width": 2.0,
+}
 
 
 @pytest.fixture(scope="module")
@@ -43,12 +42,12 @@ def test_feedback_with_gain_one_resets_the_state_to_the_measurement_and_zero_kee
     rng = np.random.default_rng(0)
     X = rng.normal(size=(2, 3))
     com, vel = rng.normal(size=3), rng.normal(size=2)
-    Y = st.feedback(X, com, vel, FeedbackOptions(position_gain=1.0, velocity_gain=1.0))
+    Y = st.feedback(X, com, vel, FeedbackSpec(position_gain=1.0, velocity_gain=1.0))
     np.testing.assert_allclose(Y[:, 0], com[:2], atol=1e-15)
     np.testing.assert_allclose(Y[:, 1], vel, atol=1e-15)
     np.testing.assert_array_equal(Y[:, 2], X[:, 2])
-    np.testing.assert_array_equal(st.feedback(X, com, vel, FeedbackOptions()), X)
-    half = st.feedback(X, com, vel, FeedbackOptions(position_gain=0.5))
+    np.testing.assert_array_equal(st.feedback(X, com, vel, FeedbackSpec()), X)
+    half = st.feedback(X, com, vel, FeedbackSpec(position_gain=0.5))
     np.testing.assert_allclose(half[:, 0], 0.5 * (X[:, 0] + com[:2]), atol=1e-15)
 
 
@@ -95,7 +94,7 @@ def test_a_forward_dcm_error_moves_the_next_footstep_forward_by_exp_omega_t(plan
     j = 3
     ph = _swing_of(plan, j)
     T = 0.3
-    opts = AdaptationOptions(deadband=0.01, max_rate=1.0, limits=WIDE)
+    opts = AdaptationSpec(deadband=0.01, max_rate=1.0, **WIDE)
     err = np.array([0.02, 0.0])
     fs = plan.footstep_array
     new = st.adapt_step(
@@ -118,29 +117,29 @@ def test_step_adaptation_respects_dead_band_limits_rate_and_freeze_time(plan):
     small = np.array([0.001, 0.0])  # exp(omega T) * 1 mm < 1 cm dead band
     assert (
         st.adapt_step(
-            plan, plan, j, small, time_left=0.3, options=AdaptationOptions(max_rate=1.0), **kw
+            plan, plan, j, small, time_left=0.3, options=AdaptationSpec(max_rate=1.0), **kw
         )
         is plan
     )
     big = np.array([0.5, 0.0])
-    lim = AdaptationOptions(max_rate=1.0)  # max step length 0.40 in the stance frame
+    lim = AdaptationSpec(max_rate=1.0)  # max step length 0.40 in the stance frame
     new = st.adapt_step(plan, plan, j, big, time_left=0.3, options=lim, **kw)
     assert new.footsteps[j].x - new.footsteps[j - 1].x == pytest.approx(0.40, abs=1e-12)
-    rate = AdaptationOptions(max_rate=0.01, limits=WIDE)
+    rate = AdaptationSpec(max_rate=0.01, **WIDE)
     new = st.adapt_step(plan, plan, j, big, time_left=0.3, options=rate, **kw)
     assert new.footsteps[j].x - fs[j, 0] == pytest.approx(0.01, abs=1e-12)
-    frozen = AdaptationOptions(max_rate=1.0, freeze_time=0.12)
+    frozen = AdaptationSpec(max_rate=1.0, freeze_time=0.12)
     assert st.adapt_step(plan, plan, j, big, time_left=0.1, options=frozen, **kw) is plan
-    off = AdaptationOptions(enabled=False)
+    off = AdaptationSpec(enabled=False)
     assert st.adapt_step(plan, plan, j, big, time_left=0.3, options=off, **kw) is plan
-    lat = AdaptationOptions(max_rate=1.0, lateral=False, limits=WIDE)
+    lat = AdaptationSpec(max_rate=1.0, lateral=False, **WIDE)
     new = st.adapt_step(plan, plan, j, np.array([0.0, 0.5]), time_left=0.3, options=lat, **kw)
     assert new is plan  # the lateral part is dropped: nothing left to move
 
 
 def test_a_misspelled_adaptation_reference_raises_naming_the_choices():
     with pytest.raises(ProblemDefinitionError, match="relative"):
-        AdaptationOptions(reference="relativ")
+        AdaptationSpec(reference="relativ")
     with pytest.raises(ProblemDefinitionError, match="'model'"):
         st.dcm_error(
             "world",
@@ -215,7 +214,7 @@ def test_adapt_stage_commits_the_plan_at_swing_start_and_records_the_touchdown(p
         xi_nominal=np.zeros(2),
         stance_sole=(np.array(stance.pose[:2]), float(stance.yaw)),
         footsteps_nominal=plan.footstep_array,
-        options=AdaptationOptions(),
+        options=AdaptationSpec(),
         omega=OMEGA,
         zc=ZC,
     )
@@ -307,7 +306,7 @@ def _meas(cop, forces=(300.0, 0.0)):
 def test_the_ankle_stage_lifts_the_toe_when_the_cop_is_ahead_of_the_model_zmp():
     from robust_mpc.locomotion.ik import foot_pose
 
-    opts = AnkleCompliance(gain=5.0, leak=0.3, max_angle=0.1, margin=0.02)
+    opts = AnkleSpec(gain=5.0, leak=0.3, max_angle=0.1, margin=0.02)
     box = (-0.07, 0.13, -0.05, 0.05)
     kw = dict(zmp_model=np.array([0.0, 0.07]), stance_pose=(0.0, 0.07, 0.0), sole_box=box)
     kw.update(options=opts, Ts=0.005)

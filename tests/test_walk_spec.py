@@ -33,7 +33,7 @@ def _non_default(f: ws.SpecField):
     lo = f.info.low if f.info.low is not None else -10.0
     hi = f.info.high if f.info.high is not None else 10.0
     base = f.default if f.default is not None else 0.5 * (lo + hi)
-    cand = base + 0.1 * (hi - base) if base < hi else base - 0.1 * (base - lo)
+    cand = base + 0.05 * (hi - base) if base < hi else base - 0.05 * (base - lo)
     if f.kind == "int":
         cand = int(round(cand))
         if cand == f.default:

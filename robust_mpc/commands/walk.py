@@ -4,95 +4,47 @@ from __future__ import annotations
 
 import argparse
 
+from ..exceptions import ProblemDefinitionError
+
 HELP = "COMAN walks in MuJoCo physics (online step adaptation, push recovery, Fig. 13)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ..walking import spec
+
     parser.add_argument(
         "--out",
         default="walk-out",
         metavar="DIR",
         help="output folder (metrics.json, fig13.png, plots, replay.html)",
     )
-    parser.add_argument("--robot", default="coman", help="robot (only coman has physics)")
-    parser.add_argument("--steps", type=int, default=16, help="advancing steps of the plan")
-    parser.add_argument("--step-length", type=float, default=0.25, help="[m]")
-    parser.add_argument("--step-cycle", type=float, default=0.6, help="[s]")
-    parser.add_argument("--step-width", type=float, default=None, help="[m] (default: hips)")
     parser.add_argument(
-        "--controller",
-        default="robust-epsac",
-        choices=("robust-epsac", "epsac", "preview"),
-        help="gait generator",
-    )
-    parser.add_argument(
-        "--epsac-base",
-        default="preview",
-        choices=("preview", "shifted", "hold"),
-        help="EPSAC base input sequence",
-    )
-    parser.add_argument("--no-adaptation", action="store_true", help="fixed footsteps")
-    parser.add_argument(
-        "--no-torque-feedforward",
-        action="store_true",
-        help="servos without the inverse-dynamics torque feed-forward",
-    )
-    parser.add_argument(
-        "--no-sole-correction",
-        action="store_true",
-        help="no compensation of the IK's horizontal sole residual",
-    )
-    parser.add_argument("--push", default="projectile", choices=("projectile", "impulse", "none"))
-    parser.add_argument("--push-time", type=float, default=5.5, help="arrival time [s]")
-    parser.add_argument(
-        "--push-height",
-        type=float,
+        "--spec",
+        metavar="FILE",
         default=None,
-        help="height of the hit [m] (default: middle of the torso)",
+        help="a walk spec TOML file ([gait], [generator], ... tables) under the flags below",
     )
-    parser.add_argument("--push-speed", type=float, default=11.0, help="projectile [m/s]")
-    parser.add_argument("--push-mass", type=float, default=0.5, help="projectile [kg]")
-    parser.add_argument("--push-impulse", type=float, default=5.5, help="impulse mode [N s]")
     parser.add_argument(
-        "--push-direction",
-        type=float,
-        nargs=2,
-        default=(1.0, 0.0),
-        metavar=("DX", "DY"),
-        help="horizontal push direction (+x: from behind)",
+        "--print-spec",
+        action="store_true",
+        help="print the walk spec of the given file and flags as TOML and exit",
     )
-    parser.add_argument("--duration", type=float, default=None, help="[s] (default: the plan)")
     parser.add_argument("--no-html", action="store_true", help="skip replay.html")
     parser.add_argument(
         "--view",
         action="store_true",
         help="watch live in Meshcat (streams the physics while it runs)",
     )
+    spec.add_arguments(parser)
 
 
-def scenario_from_args(args: argparse.Namespace):
-    from ..problems.coman_walk import WalkScenario
+def spec_from_args(args: argparse.Namespace):
+    """The :class:`~robust_mpc.walking.spec.WalkSpec` of ``--spec FILE`` and the
+    ``--section.key`` flags (validated: a mistake raises a named error)."""
+    from ..walking.spec import WalkSpec, from_arguments
 
-    return WalkScenario(
-        robot=args.robot,
-        n_steps=args.steps,
-        step_length=args.step_length,
-        step_cycle=args.step_cycle,
-        step_width=args.step_width,
-        controller=args.controller,
-        epsac_base=args.epsac_base,
-        adaptation=not args.no_adaptation,
-        push=args.push,
-        torque_feedforward=not args.no_torque_feedforward,
-        sole_correction=0.0 if args.no_sole_correction else 1.0,
-        push_time=args.push_time,
-        push_height=args.push_height,
-        push_speed=args.push_speed,
-        push_mass=args.push_mass,
-        push_impulse=args.push_impulse,
-        push_direction=tuple(args.push_direction),
-        duration=args.duration,
-    )
+    base = WalkSpec.from_toml(args.spec) if args.spec else WalkSpec()
+    return from_arguments(args, base)
 
 
 def motion_from_log(log, ctx):
@@ -140,21 +92,28 @@ def motion_from_log(log, ctx):
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
     from ..problems import coman_walk
+    from . import check_output_dir
 
-    sc = scenario_from_args(args)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    sc = spec_from_args(args)
+    if args.print_spec:
+        print(sc.to_toml(), end="")
+        return 0
+    out = check_output_dir(args.out, option="--out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        msg = f"--out: cannot create folder {str(out)!r} ({e.strerror})"
+        raise ProblemDefinitionError(msg) from None
     ctx = coman_walk.build(sc)
-    duration = ctx.plan.duration if sc.duration is None else sc.duration
+    duration = ctx.plan.duration if sc.plant.duration is None else sc.plant.duration
     bar, progress = _progress_bar(duration)
-    on_tick = _live_viewer(ctx, sc.Ts) if args.view else None
+    on_tick = _live_viewer(ctx, sc.generator.Ts) if args.view else None
     import time as _t
 
     t0 = _t.perf_counter()
-    log = ctx.walker.run(sc.duration, progress=progress, on_tick=on_tick)
+    log = ctx.walker.run(sc.plant.duration, progress=progress, on_tick=on_tick)
     wall = _t.perf_counter() - t0
     bar.close()
     m = coman_walk.metrics(log, ctx, wall)

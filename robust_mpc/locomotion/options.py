@@ -1,118 +1,20 @@
-"""Options of the walker: step adaptation, COM feedback, ankle compliance, pushes.
+"""The pushes a walk schedules: a projectile thrown at a body, or an applied impulse.
 
-Frozen dataclasses, validated at construction (:class:`AdaptationOptions.reference` names
-one of :data:`ADAPTATION_REFERENCES`).
+The walker's other options are sections of the walk spec
+(:class:`~robust_mpc.walking.spec.AdaptationSpec`, :class:`~robust_mpc.walking.spec.FeedbackSpec`,
+:class:`~robust_mpc.walking.spec.AnkleSpec`); :class:`~robust_mpc.walking.spec.PushSpec` is the
+push as configured, the classes here are the events it becomes once the target height and
+direction are resolved on the robot.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass
 
 from ..exceptions import ProblemDefinitionError
-from ..walking.step_adaptation import StepLimits
 
-__all__ = [
-    "ADAPTATION_REFERENCES",
-    "AdaptationOptions",
-    "FeedbackOptions",
-    "AnkleCompliance",
-    "ProjectilePush",
-    "ImpulsePush",
-]
-
-#: the DCMs the measured DCM can be compared with (:class:`AdaptationOptions.reference`)
-ADAPTATION_REFERENCES = ("relative", "model", "nominal")
-
-
-@dataclass(frozen=True)
-class AdaptationOptions:
-    """Step adaptation (the DCM law of :func:`robust_mpc.locomotion.stages.adapt_step`).
-
-    Parameters
-    ----------
-    enabled : bool
-    lateral : bool, also adapt the step width (y)
-    deadband : float, soft dead band on the footstep change per axis [m]
-    freeze_time : float, no change in the last part of the swing [s]
-    limits : StepLimits, in the stance frame
-    max_rate : float, largest change of the target per tick [m] (keeps the swing smooth)
-    reference : {"relative", "model", "nominal"}, the DCM the measured one is compared
-        with: ``"relative"`` the generator's model DCM relative to the planned stance foot
-        against the measured DCM relative to the measured stance sole (the default: only
-        what the servos control enters); ``"model"`` the model DCM in the world; or the
-        nominal gait's DCM relative to the measured stance foot
-    shift_following : bool, translate the later footsteps with the adapted one
-    baseline : bool, subtract the learned periodic DCM-error baseline
-    baseline_rate : float, update rate per step of the learned periodic DCM-error
-        baseline (the first swing of each foot only learns)
-    error_deadband : float, soft dead band on the DCM error itself, per axis, before the
-        ``exp(omega T)`` amplification [m] (keeps the residual of the undisturbed gait
-        from moving the steps)
-    """
-
-    enabled: bool = True
-    lateral: bool = True
-    deadband: float = 0.01
-    freeze_time: float = 0.12
-    limits: StepLimits = field(
-        default_factory=lambda: StepLimits(
-            max_step_length=0.40, min_step_length=-0.15, min_step_width=0.12, max_step_width=0.30
-        )
-    )
-    max_rate: float = 0.01
-    baseline: bool = False
-    baseline_rate: float = 0.3
-    error_deadband: float = 0.01
-    reference: str = "relative"
-    shift_following: bool = True
-
-    def __post_init__(self) -> None:
-        if self.reference not in ADAPTATION_REFERENCES:
-            raise ProblemDefinitionError(
-                f"adaptation reference must be one of {ADAPTATION_REFERENCES} "
-                f"(got {self.reference!r})"
-            )
-
-
-@dataclass(frozen=True)
-class FeedbackOptions:
-    """Measured-COM feedback into the cart-table state, per tick.
-
-    ``X[0] += position_gain (x_measured - X[0])``, ``X[1] += velocity_gain (v_measured - X[1])``
-    (x and y). 0 runs the generator open loop; 1 resets the state to the measurement
-    (realigned model).
-    """
-
-    position_gain: float = 0.0
-    velocity_gain: float = 0.0
-    velocity_filter: float = 0.03  # time constant of the measured-velocity low-pass [s]
-
-
-@dataclass(frozen=True)
-class AnkleCompliance:
-    """Foot damping control of the stance ankle (a CoP stabiliser for position servos).
-
-    In single support the stance sole's target orientation is rotated by ``(roll, pitch)``
-    with ``pitch_dot = -gain e_x - pitch / leak``, ``roll_dot = gain e_y - roll / leak``,
-    ``e`` the measured CoP minus the model ZMP clipped to the sole (shrunk by ``margin``),
-    in the foot frame: a CoP too far forward lifts the toe, too far out lifts the outer
-    edge, which moves the CoP back (the servo's ankle torque changes by ``kp`` times the
-    rotation). Otherwise (double support, swing) the rotations leak back to zero.
-
-    Parameters
-    ----------
-    enabled : bool
-    gain : [rad/s per m]
-    leak : [s]
-    max_angle : [rad]
-    margin : [m]
-    """
-
-    enabled: bool = True
-    gain: float = 5.0
-    leak: float = 0.3
-    max_angle: float = 0.1
-    margin: float = 0.02
+__all__ = ["ImpulsePush", "ProjectilePush"]
 
 
 @dataclass(frozen=True)
@@ -136,6 +38,13 @@ class ProjectilePush:
     body: str = "DWYTorso"
     flight_time: float = 0.05
 
+    def __post_init__(self) -> None:
+        _finite("ProjectilePush.t_hit", self.t_hit, low=0.0)
+        _finite("ProjectilePush.height", self.height, low=0.0, strict=True)
+        _finite("ProjectilePush.speed", self.speed, low=0.0, strict=True)
+        _finite("ProjectilePush.flight_time", self.flight_time, low=0.0, strict=True)
+        _direction("ProjectilePush.direction", self.direction, 2)
+
 
 @dataclass(frozen=True)
 class ImpulsePush:
@@ -148,3 +57,28 @@ class ImpulsePush:
     impulse: tuple[float, float, float]
     body: str = "DWYTorso"
     duration: float = 0.01
+
+    def __post_init__(self) -> None:
+        _finite("ImpulsePush.t", self.t, low=0.0)
+        _finite("ImpulsePush.duration", self.duration, low=0.0, strict=True)
+        _direction("ImpulsePush.impulse", self.impulse, 3, nonzero=False)
+
+
+def _finite(name: str, value: float, *, low: float, strict: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and math.isfinite(value)
+    if not ok or value < low or (strict and value == low):
+        rel = ">" if strict else ">="
+        raise ProblemDefinitionError(
+            f"{name} must be a finite number {rel} {low:g} (got {value!r})"
+        )
+
+
+def _direction(name: str, value: tuple[float, ...], n: int, *, nonzero: bool = True) -> None:
+    try:
+        vals = [float(v) for v in value]
+    except (TypeError, ValueError):
+        vals = []
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise ProblemDefinitionError(f"{name} must be {n} finite numbers (got {value!r})")
+    if nonzero and math.hypot(*vals) == 0.0:
+        raise ProblemDefinitionError(f"{name} must not be the zero vector (got {value!r})")

@@ -25,17 +25,16 @@ result is clipped in the stance frame by
 ``max_rate`` per tick. The following footsteps are translated with the adapted one
 (``shift_following``), so the step after it has the nominal length again.
 
-The DCM error compared (:data:`~.options.ADAPTATION_REFERENCES`): ``"relative"`` (default)
-the measured DCM relative to the measured stance sole, rotated by the planned minus the
-measured sole yaw, minus the model DCM relative to the planned stance foot (the model
-velocity through the same low-pass as the measurement): the servos only see joint angles,
-so a world offset of the real feet from the plan is no dynamic error; ``"model"`` the
-measured minus the model DCM in the world; ``"nominal"`` the measured DCM relative to the
-measured stance sole minus the nominal gait's DCM relative to the nominal stance foot. A
-soft dead band on the DCM error itself (``error_deadband``, before the ``exp(omega T)``
-amplification) keeps the undisturbed gait nominal; the learned periodic baseline
-(:class:`DcmBaseline`, ``baseline=True``) is off by default.
-"""
+The DCM error compared (:data:`~robust_mpc.walking.spec.ADAPTATION_REFERENCES`):
+``"relative"`` (default) the measured DCM relative to the measured stance sole, rotated by
+the planned minus the measured sole yaw, minus the model DCM relative to the planned stance
+foot (the model velocity through the same low-pass as the measurement): the servos only see
+joint angles, so a world offset of the real feet from the plan is no dynamic error;
+``"model"`` the measured minus the model DCM in the world; ``"nominal"`` the measured DCM
+relative to the measured stance sole minus the nominal gait's DCM relative to the nominal
+stance foot. A soft dead band on the DCM error itself (``error_deadband``, before the
+``exp(omega T)`` amplification) keeps the undisturbed gait nominal; the learned periodic
+baseline (:class:`DcmBaseline`, ``baseline=True``) is off by default. """
 
 from __future__ import annotations
 
@@ -48,13 +47,10 @@ import numpy as np
 
 from ..exceptions import ProblemDefinitionError
 from ..walking.gait import GaitPlan, Phase
+from ..walking.spec import ADAPTATION_REFERENCES, AdaptationSpec, AnkleSpec, FeedbackSpec
 from ..walking.step_adaptation import adapt_next_footstep
 from .ik import SoleCorrection
 from .options import (
-    ADAPTATION_REFERENCES,
-    AdaptationOptions,
-    AnkleCompliance,
-    FeedbackOptions,
     ImpulsePush,
     ProjectilePush,
 )
@@ -237,7 +233,7 @@ def fall_reason(meas: Any, *, fall_height: float, fall_tilt: float) -> str:
 
 
 def feedback(
-    X: np.ndarray, com: np.ndarray, velocity: np.ndarray, options: FeedbackOptions
+    X: np.ndarray, com: np.ndarray, velocity: np.ndarray, options: FeedbackSpec
 ) -> np.ndarray:
     """The cart-table state (2, 3) pulled towards the measured COM position ``com[:2]`` and
     (filtered) velocity (2,) by the gains of ``options`` (1: reset to the measurement)."""
@@ -304,7 +300,7 @@ def adapt_step(
     omega: float,
     zc: float,
     footsteps_nominal: np.ndarray,
-    options: AdaptationOptions,
+    options: AdaptationSpec,
 ) -> GaitPlan:
     """The DCM law on footstep ``j`` (in swing): ``plan`` with footstep ``j`` moved towards
     the committed stance foot plus the nominal step plus ``exp(omega T) error`` (soft dead
@@ -355,7 +351,7 @@ def adapt(
     xi_nominal: np.ndarray,
     stance_sole: tuple[np.ndarray, float] | None,
     footsteps_nominal: np.ndarray,
-    options: AdaptationOptions,
+    options: AdaptationSpec,
     omega: float,
     zc: float,
 ) -> np.ndarray:
@@ -473,10 +469,10 @@ def ankle(
     zmp_model: np.ndarray,
     stance_pose: tuple[float, float, float],
     sole_box: tuple[float, float, float, float],
-    options: AnkleCompliance,
+    options: AnkleSpec,
     Ts: float,
 ) -> np.ndarray:
-    """Ankle compliance (:class:`~.options.AnkleCompliance`): the new rotations (2, [roll,
+    """Ankle compliance (:class:`~.options.AnkleSpec`): the new rotations (2, [roll,
     pitch]) [rad] from the measured CoP against the model ZMP (2,) in the frame of the
     loaded ``stance`` foot at ``stance_pose`` (planned ``(x, y, yaw)``), the model ZMP
     clipped to the sole's ``local_box`` shrunk by the margin; the other foot leaks back."""

@@ -25,12 +25,10 @@ from ..exceptions import ProblemDefinitionError
 from ..walking.cart_table import GRAVITY
 from ..walking.gait import GaitPlan, Phase
 from ..walking.generator import CartTableGenerator, nominal_com_trajectory
+from ..walking.spec import AdaptationSpec, AnkleSpec, FeedbackSpec
 from . import stages as st
 from .ik import SoleCorrection, sole_targets, solve_ik
 from .options import (
-    AdaptationOptions,
-    AnkleCompliance,
-    FeedbackOptions,
     ImpulsePush,
     ProjectilePush,
 )
@@ -81,15 +79,15 @@ class Walker:
         joint_q_index: Sequence[int],
         q0: Any,
         com_height: float,
-        feedback: FeedbackOptions | None = None,
-        adaptation: AdaptationOptions | None = None,
+        feedback: FeedbackSpec | None = None,
+        adaptation: AdaptationSpec | None = None,
         pushes: Sequence[ProjectilePush | ImpulsePush] = (),
         fall_height: float = 0.3,
         fall_tilt: float = 0.8,
         foot_bodies: tuple[str, str] = ("LFoot", "RFoot"),
         sole_bodies: tuple[str, str] | None = None,
         ik_iterations: int = 2,
-        ankle: AnkleCompliance | None = None,
+        ankle: AnkleSpec | None = None,
         fast_ik: bool = True,
         torque_feedforward: Any = None,
         sole_correction: float = 1.0,
@@ -109,7 +107,7 @@ class Walker:
         self.sole_correction_limit = sole_correction_limit
         self.fast_ik = bool(fast_ik)
         self.torque_ff = torque_feedforward
-        self.ankle = ankle or AnkleCompliance()
+        self.ankle = ankle or AnkleSpec()
         self.sim = simulator
         self.ik = ik
         self.plan0 = plan
@@ -119,8 +117,8 @@ class Walker:
         self.jq = np.asarray(joint_q_index, dtype=int)
         self.q = np.asarray(q0, dtype=float).copy()
         self.com_height = float(com_height)
-        self.feedback = feedback or FeedbackOptions()
-        self.adaptation = adaptation or AdaptationOptions()
+        self.feedback = feedback or FeedbackSpec()
+        self.adaptation = adaptation or AdaptationSpec()
         self.pushes = tuple(pushes)
         self.fall_height = float(fall_height)
         self.fall_tilt = float(fall_tilt)

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 from ..exceptions import ProblemDefinitionError
+from .step_adaptation import StepLimits
 
 if sys.version_info >= (3, 11):
     import tomllib as _toml
@@ -44,6 +45,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as _toml
 
 __all__ = [
+    "ADAPTATION_REFERENCES",
     "AdaptationSpec",
     "AnkleSpec",
     "FeedbackSpec",
@@ -66,6 +68,9 @@ __all__ = [
 ]
 
 S = TypeVar("S", bound="Spec")
+
+#: the DCMs the measured DCM is compared with (:attr:`AdaptationSpec.reference`)
+ADAPTATION_REFERENCES = ("relative", "model", "nominal")
 
 
 def did_you_mean(value: str, allowed: Sequence[str]) -> str:
@@ -363,7 +368,7 @@ class AdaptationSpec(Spec):
         "the DCM the measured one is compared with: the "
         "model DCM relative to the planned stance foot, the model DCM in "
         "the world, or the nominal gait's",
-        choices=("relative", "model", "nominal"),
+        choices=ADAPTATION_REFERENCES,
     )
     lateral: bool = option(True, "also adapt the step width")
     deadband: float = option(
@@ -380,7 +385,7 @@ class AdaptationSpec(Spec):
         0.12, "no change in the last part of the swing", unit="s", low=0.0, high=1.0
     )
     max_rate: float = option(
-        0.01, "largest change of the target per tick", unit="m", low=0.0, low_open=True, high=0.1
+        0.01, "largest change of the target per tick", unit="m", low=0.0, low_open=True, high=1.0
     )
     shift_following: bool = option(True, "translate the later footsteps with the adapted one")
     baseline: bool = option(False, "subtract the learned periodic DCM-error baseline")
@@ -388,16 +393,16 @@ class AdaptationSpec(Spec):
         0.3, "update rate per step of the learned baseline", low=0.0, low_open=True, high=1.0
     )
     max_step_length: float = option(
-        0.40, "largest forward step, stance frame", unit="m", low=-1.0, high=1.0
+        0.40, "largest forward step, stance frame", unit="m", low=-2.0, high=2.0
     )
     min_step_length: float = option(
-        -0.15, "most backward step, stance frame", unit="m", low=-1.0, high=1.0
+        -0.15, "most backward step, stance frame", unit="m", low=-2.0, high=2.0
     )
     min_step_width: float = option(
-        0.12, "smallest lateral distance of the feet", unit="m", low=0.0, high=1.0
+        0.12, "smallest lateral distance of the feet", unit="m", low=0.0, high=2.0
     )
     max_step_width: float = option(
-        0.30, "largest lateral distance of the feet", unit="m", low=0.0, high=1.0
+        0.30, "largest lateral distance of the feet", unit="m", low=0.0, high=2.0
     )
 
     def _check(self) -> None:
@@ -410,6 +415,16 @@ class AdaptationSpec(Spec):
             self.min_step_width <= self.max_step_width,
             "adaptation.min_step_width must be <= adaptation.max_step_width "
             f"(got {self.min_step_width} and {self.max_step_width})",
+        )
+
+    @property
+    def limits(self) -> StepLimits:
+        """The step limits in the stance frame."""
+        return StepLimits(
+            max_step_length=self.max_step_length,
+            min_step_length=self.min_step_length,
+            min_step_width=self.min_step_width,
+            max_step_width=self.max_step_width,
         )
 
 
