@@ -31,27 +31,12 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-import numpy as np
-
-from robust_mpc import Epsac, EpsacMoves, Laguerre, MoveBlocking
 from robust_mpc.exceptions import ProblemDefinitionError
-from robust_mpc.prediction import InputParameterization
-from robust_mpc.robust_epsac import RobustEpsac
+from robust_mpc.walking.cart_table import cart_table_model
 from robust_mpc.walking.gait import GaitPlan, GaitTiming, GaitTrajectory, walking_plan
-from robust_mpc.walking.preview import (
-    PreviewController,
-    PreviewGains,
-    PreviewResult,
-    design_preview_controller,
-    simulate_preview,
-)
-from robust_mpc.walking.zmp_mpc import (
-    WalkingResult,
-    ZmpEpsac,
-    cart_table_model,
-    simulate_walking,
-    walking_metrics,
-)
+from robust_mpc.walking.generator import CartTableGenerator
+from robust_mpc.walking.loop import WalkingResult, simulate, walking_metrics
+from robust_mpc.walking.preview import PreviewGains, design_preview_controller
 
 __all__ = [
     "CONFIGURATIONS",
@@ -59,6 +44,7 @@ __all__ = [
     "CartTableParams",
     "Configuration",
     "build_controller",
+    "build_preview",
     "configuration",
     "gait_plan",
     "model",
@@ -119,7 +105,8 @@ class CartTableParams:
                 raise ProblemDefinitionError(f"{name} must be > 0 (got {val!r})")
         if not (isinstance(self.N2, int) and isinstance(self.Nu, int) and 1 <= self.Nu <= self.N2):
             raise ProblemDefinitionError(
-                f"N2 and Nu must be integers with 1 <= Nu <= N2 (got Nu={self.Nu!r}, N2={self.N2!r})"
+                "N2 and Nu must be integers with 1 <= Nu <= N2 "
+                f"(got Nu={self.Nu!r}, N2={self.N2!r})"
             )
 
     def as_dict(self) -> dict[str, Any]:
@@ -182,7 +169,8 @@ class Configuration:
     name : key in the study's metrics
     controller : ``"epsac"`` or ``"robust"`` (affine eq. 12 map; needs the paper's moves)
     moves : ``"epsac"`` (paper), ``"blocking"`` or ``"laguerre"``
-    base, saturation, zmp_bounds, terminal : as :class:`~robust_mpc.walking.zmp_mpc.ZmpEpsac`
+    base, saturation, zmp_bounds, terminal : as
+        :class:`~robust_mpc.walking.generator.CartTableGenerator`
     alpha : reference filter (0 = the reference itself)
     bound_rows : bound only the first predicted ZMP samples (None: all N2)
     structure : ``"realigned"`` or ``"independent"``
@@ -213,7 +201,8 @@ class Configuration:
             )
         if self.controller == "robust" and self.moves != "epsac":
             raise ProblemDefinitionError(
-                f"controller='robust' (the eq. 12 map) needs moves='epsac' (got moves={self.moves!r})"
+                "controller='robust' (the eq. 12 map) needs moves='epsac' "
+                f"(got moves={self.moves!r})"
             )
 
 
@@ -248,7 +237,9 @@ CONFIGURATIONS: tuple[Configuration, ...] = (
         "paper/epsac/constrained/soft-0.03",
         saturation="eq16",
         zmp_bounds="reference",
-        description="paper EPSAC + eq. (16) + soft +/-0.03 m ZMP bound around the reference in the QP",
+        description=(
+            "paper EPSAC + eq. (16) + soft +/-0.03 m ZMP bound around the reference in the QP"
+        ),
         tags=("paper",),
     ),
     _P(
@@ -309,7 +300,9 @@ CONFIGURATIONS: tuple[Configuration, ...] = (
         zmp_bounds="support",
         bound_rows=100,
         saturation="eq16",
-        description="move blocking + soft support bounds over the first 0.5 s + eq. (16), no feed-forward",
+        description=(
+            "move blocking + soft support bounds over the first 0.5 s + eq. (16), no feed-forward"
+        ),
         tags=("combo", "best"),
     ),
     _P(
@@ -351,14 +344,6 @@ def configuration(name: str) -> Configuration:
     )
 
 
-def _parameterization(cfg: Configuration, params: CartTableParams) -> InputParameterization:
-    if cfg.moves == "blocking":
-        return MoveBlocking.spread(params.Nu, params.N2, growth=params.blocking_growth)
-    if cfg.moves == "laguerre":
-        return Laguerre(params.Nu, params.laguerre_pole)
-    return EpsacMoves(params.Nu)
-
-
 def build_controller(
     cfg: Configuration,
     params: CartTableParams = PARAMS,
@@ -366,8 +351,8 @@ def build_controller(
     solver: str | None = None,
     unconstrained_first: bool = True,
     **epsac_kw: Any,
-) -> ZmpEpsac:
-    """The two-axis controller of a configuration.
+) -> CartTableGenerator:
+    """The two-axis generator of a configuration.
 
     Parameters
     ----------
@@ -377,37 +362,46 @@ def build_controller(
     unconstrained_first : skip the back-end when the unconstrained optimum is feasible (exact)
     **epsac_kw : extra keyword arguments of the two Epsac controllers
     """
-    dcm = cfg.terminal == "dcm"
-    m = model(params, dcm_output=dcm)
-    bounded = cfg.zmp_bounds != "none" or cfg.terminal != "none"
-    kw: dict[str, Any] = {
-        "parameterization": _parameterization(cfg, params),
-        "structure": cfg.structure,
-        "solver": solver or params.solver,
-        "slack_weight": params.slack_weight,
-        "alpha": [cfg.alpha, 0.0] if dcm else cfg.alpha,
-        "on_failure": "fallback",
-        "on_infeasible": "fallback",
-    }
-    if dcm:
-        kw["output_weights"] = [1.0, 1e-9]  # the DCM counts at the terminal rows only
-    if bounded:
-        kw.update(y_min=-np.inf, y_max=np.inf, output_constraints="soft")
-    kw.update(epsac_kw)
-    kw["unconstrained_first"] = unconstrained_first
-    cls: type[Epsac] = RobustEpsac if cfg.controller == "robust" else Epsac
-    ctrls = [cls(m, params.N2, **kw) for _ in range(2)]
-    return ZmpEpsac(
-        ctrls,
-        zc=params.zc_model,
-        g=params.g,
+    return CartTableGenerator(
+        params.zc_model,
+        params.Ts,
+        kind="robust-epsac" if cfg.controller == "robust" else "epsac",
         base=cfg.base,
-        saturation=cfg.saturation,
         zmp_bounds=cfg.zmp_bounds,
+        bound_constraints="soft",
         bound_margin=params.soft_bound,
         bound_rows=cfg.bound_rows,
+        saturation=cfg.saturation,
         terminal=cfg.terminal,
-        preview=preview_gains(params) if cfg.base == "preview" else None,
+        N2=params.N2,
+        Nu=params.Nu,
+        parameterization=cfg.moves,
+        blocking_growth=params.blocking_growth,
+        laguerre_pole=params.laguerre_pole,
+        alpha=cfg.alpha,
+        structure=cfg.structure,
+        solver=solver or params.solver,
+        unconstrained_first=unconstrained_first,
+        slack_weight=params.slack_weight,
+        preview_time=params.preview_time,
+        Qe=params.Qe,
+        R=params.R,
+        g=params.g,
+        epsac_options=epsac_kw,
+    )
+
+
+def build_preview(params: CartTableParams = PARAMS) -> CartTableGenerator:
+    """Kajita's preview control on the model's ``zc`` as a generator (the baseline)."""
+    return CartTableGenerator(
+        params.zc_model,
+        params.Ts,
+        kind="preview",
+        saturation="none",
+        preview_time=params.preview_time,
+        Qe=params.Qe,
+        R=params.R,
+        g=params.g,
     )
 
 
@@ -417,20 +411,21 @@ def run_configuration(
     params: CartTableParams = PARAMS,
     *,
     n_samples: int | None = None,
-    controller: ZmpEpsac | None = None,
+    controller: CartTableGenerator | None = None,
     **build_kw: Any,
-) -> tuple[WalkingResult, dict[str, Any], ZmpEpsac]:
+) -> tuple[WalkingResult, dict[str, Any], CartTableGenerator]:
     """Closed loop of one configuration on the ``"nominal"`` or ``"mismatch"`` plant
     (``controller``: a prebuilt :func:`build_controller` of ``cfg`` to reuse; it is reset).
 
     Returns
     -------
-    (WalkingResult, metrics dict, the controller)
+    (WalkingResult, metrics dict, the generator)
     """
     zc_p = plant_zc(plant, params)
     ctrl = build_controller(cfg, params, **build_kw) if controller is None else controller
     plan = gait_plan(params)
-    res = simulate_walking(ctrl, plan.sample(params.Ts), plant_zc=zc_p, n_samples=n_samples)
+    ref = plan.reference(params.Ts)
+    res = simulate(ctrl, ref, plant_zc=zc_p, n_samples=n_samples)
     met = walking_metrics(res, plan)
     met.update(
         {
@@ -451,7 +446,7 @@ def run_configuration(
             "fallback_steps": res.status_counts.get("failed", 0)
             + res.status_counts.get("infeasible", 0)
             + res.status_counts.get("max_iterations", 0),
-            "completed": res.t.shape[0] == (n_samples or plan.sample(params.Ts).n_samples),
+            "completed": res.t.shape[0] == (n_samples or ref.n_samples),
         }
     )
     return res, met, ctrl
@@ -459,52 +454,26 @@ def run_configuration(
 
 def run_preview(
     plant: str = "nominal", params: CartTableParams = PARAMS, *, n_samples: int | None = None
-) -> tuple[PreviewResult, dict[str, Any]]:
+) -> tuple[WalkingResult, dict[str, Any]]:
     """Kajita's preview control on the same plan and plant (the baseline)."""
     plan = gait_plan(params)
-    ref = plan.sample(params.Ts).zmp_reference
-    if n_samples is not None:
-        ref = ref[:n_samples]
-    gains = preview_gains(params)
-    res = simulate_preview(gains, ref, plant_zc=plant_zc(plant, params))
-    met = walking_metrics(res, plan)
-    times = preview_step_times(gains, res, params)
-    met.update(
-        {
-            "step_median_ms": float(np.median(times) * 1e3),
-            "step_p99_ms": float(np.percentile(times, 99) * 1e3),
-        }
+    res = simulate(
+        build_preview(params),
+        plan.reference(params.Ts),
+        plant_zc=plant_zc(plant, params),
+        n_samples=n_samples,
     )
+    met = walking_metrics(res, plan)
     met.update(
         {
             "configuration": "preview",
             "plant": plant,
             "plant_zc_m": plant_zc(plant, params),
             "model_zc_m": params.zc_model,
-            "diverged": bool(np.abs(res.error).max() > 1.0),
             "description": "Kajita 2003 preview control (Qe 1, R 1e-6, 1.6 s preview)",
         }
     )
     return res, met
-
-
-def preview_step_times(
-    gains: PreviewGains, res: PreviewResult, params: CartTableParams = PARAMS
-) -> np.ndarray:
-    """Wall time [s] of :meth:`PreviewController.step` (both axes) replayed on a run's states."""
-    import time
-
-    ctrl = PreviewController(gains, n_axes=2)
-    ref = np.asarray(res.zmp_reference)
-    K = ref.shape[0]
-    pad = np.vstack([ref, np.repeat(ref[-1:], gains.NL + 1, axis=0)])
-    out = np.empty(K)
-    for k in range(K):
-        window = pad[k : k + gains.NL + 1]
-        t0 = time.perf_counter()
-        ctrl.step(res.state[k], res.zmp[k], window)
-        out[k] = time.perf_counter() - t0
-    return out
 
 
 def with_params(**changes: Any) -> CartTableParams:

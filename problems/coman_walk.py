@@ -193,17 +193,21 @@ class Context:
 
 
 def _make_generator(sc: WalkScenario):
-    from robust_mpc.walking.generator import EpsacGenerator, PreviewGenerator
+    from robust_mpc.walking.generator import CartTableGenerator
 
     if sc.controller == "preview":
-        return PreviewGenerator(sc.zc_model, sc.Ts)
-    return EpsacGenerator(
+        return CartTableGenerator(sc.zc_model, sc.Ts, kind="preview", saturation="none")
+    # Robust EPSAC (or EPSAC), preview base, soft support bounds in the QP, eq. (16)
+    return CartTableGenerator(
         sc.zc_model,
         sc.Ts,
+        kind=sc.controller,
+        base=sc.epsac_base,
+        zmp_bounds="support",
+        bound_constraints="soft",
+        saturation="eq16",
         N2=sc.N2,
         Nu=sc.Nu,
-        robust=sc.controller == "robust-epsac",
-        base=sc.epsac_base,
     )
 
 

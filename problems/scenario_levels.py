@@ -120,62 +120,17 @@ def _cart_table_setup(cfg: dict[str, Any]):
     return ct, params, conf
 
 
-def _preview_run(ct, params, ref_all, traj, X, K, kicks, noise, rng, c_p, divergence):
-    """Kajita preview control on the two cart-table axes with the scenario's pushes and
-    measurement noise, timing each step: ``(PreviewResult, step times, samples, diverged)``."""
-    from robust_mpc.walking.preview import PreviewController, PreviewResult
-
-    gains = ct.preview_gains(params)
-    prev = PreviewController(gains, n_axes=2)
-    pad = np.vstack([ref_all, np.repeat(ref_all[-1:], gains.NL + 1, axis=0)])
-    Ts = params.Ts
-    Ad = np.array([[1.0, Ts, Ts**2 / 2], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
-    bd = np.array([Ts**3 / 6, Ts**2 / 2, Ts])
-    states, jerks, times = np.zeros((K, 2, 3)), np.zeros((K, 2)), np.zeros(K)
-    diverged, n = False, K
-    for k in range(K):
-        if k in kicks:
-            X = X.copy()
-            X[:, 1] += kicks[k]
-        states[k] = X
-        zmp = X[:, 0] - c_p * X[:, 2]
-        if np.any(np.abs(zmp - ref_all[k]) > divergence) or not np.all(np.isfinite(X)):
-            diverged, n = True, k
-            break
-        Xm = X
-        if noise > 0.0:
-            Xm = X.copy()
-            Xm[:, 0] += noise * rng.standard_normal(2)
-        t0 = time.perf_counter()
-        u = prev.step(Xm, Xm[:, 0] - c_p * Xm[:, 2], pad[k : k + gains.NL + 1])
-        times[k] = time.perf_counter() - t0
-        jerks[k] = u
-        X = X @ Ad.T + np.asarray(u)[:, None] * bd
-    n = max(n, 1)
-    st = states[:n]
-    res = PreviewResult(
-        t=traj.t[:n],
-        state=st,
-        zmp=st[..., 0] - c_p * st[..., 2],
-        zmp_reference=ref_all[:n],
-        jerk=jerks[:n],
-        plant_zc=params.zc_plant,
-    )
-    return res, times[:n], n, diverged
-
-
 def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
     """One cart-table walk of a validated scenario; flat metrics."""
-    from robust_mpc.walking.zmp_mpc import simulate_walking, walking_metrics
+    from robust_mpc.walking.loop import simulate, walking_metrics
 
     ct, params, conf = _cart_table_setup(cfg)
     sim, dist = cfg["simulation"], cfg["disturbance"]
     plan = ct.gait_plan(params)
-    traj = plan.sample(params.Ts)
-    K = traj.n_samples
+    ref = plan.reference(params.Ts)
+    K = ref.n_samples
     if sim["duration"] is not None:
         K = min(K, max(1, int(round(sim["duration"] / params.Ts))))
-    ref_all = np.asarray(traj.zmp_reference)
     mass = (cfg["robot"]["mass"] or COMAN_MASS) * cfg["plant"]["mass_scale"]
     kicks: dict[int, np.ndarray] = {}
     for push in dist["pushes"]:
@@ -184,32 +139,18 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
         dv = _impulse(push) * d / np.linalg.norm(d) / mass
         if k < K:
             kicks[k] = kicks.get(k, np.zeros(2)) + dv
-    rng = np.random.default_rng(cfg["scenario"]["seed"])
-    noise = float(dist["measurement_noise"])
-    Ts = params.Ts
-    c_p = params.zc_plant / params.g
-    X = np.zeros((2, 3))
-    X[:, 0] = ref_all[0]
-
-    if conf is None:
-        res, times, n, diverged = _preview_run(
-            ct, params, ref_all, traj, X, K, kicks, noise, rng, c_p, sim["divergence"]
-        )
-        counts: dict[str, int] = {}
-    else:
-        ctrl = ct.build_controller(conf, params)
-        res = simulate_walking(
-            ctrl,
-            traj,
-            plant_zc=params.zc_plant,
-            x0=X,
-            n_samples=K,
-            divergence=sim["divergence"],
-            velocity_kicks=kicks,
-            measurement_noise=noise,
-            rng=rng,
-        )
-        times, n, diverged, counts = res.step_time, len(res.t), res.diverged, res.status_counts
+    gen = ct.build_preview(params) if conf is None else ct.build_controller(conf, params)
+    res = simulate(
+        gen,
+        ref,
+        plant_zc=params.zc_plant,
+        n_samples=K,
+        divergence=sim["divergence"],
+        velocity_kicks=kicks,
+        measurement_noise=float(dist["measurement_noise"]),
+        rng=np.random.default_rng(cfg["scenario"]["seed"]),
+    )
+    n, diverged, counts = max(len(res.t), 1), res.diverged, res.status_counts
     met = walking_metrics(res, plan)
     out: dict[str, Any] = {
         "tracking_rms_mm": 1e3 * met["zmp_rms_m"],
@@ -217,10 +158,10 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
         "support_violation_max_mm": 1e3 * met["support_violation_max_m"],
         "survived": not diverged,
         "diverged": diverged,
-        "diverged_at_s": float(n * Ts) if diverged else None,
+        "diverged_at_s": float(n * params.Ts) if diverged else None,
         "push_impulse_Ns": float(sum(_impulse(p) for p in dist["pushes"])),
-        "time_step_median_ms": float(np.median(times[:n]) * 1e3),
-        "time_step_p99_ms": float(np.percentile(times[:n], 99) * 1e3),
+        "time_step_median_ms": met["step_median_ms"],
+        "time_step_p99_ms": met["step_p99_ms"],
         "tracking_rms_x_mm": 1e3 * met["zmp_rms_x_m"],
         "tracking_rms_y_mm": 1e3 * met["zmp_rms_y_m"],
         "support_violation_samples": met["support_violation_samples"],

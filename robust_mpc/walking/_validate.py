@@ -74,7 +74,9 @@ def finite_array(
             f"{name} must be an array of real numbers (got {value!r})"
         ) from None
     if shape is not None:
-        ok = arr.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, arr.shape))
+        ok = arr.ndim == len(shape) and all(
+            s is None or s == n for s, n in zip(shape, arr.shape, strict=False)
+        )
         if not ok:
             want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
             raise ProblemDefinitionError(f"{name} must have shape {want} (got {arr.shape})")

@@ -22,17 +22,25 @@ The support-polygon constraint ``p_min <= p <= p_max`` becomes, for the current 
 the acceleration interval of eq. (16)::
 
     xddot_min = (x - p_max) g / zc,   xddot_max = (x - p_min) g / zc.
+
+With a jerk input it bounds the acceleration the jerk produces at the next sample,
+``xddot(k+1) = xddot(k) + Ts u(k)``, with ``x = x(k)`` and the bounds of sample ``k+1``
+(:func:`jerk_bounds`; the reading and why: ``docs/conventions.md``, "Eq. 16").
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..exceptions import ProblemDefinitionError
 from . import _validate as _v
+
+if TYPE_CHECKING:
+    from ..models import LinearModel
 
 __all__ = [
     "GRAVITY",
@@ -40,6 +48,9 @@ __all__ = [
     "CartTableTrajectory",
     "DiscreteCartTable",
     "acceleration_bounds",
+    "cart_table_model",
+    "dcm_reference",
+    "eq16_interval",
     "jerk_bounds",
     "simulate",
 ]
@@ -197,35 +208,113 @@ def acceleration_bounds(
 
 def jerk_bounds(
     state: np.ndarray,
-    zmp_min: float,
-    zmp_max: float,
+    zmp_min: np.ndarray | float,
+    zmp_max: np.ndarray | float,
     *,
-    model: DiscreteCartTable,
-) -> tuple[float, float]:
-    """Jerk interval that keeps the *next* sample's ZMP in ``[zmp_min, zmp_max]``.
+    zc: float,
+    Ts: float,
+    g: float = GRAVITY,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Jerk interval of eq. (16), the "dynamically adjusted input constraint".
 
-    The per-sample ("dynamically adjusted") input constraint for a jerk-input controller:
-    ``p(k+1) = Cd Ad X(k) + Cd Bd u(k)`` is affine in ``u(k)``; its coefficient
-    ``Ts^3/6 - (zc/g) Ts`` is negative whenever ``Ts^2 < 6 zc / g``.
+    The applied jerk ``u(k)`` sets the next COM acceleration ``xddot(k+1) = xddot(k) + Ts u(k)``;
+    eq. (16) bounds that acceleration with the *current* COM position ``x(k)`` and the support
+    bounds of the next sample: ``xddot(k+1)`` in :func:`acceleration_bounds` ``(x(k),
+    zmp_min, zmp_max)``. Hence ``u`` in ``[(xddot_min - xddot) / Ts, (xddot_max - xddot) / Ts]``
+    (the reading of ``docs/conventions.md``, "Eq. 16").
 
     Parameters
     ----------
-    state : (3,) array, ``[x, xdot, xddot]`` now
-    zmp_min, zmp_max : float, ZMP bounds at the next sample [m]
-    model : DiscreteCartTable
+    state : (..., 3) array, ``[x, xdot, xddot]`` now (one row per axis)
+    zmp_min, zmp_max : float or (...) array, ZMP bounds at the next sample [m]
+    zc : float, model COM height [m], > 0
+    Ts : float, sampling period [s], > 0
+    g : float, gravity [m/s^2]
 
     Returns
     -------
-    (u_min, u_max) [m/s^3]
+    (u_min, u_max) : arrays of shape ``state.shape[:-1]`` [m/s^3]
     """
-    X = _v.finite_array("state", state, shape=(3,))
-    lo, hi = _v.finite("zmp_min", zmp_min), _v.finite("zmp_max", zmp_max)
-    if lo > hi:
-        raise ProblemDefinitionError(f"zmp_min must be <= zmp_max (got zmp_min={lo}, zmp_max={hi})")
-    free = float((model.Cd @ model.Ad @ X)[0])
-    gain = float((model.Cd @ model.Bd)[0, 0])
-    a, b = (lo - free) / gain, (hi - free) / gain
-    return (min(a, b), max(a, b))
+    X = _v.finite_array("state", state)
+    if X.ndim < 1 or X.shape[-1] != 3:
+        raise ProblemDefinitionError(f"state must have shape (..., 3) (got {X.shape})")
+    Ts = _v.positive("Ts", Ts, " s")
+    acc_lo, acc_hi = acceleration_bounds(X[..., 0], zmp_min, zmp_max, zc=zc, g=g)
+    return eq16_interval(X, acc_lo, acc_hi, Ts)
+
+
+def eq16_interval(
+    state: np.ndarray, acc_lo: np.ndarray, acc_hi: np.ndarray, Ts: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``((acc_lo - xddot) / Ts, (acc_hi - xddot) / Ts)`` (no checks: the generators' inner
+    loop; see :func:`jerk_bounds`)."""
+    return (acc_lo - state[..., 2]) / Ts, (acc_hi - state[..., 2]) / Ts
+
+
+def cart_table_model(
+    zc: float, Ts: float, *, g: float = GRAVITY, dcm_output: bool = False
+) -> LinearModel:
+    """Exact ZOH cart-table model as a :class:`~robust_mpc.LinearModel`.
+
+    Parameters
+    ----------
+    zc : float, COM height [m], > 0
+    Ts : float, sampling period [s], > 0
+    g : float, gravity [m/s^2]
+    dcm_output : bool, add the DCM ``x + xdot / omega`` (``omega = sqrt(g/zc)``) as a second output
+
+    Returns
+    -------
+    LinearModel with state ``[x, xdot, xddot]``, jerk input, outputs ``[ZMP]`` or ``[ZMP, DCM]`` [m]
+    """
+    from ..models import LinearModel
+
+    d = CartTable(zc, g).discretize(Ts)
+    C = np.array(d.Cd, dtype=float)
+    name = f"cart-table zc={d.zc:g}"
+    if dcm_output:
+        C = np.vstack([C, [1.0, 1.0 / math.sqrt(d.g / d.zc), 0.0]])
+        name += " [zmp, dcm]"
+    return LinearModel(d.Ad, d.Bd, C, np.zeros((C.shape[0], 1)), Ts=d.Ts, name=name)
+
+
+def dcm_reference(
+    zmp_reference: np.ndarray, Ts: float, *, zc: float, g: float = GRAVITY
+) -> np.ndarray:
+    """The bounded DCM trajectory of a ZMP reference (exact for a piecewise-linear ZMP).
+
+    ``xi' = omega (xi - p)`` is unstable forward in time; its only bounded solution is
+    ``xi(t) = omega int_t^inf exp(-omega (s - t)) p(s) ds``, integrated backward from the
+    end of the reference (where the ZMP is held, so ``xi = p``). With ``a = exp(-omega Ts)``
+    and the ZMP linear between samples::
+
+        xi_k = a xi_(k+1) + (1 - a) p_k + (p_(k+1) - p_k) (1 - a - omega Ts a) / (omega Ts)
+
+    Parameters
+    ----------
+    zmp_reference : (K,) or (K, n_axes) array [m]
+    Ts : float, sampling period [s]
+    zc : float, COM height [m]
+    g : float, gravity [m/s^2]
+
+    Returns
+    -------
+    array of the shape of ``zmp_reference`` [m]
+    """
+    p = _v.finite_array("zmp_reference", zmp_reference)
+    if p.ndim not in (1, 2) or p.shape[0] < 1:
+        raise ProblemDefinitionError(
+            f"zmp_reference must have shape (K,) or (K, n_axes) with K >= 1 (got {p.shape})"
+        )
+    Ts = _v.positive("Ts", Ts, " s")
+    w = math.sqrt(_v.positive("g", g, " m/s^2") / _v.positive("zc", zc, " m"))
+    a = math.exp(-w * Ts)
+    b = (1.0 - a - w * Ts * a) / (w * Ts)
+    xi = np.empty_like(p)
+    xi[-1] = p[-1]
+    for k in range(p.shape[0] - 2, -1, -1):
+        xi[k] = a * xi[k + 1] + (1.0 - a) * p[k] + b * (p[k + 1] - p[k])
+    return xi
 
 
 @dataclass(frozen=True)

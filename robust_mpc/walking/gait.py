@@ -71,6 +71,7 @@ __all__ = [
     "Phase",
     "Side",
     "SupportKind",
+    "ZmpReference",
     "footstep_sequence",
     "walking_plan",
 ]
@@ -85,7 +86,7 @@ class Side(str, Enum):
     RIGHT = "right"
 
     @property
-    def index(self) -> int:
+    def index(self) -> int:  # type: ignore[override]  # shadows str.index: the foot's column
         """Column of this foot in per-foot arrays: 0 = left, 1 = right."""
         return 0 if self is Side.LEFT else 1
 
@@ -282,7 +283,7 @@ class GaitSample:
 
 
 def _ro(arr: np.ndarray, dtype: type = float) -> np.ndarray:
-    out = np.array(arr, dtype=dtype, copy=True)
+    out: np.ndarray = np.array(arr, dtype=dtype, copy=True)
     out.setflags(write=False)
     return out
 
@@ -339,6 +340,58 @@ class GaitTrajectory:
         """ZMP bounds ``[x_min, x_max, y_min, y_max]`` over samples ``k+1 .. k+N2``, (N2, 4) [m]."""
         return self._window(self.zmp_bounds, k, N2)
 
+    def reference(self) -> ZmpReference:
+        """The ZMP reference and bounds as a :class:`ZmpReference`."""
+        return ZmpReference(self.Ts, self.zmp_reference, self.zmp_bounds)
+
+
+@dataclass(frozen=True)
+class ZmpReference:
+    """A sampled ZMP reference with its per-axis support bounds (read-only arrays).
+
+    What the walking generator, the closed loop and the metrics need from a plan; build it
+    from your own arrays, or get it from :meth:`GaitPlan.reference` /
+    :meth:`GaitTrajectory.reference`. Sample ``k`` is at ``t = k Ts``.
+
+    Parameters
+    ----------
+    Ts : float, sampling period [s], > 0
+    zmp_reference : (K, 2) array, ``(p_x, p_y)`` per sample [m], K >= 1
+    zmp_bounds : (K, 4) array, ``[x_min, x_max, y_min, y_max]`` per sample [m], with
+        ``min <= max``
+    """
+
+    Ts: float
+    zmp_reference: np.ndarray
+    zmp_bounds: np.ndarray
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "Ts", _v.positive("Ts", self.Ts, " s"))
+        ref = _v.finite_array("zmp_reference", self.zmp_reference, shape=(None, 2))
+        if ref.shape[0] < 1:
+            raise ProblemDefinitionError("zmp_reference must have at least one sample (got 0)")
+        K = ref.shape[0]
+        bnd = _v.finite_array("zmp_bounds", self.zmp_bounds, shape=(K, 4))
+        bad = np.flatnonzero((bnd[:, 0] > bnd[:, 1]) | (bnd[:, 2] > bnd[:, 3]))
+        if bad.size:
+            raise ProblemDefinitionError(
+                f"zmp_bounds must have x_min <= x_max and y_min <= y_max (got {bnd[bad[0]]} "
+                f"at sample {int(bad[0])})"
+            )
+        set_(self, "zmp_reference", _ro(ref))
+        set_(self, "zmp_bounds", _ro(bnd))
+
+    @property
+    def n_samples(self) -> int:
+        """K."""
+        return int(self.zmp_reference.shape[0])
+
+    @property
+    def t(self) -> np.ndarray:
+        """(K,) sample times ``k Ts`` [s]."""
+        return _ro(np.arange(self.n_samples) * self.Ts)
+
 
 def _box_hull(boxes: Sequence[np.ndarray]) -> np.ndarray:
     b = np.array(boxes)
@@ -388,7 +441,8 @@ class GaitPlan:
         steps = tuple(self.footsteps)
         if len(steps) < 3:
             raise ProblemDefinitionError(
-                f"footsteps must hold the two initial feet and at least 1 step (got {len(steps)} footsteps)"
+                "footsteps must hold the two initial feet and at least 1 step "
+                f"(got {len(steps)} footsteps)"
             )
         for i, f in enumerate(steps):
             if not isinstance(f, Footstep):
@@ -398,8 +452,8 @@ class GaitPlan:
         for i in range(1, len(steps)):
             if steps[i].side == steps[i - 1].side:
                 raise ProblemDefinitionError(
-                    f"footstep sides must alternate (got footsteps[{i - 1}].side = footsteps[{i}].side "
-                    f"= {steps[i].side.value!r})"
+                    "footstep sides must alternate (got "
+                    f"footsteps[{i - 1}].side = footsteps[{i}].side = {steps[i].side.value!r})"
                 )
         set_(self, "footsteps", steps)
         if not isinstance(self.timing, GaitTiming):
@@ -773,6 +827,62 @@ class GaitPlan:
             double_support=_ro(self.double_support(t), bool),
             phase_index=_ro(self.phase_index(t), int),
             feet=self.feet(t),
+        )
+
+    def reference(self, Ts: float) -> ZmpReference:
+        """The ZMP reference and bounds sampled at ``t_k = k Ts`` (as :meth:`sample`)."""
+        Ts = _v.positive("Ts", Ts, " s")
+        K = int(math.floor(self.duration / Ts + 1e-9)) + 1
+        t = np.arange(K) * Ts
+        return ZmpReference(Ts, self.zmp_reference(t), self.zmp_bounds(t))
+
+    @classmethod
+    def from_footsteps(
+        cls,
+        poses: Sequence[Sequence[float]],
+        *,
+        first_swing: Side | str = Side.RIGHT,
+        timing: GaitTiming | None = None,
+        sole: SoleGeometry | None = None,
+        **options: object,
+    ) -> GaitPlan:
+        """A plan on your own footstep list.
+
+        Parameters
+        ----------
+        poses : sequence of ``(x, y, yaw)`` [m, m, rad], at least 3: the two initial feet
+            (``poses[0]`` swings first), then every footstep in walking order (sides
+            alternate)
+        first_swing : ``"left"`` or ``"right"``, the side of ``poses[0]``
+        timing : GaitTiming or None (default timing)
+        sole : SoleGeometry or None (default sole)
+        **options : the other :class:`GaitPlan` fields (``swing_height``, ``zmp_offset``,
+            ``zmp_transition``, ``bounds_mode``)
+
+        Returns
+        -------
+        GaitPlan
+        """
+        arr = _v.finite_array("poses", poses, shape=(None, 3))
+        if arr.shape[0] < 3:
+            raise ProblemDefinitionError(
+                f"poses must hold the two initial feet and at least 1 step (got {arr.shape[0]})"
+            )
+        try:
+            side = Side(first_swing)
+        except ValueError:
+            raise ProblemDefinitionError(
+                f"first_swing must be 'left' or 'right' (got {first_swing!r})"
+            ) from None
+        steps = []
+        for x, y, yaw in arr:
+            steps.append(Footstep(float(x), float(y), float(yaw), side))
+            side = side.other
+        return cls(
+            tuple(steps),
+            timing=timing or GaitTiming(),
+            sole=sole or SoleGeometry(),
+            **options,  # type: ignore[arg-type]
         )
 
     def _window_times(self, k: int, N2: int, Ts: float) -> np.ndarray:

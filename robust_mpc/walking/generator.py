@@ -1,272 +1,466 @@
-"""Cart-table gait generators: two decoupled cart-table axes (x, y), jerk input, ZMP output.
+"""The cart-table gait generator: two decoupled cart-table axes (x, y), jerk input, ZMP output.
 
-:class:`PreviewGenerator` is Kajita's preview control; :class:`EpsacGenerator` is (Robust)
-EPSAC on each axis with the ZMP bounds soft in the QP and the eq. (16) saturation;
-:class:`PreviewRollout` rolls the preview-control closed loop out over a window (the
-EPSAC base input ``u_base``); :func:`nominal_com_trajectory` is the preview-control COM of a
-nominal plan.
+:class:`CartTableGenerator` is the one walking generator of the toolbox, used by the
+cart-table study (``problems/cart_table.py``), the scenario runner's cart-table level and
+the physics walk. Its ``kind`` is
+
+* ``"epsac"`` / ``"robust-epsac"``: one :class:`~robust_mpc.Epsac` (or
+  :class:`~robust_mpc.robust_epsac.RobustEpsac`, the eq. 12 map) per axis tracking the ZMP
+  reference, with what walking adds around the two controllers:
+
+  - the **base input** ``u_base`` (N2 jerks) computed here every step: the last *applied*
+    jerk held (``base="hold"``, the paper), the previous optimal sequence shifted by one
+    sample with its first jerk replaced by the applied one (``"shifted"``), or the roll-out
+    of Kajita's preview controller on the design model (``"preview"``: the moves become
+    corrections of a feed-forward; :class:`~robust_mpc.walking.preview.PreviewRollout`);
+  - **ZMP bounds over the horizon** in the QP: ``zmp_bounds="support"`` (the support
+    bounds window), ``"reference"`` (the reference +/- ``bound_margin``, the paper's
+    +/-0.03 m) or ``"none"``; soft (slack weights ``slack_weight``) or hard
+    (``bound_constraints``); only the first ``bound_rows`` predicted samples if given;
+  - a **terminal DCM term** (``terminal="dcm"``): the model's outputs become ``[ZMP, DCM]``
+    (DCM ``xi = x + xdot/omega``) and the last ``terminal_rows`` predicted DCM samples are
+    bounded to ``xi_ref +/- terminal_tolerance`` (soft rows: their slack *is* a terminal
+    cost); the DCM weight over the horizon is 1e-9;
+
+* ``"preview"``: Kajita's preview control (:class:`~robust_mpc.walking.preview.PreviewController`);
+  the EPSAC options are validated and not used.
+
+Every kind can apply the **eq. (16) saturation** (``saturation="eq16"``): the applied jerk
+is clipped to :func:`~robust_mpc.walking.cart_table.jerk_bounds` (the next COM acceleration
+inside the eq. 16 interval of the current COM position and the next sample's bounds; see
+``docs/conventions.md``, "Eq. 16").
+
+Windows: at sample ``k`` the generator receives ``p_ref(k) .. p_ref(k + horizon)`` (and the
+bounds at the same samples), padded past the end of the plan with the last value; the
+EPSAC set-points are rows ``1 .. N2``. The measured ZMP (``zmp=``, default: the model ZMP of
+the state) feeds the EPSAC disturbance and the preview integral.
+
+:func:`nominal_com_trajectory` is the preview-control COM of a nominal plan.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from ..exceptions import ProblemDefinitionError
-from .cart_table import CartTable, jerk_bounds
+from . import _validate as _v
+from .cart_table import GRAVITY, CartTable, cart_table_model, dcm_reference
 from .gait import GaitPlan
-from .preview import PreviewController, design_preview_controller
+from .preview import (
+    PreviewController,
+    PreviewGains,
+    PreviewRollout,
+    design_preview_controller,
+    start_offset,
+)
 
 __all__ = [
+    "BASES",
+    "BOUND_CONSTRAINTS",
+    "KINDS",
+    "PARAMETERIZATIONS",
+    "SATURATIONS",
+    "STRUCTURES",
+    "TERMINALS",
+    "ZMP_BOUNDS",
     "CartTableGenerator",
-    "EpsacGenerator",
-    "PreviewGenerator",
     "PreviewRollout",
     "nominal_com_trajectory",
 ]
 
+#: generator kinds
+KINDS = ("epsac", "robust-epsac", "preview")
+#: base input sequences of the EPSAC kinds
+BASES = ("hold", "shifted", "preview")
+#: the applied-jerk saturation
+SATURATIONS = ("none", "eq16")
+#: ZMP rows over the horizon in the QP
+ZMP_BOUNDS = ("none", "support", "reference")
+#: soft (slack) or hard ZMP rows
+BOUND_CONSTRAINTS = ("soft", "hard")
+#: terminal term
+TERMINALS = ("none", "dcm")
+#: input parameterisations (``InputParameterization`` instances are accepted too)
+PARAMETERIZATIONS = ("epsac", "blocking", "laguerre")
+#: EPSAC model structures
+STRUCTURES = ("realigned", "independent")
 
-# ============================================================================ generators
+
+def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in options:
+        raise ProblemDefinitionError(
+            f"{name} must be one of {', '.join(map(repr, options))} (got {value!r})"
+        )
+    return value
+
+
+def _window(name: str, arr: Any, rows: int, cols: int) -> np.ndarray:
+    """``arr`` as a float array of shape (n >= rows, cols) with finite first rows (cheap: the
+    generator's inner loop)."""
+    a = arr if type(arr) is np.ndarray and arr.dtype == float else np.asarray(arr, dtype=float)
+    if a.ndim != 2 or a.shape[1] != cols or a.shape[0] < rows:
+        raise ProblemDefinitionError(
+            f"{name} must have shape (n, {cols}) with n >= {rows} (got {a.shape})"
+        )
+    if not math.isfinite(float(a[:rows].sum())):
+        raise ProblemDefinitionError(f"{name} must be finite (got a NaN or inf in its rows)")
+    return a
+
+
 class CartTableGenerator:
-    """Base class: two decoupled cart-table axes (x, y), jerk input, ZMP output.
-
-    Subclasses implement :meth:`jerk`. ``zc`` [m] and ``Ts`` [s] define the model.
-    """
-
-    name = "base"
-
-    def __init__(self, zc: float, Ts: float) -> None:
-        self.zc = float(zc)
-        self.Ts = float(Ts)
-        self.model = CartTable(self.zc).discretize(self.Ts)
-        self.horizon = 1
-
-    def reset(self, state: np.ndarray, zmp_reference: np.ndarray) -> None:
-        """Start from ``state`` (2, 3) with the window ``zmp_reference`` (n, 2)."""
-
-    def jerk(self, state: np.ndarray, zmp_reference: np.ndarray, bounds: np.ndarray) -> np.ndarray:
-        """Jerk (2,) to apply now.
-
-        Parameters
-        ----------
-        state : (2, 3) model state ``[x, xdot, xddot]`` per axis (after feedback)
-        zmp_reference : (horizon + 1, 2) ``p_ref(k) .. p_ref(k + horizon)`` [m]
-        bounds : (horizon + 1, 4) ZMP bounds ``[x_min, x_max, y_min, y_max]`` at the same
-            samples [m]
-        """
-        raise NotImplementedError
-
-    def zmp(self, state: np.ndarray) -> np.ndarray:
-        """Model ZMP (2,) of a state (2, 3)."""
-        return state[:, 0] - (self.zc / self.model.g) * state[:, 2]
-
-
-class PreviewGenerator(CartTableGenerator):
-    """Kajita's preview control (:mod:`robust_mpc.walking.preview`), the fallback generator.
-
-    The integral of the ZMP error uses the model ZMP of the (fed-back) state.
-    """
-
-    name = "preview"
-
-    def __init__(self, zc: float, Ts: float, *, preview_time: float = 1.6, R: float = 1e-6) -> None:
-        super().__init__(zc, Ts)
-        self.gains = design_preview_controller(zc, Ts, preview_time=preview_time, R=R)
-        self.controller = PreviewController(self.gains, n_axes=2)
-        self.horizon = self.gains.NL
-
-    def reset(self, state, zmp_reference) -> None:
-        self.controller.reset(state, zmp_reference)
-
-    def jerk(self, state, zmp_reference, bounds) -> np.ndarray:
-        return self.controller.step(state, self.zmp(state), zmp_reference)
-
-
-class PreviewRollout:
-    """Fast roll-out of the preview-control closed loop: the same jerks as
-    :func:`~robust_mpc.walking.preview.preview_jerk_sequence`, by superposition.
-
-    With ``s_k = [sum_{i<k} e(i), X_k]`` the loop is linear:
-    ``u_k = -K s_k + f_k``, ``s_(k+1) = M s_k + N f_k + E r_k`` where
-    ``f_k = c + Gi r_k - Gd . r(k+1 .. k+NL)``, ``K = [Gi, Gi C + Gx]``. The responses of
-    ``u`` to ``s_0``, to ``f`` and to ``r`` are computed once (``Phi``, ``Psi_f``,
-    ``Psi_r``); a roll-out is then three products instead of a Python loop of ``n`` steps.
-    """
-
-    def __init__(self, gains, n_samples: int) -> None:
-        m = gains.model
-        C = np.asarray(m.Cd, dtype=float).reshape(3)
-        A = np.asarray(m.Ad, dtype=float)
-        B = np.asarray(m.Bd, dtype=float).reshape(3)
-        Gi, Gx = float(gains.Gi), np.asarray(gains.Gx, dtype=float).reshape(3)
-        K = np.concatenate([[Gi], Gi * C + Gx])
-        M = np.zeros((4, 4))
-        M[0, 0], M[0, 1:] = 1.0, C
-        M[1:, 1:] = A
-        M[1:, :] -= np.outer(B, K)
-        Nv = np.concatenate([[0.0], B])
-        E = np.array([-1.0, 0.0, 0.0, 0.0])
-        n = int(n_samples)
-        Phi = np.empty((n, 4))
-        S = np.eye(4)
-        h_f = np.empty(n)  # u response to a unit f at time 0
-        h_r = np.empty(n)
-        sf, sr = np.zeros(4), np.zeros(4)
-        for k in range(n):
-            Phi[k] = -K @ S
-            S = M @ S
-            h_f[k] = (1.0 if k == 0 else 0.0) - K @ sf
-            h_r[k] = -K @ sr
-            sf = M @ sf + (Nv if k == 0 else 0.0)
-            sr = M @ sr + (E if k == 0 else 0.0)
-        idx = np.subtract.outer(np.arange(n), np.arange(n))
-        low = idx >= 0
-        self.Phi = Phi
-        self.Psi_f = np.where(low, h_f[np.clip(idx, 0, n - 1)], 0.0)
-        self.Psi_r = np.where(low, h_r[np.clip(idx, 0, n - 1)], 0.0)
-        self.gains = gains
-        self.n = n
-        self.Gi = Gi
-
-    def __call__(
-        self, state: np.ndarray, zmp_reference: np.ndarray, *, error_integral, offset
-    ) -> np.ndarray:
-        """Jerks (n, n_axes) like ``preview_jerk_sequence`` (same arguments)."""
-        from numpy.lib.stride_tricks import sliding_window_view
-
-        g = self.gains
-        X = np.asarray(state, dtype=float).reshape(-1, 3)
-        na = X.shape[0]
-        ref = np.asarray(zmp_reference, dtype=float).reshape(-1, na)
-        need = self.n + g.NL
-        if len(ref) < need:
-            ref = np.vstack([ref, np.repeat(ref[-1:], need - len(ref), axis=0)])
-        out = np.empty((self.n, na))
-        esum = np.broadcast_to(np.asarray(error_integral, dtype=float), (na,))
-        c0 = np.broadcast_to(np.asarray(offset, dtype=float), (na,))
-        for i in range(na):
-            r = ref[:need, i]
-            win = sliding_window_view(r[1:], g.NL)[: self.n]
-            f = c0[i] + self.Gi * r[: self.n] - win @ g.Gd
-            s0 = np.concatenate([[esum[i]], X[i]])
-            out[:, i] = self.Phi @ s0 + self.Psi_f @ f + self.Psi_r @ r[: self.n]
-        return out
-
-
-class EpsacGenerator(CartTableGenerator):
-    """(Robust) EPSAC on each cart-table axis, ZMP bounds soft in the QP, eq. (16) saturation.
+    """Two-axis cart-table gait generator (EPSAC, Robust EPSAC or preview control).
 
     Parameters
     ----------
-    zc, Ts : model height [m] and period [s]
-    N2, Nu : prediction and control horizons (paper: 400, 10)
-    robust : bool, Robust EPSAC (``sigma_map="affine"``) or plain EPSAC
-    base : {"preview", "shifted", "hold"}
-        base input sequence ``u_base``: the preview controller's roll-out on the model
-        (feed-forward), the shifted previous optimum, or the last input held
-    saturate : bool, clip the applied jerk to the interval that keeps the next model ZMP
-        inside the bounds (the paper's "dynamically adjusted input constraint", eq. 16)
-    soft_bounds : bool, ZMP bounds as soft output constraints over the horizon
-    alpha : reference filter
-    """
+    zc : float, model COM height [m], > 0
+    Ts : float, sampling period [s], > 0
+    kind : {"epsac", "robust-epsac", "preview"}
+    base : {"hold", "shifted", "preview"}, EPSAC base input (module docstring)
+    zmp_bounds : {"none", "support", "reference"}, ZMP rows over the horizon in the QP
+    bound_constraints : {"soft", "hard"}, how those rows (and the terminal rows) enter the QP
+    bound_margin : float, half-width of the ``"reference"`` bounds [m] (paper: 0.03)
+    bound_rows : int or None, bound only the first ``bound_rows`` predicted ZMP samples
+        (None: all N2)
+    saturation : {"none", "eq16"}, clip the applied jerk to the eq. (16) interval
+    terminal : {"none", "dcm"}; terminal_rows : int >= 1; terminal_tolerance : float [m]
+    N2, Nu : int, prediction horizon and number of moves (paper: 400, 10)
+    parameterization : {"epsac", "blocking", "laguerre"} or InputParameterization: the
+        paper's moves (``EpsacMoves(Nu)``), ``MoveBlocking.spread(Nu, N2,
+        growth=blocking_growth)`` or ``Laguerre(Nu, laguerre_pole)``
+    alpha : float, reference filter in [0, 1)
+    structure : {"realigned", "independent"}, EPSAC model structure
+    solver : str, QP back-end of :class:`~robust_mpc.Epsac`
+    unconstrained_first : bool, skip the back-end when the unconstrained optimum is feasible
+    slack_weight : (quadratic, linear) weights of the soft rows per metre of violation
+    preview_time, Qe, R : Kajita's preview controller (kind ``"preview"`` and base
+        ``"preview"``)
+    g : float, gravity [m/s^2]
+    epsac_options : mapping or None, extra keyword arguments of the two Epsac controllers
 
-    name = "epsac"
+    Attributes
+    ----------
+    name : str, the kind
+    model : DiscreteCartTable (``Ad``, ``Bd``, ``g``)
+    horizon : int, the windows hold ``horizon + 1`` samples
+    controllers : tuple of the two Epsac controllers (empty for ``"preview"``)
+    saturated, fallbacks : int, per-axis counts since :meth:`reset`
+    last_results : tuple of the two StepResults of the last :meth:`jerk` (EPSAC kinds)
+    last_unsaturated : (2,) array, the last jerk before the saturation [m/s^3]
+    """
 
     def __init__(
         self,
         zc: float,
         Ts: float,
         *,
+        kind: str = "robust-epsac",
+        base: str = "preview",
+        zmp_bounds: str = "support",
+        bound_constraints: str = "soft",
+        bound_margin: float = 0.03,
+        bound_rows: int | None = None,
+        saturation: str = "eq16",
+        terminal: str = "none",
+        terminal_rows: int = 1,
+        terminal_tolerance: float = 0.0,
         N2: int = 400,
         Nu: int = 10,
-        robust: bool = True,
-        base: str = "preview",
-        saturate: bool = True,
-        soft_bounds: bool = True,
+        parameterization: Any = "epsac",
+        blocking_growth: float = 1.7,
+        laguerre_pole: float = 0.98,
         alpha: float = 0.0,
+        structure: str = "realigned",
         solver: str = "qpoases",
+        unconstrained_first: bool = True,
+        slack_weight: tuple[float, float] = (1e6, 1e4),
+        preview_time: float = 1.6,
+        Qe: float = 1.0,
+        R: float = 1e-6,
+        g: float = GRAVITY,
+        epsac_options: Mapping[str, Any] | None = None,
     ) -> None:
-        super().__init__(zc, Ts)
-        from ..models import LinearModel
+        self.zc = _v.positive("zc", zc, " m")
+        self.Ts = _v.positive("Ts", Ts, " s")
+        self.g = _v.positive("g", g, " m/s^2")
+        self.model = CartTable(self.zc, self.g).discretize(self.Ts)
+        self.omega = math.sqrt(self.g / self.zc)
+        self.kind = _choice("kind", kind, KINDS)
+        self.name = self.kind
+        self.base = _choice("base", base, BASES)
+        self.zmp_bounds = _choice("zmp_bounds", zmp_bounds, ZMP_BOUNDS)
+        self.bound_constraints = _choice("bound_constraints", bound_constraints, BOUND_CONSTRAINTS)
+        self.bound_margin = _v.positive("bound_margin", bound_margin, " m")
+        self.saturation = _choice("saturation", saturation, SATURATIONS)
+        self.terminal = _choice("terminal", terminal, TERMINALS)
+        self.terminal_tolerance = _v.non_negative("terminal_tolerance", terminal_tolerance, " m")
+        self.structure = _choice("structure", structure, STRUCTURES)
+        self.alpha = _v.finite("alpha", alpha)
+        if not 0.0 <= self.alpha < 1.0:
+            raise ProblemDefinitionError(f"alpha must lie in [0, 1) (got {self.alpha})")
+        self.N2 = _v.integer_at_least("N2", N2, 1)
+        self.Nu = _v.integer_at_least("Nu", Nu, 1)
+        if self.Nu > self.N2:
+            raise ProblemDefinitionError(
+                f"Nu must satisfy 1 <= Nu <= N2 (got Nu={self.Nu}, N2={self.N2})"
+            )
+        self.bound_rows = (
+            self.N2 if bound_rows is None else _v.integer_at_least("bound_rows", bound_rows, 1)
+        )
+        self.terminal_rows = _v.integer_at_least("terminal_rows", terminal_rows, 1)
+        for nm, val in (("bound_rows", self.bound_rows), ("terminal_rows", self.terminal_rows)):
+            if val > self.N2:
+                raise ProblemDefinitionError(f"{nm} must be <= N2 (got {val}, N2={self.N2})")
+        self.preview_gains: PreviewGains | None = None
+        if self.kind == "preview" or self.base == "preview":
+            self.preview_gains = design_preview_controller(
+                self.zc, self.Ts, Qe=Qe, R=R, preview_time=preview_time, g=self.g
+            )
+        self.controllers: tuple[Any, ...] = ()
+        self._rollout: PreviewRollout | None = None
+        self._preview: PreviewController | None = None
+        self.dcm_output = False
+        self._bounded = False
+        if self.kind == "preview":
+            assert self.preview_gains is not None
+            self._preview = PreviewController(self.preview_gains, n_axes=2)
+            self.horizon = self.preview_gains.NL
+        else:
+            self._build_epsac(
+                parameterization,
+                blocking_growth=blocking_growth,
+                laguerre_pole=laguerre_pole,
+                solver=solver,
+                unconstrained_first=unconstrained_first,
+                slack_weight=slack_weight,
+                epsac_options=epsac_options,
+            )
+        self.reset()
+
+    # ------------------------------------------------------------------ construction
+    def _parameterization(self, par: Any, growth: float, pole: float) -> Any:
+        from ..prediction import EpsacMoves, InputParameterization, Laguerre, MoveBlocking
+
+        if isinstance(par, InputParameterization):
+            return par
+        par = _choice("parameterization", par, PARAMETERIZATIONS)
+        if self.kind == "robust-epsac" and par != "epsac":
+            raise ProblemDefinitionError(
+                f"kind='robust-epsac' (the eq. 12 map) needs parameterization='epsac' (got {par!r})"
+            )
+        if par == "blocking":
+            return MoveBlocking.spread(self.Nu, self.N2, growth=growth)
+        if par == "laguerre":
+            return Laguerre(self.Nu, pole)
+        return EpsacMoves(self.Nu)
+
+    def _build_epsac(
+        self,
+        parameterization: Any,
+        *,
+        blocking_growth: float,
+        laguerre_pole: float,
+        solver: str,
+        unconstrained_first: bool,
+        slack_weight: tuple[float, float],
+        epsac_options: Mapping[str, Any] | None,
+    ) -> None:
+        from ..controllers import Epsac
         from ..robust_epsac import RobustEpsac
 
-        if base not in ("preview", "shifted", "hold"):
+        if not isinstance(unconstrained_first, (bool, np.bool_)):
             raise ProblemDefinitionError(
-                f"base must be 'preview', 'shifted' or 'hold' (got {base!r})"
+                f"unconstrained_first must be a bool (got {unconstrained_first!r})"
             )
-        m = self.model
-        lm = LinearModel.from_discrete(m.Ad, m.Bd, m.Cd, m.Dd, Ts=Ts, name="cart-table")
-        kw: dict[str, Any] = dict(
-            sigma_map="affine" if robust else "identity",
-            alpha=alpha,
-            structure="realigned",
-            solver=solver,
-            base="shifted" if base == "shifted" else "hold",
-            on_failure="fallback",
-            on_infeasible="fallback",
-        )
-        if soft_bounds:
-            kw.update(y_min=-np.inf, y_max=np.inf, output_constraints="soft")
-        self.axes = [RobustEpsac(lm, N2, Nu, **kw) for _ in range(2)]
-        self.N2, self.Nu = int(N2), int(Nu)
-        self.base = base
-        self.saturate = bool(saturate)
-        self.soft_bounds = bool(soft_bounds)
-        self.robust = bool(robust)
-        self.name = "robust-epsac" if robust else "epsac"
+        if epsac_options is not None and not isinstance(epsac_options, Mapping):
+            raise ProblemDefinitionError(
+                f"epsac_options must be a mapping or None (got {type(epsac_options).__name__})"
+            )
+        dcm = self.terminal == "dcm"
+        self.dcm_output = dcm
+        self._bounded = self.zmp_bounds != "none" or dcm
+        kw: dict[str, Any] = {
+            "parameterization": self._parameterization(
+                parameterization, blocking_growth, laguerre_pole
+            ),
+            "structure": self.structure,
+            "solver": solver,
+            "slack_weight": slack_weight,
+            "alpha": [self.alpha, 0.0] if dcm else self.alpha,
+            "on_failure": "fallback",
+            "on_infeasible": "fallback",
+        }
+        if dcm:
+            kw["output_weights"] = [1.0, 1e-9]  # the DCM counts at the terminal rows only
+        if self._bounded:
+            kw.update(y_min=-np.inf, y_max=np.inf, output_constraints=self.bound_constraints)
+        kw.update(epsac_options or {})
+        kw["unconstrained_first"] = bool(unconstrained_first)
+        m = cart_table_model(self.zc, self.Ts, g=self.g, dcm_output=dcm)
+        cls: type[Epsac] = RobustEpsac if self.kind == "robust-epsac" else Epsac
+        self.controllers = tuple(cls(m, self.N2, **kw) for _ in range(2))
         self.horizon = self.N2
-        self.preview: PreviewController | None = None
-        if base == "preview":
-            self.preview = PreviewController(design_preview_controller(zc, Ts), n_axes=2)
-            self.horizon = max(self.N2, self.N2 + self.preview.gains.NL)
-            self.rollout = PreviewRollout(self.preview.gains, self.N2)
+        if self.base == "preview":
+            assert self.preview_gains is not None
+            self._rollout = PreviewRollout(self.preview_gains, self.N2)
+            self.horizon = self.N2 + self.preview_gains.NL
+
+    # ------------------------------------------------------------------ running
+    def reset(self, state: np.ndarray | None = None, zmp_reference: Any = None) -> None:
+        """Forget the past (controllers, applied jerks, preview integral, counters).
+
+        Parameters
+        ----------
+        state : (2, 3) array or None, ``[x, xdot, xddot]`` per axis now (the initial model
+            state of independent-structure controllers; default zeros)
+        zmp_reference : (n, 2) array or None, ``p_ref(k), p_ref(k+1), ...``: with it the
+            preview constant (:func:`~robust_mpc.walking.preview.start_offset`) is set now,
+            else at the first :meth:`jerk` from its state and window
+        """
+        X0 = np.zeros((2, 3)) if state is None else _v.finite_array("state", state, shape=(2, 3))
+        ref = None
+        if zmp_reference is not None:
+            ref = _v.finite_array("zmp_reference", zmp_reference, shape=(None, 2))
+        for a, c in enumerate(self.controllers):
+            c.reset(u0=0.0, x0=X0[a])
+        self._u_applied = np.zeros(2)
+        self._useq_prev: np.ndarray | None = None
+        self._esum = np.zeros(2)
+        self._offset: np.ndarray | None = None
+        if self._preview is not None:
+            self._preview.reset(X0 if ref is not None else None, ref)
+        elif ref is not None and self.preview_gains is not None:
+            self._offset = start_offset(self.preview_gains, X0, ref)
         self.saturated = 0
         self.fallbacks = 0
+        self.last_results: tuple[Any, ...] = ()
+        self.last_unsaturated = np.zeros(2)
 
-    def reset(self, state, zmp_reference) -> None:
-        for a, x in zip(self.axes, state, strict=True):
-            a.reset(x0=x)
-        if self.preview is not None:
-            self.preview.reset(state, zmp_reference)
+    def zmp(self, state: np.ndarray) -> np.ndarray:
+        """Model ZMP (2,) of a state (2, 3) [m]."""
+        return state[:, 0] - (self.zc / self.model.g) * state[:, 2]
 
-    def jerk(self, state, zmp_reference, bounds) -> np.ndarray:
-        N2 = self.N2
-        ub = None
-        if self.preview is not None:
-            zmp = self.zmp(state)
-            # advance the preview controller's integral as if it ran, then roll it out
-            if self.preview.offset is None:
-                self.preview.reset(state, zmp_reference)
-            ub = self.rollout(
-                state,
-                zmp_reference,
-                error_integral=self.preview.integral,
-                offset=self.preview.offset,
-            )
-            self.preview.integral = self.preview.integral + (zmp - zmp_reference[0])
-        out = np.empty(2)
-        y_now = self.zmp(state)
-        for i, ctl in enumerate(self.axes):
-            kw: dict[str, Any] = {}
-            if self.soft_bounds:
-                kw["y_min"] = bounds[1 : N2 + 1, 2 * i]
-                kw["y_max"] = bounds[1 : N2 + 1, 2 * i + 1]
-            if ub is not None:
-                kw["u_base"] = ub[:, i]
-            res = ctl.step(y_now[i], zmp_reference[1 : N2 + 1, i], x=state[i], **kw)
-            u = float(res.u[0])
-            if res.fallback:
-                self.fallbacks += 1
-            if self.saturate:
-                lo, hi = jerk_bounds(
-                    state[i], float(bounds[1, 2 * i]), float(bounds[1, 2 * i + 1]), model=self.model
-                )
-                if u < lo or u > hi:
+    def jerk(
+        self,
+        state: np.ndarray,
+        zmp_reference: np.ndarray,
+        bounds: np.ndarray,
+        *,
+        zmp: np.ndarray | None = None,
+        dcm_reference: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Jerk (2,) to apply now [m/s^3].
+
+        Parameters
+        ----------
+        state : (2, 3) ``[x, xdot, xddot]`` per axis (measured, or the model after feedback)
+        zmp_reference : (horizon + 1, 2) ``p_ref(k) .. p_ref(k + horizon)`` [m]
+        bounds : (horizon + 1, 4) ZMP bounds ``[x_min, x_max, y_min, y_max]`` at the same
+            samples [m]
+        zmp : (2,) measured ZMP [m]; None: the model ZMP of ``state``
+        dcm_reference : (N2 + 1, 2) DCM reference at the same samples (terminal ``"dcm"``;
+            None: :func:`~robust_mpc.walking.cart_table.dcm_reference` of the window)
+        """
+        X = _window("state", state, 2, 3)
+        if X.shape != (2, 3):
+            raise ProblemDefinitionError(f"state must have shape (2, 3) (got {X.shape})")
+        ref = _window("zmp_reference", zmp_reference, self.horizon + 1, 2)
+        need_b = self.N2 + 1 if self._bounded and self.zmp_bounds == "support" else 2
+        bnd = _window("bounds", bounds, need_b, 4)
+        y = self.zmp(X) if zmp is None else np.asarray(zmp, dtype=float).reshape(2)
+        if self._preview is not None:
+            u = self._preview.step(X, y, ref[: self.horizon + 1])
+            self.last_results = ()
+        else:
+            u = self._epsac_jerk(X, ref, bnd, y, dcm_reference)
+        self.last_unsaturated = u.copy()
+        if self.saturation == "eq16":
+            b = bnd[1]
+            for a in range(2):
+                acc_lo = (X[a, 0] - b[2 * a + 1]) * self.g / self.zc
+                acc_hi = (X[a, 0] - b[2 * a]) * self.g / self.zc
+                lo, hi = (acc_lo - X[a, 2]) / self.Ts, (acc_hi - X[a, 2]) / self.Ts
+                if u[a] < lo or u[a] > hi:
                     self.saturated += 1
-                    u = min(max(u, lo), hi)
-            out[i] = u
-        return out
+                    u[a] = min(max(u[a], lo), hi)
+        self._u_applied = u.copy()
+        if self._useq_prev is not None:
+            self._useq_prev[0] = u
+        return u
+
+    def _base_sequence(self, X: np.ndarray, zmp: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        if self._rollout is not None:
+            assert self.preview_gains is not None
+            window = ref[: self._rollout.n_reference]
+            if self._offset is None:
+                self._offset = start_offset(self.preview_gains, X, window)
+            seq = self._rollout.sequence(X, window, error_integral=self._esum, offset=self._offset)
+            # the running preview controller's integral, on the measured ZMP
+            self._esum = self._esum + (zmp - window[0])
+            return seq
+        if self.base == "shifted" and self._useq_prev is not None:
+            return np.vstack([self._useq_prev[1:], self._useq_prev[-1:]])
+        return np.repeat(self._u_applied[None, :], self.N2, axis=0)
+
+    def _bounds_rows(
+        self, a: int, ny: int, w_zmp: np.ndarray, bnd: np.ndarray, w_dcm: np.ndarray | None
+    ) -> dict[str, Any]:
+        N2 = self.N2
+        lo = np.full((N2, ny), -np.inf)
+        hi = np.full((N2, ny), np.inf)
+        if self.zmp_bounds == "support":
+            lo[:, 0], hi[:, 0] = bnd[1 : N2 + 1, 2 * a], bnd[1 : N2 + 1, 2 * a + 1]
+        elif self.zmp_bounds == "reference":
+            lo[:, 0] = w_zmp[:, a] - self.bound_margin
+            hi[:, 0] = w_zmp[:, a] + self.bound_margin
+        if self.bound_rows < N2:
+            lo[self.bound_rows :, 0], hi[self.bound_rows :, 0] = -np.inf, np.inf
+        if w_dcm is not None:
+            n = self.terminal_rows
+            lo[-n:, 1] = w_dcm[-n:, a] - self.terminal_tolerance
+            hi[-n:, 1] = w_dcm[-n:, a] + self.terminal_tolerance
+        return {"y_min": lo, "y_max": hi}
+
+    def _epsac_jerk(
+        self,
+        X: np.ndarray,
+        ref: np.ndarray,
+        bnd: np.ndarray,
+        zmp: np.ndarray,
+        dcm: np.ndarray | None,
+    ) -> np.ndarray:
+        N2 = self.N2
+        ub = self._base_sequence(X, zmp, ref)
+        w_zmp = ref[1 : N2 + 1]
+        w_dcm = None
+        if self.dcm_output:
+            if dcm is None:
+                dcm = dcm_reference(ref[: N2 + 1], self.Ts, zc=self.zc, g=self.g)
+            w_dcm = _window("dcm_reference", dcm, N2 + 1, 2)[1 : N2 + 1]
+        results = []
+        u = np.empty(2)
+        for a, c in enumerate(self.controllers):
+            Xa = X[a]
+            if w_dcm is not None:
+                y = np.array([zmp[a], Xa[0] + Xa[1] / self.omega])
+                w = np.column_stack([w_zmp[:, a], w_dcm[:, a]])
+            else:
+                y = np.array([zmp[a]])
+                w = w_zmp[:, a : a + 1]
+            kw = self._bounds_rows(a, c.ny, w_zmp, bnd, w_dcm) if self._bounded else {}
+            if self.structure == "realigned":
+                kw["x"] = Xa
+            r = c.step(y, w, u_base=ub[:, a : a + 1], **kw)
+            if r.fallback:
+                self.fallbacks += 1
+            results.append(r)
+            u[a] = r.u[0]
+        self.last_results = tuple(results)
+        self._useq_prev = np.column_stack([r.u_sequence[:, 0] for r in results])
+        return u
 
 
 def nominal_com_trajectory(plan: GaitPlan, *, zc: float, Ts: float, com0) -> np.ndarray:

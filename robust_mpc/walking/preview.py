@@ -26,12 +26,14 @@ It is the exact optimum of ``J`` over an infinite horizon when ``p_ref`` stays c
 after ``k + NL`` (``tests/test_preview.py`` checks it against a batch least-squares
 solution). Kajita's values: ``Qe = 1``, ``Qx = 0``, ``R = 1e-6``, 1.6 s of preview.
 
-The error ``e`` uses the *measured* ZMP (``zmp_feedback="plant"``, the default of
-:func:`simulate_preview`) so that a plant whose COM height differs from the design model
-(zc = 0.38 m against 0.41 m in the paper) closes the loop through the real ZMP.
+The error ``e`` uses the *measured* ZMP (the closed loop
+:func:`robust_mpc.walking.loop.simulate` hands the plant's ZMP to the generator) so that a
+plant whose COM height differs from the design model (zc = 0.38 m against 0.41 m in the
+paper) closes the loop through the real ZMP.
 
 :func:`preview_jerk_sequence` returns what the controller would do over a window on its
-design model: a feed-forward (e.g. the EPSAC base input ``u_base``).
+design model (the reference loop); :class:`PreviewRollout` is the same roll-out as one
+matrix product (the EPSAC base input ``u_base`` of the walking generator).
 """
 
 from __future__ import annotations
@@ -48,11 +50,10 @@ from .cart_table import GRAVITY, CartTable, DiscreteCartTable
 __all__ = [
     "PreviewController",
     "PreviewGains",
-    "PreviewResult",
+    "PreviewRollout",
     "closed_loop_eigenvalues",
     "design_preview_controller",
     "preview_jerk_sequence",
-    "simulate_preview",
     "start_offset",
 ]
 
@@ -325,136 +326,10 @@ class PreviewController:
         )
 
 
-class ZmpTrace:
-    """COM and ZMP-error views shared by the closed-loop results (``state``, ``zmp`` and
-    ``zmp_reference`` with time on the leading axis)."""
-
-    state: np.ndarray
-    zmp: np.ndarray
-    zmp_reference: np.ndarray
-
-    @property
-    def com(self) -> np.ndarray:
-        """(K, n_axes) COM position [m]."""
-        return self.state[..., 0]
-
-    @property
-    def error(self) -> np.ndarray:
-        """(K, n_axes) ZMP tracking error ``p - p_ref`` [m]."""
-        return self.zmp - self.zmp_reference
-
-    @property
-    def rms_error(self) -> np.ndarray:
-        """(n_axes,) RMS of the tracking error [m]."""
-        return np.sqrt(np.mean(self.error**2, axis=0))
-
-    @property
-    def max_error(self) -> np.ndarray:
-        """(n_axes,) largest absolute tracking error [m]."""
-        return np.max(np.abs(self.error), axis=0)
-
-
-@dataclass(frozen=True)
-class PreviewResult(ZmpTrace):
-    """Closed-loop preview-control run (read-only arrays; K samples, leading axis time).
-
-    Attributes
-    ----------
-    t : (K,) array [s]
-    state : (K, n_axes, 3) array, plant state ``[x, xdot, xddot]`` at each sample
-    zmp : (K, n_axes) array, plant ZMP [m]
-    zmp_reference : (K, n_axes) array [m]
-    jerk : (K, n_axes) array, applied input [m/s^3]
-    plant_zc : float, plant COM height [m]
-    """
-
-    t: np.ndarray
-    state: np.ndarray
-    zmp: np.ndarray
-    zmp_reference: np.ndarray
-    jerk: np.ndarray
-    plant_zc: float
-
-
 def _padded(ref: np.ndarray, length: int) -> np.ndarray:
     if len(ref) >= length:
         return ref[:length]
     return np.vstack([ref, np.repeat(ref[-1:], length - len(ref), axis=0)])
-
-
-def simulate_preview(
-    gains: PreviewGains,
-    zmp_reference: np.ndarray,
-    *,
-    plant_zc: float | None = None,
-    x0: np.ndarray | None = None,
-    zmp_feedback: str = "plant",
-    start: str = "rest",
-) -> PreviewResult:
-    """Run preview control in closed loop on a cart-table plant.
-
-    Parameters
-    ----------
-    gains : PreviewGains, designed on the model ``zc``
-    zmp_reference : (K,) or (K, n_axes) array, reference sampled at ``gains.Ts``; the
-        preview past the end is padded with the last value [m]
-    plant_zc : float or None, plant COM height [m]; None: the design ``zc``
-    x0 : (n_axes, 3) array or None, initial plant state; None: at rest under the first
-        reference sample
-    zmp_feedback : ``"plant"`` (error integral on the plant's ZMP, default) or ``"model"``
-        (on the design model's output ``C X``, i.e. a computed ZMP)
-    start : ``"rest"`` (default: the controller starts now, with the constant of
-        :func:`start_offset`; the optimum from rest) or ``"plain"`` (Kajita's law without
-        the constant, as if it had been running under a constant reference)
-
-    Returns
-    -------
-    PreviewResult
-    """
-    ref, _ = _as_axes("zmp_reference", zmp_reference)
-    K, n = ref.shape
-    m = gains.model
-    zc_p = m.zc if plant_zc is None else _v.positive("plant_zc", plant_zc, " m")
-    if zmp_feedback not in ("plant", "model"):
-        raise ProblemDefinitionError(
-            f"zmp_feedback must be 'plant' or 'model' (got {zmp_feedback!r})"
-        )
-    if start not in ("rest", "plain"):
-        raise ProblemDefinitionError(f"start must be 'rest' or 'plain' (got {start!r})")
-    if x0 is None:
-        X = np.zeros((n, 3))
-        X[:, 0] = ref[0]
-    else:
-        X = _v.finite_array("x0", x0, shape=(n, 3)).copy()
-    c_fb = (zc_p if zmp_feedback == "plant" else m.zc) / m.g
-    c_out = zc_p / m.g
-    rp = _padded(ref, K + gains.NL)
-    A, b = m.Ad, m.Bd[:, 0]
-    AT = A.T
-    Gi, Gx, Gd = gains.Gi, gains.Gx, gains.Gd
-    offset = start_offset(gains, X, rp) if start == "rest" else np.zeros(n)
-    states = np.empty((K, n, 3))
-    jerks = np.empty((K, n))
-    esum = np.zeros(n)
-    # preview term for all samples at once: sum_j Gd(j) r(k + j), k = 0..K-1
-    preview = np.empty((K, n))
-    for a in range(n):
-        preview[:, a] = np.correlate(rp[1:, a], Gd, mode="valid")[:K]
-    for k in range(K):
-        states[k] = X
-        esum += X[:, 0] - c_fb * X[:, 2] - ref[k]
-        u = offset - Gi * esum - X @ Gx - preview[k]
-        jerks[k] = u
-        X = X @ AT + u[:, None] * b
-    zmp = states[..., 0] - c_out * states[..., 2]
-    return PreviewResult(
-        t=_v.read_only(np.arange(K) * m.Ts),
-        state=_v.read_only(states),
-        zmp=_v.read_only(zmp),
-        zmp_reference=_v.read_only(ref),
-        jerk=_v.read_only(jerks),
-        plant_zc=zc_p,
-    )
 
 
 def preview_jerk_sequence(
@@ -521,3 +396,89 @@ def preview_jerk_sequence(
         out[k] = u
         X = X @ AT + u[:, None] * b
     return out[:, 0] if single else out
+
+
+class PreviewRollout:
+    """Preview-control roll-out as one matrix product (a fast :func:`preview_jerk_sequence`).
+
+    The roll-out of the preview law on its design model is linear in the state ``X``, the
+    error integral, the constant ``c`` and the reference window, so its matrices are built
+    once (one batched call of :func:`preview_jerk_sequence` on unit inputs) and each call is
+    a product with a ``(n_samples, n_samples + NL)`` matrix.
+
+    Parameters
+    ----------
+    gains : PreviewGains
+    n_samples : int, window length (the EPSAC ``N2``), >= 1
+    """
+
+    def __init__(self, gains: PreviewGains, n_samples: int) -> None:
+        if not isinstance(gains, PreviewGains):
+            raise ProblemDefinitionError(
+                f"gains must be a PreviewGains (got {type(gains).__name__})"
+            )
+        self.gains = gains
+        self.n_samples = _v.integer_at_least("n_samples", n_samples, 1)
+        n_ref = self.n_samples + gains.NL
+        self.n_reference = n_ref
+        m = 3 + 1 + 1 + n_ref  # columns: X, error integral, offset, reference
+        X = np.zeros((m, 3))
+        X[:3] = np.eye(3)
+        esum = np.zeros(m)
+        esum[3] = 1.0
+        offset = np.zeros(m)
+        offset[4] = 1.0
+        ref = np.zeros((n_ref, m))
+        ref[:, 5:] = np.eye(n_ref)
+        F = preview_jerk_sequence(
+            gains, X, ref, n_samples=self.n_samples, error_integral=esum, offset=offset
+        )
+        self._Fx = np.ascontiguousarray(F[:, :3])
+        self._Fe = F[:, 3].copy()
+        self._Fc = F[:, 4].copy()
+        self._Fr = np.ascontiguousarray(F[:, 5:])
+
+    def sequence(
+        self,
+        state: np.ndarray,
+        zmp_reference: np.ndarray,
+        *,
+        error_integral: np.ndarray,
+        offset: np.ndarray,
+    ) -> np.ndarray:
+        """Jerks ``u(k .. k+n_samples-1)`` (no checks: the generator's inner loop).
+
+        Parameters
+        ----------
+        state : (n_axes, 3) array, ``X(k)``
+        zmp_reference : (n_samples + NL, n_axes) array, ``p_ref(k), p_ref(k+1), ...`` [m]
+        error_integral : (n_axes,) array, ``sum_{i<k} e(i)``
+        offset : (n_axes,) array, the controller's constant (:func:`start_offset`)
+
+        Returns
+        -------
+        (n_samples, n_axes) array [m/s^3]
+        """
+        return (
+            self._Fx @ state.T
+            + np.outer(self._Fe, error_integral)
+            + np.outer(self._Fc, offset)
+            + self._Fr @ zmp_reference
+        )
+
+    def __call__(
+        self,
+        state: np.ndarray,
+        zmp_reference: np.ndarray,
+        *,
+        error_integral: np.ndarray | float,
+        offset: np.ndarray | float,
+    ) -> np.ndarray:
+        """Like :func:`preview_jerk_sequence` (same arguments; the reference is padded with
+        its last value or cut to ``n_samples + NL`` samples): (n_samples, n_axes) [m/s^3]."""
+        X = np.asarray(state, dtype=float).reshape(-1, 3)
+        n = X.shape[0]
+        ref = _padded(np.asarray(zmp_reference, dtype=float).reshape(-1, n), self.n_reference)
+        esum = np.broadcast_to(np.asarray(error_integral, dtype=float), (n,))
+        c0 = np.broadcast_to(np.asarray(offset, dtype=float), (n,))
+        return self.sequence(X, ref, error_integral=esum, offset=c0)
