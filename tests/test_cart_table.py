@@ -115,13 +115,25 @@ def test_acceleration_bounds_eq16_keep_the_zmp_in_the_support():
     assert np.all(amin < amax)
 
 
-def test_jerk_bounds_put_the_next_zmp_on_the_edges():
-    model = CartTable(0.41).discretize(0.005)
-    X = np.array([0.02, 0.3, -1.0])
-    umin, umax = jerk_bounds(X, -0.05, 0.05, model=model)
-    assert umin < umax
-    p = [model.zmp(model.Ad @ X + model.Bd[:, 0] * u) for u in (umin, umax)]
-    np.testing.assert_allclose(sorted(p), [-0.05, 0.05], atol=1e-12)
+def test_jerk_bounds_put_the_next_acceleration_on_the_eq16_edges():
+    """Eq. (16) as read in docs/conventions.md: the bound jerks give a next acceleration
+    xddot + Ts u whose "ZMP" with the current x, x - (zc/g) xddot(k+1), is on the edges;
+    the exact next-sample ZMP differs from it by Ts xdot + Ts^2 xddot / 2 + Ts^3 u / 6."""
+    zc, Ts = 0.41, 0.005
+    model = CartTable(zc).discretize(Ts)
+    X = np.array([[0.02, 0.3, -1.0], [0.0, -0.1, 0.5]])
+    umin, umax = jerk_bounds(X, [-0.05, -0.02], [0.05, 0.08], zc=zc, Ts=Ts)
+    assert umin.shape == (2,) and np.all(umin < umax)
+    for u, edge in ((umin, [0.05, 0.08]), (umax, [-0.05, -0.02])):
+        acc = X[:, 2] + Ts * u
+        np.testing.assert_allclose(X[:, 0] - zc / GRAVITY * acc, edge, atol=1e-12)
+        nxt = X @ model.Ad.T + u[:, None] * model.Bd[:, 0]
+        shift = Ts * X[:, 1] + Ts**2 * X[:, 2] / 2 + Ts**3 * u / 6
+        np.testing.assert_allclose(model.zmp(nxt), np.asarray(edge) + shift, atol=1e-12)
+    with pytest.raises(ProblemDefinitionError, match=r"state must have shape \(\.\.\., 3\)"):
+        jerk_bounds(np.zeros(2), -0.1, 0.1, zc=zc, Ts=Ts)
+    with pytest.raises(ProblemDefinitionError, match=r"Ts must be > 0 s"):
+        jerk_bounds(np.zeros(3), -0.1, 0.1, zc=zc, Ts=0.0)
 
 
 @pytest.mark.parametrize(

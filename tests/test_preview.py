@@ -7,17 +7,40 @@ import pytest
 import scipy.linalg
 
 from robust_mpc.exceptions import ProblemDefinitionError
-from robust_mpc.walking.gait import GaitTiming, walking_plan
+from robust_mpc.walking.gait import GaitTiming, ZmpReference, walking_plan
+from robust_mpc.walking.generator import CartTableGenerator
+from robust_mpc.walking.loop import simulate
 from robust_mpc.walking.preview import (
     PreviewController,
     closed_loop_eigenvalues,
     design_preview_controller,
     preview_jerk_sequence,
-    simulate_preview,
     start_offset,
 )
 
 TS = 0.005
+
+
+def simulate_preview(gains, zmp_reference, *, plant_zc=None, **design):
+    """Preview control in the one closed loop (kind="preview" generator with ``gains``'
+    design) on a (K,) or (K, 2) reference with wide bounds."""
+    ref = np.asarray(zmp_reference, dtype=float)
+    if ref.ndim == 1:
+        ref = np.column_stack([ref, ref])
+    gen = CartTableGenerator(
+        gains.model.zc,
+        gains.Ts,
+        kind="preview",
+        saturation="none",
+        Qe=gains.Qe,
+        R=gains.R,
+        Qx=gains.Qx,
+        preview_time=gains.preview_time,
+    )
+    np.testing.assert_array_equal(gen.preview_gains.Gd, gains.Gd)
+    wide = np.column_stack([ref[:, 0] - 1, ref[:, 0] + 1, ref[:, 1] - 1, ref[:, 1] + 1])
+    zr = ZmpReference(gains.Ts, ref, wide)
+    return simulate(gen, zr, plant_zc=gains.model.zc if plant_zc is None else plant_zc, **design)
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +109,7 @@ def test_closed_loop_equals_the_batch_least_squares_optimum():
     rhs = [-q * d[k] for k in range(N)] + [-L @ d[N], np.zeros(N)]
     du = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
     u_batch = np.cumsum(du)
-    res = simulate_preview(g, r[:N], zmp_feedback="model")
+    res = simulate_preview(g, r[:N])  # nominal plant: the measured ZMP is the model's
     np.testing.assert_allclose(res.jerk[:, 0], u_batch, atol=1e-7 * np.abs(u_batch).max())
 
 
@@ -105,13 +128,28 @@ def test_straight_walk_tracking_on_the_nominal_plant(gains, walk):
     np.testing.assert_allclose(res.com[-1], [2.5, 0.0], atol=5e-3)  # settling, 0.5 s after the stop
 
 
-def test_plain_kajita_law_kicks_when_the_first_window_holds_a_change(gains, walk):
+def test_the_start_constant_removes_the_kick_of_the_plain_law(gains, walk):
+    """Kajita's plain law (no start constant, as if it had run under a constant reference)
+    kicks when the first window holds a reference change; the start constant removes it."""
     plan, traj = walk
-    plain = simulate_preview(gains, traj.zmp_reference, start="plain")
-    rest = simulate_preview(gains, traj.zmp_reference, start="rest")
-    assert plain.max_error[1] > 0.05 > 0.01 > rest.max_error[1]
+    rest = simulate_preview(gains, traj.zmp_reference)
+    ctrl = PreviewController(gains, n_axes=2)
+    NL, m = gains.NL, gains.model
+    ref = traj.zmp_reference
+    pad = np.vstack([ref, np.repeat(ref[-1:], NL + 1, axis=0)])
+    X = np.zeros((2, 3))
+    X[:, 0] = ref[0]
+    ctrl.reset()
+    ctrl.offset = np.zeros(2)
+    zmp = np.empty_like(ref)
+    for k in range(len(ref)):
+        zmp[k] = m.zmp(X)
+        u = ctrl.step(X, zmp[k], pad[k : k + NL + 1])
+        X = X @ m.Ad.T + u[:, None] * m.Bd[:, 0]
+    plain_err = np.abs(zmp - ref).max(axis=0)
+    assert plain_err[1] > 0.05 > 0.01 > rest.max_error[1]
     # once the start transient is gone they coincide
-    np.testing.assert_allclose(plain.zmp[-200:], rest.zmp[-200:], atol=1e-3)
+    np.testing.assert_allclose(zmp[-200:], rest.zmp[-200:], atol=1e-3)
 
 
 def test_robust_to_plant_com_height_0p38_with_design_0p41(gains, walk):
@@ -190,18 +228,7 @@ def test_design_validation(kwargs, match):
         design_preview_controller(zc, Ts, **args)
 
 
-def test_simulation_and_feedforward_validation(gains):
-    ref = np.zeros((10, 2))
-    with pytest.raises(ProblemDefinitionError, match=r"plant_zc must be > 0 m \(got 0.0\)"):
-        simulate_preview(gains, ref, plant_zc=0.0)
-    with pytest.raises(ProblemDefinitionError, match=r"zmp_feedback must be 'plant' or 'model'"):
-        simulate_preview(gains, ref, zmp_feedback="sensor")
-    with pytest.raises(ProblemDefinitionError, match=r"start must be 'rest' or 'plain'"):
-        simulate_preview(gains, ref, start="warm")
-    with pytest.raises(ProblemDefinitionError, match=r"zmp_reference must be finite \(got nan"):
-        simulate_preview(gains, np.full((5, 2), np.nan))
-    with pytest.raises(ProblemDefinitionError, match=r"x0 must have shape \(2, 3\) \(got \(3,\)\)"):
-        simulate_preview(gains, ref, x0=np.zeros(3))
+def test_feedforward_validation(gains):
     with pytest.raises(
         ProblemDefinitionError, match=r"n_samples must be an integer >= 1 \(got 0\)"
     ):

@@ -136,8 +136,8 @@ class CartTableGenerator:
     solver : str, QP back-end of :class:`~robust_mpc.Epsac`
     unconstrained_first : bool, skip the back-end when the unconstrained optimum is feasible
     slack_weight : (quadratic, linear) weights of the soft rows per metre of violation
-    preview_time, Qe, R : Kajita's preview controller (kind ``"preview"`` and base
-        ``"preview"``)
+    preview_time, Qe, R, Qx : Kajita's preview controller (kind ``"preview"`` and base
+        ``"preview"``; :func:`~robust_mpc.walking.preview.design_preview_controller`)
     g : float, gravity [m/s^2]
     epsac_options : mapping or None, extra keyword arguments of the two Epsac controllers
 
@@ -180,6 +180,7 @@ class CartTableGenerator:
         preview_time: float = 1.6,
         Qe: float = 1.0,
         R: float = 1e-6,
+        Qx: np.ndarray | None = None,
         g: float = GRAVITY,
         epsac_options: Mapping[str, Any] | None = None,
     ) -> None:
@@ -217,7 +218,7 @@ class CartTableGenerator:
         self.preview_gains: PreviewGains | None = None
         if self.kind == "preview" or self.base == "preview":
             self.preview_gains = design_preview_controller(
-                self.zc, self.Ts, Qe=Qe, R=R, preview_time=preview_time, g=self.g
+                self.zc, self.Ts, Qe=Qe, R=R, Qx=Qx, preview_time=preview_time, g=self.g
             )
         self.controllers: tuple[Any, ...] = ()
         self._rollout: PreviewRollout | None = None
