@@ -62,7 +62,7 @@ def test_sphinx_build_with_warnings_as_errors(tmp_path):
     for name in (
         "robust_mpc.scenarios.run_benchmark",
         "robust_mpc.controllers.Epsac",
-        "robust_mpc.walking.zmp_mpc.ZmpEpsac",
+        "robust_mpc.walking.generator.CartTableGenerator",
         "robust_mpc.problems.scenario_levels.levels",
     ):
         assert f'id="{name}"' in api, name
