@@ -483,106 +483,42 @@ class GaitPlan:
         ox, oy = self.zmp_offset
         return np.array([f.x + c * ox - s * oy, f.y + s * ox + c * oy])
 
-    def _build_phases(self) -> None:
+    def _raw_phases(self) -> list[tuple]:
+        """``(label, kind, duration, contacts, swing, z0, z1, b0, b1)`` of every phase."""
         tm = self.timing
         steps = self.footsteps
         M = len(steps) - 1
         zp = [self._zmp_point(i) for i in range(len(steps))]
         box = [sole_box(f.x, f.y, f.yaw, self.sole) for f in steps]
         hull_mode = self.bounds_mode == "hull"
+        raw: list[tuple] = []
 
-        raw: list[tuple] = []  # (label, kind, duration, contacts, swing, z0, z1, b0, b1)
-
-        def both(
-            a: int, b: int, b_from: np.ndarray, b_to: np.ndarray
-        ) -> tuple[np.ndarray, np.ndarray]:
+        def double(label: str, dur: float, a: int, b: int, z0, z1, b_from, b_to) -> None:
             if hull_mode:
-                h = _box_hull([box[a], box[b]])
-                return h, h
-            return b_from, b_to
+                b_from = b_to = _box_hull([box[a], box[b]])
+            raw.append((label, SupportKind.DOUBLE, dur, (a, b), None, z0, z1, b_from, b_to))
 
-        c0 = 0.5 * (zp[0] + zp[1])
-        avg01 = 0.5 * (box[0] + box[1])
+        c0, avg01 = 0.5 * (zp[0] + zp[1]), 0.5 * (box[0] + box[1])
         if tm.hold_start > 0.0:
-            raw.append(
-                (
-                    "start_hold",
-                    SupportKind.DOUBLE,
-                    tm.hold_start,
-                    (0, 1),
-                    None,
-                    c0,
-                    c0,
-                    *both(0, 1, avg01, avg01),
-                )
-            )
-        raw.append(
-            (
-                "start",
-                SupportKind.DOUBLE,
-                tm.start,
-                (0, 1),
-                None,
-                c0,
-                zp[1],
-                *both(0, 1, avg01, box[1]),
-            )
-        )
+            double("start_hold", tm.hold_start, 0, 1, c0, c0, avg01, avg01)
+        double("start", tm.start, 0, 1, c0, zp[1], avg01, box[1])
         for j in range(2, M + 1):
+            zs, bs = zp[j - 1], box[j - 1]
             raw.append(
-                (
-                    "single",
-                    SupportKind.SINGLE,
-                    tm.single_support,
-                    (j - 1,),
-                    (j - 2, j),
-                    zp[j - 1],
-                    zp[j - 1],
-                    box[j - 1],
-                    box[j - 1],
-                )
+                ("single", SupportKind.SINGLE, tm.single_support, (j - 1,), (j - 2, j), zs, zs)
+                + (bs, bs)
             )
             if j < M:
-                raw.append(
-                    (
-                        "double",
-                        SupportKind.DOUBLE,
-                        tm.double_support,
-                        (j - 1, j),
-                        None,
-                        zp[j - 1],
-                        zp[j],
-                        *both(j - 1, j, box[j - 1], box[j]),
-                    )
-                )
-        cM = 0.5 * (zp[M - 1] + zp[M])
-        avgM = 0.5 * (box[M - 1] + box[M])
-        raw.append(
-            (
-                "stop",
-                SupportKind.DOUBLE,
-                tm.stop,
-                (M - 1, M),
-                None,
-                zp[M - 1],
-                cM,
-                *both(M - 1, M, box[M - 1], avgM),
-            )
-        )
+                double("double", tm.double_support, j - 1, j, zp[j - 1], zp[j], bs, box[j])
+        cM, avgM = 0.5 * (zp[M - 1] + zp[M]), 0.5 * (box[M - 1] + box[M])
+        double("stop", tm.stop, M - 1, M, zp[M - 1], cM, box[M - 1], avgM)
         if tm.hold_end > 0.0:
-            raw.append(
-                (
-                    "end_hold",
-                    SupportKind.DOUBLE,
-                    tm.hold_end,
-                    (M - 1, M),
-                    None,
-                    cM,
-                    cM,
-                    *both(M - 1, M, avgM, avgM),
-                )
-            )
+            double("end_hold", tm.hold_end, M - 1, M, cM, cM, avgM, avgM)
+        return raw
 
+    def _build_phases(self) -> None:
+        steps = self.footsteps
+        raw = self._raw_phases()
         phases = []
         t = 0.0
         t_start, t_end = [], []

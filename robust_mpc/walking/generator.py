@@ -111,6 +111,19 @@ def _window(name: str, arr: Any, rows: int, cols: int) -> np.ndarray:
     return a
 
 
+def _horizons(N2: Any, Nu: Any, bound_rows: Any, terminal_rows: Any) -> tuple[int, int, int, int]:
+    n2 = _v.integer_at_least("N2", N2, 1)
+    nu = _v.integer_at_least("Nu", Nu, 1)
+    if nu > n2:
+        raise ProblemDefinitionError(f"Nu must satisfy 1 <= Nu <= N2 (got Nu={nu}, N2={n2})")
+    rows = n2 if bound_rows is None else _v.integer_at_least("bound_rows", bound_rows, 1)
+    term = _v.integer_at_least("terminal_rows", terminal_rows, 1)
+    for nm, val in (("bound_rows", rows), ("terminal_rows", term)):
+        if val > n2:
+            raise ProblemDefinitionError(f"{nm} must be <= N2 (got {val}, N2={n2})")
+    return n2, nu, rows, term
+
+
 class CartTableGenerator:
     """Two-axis cart-table gait generator (EPSAC, Robust EPSAC or preview control).
 
@@ -202,19 +215,9 @@ class CartTableGenerator:
         self.alpha = _v.finite("alpha", alpha)
         if not 0.0 <= self.alpha < 1.0:
             raise ProblemDefinitionError(f"alpha must lie in [0, 1) (got {self.alpha})")
-        self.N2 = _v.integer_at_least("N2", N2, 1)
-        self.Nu = _v.integer_at_least("Nu", Nu, 1)
-        if self.Nu > self.N2:
-            raise ProblemDefinitionError(
-                f"Nu must satisfy 1 <= Nu <= N2 (got Nu={self.Nu}, N2={self.N2})"
-            )
-        self.bound_rows = (
-            self.N2 if bound_rows is None else _v.integer_at_least("bound_rows", bound_rows, 1)
+        self.N2, self.Nu, self.bound_rows, self.terminal_rows = _horizons(
+            N2, Nu, bound_rows, terminal_rows
         )
-        self.terminal_rows = _v.integer_at_least("terminal_rows", terminal_rows, 1)
-        for nm, val in (("bound_rows", self.bound_rows), ("terminal_rows", self.terminal_rows)):
-            if val > self.N2:
-                raise ProblemDefinitionError(f"{nm} must be <= N2 (got {val}, N2={self.N2})")
         self.preview_gains: PreviewGains | None = None
         if self.kind == "preview" or self.base == "preview":
             self.preview_gains = design_preview_controller(

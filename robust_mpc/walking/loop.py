@@ -144,6 +144,38 @@ def _loop_inputs(
     return ref, zc_p, K, div, noise, kicks
 
 
+_LOG_SHAPES = (
+    ("state", (2, 3)),
+    ("jerk", (2,)),
+    ("raw", (2,)),
+    ("time", ()),
+    ("axis_time", (2,)),
+    ("slack", (2,)),
+)
+
+
+def _log_results(
+    log: dict[str, np.ndarray], k: int, results: tuple[Any, ...], counts: dict[str, int]
+) -> None:
+    """Per-axis solve time, largest slack and status of the generator's last EPSAC steps."""
+    for a, r in enumerate(results):
+        log["axis_time"][k, a] = r.solve_time
+        log["slack"][k, a] = float(np.max(r.slack, initial=0.0))
+        counts[r.status.value] = counts.get(r.status.value, 0) + 1
+
+
+def _padded_windows(
+    generator: CartTableGenerator, ref: ZmpReference
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Reference, bounds (and DCM reference) padded with ``horizon + 1`` last samples."""
+    H = generator.horizon
+    pad = lambda a: np.vstack([a, np.repeat(a[-1:], H + 1, axis=0)])  # noqa: E731
+    dcm = None
+    if generator.dcm_output:
+        dcm = pad(dcm_reference(ref.zmp_reference, ref.Ts, zc=generator.zc, g=generator.g))
+    return pad(ref.zmp_reference), pad(ref.zmp_bounds), dcm
+
+
 def simulate(
     generator: CartTableGenerator,
     reference: GaitPlan | GaitTrajectory | ZmpReference,
@@ -183,12 +215,8 @@ def simulate(
     if noise > 0.0 and rng is None:
         rng = np.random.default_rng()
     H = generator.horizon
-    ref_all, bnd_all = ref.zmp_reference, ref.zmp_bounds
-    pad = lambda a: np.vstack([a, np.repeat(a[-1:], H + 1, axis=0)])  # noqa: E731
-    ref_pad, bnd_pad = pad(ref_all), pad(bnd_all)
-    dcm_pad = None
-    if generator.dcm_output:
-        dcm_pad = pad(dcm_reference(ref_all, ref.Ts, zc=generator.zc, g=generator.g))
+    ref_all = ref.zmp_reference
+    ref_pad, bnd_pad, dcm_pad = _padded_windows(generator, ref)
     if x0 is None:
         X = np.zeros((2, 3))
         X[:, 0] = ref_all[0]
@@ -198,14 +226,7 @@ def simulate(
     Ts, c_p = ref.Ts, zc_p / generator.g
     Ad = np.array([[1.0, Ts, Ts**2 / 2], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
     bd = np.array([Ts**3 / 6, Ts**2 / 2, Ts])
-    log = {
-        "state": np.zeros((K, 2, 3)),
-        "jerk": np.zeros((K, 2)),
-        "raw": np.zeros((K, 2)),
-        "time": np.zeros(K),
-        "axis_time": np.zeros((K, 2)),
-        "slack": np.zeros((K, 2)),
-    }
+    log = {n: np.zeros((K,) + s) for n, s in _LOG_SHAPES}
     counts: dict[str, int] = {}
     diverged, n = False, K
     for k in range(K):
@@ -229,10 +250,7 @@ def simulate(
             Xm, ref_pad[k : k + H + 1], bnd_pad[k : k + H + 1], zmp=zmp, dcm_reference=dcm_w
         )
         log["time"][k] = time.perf_counter() - t0
-        for a, r in enumerate(generator.last_results):
-            log["axis_time"][k, a] = r.solve_time
-            log["slack"][k, a] = float(np.max(r.slack, initial=0.0))
-            counts[r.status.value] = counts.get(r.status.value, 0) + 1
+        _log_results(log, k, generator.last_results, counts)
         log["jerk"][k], log["raw"][k] = u, generator.last_unsaturated
         X = X @ Ad.T + u[:, None] * bd
     return _result(log, n, ref, c_p, zc_p, counts, diverged, generator.name)
