@@ -98,17 +98,24 @@ def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
     return value
 
 
+_F64 = np.dtype(float)
+
+
 def _window(name: str, arr: Any, rows: int, cols: int) -> np.ndarray:
-    """``arr`` as a float array of shape (n >= rows, cols) with finite first rows (cheap: the
-    generator's inner loop)."""
-    a = arr if type(arr) is np.ndarray and arr.dtype == float else np.asarray(arr, dtype=float)
+    """``arr`` as a float array of shape (n >= rows, cols) (cheap: the generator's inner loop;
+    the loop's references are checked once, by :class:`~robust_mpc.walking.gait.ZmpReference`)."""
+    a = arr if type(arr) is np.ndarray and arr.dtype is _F64 else np.asarray(arr, dtype=float)
     if a.ndim != 2 or a.shape[1] != cols or a.shape[0] < rows:
         raise ProblemDefinitionError(
             f"{name} must have shape (n, {cols}) with n >= {rows} (got {a.shape})"
         )
-    if not math.isfinite(float(a[:rows].sum())):
-        raise ProblemDefinitionError(f"{name} must be finite (got a NaN or inf in its rows)")
     return a
+
+
+def _bad_state(X: np.ndarray) -> None:
+    raise ProblemDefinitionError(
+        f"state must be a finite array of shape (2, 3) (got {np.array2string(X)})"
+    )
 
 
 def _horizons(N2: Any, Nu: Any, bound_rows: Any, terminal_rows: Any) -> tuple[int, int, int, int]:
@@ -231,6 +238,8 @@ class CartTableGenerator:
         if self.kind == "preview":
             assert self.preview_gains is not None
             self._preview = PreviewController(self.preview_gains, n_axes=2)
+            pg = self.preview_gains
+            self._preview_law = (pg.Gi, pg.Gx, pg.Gd, pg.NL)
             self.horizon = self.preview_gains.NL
         else:
             self._build_epsac(
@@ -242,6 +251,12 @@ class CartTableGenerator:
                 slack_weight=slack_weight,
                 epsac_options=epsac_options,
             )
+        # rows of the bounds window that are used (checked in jerk): support rows, eq. 16
+        self._bound_rows_used = (
+            self.N2 + 1
+            if self._bounded and self.zmp_bounds == "support"
+            else (2 if self.saturation == "eq16" else 0)
+        )
         self.reset()
 
     # ------------------------------------------------------------------ construction
@@ -369,19 +384,25 @@ class CartTableGenerator:
             None: :func:`~robust_mpc.walking.cart_table.dcm_reference` of the window)
         """
         X = _window("state", state, 2, 3)
-        if X.shape != (2, 3):
-            raise ProblemDefinitionError(f"state must have shape (2, 3) (got {X.shape})")
+        if X.shape != (2, 3) or (self._preview is None and not math.isfinite(X.sum())):
+            _bad_state(X)
         ref = _window("zmp_reference", zmp_reference, self.horizon + 1, 2)
-        need_b = self.N2 + 1 if self._bounded and self.zmp_bounds == "support" else 2
-        bnd = _window("bounds", bounds, need_b, 4)
-        y = self.zmp(X) if zmp is None else np.asarray(zmp, dtype=float).reshape(2)
+        bnd = _window("bounds", bounds, self._bound_rows_used, 4)
+        if zmp is None:
+            y = self.zmp(X)
+        elif type(zmp) is np.ndarray and zmp.shape == (2,):
+            y = zmp
+        else:
+            y = np.asarray(zmp, dtype=float).reshape(2)
         if self._preview is not None:
-            u = self._preview.step(X, y, ref[: self.horizon + 1])
-            self.last_results = ()
+            u = self._preview_jerk(X, y, ref)
+            if not math.isfinite(u[0] + u[1]):  # a NaN state gives a NaN jerk: checked here
+                _bad_state(X)
         else:
             u = self._epsac_jerk(X, ref, bnd, y, dcm_reference)
-        self.last_unsaturated = u.copy()
+        self.last_unsaturated = u
         if self.saturation == "eq16":
+            u = u.copy()
             b = bnd[1]
             for a in range(2):
                 acc_lo = (X[a, 0] - b[2 * a + 1]) * self.g / self.zc
@@ -390,10 +411,21 @@ class CartTableGenerator:
                 if u[a] < lo or u[a] > hi:
                     self.saturated += 1
                     u[a] = min(max(u[a], lo), hi)
-        self._u_applied = u.copy()
-        if self._useq_prev is not None:
-            self._useq_prev[0] = u
+        if self._preview is None:
+            self._u_applied = u.copy()
+            if self._useq_prev is not None:
+                self._useq_prev[0] = u
         return u
+
+    def _preview_jerk(self, X: np.ndarray, zmp: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """:meth:`PreviewController.step` without its argument checks (done in :meth:`jerk`)."""
+        p = self._preview
+        assert p is not None
+        Gi, Gx, Gd, NL = self._preview_law
+        if p.offset is None:
+            p.offset = start_offset(p.gains, X, ref)
+        p.integral = p.integral + (zmp - ref[0])
+        return p.offset - Gi * p.integral - X @ Gx - Gd @ ref[1 : NL + 1]
 
     def _base_sequence(self, X: np.ndarray, zmp: np.ndarray, ref: np.ndarray) -> np.ndarray:
         if self._rollout is not None:
