@@ -47,7 +47,7 @@ def test_footstep_positions_follow_step_length_and_width(plan):
         fs[11:13, :2], [[2.5, 0.075], [2.5, -0.075]]
     )  # closing step: side by side
     sides = [f.side for f in plan.footsteps]
-    assert sides[0] is Side.RIGHT and all(a != b for a, b in zip(sides, sides[1:]))
+    assert sides[0] is Side.RIGHT and all(a != b for a, b in zip(sides, sides[1:], strict=False))
     assert plan.n_steps == 11
 
 

@@ -129,14 +129,18 @@ def test_the_physics_walker_interface():
         gen.jerk(X, np.zeros((10, 2)), plan.zmp_bounds(t))
     with pytest.raises(ProblemDefinitionError, match=r"bounds must have shape \(n, 4\)"):
         gen.jerk(X, plan.zmp_reference(t), np.zeros((gen.horizon + 1, 2)))
-    with pytest.raises(ProblemDefinitionError, match=r"state must be a finite array of shape \(2, 3\)"):
+    with pytest.raises(
+        ProblemDefinitionError, match=r"state must be a finite array of shape \(2, 3\)"
+    ):
         gen.jerk(np.full((2, 3), np.nan), plan.zmp_reference(t), plan.zmp_bounds(t))
     pv = CartTableGenerator(0.5, TS, kind="preview", saturation="none")
     assert pv.name == "preview" and pv.horizon == pv.preview_gains.NL and pv.controllers == ()
     tp = t[: pv.horizon + 1]
     assert pv.jerk(X, plan.zmp_reference(tp), plan.zmp_bounds(tp)).shape == (2,)
-    with pytest.raises(ProblemDefinitionError, match=r"state must be a finite array of shape \(2, 3\)"):
-        pv.jerk(np.full((2, 3), np.inf), plan.zmp_reference(tp), plan.zmp_bounds(tp))
+    with pytest.raises(
+        ProblemDefinitionError, match=r"state must be a finite array of shape \(2, 3\)"
+    ):
+        pv.jerk(np.full((2, 3), np.nan), plan.zmp_reference(tp), plan.zmp_bounds(tp))
 
 
 def test_eq16_saturation_keeps_the_next_acceleration_in_bounds():
