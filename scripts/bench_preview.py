@@ -5,8 +5,10 @@
 Plan: 10 steps of 0.25 m, 0.6 s cycle (25 % double support), step width 0.15 m,
 Ts = 5 ms; design zc = 0.41 m, Qe = 1, R = 1e-6, 1.6 s preview. Prints, for the nominal
 plant (zc = 0.41 m) and the mismatched one (0.38 m), the ZMP RMS and max error, the
-support-polygon margin, and the per-step time of the controller (median and p99 over all
-steps of all repeats), then writes the figures to JSON.
+support-polygon margin, and the per-step time (median and p99 over all steps of all repeats)
+of the bare law (``PreviewController.step``) and of the preview generator
+(``CartTableGenerator(kind="preview").jerk``, what the closed loop
+:func:`robust_mpc.walking.loop.simulate` times), then writes the figures to JSON.
 """
 
 from __future__ import annotations
@@ -20,11 +22,15 @@ from pathlib import Path
 import numpy as np
 
 from robust_mpc.walking.gait import GaitTiming, walking_plan
-from robust_mpc.walking.preview import (
-    PreviewController,
-    design_preview_controller,
-    simulate_preview,
-)
+from robust_mpc.walking.generator import CartTableGenerator
+from robust_mpc.walking.loop import simulate
+from robust_mpc.walking.preview import PreviewController, design_preview_controller
+
+
+def _generator() -> CartTableGenerator:
+    return CartTableGenerator(
+        0.41, 0.005, kind="preview", saturation="none", Qe=1.0, R=1e-6, preview_time=1.6
+    )
 
 
 def time_controller_steps(gains, ref: np.ndarray, repeat: int) -> np.ndarray:
@@ -82,8 +88,9 @@ def main() -> int:
         "design": {"zc": 0.41, "Qe": 1.0, "R": 1e-6, "NL": gains.NL, "time_s": t_design},
         "tracking": {},
     }
+    ref = traj.reference()
     for zc in (0.41, 0.38):
-        res = simulate_preview(gains, traj.zmp_reference, plant_zc=zc)
+        res = simulate(_generator(), ref, plant_zc=zc)
         margin = -plan.support_violation(res.t, res.zmp).max()
         row = {
             "rms_mm": (1e3 * res.rms_error).round(3).tolist(),
@@ -99,20 +106,25 @@ def main() -> int:
             f"violations = {row['support_violation_samples']}"
         )
     dt = time_controller_steps(gains, traj.zmp_reference, args.repeat)
+    gens = [_generator() for _ in range(args.repeat)]
     t0 = time.perf_counter()
-    for _ in range(args.repeat):
-        simulate_preview(gains, traj.zmp_reference)
+    gen_dt = [simulate(gen, ref, plant_zc=0.41).step_time for gen in gens]
     loop = (time.perf_counter() - t0) / (args.repeat * traj.n_samples)
+    g = np.concatenate(gen_dt)
     report["timing_us"] = {
         "step_median": 1e6 * float(np.median(dt)),
         "step_p99": 1e6 * float(np.percentile(dt, 99)),
-        "simulate_preview_per_sample": 1e6 * loop,
+        "generator_step_median": 1e6 * float(np.median(g)),
+        "generator_step_p99": 1e6 * float(np.percentile(g, 99)),
+        "loop_per_sample": 1e6 * loop,
         "n": int(dt.size),
     }
+    t = report["timing_us"]
     print(
-        f"PreviewController.step (x and y): median {report['timing_us']['step_median']:.2f} us, "
-        f"p99 {report['timing_us']['step_p99']:.2f} us over {dt.size} steps; "
-        f"simulate_preview {1e6 * loop:.2f} us per sample (controller + plant)"
+        f"PreviewController.step (x and y): median {t['step_median']:.2f} us, "
+        f"p99 {t['step_p99']:.2f} us over {dt.size} steps; the preview generator's jerk(): "
+        f"median {t['generator_step_median']:.2f} us, p99 {t['generator_step_p99']:.2f} us; "
+        f"the closed loop {t['loop_per_sample']:.2f} us per sample (generator + plant + logs)"
     )
     args.json.write_text(json.dumps(report, indent=2))
     print(f"wrote {args.json}")

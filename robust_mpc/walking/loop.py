@@ -235,7 +235,8 @@ def simulate(
             X[:, 1] += kicks[k]
         log["state"][k] = X
         zmp = X[:, 0] - c_p * X[:, 2]
-        if np.any(np.abs(zmp - ref_all[k]) > div) or not np.all(np.isfinite(X)):
+        e = zmp - ref_all[k]
+        if not (abs(e[0]) <= div and abs(e[1]) <= div and math.isfinite(X.sum())):
             diverged, n = True, k
             break
         Xm = X
