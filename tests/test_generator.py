@@ -100,11 +100,19 @@ def test_unconstrained_first_is_the_same_qp_solution():
         ({"unconstrained_first": 1}, r"unconstrained_first must be a bool \(got 1\)"),
         ({"epsac_options": 3}, r"epsac_options must be a mapping or None \(got int\)"),
         ({"N2": 0}, r"N2 must be an integer >= 1 \(got 0\)"),
+        ({"base": "hold", "R": 0.0}, r"R must be > 0 \(got 0.0\)"),
+        ({"preview_time": -1.0}, r"preview_time must be > 0 s \(got -1.0\)"),
+        ({"blocking_growth": 0.0}, r"blocking_growth must be > 0 \(got 0.0\)"),
+        ({"laguerre_pole": 1.0}, r"laguerre_pole must lie in \[0, 1\) \(got 1.0\)"),
+        ({"solver": "qpoasis"}, r"solver must be one of .*qpoases.* \(got 'qpoasis'\)"),
+        ({"slack_weight": (1.0,)}, r"slack_weight must be a pair"),
+        ({"zc": 0.0}, r"zc must be > 0 m \(got 0.0\)"),
     ],
 )
 def test_every_option_is_validated(kwargs, match):
+    kw = {"zc": 0.41} | kwargs
     with pytest.raises(ProblemDefinitionError, match=match):
-        CartTableGenerator(0.41, TS, **kwargs)
+        CartTableGenerator(kw.pop("zc"), TS, **kw)
 
 
 def test_the_physics_walker_interface():

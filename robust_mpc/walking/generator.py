@@ -118,6 +118,24 @@ def _bad_state(X: np.ndarray) -> None:
     )
 
 
+def _unit_interval(name: str, value: Any) -> float:
+    v = _v.finite(name, value)
+    if not 0.0 <= v < 1.0:
+        raise ProblemDefinitionError(f"{name} must lie in [0, 1) (got {v})")
+    return v
+
+
+def _check_numbers(
+    preview_time: Any, Qe: Any, R: Any, blocking_growth: Any, laguerre_pole: Any
+) -> None:
+    """Checked even where unused (the preview design, the other parameterisations)."""
+    _v.positive("preview_time", preview_time, " s")
+    _v.positive("Qe", Qe)
+    _v.positive("R", R)
+    _v.positive("blocking_growth", blocking_growth)
+    _unit_interval("laguerre_pole", laguerre_pole)
+
+
 def _horizons(N2: Any, Nu: Any, bound_rows: Any, terminal_rows: Any) -> tuple[int, int, int, int]:
     n2 = _v.integer_at_least("N2", N2, 1)
     nu = _v.integer_at_least("Nu", Nu, 1)
@@ -219,12 +237,11 @@ class CartTableGenerator:
         self.terminal = _choice("terminal", terminal, TERMINALS)
         self.terminal_tolerance = _v.non_negative("terminal_tolerance", terminal_tolerance, " m")
         self.structure = _choice("structure", structure, STRUCTURES)
-        self.alpha = _v.finite("alpha", alpha)
-        if not 0.0 <= self.alpha < 1.0:
-            raise ProblemDefinitionError(f"alpha must lie in [0, 1) (got {self.alpha})")
+        self.alpha = _unit_interval("alpha", alpha)
         self.N2, self.Nu, self.bound_rows, self.terminal_rows = _horizons(
             N2, Nu, bound_rows, terminal_rows
         )
+        _check_numbers(preview_time, Qe, R, blocking_growth, laguerre_pole)
         self.preview_gains: PreviewGains | None = None
         if self.kind == "preview" or self.base == "preview":
             self.preview_gains = design_preview_controller(
@@ -236,11 +253,10 @@ class CartTableGenerator:
         self.dcm_output = False
         self._bounded = False
         if self.kind == "preview":
-            assert self.preview_gains is not None
-            self._preview = PreviewController(self.preview_gains, n_axes=2)
             pg = self.preview_gains
-            self._preview_law = (pg.Gi, pg.Gx, pg.Gd, pg.NL)
-            self.horizon = self.preview_gains.NL
+            assert pg is not None
+            self._preview = PreviewController(pg, n_axes=2)
+            self._preview_law, self.horizon = (pg.Gi, pg.Gx, pg.Gd, pg.NL), pg.NL
         else:
             self._build_epsac(
                 parameterization,
@@ -252,11 +268,8 @@ class CartTableGenerator:
                 epsac_options=epsac_options,
             )
         # rows of the bounds window that are used (checked in jerk): support rows, eq. 16
-        self._bound_rows_used = (
-            self.N2 + 1
-            if self._bounded and self.zmp_bounds == "support"
-            else (2 if self.saturation == "eq16" else 0)
-        )
+        support = self._bounded and self.zmp_bounds == "support"
+        self._bound_rows_used = self.N2 + 1 if support else 2 * (self.saturation == "eq16")
         self.reset()
 
     # ------------------------------------------------------------------ construction
