@@ -183,7 +183,7 @@ def run(out: Path, n_samples: int | None, params: ct.CartTableParams = ct.PARAMS
     bt = [traces[f"{k}/{p}"] for p in PLANTS for k in best]
     bt = [
         WalkingTrace(f"{tr.label} ({p})", tr.t, tr.zmp, tr.zmp_reference, tr.jerk, tr.diverged)
-        for tr, p in zip(bt, [p for p in PLANTS for _ in best])
+        for tr, p in zip(bt, [p for p in PLANTS for _ in best], strict=True)
     ]
     figs["fig_best.png"] = plot_zmp_errors(
         bt,
@@ -221,9 +221,11 @@ def main(argv: list[str] | None = None) -> int:
     metrics = run(args.out, n)
     for key, m in metrics.items():
         if "zmp_rms_m" in m:
+            rms, out = m["zmp_rms_m"] * 1e3, m["support_violation_max_m"] * 1e3
+            med = m.get("step_median_ms", float("nan"))
             print(
-                f"{key:55s} rms={m['zmp_rms_m'] * 1e3:8.2f} mm  out={m['support_violation_max_m'] * 1e3:7.2f} mm"
-                f"  diverged={m.get('diverged')}  median={m.get('step_median_ms', float('nan')):.3f} ms"
+                f"{key:55s} rms={rms:8.2f} mm  out={out:7.2f} mm"
+                f"  diverged={m.get('diverged')}  median={med:.3f} ms"
             )
     return 0
 
