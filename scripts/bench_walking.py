@@ -118,21 +118,20 @@ def _ratios(out: dict[str, Any]) -> dict[str, Any]:
         if solver not in full:
             continue
         f = full[solver]
-        ratios[solver] = {
-            "full_qp_every_step_over_epsac_every_step": {
-                "value": f["qp_every_step"]["median_ms"] / d["qp_every_step"]["median_ms"],
-                "shortcut": "none: the QP is solved at every step on both sides",
-            },
-            "full_qp_every_step_over_epsac_unconstrained_first": {
-                "value": f["qp_every_step"]["median_ms"] / d["unconstrained_first"]["median_ms"],
-                "shortcut": "unconstrained-first on the EPSAC side only",
-            },
-            "full_qp_unconstrained_first_over_epsac_unconstrained_first": {
-                "value": f["unconstrained_first"]["median_ms"]
-                / d["unconstrained_first"]["median_ms"],
-                "shortcut": "unconstrained-first on both sides",
-            },
-        }
+        ratios[solver] = {}
+        for name, fk, ek, shortcut in (
+            ("every_step_over_epsac_every_step", "qp_every_step", "qp_every_step",
+             "none: the QP is solved at every step on both sides"),
+            ("every_step_over_epsac_unconstrained_first", "qp_every_step",
+             "unconstrained_first", "unconstrained-first on the EPSAC side only"),
+            ("unconstrained_first_over_epsac_unconstrained_first", "unconstrained_first",
+             "unconstrained_first", "unconstrained-first on both sides"),
+        ):  # fmt: skip
+            ratios[solver]["full_qp_" + name] = {
+                "value": f[fk]["median_ms"] / d[ek]["median_ms"],
+                "shortcut": shortcut,
+                "complete": f[fk]["complete"] and d[ek]["complete"],
+            }
     return ratios
 
 
@@ -224,7 +223,8 @@ def _print(res: dict[str, Any], solvers: list[str]) -> None:
     print("ratios 400-jerk QP median / EPSAC median:")
     for s, d in res["ratios"].items():
         for name, r in d.items():
-            print(f"{s:9s} {r['value']:8.1f}x  {name}  [{r['shortcut']}]")
+            warn = "" if r["complete"] else "  (a case stopped by the budget: not meaningful)"
+            print(f"{s:9s} {r['value']:8.1f}x  {name}  [{r['shortcut']}]{warn}")
 
 
 def main(argv: list[str] | None = None) -> int:
