@@ -93,6 +93,16 @@ def test_raw_reference_arrays_run_and_are_measured_against_their_own_bounds():
     # the metrics on the arrays: a ZMP 1 cm outside the box is a 1 cm violation
     shifted = res.__class__(**{**res.__dict__, "zmp": res.zmp_reference + [0.05, 0.0]})
     assert walking_metrics(shifted)["support_violation_max_m"] == pytest.approx(0.01)
+    # driving the generator yourself: its windows from the arrays give the loop's jerks
+    gen = _gen()
+    X = res.state[0].copy()
+    gen.reset(X)
+    for k in range(5):
+        u = gen.jerk(res.state[k], *zr.windows(k, gen.horizon), zmp=res.zmp[k])
+        np.testing.assert_allclose(u, res.jerk[k], rtol=1e-12, atol=1e-12)
+    w_ref, w_bnd = zr.windows(K - 2, 10)
+    assert w_ref.shape == (11, 2) and w_bnd.shape == (11, 4)
+    np.testing.assert_array_equal(w_ref[2:], np.repeat(ref[-1:], 9, axis=0))
     # the library's plans give the same ZmpReference from the plan or its samples
     plan = walking_plan(2)
     a, b = plan.reference(TS), plan.sample(TS).reference()

@@ -392,6 +392,15 @@ class ZmpReference:
         """(K,) sample times ``k Ts`` [s]."""
         return _ro(np.arange(self.n_samples) * self.Ts)
 
+    def windows(self, k: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+        """The generator's windows at sample ``k``: reference ``p_ref(k) .. p_ref(k +
+        horizon)`` (horizon + 1, 2) and the bounds at the same samples (horizon + 1, 4) [m],
+        held at the last sample past the end (``gen.jerk(X, *ref.windows(k, gen.horizon))``)."""
+        k = _v.integer_at_least("k", k, 0)
+        horizon = _v.integer_at_least("horizon", horizon, 0)
+        idx = np.minimum(np.arange(k, k + horizon + 1), self.n_samples - 1)
+        return self.zmp_reference[idx], self.zmp_bounds[idx]
+
 
 def _box_hull(boxes: Sequence[np.ndarray]) -> np.ndarray:
     b = np.array(boxes)
