@@ -400,7 +400,9 @@ class CartTableGenerator:
         if X.shape != (2, 3) or (self._preview is None and not math.isfinite(X.sum())):
             _bad_state(X)
         ref = _window("zmp_reference", zmp_reference, self.horizon + 1, 2)
-        bnd = _window("bounds", bounds, self._bound_rows_used, 4)
+        bnd = (
+            _window("bounds", bounds, self._bound_rows_used, 4) if self._bound_rows_used else bounds
+        )
         if zmp is None:
             y = self.zmp(X)
         elif type(zmp) is np.ndarray and zmp.shape == (2,):
@@ -409,7 +411,7 @@ class CartTableGenerator:
             y = np.asarray(zmp, dtype=float).reshape(2)
         if self._preview is not None:
             u = self._preview_jerk(X, y, ref)
-            if not math.isfinite(u[0] + u[1]):  # a NaN state gives a NaN jerk: checked here
+            if not math.isfinite(sum(u.tolist())):  # a NaN state gives a NaN jerk: checked here
                 _bad_state(X)
         else:
             u = self._epsac_jerk(X, ref, bnd, y, dcm_reference)
