@@ -77,30 +77,7 @@ class Context:
 
 def _make_generator(sc: WalkSpec):
     """The gait generator of ``sc.generator``."""
-    from robust_mpc.exceptions import ProblemDefinitionError
-    from robust_mpc.walking.generator import EpsacGenerator, PreviewGenerator
-
-    g = sc.generator
-    if g.kind == "preview":
-        return PreviewGenerator(g.model_zc, g.Ts, preview_time=g.preview_time)
-    if g.zmp_bounds == "reference" or g.constraints == "hard":
-        raise ProblemDefinitionError(
-            "the physics walk's EPSAC generator takes generator.zmp_bounds 'support' or "
-            f"'none' with soft constraints (got zmp_bounds={g.zmp_bounds!r}, "
-            f"constraints={g.constraints!r})"
-        )
-    return EpsacGenerator(
-        g.model_zc,
-        g.Ts,
-        N2=g.N2,
-        Nu=g.Nu,
-        robust=g.kind == "robust-epsac",
-        base=g.base,
-        saturate=g.saturation == "eq16",
-        soft_bounds=g.zmp_bounds == "support",
-        alpha=g.alpha,
-        solver=g.solver,
-    )
+    return sc.generator.build()
 
 
 def build(sc: WalkSpec = DEFAULT) -> Context:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from robust_mpc.problems import cart_table as ct
 
 from robust_mpc import ProblemDefinitionError
+from robust_mpc.problems import cart_table as ct
 
 N = 400  # 2 s of walking: the start, the first steps
 

@@ -273,7 +273,7 @@ def test_walk_without_push_keeps_the_cop_in_the_support_polygon():
         ({"generator.kind": "pid"}, "generator.kind"),
         ({"push.kind": "kick"}, "push.kind"),
         ({"plant.physics_dt": 0.002}, "plant.physics_dt"),
-        ({"generator.zmp_bounds": "reference"}, "zmp_bounds"),
+        ({"generator.parameterization": "laguerre"}, "parameterization"),
     ],
 )
 def test_walk_spec_rejects_bad_options_by_name(changes, match):

@@ -44,10 +44,7 @@ def test_the_pattern_finds_what_it_must():
 
 
 #: long functions of files other work is splitting (remove an entry once it is split)
-KNOWN_LONG = {
-    "robust_mpc/walking/gait.py _build_phases",
-    "robust_mpc/walking/zmp_mpc.py simulate_walking",
-}
+KNOWN_LONG: set[str] = set()
 
 
 @pytest.mark.parametrize("package", ["walking", "locomotion", "physics"])

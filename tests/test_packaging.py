@@ -113,7 +113,7 @@ def test_the_walk_runs_without_the_bench_docs_and_test_extras(tmp_path):
         "            raise ModuleNotFoundError(f'No module named {name!r}', name=name)\n"
         "sys.meta_path.insert(0, Refuse())\n"
         "from robust_mpc.cli import main\n"
-        "sys.exit(main(['walk', '--out', sys.argv[1], '--duration', '0.3', '--no-html']))\n"
+        "sys.exit(main(['walk', '--out', sys.argv[1], '--plant.duration', '0.3', '--no-html']))\n"
     )
     out = tmp_path / "walk"
     proc = subprocess.run(

@@ -32,7 +32,10 @@ def _non_default(f: ws.SpecField):
         return (0.6, 0.8)
     lo = f.info.low if f.info.low is not None else -10.0
     hi = f.info.high if f.info.high is not None else 10.0
-    base = f.default if f.default is not None else 0.5 * (lo + hi)
+    if f.default is None:
+        value = lo + 0.01 * (hi - lo)
+        return int(round(value)) if f.kind == "int" else value
+    base = f.default
     cand = base + 0.05 * (hi - base) if base < hi else base - 0.05 * (base - lo)
     if f.kind == "int":
         cand = int(round(cand))

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+
 from robust_mpc.problems import cart_table as ct
 
 SCRIPTS = Path(__file__).parent.parent / "scripts"

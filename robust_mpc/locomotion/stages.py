@@ -34,7 +34,7 @@ joint angles, so a world offset of the real feet from the plan is no dynamic err
 relative to the measured stance sole minus the nominal gait's DCM relative to the nominal
 stance foot. A soft dead band on the DCM error itself (``error_deadband``, before the
 ``exp(omega T)`` amplification) keeps the undisturbed gait nominal; the learned periodic
-baseline (:class:`DcmBaseline`, ``baseline=True``) is off by default. """
+baseline (:class:`DcmBaseline`, ``baseline=True``) is off by default."""
 
 from __future__ import annotations
 

@@ -37,6 +37,8 @@ from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 from ..exceptions import ProblemDefinitionError
+from ..qp import BACKENDS
+from . import generator as gen
 from .step_adaptation import StepLimits
 
 if sys.version_info >= (3, 11):
@@ -169,6 +171,8 @@ def fields_of(cls: type[Spec]) -> tuple[SpecField, ...]:
         if info is None:
             continue
         kind, optional = _kind_of(hints[f.name])
+        if optional and info.choices is not None and "none" in info.choices:
+            raise TypeError(f"{cls.__name__}.{f.name}: 'none' is a choice and None a value")
         out.append(SpecField(f.name, kind, optional, f.default, info))
     _FIELD_CACHE[cls] = tuple(out)
     return _FIELD_CACHE[cls]
@@ -299,12 +303,11 @@ class GaitSpec(Spec):
 
 @dataclass(frozen=True)
 class GeneratorSpec(Spec):
-    """The cart-table gait generator (paper section 4: N2 = 400, Nu = 10 at 5 ms)."""
+    """The cart-table gait generator (:class:`~robust_mpc.walking.generator.CartTableGenerator`;
+    the paper: Robust EPSAC, N2 = 400, Nu = 10 at 5 ms)."""
 
     section: ClassVar[str] = "generator"
-    kind: str = option(
-        "robust-epsac", "gait generator", choices=("robust-epsac", "epsac", "preview")
-    )
+    kind: str = option("robust-epsac", "gait generator", choices=gen.KINDS)
     Ts: float = option(
         0.005, "control period (one tick of the walk)", unit="s", low=0.0, low_open=True, high=0.05
     )
@@ -320,40 +323,108 @@ class GeneratorSpec(Spec):
     Nu: int = option(10, "control horizon (number of moves)", low=1, high=400)
     base: str = option(
         "preview",
-        "EPSAC base input u_base: the preview controller's "
-        "roll-out, the shifted previous optimum or the last input held",
-        choices=("preview", "shifted", "hold"),
+        "EPSAC base input u_base: the preview controller's roll-out, the shifted previous "
+        "optimum or the last input held",
+        choices=gen.BASES,
+    )
+    parameterization: str = option(
+        "epsac",
+        "the moves U: the paper's pulses and held step, move blocking or Laguerre functions",
+        choices=gen.PARAMETERIZATIONS,
+    )
+    blocking_growth: float = option(
+        1.7, "growth of the blocks of the 'blocking' moves", low=1.0, high=5.0
+    )
+    laguerre_pole: float = option(
+        0.98, "pole of the 'laguerre' moves", low=0.0, low_open=True, high=1.0, high_open=True
     )
     zmp_bounds: str = option(
         "support",
         "ZMP rows in the QP: the support polygon's bounds, the reference +/- bound_margin, or none",
-        choices=("support", "reference", "none"),
+        choices=gen.ZMP_BOUNDS,
+    )
+    bound_constraints: str = option(
+        "soft",
+        "ZMP rows as soft (slack-penalised) or hard constraints",
+        choices=gen.BOUND_CONSTRAINTS,
     )
     bound_margin: float = option(
         0.03, "half-width of the 'reference' ZMP bounds", unit="m", low=0.0, low_open=True, high=0.5
     )
-    constraints: str = option(
-        "soft", "ZMP rows as soft (slack-penalised) or hard constraints", choices=("soft", "hard")
+    bound_rows: int | None = option(
+        None, "bound only the first predicted samples (None: all N2)", low=1, high=5000
     )
     saturation: str = option(
-        "eq16",
-        "per-sample saturation of the applied jerk (the paper's eq. 16) or none",
-        choices=("eq16", "none"),
+        "auto",
+        "per-sample saturation of the applied jerk: the paper's eq. 16, none, or auto (eq16 for "
+        "the EPSAC kinds, none for preview)",
+        choices=("auto", *gen.SATURATIONS),
+    )
+    terminal: str = option(
+        "none", "terminal DCM rows (a [ZMP, DCM] model) or none", choices=gen.TERMINALS
+    )
+    terminal_rows: int = option(1, "last predicted samples in the terminal rows", low=1, high=5000)
+    terminal_tolerance: float = option(
+        0.0, "half-width of the terminal DCM interval", unit="m", low=0.0, high=0.5
+    )
+    structure: str = option(
+        "realigned",
+        "EPSAC model structure: realigned on the state every tick, or independent",
+        choices=gen.STRUCTURES,
     )
     alpha: float = option(0.0, "reference filter of EPSAC", low=0.0, high=1.0, high_open=True)
+    solver: str = option("qpoases", "QP back-end of EPSAC", choices=tuple(sorted(BACKENDS)))
+    unconstrained_first: bool = option(
+        True, "try the unconstrained optimum before the QP (exact: it is kept only if feasible)"
+    )
     preview_time: float = option(
         1.6, "preview window of the preview controller", unit="s", low=0.0, low_open=True, high=5.0
-    )
-    solver: str = option(
-        "qpoases",
-        "QP back-end of EPSAC",
-        choices=("qpoases", "osqp", "daqp", "proxqp", "hpipm", "highs", "qrqp"),
     )
 
     def _check(self) -> None:
         _require(
             self.Nu <= self.N2,
             f"generator.Nu must satisfy 1 <= Nu <= N2 (got Nu={self.Nu}, N2={self.N2})",
+        )
+        for name in ("bound_rows", "terminal_rows"):
+            rows = getattr(self, name)
+            _require(
+                rows is None or rows <= self.N2,
+                f"generator.{name} must be <= N2 (got {name}={rows}, N2={self.N2})",
+            )
+
+    @property
+    def applied_saturation(self) -> str:
+        """The saturation in force (``saturation``, or the kind's default)."""
+        if self.saturation != "auto":
+            return self.saturation
+        return "none" if self.kind == "preview" else "eq16"
+
+    def build(self) -> Any:
+        """The :class:`~robust_mpc.walking.generator.CartTableGenerator` of this spec."""
+        return gen.CartTableGenerator(
+            self.model_zc,
+            self.Ts,
+            kind=self.kind,
+            base=self.base,
+            zmp_bounds=self.zmp_bounds,
+            bound_constraints=self.bound_constraints,
+            bound_margin=self.bound_margin,
+            bound_rows=self.bound_rows,
+            saturation=self.applied_saturation,
+            terminal=self.terminal,
+            terminal_rows=self.terminal_rows,
+            terminal_tolerance=self.terminal_tolerance,
+            N2=self.N2,
+            Nu=self.Nu,
+            parameterization=self.parameterization,
+            blocking_growth=self.blocking_growth,
+            laguerre_pole=self.laguerre_pole,
+            alpha=self.alpha,
+            structure=self.structure,
+            solver=self.solver,
+            unconstrained_first=self.unconstrained_first,
+            preview_time=self.preview_time,
         )
 
 
