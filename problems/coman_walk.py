@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from robust_mpc.walking.spec import WalkSpec
+from robust_mpc.exceptions import ProblemDefinitionError
+from robust_mpc.walking.spec import CartTableSpec, WalkSpec
 
 __all__ = ["CONTACT", "DEFAULT", "SERVO_GAINS", "Context", "build", "metrics", "run"]
 
@@ -85,6 +86,11 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
     from robust_mpc.physics.sim import Simulator
     from robust_mpc.robots import load
 
+    if sc.cart_table != CartTableSpec():
+        raise ProblemDefinitionError(
+            "the physics walk takes no cart_table.* values (they set up the cart-table "
+            f"level; got {sc.cart_table})"
+        )
     robot = load(sc.plant.robot, com_height=sc.plant.com_height)
     q0 = np.array(robot.q_nominal)
     data = robot.model.createData()

@@ -543,7 +543,9 @@ def _walk_spec(cfg: dict[str, Any]):
                 "push.kind": q["kind"],
                 "push.time": q["time"],
                 "push.height": q["height"],
-                "push.direction": tuple(q["direction"]),
+                "push.direction_deg": math.degrees(
+                    math.atan2(q["direction"][1], q["direction"][0])
+                ),
             }
         )
         if q["kind"] == "projectile":

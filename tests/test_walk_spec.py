@@ -124,8 +124,8 @@ def test_cross_field_checks():
         ws.GeneratorSpec(N2=5, Nu=10)
     with pytest.raises(ProblemDefinitionError, match="min_step_length must be <="):
         ws.AdaptationSpec(min_step_length=0.5, max_step_length=0.4)
-    with pytest.raises(ProblemDefinitionError, match="non-zero"):
-        ws.PushSpec(direction=(0.0, 0.0))
+    assert ws.PushSpec(direction_deg=90.0).direction == (0.0, 1.0)
+    assert ws.PushSpec(direction_deg=180.0).direction == (-1.0, 0.0)
 
 
 def test_specs_are_frozen_and_sections_typed():
@@ -147,7 +147,7 @@ def test_cli_rejects_a_bad_boolean_and_takes_none_for_optional_fields():
 
 
 def test_toml_round_trip_and_file_errors(tmp_path):
-    spec = ws.WalkSpec().with_values({"push.direction": (0.0, 1.0), "gait.step_width": 0.2})
+    spec = ws.WalkSpec().with_values({"push.direction_deg": 90.0, "gait.step_width": 0.2})
     path = tmp_path / "walk.toml"
     path.write_text(spec.to_toml())
     assert ws.WalkSpec.from_toml(path) == spec

@@ -10,6 +10,7 @@ A :class:`WalkSpec` has one section per concern::
     ik          whole-body IK and servo feed-forward (IKSpec)
     push        the disturbance                (PushSpec)
     plant       robot and physics              (PlantSpec)
+    cart_table  the cart-table level's plant   (CartTableSpec)
 
 Every field carries its documentation, unit, range or choices (:func:`option`), and every
 section validates itself at construction: a choice that is not allowed names the allowed
@@ -50,6 +51,7 @@ __all__ = [
     "ADAPTATION_REFERENCES",
     "AdaptationSpec",
     "AnkleSpec",
+    "CartTableSpec",
     "FeedbackSpec",
     "FieldInfo",
     "GaitSpec",
@@ -597,15 +599,20 @@ class PushSpec(Spec):
     speed: float = option(11.0, "projectile speed", unit="m/s", low=0.0, low_open=True, high=100.0)
     mass: float = option(0.5, "projectile mass", unit="kg", low=0.0, low_open=True, high=50.0)
     impulse: float = option(5.5, "impulse of the 'impulse' push", unit="N s", low=0.0, high=500.0)
-    direction: tuple[float, float] = option(
-        (1.0, 0.0), "horizontal direction of the push (+x: from behind)"
+    direction_deg: float = option(
+        0.0,
+        "horizontal direction the push acts in, from +x (0: from behind, pushing forward; 90: "
+        "towards +y, i.e. from the robot's right)",
+        unit="deg",
+        low=-360.0,
+        high=360.0,
     )
 
-    def _check(self) -> None:
-        _require(
-            math.hypot(*self.direction) > 1e-9,
-            f"push.direction must be a non-zero vector (got {self.direction})",
-        )
+    @property
+    def direction(self) -> tuple[float, float]:
+        """The unit vector of :attr:`direction_deg` (rounded to 12 digits: 90 deg is (0, 1))."""
+        rad = math.radians(self.direction_deg)
+        return (round(math.cos(rad), 12) + 0.0, round(math.sin(rad), 12) + 0.0)
 
 
 @dataclass(frozen=True)
@@ -633,6 +640,41 @@ class PlantSpec(Spec):
     )
 
 
+@dataclass(frozen=True)
+class CartTableSpec(Spec):
+    """The cart-table level of a walk: two cart-table plants (x, y) instead of the robot."""
+
+    section: ClassVar[str] = "cart_table"
+    plant_zc: float | None = option(
+        None,
+        "COM height of the cart-table plant (None: generator.model_zc, no mismatch)",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=2.0,
+    )
+    robot_mass: float | None = option(
+        None,
+        "mass the pushes act on (None: the robot's)",
+        unit="kg",
+        low=0.0,
+        low_open=True,
+        high=1000.0,
+    )
+    mass_scale: float = option(1.0, "plant mass / robot_mass", low=0.0, low_open=True, high=10.0)
+    measurement_noise: float = option(
+        0.0, "std of the white noise on the measured COM position", unit="m", low=0.0, high=0.1
+    )
+    divergence: float = option(
+        1.0,
+        "the run stops as diverged when the ZMP error exceeds this",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=100.0,
+    )
+
+
 _SECTIONS: dict[str, type[Spec]] = {
     "gait": GaitSpec,
     "generator": GeneratorSpec,
@@ -642,6 +684,7 @@ _SECTIONS: dict[str, type[Spec]] = {
     "ik": IKSpec,
     "push": PushSpec,
     "plant": PlantSpec,
+    "cart_table": CartTableSpec,
 }
 
 
@@ -661,6 +704,7 @@ class WalkSpec:
     ik: IKSpec = field(default_factory=IKSpec)
     push: PushSpec = field(default_factory=PushSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
+    cart_table: CartTableSpec = field(default_factory=CartTableSpec)
 
     sections: ClassVar[dict[str, type[Spec]]] = _SECTIONS
 
