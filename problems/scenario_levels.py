@@ -1,58 +1,73 @@
 """The simulation levels of ``robust-mpc bench``: validated scenarios -> walking runs.
 
-The walking client of the benchmark engine :mod:`robust_mpc.bench`: the scenarios' key
-schema (:data:`SCHEMA`: sections :data:`SECTIONS`, the pushes :data:`PUSH_KEYS` and the
-cross-key checks :func:`check_scenario`), the report's columns (:data:`REPORT_METRICS`)
-and two levels, registered by :func:`levels`:
+The walking client of the benchmark engine :mod:`robust_mpc.bench`. A walking scenario
+is a walk spec (:mod:`robust_mpc.walking.spec`): its sections and keys are the spec's,
+with the spec's names (``[generator] kind`` is ``--generator.kind`` on the command line
+and ``spec.generator.kind`` in Python). :data:`SCHEMA` is derived from
+:func:`robust_mpc.walking.spec.schema`, one :class:`~robust_mpc.bench.Key` per field;
+every key defaults to ``None``, "the level's default": a run's walk spec is
+:func:`level_defaults` of its level with the scenario's values applied
+(:meth:`~robust_mpc.walking.spec.WalkSpec.with_values`, :func:`walk_spec`), so the spec's
+own validation (cross-field rules included) runs on every run.
+
+Two levels, registered by :func:`levels`; each uses the fields :data:`LEVEL_SCOPE` lists
+(a key outside it is an error naming the level):
 
 ``"cart-table"``
-    :mod:`robust_mpc.problems.cart_table`: two decoupled cart-tables (x, y), the study's
-    controller builder (:func:`~robust_mpc.problems.cart_table.build_controller`) or
-    Kajita's preview control, on a plant of COM height ``plant.zc``. Defaults are the
-    paper's (``model_zc = 0.41`` m, step width 0.145 m, hold base, the paper's moves, no
-    saturation, no QP bounds, realigned structure, qpOASES). Pushes change the plant COM
-    velocity by ``impulse / (robot mass x plant.mass_scale)`` at the first sample at or
-    after the push time (a projectile's impulse is its momentum, mass x speed);
-    ``measurement_noise`` adds seeded white noise to the measured COM position. "Survived"
-    means: not diverged (ZMP error below ``simulation.divergence``) until the end.
+    :mod:`robust_mpc.problems.cart_table`: two decoupled cart-tables (x, y) driven by
+    ``generator.build()`` on a plant of COM height ``cart_table.plant_zc``. Defaults are
+    the paper's cart-table study (:func:`level_defaults`: ``model_zc = 0.41`` m, step
+    width 0.145 m, 10 steps, EPSAC, hold base, the paper's moves, no saturation, no QP
+    bounds, realigned structure, qpOASES, no push). The push changes the plant COM
+    velocity by ``impulse / (robot_mass x mass_scale)`` at the first sample at or after
+    ``push.time`` (a projectile's impulse is its momentum, mass x speed);
+    ``cart_table.measurement_noise`` adds seeded white noise to the measured COM
+    position. "Survived" means: not diverged (ZMP error below ``cart_table.divergence``)
+    until the end.
 ``"physics"``
     :mod:`robust_mpc.problems.coman_walk`: COMAN in MuJoCo with whole-body IK and step
-    adaptation (defaults ``model_zc = plant.zc = 0.50`` m above the floor, preview base,
-    eq. 16 and soft support bounds fixed by the generator); at most one push, an impulse
-    (a 10 ms force on the torso) or a projectile; a push of zero impulse is no push.
-    "Survived" means: did not fall. ``plant.zc`` is the COM height the robot keeps,
-    ``controller.model_zc`` the generator's cart-table height.
+    adaptation; defaults ``WalkSpec()``, the ``robust-mpc walk`` default (the paper's
+    push included). "Survived" means: did not fall.
+
+Both levels: a push of zero impulse (``push.impulse = 0`` or ``push.speed = 0``) is no
+push; push keys the push's kind does not use are errors.
 
 Metrics (flat): ``tracking_rms_mm`` (cart-table: 2-D ZMP error; physics: 2-D CoP error
 against the ZMP reference), ``tracking_max_mm``, ``support_violation_max_mm``,
-``survived``, ``push_impulse_Ns`` (sum of the pushes' impulses), ``time_step_median_ms`` /
-``time_step_p99_ms`` (one control step; physics: one 5 ms tick with IK and physics), and
-level-specific extras.
+``survived``, ``push_impulse_Ns``, ``time_step_median_ms`` / ``time_step_p99_ms`` (one
+control step; physics: one 5 ms tick with IK and physics), and level-specific extras.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
+from functools import cache
 from typing import Any
 
 import numpy as np
 
 from robust_mpc.bench import Key, Level, Metric, Schema
 from robust_mpc.exceptions import ProblemDefinitionError
+from robust_mpc.walking import spec as ws
+from robust_mpc.walking.spec import PushSpec, WalkSpec
 
 __all__ = [
     "COMAN_MASS",
-    "PUSH_KEYS",
+    "LEVEL_SCOPE",
     "REPORT_METRICS",
     "SCHEMA",
     "SECTIONS",
-    "check_scenario",
-    "levels",
-    "run_cart_table",
     "check_cart_table",
-    "run_physics",
     "check_physics",
+    "level_defaults",
+    "levels",
+    "push_impulse",
+    "run_cart_table",
+    "run_physics",
+    "scenario_values",
+    "walk_spec",
 ]
 
 #: COMAN's mass in our description [kg] (docs/walking_physics.md)
@@ -60,234 +75,171 @@ COMAN_MASS = 28.893
 
 # ------------------------------------------------------------------------------- the schema
 
-_K = Key
-#: section -> key -> :class:`~robust_mpc.bench.Key` of the walking scenarios. ``None``
-#: defaults mean "the level's default".
+#: bounds a scenario key widens over the spec's: a zero projectile speed is no push
+_WIDER: dict[str, dict[str, Any]] = {"push.speed": {"low_open": False}}
+
+
+def _key(section: str, f: ws.SpecField) -> Key:
+    """The scenario key of one spec field (default None: the level's default)."""
+    i = f.info
+    unit = f" [{i.unit}]" if i.unit else ""
+    bounds: dict[str, Any] = {
+        "low": i.low,
+        "high": i.high,
+        "low_open": i.low_open,
+        "high_open": i.high_open,
+    }
+    bounds.update(_WIDER.get(f"{section}.{f.name}", {}))
+    return Key(f.kind, None, f"{i.doc}{unit}", choices=i.choices, **bounds)
+
+
+#: section -> key -> :class:`~robust_mpc.bench.Key`: the walk spec's sections and fields
 SECTIONS: dict[str, dict[str, Key]] = {
-    "robot": {
-        "name": _K("str", "coman", "robot of the registry"),
-        "mass": _K(
-            "float",
-            None,
-            "robot mass the pushes act on [kg] (None: the robot's)",
-            low=0.0,
-            low_open=True,
-        ),
-    },
-    "gait": {
-        "n_steps": _K("int", 10, "advancing steps of the plan", low=1, high=200),
-        "step_length": _K("float", 0.25, "[m]", low=-0.5, high=0.6),
-        "step_width": _K(
-            "float",
-            None,
-            "distance between the feet [m] (None: the level's)",
-            low=0.0,
-            low_open=True,
-            high=0.6,
-        ),
-        "step_cycle": _K("float", 0.6, "duration of one step [s]", low=0.1, high=5.0),
-        "double_support_fraction": _K(
-            "float", 0.25, "share of the cycle in double support", low=0.0, low_open=True, high=0.9
-        ),
-    },
-    "plant": {
-        "zc": _K(
-            "float",
-            None,
-            "plant COM height [m] (None: the model's: no mismatch)",
-            low=0.0,
-            low_open=True,
-            high=2.0,
-        ),
-        "mass_scale": _K(
-            "float",
-            1.0,
-            "plant mass / robot mass (pushes act on it)",
-            low=0.0,
-            low_open=True,
-            high=10.0,
-        ),
-    },
-    "controller": {
-        "type": _K("str", "epsac", "gait generator", choices=("epsac", "robust-epsac", "preview")),
-        "N2": _K("int", 400, "prediction horizon [samples]", low=1, high=5000),
-        "Nu": _K("int", 10, "number of moves", low=1, high=400),
-        "Ts": _K("float", 0.005, "sampling period [s]", low=0.0, low_open=True, high=0.1),
-        "model_zc": _K(
-            "float",
-            None,
-            "COM height of the prediction model [m] (None: level's)",
-            low=0.0,
-            low_open=True,
-            high=2.0,
-        ),
-        "base": _K(
-            "str", None, "base input u_base (None: level's)", choices=("hold", "shifted", "preview")
-        ),
-        "parameterization": _K(
-            "str",
-            None,
-            "moves U (None: the paper's pulses + held step)",
-            choices=("epsac", "blocking", "laguerre"),
-        ),
-        "blocking_growth": _K("float", 1.7, "MoveBlocking.spread growth", low=1.0, high=5.0),
-        "laguerre_pole": _K("float", 0.98, "Laguerre pole a", low=0.0, low_open=True, high=0.9999),
-        "saturation": _K(
-            "str", None, "per-sample saturation (None: level's)", choices=("none", "eq16")
-        ),
-        "zmp_bounds": _K(
-            "str",
-            None,
-            "soft ZMP rows in the QP (None: level's)",
-            choices=("none", "support", "reference"),
-        ),
-        "bound_rows": _K("int", None, "bound only the first predicted samples (None: all)", low=1),
-        "terminal": _K("str", None, "terminal row (None: level's)", choices=("none", "dcm")),
-        "alpha": _K("float", None, "reference filter (None: 0)", low=0.0, high=0.9999),
-        "structure": _K(
-            "str", None, "model structure (None: realigned)", choices=("realigned", "independent")
-        ),
-        "backend": _K(
-            "str",
-            None,
-            "QP back-end (None: qpoases)",
-            choices=("qpoases", "osqp", "daqp", "proxqp", "hpipm", "highs", "qrqp"),
-        ),
-    },
-    "disturbance": {
-        "measurement_noise": _K(
-            "float",
-            0.0,
-            "std of white noise on the measured COM position [m] (seeded by scenario.seed)",
-            low=0.0,
-            high=0.1,
-        ),
-    },
-    "simulation": {
-        "duration": _K(
-            "float", None, "simulated time [s] (None: the whole plan)", low=0.0, low_open=True
-        ),
-        "divergence": _K(
-            "float",
-            1.0,
-            "cart-table: stop when the ZMP error exceeds it [m]",
-            low=0.0,
-            low_open=True,
-        ),
-        "step_adaptation": _K("bool", True, "physics: DCM step adaptation"),
-    },
+    section: {f.name: _key(section, f) for f in fields} for section, fields in ws.schema().items()
 }
 
-#: the keys of each table of ``[[disturbance.pushes]]``
-PUSH_KEYS: dict[str, Key] = {
-    "time": _K("float", None, "arrival time [s]", low=0.0, required=True),
-    "kind": _K(
-        "str",
-        "impulse",
-        "'impulse' (impulse given) or 'projectile' (mass x speed)",
-        choices=("impulse", "projectile"),
+#: the fields each level uses: whole sections or ``"section.key"``, minus ``"-section.key"``
+LEVEL_SCOPE: dict[str, tuple[str, ...]] = {
+    "cart-table": (
+        "gait",
+        "-gait.swing_height",
+        "generator",
+        "push",
+        "-push.height",
+        "plant.duration",
+        "cart_table",
     ),
-    "impulse": _K("float", None, "impulse [N s] (kind='impulse')", low=0.0),
-    "speed": _K("float", 11.0, "projectile speed [m/s]", low=0.0),
-    "mass": _K("float", 0.5, "projectile mass [kg]", low=0.0, low_open=True),
-    "direction": _K(
-        "vec2", None, "horizontal direction (+x: from behind; None: direction_deg, else [1, 0])"
-    ),
-    "direction_deg": _K(
-        "float",
-        None,
-        "horizontal direction as an angle from +x [deg] (90: towards +y); instead of direction",
-        low=-360.0,
-        high=360.0,
-    ),
-    "height": _K(
-        "float",
-        None,
-        "height of the hit [m] (None: the middle of the torso)",
-        low=0.0,
-        low_open=True,
-    ),
+    "physics": tuple(s for s in SECTIONS if s != "cart_table"),
 }
 
 
-def _check_pushes(pushes: list[dict[str, Any]]) -> None:
-    for i, q in enumerate(pushes):
-        if q["kind"] == "impulse" and q["impulse"] is None:
-            raise ProblemDefinitionError(
-                f"disturbance.pushes.{i}.impulse is required for kind='impulse'"
-            )
-        if q["kind"] == "projectile" and q["impulse"] is not None:
-            raise ProblemDefinitionError(
-                f"disturbance.pushes.{i}.impulse must not be given for "
-                f"kind='projectile' (the impulse is mass x speed)"
-            )
-        deg = q.pop("direction_deg", None)
-        if deg is not None:
-            if q["direction"] is not None:
-                raise ProblemDefinitionError(
-                    f"disturbance.pushes.{i}: give direction or direction_deg, not both "
-                    f"(got direction={q['direction']!r}, direction_deg={deg!r})"
-                )
-            rad = math.radians(deg)
-            q["direction"] = [round(math.cos(rad), 12) + 0.0, round(math.sin(rad), 12) + 0.0]
-        elif q["direction"] is None:
-            q["direction"] = [1.0, 0.0]
-    times = [p["time"] for p in pushes]
-    if times != sorted(times):
-        raise ProblemDefinitionError(
-            f"disturbance.pushes must be in time order (got times {times})"
-        )
+@cache
+def _used(level: str) -> frozenset[str]:
+    """The dotted names of the fields ``level`` uses (from :data:`LEVEL_SCOPE`)."""
+    used: set[str] = set()
+    for item in LEVEL_SCOPE[level]:
+        name = item.lstrip("-")
+        names = {f"{name}.{k}" for k in SECTIONS[name]} if "." not in name else {name}
+        used = used - names if item.startswith("-") else used | names
+    return frozenset(used)
 
 
-_NOT_FOR_PREVIEW = (
-    "base",
-    "parameterization",
-    "saturation",
-    "zmp_bounds",
-    "terminal",
-    "bound_rows",
-    "alpha",
-    "structure",
-    "backend",
-)
+#: the push keys each push kind uses
+_PUSH_USES = {
+    "projectile": ("time", "height", "speed", "mass", "direction_deg"),
+    "impulse": ("time", "height", "impulse", "direction_deg"),
+    "none": (),
+}
 
 
-def check_scenario(cfg: dict[str, Any]) -> None:
-    """The cross-key checks of a walking scenario (raises :class:`ProblemDefinitionError`).
+@cache
+def level_defaults(level: str) -> WalkSpec:
+    """The walk spec a scenario of ``level`` starts from.
 
-    Also normalises the pushes: ``direction_deg`` becomes the unit ``direction`` vector
-    (and leaves the configuration), an absent direction is ``[1, 0]`` (from behind).
+    ``"physics"``: ``WalkSpec()``, the ``robust-mpc walk`` default. ``"cart-table"``: the
+    paper's cart-table study (:data:`robust_mpc.problems.cart_table.PARAMS` and its
+    ``paper/epsac/unconstrained`` configuration), no push.
     """
-    _check_pushes(cfg["disturbance"]["pushes"])
-    c = cfg["controller"]
-    if c["Nu"] > c["N2"]:
+    if level == "physics":
+        return WalkSpec()
+    if level != "cart-table":
         raise ProblemDefinitionError(
-            f"controller.Nu must satisfy 1 <= Nu <= N2 (got Nu={c['Nu']}, N2={c['N2']})"
+            f"level must be one of {', '.join(map(repr, LEVEL_SCOPE))} "
+            f"(got {level!r}{ws.did_you_mean(level, list(LEVEL_SCOPE))})"
         )
-    if c["type"] == "robust-epsac" and c["parameterization"] not in (None, "epsac"):
-        raise ProblemDefinitionError(
-            "controller.parameterization must be 'epsac' for type='robust-epsac' "
-            f"(the eq. 12 map needs the paper's moves; got {c['parameterization']!r})"
-        )
-    if c["bound_rows"] is not None and c["bound_rows"] > c["N2"]:
-        raise ProblemDefinitionError(
-            f"controller.bound_rows must be <= N2 (got bound_rows={c['bound_rows']}, N2={c['N2']})"
-        )
-    if c["type"] == "preview":
-        for k in _NOT_FOR_PREVIEW:
-            if c[k] is not None:
-                raise ProblemDefinitionError(
-                    f"controller.{k} does not apply to type='preview' (got {c[k]!r})"
-                )
+    from robust_mpc.problems import cart_table as ct
+
+    p, c = ct.PARAMS, ct.Configuration("defaults")
+    return WalkSpec().with_values(
+        {
+            "gait.n_steps": p.n_steps,
+            "gait.step_length": p.step_length,
+            "gait.step_width": p.step_width,
+            "gait.step_cycle": p.step_cycle,
+            "gait.double_support_fraction": p.double_support_fraction,
+            "generator.kind": "epsac",
+            "generator.Ts": p.Ts,
+            "generator.model_zc": p.zc_model,
+            "generator.N2": p.N2,
+            "generator.Nu": p.Nu,
+            "generator.base": c.base,
+            "generator.parameterization": c.moves,
+            "generator.blocking_growth": p.blocking_growth,
+            "generator.laguerre_pole": p.laguerre_pole,
+            "generator.zmp_bounds": c.zmp_bounds,
+            "generator.bound_constraints": "soft",
+            "generator.bound_margin": p.soft_bound,
+            "generator.saturation": c.saturation,
+            "generator.terminal": c.terminal,
+            "generator.structure": c.structure,
+            "generator.alpha": c.alpha,
+            "generator.solver": p.solver,
+            "generator.preview_time": p.preview_time,
+            "push.kind": "none",
+        }
+    )
 
 
-#: the walking scenarios' schema: the sections above, the pushes, the cross-key checks
-SCHEMA = Schema(
-    sections=SECTIONS,
-    arrays={"disturbance.pushes": PUSH_KEYS},
-    check=check_scenario,
-    default_level="cart-table",
-)
+def scenario_values(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"section.key": value}`` of the walk-spec keys a validated scenario gives."""
+    return {
+        f"{section}.{key}": value
+        for section in SECTIONS
+        for key, value in cfg[section].items()
+        if value is not None
+    }
+
+
+def push_impulse(push: PushSpec) -> float:
+    """The impulse of a push [N s] (a projectile's: mass x speed; none: 0)."""
+    if push.kind == "projectile":
+        return float(push.mass * push.speed)
+    return float(push.impulse) if push.kind == "impulse" else 0.0
+
+
+def _check_push(values: Mapping[str, Any], base: PushSpec) -> None:
+    kind = values.get("push.kind", base.kind)
+    for name in values:
+        section, _, key = name.partition(".")
+        if section == "push" and key != "kind" and key not in _PUSH_USES[kind]:
+            raise ProblemDefinitionError(
+                f"{name} does not apply to push.kind={kind!r} (it uses "
+                f"{', '.join(_PUSH_USES[kind]) or 'no other key'})"
+            )
+
+
+def walk_spec(cfg: Mapping[str, Any]) -> WalkSpec:
+    """The :class:`~robust_mpc.walking.spec.WalkSpec` of a validated scenario's run:
+    :func:`level_defaults` of its level with the scenario's values; a push of zero
+    impulse becomes ``push.kind = "none"``.
+
+    Raises
+    ------
+    ProblemDefinitionError
+        a key the level does not use (naming the level), a push key the push's kind does
+        not use, or what the walk spec's own validation rejects
+    """
+    level = cfg["scenario"]["level"]
+    base = level_defaults(level)
+    values = scenario_values(cfg)
+    used = _used(level)
+    for name in values:
+        if name not in used:
+            raise ProblemDefinitionError(f"{name} is not used by the {level} level")
+    _check_push(values, base.push)
+    kind = values.get("push.kind", base.push.kind)
+    amount = {
+        "projectile": values.get("push.speed", base.push.speed),
+        "impulse": values.get("push.impulse", base.push.impulse),
+    }.get(kind)
+    if amount == 0.0:  # a zero push is no push
+        values = {k: v for k, v in values.items() if not k.startswith("push.")}
+        values["push.kind"] = "none"
+    return base.with_values(values)
+
+
+#: the walking scenarios' schema: the walk spec's sections; every run's spec is built
+SCHEMA = Schema(sections=SECTIONS, default_level="cart-table")
 
 #: the columns the report and ``bench compare`` show
 REPORT_METRICS: tuple[Metric, ...] = (
@@ -321,104 +273,62 @@ REPORT_METRICS: tuple[Metric, ...] = (
 )
 
 
-def _impulse(p: dict[str, Any]) -> float:
-    return float(p["impulse"]) if p["kind"] == "impulse" else float(p["mass"] * p["speed"])
-
-
 # ------------------------------------------------------------------------------- cart-table
 
 
 def check_cart_table(cfg: dict[str, Any]) -> None:
     """What the cart-table level cannot do (raises :class:`ProblemDefinitionError`)."""
-    r, g = cfg["robot"], cfg["gait"]
-    if r["name"] != "coman":
-        missing = [
-            k
-            for k, v in (("robot.mass", r["mass"]), ("gait.step_width", g["step_width"]))
-            if v is None
-        ]
-        if missing:
-            raise ProblemDefinitionError(
-                f"the cart-table level knows COMAN's numbers only: robot.name={r['name']!r} needs "
-                f"{' and '.join(missing)}"
-            )
-    if not 0.0 < g["double_support_fraction"] < 1.0:
-        raise ProblemDefinitionError(
-            f"gait.double_support_fraction must be in (0, 1) (got {g['double_support_fraction']!r})"
-        )
-    if any(p["height"] is not None for p in cfg["disturbance"]["pushes"]):
-        raise ProblemDefinitionError(
-            "disturbance.pushes.*.height does not apply to the cart-table level"
-        )
+    walk_spec(cfg)
 
 
-def _cart_table_setup(cfg: dict[str, Any]):
+def _cart_table_params(spec: WalkSpec) -> Any:
+    """The :class:`~robust_mpc.problems.cart_table.CartTableParams` of a cart-table run."""
     from robust_mpc.problems import cart_table as ct
 
-    g, c, p = cfg["gait"], cfg["controller"], cfg["plant"]
-    zc_model = c["model_zc"] if c["model_zc"] is not None else ct.PARAMS.zc_model
-    zc_plant = p["zc"] if p["zc"] is not None else zc_model
-    params = ct.with_params(
-        n_steps=g["n_steps"],
-        step_length=g["step_length"],
-        step_width=g["step_width"] if g["step_width"] is not None else ct.PARAMS.step_width,
-        step_cycle=g["step_cycle"],
-        double_support_fraction=g["double_support_fraction"],
-        zc_model=zc_model,
-        zc_plant=zc_plant,
-        Ts=c["Ts"],
-        N2=c["N2"],
-        Nu=c["Nu"],
-        blocking_growth=c["blocking_growth"],
-        laguerre_pole=c["laguerre_pole"],
-        solver=c["backend"] or ct.PARAMS.solver,
+    g, c = spec.gait, spec.generator
+    plant_zc = spec.cart_table.plant_zc
+    return ct.with_params(
+        n_steps=g.n_steps,
+        step_length=g.step_length,
+        step_width=g.step_width if g.step_width is not None else ct.PARAMS.step_width,
+        step_cycle=g.step_cycle,
+        double_support_fraction=g.double_support_fraction,
+        zc_model=c.model_zc,
+        zc_plant=plant_zc if plant_zc is not None else c.model_zc,
+        Ts=c.Ts,
+        N2=c.N2,
+        Nu=c.Nu,
     )
-    conf = None
-    if c["type"] != "preview":
-        conf = ct.Configuration(
-            name=cfg["scenario"]["name"],
-            controller="robust" if c["type"] == "robust-epsac" else "epsac",
-            moves=c["parameterization"] or "epsac",
-            base=c["base"] or "hold",
-            saturation=c["saturation"] or "none",
-            zmp_bounds=c["zmp_bounds"] or "none",
-            terminal=c["terminal"] or "none",
-            alpha=c["alpha"] or 0.0,
-            bound_rows=c["bound_rows"],
-            structure=c["structure"] or "realigned",
-            description=cfg["scenario"]["description"],
-        )
-    return ct, params, conf
 
 
 def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
     """One cart-table walk of a validated scenario; flat metrics."""
+    from robust_mpc.problems import cart_table as ct
     from robust_mpc.walking.loop import simulate, walking_metrics
 
-    ct, params, conf = _cart_table_setup(cfg)
-    sim, dist = cfg["simulation"], cfg["disturbance"]
+    spec = walk_spec(cfg)
+    params = _cart_table_params(spec)
     plan = ct.gait_plan(params)
     ref = plan.reference(params.Ts)
     K = ref.n_samples
-    if sim["duration"] is not None:
-        K = min(K, max(1, int(round(sim["duration"] / params.Ts))))
-    mass = (cfg["robot"]["mass"] or COMAN_MASS) * cfg["plant"]["mass_scale"]
+    if spec.plant.duration is not None:
+        K = min(K, max(1, int(round(spec.plant.duration / params.Ts))))
+    tab = spec.cart_table
+    mass = (tab.robot_mass or COMAN_MASS) * tab.mass_scale
     kicks: dict[int, np.ndarray] = {}
-    for push in dist["pushes"]:
-        k = int(math.ceil(push["time"] / params.Ts - 1e-9))
-        d = np.asarray(push["direction"], dtype=float)
-        dv = _impulse(push) * d / np.linalg.norm(d) / mass
+    impulse = push_impulse(spec.push)
+    if spec.push.kind != "none":
+        k = int(math.ceil(spec.push.time / params.Ts - 1e-9))
         if k < K:
-            kicks[k] = kicks.get(k, np.zeros(2)) + dv
-    gen = ct.build_preview(params) if conf is None else ct.build_controller(conf, params)
+            kicks[k] = impulse * np.asarray(spec.push.direction, dtype=float) / mass
     res = simulate(
-        gen,
+        spec.generator.build(),
         ref,
         plant_zc=params.zc_plant,
         n_samples=K,
-        divergence=sim["divergence"],
+        divergence=tab.divergence,
         velocity_kicks=kicks,
-        measurement_noise=float(dist["measurement_noise"]),
+        measurement_noise=float(tab.measurement_noise),
         rng=np.random.default_rng(cfg["scenario"]["seed"]),
     )
     n, diverged, counts = max(len(res.t), 1), res.diverged, res.status_counts
@@ -430,7 +340,7 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
         "survived": not diverged,
         "diverged": diverged,
         "diverged_at_s": float(n * params.Ts) if diverged else None,
-        "push_impulse_Ns": float(sum(_impulse(p) for p in dist["pushes"])),
+        "push_impulse_Ns": impulse,
         "time_step_median_ms": met["step_median_ms"],
         "time_step_p99_ms": met["step_p99_ms"],
         "tracking_rms_x_mm": 1e3 * met["zmp_rms_x_m"],
@@ -444,7 +354,7 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
         "model_zc_m": params.zc_model,
         "plant_zc_m": params.zc_plant,
     }
-    if conf is not None:
+    if spec.generator.kind != "preview":
         out.update(
             {
                 "time_axis_step_median_ms": met["axis_step_median_ms"],
@@ -461,105 +371,17 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------------- physics
 
-_PHYSICS_FIXED = {  # controller keys the physics generator fixes: allowed values
-    "parameterization": ("epsac",),
-    "saturation": ("eq16",),
-    "zmp_bounds": ("support",),
-    "terminal": ("none",),
-    "structure": ("realigned",),
-    "backend": ("qpoases",),
-}
-
 
 def check_physics(cfg: dict[str, Any]) -> None:
     """What the physics level cannot do (raises :class:`ProblemDefinitionError`)."""
-    c = cfg["controller"]
-    if cfg["robot"]["name"] != "coman":
-        raise ProblemDefinitionError(
-            f"robot.name must be 'coman' for the physics level (got "
-            f"{cfg['robot']['name']!r}): only COMAN has a MuJoCo description"
-        )
-    for key, allowed in _PHYSICS_FIXED.items():
-        if c[key] is not None and c[key] not in allowed:
-            raise ProblemDefinitionError(
-                f"controller.{key} must be {allowed[0]!r} (or absent) for the "
-                f"physics level, whose generator fixes it (got {c[key]!r})"
-            )
-    for key, unset in (("bound_rows", (None,)), ("alpha", (None, 0.0))):
-        if c[key] not in unset:
-            raise ProblemDefinitionError(
-                f"controller.{key} does not apply to the physics level (got {c[key]!r})"
-            )
-    if cfg["robot"]["mass"] is not None or cfg["plant"]["mass_scale"] != 1.0:
-        raise ProblemDefinitionError(
-            "robot.mass and plant.mass_scale do not apply to the physics level "
-            "(the MuJoCo model has the URDF's masses)"
-        )
-    if cfg["disturbance"]["measurement_noise"] != 0.0:
-        raise ProblemDefinitionError(
-            "disturbance.measurement_noise does not apply to the physics level"
-        )
-    if len(cfg["disturbance"]["pushes"]) > 1:
-        raise ProblemDefinitionError(
-            f"the physics level takes at most one push (got {len(cfg['disturbance']['pushes'])})"
-        )
-    if cfg["gait"]["double_support_fraction"] != 0.25:
-        raise ProblemDefinitionError(
-            "gait.double_support_fraction must be 0.25 for the physics level "
-            f"(got {cfg['gait']['double_support_fraction']!r})"
-        )
-
-
-def _walk_spec(cfg: dict[str, Any]):
-    """The :class:`~robust_mpc.walking.spec.WalkSpec` of a validated physics scenario."""
-    from robust_mpc.walking.spec import WalkSpec
-
-    g, c, p, sim = cfg["gait"], cfg["controller"], cfg["plant"], cfg["simulation"]
-    values: dict[str, Any] = {
-        "plant.robot": cfg["robot"]["name"],
-        "gait.n_steps": g["n_steps"],
-        "gait.step_length": g["step_length"],
-        "gait.step_width": g["step_width"],
-        "gait.step_cycle": g["step_cycle"],
-        "generator.Ts": c["Ts"],
-        "generator.kind": c["type"],
-        "generator.N2": c["N2"],
-        "generator.Nu": c["Nu"],
-        "adaptation.enabled": sim["step_adaptation"],
-        "plant.duration": sim["duration"],
-        "push.kind": "none",
-    }
-    if p["zc"] is not None:
-        values["plant.com_height"] = p["zc"]
-    if c["model_zc"] is not None:
-        values["generator.model_zc"] = c["model_zc"]
-    if c["base"]:
-        values["generator.base"] = c["base"]
-    pushes = cfg["disturbance"]["pushes"]
-    if pushes and _impulse(pushes[0]) > 0.0:  # a zero push is no push
-        q = pushes[0]
-        values.update(
-            {
-                "push.kind": q["kind"],
-                "push.time": q["time"],
-                "push.height": q["height"],
-                "push.direction_deg": math.degrees(
-                    math.atan2(q["direction"][1], q["direction"][0])
-                ),
-            }
-        )
-        if q["kind"] == "projectile":
-            values.update({"push.speed": q["speed"], "push.mass": q["mass"]})
-        else:
-            values["push.impulse"] = q["impulse"]
-    return WalkSpec().with_values(values)
+    walk_spec(cfg)
 
 
 def run_physics(cfg: dict[str, Any]) -> dict[str, Any]:
     """One MuJoCo walk of a validated scenario; flat metrics."""
     from robust_mpc.problems import coman_walk
 
-    sc = _walk_spec(cfg)
+    sc = walk_spec(cfg)
     stamps: list[float] = [time.perf_counter()]
     log, ctx, wall = coman_walk.run(sc, on_tick=lambda t, q: stamps.append(time.perf_counter()))
     m = coman_walk.metrics(log, ctx, wall)
@@ -572,7 +394,7 @@ def run_physics(cfg: dict[str, Any]) -> dict[str, Any]:
         "survived": not m["fallen"],
         "fallen": m["fallen"],
         "fall_time_s": m["fall_time"],
-        "push_impulse_Ns": float(sum(_impulse(p) for p in cfg["disturbance"]["pushes"])),
+        "push_impulse_Ns": push_impulse(sc.push),
         "time_step_median_ms": float(np.median(ticks)) if ticks.size else None,
         "time_step_p99_ms": float(np.percentile(ticks, 99)) if ticks.size else None,
         "time_real_time_factor": m["real_time_factor"],

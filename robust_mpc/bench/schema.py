@@ -62,7 +62,7 @@ class Key:
     default : value when the key is absent (``None``: the level's own default)
     doc : one line, with the unit
     choices : allowed values (strings), or None
-    low, high : bounds of numbers; ``low_open`` makes the lower bound strict
+    low, high : bounds of numbers; ``low_open`` / ``high_open`` make them strict
     required : the key must be given
     """
 
@@ -73,6 +73,7 @@ class Key:
     low: float | None = None
     high: float | None = None
     low_open: bool = False
+    high_open: bool = False
     required: bool = False
 
     def __post_init__(self) -> None:
@@ -210,10 +211,10 @@ def _check_number(source: str, where: str, spec: Key, value: Any) -> int | float
             raise fail(source, f"{where} must be finite (got {value!r})")
     lo, hi = spec.low, spec.high
     bad_low = lo is not None and (value <= lo if spec.low_open else value < lo)
-    bad_high = hi is not None and value > hi
+    bad_high = hi is not None and (value >= hi if spec.high_open else value > hi)
     if bad_low or bad_high:
         lo_s = "" if lo is None else (f"> {lo:g}" if spec.low_open else f">= {lo:g}")
-        hi_s = "" if hi is None else f"<= {hi:g}"
+        hi_s = "" if hi is None else (f"< {hi:g}" if spec.high_open else f"<= {hi:g}")
         rng = " and ".join(s for s in (lo_s, hi_s) if s)
         raise fail(source, f"{where} must be {rng} (got {value!r})")
     return value
