@@ -217,7 +217,8 @@ def walk_spec(cfg: Mapping[str, Any]) -> WalkSpec:
     ------
     ProblemDefinitionError
         a key the level does not use (naming the level), a push key the push's kind does
-        not use, or what the walk spec's own validation rejects
+        not use, Robust EPSAC with other moves than the paper's, or what the walk spec's own
+        validation rejects
     """
     level = cfg["scenario"]["level"]
     base = level_defaults(level)
@@ -235,7 +236,14 @@ def walk_spec(cfg: Mapping[str, Any]) -> WalkSpec:
     if amount == 0.0:  # a zero push is no push
         values = {k: v for k, v in values.items() if not k.startswith("push.")}
         values["push.kind"] = "none"
-    return base.with_values(values)
+    spec = base.with_values(values)
+    g = spec.generator
+    if g.kind == "robust-epsac" and g.parameterization != "epsac":
+        raise ProblemDefinitionError(
+            "generator.parameterization must be 'epsac' for generator.kind='robust-epsac' "
+            f"(the eq. 12 map needs the paper's moves; got {g.parameterization!r})"
+        )
+    return spec
 
 
 #: the walking scenarios' schema: the walk spec's sections; every run's spec is built
