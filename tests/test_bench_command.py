@@ -39,10 +39,10 @@ def test_bench_run_report_compare(tmp_path, capsys):
 name = "mine"
 [gait]
 n_steps = 2
-[controller]
-type = "preview"
+[generator]
+kind = "preview"
 [sweep]
-"plant.zc" = [0.41, 0.38]
+"cart_table.plant_zc" = [0.41, 0.38]
 """)
     a, b = tmp_path / "a", tmp_path / "b"
     assert (
@@ -66,10 +66,10 @@ type = "preview"
     data = json.loads((a / "results.json").read_text())
     ids = [r["run_id"] for r in data["rows"]]
     assert ids == [
-        "mine[plant.zc=0.41]",
-        "mine[plant.zc=0.38]",
-        "combo/blocking+bounds-0.5s+eq16[plant.zc=0.41]",
-        "combo/blocking+bounds-0.5s+eq16[plant.zc=0.38]",
+        "mine[cart_table.plant_zc=0.41]",
+        "mine[cart_table.plant_zc=0.38]",
+        "combo/blocking+bounds-0.5s+eq16[cart_table.plant_zc=0.41]",
+        "combo/blocking+bounds-0.5s+eq16[cart_table.plant_zc=0.38]",
     ]
     assert all(r["status"] == "ok" and r["samples_planned"] == 591 for r in data["rows"])
     assert (
@@ -83,7 +83,7 @@ type = "preview"
                 "run",
                 str(scen),
                 "--set",
-                "plant.zc=0.40",
+                "cart_table.plant_zc=0.40",
                 "--out",
                 str(b),
                 "--serial",
@@ -97,7 +97,7 @@ type = "preview"
     capsys.readouterr()
     assert main(["bench", "compare", str(a), str(a), "--out", str(tmp_path / "cmp.md")]) == 0
     out = capsys.readouterr().out
-    assert "mine[plant.zc=0.41]" in out and "+0.0 %" in out
+    assert "mine[cart_table.plant_zc=0.41]" in out and "+0.0 %" in out
     assert (
         main(["bench", "report", str(a), "--baseline", str(a), "--out", str(tmp_path / "rep")]) == 0
     )
@@ -116,15 +116,15 @@ def test_bench_dry_run_lists_the_runs(tmp_path, capsys):
     assert "2 runs" in capsys.readouterr().out
     # a shipped scenario by its [scenario] name, with the sweep reduced by overrides
     argv = ["run", "physics/push-sweep", "--out", str(tmp_path), "--dry-run"]
-    argv += ["--set", "disturbance.pushes.0.direction_deg=90", "--set", "simulation.duration=1"]
+    argv += ["--set", "push.direction_deg=90", "--set", "plant.duration=1"]
     assert bench(*argv) == 0
     out = capsys.readouterr().out
-    assert "12 runs" in out and "physics/push-sweep[disturbance.pushes.0.speed=0," in out
+    assert "12 runs" in out and "physics/push-sweep[push.speed=0," in out
 
 
 def _mistakes(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[scenario]\nname = "x"\n[controller]\nNu = 0\n')
+    bad.write_text('[scenario]\nname = "x"\n[generator]\nNu = 0\n')
     afile = tmp_path / "afile"
     afile.write_text("")
     out = ["--out", str(tmp_path / "o")]
@@ -135,7 +135,7 @@ def _mistakes(tmp_path):
         (["run", "paper_epsac_unconstraind", *out], ScenarioNotFoundError, ["did you mean"]),
         (["run", str(tmp_path / "nope.toml"), *out], ScenarioNotFoundError, ["no such scenario"]),
         (["run", str(empty), *out], ScenarioNotFoundError, ["no *.toml scenario"]),
-        (["run", str(bad), *out], ScenarioError, ["bad.toml", "controller.Nu", ">= 1"]),
+        (["run", str(bad), *out], ScenarioError, ["bad.toml", "generator.Nu", ">= 1"]),
         (["run", "preview", "--set", "nodot=1", *out], OverrideError, ["section.key=value"]),
         (["run", "preview", "--set", "gait.n_steps", *out], OverrideError, ["section.key=value"]),
         (
@@ -144,9 +144,24 @@ def _mistakes(tmp_path):
             ["unknown key 'n_stepz' in [gait]", "did you mean 'n_steps'"],
         ),
         (
-            ["run", "preview", "--set", "controller.type=mpc", *out],
+            ["run", "preview", "--set", "generator.kind=mpc", *out],
             ScenarioError,
-            ["controller.type must be one of"],
+            ["generator.kind must be one of"],
+        ),
+        (
+            ["run", "preview", "--set", "generator.kind=previw", *out],
+            ScenarioError,
+            ["generator.kind must be one of", "did you mean 'preview'"],
+        ),
+        (
+            ["run", "preview", "--set", "adaptation.enabled=false", *out],
+            ScenarioError,
+            ["preview.toml", "adaptation.enabled is not used by the cart-table level"],
+        ),
+        (
+            ["run", "physics_paper_push", "--set", "cart_table.divergence=2", *out],
+            ScenarioError,
+            ["cart_table.divergence is not used by the physics level"],
         ),
         (
             ["run", "preview", "--set", "gait.n_steps.x=1", *out],
@@ -156,9 +171,9 @@ def _mistakes(tmp_path):
         (["run", "preview", "--scheduler", "localhost", *out], BackendError, ["scheduler"]),
         (["run", "preview", "--jobs", "0", *out], BackendError, ["--jobs must be", "got 0"]),
         (
-            ["run", "preview", "--set", "disturbance.pushes.0.speed=3", *out],
-            OverrideError,
-            ["disturbance.pushes has no item '0'"],
+            ["run", "preview", "--set", "push.speed=3", *out],
+            ScenarioError,
+            ["push.speed does not apply to push.kind='none'"],
         ),
         (["run", "preview", "-j", "-2", *out], BackendError, ["got -2"]),
         (["run", "preview", "--out", str(afile)], ResultsError, ["a file, not a folder"]),
@@ -191,10 +206,10 @@ def test_the_push_sweep_runs_through_the_command_with_a_short_duration(tmp_path)
     argv += ["--no-progress", "--report"]
     for kv in (
         "gait.n_steps=2",
-        "simulation.duration=0.3",
-        "simulation.step_adaptation=true",
-        "disturbance.pushes.0.direction_deg=0",
-        "disturbance.pushes.0.speed=0",
+        "plant.duration=0.3",
+        "adaptation.enabled=true",
+        "push.direction_deg=0",
+        "push.speed=0",
     ):
         argv += ["--set", kv]
     assert bench(*argv) == 0
@@ -215,9 +230,9 @@ name = "phys"
 level = "physics"
 [gait]
 n_steps = 2
-[controller]
-type = "preview"
-[simulation]
+[generator]
+kind = "preview"
+[plant]
 duration = 0.3
 """)
     assert (
