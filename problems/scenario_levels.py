@@ -63,6 +63,7 @@ __all__ = [
     "check_physics",
     "level_defaults",
     "levels",
+    "markdown_table",
     "push_impulse",
     "run_cart_table",
     "run_physics",
@@ -188,6 +189,45 @@ def scenario_values(cfg: Mapping[str, Any]) -> dict[str, Any]:
         for key, value in cfg[section].items()
         if value is not None
     }
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return "None"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return f"{value:g}"
+
+
+def _accepted(f: ws.SpecField, key: Key) -> str:
+    if key.choices is not None:
+        return " \\| ".join(f"`{c}`" for c in key.choices)
+    if f.kind == "bool":
+        return "true, false"
+    lo = "" if key.low is None else f"{key.low:g} {'<' if key.low_open else '<='} "
+    hi = "" if key.high is None else f" {'<' if key.high_open else '<='} {key.high:g}"
+    return f"{lo}{f.kind}{hi}"
+
+
+def markdown_table() -> str:
+    """The reference table of the walking keys (``docs/scenarios.md``): per key the values
+    it accepts, each level's default (or "not used") and the meaning."""
+    head = ["section", "key", "accepted", *(f"{lv} default" for lv in LEVEL_SCOPE), "meaning"]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for section, fields in ws.schema().items():
+        for f in fields:
+            name, key = f"{section}.{f.name}", SECTIONS[section][f.name]
+            defaults = [
+                f"`{_cell(getattr(getattr(level_defaults(lv), section), f.name))}`"
+                if name in _used(lv)
+                else "not used"
+                for lv in LEVEL_SCOPE
+            ]
+            cells = [f"`[{section}]`", f"`{f.name}`", _accepted(f, key), *defaults, key.doc]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def push_impulse(push: PushSpec) -> float:

@@ -617,3 +617,13 @@ def test_the_physics_level_takes_the_push_sweep_with_its_direction_and_kind():
     assert rows[0]["tracking_rms_mm"] != rows[1]["tracking_rms_mm"]
     header, table = S.threshold_table(rows, {"scenario": sc.name, **(sc.summary or {})})
     assert header[0] == "push.direction_deg" and len(table) == 2
+
+
+def test_the_scenario_page_holds_the_generated_key_table():
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
+    assert L.markdown_table() in page.read_text()
+    for name in ("cart_table.plant_zc", "push.direction_deg", "adaptation.enabled"):
+        section, key = name.split(".")
+        assert f"| `[{section}]` | `{key}` |" in L.markdown_table()
