@@ -62,7 +62,7 @@ class CartTableParams:
 
     Attributes
     ----------
-    zc_model, zc_plant : float, COM heights of the prediction model and the robustness plant [m]
+    model_zc, plant_zc : float, COM heights of the prediction model and the robustness plant [m]
     g : float [m/s^2]
     Ts : float, sampling period [s]
     N2, Nu : int, prediction horizon and number of moves [samples]
@@ -77,8 +77,8 @@ class CartTableParams:
     solver : str, QP back-end
     """
 
-    zc_model: float = 0.41
-    zc_plant: float = 0.38
+    model_zc: float = 0.41
+    plant_zc: float = 0.38
     g: float = 9.81
     Ts: float = 0.005
     N2: int = 400
@@ -99,7 +99,7 @@ class CartTableParams:
     solver: str = "qpoases"
 
     def __post_init__(self) -> None:
-        for name in ("zc_model", "zc_plant", "g", "Ts", "step_cycle", "soft_bound", "preview_time"):
+        for name in ("model_zc", "plant_zc", "g", "Ts", "step_cycle", "soft_bound", "preview_time"):
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and val > 0):
                 raise ProblemDefinitionError(f"{name} must be > 0 (got {val!r})")
@@ -118,18 +118,18 @@ PARAMS = CartTableParams()
 
 
 def model(params: CartTableParams = PARAMS, *, zc: float | None = None, dcm_output: bool = False):
-    """Prediction model (``zc = params.zc_model`` by default) as a LinearModel."""
+    """Prediction model (``zc = params.model_zc`` by default) as a LinearModel."""
     return cart_table_model(
-        params.zc_model if zc is None else zc, params.Ts, g=params.g, dcm_output=dcm_output
+        params.model_zc if zc is None else zc, params.Ts, g=params.g, dcm_output=dcm_output
     )
 
 
 def plant_zc(kind: str, params: CartTableParams = PARAMS) -> float:
     """COM height of the plant: ``"nominal"`` (the model's) or ``"mismatch"`` (0.38 m)."""
     if kind == "nominal":
-        return params.zc_model
+        return params.model_zc
     if kind == "mismatch":
-        return params.zc_plant
+        return params.plant_zc
     raise ProblemDefinitionError(f"plant must be 'nominal' or 'mismatch' (got {kind!r})")
 
 
@@ -151,7 +151,7 @@ def trajectory(params: CartTableParams = PARAMS) -> GaitTrajectory:
 def preview_gains(params: CartTableParams = PARAMS) -> PreviewGains:
     """Kajita's preview controller on the model's ``zc``."""
     return design_preview_controller(
-        params.zc_model,
+        params.model_zc,
         params.Ts,
         Qe=params.Qe,
         R=params.R,
@@ -363,7 +363,7 @@ def build_controller(
     **epsac_kw : extra keyword arguments of the two Epsac controllers
     """
     return CartTableGenerator(
-        params.zc_model,
+        params.model_zc,
         params.Ts,
         kind="robust-epsac" if cfg.controller == "robust" else "epsac",
         base=cfg.base,
@@ -394,7 +394,7 @@ def build_controller(
 def build_preview(params: CartTableParams = PARAMS) -> CartTableGenerator:
     """Kajita's preview control on the model's ``zc`` as a generator (the baseline)."""
     return CartTableGenerator(
-        params.zc_model,
+        params.model_zc,
         params.Ts,
         kind="preview",
         saturation="none",
@@ -432,7 +432,7 @@ def run_configuration(
             "configuration": cfg.name,
             "plant": plant,
             "plant_zc_m": zc_p,
-            "model_zc_m": params.zc_model,
+            "model_zc_m": params.model_zc,
             "description": cfg.description,
             "controller": cfg.controller,
             "moves": cfg.moves,
@@ -469,7 +469,7 @@ def run_preview(
             "configuration": "preview",
             "plant": plant,
             "plant_zc_m": plant_zc(plant, params),
-            "model_zc_m": params.zc_model,
+            "model_zc_m": params.model_zc,
             "description": "Kajita 2003 preview control (Qe 1, R 1e-6, 1.6 s preview)",
         }
     )

@@ -160,7 +160,7 @@ def level_defaults(level: str) -> WalkSpec:
             "gait.double_support_fraction": p.double_support_fraction,
             "generator.kind": "epsac",
             "generator.Ts": p.Ts,
-            "generator.model_zc": p.zc_model,
+            "generator.model_zc": p.model_zc,
             "generator.N2": p.N2,
             "generator.Nu": p.Nu,
             "generator.base": c.base,
@@ -341,8 +341,8 @@ def _cart_table_params(spec: WalkSpec) -> Any:
         step_width=g.step_width if g.step_width is not None else ct.PARAMS.step_width,
         step_cycle=g.step_cycle,
         double_support_fraction=g.double_support_fraction,
-        zc_model=c.model_zc,
-        zc_plant=plant_zc if plant_zc is not None else c.model_zc,
+        model_zc=c.model_zc,
+        plant_zc=plant_zc if plant_zc is not None else c.model_zc,
         Ts=c.Ts,
         N2=c.N2,
         Nu=c.Nu,
@@ -372,7 +372,7 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
     res = simulate(
         spec.generator.build(),
         ref,
-        plant_zc=params.zc_plant,
+        plant_zc=params.plant_zc,
         n_samples=K,
         divergence=tab.divergence,
         velocity_kicks=kicks,
@@ -398,9 +398,9 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
         "com_final_x_m": met["com_final_x_m"],
         "samples": int(n),
         "samples_planned": int(K),
-        "plant": "nominal" if params.zc_plant == params.zc_model else "mismatch",
-        "model_zc_m": params.zc_model,
-        "plant_zc_m": params.zc_plant,
+        "plant": "nominal" if params.plant_zc == params.model_zc else "mismatch",
+        "model_zc_m": params.model_zc,
+        "plant_zc_m": params.plant_zc,
     }
     if spec.generator.kind != "preview":
         out.update(

@@ -152,7 +152,7 @@ def run(
     rec2 = simulate(
         ct.build_controller(cfg2, params, solver="qpoases"),
         ref,
-        plant_zc=params.zc_model,
+        plant_zc=params.model_zc,
         n_samples=n,
     )
     out: dict[str, Any] = {
@@ -183,7 +183,7 @@ def run(
             for key, conf, walk in (("epsac", cfg, rec), ("epsac_active_bounds", cfg2, rec2)):
                 gen = ct.build_controller(conf, params, solver=solver, unconstrained_first=uf)
                 out[key].setdefault(solver, {})[label] = _case(gen, walk, ref, n, budget)
-    pv = simulate(ct.build_preview(params), ref, plant_zc=params.zc_model, n_samples=n)
+    pv = simulate(ct.build_preview(params), ref, plant_zc=params.model_zc, n_samples=n)
     out["preview"] = {**_stats(pv.step_time), "note": "the preview generator, both axes"}
     full = ct.Configuration("full-horizon-qp", zmp_bounds="support")
     big = ct.with_params(Nu=params.N2)

@@ -56,7 +56,7 @@ def _clean(obj: Any) -> Any:
 def step_response(params: ct.CartTableParams, duration: float = 1.0) -> dict[str, Any]:
     """Fig. 5 data: ZMP of the discrete cart-table under a unit jerk step, and the
     non-minimum-phase interval, computed (closed form and on the samples)."""
-    ctab = CartTable(params.zc_model, params.g)
+    ctab = CartTable(params.model_zc, params.g)
     d = ctab.discretize(params.Ts)
     n = int(round(duration / params.Ts))
     traj = simulate(d, np.zeros(3), np.ones(n))
@@ -118,7 +118,7 @@ def run(out: Path, n_samples: int | None, params: ct.CartTableParams = ct.PARAMS
             sr["zmp"],
             nmp_time=sr["nmp_time_s"],
             nmp_time_discrete=sr["nmp_time_discrete_s"],
-            title=f"Fig. 5: cart-table ZMP step response, zc = {params.zc_model} m",
+            title=f"Fig. 5: cart-table ZMP step response, zc = {params.model_zc} m",
         ),
     }
     four = [

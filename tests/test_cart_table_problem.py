@@ -13,7 +13,7 @@ N = 400  # 2 s of walking: the start, the first steps
 
 def test_params_are_the_papers():
     p = ct.PARAMS
-    assert (p.zc_model, p.zc_plant, p.Ts, p.N2, p.Nu, p.step_length, p.step_cycle) == (
+    assert (p.model_zc, p.plant_zc, p.Ts, p.N2, p.Nu, p.step_length, p.step_cycle) == (
         0.41,
         0.38,
         0.005,
@@ -23,8 +23,8 @@ def test_params_are_the_papers():
         0.6,
     )
     assert p.soft_bound == 0.03 and p.step_width == 0.145
-    with pytest.raises(ProblemDefinitionError, match="zc_model must be > 0"):
-        ct.CartTableParams(zc_model=0.0)
+    with pytest.raises(ProblemDefinitionError, match="model_zc must be > 0"):
+        ct.CartTableParams(model_zc=0.0)
     with pytest.raises(ProblemDefinitionError, match="1 <= Nu <= N2"):
         ct.CartTableParams(Nu=401)
     with pytest.raises(ProblemDefinitionError, match="plant must be 'nominal' or 'mismatch'"):
@@ -71,8 +71,8 @@ def test_constraints_hold_or_report_their_slack(name):
         X, b = res.state, res.zmp_bounds
         n = len(res.t) - 1
         for a in range(2):
-            lo = (X[:n, a, 0] - b[1 : n + 1, 2 * a + 1]) * p.g / p.zc_model
-            hi = (X[:n, a, 0] - b[1 : n + 1, 2 * a]) * p.g / p.zc_model
+            lo = (X[:n, a, 0] - b[1 : n + 1, 2 * a + 1]) * p.g / p.model_zc
+            hi = (X[:n, a, 0] - b[1 : n + 1, 2 * a]) * p.g / p.model_zc
             assert np.all(X[1 : n + 1, a, 2] >= lo - 1e-9) and np.all(
                 X[1 : n + 1, a, 2] <= hi + 1e-9
             )
