@@ -91,6 +91,7 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
             "the physics walk takes no cart_table.* values (they set up the cart-table "
             f"level; got {sc.cart_table})"
         )
+    gen = _make_generator(sc)  # first: a generator the options refuse fails before the set-up
     robot = load(sc.plant.robot, com_height=sc.plant.com_height)
     q0 = np.array(robot.q_nominal)
     data = robot.model.createData()
@@ -100,7 +101,6 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
     jq = _joint_q_index(robot.model, physics.joint_names)
     sim.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[jq])
     ik = _ik(sc, robot, data, q0)
-    gen = _make_generator(sc)
     # push height: the middle of the torso collision box
     if sc.push.height is None:
         push_h = float(sim.body_geom_center("DWYTorso")[2])

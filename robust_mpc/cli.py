@@ -42,7 +42,31 @@ class ArgumentParser(argparse.ArgumentParser):
     """An ``argparse`` parser whose errors are one line (no usage block) on stderr."""
 
     def error(self, message: str) -> NoReturn:
+        if message.startswith("unrecognized arguments:"):
+            message += _closest_option(self, message.split(":", 1)[1].split())
         self.exit(EXIT_ERROR, f"{self.prog}: error: {_one_line(message)}\n")
+
+
+def _option_strings(parser: argparse.ArgumentParser) -> list[str]:
+    """Every ``--option`` of ``parser`` and of its sub-commands."""
+    out: list[str] = []
+    for action in parser._actions:
+        out += [o for o in action.option_strings if o.startswith("--")]
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                out += _option_strings(sub)
+    return out
+
+
+def _closest_option(parser: argparse.ArgumentParser, given: list[str]) -> str:
+    """``"; did you mean '--x'?"`` for the first unknown ``--option`` (or ``""``)."""
+    import difflib
+
+    unknown = [g.split("=", 1)[0] for g in given if g.startswith("--")]
+    if not unknown:
+        return ""
+    close = difflib.get_close_matches(unknown[0], _option_strings(parser), n=1, cutoff=0.7)
+    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 def _discover() -> dict[str, str]:

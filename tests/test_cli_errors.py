@@ -80,6 +80,11 @@ MISTAKES = [
     ("walk-bad-boolean", ["walk", "--adaptation.enabled", "maybe"], ["adaptation.enabled"]),
     ("walk-out-not-creatable", ["walk", "--out", "/proc/x"], ["/proc/x"]),
     ("walk-unknown-option", ["walk", "--stesp", "3"], ["--stesp"]),
+    (
+        "walk-misspelled-flag",
+        ["walk", "--gait.step_lenght", "0.3"],
+        ["--gait.step_lenght", "did you mean '--gait.step_length'"],
+    ),
     ("replay-missing-file", ["replay", "missing.npz"], ["missing.npz", "exist"]),
     ("replay-folder-as-file", ["replay", "{tmp}"], ["folder"]),
     ("replay-not-a-zip", ["replay", "{not_a_zip}"], ["notes.npz", ".npz archive"]),
