@@ -167,8 +167,9 @@ class Configuration:
     Attributes
     ----------
     name : key in the study's metrics
-    controller : ``"epsac"`` or ``"robust"`` (affine eq. 12 map; needs the paper's moves)
-    moves : ``"epsac"`` (paper), ``"blocking"`` or ``"laguerre"``
+    kind : ``"epsac"`` or ``"robust-epsac"`` (affine eq. 12 map; needs the paper's moves), as
+        ``generator.kind`` of the walk spec
+    parameterization : ``"epsac"`` (the paper's moves), ``"blocking"`` or ``"laguerre"``
     base, saturation, zmp_bounds, terminal : as
         :class:`~robust_mpc.walking.generator.CartTableGenerator`
     alpha : reference filter (0 = the reference itself)
@@ -178,8 +179,8 @@ class Configuration:
     """
 
     name: str
-    controller: str = "epsac"
-    moves: str = "epsac"
+    kind: str = "epsac"
+    parameterization: str = "epsac"
     base: str = "hold"
     saturation: str = "none"
     zmp_bounds: str = "none"
@@ -191,18 +192,19 @@ class Configuration:
     tags: tuple[str, ...] = field(default_factory=tuple)
 
     def __post_init__(self) -> None:
-        if self.controller not in ("epsac", "robust"):
+        if self.kind not in ("epsac", "robust-epsac"):
             raise ProblemDefinitionError(
-                f"controller must be 'epsac' or 'robust' (got {self.controller!r})"
+                f"kind must be 'epsac' or 'robust-epsac' (got {self.kind!r})"
             )
-        if self.moves not in ("epsac", "blocking", "laguerre"):
+        if self.parameterization not in ("epsac", "blocking", "laguerre"):
             raise ProblemDefinitionError(
-                f"moves must be 'epsac', 'blocking' or 'laguerre' (got {self.moves!r})"
+                "parameterization must be 'epsac', 'blocking' or 'laguerre' "
+                f"(got {self.parameterization!r})"
             )
-        if self.controller == "robust" and self.moves != "epsac":
+        if self.kind == "robust-epsac" and self.parameterization != "epsac":
             raise ProblemDefinitionError(
-                "controller='robust' (the eq. 12 map) needs moves='epsac' "
-                f"(got moves={self.moves!r})"
+                "kind='robust-epsac' (the eq. 12 map) needs parameterization='epsac' "
+                f"(got parameterization={self.parameterization!r})"
             )
 
 
@@ -222,13 +224,13 @@ CONFIGURATIONS: tuple[Configuration, ...] = (
     ),
     _P(
         "paper/robust/unconstrained",
-        controller="robust",
+        kind="robust-epsac",
         description="paper: Robust EPSAC, no constraint",
         tags=("paper",),
     ),
     _P(
         "paper/robust/constrained",
-        controller="robust",
+        kind="robust-epsac",
         saturation="eq16",
         description="paper: Robust EPSAC + eq. (16) saturation",
         tags=("paper",),
@@ -244,7 +246,7 @@ CONFIGURATIONS: tuple[Configuration, ...] = (
     ),
     _P(
         "paper/robust/constrained/soft-0.03",
-        controller="robust",
+        kind="robust-epsac",
         saturation="eq16",
         zmp_bounds="reference",
         description="paper Robust EPSAC + eq. (16) + soft +/-0.03 m bound in the QP",
@@ -257,10 +259,14 @@ CONFIGURATIONS: tuple[Configuration, ...] = (
     ),
     _P(
         "add/move-blocking",
-        moves="blocking",
+        parameterization="blocking",
         description="paper EPSAC + 10 blocks spread over the horizon",
     ),
-    _P("add/laguerre", moves="laguerre", description="paper EPSAC + 10 Laguerre functions"),
+    _P(
+        "add/laguerre",
+        parameterization="laguerre",
+        description="paper EPSAC + 10 Laguerre functions",
+    ),
     _P(
         "add/terminal-dcm", terminal="dcm", description="paper EPSAC + terminal DCM row (soft, 1e6)"
     ),
@@ -277,7 +283,7 @@ CONFIGURATIONS: tuple[Configuration, ...] = (
     ),
     _P(
         "add/move-blocking+terminal-dcm",
-        moves="blocking",
+        parameterization="blocking",
         terminal="dcm",
         description="move blocking + terminal DCM row",
     ),
@@ -289,14 +295,14 @@ CONFIGURATIONS: tuple[Configuration, ...] = (
     ),
     _P(
         "combo/blocking+bounds",
-        moves="blocking",
+        parameterization="blocking",
         zmp_bounds="support",
         description="move blocking + soft support bounds over the whole horizon",
         tags=("combo",),
     ),
     _P(
         "combo/blocking+bounds-0.5s+eq16",
-        moves="blocking",
+        parameterization="blocking",
         zmp_bounds="support",
         bound_rows=100,
         saturation="eq16",
@@ -315,7 +321,7 @@ CONFIGURATIONS: tuple[Configuration, ...] = (
     ),
     _P(
         "combo/robust/feedforward+bounds+eq16",
-        controller="robust",
+        kind="robust-epsac",
         base="preview",
         zmp_bounds="support",
         saturation="eq16",
@@ -365,7 +371,7 @@ def build_controller(
     return CartTableGenerator(
         params.model_zc,
         params.Ts,
-        kind="robust-epsac" if cfg.controller == "robust" else "epsac",
+        kind=cfg.kind,
         base=cfg.base,
         zmp_bounds=cfg.zmp_bounds,
         bound_constraints="soft",
@@ -375,7 +381,7 @@ def build_controller(
         terminal=cfg.terminal,
         N2=params.N2,
         Nu=params.Nu,
-        parameterization=cfg.moves,
+        parameterization=cfg.parameterization,
         blocking_growth=params.blocking_growth,
         laguerre_pole=params.laguerre_pole,
         alpha=cfg.alpha,
@@ -434,8 +440,8 @@ def run_configuration(
             "plant_zc_m": zc_p,
             "model_zc_m": params.model_zc,
             "description": cfg.description,
-            "controller": cfg.controller,
-            "moves": cfg.moves,
+            "kind": cfg.kind,
+            "parameterization": cfg.parameterization,
             "base": cfg.base,
             "saturation": cfg.saturation,
             "zmp_bounds": cfg.zmp_bounds,

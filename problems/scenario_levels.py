@@ -164,7 +164,7 @@ def level_defaults(level: str) -> WalkSpec:
             "generator.N2": p.N2,
             "generator.Nu": p.Nu,
             "generator.base": c.base,
-            "generator.parameterization": c.moves,
+            "generator.parameterization": c.parameterization,
             "generator.blocking_growth": p.blocking_growth,
             "generator.laguerre_pole": p.laguerre_pole,
             "generator.zmp_bounds": c.zmp_bounds,

@@ -93,7 +93,7 @@ def run(out: Path, n_samples: int | None, params: ct.CartTableParams = ct.PARAMS
             )
             built[cfg.name] = c
             key = f"{cfg.name}/{plant}"
-            if cfg.controller == "robust":
+            if cfg.kind == "robust-epsac":
                 r0 = c.controllers[0]
                 m.update(
                     {

@@ -31,12 +31,12 @@ def test_params_are_the_papers():
         ct.plant_zc("heavy")
     with pytest.raises(ProblemDefinitionError, match="unknown configuration"):
         ct.configuration("paper/nothing")
-    with pytest.raises(ProblemDefinitionError, match="needs moves='epsac'"):
-        ct.Configuration("x", controller="robust", moves="blocking")
-    with pytest.raises(ProblemDefinitionError, match="moves must be"):
-        ct.Configuration("x", moves="pulses")
-    with pytest.raises(ProblemDefinitionError, match="controller must be"):
-        ct.Configuration("x", controller="lqr")
+    with pytest.raises(ProblemDefinitionError, match="needs parameterization='epsac'"):
+        ct.Configuration("x", kind="robust-epsac", parameterization="blocking")
+    with pytest.raises(ProblemDefinitionError, match="parameterization must be"):
+        ct.Configuration("x", parameterization="pulses")
+    with pytest.raises(ProblemDefinitionError, match="kind must be"):
+        ct.Configuration("x", kind="lqr")
 
 
 def test_paper_configuration_is_as_published():
