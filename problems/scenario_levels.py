@@ -51,7 +51,7 @@ import numpy as np
 from robust_mpc.bench import Key, Level, Metric, Schema
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.walking import spec as ws
-from robust_mpc.walking.spec import PushSpec, WalkSpec
+from robust_mpc.walking.spec import PUSH_USES, PushSpec, WalkSpec
 
 __all__ = [
     "COMAN_MASS",
@@ -125,12 +125,8 @@ def _used(level: str) -> frozenset[str]:
     return frozenset(used)
 
 
-#: the push keys each push kind uses
-_PUSH_USES = {
-    "projectile": ("time", "height", "speed", "mass", "direction_deg"),
-    "impulse": ("time", "height", "impulse", "direction_deg"),
-    "none": (),
-}
+#: the push keys each push kind uses (the walk spec's table)
+_PUSH_USES = PUSH_USES
 
 
 @cache

@@ -80,8 +80,10 @@ def test_every_field_has_one_name_in_python_toml_and_cli(section, f):
     value = _non_default(f)
     if value is None:
         pytest.skip("a single allowed value")
+    # a push field of the impulse push is set with that kind
+    context = {"push.kind": "impulse"} if f"{section}.{f.name}" == "push.impulse" else {}
     # Python and TOML: the dotted name
-    spec = ws.WalkSpec().with_values({f"{section}.{f.name}": value})
+    spec = ws.WalkSpec().with_values({**context, f"{section}.{f.name}": value})
     got = getattr(getattr(spec, section), f.name)
     assert got == (tuple(value) if isinstance(value, tuple) else value)
     assert ws.WalkSpec.from_dict(spec.to_dict()) == spec
@@ -93,7 +95,8 @@ def test_every_field_has_one_name_in_python_toml_and_cli(section, f):
         if isinstance(value, tuple)
         else [str(value).lower() if isinstance(value, bool) else str(value)]
     )
-    args = parser.parse_args([f"--{section}.{f.name}", *text])
+    flags = [f"--{k}={v}" for k, v in context.items()]
+    args = parser.parse_args([*flags, f"--{section}.{f.name}", *text])
     assert ws.from_arguments(args) == spec
     assert f"`{section}.{f.name}`" in ws.markdown_table()
 
@@ -126,6 +129,22 @@ def test_cross_field_checks():
         ws.AdaptationSpec(min_step_length=0.5, max_step_length=0.4)
     assert ws.PushSpec(direction_deg=90.0).direction == (0.0, 1.0)
     assert ws.PushSpec(direction_deg=180.0).direction == (-1.0, 0.0)
+
+
+def test_a_push_field_of_another_kind_is_refused():
+    with pytest.raises(
+        ProblemDefinitionError, match=r"push.impulse does not apply to push.kind='projectile'"
+    ):
+        ws.PushSpec(impulse=3.0)
+    with pytest.raises(
+        ProblemDefinitionError, match=r"push.speed does not apply to push.kind='impulse'"
+    ):
+        ws.PushSpec(kind="impulse", speed=3.0)
+    with pytest.raises(
+        ProblemDefinitionError, match=r"push.time does not apply to push.kind='none'"
+    ):
+        ws.PushSpec(kind="none", time=2.0)
+    assert ws.PushSpec(kind="impulse", impulse=3.0, time=2.0).impulse == 3.0
 
 
 def test_specs_are_frozen_and_sections_typed():

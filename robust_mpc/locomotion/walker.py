@@ -55,7 +55,6 @@ class Walker:
     pushes : sequence of ProjectilePush / ImpulsePush
     fall_height : float, base height under which the robot counts as fallen [m]
     fall_tilt : float, base tilt over which it counts as fallen [rad]
-    foot_bodies : (left, right) simulator body names of the feet (kept for reference)
     sole_bodies : (left, right) simulator body names of the soles (measured poses), or None
     ik_iterations : IK iterations per tick; ``fast_ik`` :func:`~.ik.fast_ik_solve`
     torque_feedforward : :class:`~robust_mpc.kinematics.dynamics.TorqueFeedForward` or
@@ -84,7 +83,6 @@ class Walker:
         pushes: Sequence[ProjectilePush | ImpulsePush] = (),
         fall_height: float = 0.3,
         fall_tilt: float = 0.8,
-        foot_bodies: tuple[str, str] = ("LFoot", "RFoot"),
         sole_bodies: tuple[str, str] | None = None,
         ik_iterations: int = 2,
         ankle: AnkleSpec | None = None,
@@ -93,6 +91,18 @@ class Walker:
         sole_correction: float = 1.0,
         sole_correction_limit: float = 0.02,
     ) -> None:
+        _check_walker_args(
+            simulator,
+            ik,
+            joint_q_index=joint_q_index,
+            q0=q0,
+            com_height=com_height,
+            pushes=pushes,
+            fall_height=fall_height,
+            fall_tilt=fall_tilt,
+            ik_iterations=ik_iterations,
+        )
+        self._ran = False
         sole_correction = float(sole_correction)
         if not 0.0 <= sole_correction <= 1.0:
             raise ProblemDefinitionError(
@@ -122,7 +132,6 @@ class Walker:
         self.pushes = tuple(pushes)
         self.fall_height = float(fall_height)
         self.fall_tilt = float(fall_tilt)
-        self.foot_bodies = foot_bodies
         self.sole_bodies = sole_bodies
         self.ik_iterations = int(ik_iterations)
         self.omega = math.sqrt(GRAVITY / generator.zc)
@@ -135,8 +144,18 @@ class Walker:
         progress: Callable[[float], None] | None = None,
         on_tick: Callable[[float, np.ndarray], None] | None = None,
     ) -> WalkLog:
-        """Walk for ``duration`` [s] (default: the plan's duration); stops early on a fall."""
-        dur = self.plan.duration if duration is None else float(duration)
+        """Walk for ``duration`` [s] (default: the plan's duration); stops early on a fall.
+
+        A walker runs once: its simulator, IK configuration and plan have moved on (build a
+        new one for another walk)."""
+        if self._ran:
+            raise ProblemDefinitionError(
+                "a Walker runs once: build a new one (and its simulator) for another walk"
+            )
+        dur = self.plan0.duration if duration is None else float(duration)
+        if not (math.isfinite(dur) and dur > 0.0):
+            raise ProblemDefinitionError(f"duration must be a positive time [s] (got {duration!r})")
+        self._ran = True
         K = int(round(dur / self.Ts))
         state = self.start(K)
         ticks = K
@@ -177,7 +196,7 @@ class Walker:
     def start(self, K: int) -> st.WalkState:
         """The state before the first of ``K`` ticks: the model on the measured COM, the
         nominal DCM, the generator reset, the log allocated."""
-        Ts, gen, plan = self.Ts, self.gen, self.plan
+        Ts, gen, plan = self.Ts, self.gen, self.plan0
         meas = self.sim.measure()
         X = np.zeros((2, 3))
         X[:, 0] = meas.com[:2]
@@ -383,3 +402,52 @@ class Walker:
         t0 = time.perf_counter()
         s.q_prev_target = st.actuate(self.sim, qt, s.q_prev_target, tau, Ts=self.Ts)
         s.timing["physics"] += time.perf_counter() - t0
+
+
+def _check_walker_args(
+    simulator: Any,
+    ik: Any,
+    *,
+    joint_q_index: Sequence[int],
+    q0: Any,
+    com_height: float,
+    pushes: Sequence[Any],
+    fall_height: float,
+    fall_tilt: float,
+    ik_iterations: int,
+) -> None:
+    """Named errors for the :class:`Walker` arguments that its stages would trip over."""
+
+    def number(name: str, value: Any, ok: Callable[[float], bool], want: str) -> None:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            v = math.nan
+        if not (math.isfinite(v) and ok(v)):
+            raise ProblemDefinitionError(f"{name} must be {want} (got {value!r})")
+
+    number("com_height", com_height, lambda v: v > 0.0, "a positive height [m]")
+    number("fall_height", fall_height, lambda v: v >= 0.0, "a height >= 0 [m]")
+    number("fall_tilt", fall_tilt, lambda v: 0.0 < v <= math.pi, "an angle in (0, pi] [rad]")
+    if isinstance(ik_iterations, bool) or not isinstance(ik_iterations, int) or ik_iterations < 1:
+        raise ProblemDefinitionError(
+            f"ik_iterations must be an integer >= 1 (got {ik_iterations!r})"
+        )
+    n_joints = len(simulator.joint_names)
+    if len(joint_q_index) != n_joints:
+        raise ProblemDefinitionError(
+            f"joint_q_index must give one index per simulator joint ({n_joints}; "
+            f"got {len(joint_q_index)})"
+        )
+    nq = int(ik.model.nq)
+    if np.asarray(q0).shape != (nq,):
+        raise ProblemDefinitionError(
+            f"q0 must have shape ({nq},) like the IK model (got {np.asarray(q0).shape})"
+        )
+    for i, p in enumerate(pushes):
+        if not isinstance(p, (ProjectilePush, ImpulsePush)):
+            raise ProblemDefinitionError(
+                f"pushes[{i}] must be a ProjectilePush or an ImpulsePush (got {type(p).__name__})"
+            )
+    if sum(isinstance(p, ProjectilePush) for p in pushes) > 1:
+        raise ProblemDefinitionError("pushes may hold at most one ProjectilePush (one ball)")

@@ -510,11 +510,16 @@ class Simulator:
 
     def apply_impulse(self, body: str, impulse, *, duration: float = 0.01) -> None:
         """Apply ``impulse`` (3,) [N s] to a body's COM as a constant force over ``duration``."""
-        i = self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_BODY, body)
-        if i < 0:
-            raise ProblemDefinitionError(f"no body {body!r} in the physics model")
-        if not duration > 0:
-            raise ProblemDefinitionError(f"duration must be > 0 (got {duration!r})")
+        i = self._body_id(body)
+        if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+            raise ProblemDefinitionError(f"duration must be a positive time [s] (got {duration!r})")
+        J = np.asarray(impulse, dtype=float)
+        if J.shape != (3,) or not np.all(np.isfinite(J)):
+            raise ProblemDefinitionError(
+                f"impulse must be 3 finite numbers [N s] (got {impulse!r})"
+            )
+        if self._force_body is not None:  # one applied force at a time: the new one replaces it
+            self.data.xfrc_applied[self._force_body, :3] = 0.0
         self._force_body = i
-        self._force = np.asarray(impulse, dtype=float).reshape(3) / duration
+        self._force = J / duration
         self._force_until = self.t + duration

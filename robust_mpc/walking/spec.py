@@ -49,6 +49,7 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "ADAPTATION_REFERENCES",
+    "PUSH_USES",
     "AdaptationSpec",
     "AnkleSpec",
     "CartTableSpec",
@@ -72,6 +73,13 @@ __all__ = [
 ]
 
 S = TypeVar("S", bound="Spec")
+
+#: the push fields each push kind uses (the others must keep their defaults)
+PUSH_USES: dict[str, tuple[str, ...]] = {
+    "projectile": ("time", "height", "speed", "mass", "direction_deg"),
+    "impulse": ("time", "impulse", "direction_deg"),
+    "none": (),
+}
 
 #: the DCMs the measured DCM is compared with (:attr:`AdaptationSpec.reference`)
 ADAPTATION_REFERENCES = ("relative", "model", "nominal")
@@ -607,6 +615,16 @@ class PushSpec(Spec):
         low=-360.0,
         high=360.0,
     )
+
+    def _check(self) -> None:
+        used = PUSH_USES[self.kind]
+        for f in fields_of(type(self)):
+            if f.name != "kind" and f.name not in used and getattr(self, f.name) != f.default:
+                raise ProblemDefinitionError(
+                    f"push.{f.name} does not apply to push.kind={self.kind!r} (it uses "
+                    f"{', '.join(used) or 'no other field'}; "
+                    f"got {f.name}={getattr(self, f.name)!r})"
+                )
 
     @property
     def direction(self) -> tuple[float, float]:
