@@ -91,6 +91,11 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
             "the physics walk takes no cart_table.* values (they set up the cart-table "
             f"level; got {sc.cart_table})"
         )
+    if sc.generator.terminal != "none":
+        raise ProblemDefinitionError(
+            "the physics walk takes generator.terminal='none': the walker gives the generator "
+            f"no DCM reference of the whole plan (got terminal={sc.generator.terminal!r})"
+        )
     gen = _make_generator(sc)  # first: a generator the options refuse fails before the set-up
     robot = load(sc.plant.robot, com_height=sc.plant.com_height)
     q0 = np.array(robot.q_nominal)
@@ -100,6 +105,12 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
     sim = Simulator(physics)
     jq = _joint_q_index(robot.model, physics.joint_names)
     sim.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[jq])
+    base_height = float(sim.base_pose()[0][2])
+    if sc.plant.fall_height >= base_height:
+        raise ProblemDefinitionError(
+            f"plant.fall_height must be below the starting pelvis height {base_height:.3f} m "
+            f"(got {sc.plant.fall_height})"
+        )
     ik = _ik(sc, robot, data, q0)
     # push height: the middle of the torso collision box
     if sc.push.height is None:
@@ -305,8 +316,8 @@ def metrics(log, ctx: Context, wall: float) -> dict:
         log,
         Ts=sc.generator.Ts,
         wall=wall,
-        scenario=sc.to_dict(),
-        pelvis_height_threshold=sc.plant.fall_height,
+        spec=sc.to_dict(),
+        fall_height=sc.plant.fall_height,
         generator=ctx.generator,
         robot_model=ctx.robot.model,
     )

@@ -363,8 +363,11 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
     impulse = push_impulse(spec.push)
     if spec.push.kind != "none":
         k = int(math.ceil(spec.push.time / params.Ts - 1e-9))
-        if k < K:
-            kicks[k] = impulse * np.asarray(spec.push.direction, dtype=float) / mass
+        if k >= K:
+            raise ProblemDefinitionError(
+                f"push.time={spec.push.time} s is after the end of the run ({K * params.Ts:.3f} s)"
+            )
+        kicks[k] = impulse * np.asarray(spec.push.direction, dtype=float) / mass
     res = simulate(
         spec.generator.build(),
         ref,

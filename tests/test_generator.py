@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robust_mpc import ProblemDefinitionError
+from robust_mpc import MeasurementError, ProblemDefinitionError
 from robust_mpc.walking.cart_table import cart_table_model, dcm_reference, jerk_bounds
 from robust_mpc.walking.gait import walking_plan
 from robust_mpc.walking.generator import CartTableGenerator, PreviewRollout
@@ -132,7 +132,9 @@ def test_the_physics_walker_interface():
         assert u.shape == (2,) and np.all(np.isfinite(u))
         X = X @ gen.model.Ad.T + u[:, None] * gen.model.Bd[:, 0]
     assert gen.zmp(X).shape == (2,) and gen.model.g == pytest.approx(9.81)
-    assert gen.saturated >= 0 and gen.fallbacks == 0
+    assert gen.saturated == 0 and gen.fallbacks == 0  # the nominal start never saturates
+    with pytest.raises(MeasurementError, match="zmp must be 2 finite numbers"):
+        gen.jerk(X, plan.zmp_reference(t), plan.zmp_bounds(t), zmp=[np.nan, 0.0])
     with pytest.raises(ProblemDefinitionError, match=r"zmp_reference must have shape \(n, 2\)"):
         gen.jerk(X, np.zeros((10, 2)), plan.zmp_bounds(t))
     with pytest.raises(ProblemDefinitionError, match=r"bounds must have shape \(n, 4\)"):
@@ -196,3 +198,10 @@ def test_terminal_dcm_and_hard_bounds_run():
         gen = CartTableGenerator(0.41, TS, kind="epsac", base="shifted", N2=100, **kw)
         r = simulate(gen, plan, plant_zc=0.41, n_samples=60)
         assert r.jerk.shape == (60, 2) and np.all(np.isfinite(r.jerk))
+
+
+def test_epsac_options_cannot_override_the_generators_own_settings():
+    with pytest.raises(ProblemDefinitionError, match="epsac_options must not set"):
+        CartTableGenerator(0.41, TS, kind="epsac", epsac_options={"structure": "independent"})
+    with pytest.raises(ProblemDefinitionError, match="unconstrained_first"):
+        CartTableGenerator(0.41, TS, kind="epsac", epsac_options={"unconstrained_first": False})

@@ -36,7 +36,7 @@ def test_walk_command_writes_metrics_figures_and_replay(tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["fallen"] is False
     assert m["push"]["hit_speed"] == pytest.approx(11.0, abs=0.01)
-    assert m["scenario"]["generator"]["kind"] == "preview" and m["scenario"]["gait"]["n_steps"] == 2
+    assert m["spec"]["generator"]["kind"] == "preview" and m["spec"]["gait"]["n_steps"] == 2
     for name in (
         "fig13.png",
         "com_zmp_footsteps.png",

@@ -81,7 +81,10 @@ def test_every_field_has_one_name_in_python_toml_and_cli(section, f):
     if value is None:
         pytest.skip("a single allowed value")
     # a push field of the impulse push is set with that kind
-    context = {"push.kind": "impulse"} if f"{section}.{f.name}" == "push.impulse" else {}
+    context = {
+        "push.impulse": {"push.kind": "impulse"},
+        "generator.parameterization": {"generator.kind": "epsac"},
+    }.get(f"{section}.{f.name}", {})
     # Python and TOML: the dotted name
     spec = ws.WalkSpec().with_values({**context, f"{section}.{f.name}": value})
     got = getattr(getattr(spec, section), f.name)

@@ -31,6 +31,7 @@ ENABLE: dict[str, dict[str, Any]] = {
         "generator.parameterization": "laguerre",
     },
     "generator.bound_margin": {"generator.zmp_bounds": "reference"},
+    "generator.parameterization": {"generator.kind": "epsac"},
     "generator.terminal_rows": {"generator.terminal": "dcm"},
     "generator.terminal_tolerance": {"generator.terminal": "dcm"},
     "push.impulse": {"push.kind": "impulse"},

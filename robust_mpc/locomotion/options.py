@@ -43,6 +43,11 @@ class ProjectilePush:
         _finite("ProjectilePush.height", self.height, low=0.0, strict=True)
         _finite("ProjectilePush.speed", self.speed, low=0.0, strict=True)
         _finite("ProjectilePush.flight_time", self.flight_time, low=0.0, strict=True)
+        if self.t_hit < self.flight_time:
+            raise ProblemDefinitionError(
+                f"ProjectilePush.t_hit must be >= flight_time={self.flight_time} s: the ball "
+                f"is launched flight_time before the hit (got t_hit={self.t_hit})"
+            )
         _direction("ProjectilePush.direction", self.direction, 2)
 
 

@@ -321,8 +321,8 @@ def walk_metrics(
     *,
     Ts: float,
     wall: float,
-    scenario: dict,
-    pelvis_height_threshold: float,
+    spec: dict,
+    fall_height: float,
     generator: Any = None,
     robot_model: Any = None,
 ) -> dict:
@@ -333,18 +333,22 @@ def walk_metrics(
     log : WalkLog
     Ts : control period [s]
     wall : wall time of the run [s]
-    scenario : the scenario as a dict (copied into the result)
-    pelvis_height_threshold : fall height of the base [m] (reported)
+    spec : the walk spec as a dict (copied into the result)
+    fall_height : fall height of the base [m] (reported)
     generator : the gait generator (its ``saturated`` / ``fallbacks`` counters, if any)
     robot_model : Pinocchio model for the whole-body ZMP of the commanded motion (None:
         no ``zmp_by_phase_mm``)
     """
     t = log.t
+    if not len(t):
+        raise ProblemDefinitionError(
+            f"the walk has no samples: it fell at its first tick ({log.fall_reason})"
+        )
     sim_time = float(len(t) * Ts)
     tp = log.push.get("hit_t", log.push.get("t"))
     trans = transient_mask(log, tp)
     out: dict = {
-        "scenario": scenario,
+        "spec": spec,
         "fallen": bool(log.fallen),
         "fall_time": log.fall_time,
         "fall_reason": log.fall_reason,
@@ -353,7 +357,7 @@ def walk_metrics(
         "real_time_factor": sim_time / wall if wall > 0 else None,
         "steps_walked": len(log.touchdowns),
         "pelvis_height_min": float(np.nanmin(log.base_height)) if len(t) else None,
-        "pelvis_height_threshold": pelvis_height_threshold,
+        "fall_height": fall_height,
         "base_tilt_max_deg": float(np.degrees(np.nanmax(log.base_tilt))) if len(t) else None,
     }
     out.update(cop_metrics(log, trans))

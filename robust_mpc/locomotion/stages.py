@@ -472,7 +472,7 @@ def ankle(
     options: AnkleSpec,
     Ts: float,
 ) -> np.ndarray:
-    """Ankle compliance (:class:`~.options.AnkleSpec`): the new rotations (2, [roll,
+    """Ankle compliance (:class:`~robust_mpc.walking.spec.AnkleSpec`): the new rotations (2, [roll,
     pitch]) [rad] from the measured CoP against the model ZMP (2,) in the frame of the
     loaded ``stance`` foot at ``stance_pose`` (planned ``(x, y, yaw)``), the model ZMP
     clipped to the sole's ``local_box`` shrunk by the margin; the other foot leaks back."""

@@ -51,7 +51,8 @@ class Walker:
     joint_q_index : (n,) int, index in the IK configuration ``q`` of each simulator joint
     q0 : (nq,) initial IK configuration (both soles on the footsteps 0 and 1)
     com_height : float, constant COM height commanded to the IK [m]
-    feedback, adaptation, ankle : options (:mod:`.options`)
+    feedback, adaptation, ankle : sections of the walk spec
+        (:class:`~robust_mpc.walking.spec.FeedbackSpec`, ``AdaptationSpec``, ``AnkleSpec``)
     pushes : sequence of ProjectilePush / ImpulsePush
     fall_height : float, base height under which the robot counts as fallen [m]
     fall_tilt : float, base tilt over which it counts as fallen [rad]

@@ -1,7 +1,7 @@
 """What the walking controller uses of a physics simulator.
 
-:class:`WalkingSimulator` lists exactly the methods :class:`robust_mpc.locomotion.Walker`
-calls; :class:`robust_mpc.physics.sim.Simulator` implements it with MuJoCo. The walker
+:class:`WalkingSimulator` lists the methods :class:`robust_mpc.locomotion.Walker` may
+call; :class:`robust_mpc.physics.sim.Simulator` implements it with MuJoCo. The walker
 knows no physics engine: a test or another engine provides the same methods.
 """
 

@@ -380,7 +380,7 @@ class Simulator:
 
     def body_velocity(self, name: str) -> np.ndarray:
         """World linear velocity of a body's origin [m/s]."""
-        i = self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_BODY, name)
+        i = self._body_id(name)
         out = np.zeros(6)
         self._mj.mj_objectVelocity(self.model, self.data, self._mj.mjtObj.mjOBJ_BODY, i, out, 0)
         return out[3:].copy()
@@ -450,11 +450,15 @@ class Simulator:
         the projectile ``mass`` [kg]
         """
         spec = self._projectile_spec()
-        mj = self._mj
-        bid = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_BODY, body)
-        if bid < 0:
-            raise ProblemDefinitionError(f"push body {body!r} is not in the physics model")
+        bid = self._body_id(body)
         d = np.asarray(direction, dtype=float)
+        for name, value in (("height", height), ("speed", speed), ("flight_time", flight_time)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ProblemDefinitionError(f"{name} must be a positive number (got {value!r})")
+        if d.shape != (2,) or not np.all(np.isfinite(d)) or not np.any(d):
+            raise ProblemDefinitionError(
+                f"direction must be a non-zero horizontal vector (got {direction!r})"
+            )
         d = d / np.linalg.norm(d)
         # rear surface along the direction of flight: min over the body's geoms' AABB corners
         rear = np.inf

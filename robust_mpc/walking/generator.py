@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import ProblemDefinitionError
+from ..exceptions import MeasurementError, ProblemDefinitionError
 from . import _validate as _v
 from .cart_table import GRAVITY, CartTable, cart_table_model, dcm_reference
 from .gait import GaitPlan
@@ -332,6 +332,12 @@ class CartTableGenerator:
             kw["output_weights"] = [1.0, 1e-9]  # the DCM counts at the terminal rows only
         if self._bounded:
             kw.update(y_min=-np.inf, y_max=np.inf, output_constraints=self.bound_constraints)
+        clash = sorted(set(epsac_options or {}) & {*kw, "unconstrained_first", "y_min", "y_max"})
+        if clash:
+            raise ProblemDefinitionError(
+                f"epsac_options must not set what the generator sets itself: {clash} "
+                "(use the generator's own arguments)"
+            )
         kw.update(epsac_options or {})
         kw["unconstrained_first"] = bool(unconstrained_first)
         m = cart_table_model(self.zc, self.Ts, g=self.g, dcm_output=dcm)
@@ -412,6 +418,8 @@ class CartTableGenerator:
             y = zmp
         else:
             y = np.asarray(zmp, dtype=float).reshape(2)
+        if zmp is not None and not math.isfinite(y[0] + y[1]):
+            raise MeasurementError(f"zmp must be 2 finite numbers [m] (got {np.array2string(y)})")
         if self._preview is not None:
             u = self._preview_jerk(X, y, ref)
             if not math.isfinite(sum(u.tolist())):  # a NaN state gives a NaN jerk: checked here
@@ -422,6 +430,10 @@ class CartTableGenerator:
         if self.saturation == "eq16":
             u = u.copy()
             b = bnd[1]
+            if not math.isfinite(b.sum()):
+                raise ProblemDefinitionError(
+                    f"bounds of the next sample must be finite for eq. 16 (got {b.tolist()})"
+                )
             for a in range(2):
                 acc_lo = (X[a, 0] - b[2 * a + 1]) * self.g / self.zc
                 acc_hi = (X[a, 0] - b[2 * a]) * self.g / self.zc

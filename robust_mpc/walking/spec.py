@@ -28,6 +28,7 @@ import argparse
 import dataclasses
 import difflib
 import math
+import numbers
 import os
 import sys
 import types
@@ -36,6 +37,8 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
+
+import numpy as np
 
 from ..exceptions import ProblemDefinitionError
 from ..qp import BACKENDS
@@ -193,13 +196,14 @@ def _fail(path: str, expected: str, value: Any, hint: str = "") -> ProblemDefini
 
 
 def _check_number(path: str, f: SpecField, value: Any) -> float | int:
-    is_num = isinstance(value, (int, float)) and not isinstance(value, bool)
+    is_num = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+    finite = is_num and math.isfinite(float(value))
     if f.kind == "int":
-        if not is_num or float(value) != int(value):
+        if not finite or float(value) != int(value):
             raise _fail(path, "an integer", value)
         num: float | int = int(value)
     else:
-        if not is_num or not math.isfinite(float(value)):
+        if not finite:
             raise _fail(
                 path, "a finite number" + (f" [{f.info.unit}]" if f.info.unit else ""), value
             )
@@ -395,6 +399,11 @@ class GeneratorSpec(Spec):
         _require(
             self.Nu <= self.N2,
             f"generator.Nu must satisfy 1 <= Nu <= N2 (got Nu={self.Nu}, N2={self.N2})",
+        )
+        _require(
+            self.kind != "robust-epsac" or self.parameterization == "epsac",
+            "generator.parameterization must be 'epsac' for generator.kind='robust-epsac' "
+            f"(the eq. 12 map needs the paper's moves; got {self.parameterization!r})",
         )
         for name in ("bound_rows", "terminal_rows"):
             rows = getattr(self, name)
@@ -862,15 +871,28 @@ def markdown_table() -> str:
 
 def _parse_bool(text: str) -> bool:
     low = text.strip().lower()
-    if low in ("true", "yes", "on", "1"):
+    if low == "true":
         return True
-    if low in ("false", "no", "off", "0"):
+    if low == "false":
         return False
     raise argparse.ArgumentTypeError(f"expected true or false (got {text!r})")
 
 
+def _parse_int(text: str) -> int:
+    """An integer, also written as an integral float (``"2.0"``) as TOML and Python allow."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer (got {text!r})") from None
+    if not (math.isfinite(value) and value == int(value)):
+        raise argparse.ArgumentTypeError(f"expected an integer (got {text!r})")
+    return int(value)
+
+
 def _parser_of(f: SpecField) -> Any:
-    base: Any = {"bool": _parse_bool, "int": int, "float": float, "str": str}.get(f.kind, float)
+    base: Any = {"bool": _parse_bool, "int": _parse_int, "float": float, "str": str}.get(
+        f.kind, float
+    )
     if not f.optional:
         return base
 
