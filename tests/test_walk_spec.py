@@ -9,6 +9,35 @@ import pytest
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.walking import spec as ws
 
+#: fields that act only with another one, and the values that switch them on
+CONTEXT: dict[str, dict[str, object]] = {
+    "push.impulse": {"push.kind": "impulse"},
+    "generator.parameterization": {"generator.kind": "epsac"},
+    "generator.blocking_growth": {
+        "generator.kind": "epsac",
+        "generator.parameterization": "blocking",
+    },
+    "generator.laguerre_pole": {
+        "generator.kind": "epsac",
+        "generator.parameterization": "laguerre",
+    },
+    "generator.bound_margin": {"generator.zmp_bounds": "reference"},
+    "generator.terminal_rows": {"generator.terminal": "dcm"},
+    "generator.terminal_tolerance": {"generator.terminal": "dcm"},
+}
+
+
+def test_an_option_without_its_switch_is_refused():
+    with pytest.raises(ProblemDefinitionError, match="blocking_growth acts only with"):
+        ws.GeneratorSpec(blocking_growth=2.0)
+    with pytest.raises(ProblemDefinitionError, match="bound_margin acts only with"):
+        ws.GeneratorSpec(bound_margin=0.05)
+    with pytest.raises(ProblemDefinitionError, match="terminal_rows acts only with"):
+        ws.GeneratorSpec(terminal_rows=5)
+    with pytest.raises(ProblemDefinitionError, match="bound_rows acts only with"):
+        ws.GeneratorSpec(zmp_bounds="none", bound_rows=10)
+    assert ws.GeneratorSpec(zmp_bounds="reference", bound_margin=0.05).bound_margin == 0.05
+
 
 def _all_fields():
     for section, fields in ws.schema().items():
@@ -81,10 +110,7 @@ def test_every_field_has_one_name_in_python_toml_and_cli(section, f):
     if value is None:
         pytest.skip("a single allowed value")
     # a push field of the impulse push is set with that kind
-    context = {
-        "push.impulse": {"push.kind": "impulse"},
-        "generator.parameterization": {"generator.kind": "epsac"},
-    }.get(f"{section}.{f.name}", {})
+    context = CONTEXT.get(f"{section}.{f.name}", {})
     # Python and TOML: the dotted name
     spec = ws.WalkSpec().with_values({**context, f"{section}.{f.name}": value})
     got = getattr(getattr(spec, section), f.name)

@@ -411,6 +411,26 @@ class GeneratorSpec(Spec):
                 rows is None or rows <= self.N2,
                 f"generator.{name} must be <= N2 (got {name}={rows}, N2={self.N2})",
             )
+        self._check_dependent()
+
+    def _check_dependent(self) -> None:
+        """An option that acts only with another one keeps its default when that one is off."""
+        switches = {
+            "blocking_growth": ("parameterization", ("blocking",)),
+            "laguerre_pole": ("parameterization", ("laguerre",)),
+            "bound_margin": ("zmp_bounds", ("reference",)),
+            "bound_rows": ("zmp_bounds", ("support", "reference")),
+            "terminal_rows": ("terminal", ("dcm",)),
+            "terminal_tolerance": ("terminal", ("dcm",)),
+        }
+        defaults = {f.name: f.default for f in fields_of(type(self))}
+        for name, (switch, on) in switches.items():
+            value = getattr(self, name)
+            if value != defaults[name] and getattr(self, switch) not in on:
+                raise ProblemDefinitionError(
+                    f"generator.{name} acts only with generator.{switch} in {list(on)} "
+                    f"(got {name}={value!r} with {switch}={getattr(self, switch)!r})"
+                )
 
     @property
     def applied_saturation(self) -> str:
