@@ -9,23 +9,6 @@ import pytest
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.walking import spec as ws
 
-#: fields that act only with another one, and the values that switch them on
-CONTEXT: dict[str, dict[str, object]] = {
-    "push.impulse": {"push.kind": "impulse"},
-    "generator.parameterization": {"generator.kind": "epsac"},
-    "generator.blocking_growth": {
-        "generator.kind": "epsac",
-        "generator.parameterization": "blocking",
-    },
-    "generator.laguerre_pole": {
-        "generator.kind": "epsac",
-        "generator.parameterization": "laguerre",
-    },
-    "generator.bound_margin": {"generator.zmp_bounds": "reference"},
-    "generator.terminal_rows": {"generator.terminal": "dcm"},
-    "generator.terminal_tolerance": {"generator.terminal": "dcm"},
-}
-
 
 def test_an_option_without_its_switch_is_refused():
     with pytest.raises(ProblemDefinitionError, match="blocking_growth acts only with"):
@@ -36,7 +19,15 @@ def test_an_option_without_its_switch_is_refused():
         ws.GeneratorSpec(terminal_rows=5)
     with pytest.raises(ProblemDefinitionError, match="bound_rows acts only with"):
         ws.GeneratorSpec(zmp_bounds="none", bound_rows=10)
+    with pytest.raises(ProblemDefinitionError, match="baseline_rate acts only with"):
+        ws.AdaptationSpec(baseline_rate=0.5)
     assert ws.GeneratorSpec(zmp_bounds="reference", bound_margin=0.05).bound_margin == 0.05
+    assert ws.enabling_values("generator.blocking_growth") == {
+        "generator.parameterization": "blocking",
+        "generator.kind": "epsac",
+    }
+    assert ws.enabling_values("push.impulse") == {"push.kind": "impulse"}
+    assert ws.enabling_values("gait.n_steps") == {}
 
 
 def _all_fields():
@@ -110,7 +101,7 @@ def test_every_field_has_one_name_in_python_toml_and_cli(section, f):
     if value is None:
         pytest.skip("a single allowed value")
     # a push field of the impulse push is set with that kind
-    context = CONTEXT.get(f"{section}.{f.name}", {})
+    context = ws.enabling_values(f"{section}.{f.name}")
     # Python and TOML: the dotted name
     spec = ws.WalkSpec().with_values({**context, f"{section}.{f.name}": value})
     got = getattr(getattr(spec, section), f.name)

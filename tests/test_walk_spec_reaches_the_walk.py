@@ -5,7 +5,7 @@ walk uses, a non-default value must change what ``coman_walk.build`` assembles (
 the generator and its controllers, the walker and its options, the pushes, the physics
 model, the IK tasks, the torque feed-forward) or raise a named error. Options that only
 act together with another one (the blocking growth with blocking moves, the impulse with an
-impulse push, ...) are tried with that one switched on.
+impulse push, ...) are tried with that one switched on (``walking.spec.enabling_values``).
 """
 
 from __future__ import annotations
@@ -19,24 +19,6 @@ from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.walking import spec as ws
 
 pytestmark = pytest.mark.physics
-
-#: options that only act when another one is set: the values that switch them on
-ENABLE: dict[str, dict[str, Any]] = {
-    "generator.blocking_growth": {
-        "generator.kind": "epsac",
-        "generator.parameterization": "blocking",
-    },
-    "generator.laguerre_pole": {
-        "generator.kind": "epsac",
-        "generator.parameterization": "laguerre",
-    },
-    "generator.bound_margin": {"generator.zmp_bounds": "reference"},
-    "generator.parameterization": {"generator.kind": "epsac"},
-    "generator.terminal_rows": {"generator.terminal": "dcm"},
-    "generator.terminal_tolerance": {"generator.terminal": "dcm"},
-    "push.impulse": {"push.kind": "impulse"},
-    "adaptation.baseline_rate": {"adaptation.baseline": True},
-}
 
 #: fields whose effect is at run time, checked by a short run instead
 AT_RUN_TIME = {"plant.duration"}
@@ -127,7 +109,7 @@ def test_every_field_changes_the_walk_or_is_refused(section, f, build):
         log, _, _ = cw.run(cw.DEFAULT.with_values({name: 0.05}))
         assert len(log.t) == 10  # 0.05 s at 5 ms
         return
-    base = dict(ENABLE.get(name, {}))
+    base = ws.enabling_values(name)
     try:
         changed = build({**base, name: value})
     except ProblemDefinitionError:

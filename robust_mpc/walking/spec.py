@@ -53,6 +53,7 @@ else:  # pragma: no cover - Python 3.10
 __all__ = [
     "ADAPTATION_REFERENCES",
     "PUSH_USES",
+    "SWITCHES",
     "AdaptationSpec",
     "AnkleSpec",
     "CartTableSpec",
@@ -68,6 +69,7 @@ __all__ = [
     "WalkSpec",
     "add_arguments",
     "did_you_mean",
+    "enabling_values",
     "fields_of",
     "from_arguments",
     "markdown_table",
@@ -84,6 +86,18 @@ PUSH_USES: dict[str, tuple[str, ...]] = {
     "none": (),
 }
 
+#: options that act only with another one: ``field -> (switch, values that turn it on)``;
+#: while the switch is off the option must keep its default (:func:`enabling_values`)
+SWITCHES: dict[str, tuple[str, tuple[Any, ...]]] = {
+    "generator.blocking_growth": ("generator.parameterization", ("blocking",)),
+    "generator.laguerre_pole": ("generator.parameterization", ("laguerre",)),
+    "generator.bound_margin": ("generator.zmp_bounds", ("reference",)),
+    "generator.bound_rows": ("generator.zmp_bounds", ("support", "reference")),
+    "generator.terminal_rows": ("generator.terminal", ("dcm",)),
+    "generator.terminal_tolerance": ("generator.terminal", ("dcm",)),
+    "adaptation.baseline_rate": ("adaptation.baseline", (True,)),
+}
+
 #: the DCMs the measured DCM is compared with (:attr:`AdaptationSpec.reference`)
 ADAPTATION_REFERENCES = ("relative", "model", "nominal")
 
@@ -92,6 +106,27 @@ def did_you_mean(value: str, allowed: Sequence[str]) -> str:
     """``"; did you mean 'x'?"`` for the closest allowed value, or ``""``."""
     close = difflib.get_close_matches(str(value), [str(a) for a in allowed], n=1, cutoff=0.6)
     return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def enabling_values(path: str) -> dict[str, Any]:
+    """The values of other fields under which the field ``path`` (``"section.key"``) acts:
+    its switch (:data:`SWITCHES`), the push kind that uses it (:data:`PUSH_USES`), plain
+    EPSAC for moves other than the paper's (Robust EPSAC's eq. 12 map needs those)."""
+    out: dict[str, Any] = {}
+    if path in SWITCHES:
+        switch, on = SWITCHES[path]
+        out[switch] = on[0]
+    section, _, name = path.partition(".")
+    if section == "push" and name != "kind":
+        kind = next((k for k, used in PUSH_USES.items() if name in used), "none")
+        if kind != PushSpec().kind:
+            out["push.kind"] = kind
+    if (
+        path == "generator.parameterization"
+        or out.get("generator.parameterization", "epsac") != "epsac"
+    ):
+        out["generator.kind"] = "epsac"
+    return out
 
 
 @dataclass(frozen=True)
@@ -257,6 +292,22 @@ class Spec:
             value = _check_value(f"{self.section}.{f.name}", f, getattr(self, f.name))
             object.__setattr__(self, f.name, value)
         self._check()
+        self._check_switches()
+
+    def _check_switches(self) -> None:
+        """An option of :data:`SWITCHES` keeps its default while its switch is off."""
+        defaults = {f.name: f.default for f in fields_of(type(self))}
+        for path, (switch, on) in SWITCHES.items():
+            section, _, name = path.partition(".")
+            if section != self.section:
+                continue
+            key = switch.partition(".")[2]
+            value, state = getattr(self, name), getattr(self, key)
+            if value != defaults[name] and state not in on:
+                raise ProblemDefinitionError(
+                    f"{path} acts only with {switch} in {list(on)} "
+                    f"(got {name}={value!r} with {key}={state!r})"
+                )
 
     def _check(self) -> None:
         """Checks across fields (overridden by the sections that need them)."""
@@ -411,26 +462,6 @@ class GeneratorSpec(Spec):
                 rows is None or rows <= self.N2,
                 f"generator.{name} must be <= N2 (got {name}={rows}, N2={self.N2})",
             )
-        self._check_dependent()
-
-    def _check_dependent(self) -> None:
-        """An option that acts only with another one keeps its default when that one is off."""
-        switches = {
-            "blocking_growth": ("parameterization", ("blocking",)),
-            "laguerre_pole": ("parameterization", ("laguerre",)),
-            "bound_margin": ("zmp_bounds", ("reference",)),
-            "bound_rows": ("zmp_bounds", ("support", "reference")),
-            "terminal_rows": ("terminal", ("dcm",)),
-            "terminal_tolerance": ("terminal", ("dcm",)),
-        }
-        defaults = {f.name: f.default for f in fields_of(type(self))}
-        for name, (switch, on) in switches.items():
-            value = getattr(self, name)
-            if value != defaults[name] and getattr(self, switch) not in on:
-                raise ProblemDefinitionError(
-                    f"generator.{name} acts only with generator.{switch} in {list(on)} "
-                    f"(got {name}={value!r} with {switch}={getattr(self, switch)!r})"
-                )
 
     @property
     def applied_saturation(self) -> str:
