@@ -24,6 +24,8 @@ from .exceptions import ProblemDefinitionError
 
 __all__ = ["DisturbanceModel", "DisturbancePredictor"]
 
+_UNIT_CIRCLE_TOL = 1e-9  # a root of D at |z| = 1 (an integrator) is allowed, outside is not
+
 
 def _monic(name: str, coeffs: Any) -> tuple[float, ...]:
     arr = v.as_vector(name, coeffs)
@@ -49,6 +51,13 @@ class DisturbanceModel:
             raise ProblemDefinitionError(
                 f"C must have its roots inside the unit circle so that the filter can be inverted "
                 f"(got C={list(self.C)} with root moduli {np.round(np.abs(roots), 4).tolist()})"
+            )
+        poles = np.roots(self.D) if len(self.D) > 1 else np.array([])
+        if poles.size and np.any(np.abs(poles) > 1.0 + _UNIT_CIRCLE_TOL):
+            raise ProblemDefinitionError(
+                "D must have its roots inside or on the unit circle: an unstable noise model "
+                "predicts a disturbance that grows without bound "
+                f"(got D={list(self.D)} with root moduli {np.round(np.abs(poles), 4).tolist()})"
             )
 
     @classmethod
@@ -127,6 +136,25 @@ class DisturbancePredictor:
         self._n_hist[0] = n_t
         self._e_hist[1:] = self._e_hist[:-1].copy()
         self._e_hist[0] = e_t
+
+    def linear_form(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The predictor as a linear system: ``(A, B, P)`` with the memory
+        ``s = [n(t), n(t-1), ..., e(t), e(t-1), ...]`` updated by ``s+ = A s + B n(t)``
+        (what :meth:`update` does) and the prediction ``n(t+1..t+horizon|t) = P s+``."""
+        c, d = self._c, self._d
+        nd, nc = self._n_hist.size, self._e_hist.size
+        A = np.zeros((nd + nc, nd + nc))
+        B = np.zeros(nd + nc)
+        # e(t) = n(t) + d . n_hist - c . e_hist (before the shift)
+        e_row = np.zeros(nd + nc)
+        e_row[: d.size] = d
+        e_row[nd : nd + c.size] = -c
+        B[0] = 1.0
+        A[1:nd, : nd - 1] = np.eye(nd - 1)
+        A[nd] = e_row
+        B[nd] = 1.0
+        A[nd + 1 :, nd : nd + nc - 1] = np.eye(nc - 1)
+        return A, B, self._P.copy()
 
     def predict(self) -> np.ndarray:
         """``n(t+1|t) .. n(t+horizon|t)``."""

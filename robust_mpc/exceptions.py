@@ -17,6 +17,8 @@ __all__ = [
     "InfeasibleProblemError",
     "SolverNotAvailableError",
     "RobotDescriptionError",
+    "RobustMPCWarning",
+    "StabilityWarning",
 ]
 
 
@@ -74,3 +76,12 @@ class SolverNotAvailableError(ProblemDefinitionError):
 
 class RobotDescriptionError(RobustMPCError, ValueError):
     """A robot name is unknown or a description file cannot be read."""
+
+
+class RobustMPCWarning(UserWarning):
+    """Base class of every warning issued by robust-mpc."""
+
+
+class StabilityWarning(RobustMPCWarning):
+    """A controller was built whose unconstrained closed loop is unstable on a model it was
+    checked against (see :mod:`robust_mpc.stability`)."""

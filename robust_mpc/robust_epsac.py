@@ -13,6 +13,7 @@ Gram matrix is the Hessian; with unit weights that is ``G`` itself.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -21,9 +22,10 @@ import numpy as np
 from . import _validation as v
 from .conditioning import SIGMA_MAPS, ConditionedG, condition, set_singular_values
 from .controllers import Epsac
-from .exceptions import ProblemDefinitionError
+from .exceptions import ProblemDefinitionError, SolverError, StabilityWarning
 from .models import LinearModel, NonlinearModel
 from .prediction import EpsacMoves, build_G
+from .stability import ClosedLoopPoles, closed_loop_poles, unconstrained_gain
 
 __all__ = ["RobustEpsac"]
 
@@ -46,6 +48,14 @@ class RobustEpsac(Epsac):
         set and the nominal model.
     last_singular_value : {"nominal", "max"}
         ``sigma_CNu`` with an uncertainty set: the nominal ``sigma_Nu`` or the largest one.
+    stability_check : {"raise", "warn", "off"}
+        for a linear model, the closed-loop poles of the unconstrained law
+        (:mod:`robust_mpc.stability`) are computed at construction on the nominal model and
+        on each model of ``uncertainty`` as the plant, for Robust EPSAC and for plain EPSAC
+        with the same settings. Where the conditioning makes a loop unstable that plain
+        EPSAC keeps stable, the constructor raises :class:`ProblemDefinitionError`
+        (``"raise"``, the default), issues a :class:`~robust_mpc.exceptions.StabilityWarning`
+        (``"warn"``), or does nothing (``"off"``). The figures are in :attr:`stability`.
     """
 
     def __init__(
@@ -59,6 +69,7 @@ class RobustEpsac(Epsac):
         clamp: bool = False,
         uncertainty: Sequence[LinearModel] | None = None,
         last_singular_value: str = "nominal",
+        stability_check: str = "raise",
         **kwargs: Any,
     ) -> None:
         # attributes first: Epsac.__init__ calls _cost_matrix (linear models)
@@ -68,6 +79,9 @@ class RobustEpsac(Epsac):
         self.clamp = bool(clamp)
         self.last_singular_value = v.choice(
             "last_singular_value", last_singular_value, ("nominal", "max")
+        )
+        self.stability_check = v.choice(
+            "stability_check", stability_check, ("raise", "warn", "off")
         )
         if self.sigma_map == "affine":
             if getattr(model, "nu", 1) != 1:
@@ -109,7 +123,41 @@ class RobustEpsac(Epsac):
             self.uncertainty = models
         self._sigma_set: np.ndarray | None = None
         self._conditioning: ConditionedG | None = None
+        self._stability: tuple[tuple[ClosedLoopPoles, ClosedLoopPoles], ...] = ()
         super().__init__(model, N2, Nu, N1, **kwargs)
+        if self.stability_check != "off" and not self.nonlinear:
+            self._check_stability()
+
+    # ------------------------------------------------------------------ safeguard
+    def _check_stability(self) -> None:
+        """Closed-loop poles of the robust and the plain law (see ``stability_check``)."""
+        plain = unconstrained_gain(self.G, self.row_weights, self.input_weight)
+        plants: list[tuple[str, LinearModel | None]] = [("nominal", None)]
+        plants += [(f"uncertainty[{i}]", m) for i, m in enumerate(self.uncertainty or ())]
+        found = []
+        for label, plant in plants:
+            robust = closed_loop_poles(self, plant, name=label)
+            nominal_law = closed_loop_poles(self, plant, gain=plain, name=label)
+            found.append((robust, nominal_law))
+        self._stability = tuple(found)
+        bad = [(r, p) for r, p in found if not r.stable and p.stable]
+        if not bad:
+            return
+        where = "; ".join(
+            f"{r.plant}: spectral radius {r.spectral_radius:.4g} "
+            f"(plain EPSAC {p.spectral_radius:.4g})"
+            for r, p in bad
+        )
+        msg = (
+            "Robust EPSAC's unconstrained law is unstable where plain EPSAC with the same "
+            f"settings is stable ({where}); the conditioning (sigma_map={self.sigma_map!r}"
+            + (f", {len(self.uncertainty)} uncertainty models" if self.uncertainty else "")
+            + ") destabilises the loop: change N2, Nu or the uncertainty set, or pass "
+            "stability_check='warn' or 'off' to build it anyway"
+        )
+        if self.stability_check == "raise":
+            raise ProblemDefinitionError(msg)
+        warnings.warn(msg, StabilityWarning, stacklevel=3)
 
     # ------------------------------------------------------------------ the hook
     def _cost_matrix(self, G: np.ndarray) -> np.ndarray:
@@ -120,14 +168,28 @@ class RobustEpsac(Epsac):
             return G  # plain EPSAC, bit for bit
         if self.uncertainty is not None and self._sigma_set is None:
             self._sigma_set = self._uncertainty_singular_values()
-        cond = condition(
-            G * self._sqrt_w[:, None],
-            ny=self.ny,
-            sigma_map="affine",
-            clamp=self.clamp,
-            sigma_set=self._sigma_set,
-            last=self.last_singular_value,
-        )
+        try:
+            cond = condition(
+                G * self._sqrt_w[:, None],
+                ny=self.ny,
+                sigma_map="affine",
+                clamp=self.clamp,
+                sigma_set=self._sigma_set,
+                last=self.last_singular_value,
+            )
+        except ProblemDefinitionError as err:
+            if not self.nonlinear:
+                raise
+            # NEPSAC: G is the Jacobian about this step's base trajectory
+            raise SolverError(
+                "Robust EPSAC cannot condition the NEPSAC matrix G about this step's base "
+                f"trajectory: {err}"
+            ) from err
+        if not np.all(np.isfinite(cond.G_C)):
+            raise SolverError(
+                "Robust EPSAC's conditioned matrix G_C is not finite (G has "
+                f"singular values {np.round(cond.sigma, 6).tolist()})"
+            )
         self._conditioning = cond
         return cond.G_C / self._sqrt_w[:, None]
 
@@ -140,6 +202,13 @@ class RobustEpsac(Epsac):
         return set_singular_values(Gs)
 
     # ------------------------------------------------------------------ diagnostics
+    @property
+    def stability(self) -> tuple[tuple[ClosedLoopPoles, ClosedLoopPoles], ...]:
+        """The construction-time check: per loop (``"nominal"``, then ``"uncertainty[i]"``),
+        the poles of the Robust EPSAC law and of the plain EPSAC law; empty for a nonlinear
+        model or with ``stability_check="off"``."""
+        return self._stability
+
     @property
     def conditioning(self) -> ConditionedG:
         """The last decomposition (``T``, ``sigma``, ``V``, ``cp``, ``sigma_C``, ``G_C`` of the

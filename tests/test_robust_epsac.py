@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from robust_mpc import Epsac, Laguerre, LinearModel, NonlinearModel, available_backends, simulate
-from robust_mpc.exceptions import ProblemDefinitionError
+from robust_mpc.exceptions import ProblemDefinitionError, StabilityWarning
 from robust_mpc.robust_epsac import RobustEpsac
 
 # an unstable, non-minimum-phase SISO plant and a stable one (Ts = 0.1 s)
@@ -68,13 +68,17 @@ def test_weighted_outputs_decompose_the_weighted_G():
 def test_uncertainty_set_raises_first_singular_value():
     fast = LinearModel.from_transfer_function([1.5], [1.0, 1.2, 0.5], Ts=0.1)
     slow = LinearModel.from_transfer_function([0.8], [1.0, 1.2, 0.5], Ts=0.1)
-    c = RobustEpsac(STABLE, 12, 4, uncertainty=[fast, slow])
+    # this set destabilises the loop against `fast` (see test_stability_check_*)
+    with pytest.warns(StabilityWarning, match=r"uncertainty\[0\]: spectral radius 1\.1"):
+        c = RobustEpsac(STABLE, 12, 4, uncertainty=[fast, slow], stability_check="warn")
     S = c.uncertainty_singular_values
     assert S.shape == (2, 4)
     assert c.robust_singular_values[0] == pytest.approx(max(S[:, 0].max(), c.singular_values[0]))
     assert c.robust_singular_values[0] > c.singular_values[0]
     assert c.robust_singular_values[-1] == pytest.approx(c.singular_values[-1])
-    cm = RobustEpsac(STABLE, 12, 4, uncertainty=[fast, slow], last_singular_value="max")
+    cm = RobustEpsac(
+        STABLE, 12, 4, uncertainty=[fast, slow], last_singular_value="max", stability_check="off"
+    )
     assert cm.robust_singular_values[-1] == pytest.approx(S[:, -1].max())
     assert RobustEpsac(STABLE, 12, 4).uncertainty_singular_values is None
 

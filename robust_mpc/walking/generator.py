@@ -341,7 +341,12 @@ class CartTableGenerator:
         kw.update(epsac_options or {})
         kw["unconstrained_first"] = bool(unconstrained_first)
         m = cart_table_model(self.zc, self.Ts, g=self.g, dcm_output=dcm)
-        cls: type[Epsac] = RobustEpsac if self.kind == "robust-epsac" else Epsac
+        cls: type[Epsac] = Epsac
+        if self.kind == "robust-epsac":
+            cls = RobustEpsac
+            # the construction-time check models the held and shifted bases; the preview
+            # roll-out feeds the controller a sequence outside that analysis
+            kw.setdefault("stability_check", "off" if self.base == "preview" else "warn")
         self.controllers = tuple(cls(m, self.N2, **kw) for _ in range(2))
         self.horizon = self.N2
         if self.base == "preview":
