@@ -18,6 +18,7 @@ from .exceptions import (
     SolverNotAvailableError,
 )
 from .models import LinearModel, NonlinearModel
+from .observers import ExtendedKalmanFilter, KalmanFilter
 from .prediction import EpsacMoves, Laguerre, MoveBlocking
 from .qp import BACKENDS, SolveStatus, available_backends
 from .results import ClosedLoopResult, StepResult
@@ -30,7 +31,9 @@ __all__ = [
     "DisturbanceModel",
     "Epsac",
     "EpsacMoves",
+    "ExtendedKalmanFilter",
     "InfeasibleProblemError",
+    "KalmanFilter",
     "Laguerre",
     "LinearModel",
     "MeasurementError",

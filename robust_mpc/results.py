@@ -107,6 +107,7 @@ class ClosedLoopResult:
     iterations : (n,) NEPSAC iterations.
     y_pred : (n, ny) the one-step-ahead prediction ``y(t+N1|t)``.
     flags : dict of (n,) bool arrays: ``fallback``, ``clipped``, ``measurement_replaced``.
+    x_estimate : (n, nx_hat) observer estimates ``x(t|t)`` passed to the controller, or None.
     """
 
     t: np.ndarray
@@ -123,8 +124,11 @@ class ClosedLoopResult:
     Ts: float
     output_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
+    x_estimate: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.x_estimate is not None:
+            object.__setattr__(self, "x_estimate", _ro(self.x_estimate))
         for name in ("t", "y", "y_true", "u", "w", "x", "solve_time", "iterations", "y_pred"):
             object.__setattr__(self, name, _ro(getattr(self, name)))
         object.__setattr__(

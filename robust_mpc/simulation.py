@@ -6,7 +6,8 @@ object), started from ``x0``. At each sample ``t``:
 
 1. the plant output ``y(t) = h(x(t), u(t-1))`` (+ output disturbance) is measured, with
    optional Gaussian noise and NaN injections;
-2. the controller computes ``u(t)`` (the realigned structure also gets the plant state);
+2. the controller computes ``u(t)`` (the realigned structure also gets the plant state, or
+   the estimate of an ``observer`` run on the measured outputs and the applied inputs);
 3. the plant moves on with ``u(t)`` + the input disturbance.
 """
 
@@ -21,6 +22,7 @@ from . import _validation as v
 from .controllers import Epsac
 from .exceptions import ProblemDefinitionError
 from .models import LinearModel, NonlinearModel
+from .observers import GaussianFilter
 from .results import ClosedLoopResult
 
 __all__ = ["simulate"]
@@ -71,6 +73,7 @@ def simulate(
     reset: bool = True,
     output_names: Sequence[str] = (),
     input_names: Sequence[str] = (),
+    observer: GaussianFilter | None = None,
 ) -> ClosedLoopResult:
     """Run ``controller`` against ``plant`` for ``steps`` samples.
 
@@ -91,7 +94,17 @@ def simulate(
     nan_at : sample indices at which every measured output is NaN (sensor drop-outs).
     seed : seed of the noise generator (runs are reproducible).
     progress : show a tqdm progress bar.
-    reset : reset the controller before the run.
+    reset : reset the controller (and the observer) before the run.
+    observer : KalmanFilter or ExtendedKalmanFilter, optional
+        state estimator for the realigned structure when only outputs are measured. At
+        each sample it is updated with the measured (noisy) output and the input applied
+        over the last sample (:meth:`~robust_mpc.observers.GaussianFilter.update`), and its
+        estimate is the ``x=`` of the controller's step: the whole estimate for a
+        controller on the observer's ``model`` (disturbance states included), its plant
+        states for a controller on the plant model. The estimates are recorded in
+        ``x_estimate`` of the result, and ``flags["estimate_skipped"]`` marks the samples
+        whose measurement update left out NaN outputs. The observer's model must have the
+        controller model's inputs, outputs and ``Ts``; the plant may have other states.
     """
     if not isinstance(controller, Epsac):
         raise ProblemDefinitionError(
@@ -111,7 +124,9 @@ def simulate(
         raise ProblemDefinitionError(
             f"plant.Ts must equal the model's Ts={model.Ts} (got {plant.Ts})"
         )
-    if controller.structure == "realigned" and plant.nx != model.nx:
+    if observer is not None:
+        _check_observer(observer, controller)
+    elif controller.structure == "realigned" and plant.nx != model.nx:
         raise ProblemDefinitionError(
             "the realigned structure needs a plant state of the model's size "
             f"nx={model.nx} (got {plant.nx})"
@@ -133,6 +148,8 @@ def simulate(
     x = np.zeros(plant.nx) if x0 is None else v.as_vector("x0", x0, plant.nx)
     if reset:
         controller.reset()
+        if observer is not None:
+            observer.reset()
     X = np.empty((n + 1, plant.nx))
     Y = np.empty((n, ny))
     Yt = np.empty((n, ny))
@@ -142,6 +159,9 @@ def simulate(
     its = np.empty(n)
     status = []
     flags: dict[str, list[bool]] = {"fallback": [], "clipped": [], "measurement_replaced": []}
+    X_hat = None if observer is None else np.empty((n, observer.nx))
+    if observer is not None:
+        flags["estimate_skipped"] = []
     X[0] = x
     u_prev = controller.last_input
     iterator: Any = range(n)
@@ -155,7 +175,14 @@ def simulate(
         if k in nan_set:
             y_meas = np.full(ny, np.nan)
         w_k = W[k + 1 : k + 1 + controller.N2] if preview else W[k]
-        res = controller.step(y_meas, w_k, x=x if controller.structure == "realigned" else None)
+        if observer is not None:
+            observer.update(y_meas, u_prev)
+            X_hat[k] = observer.x  # type: ignore[index]
+            flags["estimate_skipped"].append(observer.skipped)
+            x_ctrl: Any = observer.estimate_for(model.nx)
+        else:
+            x_ctrl = x if controller.structure == "realigned" else None
+        res = controller.step(y_meas, w_k, x=x_ctrl)
         u = res.u
         x = plant.step(x, u + d_in[k])
         X[k + 1] = x
@@ -181,4 +208,35 @@ def simulate(
         Ts=Ts,
         output_names=tuple(output_names),
         input_names=tuple(input_names),
+        x_estimate=X_hat,
     )
+
+
+def _check_observer(observer: Any, controller: Epsac) -> None:
+    """The observer fits the controller: its class, sizes, ``Ts`` and structure."""
+    if not isinstance(observer, GaussianFilter):
+        raise ProblemDefinitionError(
+            "observer must be a KalmanFilter or an ExtendedKalmanFilter "
+            f"(got {type(observer).__name__})"
+        )
+    model = controller.model
+    if controller.structure != "realigned":
+        raise ProblemDefinitionError(
+            "observer needs a controller with structure='realigned', which takes the "
+            f"estimate as its state (got structure={controller.structure!r})"
+        )
+    pm = observer.plant_model
+    if (pm.nu, pm.ny) != (model.nu, model.ny):
+        raise ProblemDefinitionError(
+            f"observer must have the controller model's nu={model.nu}, ny={model.ny} "
+            f"(got nu={pm.nu}, ny={pm.ny})"
+        )
+    if abs(pm.Ts - model.Ts) > 1e-12 * model.Ts:
+        raise ProblemDefinitionError(
+            f"observer model Ts must equal the controller model's Ts={model.Ts} (got {pm.Ts})"
+        )
+    if model.nx not in (observer.nx, observer.n_states):
+        raise ProblemDefinitionError(
+            f"observer estimate must fit the controller model's nx={model.nx}: the observer "
+            f"has {observer.nx} states ({observer.n_states} plant, {observer.nd} disturbance)"
+        )
