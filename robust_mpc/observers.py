@@ -69,7 +69,7 @@ def covariance(name: str, value: Any, n: int, *, definite: bool) -> np.ndarray:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ProblemDefinitionError(
-            f"{name} must be a number, a vector of {n} variances or an ({n}, {n}) matrix "
+            f"{name} must be a number, a vector of {n} variances or a ({n}, {n}) matrix "
             f"(got {v._short(value)})"
         ) from exc
     if arr.ndim == 0:
@@ -78,7 +78,7 @@ def covariance(name: str, value: Any, n: int, *, definite: bool) -> np.ndarray:
         arr = np.diag(arr)
     elif arr.shape != (n, n):
         raise ProblemDefinitionError(
-            f"{name} must be a number, a vector of {n} variances or an ({n}, {n}) matrix "
+            f"{name} must be a number, a vector of {n} variances or a ({n}, {n}) matrix "
             f"(got shape {arr.shape})"
         )
     if not np.all(np.isfinite(arr)):
