@@ -214,6 +214,8 @@ class GaussianFilter:
             nan_policy=v.choice("nan_policy", nan_policy, NAN_POLICIES),
         )
         self._Qa = self.spec.Q_augmented
+        self._R = np.array(self.spec.R)
+        self._I = np.eye(self.nx)
         self.reset()
 
     def __setattr__(self, name: str, value: Any) -> None:
@@ -300,8 +302,13 @@ class GaussianFilter:
 
     # ------------------------------------------------------------------ numbers in
     def _input(self, u: Any) -> np.ndarray:
-        arr = np.asarray(u, dtype=float).reshape(-1) if np.ndim(u) else np.array([float(u)])
-        if arr.size != self.nu or not np.all(np.isfinite(arr)):
+        try:
+            arr = np.asarray(u, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ProblemDefinitionError(
+                f"u must be a finite vector of {self.nu} entries (got {v._short(u)})"
+            ) from exc
+        if arr.size != self.nu or not np.isfinite(arr).all():
             raise ProblemDefinitionError(
                 f"u must be a finite vector of {self.nu} entries (got {v._short(u)})"
             )
@@ -363,24 +370,26 @@ class GaussianFilter:
             raise ProblemDefinitionError(
                 f"the model's output map returned non-finite values at x={self._x.tolist()}"
             )
-        self._innovation = np.where(finite, yy - y_hat, np.nan)
-        if finite.any():
-            e = (yy - y_hat)[finite]
-            Hs = H[finite]
-            K = self._gain(Hs, finite)
+        e = yy - y_hat
+        if self._skipped:
+            self._innovation = np.where(finite, e, np.nan)
+            e, Hs, Rs = e[finite], H[finite], self._R[np.ix_(finite, finite)]
+        else:
+            self._innovation, Hs, Rs = e, H, self._R
+        if e.size:
+            K = self._gain(Hs, Rs, not self._skipped)
             self._gain_used = K
             self._x = self._x + K @ e
             if not self.spec.steady_state:
-                IKH = np.eye(self.nx) - K @ Hs
-                Rs = self.spec.R[np.ix_(finite, finite)]
+                IKH = self._I - K @ Hs
                 P = IKH @ self._P @ IKH.T + K @ Rs @ K.T  # Joseph form
                 self._P = 0.5 * (P + P.T)
         self._posterior = True
         return self._x.copy()
 
-    def _gain(self, Hs: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        S = Hs @ self._P @ Hs.T + self.spec.R[np.ix_(rows, rows)]
-        return np.linalg.solve(S, Hs @ self._P).T
+    def _gain(self, Hs: np.ndarray, Rs: np.ndarray, all_rows: bool) -> np.ndarray:
+        PH = self._P @ Hs.T
+        return np.linalg.solve(Hs @ PH + Rs, PH.T).T
 
     def update(self, y: Any, u: Any) -> np.ndarray:
         """One sample: :meth:`predict` with ``u`` (skipped when the estimate is still the
@@ -507,10 +516,10 @@ class KalmanFilter(GaussianFilter):
     def _measurement(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self._C @ x + self._D @ u, self._C
 
-    def _gain(self, Hs: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        if self.K is not None and rows.all():
+    def _gain(self, Hs: np.ndarray, Rs: np.ndarray, all_rows: bool) -> np.ndarray:
+        if self.K is not None and all_rows:
             return self.K
-        return super()._gain(Hs, rows)
+        return super()._gain(Hs, Rs, all_rows)
 
 
 def _augment(

@@ -18,6 +18,8 @@ disturbance of 0.3 that the controller does not know:
 * ``offset``: the same stable plant without noise: the mean output error over the last 50
   of 300 samples, with and without disturbance states in the filter.
 
+``timing`` gives the median time of one filter update (predict + correct) [us].
+
 Prints the table and writes ``DIR/observer_study.json`` when ``--out`` is given.
 """
 
@@ -25,13 +27,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
-from robust_mpc import DisturbanceModel, Epsac, KalmanFilter, LinearModel, simulate
+from robust_mpc import (
+    DisturbanceModel,
+    Epsac,
+    ExtendedKalmanFilter,
+    KalmanFilter,
+    LinearModel,
+    NonlinearModel,
+    simulate,
+)
 
 WHITE = DisturbanceModel.white_noise()
 STEP = 0.3  # the unmeasured input disturbance
@@ -165,8 +177,43 @@ def offset_case() -> dict[str, dict[str, float]]:
     return out
 
 
+def timing_case(n: int = 2000) -> dict[str, dict[str, float]]:
+    """Median wall time of one ``update`` (predict + correct) [us]."""
+    pend = NonlinearModel(
+        lambda x, u: ca.vertcat(x[1], -9.81 * ca.sin(x[0]) + u[0]),
+        lambda x, u: x[0],
+        nx=2,
+        nu=1,
+        Ts=0.05,
+    )
+    filters = {
+        "KalmanFilter, nx=2": KalmanFilter(_stable(), Q=1e-4, R=1e-2),
+        "KalmanFilter steady state, nx=2": KalmanFilter(
+            _stable(), Q=1e-4, R=1e-2, steady_state=True
+        ),
+        "KalmanFilter input states, nx=3": KalmanFilter(
+            _stable(), Q=1e-4, R=1e-2, disturbance="input", disturbance_noise=1e-4
+        ),
+        "ExtendedKalmanFilter pendulum, nx=2": ExtendedKalmanFilter(pend, Q=1e-6, R=1e-4),
+    }
+    out = {}
+    for label, obs in filters.items():
+        times = np.empty(n)
+        for k in range(n):
+            t0 = time.perf_counter()
+            obs.update([np.sin(0.01 * k)], [0.0])
+            times[k] = time.perf_counter() - t0
+        out[label] = {"median_us": float(np.median(times) * 1e6)}
+    return out
+
+
 def study() -> dict[str, Any]:
-    return {"unstable": unstable_case(), "noise": noise_case(), "offset": offset_case()}
+    return {
+        "unstable": unstable_case(),
+        "noise": noise_case(),
+        "offset": offset_case(),
+        "timing": timing_case(),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
