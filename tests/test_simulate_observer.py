@@ -243,3 +243,35 @@ def test_simulate_checks_the_observer():
         r"the observer has 3 states \(2 plant, 1 disturbance\)",
     ):
         simulate(_ctrl(four), plant, steps=3, setpoint=1.0, observer=aug)
+
+
+# ----------------------------------------------------------------------------- the study
+
+
+@pytest.mark.slow
+def test_the_observer_study_supports_what_the_docs_say():
+    """scripts/observer_study.py: the claims of docs/observers.md (not its timing)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "observer_study.py"
+    spec = importlib.util.spec_from_file_location("observer_study", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    unstable = mod.unstable_case()
+    assert unstable[mod.IND]["first_sample_error_above_1"] > 0
+    assert unstable[mod.KF_INT]["mean_error_last_100"] > 0.05  # offset without states
+    for key in (mod.KF_IN_AUG, mod.KF_OUT_AUG):
+        assert abs(unstable[key]["mean_error_last_100"]) < 0.005
+        assert unstable[key]["first_sample_error_above_1"] == -1
+    noise = mod.noise_case()
+    base = noise[mod.IND]["std_u"]
+    assert noise[f"{mod.KF_OUT_PLANT}, disturbance_noise=1e-05"]["std_u"] > 0.9 * base
+    for key in (mod.IND_09, f"{mod.KF_IN_AUG}, disturbance_noise=1e-05"):
+        assert noise[key]["std_u"] < base / 9
+        assert noise[key]["iae_disturbance_no_noise"] > noise[mod.IND]["iae_disturbance_no_noise"]
+    offset = mod.offset_case()
+    assert offset[mod.KF_INT]["mean_error_last_50"] > 0.05
+    assert offset[mod.KF_WHITE]["mean_error_last_50"] > 0.05
+    for key in (mod.KF_OUT_PLANT, mod.KF_IN_AUG, mod.KF_OUT_AUG):
+        assert abs(offset[key]["mean_error_last_50"]) < 1e-6
