@@ -106,8 +106,8 @@ class ClosedLoopResult:
     solve_time : (n,) controller step time [s].
     iterations : (n,) NEPSAC iterations.
     y_pred : (n, ny) the one-step-ahead prediction ``y(t+N1|t)``.
-    flags : dict of (n,) bool arrays: ``fallback``, ``clipped``, ``measurement_replaced``.
     x_estimate : (n, nx_hat) observer estimates ``x(t|t)`` passed to the controller, or None.
+    flags : dict of (n,) bool arrays: ``fallback``, ``clipped``, ``measurement_replaced``.
     """
 
     t: np.ndarray
@@ -122,9 +122,9 @@ class ClosedLoopResult:
     y_pred: np.ndarray
     flags: dict[str, np.ndarray]
     Ts: float
+    x_estimate: np.ndarray | None = None
     output_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
-    x_estimate: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.x_estimate is not None:

@@ -205,10 +205,10 @@ def simulate(
         iterations=its,
         y_pred=Yp,
         flags={k: np.array(val) for k, val in flags.items()},
+        x_estimate=X_hat,
         Ts=Ts,
         output_names=tuple(output_names),
         input_names=tuple(input_names),
-        x_estimate=X_hat,
     )
 
 
