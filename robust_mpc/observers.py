@@ -551,15 +551,16 @@ def _stationary(
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ProblemDefinitionError(
             f"steady_state=True needs a stabilising solution of the DARE ({exc}); "
-            "give Q a component on every unstable or integrating mode"
+            "give Q a component on every mode on the unit circle (integrators)"
         ) from exc
     P = 0.5 * (P + P.T)
     K = np.linalg.solve(C @ P @ C.T + R, C @ P).T
     rho = float(np.abs(np.linalg.eigvals(A @ (np.eye(A.shape[0]) - K @ C))).max())
     if not np.isfinite(rho) or rho >= 1.0:
         raise ProblemDefinitionError(
-            "steady_state=True needs a stabilising solution of the DARE (got an error dynamics "
-            f"spectral radius {rho:.4g}); give Q a component on every unstable or integrating mode"
+            "steady_state=True needs a stabilising solution of the DARE (got an error "
+            f"dynamics spectral radius {rho:.4g}); give Q a component on every mode on the "
+            "unit circle (integrators)"
         )
     return P, K
 

@@ -444,14 +444,17 @@ def test_undetectable_models_are_refused():
 
 
 def test_steady_state_without_a_stabilising_dare_solution_is_refused():
-    # an unstable mode with no process noise on it and a measurement that sees it only
-    # through a zero-noise channel still has a solution; zero Q on an unstable mode too
+    # an unstable mode without process noise still has a stabilising solution (the
+    # estimate of a noise-free unstable mode converges)
     model = LinearModel([[1.2]], [[1.0]], [[1.0]], Ts=1.0)
-    kf = KalmanFilter(model, Q=0.0, R=0.1, steady_state=True)  # detectable: fine
+    kf = KalmanFilter(model, Q=0.0, R=0.1, steady_state=True)
     assert np.abs(1.2 * (1 - kf.K[0, 0])) < 1.0
+    # an integrator without process noise has none: the gain would decay to zero
     unit = LinearModel([[1.0]], [[1.0]], [[1.0]], Ts=1.0)
     with pytest.raises(
-        ProblemDefinitionError, match=r"steady_state=True needs a stabilising solution of the DARE"
+        ProblemDefinitionError,
+        match=r"steady_state=True needs a stabilising solution of the DARE .*"
+        r"give Q a component on every mode on the unit circle",
     ):
         KalmanFilter(unit, Q=0.0, R=0.1, steady_state=True)
 
