@@ -340,66 +340,76 @@ def test_estimate_for_picks_the_whole_estimate_or_the_plant_states():
 _SO = second_order()  # nx=2, nu=1, ny=1
 
 
-@pytest.mark.parametrize(
-    ("kwargs", "message"),
-    [
-        (
-            {"Q": np.eye(3)},
-            r"Q must be a number, a vector of 2 variances or a \(2, 2\) matrix "
-            r"\(got shape \(3, 3\)\)",
-        ),
-        ({"Q": [[1.0, np.nan], [np.nan, 1.0]]}, r"Q must contain only finite numbers"),
-        ({"Q": [[1.0, 0.5], [0.0, 1.0]]}, r"Q must be symmetric \(got max \|Q - Q'\| = 0.5\)"),
-        (
-            {"Q": [[1.0, 0.0], [0.0, -0.1]]},
-            r"Q must be symmetric positive semi-definite \(got smallest eigenvalue -0.1\)",
-        ),
-        (
-            {"Q": "big"},
-            r"Q must be a number, a vector of 2 variances or a \(2, 2\) matrix \(got 'big'\)",
-        ),
-        ({"R": 0.0}, r"R must be symmetric positive definite \(got smallest eigenvalue 0\)"),
-        (
-            {"R": [0.1, 0.2]},
-            r"R must be a number, a vector of 1 variances or a \(1, 1\) matrix "
-            r"\(got shape \(2,\)\)",
-        ),
-        (
-            {"P0": -1.0},
-            r"P0 must be symmetric positive semi-definite \(got smallest eigenvalue -1\)",
-        ),
-        ({"P0": np.eye(3)}, r"P0 must be .*\(2, 2\) matrix \(got shape \(3, 3\)\)"),
-        ({"x0": [1.0, 2.0, 3.0]}, r"x0 must have 2 entries \(got 3\)"),
-        ({"x0": [1.0, np.nan]}, r"x0 must contain only finite numbers"),
-        (
-            {"disturbance": "inputs"},
-            r"disturbance must be one of 'none', 'input', 'output' \(got 'inputs'\)",
-        ),
-        (
-            {"disturbance": "input"},
-            r"disturbance_noise is required with disturbance='input'.*\(got None\)",
-        ),
-        (
-            {"disturbance_noise": 0.1},
-            r"disturbance_noise needs disturbance='input' or 'output' "
-            r"\(got disturbance='none', disturbance_noise=0.1\)",
-        ),
-        (
-            {"disturbance": "output", "disturbance_noise": 0.0},
-            r"disturbance_noise must be symmetric positive definite \(got smallest eigenvalue 0\)",
-        ),
-        (
-            {"disturbance": "output", "disturbance_noise": 0.1, "x0": [1.0]},
-            r"x0 must have 2 or 3 entries \(got 1\)",
-        ),
-        ({"steady_state": 1}, r"steady_state must be True or False \(got 1\)"),
-        ({"nan_policy": "ignore"}, r"nan_policy must be one of 'raise', 'skip' \(got 'ignore'\)"),
-    ],
-)
+_CASES = [
+    (
+        {"Q": np.eye(3)},
+        r"Q must be a number, a vector of 2 variances or a \(2, 2\) matrix "
+        r"\(got shape \(3, 3\)\)",
+    ),
+    ({"Q": [[1.0, np.nan], [np.nan, 1.0]]}, r"Q must contain only finite numbers"),
+    ({"Q": [[1.0, 0.5], [0.0, 1.0]]}, r"Q must be symmetric \(got max \|Q - Q'\| = 0.5\)"),
+    (
+        {"Q": [[1.0, 0.0], [0.0, -0.1]]},
+        r"Q must be symmetric positive semi-definite \(got smallest eigenvalue -0.1\)",
+    ),
+    (
+        {"Q": "big"},
+        r"Q must be a number, a vector of 2 variances or a \(2, 2\) matrix \(got 'big'\)",
+    ),
+    ({"R": 0.0}, r"R must be symmetric positive definite \(got smallest eigenvalue 0\)"),
+    (
+        {"R": [0.1, 0.2]},
+        r"R must be a number, a vector of 1 variances or a \(1, 1\) matrix "
+        r"\(got shape \(2,\)\)",
+    ),
+    (
+        {"P0": -1.0},
+        r"P0 must be symmetric positive semi-definite \(got smallest eigenvalue -1\)",
+    ),
+    ({"P0": np.eye(3)}, r"P0 must be .*\(2, 2\) matrix \(got shape \(3, 3\)\)"),
+    ({"x0": [1.0, 2.0, 3.0]}, r"x0 must have 2 entries \(got 3\)"),
+    ({"x0": [1.0, np.nan]}, r"x0 must contain only finite numbers"),
+    (
+        {"disturbance": "inputs"},
+        r"disturbance must be one of 'none', 'input', 'output' \(got 'inputs'\)",
+    ),
+    (
+        {"disturbance": "input"},
+        r"disturbance_noise is required with disturbance='input'.*\(got None\)",
+    ),
+    (
+        {"disturbance_noise": 0.1},
+        r"disturbance_noise needs disturbance='input' or 'output' "
+        r"\(got disturbance='none', disturbance_noise=0.1\)",
+    ),
+    (
+        {"disturbance": "output", "disturbance_noise": 0.0},
+        r"disturbance_noise must be symmetric positive definite \(got smallest eigenvalue 0\)",
+    ),
+    (
+        {"disturbance": "output", "disturbance_noise": 0.1, "x0": [1.0]},
+        r"x0 must have 2 or 3 entries \(got 1\)",
+    ),
+    ({"steady_state": 1}, r"steady_state must be True or False \(got 1\)"),
+    ({"nan_policy": "ignore"}, r"nan_policy must be one of 'raise', 'skip' \(got 'ignore'\)"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "message"), _CASES)
 def test_kalman_filter_validation(kwargs, message):
     args = {"Q": 0.01, "R": 0.1, **kwargs}
     with pytest.raises(ProblemDefinitionError, match=message):
         KalmanFilter(_SO, **args)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"), [case for case in _CASES if "steady_state" not in case[0]]
+)
+def test_extended_kalman_filter_validation(kwargs, message):
+    """The same arguments, the same messages (the pendulum has the sizes of _SO)."""
+    args = {"Q": 0.01, "R": 0.1, **kwargs}
+    with pytest.raises(ProblemDefinitionError, match=message):
+        ExtendedKalmanFilter(_pendulum(), **args)
 
 
 def test_model_types_are_checked():
