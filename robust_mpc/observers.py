@@ -424,7 +424,9 @@ class KalmanFilter(GaussianFilter):
     Parameters
     ----------
     model : LinearModel
-        discrete model ``x(t+1) = A x + B u``, ``y = C x + D u``.
+        discrete model ``x(t+1) = A x + B u``, ``y = C x + D u``; ``(A, C)``, with the
+        disturbance states, must be detectable (every mode on or outside the unit circle
+        seen by the outputs).
     Q : float, (nx,) or (nx, nx)
         process-noise covariance (symmetric positive semi-definite) in the state's units
         squared; a number is ``Q * I``, a vector the diagonal.
@@ -442,8 +444,8 @@ class KalmanFilter(GaussianFilter):
         with disturbance states: larger values track a disturbance faster and pass more noise.
     steady_state : bool
         use the stationary gain of the discrete algebraic Riccati equation (DARE) from the
-        first sample on (``P`` stays the stationary covariance); the model ``(A, C)`` must be
-        detectable.
+        first sample on (``P`` stays the stationary covariance); every mode on the unit
+        circle needs process noise.
     nan_policy : {"raise", "skip"}
         what a non-finite measurement does (see :meth:`correct`).
 
@@ -475,8 +477,9 @@ class KalmanFilter(GaussianFilter):
         bad = _undetectable_mode(self._A, self._C)
         if bad is not None:
             what = "the model with its disturbance states" if disturbance != "none" else "(A, C)"
+            mode = f"{bad.real:.4g}" if abs(bad.imag) < 1e-12 else f"{bad:.4g}"
             raise ProblemDefinitionError(
-                f"{what} must be detectable: the mode at {bad:.4g} is on or outside the unit "
+                f"{what} must be detectable: the mode at {mode} is on or outside the unit "
                 "circle and the outputs do not see it"
                 + (
                     "; use fewer disturbance states or the other kind"

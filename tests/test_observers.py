@@ -443,7 +443,10 @@ def test_ekf_validation_names_the_parameter():
 def test_undetectable_models_are_refused():
     # a second integrator the output does not see
     model = LinearModel([[1.0, 0.0], [0.0, 1.0]], [[1.0], [1.0]], [[1.0, 0.0]], Ts=1.0)
-    with pytest.raises(ProblemDefinitionError, match=r"\(A, C\) must be detectable: the mode at 1"):
+    with pytest.raises(
+        ProblemDefinitionError,
+        match=r"\(A, C\) must be detectable: the mode at 1 is on or outside the unit circle",
+    ):
         KalmanFilter(model, Q=0.1, R=0.1)
     # an input disturbance on a plant with a differentiating zero at 1 (no static gain)
     diff = LinearModel([[0.5]], [[1.0]], [[-0.5]], [[1.0]], Ts=1.0)  # (z - 1)/(z - 0.5)
