@@ -106,6 +106,7 @@ class ClosedLoopResult:
     solve_time : (n,) controller step time [s].
     iterations : (n,) NEPSAC iterations.
     y_pred : (n, ny) the one-step-ahead prediction ``y(t+N1|t)``.
+    x_estimate : (n, nx_hat) observer estimates ``x(t|t)`` passed to the controller, or None.
     flags : dict of (n,) bool arrays: ``fallback``, ``clipped``, ``measurement_replaced``.
     """
 
@@ -121,10 +122,13 @@ class ClosedLoopResult:
     y_pred: np.ndarray
     flags: dict[str, np.ndarray]
     Ts: float
+    x_estimate: np.ndarray | None = None
     output_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.x_estimate is not None:
+            object.__setattr__(self, "x_estimate", _ro(self.x_estimate))
         for name in ("t", "y", "y_true", "u", "w", "x", "solve_time", "iterations", "y_pred"):
             object.__setattr__(self, name, _ro(getattr(self, name)))
         object.__setattr__(
