@@ -41,6 +41,194 @@ def zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray
     return E[:nx, :nx], E[:nx, nx:]
 
 
+# ---------------------------------------------------------------------------- dead time
+
+#: the longest dead time a model accepts [samples] (each sample of delay line is a state)
+MAX_DELAY_SAMPLES = 10_000
+_INTEGRAL_TOL = 1e-9  # a delay within this many samples of a whole number is that number
+
+
+def _delay_samples(
+    name: str,
+    value: Any,
+    shape: tuple[int, ...],
+    *,
+    Ts: float,
+    continuous: bool,
+) -> np.ndarray:
+    """Validated dead time(s) in samples (float array of ``shape``).
+
+    ``value`` is in seconds for a continuous model (divided by ``Ts``), in samples for a
+    discrete one (whole numbers only). A value within ``_INTEGRAL_TOL`` of a whole number
+    of samples is that number (``0.3 / 0.1`` is 3 samples, not 2.9999999999999996).
+    """
+    unit = "s" if continuous else "samples"
+    try:
+        is_bool = np.asarray(value).dtype == bool
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ProblemDefinitionError(
+            f"{name} must be a number of {unit} or an array of them (got {v._short(value)})"
+        ) from exc
+    if is_bool:
+        raise ProblemDefinitionError(f"{name} must be a number of {unit} (got {value!r})")
+    want = "a scalar" + (f" or an array of shape {shape}" if shape != (1,) else "")
+    if arr.ndim == 0:
+        arr = np.full(shape, float(arr))
+    elif arr.shape != shape and not (arr.size == 1 and int(np.prod(shape)) == 1):
+        raise ProblemDefinitionError(f"{name} must be {want} (got shape {arr.shape})")
+    arr = arr.reshape(shape)
+    if not np.all(np.isfinite(arr)):
+        raise ProblemDefinitionError(
+            f"{name} must contain only finite numbers of {unit} (got {v._short(value)})"
+        )
+    if np.any(arr < 0):
+        idx = tuple(int(i) for i in np.argwhere(arr < 0)[0])
+        raise ProblemDefinitionError(
+            f"{name} must be >= 0 {unit} (got {name}{list(idx)}={arr[idx]:g})"
+        )
+    samples = arr / Ts if continuous else arr
+    whole = np.round(samples)
+    near = np.abs(samples - whole) <= _INTEGRAL_TOL * np.maximum(1.0, whole)
+    if not continuous and not np.all(near):
+        idx = tuple(int(i) for i in np.argwhere(~near)[0])
+        raise ProblemDefinitionError(
+            f"{name} of a discrete model counts samples and must be a whole number "
+            f"(got {name}{list(idx)}={arr[idx]:g} samples, i.e. {arr[idx] * Ts:g} s at "
+            f"Ts={Ts:g} s); a fraction of a sample needs the delay in seconds on a continuous "
+            "model (from_continuous, or from_transfer_function with domain='s')"
+        )
+    samples = np.where(near, whole, samples)
+    if np.any(samples > MAX_DELAY_SAMPLES):
+        idx = tuple(int(i) for i in np.argwhere(samples > MAX_DELAY_SAMPLES)[0])
+        raise ProblemDefinitionError(
+            f"{name} must be at most {MAX_DELAY_SAMPLES} samples (got {name}{list(idx)} = "
+            f"{samples[idx]:g} samples at Ts={Ts:g} s)"
+        )
+    return samples
+
+
+def _delay_Ts(Ts: Any, *names: str) -> float:
+    """``Ts`` validated for a model with dead time (the message names the delay)."""
+    if Ts is None:
+        raise ProblemDefinitionError(
+            f"{' / '.join(names)} needs the sampling period: Ts must be a positive number "
+            "[s] (got None)"
+        )
+    return v.positive_float("Ts", Ts, unit=" [s]")
+
+
+def _split(samples: float) -> tuple[int, float]:
+    """Whole samples and fraction of a dead time (the fraction is 0 or in (0, 1))."""
+    d = int(np.floor(samples))
+    return d, float(samples - d)
+
+
+@dataclass
+class _Tapped:
+    """A delay-free part whose inputs enter through taps of per-input delay lines.
+
+    ``x_f(t+1) = Phi x_f(t) + sum_m B[m] u(t-m)``; the pre-output
+    ``p(t) = C x_f(t) + sum_m D[m] u(t-m)``; output ``i`` is ``p_i(t - out[i])``.
+    """
+
+    Phi: np.ndarray
+    C: np.ndarray
+    nu: int
+    out: np.ndarray
+    B: dict[int, np.ndarray] = field(default_factory=dict)
+    D: dict[int, np.ndarray] = field(default_factory=dict)
+
+    def add_B(self, tap: int, rows: slice, col: int, vec: np.ndarray) -> None:
+        mat = self.B.setdefault(tap, np.zeros((self.Phi.shape[0], self.nu)))
+        mat[rows, col] += vec
+
+    def add_D(self, tap: int, row: int, col: int, val: float) -> None:
+        if val != 0.0:
+            mat = self.D.setdefault(tap, np.zeros((self.C.shape[0], self.nu)))
+            mat[row, col] += val
+
+    def assemble(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[int, ...]]:
+        """``(A, B, C, D, input_lines)`` of the realisation with the delay lines as states:
+        ``[x_f, u_0(t-1..t-L_0), u_1(t-1..), ..., p_0(t-1..t-out_0), ...]``."""
+        nf, nu, ny = self.Phi.shape[0], self.nu, self.C.shape[0]
+        lines = np.zeros(nu, dtype=int)
+        for taps in (self.B, self.D):
+            for m, mat in taps.items():
+                for col in np.flatnonzero(np.any(mat != 0, axis=0)):
+                    lines[col] = max(lines[col], m)
+        in_off = nf + np.concatenate([[0], np.cumsum(lines)[:-1]]).astype(int)
+        n_in = int(lines.sum())
+        out_off = nf + n_in + np.concatenate([[0], np.cumsum(self.out)[:-1]]).astype(int)
+        nx = nf + n_in + int(self.out.sum())
+        A, B = np.zeros((nx, nx)), np.zeros((nx, nu))
+        C, D = np.zeros((ny, nx)), np.zeros((ny, nu))
+        A[:nf, :nf] = self.Phi
+        Cp, Dp = np.zeros((ny, nx)), np.zeros((ny, nu))
+        Cp[:, :nf] = self.C
+        for m, mat in self.B.items():
+            if m == 0:
+                B[:nf] += mat
+            else:
+                for col in np.flatnonzero(np.any(mat != 0, axis=0)):
+                    A[:nf, in_off[col] + m - 1] += mat[:, col]
+        for m, mat in self.D.items():
+            if m == 0:
+                Dp += mat
+            else:
+                for col in np.flatnonzero(np.any(mat != 0, axis=0)):
+                    Cp[:, in_off[col] + m - 1] += mat[:, col]
+        for j in range(nu):  # u_j(t-1) <- u_j(t); u_j(t-m-1) <- u_j(t-m)
+            if lines[j]:
+                B[in_off[j], j] = 1.0
+                for m in range(1, lines[j]):
+                    A[in_off[j] + m, in_off[j] + m - 1] = 1.0
+        for i in range(ny):  # p_i(t-1) <- p_i(t); y_i = p_i(t - out_i)
+            L = int(self.out[i])
+            if L == 0:
+                C[i], D[i] = Cp[i], Dp[i]
+                continue
+            A[out_off[i]] = Cp[i]
+            B[out_off[i]] = Dp[i]
+            for m in range(1, L):
+                A[out_off[i] + m, out_off[i] + m - 1] = 1.0
+            C[i, out_off[i] + L - 1] = 1.0
+        return A, B, C, D, tuple(int(x) for x in lines)
+
+
+def _continuous_input_taps(
+    tap: _Tapped,
+    A: np.ndarray,
+    B: np.ndarray,
+    rows: slice,
+    cols: Sequence[int],
+    delay: Any,
+    Ts: float,
+) -> list[int]:
+    """Add the exact ZOH of ``xdot = A x + sum_j B[:, j] u_cols[j](t - delay[j] Ts)`` to
+    ``tap`` (states ``rows``); returns the tap at which each column's feedthrough enters.
+
+    A dead time of ``d + f`` samples (``0 < f < 1``) splits the sample: over its first
+    ``f Ts`` the state sees ``u(t-d-1)``, over the remaining ``(1-f) Ts`` it sees
+    ``u(t-d)``, so ``x(t+1) = Phi x(t) + Gamma(Ts-fTs) u(t-d) + e^(A(Ts-fTs)) Gamma(fTs)
+    u(t-d-1)`` with ``Gamma(s) = int_0^s e^(A r) dr B`` (the modified z-transform).
+    """
+    _, Gam = zoh(A, B, Ts)
+    d_taps = []
+    for k, j in enumerate(cols):
+        d, f = _split(float(delay[k]))
+        if f == 0.0:
+            tap.add_B(d, rows, j, Gam[:, k])
+            d_taps.append(d)
+            continue
+        Phi_tau, G_tau = zoh(A, B[:, k : k + 1], (1.0 - f) * Ts)
+        _, G_eps = zoh(A, B[:, k : k + 1], f * Ts)
+        tap.add_B(d, rows, j, G_tau[:, 0])
+        tap.add_B(d + 1, rows, j, (Phi_tau @ G_eps)[:, 0])
+        d_taps.append(d + 1)
+    return d_taps
+
+
 @dataclass(frozen=True, eq=False)
 class LinearModel:
     """A discrete linear time-invariant model ``x+ = A x + B u``, ``y = C x + D u``.
@@ -52,11 +240,25 @@ class LinearModel:
         defaults to zeros.
     Ts : float
         sampling period [s], > 0.
+    input_delay : int or sequence of int, optional
+        dead time of each input [samples], a whole number >= 0 (one for all inputs, or one
+        per input).
+    output_delay : int or sequence of int, optional
+        dead time of each output [samples].
+    delay : int, optional
+        the same dead time on every channel [samples] (shorthand for ``input_delay``).
     name : str
         label used in logs and plots.
 
     Use :meth:`from_continuous` for a continuous model (zero-order hold) and
     :meth:`from_transfer_function` for (MIMO) transfer functions.
+
+    A model with dead time keeps its delay lines as states: ``A``, ``B``, ``C``, ``D`` are
+    the realisation the prediction uses (the delay-free states first, then the past inputs
+    ``u_j(t-1), ..., u_j(t-L_j)`` of each input, then the past outputs of each delayed
+    output), so that the model state holds the inputs already sent and not yet seen.
+    :attr:`delay` (per channel), :attr:`delay_free`, :meth:`min_dead_time`,
+    :meth:`response_onset` and :meth:`split_state` expose the delay structure.
     """
 
     A: np.ndarray
@@ -66,8 +268,24 @@ class LinearModel:
     Ts: float
     name: str = ""
     _has_feedthrough: bool = field(init=False, repr=False, compare=False)
+    _delay: np.ndarray = field(init=False, repr=False, compare=False)
+    _free: LinearModel | None = field(init=False, repr=False, compare=False)
+    _lines: tuple[tuple[int, ...], tuple[int, ...]] = field(init=False, repr=False, compare=False)
 
-    def __init__(self, A: Any, B: Any, C: Any, D: Any = None, *, Ts: float, name: str = "") -> None:
+    def __init__(
+        self,
+        A: Any,
+        B: Any,
+        C: Any,
+        D: Any = None,
+        *,
+        Ts: float,
+        input_delay: Any = None,
+        output_delay: Any = None,
+        delay: Any = None,
+        name: str = "",
+    ) -> None:
+        delayed = _any_given(input_delay, output_delay, delay)
         A_ = v.as_matrix("A", A)
         if A_.shape[0] != A_.shape[1]:
             raise ProblemDefinitionError(f"A must be square (got shape {A_.shape})")
@@ -76,34 +294,150 @@ class LinearModel:
         C_ = v.as_matrix("C", C, (None, nx))
         nu, ny = B_.shape[1], C_.shape[0]
         D_ = np.zeros((ny, nu)) if D is None else v.as_matrix("D", D, (ny, nu))
-        object.__setattr__(self, "A", _readonly(A_))
-        object.__setattr__(self, "B", _readonly(B_))
-        object.__setattr__(self, "C", _readonly(C_))
-        object.__setattr__(self, "D", _readonly(D_))
-        object.__setattr__(self, "_has_feedthrough", bool(np.any(D_)))
-        object.__setattr__(self, "Ts", v.positive_float("Ts", Ts, unit=" [s]"))
-        object.__setattr__(self, "name", str(name))
+        Ts_ = _delay_Ts(Ts, *delayed) if delayed else v.positive_float("Ts", Ts, unit=" [s]")
+        self._set(A_, B_, C_, D_, Ts_, str(name))
+        if delayed:
+            din, dout = _state_space_delays(
+                input_delay, output_delay, delay, nu, ny, Ts=Ts_, continuous=False
+            )
+            tap = _Tapped(Phi=A_, C=C_, nu=nu, out=dout.astype(int))
+            for j in range(nu):
+                tap.add_B(int(din[j]), slice(None), j, B_[:, j])
+                for i in range(ny):
+                    tap.add_D(int(din[j]), i, j, float(D_[i, j]))
+            free = LinearModel(A_, B_, C_, D_, Ts=Ts_, name=str(name))
+            self._set_delayed(tap, free, din[None, :] + dout[:, None])
+
+    def _set(
+        self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, Ts: float, name: str
+    ) -> None:
+        object.__setattr__(self, "A", _readonly(A))
+        object.__setattr__(self, "B", _readonly(B))
+        object.__setattr__(self, "C", _readonly(C))
+        object.__setattr__(self, "D", _readonly(D))
+        object.__setattr__(self, "_has_feedthrough", bool(np.any(D)))
+        object.__setattr__(self, "Ts", Ts)
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "_delay", _readonly(np.zeros(D.shape)))
+        object.__setattr__(self, "_free", None)
+        object.__setattr__(self, "_lines", ((0,) * D.shape[1], (0,) * D.shape[0]))
+
+    def _set_delayed(self, tap: _Tapped, free: LinearModel, delay: np.ndarray) -> None:
+        """Replace the matrices by the realisation of ``tap`` (delay lines as states)."""
+        if not np.any(delay):
+            return
+        A, B, C, D, lines = tap.assemble()
+        self._set(A, B, C, D, self.Ts, self.name)
+        object.__setattr__(self, "_delay", _readonly(delay))
+        object.__setattr__(self, "_free", free)
+        object.__setattr__(self, "_lines", (lines, tuple(int(x) for x in tap.out)))
 
     # ------------------------------------------------------------------ constructors
     @classmethod
     def from_discrete(
-        cls, A: Any, B: Any, C: Any, D: Any = None, *, Ts: float, name: str = ""
+        cls,
+        A: Any,
+        B: Any,
+        C: Any,
+        D: Any = None,
+        *,
+        Ts: float,
+        input_delay: Any = None,
+        output_delay: Any = None,
+        delay: Any = None,
+        name: str = "",
     ) -> LinearModel:
-        """The model from discrete-time matrices (same as the constructor)."""
-        return cls(A, B, C, D, Ts=Ts, name=name)
+        """The model from discrete-time matrices (same as the constructor); dead times in
+        samples (whole numbers)."""
+        return cls(
+            A,
+            B,
+            C,
+            D,
+            Ts=Ts,
+            input_delay=input_delay,
+            output_delay=output_delay,
+            delay=delay,
+            name=name,
+        )
 
     @classmethod
     def from_continuous(
-        cls, A: Any, B: Any, C: Any, D: Any = None, *, Ts: float, name: str = ""
+        cls,
+        A: Any,
+        B: Any,
+        C: Any,
+        D: Any = None,
+        *,
+        Ts: float,
+        input_delay: Any = None,
+        output_delay: Any = None,
+        delay: Any = None,
+        name: str = "",
     ) -> LinearModel:
-        """Discretise ``xdot = A x + B u``, ``y = C x + D u`` by zero-order hold at ``Ts`` [s]."""
+        """Discretise ``xdot = A x + B u(t - tau_in)``, ``y_i(t) = (C x + D u)_i(t - tau_out_i)``
+        by zero-order hold at ``Ts`` [s].
+
+        Parameters
+        ----------
+        A, B, C, D : array_like
+            continuous-time matrices (``D`` defaults to zeros).
+        Ts : float
+            sampling period [s].
+        input_delay : float or sequence of float, optional
+            dead time of each input [s], >= 0 (one value or one per input).
+        output_delay : float or sequence of float, optional
+            dead time of each output [s], >= 0.
+        delay : float, optional
+            the same dead time on every channel [s] (shorthand for ``input_delay``).
+
+        A dead time that is not a multiple of ``Ts`` is discretised exactly (the input
+        held over a sample reaches the state in two parts, see :func:`zoh`). A fractional
+        output delay needs whole-sample input delays (give per-channel delays through
+        :meth:`from_transfer_function` otherwise).
+        """
+        delayed = _any_given(input_delay, output_delay, delay)
         A_ = v.as_matrix("A", A)
         if A_.shape[0] != A_.shape[1]:
             raise ProblemDefinitionError(f"A must be square (got shape {A_.shape})")
         B_ = v.as_matrix("B", B, (A_.shape[0], None))
-        Ts_ = v.positive_float("Ts", Ts, unit=" [s]")
+        Ts_ = _delay_Ts(Ts, *delayed) if delayed else v.positive_float("Ts", Ts, unit=" [s]")
         Ad, Bd = zoh(A_, B_, Ts_)
-        return cls(Ad, Bd, C, D, Ts=Ts_, name=name)
+        model = cls(Ad, Bd, C, D, Ts=Ts_, name=name)
+        if not delayed:
+            return model
+        C_, D_ = model.C, model.D
+        ny, nu = D_.shape
+        din, dout = _state_space_delays(
+            input_delay, output_delay, delay, nu, ny, Ts=Ts_, continuous=True
+        )
+        frac_out = [_split(float(s))[1] for s in dout]
+        if any(frac_out) and np.any(din != np.floor(din)):
+            raise ProblemDefinitionError(
+                "output_delay that is not a multiple of Ts needs input_delay in whole samples "
+                f"(got input_delay={(din * Ts_).tolist()} s, output_delay={(dout * Ts_).tolist()}"
+                f" s at Ts={Ts_:g} s); give per-channel delays to from_transfer_function"
+            )
+        tap = _Tapped(Phi=Ad, C=np.array(C_), nu=nu, out=np.zeros(ny, dtype=int))
+        d_taps = _continuous_input_taps(tap, A_, B_, slice(None), range(nu), din, Ts_)
+        for i in range(ny):
+            d, f = _split(float(dout[i]))
+            if f == 0.0:
+                tap.out[i] = d
+                for j in range(nu):
+                    tap.add_D(d_taps[j], i, j, float(D_[i, j]))
+                continue
+            # y_i(t) = p_i(t-d-1) sampled (1-f) Ts after the sample: the state moves on
+            # by e^(A tau) and the held input adds Gamma(tau) (input delays whole samples)
+            Phi_tau, G_tau = zoh(A_, B_, (1.0 - f) * Ts_)
+            tap.out[i] = d + 1
+            tap.C[i] = C_[i] @ Phi_tau
+            for j in range(nu):
+                tap.add_D(d_taps[j], i, j, float(C_[i] @ G_tau[:, j] + D_[i, j]))
+        model._set_delayed(
+            tap, cls(Ad, Bd, C_, D_, Ts=Ts_, name=name), din[None, :] + dout[:, None]
+        )
+        return model
 
     @classmethod
     def from_transfer_function(
@@ -113,6 +447,7 @@ class LinearModel:
         *,
         Ts: float,
         domain: str = "s",
+        delay: Any = None,
         name: str = "",
     ) -> LinearModel:
         """A model from transfer functions.
@@ -127,9 +462,15 @@ class LinearModel:
         domain : {"s", "z"}
             ``"s"``: continuous transfer functions, discretised by zero-order hold;
             ``"z"``: discrete transfer functions in powers of ``z``.
+        delay : float or array_like of shape (ny, nu), optional
+            dead time ``e^(-theta s)`` (``z^-d``) of every channel or of each channel
+            ``[i][j]``: seconds for ``domain="s"`` (any value >= 0, exact also when not a
+            multiple of ``Ts``), samples for ``domain="z"`` (whole numbers).
         """
         domain = v.choice("domain", domain, ("s", "z"))
-        Ts_ = v.positive_float("Ts", Ts, unit=" [s]")
+        Ts_ = (
+            _delay_Ts(Ts, "delay") if delay is not None else v.positive_float("Ts", Ts, unit=" [s]")
+        )
         num_m, den_m = _tf_matrix("num", num), _tf_matrix("den", den)
         if len(num_m) != len(den_m) or any(
             len(a) != len(b) for a, b in zip(num_m, den_m, strict=True)
@@ -139,41 +480,38 @@ class LinearModel:
                 f"(got num {[len(r) for r in num_m]}, den {[len(r) for r in den_m]})"
             )
         ny, nu = len(num_m), len(num_m[0])
-        blocks_A, blocks_B, D = [], [], np.zeros((ny, nu))
-        rows_C: list[tuple[int, np.ndarray]] = []
-        for i in range(ny):
-            for j in range(nu):
-                n_ij, d_ij = num_m[i][j], den_m[i][j]
-                if d_ij.size == 0 or d_ij[0] == 0:
-                    raise ProblemDefinitionError(
-                        f"den[{i}][{j}] must have a non-zero leading coefficient "
-                        f"(got {d_ij.tolist()})"
-                    )
-                if np.trim_zeros(n_ij, "f").size > d_ij.size:
-                    raise ProblemDefinitionError(
-                        f"transfer function ({i}, {j}) must be proper: deg num <= deg den "
-                        f"(got num {n_ij.tolist()}, den {d_ij.tolist()})"
-                    )
-                a, b, c, d = scipy.signal.tf2ss(n_ij, d_ij)
-                blocks_A.append(a)
-                bj = np.zeros((a.shape[0], nu))
-                bj[:, j] = b[:, 0]
-                blocks_B.append(bj)
-                rows_C.append((i, c))
-                D[i, j] = d[0, 0] if d.size else 0.0
-        A = scipy.linalg.block_diag(*blocks_A) if blocks_A else np.zeros((0, 0))
-        B = np.vstack(blocks_B)
-        nx = A.shape[0]
-        C = np.zeros((ny, nx))
-        col = 0
-        for (i, c), a in zip(rows_C, blocks_A, strict=True):
-            C[i, col : col + a.shape[0]] = c[0]
-            col += a.shape[0]
-        if nx == 0:  # static gain: keep one dummy state so that the matrices stay 2-D
-            A, B, C = np.zeros((1, 1)), np.zeros((1, nu)), np.zeros((ny, 1))
+        samples = (
+            None
+            if delay is None
+            else _delay_samples("delay", delay, (ny, nu), Ts=Ts_, continuous=domain == "s")
+        )
+        blocks = _tf_blocks(num_m, den_m)
+        A, B, C, D = _block_realisation(blocks, ny, nu)
         if domain == "s":
-            return cls.from_continuous(A, B, C, D, Ts=Ts_, name=name)
-        return cls(A, B, C, D, Ts=Ts_, name=name)
+            free = cls.from_continuous(A, B, C, D, Ts=Ts_, name=name)
+        else:
+            free = cls(A, B, C, D, Ts=Ts_, name=name)
+        if samples is None or not np.any(samples):
+            return free
+        nf = max(1, sum(b[2].shape[0] for b in blocks))  # the dummy state of a pure gain
+        Phi = np.zeros((nf, nf))
+        tap = _Tapped(Phi=Phi, C=np.zeros((ny, nf)), nu=nu, out=np.zeros(ny, dtype=int))
+        row = 0
+        for i, j, a, b, c, d in blocks:
+            rows = slice(row, row + a.shape[0])
+            tap.C[i, rows] = c[0]
+            if domain == "s":
+                Phi[rows, rows] = zoh(a, b, Ts_)[0]
+                d_tap = _continuous_input_taps(tap, a, b, rows, [j], [samples[i, j]], Ts_)[0]
+            else:
+                Phi[rows, rows] = a
+                d_tap = int(samples[i, j])
+                tap.add_B(d_tap, rows, j, b[:, 0])
+            tap.add_D(d_tap, i, j, d)
+            row += a.shape[0]
+        model = cls(free.A, free.B, free.C, free.D, Ts=Ts_, name=name)
+        model._set_delayed(tap, free, samples)
+        return model
 
     # ------------------------------------------------------------------ properties
     @property
@@ -196,6 +534,113 @@ class LinearModel:
     @property
     def is_stable(self) -> bool:
         return bool(np.all(np.abs(self.poles) < 1.0))
+
+    # ------------------------------------------------------------------ dead time
+    @property
+    def delay(self) -> np.ndarray:
+        """Dead time of each channel, (ny, nu) [samples]: from input j to output i.
+
+        Whole numbers for a discrete model; a continuous dead time that is not a multiple
+        of ``Ts`` gives a fraction (``theta / Ts``). Zeros without dead time.
+        """
+        return self._delay
+
+    @property
+    def dead_time(self) -> np.ndarray:
+        """Dead time of each channel, (ny, nu) [s] (``delay * Ts``)."""
+        return _readonly(self._delay * self.Ts)
+
+    @property
+    def has_delay(self) -> bool:
+        """True when some channel has dead time."""
+        return self._free is not None
+
+    @property
+    def delay_free(self) -> LinearModel:
+        """The model without its dead time (``self`` when it has none); its states are the
+        first ``delay_free.nx`` states of this model."""
+        return self if self._free is None else self._free
+
+    @property
+    def delay_lines(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """Lengths of the delay lines kept as states: ``(per input, per output)``
+        [samples]. Input line ``j`` holds ``u_j(t-1), ..., u_j(t-L_j)``."""
+        return self._lines
+
+    def min_dead_time(self) -> np.ndarray:
+        """Smallest dead time per output over the inputs that act on it, (ny,) int
+        [whole samples]: ``y_i(t+k)`` does not depend on ``u(t)`` for ``k <= `` this,
+        beyond the model's own lag (0 for an output no input moves)."""
+        acts = self._acting_channels()
+        whole = np.floor(self._delay).astype(int)
+        out = np.zeros(self.ny, dtype=int)
+        for i in range(self.ny):
+            if acts[i].any():
+                out[i] = int(whole[i, acts[i]].min())
+        return out
+
+    def response_onset(self) -> np.ndarray:
+        """Per output, the first ``k >= 0`` at which ``u(t)`` can move ``y_i(t+k)``, (ny,)
+        int [samples]; -1 for an output no input moves.
+
+        ``h_k = 0`` exactly for ``k`` below it (``h_0 = D``): a prediction window
+        ``y(t+N1..t+N2)`` sees a move of output ``i`` only when ``N2 >= max(1, onset_i)``.
+        """
+        n = self.nx + 1  # Cayley-Hamilton: h_0 .. h_(nx+1) zero means all are zero
+        h = np.concatenate([self.D[None], self.impulse_response(n)], axis=0)
+        nz = np.any(h != 0.0, axis=2)  # (n+1, ny)
+        return np.array(
+            [int(np.argmax(nz[:, i])) if nz[:, i].any() else -1 for i in range(self.ny)],
+            dtype=int,
+        )
+
+    def _acting_channels(self) -> np.ndarray:
+        """(ny, nu) bool: channel (i, j) of the delay-free part is not identically zero."""
+        free = self.delay_free
+        h = np.concatenate([free.D[None], free.impulse_response(free.nx + 1)], axis=0)
+        return np.asarray(np.any(h != 0.0, axis=0))
+
+    def split_state(
+        self, x: Any
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+        """``(x_free, inputs, outputs)``: the delay-free state, the past inputs of each
+        input line ``[u_j(t-1), ..., u_j(t-L_j)]`` (sent, not yet seen by the delay-free
+        part) and the past values of each output line."""
+        xs = v.as_vector("x", x, self.nx)
+        nf = self.delay_free.nx
+        pos = nf
+        lines_in, lines_out = [], []
+        for L in self._lines[0]:
+            lines_in.append(xs[pos : pos + L].copy())
+            pos += L
+        for L in self._lines[1]:
+            lines_out.append(xs[pos : pos + L][::-1].copy())
+            pos += L
+        return xs[:nf].copy(), tuple(lines_in), tuple(lines_out)
+
+    def delayed_state(self, x_free: Any = None, u_past: Any = 0.0) -> np.ndarray:
+        """The state of this model after the delay-free state has rested at ``x_free``
+        (default zeros) under the constant input ``u_past`` (nu,): every input line holds
+        ``u_past``, every output line the output ``x_free`` and ``u_past`` give. With
+        ``x_free`` the equilibrium of ``u_past`` this is the model's equilibrium, the
+        ``x0`` to give a controller started with ``u0 = u_past``."""
+        free = self.delay_free
+        xf = np.zeros(free.nx) if x_free is None else v.as_vector("x_free", x_free, free.nx)
+        u = v.as_vector("u_past", u_past, self.nu)
+        if self._free is None:
+            return xf
+        x = np.zeros(self.nx)
+        x[: free.nx] = xf
+        pos = free.nx
+        for j, L in enumerate(self._lines[0]):
+            x[pos : pos + L] = u[j]
+            pos += L
+        # the output lines: run the realisation long enough to fill them
+        for _ in range(max(self._lines[1], default=0)):
+            nxt = self.step(x, u)
+            nxt[: free.nx] = xf
+            x = nxt
+        return x
 
     # ------------------------------------------------------------------ responses
     def impulse_response(self, n: int) -> np.ndarray:
@@ -261,7 +706,99 @@ class LinearModel:
 
     def __repr__(self) -> str:
         name = f", name={self.name!r}" if self.name else ""
-        return f"LinearModel(nx={self.nx}, nu={self.nu}, ny={self.ny}, Ts={self.Ts}{name})"
+        delay = f", delay={self._delay.tolist()}" if self._free is not None else ""
+        return f"LinearModel(nx={self.nx}, nu={self.nu}, ny={self.ny}, Ts={self.Ts}{delay}{name})"
+
+
+def _any_given(input_delay: Any, output_delay: Any, delay: Any) -> tuple[str, ...]:
+    """The names of the delay arguments given (not None)."""
+    given = (("input_delay", input_delay), ("output_delay", output_delay), ("delay", delay))
+    return tuple(name for name, val in given if val is not None)
+
+
+def _state_space_delays(
+    input_delay: Any,
+    output_delay: Any,
+    delay: Any,
+    nu: int,
+    ny: int,
+    *,
+    Ts: float,
+    continuous: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-input and per-output dead times [samples] of a state-space model."""
+    if delay is not None:
+        if input_delay is not None:
+            raise ProblemDefinitionError(
+                "delay is a shorthand for input_delay: give one of them "
+                f"(got delay={delay!r} and input_delay={input_delay!r})"
+            )
+        if np.ndim(delay) != 0:
+            raise ProblemDefinitionError(
+                "delay of a state-space model must be a scalar (the same dead time on every "
+                f"channel; got shape {np.shape(delay)}); use input_delay=(nu,) / "
+                "output_delay=(ny,), or from_transfer_function for a (ny, nu) matrix"
+            )
+        input_delay = delay
+    din = (
+        np.zeros(nu)
+        if input_delay is None
+        else _delay_samples("input_delay", input_delay, (nu,), Ts=Ts, continuous=continuous)
+    )
+    dout = (
+        np.zeros(ny)
+        if output_delay is None
+        else _delay_samples("output_delay", output_delay, (ny,), Ts=Ts, continuous=continuous)
+    )
+    return din, dout
+
+
+_Block = tuple[int, int, np.ndarray, np.ndarray, np.ndarray, float]
+
+
+def _tf_blocks(num_m: list[list[np.ndarray]], den_m: list[list[np.ndarray]]) -> list[_Block]:
+    """One controllable-canonical realisation ``(i, j, a, b, c, d)`` per channel."""
+    blocks: list[_Block] = []
+    for i, (n_row, d_row) in enumerate(zip(num_m, den_m, strict=True)):
+        for j, (n_ij, d_ij) in enumerate(zip(n_row, d_row, strict=True)):
+            if d_ij.size == 0 or d_ij[0] == 0:
+                raise ProblemDefinitionError(
+                    f"den[{i}][{j}] must have a non-zero leading coefficient (got {d_ij.tolist()})"
+                )
+            if np.trim_zeros(n_ij, "f").size > d_ij.size:
+                raise ProblemDefinitionError(
+                    f"transfer function ({i}, {j}) must be proper: deg num <= deg den "
+                    f"(got num {n_ij.tolist()}, den {d_ij.tolist()})"
+                )
+            a, b, c, d = scipy.signal.tf2ss(n_ij, d_ij)
+            a = np.asarray(a, dtype=float)
+            if a.ndim != 2:
+                a = a.reshape(0, 0)
+            n = a.shape[0]
+            b = np.asarray(b, dtype=float).reshape(n, 1)
+            c = np.asarray(c, dtype=float).reshape(1, n)
+            blocks.append((i, j, a, b, c, float(d[0, 0]) if np.size(d) else 0.0))
+    return blocks
+
+
+def _block_realisation(
+    blocks: list[_Block], ny: int, nu: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The block-diagonal ``(A, B, C, D)`` of the channels (one dummy state for a gain)."""
+    nx = sum(b[2].shape[0] for b in blocks)
+    A, B = np.zeros((nx, nx)), np.zeros((nx, nu))
+    C, D = np.zeros((ny, nx)), np.zeros((ny, nu))
+    row = 0
+    for i, j, a, b, c, d in blocks:
+        n = a.shape[0]
+        A[row : row + n, row : row + n] = a
+        B[row : row + n, j] = b[:, 0]
+        C[i, row : row + n] = c[0]
+        D[i, j] = d
+        row += n
+    if nx == 0:  # static gain: keep one dummy state so that the matrices stay 2-D
+        A, B, C = np.zeros((1, 1)), np.zeros((1, nu)), np.zeros((ny, 1))
+    return A, B, C, D
 
 
 def _tf_matrix(name: str, value: Any) -> list[list[np.ndarray]]:
