@@ -64,13 +64,13 @@ def _delay_samples(
     """
     unit = "s" if continuous else "samples"
     try:
-        is_bool = np.asarray(value).dtype == bool
+        kind = np.asarray(value).dtype.kind
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ProblemDefinitionError(
             f"{name} must be a number of {unit} or an array of them (got {v._short(value)})"
         ) from exc
-    if is_bool:
+    if kind not in "iuf":  # booleans, strings and objects are not dead times
         raise ProblemDefinitionError(f"{name} must be a number of {unit} (got {value!r})")
     want = "a scalar" + (f" or an array of shape {shape}" if shape != (1,) else "")
     if arr.ndim == 0:
