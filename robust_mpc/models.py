@@ -233,6 +233,16 @@ def _continuous_input_taps(
 class LinearModel:
     """A discrete linear time-invariant model ``x+ = A x + B u``, ``y = C x + D u``.
 
+    Use :meth:`from_continuous` for a continuous model (zero-order hold) and
+    :meth:`from_transfer_function` for (MIMO) transfer functions.
+
+    A model with dead time keeps its delay lines as states. ``A``, ``B``, ``C``, ``D`` are
+    the realisation the prediction uses (the delay-free states first, then the past inputs
+    ``u_j(t-1), ..., u_j(t-L_j)`` of each input, then the past outputs of each delayed
+    output), so that the model state holds the inputs already sent and not yet seen.
+    :attr:`delay` (per channel), :attr:`delay_free`, :meth:`min_dead_time`,
+    :meth:`response_onset` and :meth:`split_state` expose the delay structure.
+
     Parameters
     ----------
     A, B, C, D : array_like
@@ -249,16 +259,6 @@ class LinearModel:
         the same dead time on every channel [samples] (shorthand for ``input_delay``).
     name : str
         label used in logs and plots.
-
-    Use :meth:`from_continuous` for a continuous model (zero-order hold) and
-    :meth:`from_transfer_function` for (MIMO) transfer functions.
-
-    A model with dead time keeps its delay lines as states: ``A``, ``B``, ``C``, ``D`` are
-    the realisation the prediction uses (the delay-free states first, then the past inputs
-    ``u_j(t-1), ..., u_j(t-L_j)`` of each input, then the past outputs of each delayed
-    output), so that the model state holds the inputs already sent and not yet seen.
-    :attr:`delay` (per channel), :attr:`delay_free`, :meth:`min_dead_time`,
-    :meth:`response_onset` and :meth:`split_state` expose the delay structure.
     """
 
     A: np.ndarray
@@ -391,8 +391,10 @@ class LinearModel:
         delay : float, optional
             the same dead time on every channel [s] (shorthand for ``input_delay``).
 
+        Notes
+        -----
         A dead time that is not a multiple of ``Ts`` is discretised exactly (the input
-        held over a sample reaches the state in two parts, see :func:`zoh`). A fractional
+        held over a sample reaches the state in two parts: the modified z-transform). A fractional
         output delay needs whole-sample input delays (give per-channel delays through
         :meth:`from_transfer_function` otherwise).
         """
@@ -569,8 +571,8 @@ class LinearModel:
 
     def min_dead_time(self) -> np.ndarray:
         """Smallest dead time per output over the inputs that act on it, (ny,) int
-        [whole samples]: ``y_i(t+k)`` does not depend on ``u(t)`` for ``k <= `` this,
-        beyond the model's own lag (0 for an output no input moves)."""
+        [whole samples]. ``y_i(t+k)`` does not depend on ``u(t)`` for any ``k`` up to this
+        value, beyond the model's own lag (0 for an output no input moves)."""
         acts = self._acting_channels()
         whole = np.floor(self._delay).astype(int)
         out = np.zeros(self.ny, dtype=int)

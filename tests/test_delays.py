@@ -228,11 +228,12 @@ def test_the_free_response_carries_the_inputs_sent_but_not_yet_seen():
     x_free, lines, _ = m.split_state(x)
     np.testing.assert_array_equal(x_free, [0.0])  # nothing has reached the lag yet
     np.testing.assert_array_equal(lines[0], sent[::-1])  # u(t-1), u(t-2), u(t-3)
-    O, T = m.free_response_matrices(10)
-    y_free = O @ x  # zero future inputs
+    Obs, _ = m.free_response_matrices(10)
+    y_free = Obs @ x  # zero future inputs
     _, y_true = m.simulate(np.zeros((11, 1)), x0=x)
     np.testing.assert_allclose(y_free, y_true[1:, 0], atol=1e-14)
-    assert np.all(O[:0] == 0.0) and abs(y_free[0]) > 0.1  # u(t-3) shows at t+1
+    # y(t+1) is the answer of the lag to u(t-3) = 1 alone
+    np.testing.assert_allclose(y_free[0], 2.0 * (1.0 - np.exp(-0.1)) * sent[0], rtol=1e-12)
 
 
 def test_epsac_G_has_exact_zero_rows_over_the_dead_time():
