@@ -596,6 +596,22 @@ class LinearModel:
             dtype=int,
         )
 
+    def check_horizon(self, N2: int) -> None:
+        """Raise :class:`~robust_mpc.exceptions.ProblemDefinitionError` when the prediction
+        window ``y(t+1) .. y(t+N2)`` cannot see a move of some output: ``N2`` must reach
+        :meth:`response_onset` of every output an input moves (dead time included)."""
+        N2 = v.integer("N2", N2, minimum=1)
+        onset = self.response_onset()
+        dead = self.min_dead_time()
+        for i in range(self.ny):
+            need = max(1, int(onset[i]))
+            if onset[i] >= 0 and N2 < need:
+                raise ProblemDefinitionError(
+                    f"prediction horizon must reach past the dead time: N2 >= {need} for "
+                    f"output {i} (dead time {int(dead[i])} samples, a move shows first in "
+                    f"y(t+{need})) (got N2={N2})"
+                )
+
     def _acting_channels(self) -> np.ndarray:
         """(ny, nu) bool: channel (i, j) of the delay-free part is not identically zero."""
         free = self.delay_free

@@ -304,3 +304,32 @@ def test_the_delays_page_has_examples_and_figures():
         path = ROOT / "docs" / rel
         assert path.exists(), rel
         assert path.stat().st_size < 150_000, rel
+
+
+def test_check_horizon_refuses_a_window_that_cannot_see_a_move():
+    m = fopdt.model()  # 3 samples of dead time: a move shows first in y(t+4)
+    m.check_horizon(4)
+    with pytest.raises(
+        ProblemDefinitionError,
+        match=r"N2 >= 4 for output 0 \(dead time 3 samples, a move shows first in y\(t\+4\)\) "
+        r"\(got N2=3\)",
+    ):
+        m.check_horizon(3)
+    from robust_mpc.problems import wood_berry
+
+    wb = wood_berry.model()
+    wb.check_horizon(4)
+    with pytest.raises(ProblemDefinitionError, match=r"N2 >= 4 for output 1 .*\(got N2=3\)"):
+        wb.check_horizon(3)
+    with pytest.raises(ProblemDefinitionError, match="N2 must be >= 1"):
+        wb.check_horizon(0)
+    # without dead time every horizon sees the moves
+    fopdt.model(delay=False).check_horizon(1)
+
+
+def test_moves_past_the_horizon_minus_the_dead_time_are_exact_zero_columns_of_G():
+    # the G-column check a controller can make for any move parameterisation
+    G = Epsac(fopdt.model(), N2=10, Nu=8).G
+    assert np.flatnonzero(~np.any(G != 0.0, axis=0)).tolist() == [7]  # u(t+7) shows at t+11
+    G = Epsac(fopdt.model(), N2=10, Nu=7).G
+    assert np.all(np.any(G != 0.0, axis=0))
