@@ -5,7 +5,9 @@ Conventions (see ``docs/conventions.md``):
 * discrete time ``x(t+1) = A x(t) + B u(t)``, ``y(t) = C x(t) + D u(t)``;
 * continuous models are discretised by zero-order hold at the sampling period ``Ts`` [s];
 * impulse coefficients ``h_k = C A^(k-1) B`` for ``k >= 1`` and ``h_0 = D``; step coefficients
-  ``g_k = h_0 + h_1 + ... + h_k`` (``= h_1 + ... + h_k`` for strictly proper models).
+  ``g_k = h_0 + h_1 + ... + h_k`` (``= h_1 + ... + h_k`` for strictly proper models);
+* dead time: seconds on continuous models, whole samples on discrete ones, discretised
+  exactly and kept as delay-line states of the realisation (``docs/delays.md``).
 """
 
 from __future__ import annotations
@@ -623,7 +625,8 @@ class LinearModel:
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
         """``(x_free, inputs, outputs)``: the delay-free state, the past inputs of each
         input line ``[u_j(t-1), ..., u_j(t-L_j)]`` (sent, not yet seen by the delay-free
-        part) and the past values of each output line."""
+        part) and the past delay-free outputs of each output line ``[p_i(t-1), ...,
+        p_i(t-L_i)]`` (``y_i(t) = p_i(t-L_i)``)."""
         xs = v.as_vector("x", x, self.nx)
         nf = self.delay_free.nx
         pos = nf
@@ -632,7 +635,7 @@ class LinearModel:
             lines_in.append(xs[pos : pos + L].copy())
             pos += L
         for L in self._lines[1]:
-            lines_out.append(xs[pos : pos + L][::-1].copy())
+            lines_out.append(xs[pos : pos + L].copy())
             pos += L
         return xs[:nf].copy(), tuple(lines_in), tuple(lines_out)
 

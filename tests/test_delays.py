@@ -333,3 +333,18 @@ def test_moves_past_the_horizon_minus_the_dead_time_are_exact_zero_columns_of_G(
     assert np.flatnonzero(~np.any(G != 0.0, axis=0)).tolist() == [7]  # u(t+7) shows at t+11
     G = Epsac(fopdt.model(), N2=10, Nu=7).G
     assert np.all(np.any(G != 0.0, axis=0))
+
+
+def test_split_state_gives_the_past_outputs_of_an_output_line():
+    free = LinearModel([[0.5]], [[1.0]], [[2.0]], Ts=1.0)
+    m = LinearModel([[0.5]], [[1.0]], [[2.0]], Ts=1.0, output_delay=2)
+    u = np.array([[1.0], [0.0], [3.0], [-1.0]])
+    X, Y = m.simulate(u)
+    _, Yf = free.simulate(np.vstack([u, [[0.0]]]))
+    x_f, lines_in, lines_out = m.split_state(X[-1])
+    assert len(lines_in) == 1 and lines_in[0].size == 0
+    np.testing.assert_allclose(lines_out[0], [Yf[3, 0], Yf[2, 0]])  # p(t-1), p(t-2)
+    np.testing.assert_allclose(Y[2:, 0], Yf[:2, 0])  # y(t) = p(t-2)
+    assert np.all(Y[:2] == 0.0)
+    with pytest.raises(ProblemDefinitionError, match="x must have 3 entries"):
+        m.split_state([0.0])
