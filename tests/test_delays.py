@@ -11,6 +11,7 @@ import pytest
 import scipy.signal
 
 from robust_mpc import Epsac, LinearModel, ProblemDefinitionError, simulate
+from robust_mpc.prediction import EpsacMoves, build_G
 from robust_mpc.problems import fopdt
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -329,10 +330,10 @@ def test_check_horizon_refuses_a_window_that_cannot_see_a_move():
 
 def test_moves_past_the_horizon_minus_the_dead_time_are_exact_zero_columns_of_G():
     # the G-column check a controller can make for any move parameterisation
-    G = Epsac(fopdt.model(), N2=10, Nu=8).G
-    assert np.flatnonzero(~np.any(G != 0.0, axis=0)).tolist() == [7]  # u(t+7) shows at t+11
-    G = Epsac(fopdt.model(), N2=10, Nu=7).G
-    assert np.all(np.any(G != 0.0, axis=0))
+    _, T = fopdt.model().free_response_matrices(10)
+    for Nu, blind in ((8, [7]), (7, [])):  # u(t+7) shows first at y(t+11)
+        G = build_G(T, EpsacMoves(Nu).basis(10), ny=1, nu=1, N1=1, N2=10)
+        assert np.flatnonzero(~np.any(G != 0.0, axis=0)).tolist() == blind
 
 
 def test_split_state_gives_the_past_outputs_of_an_output_line():
