@@ -77,7 +77,9 @@ def _delay_samples(
     want = "a scalar" + (f" or an array of shape {shape}" if shape != (1,) else "")
     if arr.ndim == 0:
         arr = np.full(shape, float(arr))
-    elif arr.shape != shape and not (arr.size == 1 and int(np.prod(shape)) == 1):
+    elif arr.shape != shape and not (
+        arr.size == int(np.prod(shape)) and (arr.size == 1 or (arr.ndim == 1 and 1 in shape))
+    ):  # a 1x1 in any layout; a plain list for a one-input or one-output transfer matrix
         raise ProblemDefinitionError(f"{name} must be {want} (got shape {arr.shape})")
     arr = arr.reshape(shape)
     if not np.all(np.isfinite(arr)):

@@ -349,3 +349,11 @@ def test_split_state_gives_the_past_outputs_of_an_output_line():
     assert np.all(Y[:2] == 0.0)
     with pytest.raises(ProblemDefinitionError, match="x must have 3 entries"):
         m.split_state([0.0])
+
+
+def test_a_one_input_transfer_matrix_takes_a_plain_list_of_delays():
+    num, den = [[1.0], [2.0]], [[1.0, 1.0], [1.0, 2.0]]  # two outputs, one input
+    m = LinearModel.from_transfer_function(num, den, Ts=1.0, delay=[1, 3])
+    assert m.delay.tolist() == [[1.0], [3.0]] and m.min_dead_time().tolist() == [1, 3]
+    with pytest.raises(ProblemDefinitionError, match=r"shape \(2, 1\) \(got shape \(1, 2\)\)"):
+        LinearModel.from_transfer_function(num, den, Ts=1.0, delay=[[1, 3]])
