@@ -398,9 +398,8 @@ class LinearModel:
         Notes
         -----
         A dead time that is not a multiple of ``Ts`` is discretised exactly (the input
-        held over a sample reaches the state in two parts: the modified z-transform). A fractional
-        output delay needs whole-sample input delays (give per-channel delays through
-        :meth:`from_transfer_function` otherwise).
+        held over a sample reaches the state in two parts: the modified z-transform); a
+        fractional output dead time samples the delay-free output between two samples.
         """
         delayed = _any_given(input_delay, output_delay, delay)
         A_ = v.as_matrix("A", A)
@@ -417,13 +416,6 @@ class LinearModel:
         din, dout = _state_space_delays(
             input_delay, output_delay, delay, nu, ny, Ts=Ts_, continuous=True
         )
-        frac_out = [_split(float(s))[1] for s in dout]
-        if any(frac_out) and np.any(din != np.floor(din)):
-            raise ProblemDefinitionError(
-                "output_delay that is not a multiple of Ts needs input_delay in whole samples "
-                f"(got input_delay={(din * Ts_).tolist()} s, output_delay={(dout * Ts_).tolist()}"
-                f" s at Ts={Ts_:g} s); give per-channel delays to from_transfer_function"
-            )
         tap = _Tapped(Phi=Ad, C=np.array(C_), nu=nu, out=np.zeros(ny, dtype=int))
         d_taps = _continuous_input_taps(tap, A_, B_, slice(None), range(nu), din, Ts_)
         for i in range(ny):
@@ -433,13 +425,7 @@ class LinearModel:
                 for j in range(nu):
                     tap.add_D(d_taps[j], i, j, float(D_[i, j]))
                 continue
-            # y_i(t) = p_i(t-d-1) sampled (1-f) Ts after the sample: the state moves on
-            # by e^(A tau) and the held input adds Gamma(tau) (input delays whole samples)
-            Phi_tau, G_tau = zoh(A_, B_, (1.0 - f) * Ts_)
-            tap.out[i] = d + 1
-            tap.C[i] = C_[i] @ Phi_tau
-            for j in range(nu):
-                tap.add_D(d_taps[j], i, j, float(C_[i] @ G_tau[:, j] + D_[i, j]))
+            _fractional_output(tap, A_, B_, C_[i], D_[i], i, din, d, f, Ts_)
         model._set_delayed(
             tap, cls(Ad, Bd, C_, D_, Ts=Ts_, name=name), din[None, :] + dout[:, None]
         )
@@ -731,6 +717,45 @@ class LinearModel:
         name = f", name={self.name!r}" if self.name else ""
         delay = f", delay={self._delay.tolist()}" if self._free is not None else ""
         return f"LinearModel(nx={self.nx}, nu={self.nu}, ny={self.ny}, Ts={self.Ts}{delay}{name})"
+
+
+def _fractional_output(
+    tap: _Tapped,
+    A: np.ndarray,
+    B: np.ndarray,
+    c: np.ndarray,
+    d_row: np.ndarray,
+    i: int,
+    din: np.ndarray,
+    d: int,
+    f: float,
+    Ts: float,
+) -> None:
+    """Output ``i`` with the dead time ``(d + f) Ts``, ``0 < f < 1``: ``y_i(t)`` is the
+    delay-free output ``tau = (1-f) Ts`` after the sample ``t-d-1``.
+
+    ``x(m Ts + tau) = e^(A tau) x(m) + int_0^tau e^(A (tau-s)) B u_del(m Ts + s) ds``; input
+    ``j`` (dead time ``(d_j + f_j) Ts``) holds ``u_j(m-d_j-1)`` for ``s < f_j Ts`` and
+    ``u_j(m-d_j)`` after, so the pre-output ``p_i(m)`` takes ``c e^(A tau) x(m)`` and, per
+    input, ``c e^(A(tau-s_j)) Gamma_j(s_j)`` at tap ``d_j+1`` and ``c Gamma_j(tau-s_j)`` at tap
+    ``d_j`` (``s_j = min(f_j Ts, tau)``); the feedthrough reads ``u_j`` at
+    ``(t-d-d_j) Ts - (f+f_j) Ts``: tap ``d_j`` when ``f + f_j <= 1``, else ``d_j + 1``.
+    """
+    tau = (1.0 - f) * Ts
+    Phi_tau = zoh(A, B[:, :0], tau)[0]
+    tap.out[i] = d + 1
+    tap.C[i] = c @ Phi_tau
+    for j in range(B.shape[1]):
+        dj, fj = _split(float(din[j]))
+        s_j = min(fj * Ts, tau)
+        b = B[:, j : j + 1]
+        if s_j > 0.0:
+            Phi_rest, _ = zoh(A, b, tau - s_j)
+            early = c @ Phi_rest @ zoh(A, b, s_j)[1][:, 0]
+            tap.add_D(dj + 1, i, j, float(early))
+        if tau - s_j > 0.0:
+            tap.add_D(dj, i, j, float(c @ zoh(A, b, tau - s_j)[1][:, 0]))
+        tap.add_D(dj if f + fj <= 1.0 + 1e-12 else dj + 1, i, j, float(d_row[j]))
 
 
 def _any_given(input_delay: Any, output_delay: Any, delay: Any) -> tuple[str, ...]:

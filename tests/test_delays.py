@@ -97,10 +97,6 @@ def test_state_space_delay_arguments_are_validated():
         LinearModel.from_continuous(A, B, C, Ts=0.1, delay=0.1, input_delay=0.2)
     with pytest.raises(ProblemDefinitionError, match="delay of a state-space model must be a"):
         LinearModel.from_continuous(A, B, C, Ts=0.1, delay=[[0.1, 0.2]])
-    with pytest.raises(
-        ProblemDefinitionError, match="output_delay that is not a multiple of Ts needs input_delay"
-    ):
-        LinearModel.from_continuous(A, B, C, Ts=0.1, input_delay=0.05, output_delay=0.15)
     with pytest.raises(ProblemDefinitionError, match=r"input_delay must be >= 0 samples"):
         LinearModel.from_discrete(A, B, C, Ts=0.1, input_delay=[1, -1])
 
@@ -183,6 +179,23 @@ def test_state_space_input_and_output_delays_match_the_continuous_system():
     np.testing.assert_allclose(m.simulate(u)[1], ref, atol=1e-9)
     assert m.delay_lines == ((1, 0), (1, 2))
     assert m.min_dead_time().tolist() == [0, 1]
+
+
+@pytest.mark.parametrize(
+    "in_delay, out_delay",
+    [([0.3, 1.2], [0.2, 0.85]), ([0.4, 0.0], [0.35, 0.6]), ([0.25, 0.1], [0.25, 0.0])],
+)
+def test_fractional_input_and_output_delays_together(in_delay, out_delay):
+    A = np.array([[-0.5, 0.2], [0.1, -0.3]])
+    B = np.array([[1.0, 0.0], [0.3, 0.8]])
+    C = np.array([[1.0, 0.0], [0.5, 1.0]])
+    D = np.array([[0.2, 0.1], [0.0, 0.3]])
+    Ts = 0.5
+    u = np.random.default_rng(4).standard_normal((30, 2))
+    m = LinearModel.from_continuous(A, B, C, D, Ts=Ts, input_delay=in_delay, output_delay=out_delay)
+    ref = _fine_reference(A, B, C, D, Ts, u, in_delay=in_delay, out_delay=out_delay, sub=100)
+    np.testing.assert_allclose(m.simulate(u)[1], ref, atol=1e-9)
+    np.testing.assert_allclose(m.dead_time, np.add.outer(out_delay, in_delay), atol=1e-12)
 
 
 def test_discrete_state_space_delays_shift_each_channel():
