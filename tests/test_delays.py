@@ -370,3 +370,29 @@ def test_a_one_input_transfer_matrix_takes_a_plain_list_of_delays():
     assert m.delay.tolist() == [[1.0], [3.0]] and m.min_dead_time().tolist() == [1, 3]
     with pytest.raises(ProblemDefinitionError, match=r"shape \(2, 1\) \(got shape \(1, 2\)\)"):
         LinearModel.from_transfer_function(num, den, Ts=1.0, delay=[[1, 3]])
+
+
+def test_the_state_space_delay_shorthand_is_an_input_delay_on_every_channel():
+    A, B, C = [[-1.0, 0.0], [0.0, -2.0]], [[1.0, 0.0], [0.0, 1.0]], [[1.0, 1.0]]
+    a = LinearModel.from_continuous(A, B, C, Ts=0.1, delay=0.25)
+    b = LinearModel.from_continuous(A, B, C, Ts=0.1, input_delay=[0.25, 0.25])
+    np.testing.assert_array_equal(a.A, b.A)
+    np.testing.assert_array_equal(a.B, b.B)
+    np.testing.assert_allclose(a.delay, [[2.5, 2.5]], rtol=1e-12)
+    d = LinearModel.from_discrete([[0.5]], [[1.0]], [[1.0]], Ts=1.0, delay=2)
+    assert d.delay.tolist() == [[2.0]] and d.delay_lines == ((2,), (0,))
+    np.testing.assert_array_equal(d.impulse_response(4).ravel(), [0.0, 0.0, 1.0, 0.5])
+
+
+def test_an_uncertain_dead_time_in_a_robust_epsac_model_set():
+    from robust_mpc.conditioning import model_set
+    from robust_mpc.robust_epsac import RobustEpsac
+
+    models = model_set(
+        lambda K, theta: LinearModel.from_transfer_function([K], [10.0, 1.0], Ts=1.0, delay=theta),
+        [{"K": k, "theta": th} for k in (1.6, 2.4) for th in (2.5, 3.5)],
+    )
+    assert [m.delay_lines for m in models] == [((3,), (0,)), ((4,), (0,))] * 2
+    ctrl = RobustEpsac(fopdt.model(), N2=10, Nu=2, N1=4, uncertainty=models)
+    run = simulate(ctrl, fopdt.plant(), steps=60, setpoint=1.0)
+    assert abs(run.y[-1, 0] - 1.0) < 1e-6
