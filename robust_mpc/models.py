@@ -45,8 +45,9 @@ def zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray
 
 # ---------------------------------------------------------------------------- dead time
 
-#: the longest dead time a model accepts [samples] (each sample of delay line is a state)
-MAX_DELAY_SAMPLES = 10_000
+#: the longest dead time a model accepts [samples]: each sample of delay line is a state of
+#: the realisation (dense matrices), so a longer dead time asks for a slower sampling
+MAX_DELAY_SAMPLES = 1000
 _INTEGRAL_TOL = 1e-9  # a delay within this many samples of a whole number is that number
 
 
@@ -106,8 +107,8 @@ def _delay_samples(
     if np.any(samples > MAX_DELAY_SAMPLES):
         idx = tuple(int(i) for i in np.argwhere(samples > MAX_DELAY_SAMPLES)[0])
         raise ProblemDefinitionError(
-            f"{name} must be at most {MAX_DELAY_SAMPLES} samples (got {name}{list(idx)} = "
-            f"{samples[idx]:g} samples at Ts={Ts:g} s)"
+            f"{name} must be at most {MAX_DELAY_SAMPLES} samples, each a state of the model "
+            f"(got {name}{list(idx)} = {samples[idx]:g} samples at Ts={Ts:g} s); sample slower"
         )
     return samples
 
@@ -577,14 +578,25 @@ class LinearModel:
 
         ``h_k = 0`` exactly for ``k`` below it (``h_0 = D``): a prediction window
         ``y(t+N1..t+N2)`` sees a move of output ``i`` only when ``N2 >= max(1, onset_i)``.
+        From the delay structure: a channel with ``d`` whole samples of dead time starts
+        ``d`` samples after its delay-free part; a fraction of a sample more starts it at
+        ``d + 1`` (the held input reaches the continuous channel within that sample).
         """
-        n = self.nx + 1  # Cayley-Hamilton: h_0 .. h_(nx+1) zero means all are zero
-        h = np.concatenate([self.D[None], self.impulse_response(n)], axis=0)
-        nz = np.any(h != 0.0, axis=2)  # (n+1, ny)
-        return np.array(
-            [int(np.argmax(nz[:, i])) if nz[:, i].any() else -1 for i in range(self.ny)],
-            dtype=int,
-        )
+        free = self.delay_free
+        h = np.concatenate([free.D[None], free.impulse_response(free.nx + 1)], axis=0)
+        nz = h != 0.0  # (nx+2, ny, nu); Cayley-Hamilton: all zero means a zero channel
+        whole = np.floor(self._delay).astype(int)
+        frac = self._delay != whole
+        out = np.full(self.ny, -1, dtype=int)
+        for i in range(self.ny):
+            starts = [
+                int(whole[i, j]) + (1 if frac[i, j] else int(np.argmax(nz[:, i, j])))
+                for j in range(self.nu)
+                if nz[:, i, j].any()
+            ]
+            if starts:
+                out[i] = min(starts)
+        return out
 
     def check_horizon(self, N2: int) -> None:
         """Raise :class:`~robust_mpc.exceptions.ProblemDefinitionError` when the prediction

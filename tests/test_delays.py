@@ -55,7 +55,7 @@ def _fine_reference(A, B, C, D, Ts, u, *, in_delay, out_delay=None, sub=200):
         ([1.0, 2.0, 3.0], r"delay must be a scalar or an array of shape \(2, 2\) \(got shape"),
         ("3", "delay must be a number of s"),
         (True, r"delay must be a number of s \(got True\)"),
-        ([[1, 2], [3, 1e9]], "delay must be at most 10000 samples"),
+        ([[1, 2], [3, 1e9]], "delay must be at most 1000 samples, each a state of the model"),
     ],
 )
 def test_transfer_function_delay_is_validated(delay, match):
@@ -396,3 +396,41 @@ def test_an_uncertain_dead_time_in_a_robust_epsac_model_set():
     ctrl = RobustEpsac(fopdt.model(), N2=10, Nu=2, N1=4, uncertainty=models)
     run = simulate(ctrl, fopdt.plant(), steps=60, setpoint=1.0)
     assert abs(run.y[-1, 0] - 1.0) < 1e-6
+
+
+def _numeric_onset(m):
+    h = np.concatenate([m.D[None], m.impulse_response(m.nx + 1)], axis=0)
+    nz = np.any(h != 0.0, axis=2)
+    return [int(np.argmax(nz[:, i])) if nz[:, i].any() else -1 for i in range(m.ny)]
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: LinearModel.from_transfer_function([2.0], [10.0, 1.0], Ts=1.0, delay=2.5),
+        lambda: LinearModel.from_transfer_function([1.0, 0.5], [1.0, 1.0], Ts=0.5, delay=1.0),
+        lambda: LinearModel.from_transfer_function([1.0, 0.5], [1.0, 1.0], Ts=0.5, delay=0.7),
+        lambda: LinearModel(
+            [[0.5, 0.0], [1.0, 0.2]], [[1.0], [0.0]], [[0.0, 1.0]], Ts=1.0, input_delay=2
+        ),  # discrete relative degree 2
+        lambda: LinearModel.from_transfer_function(
+            [[[1.0], [0.0]], [[0.0], [3.0]], [[0.0], [0.0]]],
+            [[[1.0, 1.0], [1.0, 1.0]], [[1.0, 2.0], [1.0, 2.0]], [[1.0, 1.0], [1.0, 1.0]]],
+            Ts=0.2,
+            delay=[[0.3, 0.0], [0.0, 0.5], [1.0, 1.0]],
+        ),  # zero channels and an output no input moves
+        lambda: LinearModel.from_continuous(
+            [[-1.0]],
+            [[1.0, 2.0]],
+            [[1.0], [2.0]],
+            [[0.0, 0.5], [0.0, 0.0]],
+            Ts=0.5,
+            input_delay=[0.25, 1.0],
+            output_delay=[0.5, 0.3],
+        ),
+    ],
+)
+@pytest.mark.filterwarnings("ignore:Badly conditioned filter coefficients")  # zero channels
+def test_the_structural_onset_is_the_first_nonzero_impulse_coefficient(make):
+    m = make()
+    assert m.response_onset().tolist() == _numeric_onset(m)
