@@ -118,7 +118,9 @@ def run(*, delay_in_model: bool = True, steps: int = STEPS, **options: Any) -> C
     )
 
 
-def metrics(result: ClosedLoopResult, *, t_step: float = T_STEP, band: float = 0.02) -> dict:
+def metrics(
+    result: ClosedLoopResult, *, t_step: float = T_STEP, band: float = 0.02
+) -> dict[str, float]:
     """Offset, overshoot, settling and oscillation of output 0 after the set-point step.
 
     Returns

@@ -130,7 +130,7 @@ def run(*, steps: int = STEPS, delay_in_model: bool = True, **options: Any) -> C
     )
 
 
-def metrics(result: ClosedLoopResult, *, last: int = 20, band: float = 0.02) -> dict:
+def metrics(result: ClosedLoopResult, *, last: int = 20, band: float = 0.02) -> dict[str, Any]:
     """What the run shows.
 
     Returns
