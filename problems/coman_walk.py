@@ -167,18 +167,55 @@ def _plan(sc: WalkSpec, robot, data, q0: np.ndarray):
         width=robot.foot_width,
         heel=-float(robot.info["params"].sole_x_min),
     )
+    timing = GaitTiming(
+        step_cycle=sc.gait.step_cycle, double_support_fraction=sc.gait.double_support_fraction
+    )
+    if sc.gait.command or sc.gait.path:
+        return _steered_plan(sc, model, width, timing, sole), com0
     plan = walking_plan(
         sc.gait.n_steps,
         step_length=sc.gait.step_length,
         step_width=width,
-        timing=GaitTiming(
-            step_cycle=sc.gait.step_cycle,
-            double_support_fraction=sc.gait.double_support_fraction,
-        ),
+        timing=timing,
         sole=sole,
         swing_height=sc.gait.swing_height,
     )
     return plan, com0
+
+
+def _steered_plan(sc: WalkSpec, model, width: float, timing, sole):
+    """The plan of ``gait.command`` or ``gait.path`` within the robot's footstep limits
+    (:meth:`~robust_mpc.walking.planner.FootstepLimits.for_robot`, the leg from the hip
+    pitch axis to the ankle with the knee straight)."""
+    import math
+
+    import pinocchio as pin
+
+    from robust_mpc.walking import planner
+
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    hip, ankle = (data.oMi[model.getJointId(n)].translation for n in ("RHipSag", "RAnkSag"))
+    limits = planner.FootstepLimits.for_robot(
+        leg_length=float(np.linalg.norm(hip - ankle)), sole=sole, width=width
+    )
+    if sc.gait.command:
+        try:
+            return planner.command_plan(
+                sc.gait.command,
+                sc.gait.n_steps,
+                timing=timing,
+                limits=limits,
+                swing_height=sc.gait.swing_height,
+            )
+        except ProblemDefinitionError as e:
+            if str(e).startswith("command["):
+                raise ProblemDefinitionError(f"gait.{e}") from None
+            raise
+    waypoints = [(x, y, math.radians(h)) for x, y, h in sc.gait.path]
+    return planner.path_plan(
+        waypoints, timing=timing, limits=limits, swing_height=sc.gait.swing_height
+    )
 
 
 def _physics(sc: WalkSpec, params):
@@ -226,6 +263,14 @@ def _ik(sc: WalkSpec, robot, data, q0: np.ndarray):
         )
         ik.tasks = (*ik.tasks, pelvis)
     return ik
+
+
+def _heading_tasks(ik) -> list:
+    """The IK's orientation tasks other than the torso's (the pelvis task): their yaw
+    follows the feet."""
+    from robust_mpc.kinematics.tasks import FrameOrientationTask
+
+    return [t for t in ik.tasks if isinstance(t, FrameOrientationTask) and t is not ik.torso_task]
 
 
 def _pushes(sc: WalkSpec, push_h: float) -> list:
@@ -292,6 +337,7 @@ def _walker(sc: WalkSpec, *, robot, sim, ik, plan, gen, jq, q0, com_height, push
         torque_feedforward=torque_ff,
         sole_correction=sc.ik.sole_correction,
         sole_correction_limit=sc.ik.sole_correction_limit,
+        heading_tasks=_heading_tasks(ik),
     )
 
 

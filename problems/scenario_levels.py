@@ -104,6 +104,8 @@ LEVEL_SCOPE: dict[str, tuple[str, ...]] = {
     "cart-table": (
         "gait",
         "-gait.swing_height",
+        "-gait.command",
+        "-gait.path",
         "generator",
         "push",
         "-push.height",
@@ -194,6 +196,8 @@ def _cell(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, str):
         return f'"{value}"'
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_cell(v) for v in value) + "]"
     return f"{value:g}"
 
 
@@ -202,6 +206,8 @@ def _accepted(f: ws.SpecField, key: Key) -> str:
         return " \\| ".join(f"`{c}`" for c in key.choices)
     if f.kind == "bool":
         return "true, false"
+    if f.kind.startswith("rows"):
+        return f"rows of {f.kind[4:]} numbers"
     lo = "" if key.low is None else f"{key.low:g} {'<' if key.low_open else '<='} "
     hi = "" if key.high is None else f" {'<' if key.high_open else '<='} {key.high:g}"
     return f"{lo}{f.kind}{hi}"

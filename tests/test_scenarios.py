@@ -176,7 +176,7 @@ USED = {
         n
         for n in EVERY
         if n.split(".")[0] in ("gait", "generator", "push", "cart_table")
-        and n not in ("gait.swing_height", "push.height")
+        and n not in ("gait.swing_height", "gait.command", "gait.path", "push.height")
     }
     | {"plant.duration"},
     "physics": {n for n in EVERY if not n.startswith("cart_table.")},

@@ -50,6 +50,8 @@ def _non_default(f: ws.SpecField):
         )
     if f.kind.startswith("vec"):
         return (0.6, 0.8)
+    if f.kind.startswith("rows"):
+        return ((0.0, 0.1, 0.0, 0.0),) if f.kind == "rows4" else ((0.5, 0.0, 90.0),)
     lo = f.info.low if f.info.low is not None else -10.0
     hi = f.info.high if f.info.high is not None else 10.0
     if f.default is None:
@@ -90,6 +92,8 @@ def test_every_field_rejects_a_wrong_value_with_its_name(section, f):
         bad.append(f.info.high + 1.0)
     if f.kind.startswith("vec"):
         bad = [(1.0,), "ab"]
+    if f.kind.startswith("rows"):
+        bad = [((1.0,),), "ab", [[float("nan")] * int(f.kind[4:])]]
     for value in bad:
         with pytest.raises(ProblemDefinitionError, match=rf"{section}\.{f.name} must"):
             cls(**{f.name: value})
@@ -111,7 +115,7 @@ def test_every_field_has_one_name_in_python_toml_and_cli(section, f):
     parser = argparse.ArgumentParser()
     ws.add_arguments(parser)
     text = (
-        [str(v) for v in value]
+        [str(v) for v in (value[0] if f.kind.startswith("rows") else value)]
         if isinstance(value, tuple)
         else [str(value).lower() if isinstance(value, bool) else str(value)]
     )

@@ -53,6 +53,8 @@ def _fingerprint(ctx: Any) -> dict[str, Any]:
 
 
 def _non_default(f: ws.SpecField) -> Any:
+    if f.kind.startswith("rows"):  # a turning command, a waypoint
+        return ((0.0, 0.1, 0.0, 0.1),) if f.kind == "rows4" else ((0.5, 0.0, 90.0),)
     if f.kind == "bool":
         return not f.default
     if f.info.choices is not None:

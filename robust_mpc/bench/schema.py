@@ -48,7 +48,7 @@ class OverrideError(ScenarioError):
 
 
 #: value kinds of a :class:`Key`
-KINDS = ("str", "int", "float", "bool", "str-list", "vec2")
+KINDS = ("str", "int", "float", "bool", "str-list", "vec2", "rows3", "rows4")
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,8 @@ class Key:
 
     Attributes
     ----------
-    kind : ``"str"``, ``"int"``, ``"float"``, ``"bool"``, ``"str-list"`` or ``"vec2"``
+    kind : ``"str"``, ``"int"``, ``"float"``, ``"bool"``, ``"str-list"``, ``"vec2"`` or
+        ``"rows3"`` / ``"rows4"`` (a list of rows of 3 / 4 numbers)
         (a list of two finite numbers, not both zero)
     default : value when the key is absent (``None``: the level's own default)
     doc : one line, with the unit
@@ -196,6 +197,18 @@ def _check_vec2(source: str, where: str, value: Any) -> list[float]:
     return [float(v) for v in value]
 
 
+def _check_rows(source: str, where: str, value: Any, n: int) -> list[list[float]]:
+    def number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    ok = isinstance(value, (list, tuple)) and all(
+        isinstance(r, (list, tuple)) and len(r) == n and all(number(v) for v in r) for r in value
+    )
+    if not ok:
+        raise fail(source, f"{where} must be a list of rows of {n} numbers (got {value!r})")
+    return [[float(v) for v in r] for r in value]
+
+
 def _check_number(source: str, where: str, spec: Key, value: Any) -> int | float:
     if spec.kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
@@ -246,6 +259,8 @@ def check_value(source: str, where: str, spec: Key, value: Any) -> Any:
         return list(value)
     if spec.kind == "vec2":
         return _check_vec2(source, where, value)
+    if spec.kind.startswith("rows"):
+        return _check_rows(source, where, value, int(spec.kind[4:]))
     return _check_number(source, where, spec, value)
 
 

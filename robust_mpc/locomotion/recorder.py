@@ -24,6 +24,7 @@ __all__ = [
     "tracking_metrics",
     "step_metrics",
     "measured_footstep_metrics",
+    "steering_metrics",
     "zmp_by_phase",
     "recovery_metrics",
 ]
@@ -380,6 +381,7 @@ def walk_metrics(
         }
     )
     out.update(measured_footstep_metrics(log))
+    out.update(steering_metrics(log))
     out["zmp_by_phase_mm"] = zmp_by_phase(log, robot_model, Ts) if robot_model is not None else {}
     for key in ("saturated", "fallbacks"):
         if hasattr(generator, key):
@@ -486,23 +488,34 @@ def _first_step_after(log: WalkLog, push_time: float | None) -> int | None:
     return None
 
 
+def stance_frame_steps(footsteps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Forward and lateral distance (F - 1,) of each footstep ``(x, y, yaw)`` (F, 3) from the
+    one before it, in the frame of that one (the stance foot) [m]."""
+    fs = np.asarray(footsteps, dtype=float)
+    d = np.diff(fs[:, :2], axis=0)
+    c, s = np.cos(fs[:-1, 2]), np.sin(fs[:-1, 2])
+    return c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+
+
 def step_metrics(log: WalkLog, first_pushed: int | None) -> dict:
-    """Planned step lengths and widths of the final and the nominal plan [m]."""
-    lengths = np.diff(log.footsteps[:, 0])
-    changes = lengths - np.diff(log.footsteps_nominal[:, 0])
+    """Planned step lengths and widths of the final and the nominal plan, in the stance
+    foot's frame [m]."""
+    lengths, lateral = stance_frame_steps(log.footsteps)
+    nominal = stance_frame_steps(log.footsteps_nominal)[0]
+    changes = lengths - nominal
     return {
         "step_lengths": lengths.tolist(),
-        "step_lengths_nominal": np.diff(log.footsteps_nominal[:, 0]).tolist(),
+        "step_lengths_nominal": nominal.tolist(),
         "step_length_change_max": float(np.max(np.abs(changes))) if len(changes) else 0.0,
         "first_step_after_push": first_pushed,
-        "step_widths": np.abs(np.diff(log.footsteps[:, 1])).tolist(),
+        "step_widths": np.abs(lateral).tolist(),
     }
 
 
 def recovery_metrics(log: WalkLog, first_pushed: int) -> dict:
     """The step-length changes from the first step after the push on, and the steps until
     every later change is under 2 cm (None: never)."""
-    changes = np.diff(log.footsteps[:, 0]) - np.diff(log.footsteps_nominal[:, 0])
+    changes = stance_frame_steps(log.footsteps)[0] - stance_frame_steps(log.footsteps_nominal)[0]
     after = np.arange(len(changes)) >= first_pushed - 1
     rec = None
     for i in range(first_pushed, len(changes)):
@@ -528,6 +541,92 @@ def measured_footstep_metrics(log: WalkLog) -> dict:
         "footstep_placement_error_last_mm": err[-1] if err else None,
         "step_lengths_measured": lengths,
     }
+
+
+def _heading_series(log: WalkLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times, mid-point (n, 2) and unwrapped mean yaw (n,) of the measured soles, at the
+    ticks where both are measured."""
+    poses = np.asarray(log.data["sole_pose"])
+    ok = np.all(np.isfinite(poses.reshape(len(poses), -1)), axis=1)
+    p = poses[ok]
+    yaw = np.arctan2(np.sin(p[:, :, 2]).sum(axis=1), np.cos(p[:, :, 2]).sum(axis=1))
+    return np.asarray(log.t)[ok], p[:, :, :2].mean(axis=1), np.unwrap(yaw)
+
+
+def steering_metrics(log: WalkLog) -> dict:
+    """The final pose against the commanded one, the placement errors of the landed
+    footsteps in the planned foot's frame and the turning rate achieved.
+
+    The pose of the robot is the centre of its feet: the mid-point of the two measured
+    soles and their mean yaw (unwrapped over the walk, so a full turn reads 360 deg); the
+    commanded pose is the same of the last two footsteps of the nominal plan. The turning
+    part runs from the lift-off of the first footstep that turns (a yaw unlike the foot's
+    previous footstep) to the touch-down of the last one.
+    """
+    nom = np.asarray(log.footsteps_nominal)
+    cmd_xy = 0.5 * (nom[-1, :2] + nom[-2, :2])
+    cmd_heading = 0.5 * (nom[-1, 2] + nom[-2, 2])
+    start_heading = 0.5 * (nom[0, 2] + nom[1, 2])
+    t, mid, heading = _heading_series(log)
+    out: dict = {
+        "commanded_final_position_m": cmd_xy.tolist(),
+        "commanded_final_heading_deg": float(np.degrees(cmd_heading)),
+    }
+    if len(t):
+        # the measured heading, offset by whole turns to start at the plan's start heading
+        heading = heading + 2 * np.pi * np.round((start_heading - heading[0]) / (2 * np.pi))
+        out["final_position_m"] = mid[-1].tolist()
+        out["final_heading_deg"] = float(np.degrees(heading[-1]))
+        out["final_position_error_m"] = float(np.linalg.norm(mid[-1] - cmd_xy))
+        out["final_heading_error_deg"] = float(np.degrees(heading[-1] - cmd_heading))
+    out.update(_placement_errors(log))
+    out.update(_turning_rate(log, t, heading, nom))
+    return out
+
+
+def _placement_errors(log: WalkLog) -> dict:
+    """Forward, lateral [mm] and yaw [deg] error of each landed footstep against the final
+    plan, in the planned foot's frame."""
+    measured = log.measured_footsteps()
+    fs = np.asarray(log.footsteps)
+    rows = []
+    for j, m in measured.items():
+        if j < 2:
+            continue
+        d = m[:2] - fs[j, :2]
+        c, s = math.cos(fs[j, 2]), math.sin(fs[j, 2])
+        dyaw = (m[2] - fs[j, 2] + math.pi) % (2 * math.pi) - math.pi
+        rows.append([j, 1e3 * (c * d[0] + s * d[1]), 1e3 * (-s * d[0] + c * d[1]), dyaw])
+    arr = np.array(rows).reshape(-1, 4)
+    worst = np.abs(arr[:, 1:]).max(axis=0) if len(arr) else [None] * 3
+    return {
+        "footstep_errors_robot_frame": [
+            [int(r[0]), float(r[1]), float(r[2]), float(np.degrees(r[3]))] for r in arr
+        ],
+        "footstep_error_forward_max_mm": None if worst[0] is None else float(worst[0]),
+        "footstep_error_lateral_max_mm": None if worst[1] is None else float(worst[1]),
+        "footstep_error_yaw_max_deg": None if worst[2] is None else float(np.degrees(worst[2])),
+    }
+
+
+def _turning_rate(log: WalkLog, t: np.ndarray, heading: np.ndarray, nom: np.ndarray) -> dict:
+    """Commanded and achieved turning rate over the turning part [deg/s] (None without
+    turning or without measurements over it)."""
+    swings = {int(j): (t0, t1) for j, t0, t1 in log.info.get("swing_times", [])}
+    turning = [j for j in range(2, len(nom)) if abs(nom[j, 2] - nom[j - 2, 2]) > 1e-9]
+    out: dict = {"turning_rate_commanded_deg_s": None, "turning_rate_deg_s": None}
+    if not turning or turning[0] not in swings or turning[-1] not in swings:
+        return out
+    t0, t1 = swings[turning[0]][0], swings[turning[-1]][1]
+    turn = 0.5 * (nom[turning[-1], 2] + nom[turning[-1] - 1, 2]) - 0.5 * (
+        nom[turning[0] - 1, 2] + nom[turning[0] - 2, 2]
+    )
+    out["turning_rate_commanded_deg_s"] = float(np.degrees(turn) / (t1 - t0))
+    out["turning_interval_s"] = [float(t0), float(t1)]
+    if len(t) and t[0] <= t0 and t[-1] >= t1:
+        h0, h1 = np.interp([t0, t1], t, heading)
+        out["turning_rate_deg_s"] = float(np.degrees(h1 - h0) / (t1 - t0))
+    return out
 
 
 def zmp_by_phase(log: WalkLog, robot_model: Any, Ts: float) -> dict:

@@ -249,9 +249,25 @@ def dcm(com: np.ndarray, velocity: np.ndarray, omega: float) -> np.ndarray:
 
 
 # ============================================================================ step adaptation
-def soft_deadband(v: np.ndarray, width: float) -> np.ndarray:
-    """``sign(v) max(|v| - width, 0)`` per component."""
-    return np.sign(v) * np.maximum(np.abs(v) - width, 0.0)
+def soft_deadband(v: np.ndarray, width: float, *, yaw: float = 0.0) -> np.ndarray:
+    """``sign(v) max(|v| - width, 0)`` per component of ``v`` (2,) in the frame turned by
+    ``yaw`` [rad] (the stance foot's: forward and lateral), returned in the world frame."""
+    if yaw == 0.0:
+        return np.sign(v) * np.maximum(np.abs(v) - width, 0.0)
+    local = _to_frame(v, yaw)
+    return _from_frame(np.sign(local) * np.maximum(np.abs(local) - width, 0.0), yaw)
+
+
+def _to_frame(v: np.ndarray, yaw: float) -> np.ndarray:
+    """World vector (2,) in the frame turned by ``yaw``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
+
+
+def _from_frame(v: np.ndarray, yaw: float) -> np.ndarray:
+    """Vector (2,) of the frame turned by ``yaw`` in the world."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
 
 
 def dcm_error(
@@ -304,18 +320,22 @@ def adapt_step(
 ) -> GaitPlan:
     """The DCM law on footstep ``j`` (in swing): ``plan`` with footstep ``j`` moved towards
     the committed stance foot plus the nominal step plus ``exp(omega T) error`` (soft dead
-    band ``deadband``, clipped by ``limits`` in the stance frame), by at most ``max_rate``
+    band ``deadband`` and ``lateral`` in the stance foot's frame, clipped by ``limits`` in
+    that frame), by at most ``max_rate``
     [m] per call; unchanged when disabled, within ``freeze_time`` [s] of the touch-down, or
     for a move under 0.5 mm."""
     ad = options
     if not (ad.enabled and time_left > ad.freeze_time):
         return plan
     stance = np.array(committed.footsteps[j - 1].pose[:2])
+    yaw = committed.footsteps[j - 1].yaw
     fn = stance + (footsteps_nominal[j, :2] - footsteps_nominal[j - 1, :2])
     delta = math.exp(omega * time_left) * error
-    delta = soft_deadband(delta, ad.deadband)
-    if not ad.lateral:
+    delta = soft_deadband(delta, ad.deadband, yaw=yaw)
+    if not ad.lateral:  # no move across the stance foot's heading
+        delta = delta if yaw == 0.0 else _to_frame(delta, yaw)
         delta[1] = 0.0
+        delta = delta if yaw == 0.0 else _from_frame(delta, yaw)
     res = adapt_next_footstep(
         np.zeros(2),
         np.zeros(2),
@@ -388,7 +408,7 @@ def adapt(
         else:
             err = raw_err.copy()
         if options.error_deadband > 0:
-            err = soft_deadband(err, options.error_deadband)
+            err = soft_deadband(err, options.error_deadband, yaw=stance.yaw)
         state.plan = adapt_step(
             state.plan,
             state.plan_committed,

@@ -67,6 +67,10 @@ class Walker:
         few millimetres off their targets, which the real robot accumulates into a drift
         of the feet from the plan. The vertical residual (the clearance) is left alone.
     sole_correction_limit : bound of each component of the accumulated correction [m]
+    heading_tasks : orientation tasks of the IK (``set_target(R)``, ``target``) whose yaw
+        follows the feet, e.g. a pelvis orientation task: each tick their target is their
+        initial one turned by the mean of the planned sole yaws minus its initial value (the
+        torso task of the IK follows the feet by itself)
     """
 
     def __init__(
@@ -91,6 +95,7 @@ class Walker:
         torque_feedforward: Any = None,
         sole_correction: float = 1.0,
         sole_correction_limit: float = 0.02,
+        heading_tasks: Sequence[Any] = (),
     ) -> None:
         _check_walker_args(
             simulator,
@@ -136,6 +141,12 @@ class Walker:
         self.sole_bodies = sole_bodies
         self.ik_iterations = int(ik_iterations)
         self.omega = math.sqrt(GRAVITY / generator.zc)
+        f0, f1 = plan.footsteps[0], plan.footsteps[1]
+        self.heading0 = 0.5 * (f0.yaw + f1.yaw)
+        self.heading_tasks = tuple(
+            (task, np.array(task.target, dtype=float).copy()) for task in heading_tasks
+        )
+        self._heading = self.heading0
 
     # ------------------------------------------------------------------ run
     def run(
@@ -191,6 +202,11 @@ class Walker:
                 "Ts": self.Ts,
                 "com_height": self.com_height,
                 "double_support": float(self.plan0.timing.double_support),
+                "swing_times": [
+                    [ph.swing[1], ph.t_start, ph.t_end]
+                    for ph in self.plan0.phases
+                    if ph.swing is not None
+                ],
             },
         )
 
@@ -343,9 +359,11 @@ class Walker:
         if finite and self.sole_bodies is not None:
             soles = [sim.body_pose(nm) for nm in self.sole_bodies]
         next_step = None
-        if nxt is not None:
+        if nxt is not None:  # in the stance foot's frame
             a, b = plan.footsteps[nxt[0]], plan.footsteps[nxt[0] - 1]
-            next_step = (a.x - b.x, abs(a.y - b.y))
+            c, s_ = math.cos(b.yaw), math.sin(b.yaw)
+            dx, dy = a.x - b.x, a.y - b.y
+            next_step = (c * dx + s_ * dy, abs(-s_ * dx + c * dy))
         write_tick(
             s.log,
             k,
@@ -376,6 +394,7 @@ class Walker:
         t0 = time.perf_counter()
         com_t = np.array([s.X[0, 0], s.X[1, 0], self.com_height])
         lpose, rpose = sole_targets(cmd, feet_yaw, s.tilt, s.sole_offset)
+        self._follow_heading(0.5 * (float(feet_yaw[0]) + float(feet_yaw[1])))
         self.q = solve_ik(
             self.ik,
             self.q,
@@ -389,6 +408,18 @@ class Walker:
         if self.sole_correction > 0.0:
             s.sole_offset = s.correction.update(self.q, cmd, s.sole_offset)
         s.timing["ik"] += time.perf_counter() - t0
+
+    def _follow_heading(self, heading: float) -> None:
+        """Turn the targets of the heading tasks to ``heading`` [rad] (the mean planned sole
+        yaw, unwrapped: the plan's yaws are continuous)."""
+        if heading == self._heading:
+            return
+        self._heading = heading
+        turn = heading - self.heading0
+        c, s_ = math.cos(turn), math.sin(turn)
+        Rz = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        for task, target0 in self.heading_tasks:
+            task.set_target(Rz @ target0)
 
     def _actuate(self, k: int, s: st.WalkState, zmp_t: np.ndarray) -> None:
         """Torque feed-forward, joint targets, one tick of physics."""

@@ -27,12 +27,16 @@ Conventions (see ``docs/walking_gait.md``)
 * ZMP bounds (per axis, ``[x_min, x_max, y_min, y_max]``, usable as decoupled ZMP
   constraints): ``bounds_mode="interpolated"`` (default) uses the sole box of the stance
   foot in single support and, in double support, the box interpolated between the two
-  feet's boxes with the same blend as the ZMP reference. That box is a convex combination
-  of the two soles, so it always lies inside the true support polygon (the convex hull of
-  both soles) and always contains the reference: satisfying it is *sufficient* for
-  balance. ``bounds_mode="hull"`` uses the bounding box of the convex hull of the feet in
-  contact: larger, but only *necessary* (its corners may lie outside the hull when the
-  feet are offset in x and y, which they are in every walking double support).
+  feet's boxes with the same blend as the ZMP reference. The box of a turned foot is the
+  largest axis-aligned box inside its sole
+  (:func:`~robust_mpc.walking.support.sole_inner_box`; the sole itself for a foot along
+  the x or y axis). That box is a convex combination of boxes inside the two soles, so it
+  always lies inside the true support polygon (the convex hull of both soles) and always
+  contains the reference: satisfying it is *sufficient* for balance.
+  ``bounds_mode="hull"`` uses the bounding box of the convex hull of the feet in contact
+  (the bounding boxes of turned soles): larger, but only *necessary* (its corners may lie
+  outside the hull when the feet are offset in x and y, which they are in every walking
+  double support).
 * The exact support polygon (:meth:`GaitPlan.support_polygon`) is the convex hull of the
   soles in contact.
 
@@ -58,7 +62,14 @@ import numpy as np
 
 from ..exceptions import ProblemDefinitionError
 from . import _validate as _v
-from .support import SoleGeometry, convex_hull, polygon_violation, sole_box, sole_corners
+from .support import (
+    SoleGeometry,
+    convex_hull,
+    polygon_violation,
+    sole_box,
+    sole_corners,
+    sole_inner_box,
+)
 from .swing import quintic_blend, swing_foot_trajectory
 
 __all__ = [
@@ -498,8 +509,11 @@ class GaitPlan:
         steps = self.footsteps
         M = len(steps) - 1
         zp = [self._zmp_point(i) for i in range(len(steps))]
-        box = [sole_box(f.x, f.y, f.yaw, self.sole) for f in steps]
         hull_mode = self.bounds_mode == "hull"
+        # a turned sole: its bounding box in "hull" mode (necessary), the largest box inside
+        # it in "interpolated" mode (sufficient); both are the sole itself for yaw = 0
+        boxer = sole_box if hull_mode else sole_inner_box
+        box = [boxer(f.x, f.y, f.yaw, self.sole) for f in steps]
         raw: list[tuple] = []
 
         def double(label: str, dur: float, a: int, b: int, z0, z1, b_from, b_to) -> None:

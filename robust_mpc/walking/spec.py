@@ -173,7 +173,8 @@ class SpecField:
     Attributes
     ----------
     name : field name
-    kind : ``"bool"``, ``"int"``, ``"float"``, ``"str"`` or ``"vec2"``
+    kind : ``"bool"``, ``"int"``, ``"float"``, ``"str"``, ``"vec2"`` or ``"rows4"`` (a
+        list of rows of 4 numbers, e.g. a command schedule)
     optional : None is allowed
     default : default value
     info : FieldInfo
@@ -197,6 +198,8 @@ def _kind_of(tp: Any) -> tuple[str, bool]:
         rest = [a for a in args if a is not type(None)]
         kind, _ = _kind_of(rest[0])
         return kind, len(rest) < len(args)
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        return f"rows{len(typing.get_args(args[0]))}", False
     if origin is tuple:
         return f"vec{len(args)}", False
     if tp in _KINDS:
@@ -272,6 +275,24 @@ def _check_value(path: str, f: SpecField, value: Any) -> Any:
             allowed = "one of " + ", ".join(repr(c) for c in choices)
             raise _fail(path, allowed, value, did_you_mean(value, choices))
         return value
+    if f.kind.startswith("rows"):
+        n = int(f.kind[4:])
+        rows_ok = not isinstance(value, (str, bytes)) and isinstance(value, Sequence)
+        if rows_ok:
+            rows_ok = all(
+                not isinstance(r, (str, bytes)) and isinstance(r, Sequence) and len(r) == n
+                for r in value
+            )
+        if not rows_ok:
+            raise _fail(path, f"a list of rows of {n} finite numbers", value)
+        out = []
+        for i, r in enumerate(value):
+            if not all(isinstance(v, numbers.Real) and math.isfinite(float(v)) for v in r) or any(
+                isinstance(v, (bool, np.bool_)) for v in r
+            ):
+                raise _fail(path, "rows of finite numbers", value, f": row {i} is {list(r)!r}")
+            out.append(tuple(float(v) for v in r))
+        return tuple(out)
     if f.kind.startswith("vec"):
         n = int(f.kind[3:])
         if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) != n:
@@ -331,7 +352,10 @@ class Spec:
         out: dict[str, Any] = {}
         for f in fields_of(type(self)):
             v = getattr(self, f.name)
-            out[f.name] = list(v) if isinstance(v, tuple) else v
+            if f.kind.startswith("rows"):
+                out[f.name] = [list(r) for r in v]
+            else:
+                out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
 
 
@@ -342,7 +366,8 @@ def _require(ok: bool, message: str) -> None:
 
 @dataclass(frozen=True)
 class GaitSpec(Spec):
-    """Footsteps and timing of a straight walk (the paper: 0.25 m steps, 0.6 s cycle)."""
+    """Footsteps and timing: a straight walk (the paper: 0.25 m steps, 0.6 s cycle), a
+    walking command schedule or a path of waypoints (:mod:`robust_mpc.walking.planner`)."""
 
     section: ClassVar[str] = "gait"
     n_steps: int = option(16, "advancing steps of the plan", low=1, high=200)
@@ -364,6 +389,45 @@ class GaitSpec(Spec):
         0.25, "share of the step cycle in double support", low=0.0, low_open=True, high=0.9
     )
     swing_height: float = option(0.04, "apex height of the swing foot", unit="m", low=0.0, high=0.3)
+    command: tuple[tuple[float, float, float, float], ...] = option(
+        (),
+        "walking command schedule: rows [t, vx, vy, wz] from t = 0, times increasing "
+        "(empty: the straight walk of step_length)",
+        unit="s, m/s, m/s, rad/s",
+    )
+    path: tuple[tuple[float, float, float], ...] = option(
+        (),
+        "waypoints [x, y, heading] to walk through in turn (empty: none)",
+        unit="m, m, deg",
+    )
+
+    def _check(self) -> None:
+        _require(
+            not (self.command and self.path),
+            "gait.command and gait.path exclude each other (got both)",
+        )
+        steered = "gait.command" if self.command else "gait.path" if self.path else ""
+        _require(
+            not steered or self.step_length == 0.25,
+            f"gait.step_length acts only without {steered} (got step_length="
+            f"{self.step_length!r} with {steered})",
+        )
+        _require(
+            not self.path or self.n_steps == 16,
+            f"gait.n_steps acts only without gait.path: the path sets the steps (got "
+            f"n_steps={self.n_steps!r} with gait.path)",
+        )
+        if self.command:
+            _require(
+                self.command[0][0] == 0.0,
+                f"gait.command must start at t = 0 s (got t={self.command[0][0]!r} in row 0)",
+            )
+            for i in range(1, len(self.command)):
+                _require(
+                    self.command[i][0] > self.command[i - 1][0],
+                    f"gait.command times must increase (got t={self.command[i][0]!r} after "
+                    f"t={self.command[i - 1][0]!r} in row {i})",
+                )
 
 
 @dataclass(frozen=True)
@@ -860,6 +924,9 @@ class WalkSpec:
                     out.append(f"{key} = {'true' if value else 'false'}")
                 elif isinstance(value, str):
                     out.append(f'{key} = "{value}"')
+                elif isinstance(value, list) and value and isinstance(value[0], list):
+                    rows = ", ".join(f"[{', '.join(repr(float(v)) for v in r)}]" for r in value)
+                    out.append(f"{key} = [{rows}]")
                 elif isinstance(value, list):
                     out.append(f"{key} = [{', '.join(repr(float(v)) for v in value)}]")
                 else:
@@ -898,6 +965,8 @@ def _accepts(f: SpecField) -> str:
         text = ", ".join(f'"{c}"' for c in f.info.choices)
     elif f.kind == "bool":
         text = "true, false"
+    elif f.kind.startswith("rows"):
+        text = f"rows of {f.kind[4:]} numbers"
     elif f.kind.startswith("vec"):
         text = f"{f.kind[3:]} numbers"
     else:
@@ -959,19 +1028,56 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         group = parser.add_argument_group(f"[{section}]", _SECTIONS[section].__doc__)
         for f in fields:
             kw: dict[str, Any] = {"type": _parser_of(f), "default": argparse.SUPPRESS}
-            if f.kind.startswith("vec"):
+            if f.kind.startswith("rows"):
+                n = int(f.kind[4:])
+                kw.update(type=float, nargs=n, action="append", metavar="X")
+            elif f.kind.startswith("vec"):
                 kw["nargs"] = int(f.kind[3:])
             metavar = {"bool": "{true,false}", "int": "N", "float": "X", "str": "NAME"}
             if f.info.choices is not None:
                 kw["metavar"] = "{" + ",".join(f.info.choices) + "}"
-            elif not f.kind.startswith("vec"):
+            elif not f.kind.startswith(("vec", "rows")):
                 kw["metavar"] = metavar[f.kind]
             unit = f" [{f.info.unit}]" if f.info.unit else ""
-            kw["help"] = f"{f.info.doc}{unit} (default {_format_default(f)})".replace("%", "%%")
+            repeat = "; repeat the flag for each row" if f.kind.startswith("rows") else ""
+            kw["help"] = f"{f.info.doc}{unit} (default {_format_default(f)}{repeat})".replace(
+                "%", "%%"
+            )
             group.add_argument(f"--{section}.{f.name}", dest=f"spec:{section}.{f.name}", **kw)
+        if section == "gait":
+            group.add_argument(
+                "--command",
+                nargs=3,
+                type=float,
+                metavar=("VX", "VY", "WZ"),
+                default=argparse.SUPPRESS,
+                dest="steer:command",
+                help="one constant walking command for the whole walk [m/s, m/s, rad/s] "
+                "(gait.command = [[0, VX, VY, WZ]])",
+            )
+            group.add_argument(
+                "--path",
+                metavar="FILE",
+                default=argparse.SUPPRESS,
+                dest="steer:path",
+                help="walk through the waypoints of a TOML (waypoints = [[x, y, heading_deg], "
+                "...]) or CSV (x, y, heading_deg a line) file (gait.path)",
+            )
 
 
 def from_arguments(args: argparse.Namespace, base: WalkSpec | None = None) -> WalkSpec:
     """The spec of parsed ``--section.key`` flags over ``base`` (default :class:`WalkSpec`)."""
     values = {k.removeprefix("spec:"): v for k, v in vars(args).items() if k.startswith("spec:")}
+    given = vars(args)
+    if "steer:command" in given:
+        if "gait.command" in values:
+            raise ProblemDefinitionError("--command and --gait.command exclude each other")
+        vx, vy, wz = given["steer:command"]
+        values["gait.command"] = [[0.0, vx, vy, wz]]
+    if "steer:path" in given:
+        from .planner import load_path
+
+        if "gait.path" in values:
+            raise ProblemDefinitionError("--path and --gait.path exclude each other")
+        values["gait.path"] = load_path(given["steer:path"]).tolist()
     return (base or WalkSpec()).with_values(values)

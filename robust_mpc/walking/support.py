@@ -12,6 +12,7 @@ counter-clockwise order.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,8 @@ __all__ = [
     "polygon_violation",
     "sole_box",
     "sole_corners",
+    "sole_gap",
+    "sole_inner_box",
 ]
 
 
@@ -96,6 +99,75 @@ def sole_box(x: float, y: float, yaw: float, sole: SoleGeometry) -> np.ndarray:
     """
     pts = sole_corners(x, y, yaw, sole)
     return np.array([pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max()])
+
+
+def sole_inner_box(x: float, y: float, yaw: float, sole: SoleGeometry) -> np.ndarray:
+    """The largest axis-aligned box ``[x_min, x_max, y_min, y_max]`` inside a placed sole,
+    centred on the sole's centre [m].
+
+    Equal to :func:`sole_box` for a foot along an axis (yaw a multiple of 90 deg); for a
+    turned foot it lies inside the sole, so per-axis ZMP bounds on it are sufficient for
+    balance (the bounding box of :func:`sole_box` is only necessary). With the sole's
+    half-sizes ``a`` (along the foot) and ``b`` and ``c = |cos yaw|``, ``s = |sin yaw|``, the
+    half-sizes ``(u, v)`` maximise ``u v`` under ``u c + v s <= a`` and ``u s + v c <= b``
+    (the box's corners inside the rotated rectangle).
+    """
+    c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
+    if s < 1e-12 or c < 1e-12:
+        return sole_box(x, y, yaw, sole)
+    a, b = 0.5 * sole.length, 0.5 * sole.width
+    candidates = [(a / (2 * c), a / (2 * s)), (b / (2 * s), b / (2 * c))]
+    det = c * c - s * s
+    if abs(det) > 1e-12:
+        candidates.append(((a * c - b * s) / det, (b * c - a * s) / det))
+    best, area = (0.0, 0.0), -1.0
+    for u, v in candidates:
+        ok = u >= 0 and v >= 0 and u * c + v * s <= a + 1e-12 and u * s + v * c <= b + 1e-12
+        if ok and u * v > area:
+            best, area = (u, v), u * v
+    if area < 0.0:  # cannot happen for a rectangle; the inscribed square as a fallback
+        r = min(a, b) / (c + s)
+        best = (r, r)
+    mid = 0.5 * (sole.toe - sole.heel)
+    cx = x + math.cos(yaw) * mid
+    cy = y + math.sin(yaw) * mid
+    u, v = best
+    return np.array([cx - u, cx + u, cy - v, cy + v])
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    t = float(np.clip(np.dot(p - a, ab) / max(float(np.dot(ab, ab)), 1e-300), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * ab)))
+
+
+def sole_gap(first: np.ndarray, second: np.ndarray) -> float:
+    """Gap between two convex polygons (e.g. :func:`sole_corners`) [m].
+
+    Positive: their Euclidean distance; zero or negative: they touch or overlap (minus the
+    smallest penetration along the edge normals, the separating-axis test).
+
+    Parameters
+    ----------
+    first, second : (m, 2) arrays, convex, counter-clockwise [m]
+    """
+    P = np.asarray(first, dtype=float)
+    Q = np.asarray(second, dtype=float)
+    sep = -np.inf
+    for A, B in ((P, Q), (Q, P)):
+        edge = np.roll(A, -1, axis=0) - A
+        normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        for n, a in zip(normal, A, strict=True):
+            sep = max(sep, float(np.min((B - a) @ n)))
+    if sep <= 0.0:
+        return sep
+    d = np.inf
+    for A, B in ((P, Q), (Q, P)):
+        for p in A:
+            for i in range(len(B)):
+                d = min(d, _segment_distance(p, B[i], B[(i + 1) % len(B)]))
+    return float(d)
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
