@@ -238,9 +238,9 @@ def _check_clear(stance: Footstep, target: Footstep, limits: FootstepLimits, k: 
 
 # ============================================================================ commands
 def _schedule(schedule: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
-    arr = _v.finite_array("command schedule", schedule, shape=(None, 4))
-    if arr.shape[0] < 1:
+    if len(schedule) == 0:
         raise ProblemDefinitionError("command schedule must hold at least one command (got 0)")
+    arr = _v.finite_array("command schedule", schedule, shape=(None, 4))
     if arr[0, 0] != 0.0:
         raise ProblemDefinitionError(
             f"command schedule must start at t = 0 s (got t={arr[0, 0]!r} for the first command)"
@@ -398,9 +398,9 @@ def path_footsteps(
     -------
     tuple of Footstep: two initial feet, the steps, a closing step
     """
-    wps = _v.finite_array("waypoints", waypoints, shape=(None, 3))
-    if wps.shape[0] < 1:
+    if len(waypoints) == 0:
         raise ProblemDefinitionError("waypoints must hold at least one (x, y, heading) (got 0)")
+    wps = _v.finite_array("waypoints", waypoints, shape=(None, 3))
     limits = limits or FootstepLimits()
     tol = _v.positive("tolerance", tolerance, "")
     try:
@@ -413,11 +413,10 @@ def path_footsteps(
     w = limits.width
     steps = [_place(c, side, w), _place(c, side.other, w)]
     for i, wp in enumerate(wps):
-        # unwrap the waypoint heading next to the current one
-        goal = (float(wp[0]), float(wp[1]), c[2] + _wrap(float(wp[2]) - c[2]))
-        while True:
+        goal = (float(wp[0]), float(wp[1]), float(wp[2]))
+        while True:  # the heading is reached modulo a full turn, turning the shorter way
             e = math.hypot(goal[0] - c[0], goal[1] - c[1])
-            if e <= tol and abs(goal[2] - c[2]) <= tol:
+            if e <= tol and abs(_wrap(goal[2] - c[2])) <= tol:
                 break
             if len(steps) - 2 >= _MAX_PATH_STEPS:
                 raise ProblemDefinitionError(
@@ -459,6 +458,7 @@ def load_path(path: str | Path) -> np.ndarray:
         rows = data["waypoints"]
     elif p.suffix.lower() == ".csv":
         rows = []
+        header = False  # one header line of names may come before the numbers
         for n, line in enumerate(csv.reader(text.splitlines()), start=1):
             cells = [c.strip() for c in line if c.strip()]
             if not cells or cells[0].startswith("#"):
@@ -466,11 +466,12 @@ def load_path(path: str | Path) -> np.ndarray:
             try:
                 rows.append([float(c) for c in cells])
             except ValueError:
-                if rows or n > 1:
+                if rows or header:
                     raise ProblemDefinitionError(
                         f"path file {str(p)!r} line {n} must hold three numbers x, y, "
                         f"heading_deg (got {','.join(line)!r})"
                     ) from None
+                header = True
     else:
         raise ProblemDefinitionError(f"path file must be a .toml or a .csv file (got {str(p)!r})")
     for i, r in enumerate(rows):
@@ -478,10 +479,9 @@ def load_path(path: str | Path) -> np.ndarray:
             raise ProblemDefinitionError(
                 f"path file {str(p)!r} waypoint {i} must be 3 numbers x, y, heading_deg (got {r!r})"
             )
-    arr = _v.finite_array(f"waypoints of {str(p)!r}", rows, shape=(None, 3))
-    if arr.shape[0] < 1:
+    if not rows:
         raise ProblemDefinitionError(f"path file {str(p)!r} holds no waypoint")
-    return arr
+    return _v.finite_array(f"waypoints of {str(p)!r}", rows, shape=(None, 3))
 
 
 # ============================================================================ plans
