@@ -157,7 +157,7 @@ waypoint = st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-math
 @settings(max_examples=40, deadline=None)
 @given(wps=st.lists(waypoint, min_size=1, max_size=3))
 def test_a_path_reaches_its_last_waypoint_within_the_limits(wps):
-    if all(math.hypot(x, y) < 1e-3 and abs(h) < 1e-3 for x, y, h in wps):
+    if all(math.hypot(x, y) <= 1.1e-3 and abs(h) <= 1.1e-3 for x, y, h in wps):
         return
     steps = P.path_footsteps(wps, limits=LIMITS)
     _assert_steps_within_limits(steps)

@@ -92,18 +92,19 @@ class FootstepLimits:
 
     Notes
     -----
-    :meth:`for_robot` derives them from the leg length and the sole. For COMAN (leg
-    0.427 m hip to ankle, sole 0.20 x 0.10 m, feet 0.146 m apart): 0.25 m forward (the
-    paper's step), 0.15 m backward, 0.10 m lateral opening (one sole width), 20 deg per
-    opening step (a 90 deg turn in 10 steps; the hip yaw joints reach 50 deg) and 1 cm of
-    clearance between the soles.
+    :meth:`for_robot` derives them from the leg length and the sole; the defaults are
+    COMAN's (leg 0.430 m from the hip pitch axis to the ankle with the knee straight, sole
+    0.20 x 0.10 m, feet 0.145 m apart in its walking posture): 0.25 m forward (0.6 leg, the
+    paper's step), 0.15 m backward (0.35 leg), 0.10 m lateral opening (one sole width),
+    20 deg per opening step (a 90 deg turn in 10 steps; the hip yaw joints reach 50 deg)
+    and 1 cm of clearance between the soles.
     """
 
     max_forward: float = 0.25
     max_backward: float = 0.15
     max_lateral: float = 0.10
     max_turn: float = math.radians(20.0)
-    width: float = 0.146
+    width: float = 0.145
     clearance: float = 0.01
     sole: SoleGeometry = field(default_factory=SoleGeometry)
 
@@ -178,6 +179,7 @@ class FootstepLimits:
         """A named error when the command ``(vx, vy, wz)`` exceeds the limits (``name``
         labels it in the message, e.g. ``gait.command[1]``)."""
         hi, lo, vy_max, wz_max = self.speed_limits(step_cycle)
+        vx, vy, wz = float(vx), float(vy), float(wz)
         tol = 1e-9
         if not lo - tol <= vx <= hi + tol:
             raise ProblemDefinitionError(
