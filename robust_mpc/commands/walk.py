@@ -126,6 +126,14 @@ def run(args: argparse.Namespace) -> int:
         f"support polygon on {m['cop_outside_support_polygon_not_transient']} samples "
         f"outside transients (of {m['cop_samples']}); outputs in {out}"
     )
+    if (sc.gait.command or sc.gait.path) and "final_position_m" in m:
+        x, y = m["final_position_m"]
+        cx, cy = m["commanded_final_position_m"]
+        print(
+            f"final pose ({x:.3f}, {y:.3f}) m, {m['final_heading_deg']:.1f} deg; commanded "
+            f"({cx:.3f}, {cy:.3f}) m, {m['commanded_final_heading_deg']:.1f} deg; error "
+            f"{1e3 * m['final_position_error_m']:.0f} mm, {m['final_heading_error_deg']:.1f} deg"
+        )
     return 1 if log.fallen else 0
 
 

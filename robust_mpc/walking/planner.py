@@ -14,14 +14,20 @@ feet, and places each footstep ``width / 2`` to its side of ``C``::
 
 * Forward (``dx``): every step, ``dx = vx Tc`` (``Tc`` the step cycle): a straight walk at
   ``vx`` has the footsteps of :func:`~robust_mpc.walking.gait.footstep_sequence` with
-  ``step_length = vx Tc``.
+  ``step_length = vx Tc``. The translation of a step follows the command's own heading at
+  mid-step (integrated every step), so the centre stays on the commanded path while the
+  feet turn every other step.
 * Lateral (``dy``) and turning (``dtheta``) alternate an *opening* and a *closing* step:
   the foot on the side of the motion (the left foot for ``vy > 0`` or ``wz > 0``) opens by
   ``2 vy Tc`` and ``2 wz Tc``, the other foot then closes beside it (zero increment), so the
-  feet never cross and the heels of a turning pair never meet. The first step of a walk is
-  taken by the foot on the side of the motion.
+  feet never cross. A turned foot swings its heel inwards by ``heel |sin(dtheta)|``: an
+  opening turn stands that much further out, so that the closing foot swings past it as
+  past a parallel foot. The first step of a walk is taken by the foot on the side of the
+  motion.
 * Start: the two feet stand ``width`` apart about the start pose; stop: one closing step
-  (zero increment) brings the last foot beside the other, feet parallel.
+  (zero increment) brings the last foot beside the other, and a second one squares the
+  other foot when it still stands out after an opening turn: feet parallel, ``width``
+  apart.
 
 Every step respects the :class:`FootstepLimits` of the robot (step length forward and
 backward, lateral opening, turn per step, and a clearance between the two soles checked on
@@ -208,6 +214,17 @@ def _compose(c: Pose, d: Pose) -> Pose:
     return (x + cs * dx - sn * dy, y + sn * dx + cs * dy, th + dth)
 
 
+def _advance(c: Pose, heading: float, d: Pose, max_lag: float) -> Pose:
+    """``c`` moved by ``d``: its translation along ``heading`` (the command's heading at
+    mid-step, within ``max_lag`` of ``c``'s), then its rotation. The centre then follows the
+    integrated command while the feet turn only on their opening steps."""
+    x, y, th = c
+    dx, dy, dth = d
+    mid = th + max(-max_lag, min(max_lag, heading - th))
+    cs, sn = math.cos(mid), math.sin(mid)
+    return (x + cs * dx - sn * dy, y + sn * dx + cs * dy, th + dth)
+
+
 def _place(c: Pose, side: Side, width: float) -> Footstep:
     x, y, th = _compose(c, (0.0, side.sign * width / 2.0, 0.0))
     return Footstep(x, y, th, side)
@@ -227,6 +244,25 @@ def plan_pose(footsteps: Sequence[Footstep]) -> tuple[float, float, float]:
     mid-point and the mean heading (the final stance of a plan)."""
     a, b = footsteps[-1], footsteps[-2]
     return (0.5 * (a.x + b.x), 0.5 * (a.y + b.y), 0.5 * (a.yaw + b.yaw))
+
+
+def _heel_swing(turn: float, sole: SoleGeometry) -> float:
+    """How far the heel of a foot turned by ``turn`` [rad] about its ankle moves inwards
+    [m]: an opening step puts the foot that much further out, so that the other foot
+    swings past it with the clearance of parallel feet."""
+    return sole.heel * abs(math.sin(turn))
+
+
+def _stop(steps: list[Footstep], c: Pose, side: Side, limits: FootstepLimits):
+    """The stop: a closing step of ``side`` beside the last foot, and a second one of the
+    other foot when that one still stands out of its place beside the centre ``c`` (after
+    an opening step), so that the walk ends with the feet parallel, ``width`` apart."""
+    for s in (side, side.other):
+        if s is side.other and steps[-2].pose == _place(c, s, limits.width).pose:
+            break
+        steps.append(_place(c, s, limits.width))
+        _check_clear(steps[-2], steps[-1], limits, len(steps) - 3)
+    return tuple(steps)
 
 
 def _check_clear(stance: Footstep, target: Footstep, limits: FootstepLimits, k: int) -> None:
@@ -301,7 +337,7 @@ def command_footsteps(
 
     Returns
     -------
-    tuple of Footstep, ``n_steps + 3`` long (two initial feet, the steps, the closing step)
+    tuple of Footstep: the two initial feet, the ``n_steps`` steps, one or two stop steps
     """
     n_steps = _v.integer_at_least("n_steps", n_steps, 1)
     timing = timing or GaitTiming()
@@ -320,15 +356,16 @@ def command_footsteps(
     cmds = [command_at(arr, t) for t in _lift_off_times(n_steps, timing)]
     side = _first_side(cmds[0][1], cmds[0][2], default)
     steps = [_place(c, side, w), _place(c, side.other, w)]
+    heading = c[2]  # the command's heading, integrated every step
     for k, (vx, vy, wz) in enumerate(cmds):
         dy = 2.0 * vy * Tc if vy * side.sign > 0.0 else 0.0
         dth = 2.0 * wz * Tc if wz * side.sign > 0.0 else 0.0
-        c = _compose(c, (vx * Tc, dy, dth))
-        steps.append(_place(c, side, w))
+        c = _advance(c, heading + 0.5 * wz * Tc, (vx * Tc, dy, dth), limits.max_turn)
+        heading += wz * Tc
+        steps.append(_place(c, side, w + 2.0 * _heel_swing(dth, limits.sole)))
         _check_clear(steps[-2], steps[-1], limits, k)
         side = side.other
-    steps.append(_place(c, side, w))
-    return tuple(steps)
+    return _stop(steps, c, side, limits)
 
 
 def integrate_command(
@@ -427,15 +464,14 @@ def path_footsteps(
                 )
             d = _path_increment(c, goal, side, limits)
             c = _compose(c, d)
-            steps.append(_place(c, side, w))
+            steps.append(_place(c, side, w + 2.0 * _heel_swing(d[2], limits.sole)))
             _check_clear(steps[-2], steps[-1], limits, len(steps) - 3)
             side = side.other
     if len(steps) == 2:
         raise ProblemDefinitionError(
             "waypoints must take the robot somewhere: every waypoint is the start pose"
         )
-    steps.append(_place(c, side, w))
-    return tuple(steps)
+    return _stop(steps, c, side, limits)
 
 
 def load_path(path: str | Path) -> np.ndarray:
