@@ -18,11 +18,11 @@ LIMITS = P.FootstepLimits()
 TIMING = GaitTiming()
 TC = TIMING.step_cycle
 VX_MAX, VX_MIN, VY_MAX, WZ_MAX = LIMITS.speed_limits(TC)
-#: an opening turn stands out by the heel's swing and turns about the centre frame, and a
-#: step moves along the command's heading (within half a turn of the feet's): the foot
-#: reaches at most this much further forward or backward
-HEEL = LIMITS.sole.heel * math.sin(LIMITS.max_turn)
-TURN_REACH = (0.5 * LIMITS.width + HEEL) * math.sin(LIMITS.max_turn) + (
+#: a foot that would swing too close to the stance lands up to this much further out
+WIDEN = P._WIDEN_MAX
+#: a step moves along the command's heading (within half a turn of the feet's) and turns
+#: about the centre frame: the foot reaches at most this much further forward or backward
+TURN_REACH = (0.5 * LIMITS.width + WIDEN) * math.sin(LIMITS.max_turn) + (
     LIMITS.max_forward + LIMITS.max_lateral
 ) * math.sin(0.5 * LIMITS.max_turn)
 
@@ -34,7 +34,7 @@ def _assert_steps_within_limits(steps, limits=LIMITS):
         assert stance.side != target.side
         fwd, lat, turn = P.step_geometry(stance, target)
         assert abs(turn) <= limits.max_turn + 1e-9, (j, turn)
-        assert lat <= limits.width + limits.max_lateral + 2 * HEEL + 1e-9, (j, lat)
+        assert lat <= limits.width + limits.max_lateral + 2 * WIDEN + 1e-9, (j, lat)
         assert -limits.max_backward - TURN_REACH - 1e-9 <= fwd, (j, fwd)
         assert fwd <= limits.max_forward + TURN_REACH + 1e-9, (j, fwd)
         gap = sole_gap(
@@ -265,7 +265,7 @@ def test_other_bad_planner_inputs_are_named_errors():
         P.path_footsteps([[200.0, 0.0, 0.0]])
     # limits too tight for the clearance: a tight width with turns is refused, not crossed
     tight = P.FootstepLimits(width=0.11, clearance=0.01, max_turn=math.radians(60.0))
-    with pytest.raises(ProblemDefinitionError, match="under the clearance"):
+    with pytest.raises(ProblemDefinitionError, match="would swing within 5 mm"):
         P.command_footsteps([[0.0, 0.0, 0.0, tight.max_turn / (2 * TC)]], 4, limits=tight)
 
 

@@ -20,14 +20,15 @@ feet, and places each footstep ``width / 2`` to its side of ``C``::
 * Lateral (``dy``) and turning (``dtheta``) alternate an *opening* and a *closing* step:
   the foot on the side of the motion (the left foot for ``vy > 0`` or ``wz > 0``) opens by
   ``2 vy Tc`` and ``2 wz Tc``, the other foot then closes beside it (zero increment), so the
-  feet never cross. A turned foot swings its heel inwards by ``heel |sin(dtheta)|``: an
-  opening turn stands that much further out, so that the closing foot swings past it as
-  past a parallel foot. The first step of a walk is taken by the foot on the side of the
+  feet never cross. The first step of a walk is taken by the foot on the side of the
   motion.
+* Clearance: every footstep keeps ``clearance`` from the stance sole, and every swing
+  (a straight line, the yaw blended along it) keeps half of it; a foot that would swing
+  closer (past the inward heel of a foot that has just turned, walking fast while turning)
+  lands further out, in steps of 2.5 mm.
 * Start: the two feet stand ``width`` apart about the start pose; stop: one closing step
   (zero increment) brings the last foot beside the other, and a second one squares the
-  other foot when it still stands out after an opening turn: feet parallel, ``width``
-  apart.
+  other foot when it still stands out of its place: feet parallel, ``width`` apart.
 
 Every step respects the :class:`FootstepLimits` of the robot (step length forward and
 backward, lateral opening, turn per step, and a clearance between the two soles checked on
@@ -67,6 +68,7 @@ __all__ = [
     "path_plan",
     "plan_pose",
     "step_geometry",
+    "swing_gap",
 ]
 
 _MAX_PATH_STEPS = 400  # a path that needs more steps is refused
@@ -246,11 +248,44 @@ def plan_pose(footsteps: Sequence[Footstep]) -> tuple[float, float, float]:
     return (0.5 * (a.x + b.x), 0.5 * (a.y + b.y), 0.5 * (a.yaw + b.yaw))
 
 
-def _heel_swing(turn: float, sole: SoleGeometry) -> float:
-    """How far the heel of a foot turned by ``turn`` [rad] about its ankle moves inwards
-    [m]: an opening step puts the foot that much further out, so that the other foot
-    swings past it with the clearance of parallel feet."""
-    return sole.heel * abs(math.sin(turn))
+def swing_gap(lift: Footstep, stance: Footstep, target: Footstep, sole: SoleGeometry) -> float:
+    """Smallest gap [m] between the stance sole and the swing sole on its way from ``lift``
+    to ``target`` (the swing of :class:`GaitPlan`: a straight line, the yaw blended along
+    it), sampled at 21 points."""
+    fixed = sole_corners(*stance.pose, sole)
+    dyaw = (target.yaw - lift.yaw + math.pi) % (2.0 * math.pi) - math.pi
+    gap = math.inf
+    for u in np.linspace(0.0, 1.0, 21):
+        x = lift.x + u * (target.x - lift.x)
+        y = lift.y + u * (target.y - lift.y)
+        gap = min(gap, sole_gap(fixed, sole_corners(x, y, lift.yaw + u * dyaw, sole)))
+    return gap
+
+
+_WIDEN_STEP = 0.0025  # [m] steps of the widening of a swing that passes too close
+_WIDEN_MAX = 0.05  # [m] largest widening
+
+
+def _clear_swing(steps: list[Footstep], c: Pose, side: Side, limits: FootstepLimits):
+    """The footstep of ``side`` beside the centre ``c``, moved outwards (in steps of
+    2.5 mm, up to 5 cm) while its swing from ``steps[-2]`` would pass the stance foot
+    ``steps[-1]`` closer than half the clearance. This happens when a foot swings past a
+    foot that has just turned towards it (its heel swings inwards): walking fast while
+    turning."""
+    target = _place(c, side, limits.width)
+    if len(steps) < 2:
+        return target
+    extra = 0.0
+    while swing_gap(steps[-2], steps[-1], target, limits.sole) < 0.5 * limits.clearance:
+        extra += _WIDEN_STEP
+        if extra > _WIDEN_MAX + 1e-12:
+            raise ProblemDefinitionError(
+                f"step {len(steps) - 2} would swing within {0.5e3 * limits.clearance:g} mm "
+                f"of the stance sole even {1e3 * _WIDEN_MAX:g} mm wider (footstep "
+                f"{target.pose} next to {steps[-1].pose})"
+            )
+        target = _place(c, side, limits.width + 2.0 * extra)
+    return target
 
 
 def _stop(steps: list[Footstep], c: Pose, side: Side, limits: FootstepLimits):
@@ -362,7 +397,7 @@ def command_footsteps(
         dth = 2.0 * wz * Tc if wz * side.sign > 0.0 else 0.0
         c = _advance(c, heading + 0.5 * wz * Tc, (vx * Tc, dy, dth), limits.max_turn)
         heading += wz * Tc
-        steps.append(_place(c, side, w + 2.0 * _heel_swing(dth, limits.sole)))
+        steps.append(_clear_swing(steps, c, side, limits))
         _check_clear(steps[-2], steps[-1], limits, k)
         side = side.other
     return _stop(steps, c, side, limits)
@@ -464,7 +499,7 @@ def path_footsteps(
                 )
             d = _path_increment(c, goal, side, limits)
             c = _compose(c, d)
-            steps.append(_place(c, side, w + 2.0 * _heel_swing(d[2], limits.sole)))
+            steps.append(_clear_swing(steps, c, side, limits))
             _check_clear(steps[-2], steps[-1], limits, len(steps) - 3)
             side = side.other
     if len(steps) == 2:
