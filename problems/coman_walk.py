@@ -28,22 +28,9 @@ __all__ = ["CONTACT", "DEFAULT", "SERVO_GAINS", "Context", "build", "metrics", "
 
 
 def _servo_gains():
-    from robust_mpc.physics.model import ServoGains
+    from robust_mpc.robots.profiles import profile
 
-    # legs stiff, upper body softer; armature ~ rotor inertia x gear ratio^2
-    return ServoGains(
-        kp=1500.0,
-        kd=30.0,
-        armature=0.1,
-        damping=0.5,
-        overrides={
-            "Waist": (800.0, 20.0),
-            "RSh": (300.0, 6.0),
-            "LSh": (300.0, 6.0),
-            "RElb": (300.0, 6.0),
-            "LElb": (300.0, 6.0),
-        },
-    )
+    return profile("coman").servos
 
 
 def _contact():
@@ -84,7 +71,9 @@ def _make_generator(sc: WalkSpec):
 def build(sc: WalkSpec = DEFAULT) -> Context:
     """Robot, MuJoCo model, simulator, IK, gait plan, generator and the walker."""
     from robust_mpc.physics.sim import Simulator
-    from robust_mpc.robots import load
+    from robust_mpc.robots.physics import walking_robot
+    from robust_mpc.robots.profiles import profile
+    from robust_mpc.walking.spec import resolve_defaults
 
     if sc.cart_table != CartTableSpec():
         raise ProblemDefinitionError(
@@ -96,12 +85,14 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
             "the physics walk takes generator.terminal='none': the walker gives the generator "
             f"no DCM reference of the whole plan (got terminal={sc.generator.terminal!r})"
         )
+    prof = profile(sc.plant.robot)
+    sc = resolve_defaults(sc, prof.spec)
     gen = _make_generator(sc)  # first: a generator the options refuse fails before the set-up
-    robot = load(sc.plant.robot, com_height=sc.plant.com_height)
+    robot = walking_robot(sc.plant.robot, com_height=sc.plant.com_height)
     q0 = np.array(robot.q_nominal)
     data = robot.model.createData()
     plan, com0 = _plan(sc, robot, data, q0)
-    physics = _physics(sc, robot.info["params"])
+    physics = _physics(sc, robot)
     sim = Simulator(physics)
     jq = _joint_q_index(robot.model, physics.joint_names)
     sim.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[jq])
@@ -111,10 +102,10 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
             f"plant.fall_height must be below the starting pelvis height {base_height:.3f} m "
             f"(got {sc.plant.fall_height})"
         )
-    ik = _ik(sc, robot, data, q0)
+    ik = _ik(sc, robot, data, q0, base_link=prof.base_body)
     # push height: the middle of the torso collision box
     if sc.push.height is None:
-        push_h = float(sim.body_geom_center("DWYTorso")[2])
+        push_h = float(sim.body_geom_center(prof.torso_body)[2])
     else:
         push_h = float(sc.push.height)
     walker = _walker(
@@ -127,7 +118,7 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
         jq=jq,
         q0=q0,
         com_height=float(com0[2]),
-        pushes=_pushes(sc, push_h),
+        pushes=_pushes(sc, push_h, body=prof.torso_body),
         torque_ff=_torque_feedforward(sc, robot, physics.joint_names),
     )
     return Context(
@@ -165,7 +156,7 @@ def _plan(sc: WalkSpec, robot, data, q0: np.ndarray):
     sole = SoleGeometry(
         length=robot.foot_length,
         width=robot.foot_width,
-        heel=-float(robot.info["params"].sole_x_min),
+        heel=0.5 * robot.foot_length - float(robot.foot_center[0]),
     )
     plan = walking_plan(
         sc.gait.n_steps,
@@ -181,24 +172,17 @@ def _plan(sc: WalkSpec, robot, data, q0: np.ndarray):
     return plan, com0
 
 
-def _physics(sc: WalkSpec, params):
-    """The MuJoCo model of COMAN (all collision geoms, floating base) with its servos."""
-    from robust_mpc.physics.model import ProjectileSpec, build_model
-    from robust_mpc.robots.coman import build_urdf
+def _physics(sc: WalkSpec, robot):
+    """The MuJoCo model of the robot (collision geoms, floating base, servos of its
+    profile) with the push object of the spec."""
+    from robust_mpc.physics.model import ProjectileSpec
+    from robust_mpc.robots.physics import physics_model
 
     projectile = ProjectileSpec(mass=sc.push.mass) if sc.push.kind == "projectile" else None
-    return build_model(
-        build_urdf(params, collision="all", floating_base=True),
-        base_body=params.base_link,
-        foot_bodies=("LFoot", "RFoot"),
-        timestep=sc.plant.physics_dt,
-        servos=_servo_gains(),
-        contact=_contact(),
-        projectile=projectile,
-    )
+    return physics_model(robot, timestep=sc.plant.physics_dt, projectile=projectile)
 
 
-def _ik(sc: WalkSpec, robot, data, q0: np.ndarray):
+def _ik(sc: WalkSpec, robot, data, q0: np.ndarray, *, base_link: str):
     """Whole-body IK with the scenario's weights (and the pelvis orientation task)."""
     from robust_mpc.kinematics.ik import IKWeights, WholeBodyIK
 
@@ -216,7 +200,6 @@ def _ik(sc: WalkSpec, robot, data, q0: np.ndarray):
         # ~10 degrees while the torso stays upright): an extra orientation task
         from robust_mpc.kinematics.tasks import FrameOrientationTask
 
-        base_link = robot.info["params"].base_link
         fid = model.getFrameId(base_link)
         pelvis = FrameOrientationTask(
             model,
@@ -228,7 +211,7 @@ def _ik(sc: WalkSpec, robot, data, q0: np.ndarray):
     return ik
 
 
-def _pushes(sc: WalkSpec, push_h: float) -> list:
+def _pushes(sc: WalkSpec, push_h: float, *, body: str) -> list:
     """The scenario's push (none, a projectile at ``push_h`` [m], or an impulse)."""
     from robust_mpc.locomotion import ImpulsePush, ProjectilePush
 
@@ -242,6 +225,7 @@ def _pushes(sc: WalkSpec, push_h: float) -> list:
                 height=push_h,
                 speed=sc.push.speed,
                 direction=(float(d[0]), float(d[1])),
+                body=body,
             )
         )
     elif sc.push.kind == "impulse":
@@ -249,6 +233,7 @@ def _pushes(sc: WalkSpec, push_h: float) -> list:
             ImpulsePush(
                 t=sc.push.time,
                 impulse=(float(sc.push.impulse * d[0]), float(sc.push.impulse * d[1]), 0.0),
+                body=body,
             )
         )
     return pushes

@@ -33,7 +33,9 @@ import numpy as np
 from ..exceptions import ProblemDefinitionError
 
 __all__ = [
+    "BoxGeom",
     "ContactParameters",
+    "FixedBody",
     "ServoGains",
     "ProjectileSpec",
     "PhysicsModel",
@@ -149,6 +151,42 @@ class ProjectileSpec:
             )
 
 
+@dataclass(frozen=True)
+class BoxGeom:
+    """A collision box added to a body of the model (e.g. a sole).
+
+    Parameters
+    ----------
+    body : str, the body it is fixed to
+    half_size : (3,) half sides [m]
+    pos : (3,) centre in the body frame [m]
+    quat : (4,) orientation in the body frame (w, x, y, z)
+    name : str, geom name ("" : unnamed)
+    """
+
+    body: str
+    half_size: tuple[float, float, float]
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if len(self.half_size) != 3 or not all(math.isfinite(h) and h > 0 for h in self.half_size):
+            raise ProblemDefinitionError(
+                f"BoxGeom.half_size must be 3 positive numbers [m] (got {self.half_size!r})"
+            )
+
+
+@dataclass(frozen=True)
+class FixedBody:
+    """A massless body rigidly fixed to ``parent`` at ``pos`` [m] (parent frame), e.g. a
+    sole frame the description has as an operational frame only."""
+
+    name: str
+    parent: str
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
 @dataclass(frozen=True, eq=False)
 class PhysicsModel:
     """A compiled MuJoCo model and the indices the simulator needs.
@@ -238,6 +276,9 @@ def build_model(
     projectile: ProjectileSpec | None = None,
     integrator: str = "implicitfast",
     floor_size: float = 20.0,
+    free_joint: bool = False,
+    fixed_bodies: Sequence[FixedBody] = (),
+    boxes: Sequence[BoxGeom] = (),
 ) -> PhysicsModel:
     """Compile a URDF (with a floating joint) into a MuJoCo model for walking.
 
@@ -257,6 +298,12 @@ def build_model(
     integrator : {"implicitfast", "Euler", "RK4", "implicit"}
     floor_size : float
         half size of the floor plane [m].
+    free_joint : bool
+        give ``base_body`` a free joint (for a URDF without a floating joint).
+    fixed_bodies : sequence of FixedBody
+        massless bodies added first (e.g. sole frames), in order.
+    boxes : sequence of BoxGeom
+        collision boxes added to named bodies (e.g. the soles).
 
     Raises
     ------
@@ -269,6 +316,7 @@ def build_model(
         raise ProblemDefinitionError(f"timestep must be in (0, 0.002] s (got {timestep!r})")
     spec = _parse_urdf(urdf)
     _set_options(spec, timestep=timestep, integrator=integrator, contact=contact)
+    _add_bodies(spec, base_body, free_joint, fixed_bodies, boxes)
     _check_bodies(spec, base_body, foot_bodies)
     _add_floor(spec, contact, floor_size)
     jnames = _add_servos(spec, servos)
@@ -332,6 +380,45 @@ def _set_options(spec: Any, *, timestep: float, integrator: str, contact: Contac
         if contact.cone == "elliptic"
         else mujoco.mjtCone.mjCONE_PYRAMIDAL
     )
+
+
+def _body(spec: Any, name: str, what: str) -> Any:
+    """The body ``name`` of the spec (a named error when it is missing)."""
+    body = spec.body(name)
+    if body is None:
+        names = sorted(b.name for b in spec.bodies)
+        raise ProblemDefinitionError(f"{what} {name!r} is not a body of the URDF (bodies: {names})")
+    return body
+
+
+def _add_bodies(
+    spec: Any,
+    base_body: str,
+    free_joint: bool,
+    fixed_bodies: Sequence[FixedBody],
+    boxes: Sequence[BoxGeom],
+) -> None:
+    """The base's free joint, the fixed massless bodies and the boxes."""
+    import mujoco
+
+    if free_joint:
+        base = _body(spec, base_body, "base_body")
+        if not any(j.type == mujoco.mjtJoint.mjJNT_FREE for j in base.joints):
+            base.add_freejoint().name = f"{base_body}_free"
+    for fb in fixed_bodies:
+        child = _body(spec, fb.parent, "FixedBody.parent").add_body()
+        child.name = fb.name
+        child.pos = [float(v) for v in fb.pos]
+    for box in boxes:
+        g = _body(spec, box.body, "BoxGeom.body").add_geom()
+        if box.name:
+            g.name = box.name
+        g.type = mujoco.mjtGeom.mjGEOM_BOX
+        g.size = [float(v) for v in box.half_size]
+        g.pos = [float(v) for v in box.pos]
+        g.quat = [float(v) for v in box.quat]
+        g.mass = 0.0
+        g.density = 0.0
 
 
 def _check_bodies(spec: Any, base_body: str, foot_bodies: Sequence[str]) -> None:

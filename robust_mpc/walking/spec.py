@@ -53,6 +53,7 @@ else:  # pragma: no cover - Python 3.10
 __all__ = [
     "ADAPTATION_REFERENCES",
     "PUSH_USES",
+    "ROBOTS",
     "SWITCHES",
     "AdaptationSpec",
     "AnkleSpec",
@@ -74,6 +75,7 @@ __all__ = [
     "from_arguments",
     "markdown_table",
     "option",
+    "resolve_defaults",
     "schema",
 ]
 
@@ -97,6 +99,10 @@ SWITCHES: dict[str, tuple[str, tuple[Any, ...]]] = {
     "generator.terminal_tolerance": ("generator.terminal", ("dcm",)),
     "adaptation.baseline_rate": ("adaptation.baseline", (True,)),
 }
+
+#: the robots with a physics model (``plant.robot``); each has a table of walk defaults
+#: (``robust_mpc.robots.profiles``) applied by :func:`resolve_defaults`
+ROBOTS = ("coman", "talos", "g1")
 
 #: the DCMs the measured DCM is compared with (:attr:`AdaptationSpec.reference`)
 ADAPTATION_REFERENCES = ("relative", "model", "nominal")
@@ -699,10 +705,17 @@ class PlantSpec(Spec):
 
     section: ClassVar[str] = "plant"
     robot: str = option(
-        "coman", "robot (the registry robot with a physics model)", choices=("coman",)
+        "coman",
+        "robot (a registry robot with a physics model; its gait table sets the fields left "
+        "at their defaults)",
+        choices=ROBOTS,
     )
     com_height: float = option(
-        0.50, "COM height above the sole commanded to the IK", unit="m", low=0.1, high=2.0
+        0.50,
+        "COM height above the sole of the standing posture (sets the knee bend)",
+        unit="m",
+        low=0.1,
+        high=2.0,
     )
     physics_dt: float = option(0.001, "physics step", unit="s", low=0.0, low_open=True, high=0.001)
     duration: float | None = option(
@@ -874,6 +887,38 @@ class WalkSpec:
                 yield f"{section}.{key}", value
 
 
+def resolve_defaults(spec: WalkSpec, defaults: Mapping[str, Any]) -> WalkSpec:
+    """The spec with a robot's defaults in the fields left at their defaults.
+
+    ``defaults`` maps dotted field names to values (a robot's table, e.g. TALOS's step
+    length). A field whose value differs from the field's default (the user set it)
+    keeps its value; a field at its default takes the table's value, unless it does not
+    act in the spec (a push field the push kind does not use, an option whose switch is
+    off: :data:`PUSH_USES`, :data:`SWITCHES`). The defaults of the walk spec are COMAN's,
+    so COMAN's table is empty.
+
+    Raises
+    ------
+    ProblemDefinitionError
+        a name of ``defaults`` is not a field, or a value is out of its range.
+    """
+    plain = WalkSpec().to_dict()
+    current = spec.to_dict()
+    values: dict[str, Any] = {}
+    for path, value in defaults.items():
+        section, _, key = str(path).partition(".")
+        if section not in plain or key not in plain[section]:
+            raise ProblemDefinitionError(f"robot default {path!r} is not a walk spec field")
+        if section == "push" and key != "kind" and key not in PUSH_USES[spec.push.kind]:
+            continue
+        switch = SWITCHES.get(str(path))
+        if switch is not None and dict(spec.items())[switch[0]] not in switch[1]:
+            continue
+        if current[section][key] == plain[section][key]:
+            values[path] = value
+    return spec.with_values(values) if values else spec
+
+
 # ------------------------------------------------------------------------------- derived
 def schema() -> dict[str, tuple[SpecField, ...]]:
     """``{section: fields}``: the scenario TOML schema of a walk."""
@@ -953,6 +998,10 @@ def _parser_of(f: SpecField) -> Any:
     return parse
 
 
+#: short command-line aliases of some fields
+_ALIASES: dict[str, tuple[str, ...]] = {"plant.robot": ("--robot",)}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """One ``--section.key`` flag per spec field (absent flags keep the spec's default)."""
     for section, fields in schema().items():
@@ -968,7 +1017,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                 kw["metavar"] = metavar[f.kind]
             unit = f" [{f.info.unit}]" if f.info.unit else ""
             kw["help"] = f"{f.info.doc}{unit} (default {_format_default(f)})".replace("%", "%%")
-            group.add_argument(f"--{section}.{f.name}", dest=f"spec:{section}.{f.name}", **kw)
+            flags = [f"--{section}.{f.name}", *_ALIASES.get(f"{section}.{f.name}", ())]
+            group.add_argument(*flags, dest=f"spec:{section}.{f.name}", **kw)
 
 
 def from_arguments(args: argparse.Namespace, base: WalkSpec | None = None) -> WalkSpec:
