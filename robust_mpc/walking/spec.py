@@ -784,7 +784,9 @@ class WalkSpec:
     """A whole walk: one instance of each section (defaults: the paper's walk with its push).
 
     ``WalkSpec.from_dict({"gait": {"step_length": 0.3}})`` builds one from TOML-like tables;
-    :meth:`with_values` changes fields by their dotted names.
+    :meth:`with_values` changes fields by their dotted names. ``explicit`` holds the dotted
+    names of the fields given to :meth:`from_dict` or :meth:`with_values` (not compared):
+    they keep their values under a robot's defaults (:func:`resolve_defaults`).
     """
 
     gait: GaitSpec = field(default_factory=GaitSpec)
@@ -796,6 +798,7 @@ class WalkSpec:
     push: PushSpec = field(default_factory=PushSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
     cart_table: CartTableSpec = field(default_factory=CartTableSpec)
+    explicit: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
     sections: ClassVar[dict[str, type[Spec]]] = _SECTIONS
 
@@ -803,6 +806,7 @@ class WalkSpec:
         for name, cls in _SECTIONS.items():
             if not isinstance(getattr(self, name), cls):
                 raise _fail(name, f"a {cls.__name__}", getattr(self, name))
+        object.__setattr__(self, "explicit", frozenset(str(p) for p in self.explicit))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> WalkSpec:
@@ -816,7 +820,8 @@ class WalkSpec:
                     f"(sections: {', '.join(_SECTIONS)})"
                 )
         sections: dict[str, Any] = {k: _SECTIONS[k].from_dict(v) for k, v in data.items()}
-        return cls(**sections)
+        given = frozenset(f"{k}.{key}" for k, table in data.items() for key in table)
+        return cls(**sections, explicit=given)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """``{section: {key: value}}`` of every field."""
@@ -845,7 +850,8 @@ class WalkSpec:
                     )
             current.update(table)
             changed[section] = _SECTIONS[section](**current)
-        return dataclasses.replace(self, **changed)
+        given = self.explicit | frozenset(str(p) for p in values)
+        return dataclasses.replace(self, **changed, explicit=given)
 
     @classmethod
     def from_toml(cls, path: str | os.PathLike[str]) -> WalkSpec:
@@ -891,8 +897,10 @@ def resolve_defaults(spec: WalkSpec, defaults: Mapping[str, Any]) -> WalkSpec:
     """The spec with a robot's defaults in the fields left at their defaults.
 
     ``defaults`` maps dotted field names to values (a robot's table, e.g. TALOS's step
-    length). A field whose value differs from the field's default (the user set it)
-    keeps its value; a field at its default takes the table's value, unless it does not
+    length). A field the user set keeps its value: a field of ``spec.explicit`` (given to
+    :meth:`WalkSpec.from_dict`, :meth:`WalkSpec.with_values`, a TOML file or a flag) or
+    whose value differs from the field's default. Another field takes the table's value,
+    unless it does not
     act in the spec (a push field the push kind does not use, an option whose switch is
     off: :data:`PUSH_USES`, :data:`SWITCHES`). The defaults of the walk spec are COMAN's,
     so COMAN's table is empty.
@@ -914,9 +922,11 @@ def resolve_defaults(spec: WalkSpec, defaults: Mapping[str, Any]) -> WalkSpec:
         switch = SWITCHES.get(str(path))
         if switch is not None and dict(spec.items())[switch[0]] not in switch[1]:
             continue
-        if current[section][key] == plain[section][key]:
+        if path not in spec.explicit and current[section][key] == plain[section][key]:
             values[path] = value
-    return spec.with_values(values) if values else spec
+    if not values:
+        return spec
+    return dataclasses.replace(spec.with_values(values), explicit=spec.explicit)
 
 
 # ------------------------------------------------------------------------------- derived
