@@ -121,7 +121,7 @@ _TALOS = WalkProfile(
         "generator.model_zc": _TALOS_H,
         "gait.n_steps": 10,
         "gait.step_length": 0.20,
-        "gait.step_cycle": 0.8,
+        "gait.step_cycle": 0.6,
         "gait.double_support_fraction": 0.25,
         "gait.swing_height": 0.05,
         "plant.fall_height": 0.60,

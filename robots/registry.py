@@ -137,16 +137,16 @@ _ERD: dict[str, _ErdEntry] = {
         srdf="talos_data/srdf/talos.srdf",
         posture="half_sitting",
     ),
-    # the iCub collision mesh of the foot lies with its long side along the sole frame's y
-    # axis; the rectangle below is that mesh's extent
+    # the iCub foot collision mesh is a Collada file declaring Y_UP: turned z up, it is
+    # 0.157 m long along the sole frame's x axis and 0.061 m wide, 4.9 cm ahead of it
     "icub": _ErdEntry(
         "icub_description/robots/icub_reduced.urdf",
         "l_sole",
         "r_sole",
         "chest",
-        0.061,
         0.157,
-        (0.018, -0.031),
+        0.061,
+        (0.049, 0.0),
         srdf="icub_description/srdf/icub.srdf",
         posture="half_sitting",
     ),
@@ -365,10 +365,14 @@ def measure_footprint(robot: Robot, side: str = "left") -> tuple[np.ndarray, np.
 
     Takes the collision geometry attached to the same joint as the sole frame, at the
     nominal posture, keeps the points less than 1 cm above the lowest one and returns their
-    bounding box ``(xy_min, xy_max)`` [m]. Mesh vertices are used as they are; spheres and
-    boxes by their bounding corners.
+    bounding box ``(xy_min, xy_max)`` [m]. Mesh vertices are used as loaded, turned z up for
+    a Collada file that declares ``Y_UP`` (:func:`robust_mpc.viz.scene.collada_up_rotation`:
+    the mesh loader keeps the file's axes, the description expects z up; iCub's feet);
+    spheres and boxes by their bounding corners.
     """
     import pinocchio as pin
+
+    from robust_mpc.viz.scene import collada_up_rotation
 
     model, geom = robot.model, robot.collision_model
     sole = robot.left_sole if side == "left" else robot.right_sole
@@ -385,7 +389,8 @@ def measure_footprint(robot: Robot, side: str = "left") -> tuple[np.ndarray, np.
             continue
         g = obj.geometry
         if hasattr(g, "vertices"):
-            v = np.asarray(g.vertices()) * obj.meshScale
+            turn = collada_up_rotation(str(getattr(obj, "meshPath", "") or ""))
+            v = (np.asarray(g.vertices()) @ turn.T) * obj.meshScale
         elif hasattr(g, "radius"):
             r = g.radius
             v = r * np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)])

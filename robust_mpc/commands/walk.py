@@ -155,14 +155,15 @@ def _live_viewer(ctx, Ts: float):
     the walker's ``on_tick`` callback."""
     import time as _time
 
-    import meshcat
     import meshcat.geometry as mg
     import numpy as np
     import pinocchio as pin
     from pinocchio.visualize import MeshcatVisualizer
 
+    from ..viz.meshcat_server import live_visualizer
+
     vis = MeshcatVisualizer(ctx.robot.model, ctx.robot.collision_model, ctx.robot.visual_model)
-    live = meshcat.Visualizer()
+    live = live_visualizer()  # its server stops with this process
     print(f"Meshcat viewer: {live.url()}")
     vis.initViewer(viewer=live)
     vis.loadViewerModel()

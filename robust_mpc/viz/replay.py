@@ -13,8 +13,9 @@ the page loads. It plays from ``file://`` with no network. The page reads its UR
 
 When the scene is built the page sets ``document.title`` to ``"<title> [ready]"``.
 
-Live: :class:`LiveReplay` starts ``meshcat-server`` on localhost (a subprocess of the
-``meshcat`` package), loads the same scene and the animation: the browser's control panel
+Live: :class:`LiveReplay` starts a Meshcat server on localhost
+(:func:`~.meshcat_server.start_server`: a subprocess that stops with its parent, also when
+the parent is killed), loads the same scene and the animation: the browser's control panel
 has play / pause / reset and a time slider, and the animation plays at real time.
 :meth:`LiveReplay.stream` instead pushes the poses from Python at wall-clock rate.
 """
@@ -32,7 +33,16 @@ import numpy as np
 
 from ..exceptions import ProblemDefinitionError
 from ..kinematics.motion import Motion
-from .scene import Command, SceneOptions, camera_target, robot_node_transforms, scene_commands
+from .meshcat_server import start_server
+from .scene import (
+    FOLLOW_ROOTS,
+    Command,
+    SceneOptions,
+    camera_target,
+    follow_shifts,
+    robot_node_transforms,
+    scene_commands,
+)
 
 __all__ = ["html_document", "export_html", "LiveReplay", "viewer_script"]
 
@@ -61,8 +71,14 @@ function replayDecode(b64) {{
   for (var i = 0; i < n; i++) a[i] = s.charCodeAt(i);
   return a;
 }}
+var REPLAY_FAILED = 0;
 for (var k = 0; k < REPLAY_COMMANDS.length; k++) {{
-  viewer.handle_command_bytearray(replayDecode(REPLAY_COMMANDS[k]));
+  try {{
+    viewer.handle_command_bytearray(replayDecode(REPLAY_COMMANDS[k]));
+  }} catch (err) {{  // one bad command (e.g. a mesh) must not stop the scene
+    REPLAY_FAILED += 1;
+    console.warn("replay command " + k + " failed: " + err);
+  }}
 }}
 REPLAY_COMMANDS = null;
 var REPLAY_TARGET = {target};
@@ -186,7 +202,8 @@ class LiveReplay:
     animate : bool
         load the animation (play/pause and time slider in the viewer's panel).
 
-    Use :attr:`url` in a browser; :meth:`close` stops the server this object started.
+    Use :attr:`url` in a browser; :meth:`close` stops the server this object started (it
+    also stops by itself when this process ends or is killed).
     """
 
     def __init__(
@@ -208,10 +225,14 @@ class LiveReplay:
         self.model = model
         self.visual_model = visual_model
         self.options = options or SceneOptions()
+        self._server: Any = None
+        if zmq_url is None:
+            self._server, zmq_url, _ = start_server()
         with redirect_stdout(io.StringIO()):
             self.visualizer = meshcat.Visualizer(zmq_url=zmq_url)
         self._window = self.visualizer.window
         self._sent = 0
+        self._shifts: np.ndarray | None = None
         for cmd in scene_commands(
             motion, model, visual_model, options=self.options, animate=animate
         ):
@@ -240,6 +261,13 @@ class LiveReplay:
             self.model, self.visual_model, self.motion.q[k]
         ).items():
             self.send(_set_transform(path, m))
+        if self.options.camera_follow:
+            if self._shifts is None:
+                self._shifts = follow_shifts(self.motion, self.options.follow_smoothing)
+            shift = np.eye(4)
+            shift[:3, 3] = self._shifts[k]
+            for root in FOLLOW_ROOTS:
+                self.send(_set_transform("/" + root, shift))
 
     def stream(
         self, *, rate: float = 1.0, fps: float | None = None, duration: float | None = None
@@ -276,7 +304,7 @@ class LiveReplay:
 
     def close(self) -> None:
         """Stop the server started by this object (if any)."""
-        proc: Any = getattr(self._window, "server_proc", None)
+        proc: Any = self._server
         if proc is not None and proc.poll() is None:
             proc.terminate()
             try:

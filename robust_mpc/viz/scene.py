@@ -32,7 +32,10 @@ from ..kinematics.motion import Motion
 
 __all__ = [
     "SceneOptions",
+    "FOLLOW_ROOTS",
     "camera_target",
+    "collada_up_rotation",
+    "follow_shifts",
     "scene_commands",
     "robot_node_transforms",
     "static_robot_commands",
@@ -59,7 +62,15 @@ class SceneOptions:
     camera_offset : tuple of 3 float
         camera position relative to its target [m], world axes.
     camera_target : tuple of 3 float or None
-        point the camera orbits [m]; default: the middle of the COM path (or the base).
+        point the camera orbits [m]; default: the middle of the COM path (or the base)
+        with a fixed camera, the first COM (or base) position with a following one.
+    camera_follow : bool
+        the camera follows the robot: the scene (robot, floor grid, footsteps, traces,
+        bodies) is shifted in the horizontal plane by the start position minus the
+        robot's smoothed path (:func:`follow_shifts`), so the robot stays in the middle of
+        the view while the camera keeps its place; False: a fixed camera.
+    follow_smoothing : float
+        time constant of the smoothing of the followed path [s] (hides the lateral sway).
     loop : bool
         repeat the animation (HTML) instead of playing once.
     autoplay : bool
@@ -74,12 +85,18 @@ class SceneOptions:
     bodies: bool = True
     camera_offset: tuple[float, float, float] = (0.7, -1.2, 0.25)
     camera_target: tuple[float, float, float] | None = None
+    camera_follow: bool = True
+    follow_smoothing: float = 0.5
     loop: bool = True
     autoplay: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.fps) and self.fps > 0):
             raise ProblemDefinitionError(f"fps must be > 0 (got {self.fps!r})")
+        if not (np.isfinite(self.follow_smoothing) and self.follow_smoothing >= 0):
+            raise ProblemDefinitionError(
+                f"follow_smoothing must be >= 0 s (got {self.follow_smoothing!r})"
+            )
 
 
 def _path(*parts: str) -> str:
@@ -148,9 +165,31 @@ def _geometry(obj) -> tuple[Any, np.ndarray] | None:
         return mg.StlMeshGeometry.from_file(path), scale
     if suffix == ".obj":
         return mg.ObjMeshGeometry.from_file(path), scale
+    if suffix == ".dae" and hasattr(g, "vertices"):
+        # the triangles as loaded (Three.js' Collada loader fails on some files, e.g.
+        # iCub's, and stops the page), turned to z up like the description expects
+        v = np.asarray(g.vertices(), dtype=float) @ collada_up_rotation(path).T
+        tris = np.array(
+            [[int(g.tri_indices(i)[k]) for k in range(3)] for i in range(g.num_tris)],
+            dtype=np.int64,
+        )
+        return mg.TriangularMeshGeometry(v, tris), scale
     if suffix == ".dae":
         return mg.DaeMeshGeometry.from_file(path), scale
     return None
+
+
+def collada_up_rotation(path: str) -> np.ndarray:
+    """(3, 3) rotation taking a Collada file's vertices, as the mesh loader of Pinocchio
+    returns them (its own axes), to z up: the ``Y_UP`` turn for a file declaring
+    ``<up_axis>Y_UP</up_axis>``, the identity otherwise."""
+    try:
+        head = Path(path).read_text(encoding="utf-8", errors="replace")[:4000]
+    except OSError:
+        return np.eye(3)
+    if "<up_axis>Y_UP</up_axis>" in head:
+        return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    return np.eye(3)
 
 
 def sample_indices(times: np.ndarray, fps: float) -> np.ndarray:
@@ -204,7 +243,9 @@ def _robot_objects(model, visual_model, *, naive: bool) -> tuple[list[Command], 
         geom, intrinsic = res
         import meshcat.geometry as mg
 
-        color = np.asarray(obj.meshColor, dtype=float)
+        color = np.asarray(obj.meshColor, dtype=float).copy()
+        if color[:3].max() < 0.2:  # black parts (iCub) would show as a silhouette
+            color[:3] = 0.3 + color[:3]
         mesh = mg.Mesh(geom, _material(color))
         if naive:
             path = _path("robot", obj.name)
@@ -281,12 +322,49 @@ def _clip(path: str, tracks: list[dict], fps: float) -> dict:
     return {"path": path, "clip": {"fps": fps, "name": "default", "tracks": tracks}}
 
 
+#: the top-level scene nodes a following camera shifts (the whole scene but the camera)
+FOLLOW_ROOTS = ("robot", "footsteps", "support_polygon", "traces", "bodies", "Grid", "Axes")
+
+
+def _followed_path(motion: Motion) -> np.ndarray:
+    """(T, 2) horizontal path the camera follows: the COM, or the base."""
+    if motion.com is not None:
+        return np.asarray(motion.com, dtype=float)[:, :2]
+    return np.asarray(motion.q, dtype=float)[:, :2]
+
+
+def follow_shifts(motion: Motion, smoothing: float = 0.5) -> np.ndarray:
+    """(T, 3) horizontal shifts of the scene that keep the robot in view [m].
+
+    The followed path (COM, else base) is low-passed forwards and backwards with the time
+    constant ``smoothing`` [s] (no lag, no sway); the shift is its start minus it, zero at
+    the first sample.
+    """
+    p = _followed_path(motion)
+    t = np.asarray(motion.times, dtype=float)
+    sm = p.copy()
+    if smoothing > 0 and len(t) > 1:
+        for order in (range(1, len(t)), range(len(t) - 2, -1, -1)):
+            for i in order:
+                j = i - 1 if order.step == 1 else i + 1
+                a = min(1.0, abs(t[i] - t[j]) / smoothing)
+                sm[i] = sm[j] + a * (sm[i] - sm[j])
+    out = np.zeros((len(t), 3))
+    out[:, :2] = sm[0] - sm
+    return out
+
+
 def camera_target(motion: Motion, options: SceneOptions | None = None) -> np.ndarray:
-    """The point the camera looks at [m]: ``options.camera_target`` or the middle of the
-    COM path (lowered by 20 %), or the base position half-way through."""
+    """The point the camera looks at [m]: ``options.camera_target``; else, with a fixed
+    camera, the middle of the COM path (lowered by 20 %) or the base position half-way
+    through; with a following camera the same at the first sample."""
     opts = options or SceneOptions()
     if opts.camera_target is not None:
         return np.asarray(opts.camera_target, dtype=float)
+    if opts.camera_follow:
+        h = motion.com[:, 2].mean() if motion.com is not None else motion.q[0, 2]
+        start = _followed_path(motion)[0]
+        return np.array([start[0], start[1], 0.8 * float(h)])
     if motion.com is not None:
         target = 0.5 * (motion.com.min(axis=0) + motion.com.max(axis=0))
         target[2] *= 0.8
@@ -457,6 +535,14 @@ def scene_commands(
                         opts.fps,
                     )
                 )
+    # ----- following camera: the scene shifts by the smoothed path
+    if opts.camera_follow:
+        shifts = follow_shifts(motion, opts.follow_smoothing)
+        for root in FOLLOW_ROOTS:
+            values = [[float(x) for x in shifts[i]] for i in idx]
+            clips.append(
+                _clip(_path(root), [_track("position", "vector3", key_times, values)], opts.fps)
+            )
     # ----- camera
     target = camera_target(motion, opts)
     m = np.eye(4)
