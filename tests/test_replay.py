@@ -211,7 +211,10 @@ def changed(a: np.ndarray, b: np.ndarray, threshold: int = 40) -> np.ndarray:
 def test_html_replay_draws_the_walking_coman_in_chromium(
     chromium_path, artifacts_dir, demo, coman, tmp_path
 ):
-    page = export_html(demo, coman.model, coman.visual_model, artifacts_dir / "coman_demo.html")
+    fixed = SceneOptions(camera_follow=False)
+    page = export_html(
+        demo, coman.model, coman.visual_model, artifacts_dir / "coman_demo.html", options=fixed
+    )
     t1, t2 = 0.3, 2.4
     a = screenshot(chromium_path, page, f"t={t1}&controls=0", artifacts_dir / "coman_t1.png")
     b = screenshot(chromium_path, page, f"t={t2}&controls=0", artifacts_dir / "coman_t2.png")
@@ -240,7 +243,9 @@ def test_html_replay_places_mirrored_talos_meshes_like_a_static_scene(
 ):
     model, vis = talos_full.model, talos_full.visual_model
     motion = talos_motion(talos_full)
-    opts = SceneOptions(fps=10, camera_offset=(0.5, -1.9, 0.2), camera_target=(0.15, 0, 0.75))
+    opts = SceneOptions(
+        fps=10, camera_offset=(0.5, -1.9, 0.2), camera_target=(0.15, 0, 0.75), camera_follow=False
+    )
     anim = export_html(motion, model, vis, tmp_path / "anim.html", options=opts)
     naive = export_html(motion, model, vis, tmp_path / "naive.html", options=opts, naive=True)
     # reference: the robot at q(0.5 s) with plain static transforms (pinocchio display)
@@ -299,3 +304,91 @@ def test_live_server_serves_the_same_scene_to_chromium(
     print(f"\nlive page: robot pixels {robot}, differing from the HTML export {diff}")
     assert robot > 0.02 * W * H
     assert diff < 0.02 * robot
+
+
+def _robot_pixels(chromium: str, page: Path, t: float, out: Path) -> np.ndarray:
+    a = screenshot(chromium, page, f"t={t}&controls=0", out)
+    bg = screenshot(chromium, page, f"t={t}&controls=0&robot=0", out.with_suffix(".bg.png"))
+    return changed(a, bg)
+
+
+@pytest.mark.browser
+@pytest.mark.parametrize("name", ["coman", "talos", "g1", "icub"])
+def test_the_following_camera_keeps_each_robot_in_frame(chromium_path, artifacts_dir, name):
+    """Start and end of a 1.2 m scripted walk: the robot is drawn (not black, not tiny) in
+    the middle of the picture; a fixed camera sees it move away."""
+    robot = load(name)
+    motion = demo_motion(robot=robot, steps=6, step_length=0.2, dt=0.02, push=False)[0]
+    page = export_html(motion, robot.model, robot.visual_model, artifacts_dir / f"{name}.html")
+    ends = (0.05, float(motion.times[-1]) - 0.05)
+    centres = []
+    for label, t in zip(("start", "end"), ends, strict=True):
+        a = screenshot(
+            chromium_path, page, f"t={t}&controls=0", artifacts_dir / f"{name}_{label}.png"
+        )
+        px = _robot_pixels(chromium_path, page, t, tmp_png(artifacts_dir, name, label))
+        ys, xs = np.nonzero(px)
+        n = int(px.sum())
+        print(f"\n{name} {label}: {n} robot pixels, centre ({xs.mean():.0f}, {ys.mean():.0f})")
+        assert n > 0.02 * W * H  # not tiny
+        assert W * 0.3 < xs.mean() < W * 0.7 and H * 0.2 < ys.mean() < H * 0.8
+        assert ys.min() > 0 and ys.max() < H - 1  # head and feet in the picture
+        assert a[px].mean() > 40  # not a black silhouette
+        centres.append(xs.mean())
+    assert abs(centres[1] - centres[0]) < 0.1 * W
+    if name == "coman":  # the same walk with a fixed camera: the robot moves across
+        fixed = export_html(
+            motion,
+            robot.model,
+            robot.visual_model,
+            artifacts_dir / "coman_fixed.html",
+            options=SceneOptions(camera_follow=False),
+        )
+        xs = [
+            np.nonzero(_robot_pixels(chromium_path, fixed, t, tmp_png(artifacts_dir, "fixed", k)))[
+                1
+            ].mean()
+            for k, t in zip(("start", "end"), ends, strict=True)
+        ]
+        assert xs[1] - xs[0] > 3 * abs(centres[1] - centres[0]) + 20
+
+
+def tmp_png(folder: Path, name: str, label: str) -> Path:
+    return folder / f"{name}_{label}_px.png"
+
+
+def test_the_live_server_stops_when_its_parent_is_killed(tmp_path):
+    """A parent process starts the server, prints its pid and is killed (SIGKILL): the
+    server exits by itself."""
+    import os
+    import signal
+    import sys
+    import time
+
+    if not Path("/proc").is_dir():
+        pytest.skip("needs /proc to see the server's state")
+    code = (
+        "import sys, time\n"
+        "from robust_mpc.viz.meshcat_server import start_server\n"
+        "proc, zmq_url, web_url = start_server()\n"
+        "print(proc.pid, flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert parent.stdout is not None
+    server = int(parent.stdout.readline())
+
+    def alive(pid: int) -> bool:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (FileNotFoundError, ProcessLookupError):
+            return False
+        return state != "Z"
+
+    assert alive(server)
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait(timeout=10)
+    deadline = time.monotonic() + 10.0
+    while alive(server) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not alive(server), "the Meshcat server outlived its parent"

@@ -75,9 +75,10 @@ def projectile(
 
 
 def demo_motion(
-    *, steps: int = 3, dt: float = 0.01, push: bool = True, robot=None
+    *, steps: int = 3, dt: float = 0.01, push: bool = True, robot=None, step_length: float = 0.10
 ) -> tuple[Motion, IKTrajectory]:
-    """The demo: COMAN walks ``steps`` steps; optionally a 0.5 kg ball hits its back.
+    """The demo: COMAN (or ``robot``) walks ``steps`` steps of ``step_length`` [m];
+    optionally a 0.5 kg ball hits its back.
 
     Returns
     -------
@@ -90,7 +91,7 @@ def demo_motion(
     from ..registry import load
 
     robot = load("coman") if robot is None else robot
-    walk = demo_walk(robot, steps=steps, dt=dt)
+    walk = demo_walk(robot, steps=steps, dt=dt, step_length=step_length)
     ik = WholeBodyIK(
         robot.model,
         left_sole=robot.left_sole,

@@ -33,6 +33,7 @@ from ..kinematics.motion import Motion
 __all__ = [
     "SceneOptions",
     "FOLLOW_ROOTS",
+    "camera_offset",
     "camera_target",
     "collada_up_rotation",
     "follow_shifts",
@@ -59,8 +60,10 @@ class SceneOptions:
         animation key frames per second (the motion is sampled at this rate).
     footsteps, support_polygons, com, zmp, bodies : bool
         draw these elements (when the motion has them).
-    camera_offset : tuple of 3 float
-        camera position relative to its target [m], world axes.
+    camera_offset : tuple of 3 float or None
+        camera position relative to its target [m], world axes; default
+        ``(0.7, -1.2, 0.25)`` scaled by the robot's size (mean COM height / 0.5 m, the
+        COMAN view for COMAN; :func:`camera_offset`).
     camera_target : tuple of 3 float or None
         point the camera orbits [m]; default: the middle of the COM path (or the base)
         with a fixed camera, the first COM (or base) position with a following one.
@@ -83,7 +86,7 @@ class SceneOptions:
     com: bool = True
     zmp: bool = True
     bodies: bool = True
-    camera_offset: tuple[float, float, float] = (0.7, -1.2, 0.25)
+    camera_offset: tuple[float, float, float] | None = None
     camera_target: tuple[float, float, float] | None = None
     camera_follow: bool = True
     follow_smoothing: float = 0.5
@@ -354,6 +357,16 @@ def follow_shifts(motion: Motion, smoothing: float = 0.5) -> np.ndarray:
     return out
 
 
+def camera_offset(motion: Motion, options: SceneOptions | None = None) -> np.ndarray:
+    """Camera position relative to its target [m]: ``options.camera_offset``, or
+    ``(0.7, -1.2, 0.25)`` times the mean COM height (else base height) over 0.5 m."""
+    opts = options or SceneOptions()
+    if opts.camera_offset is not None:
+        return np.asarray(opts.camera_offset, dtype=float)
+    h = float(np.mean(motion.com[:, 2])) if motion.com is not None else float(motion.q[0, 2])
+    return np.array([0.7, -1.2, 0.25]) * max(h, 0.1) / 0.5
+
+
 def camera_target(motion: Motion, options: SceneOptions | None = None) -> np.ndarray:
     """The point the camera looks at [m]: ``options.camera_target``; else, with a fixed
     camera, the middle of the COM path (lowered by 20 %) or the base position half-way
@@ -548,7 +561,7 @@ def scene_commands(
     m = np.eye(4)
     m[:3, 3] = target
     cmds.append(_set_transform("/Cameras/default", m))
-    ox, oy, oz = opts.camera_offset
+    ox, oy, oz = camera_offset(motion, opts)
     # the camera node is rotated (y up): world offset (x, y, z) is (x, z, -y) there
     cmds.append(
         _set_property(
