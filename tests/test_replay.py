@@ -392,3 +392,21 @@ def test_the_live_server_stops_when_its_parent_is_killed(tmp_path):
     while alive(server) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not alive(server), "the Meshcat server outlived its parent"
+
+
+def test_the_live_following_camera_shifts_the_scene_by_the_smoothed_path():
+    from robust_mpc.viz.meshcat_server import live_visualizer
+    from robust_mpc.viz.replay import LiveFollow
+
+    vis = live_visualizer()
+    try:
+        follow = LiveFollow(vis, ("robot", "Grid"), smoothing=0.5)
+        assert follow.update(0.0, (0.2, 0.1)) == pytest.approx([0.0, 0.0, 0.0])
+        half = follow.update(0.25, (1.2, 0.1))  # half-way after half a time constant
+        assert half == pytest.approx([-0.5, 0.0, 0.0])
+        assert follow.update(10.0, (1.2, 0.1)) == pytest.approx([-1.0, 0.0, 0.0])
+        with pytest.raises(ProblemDefinitionError, match="smoothing must be >= 0 s"):
+            LiveFollow(vis, ("robot",), smoothing=-1.0)
+    finally:
+        vis.window.server_proc.terminate()
+        vis.window.server_proc.wait(timeout=10)

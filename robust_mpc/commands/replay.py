@@ -21,6 +21,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=50.0, help="animation key frames per s")
     parser.add_argument("--no-push", action="store_true", help="demo without the projectile")
     parser.add_argument(
+        "--fixed-camera",
+        action="store_true",
+        help="a fixed camera instead of one following the robot",
+    )
+    parser.add_argument(
         "--no-wait",
         action="store_true",
         help="live: load the scene and return instead of serving until Ctrl-C",
@@ -85,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         )
     else:
         robot = load(motion.robot)
-    options = SceneOptions(fps=args.fps)
+    options = SceneOptions(fps=args.fps, camera_follow=not args.fixed_camera)
     if args.html:
         path = export_html(motion, robot.model, robot.visual_model, args.html, options=options)
         print(f"HTML replay written to {path} ({path.stat().st_size / 1e6:.1f} MB)")

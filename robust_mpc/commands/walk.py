@@ -35,6 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="watch live in Meshcat (streams the physics while it runs)",
     )
+    parser.add_argument(
+        "--fixed-camera",
+        action="store_true",
+        help="replay.html and --view: a fixed camera instead of one following the robot",
+    )
     spec.add_arguments(parser)
 
 
@@ -109,7 +114,9 @@ def run(args: argparse.Namespace) -> int:
     ctx = coman_walk.build(sc)
     duration = ctx.plan.duration if sc.plant.duration is None else sc.plant.duration
     bar, progress = _progress_bar(duration)
-    on_tick = _live_viewer(ctx, sc.generator.Ts) if args.view else None
+    on_tick = (
+        _live_viewer(ctx, sc.generator.Ts, follow=not args.fixed_camera) if args.view else None
+    )
     import time as _t
 
     t0 = _t.perf_counter()
@@ -117,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     wall = _t.perf_counter() - t0
     bar.close()
     m = coman_walk.metrics(log, ctx, wall)
-    write_outputs(out, log, ctx, m, html=not args.no_html)
+    write_outputs(out, log, ctx, m, html=not args.no_html, follow=not args.fixed_camera)
     status = f"FELL at {log.fall_time:.2f} s ({log.fall_reason})" if log.fallen else "no fall"
     print(
         f"{status}; {m['steps_walked']} steps; simulated {m['simulated_s']:.2f} s in "
@@ -150,7 +157,7 @@ def _progress_bar(duration: float):
     return bar, progress
 
 
-def _live_viewer(ctx, Ts: float):
+def _live_viewer(ctx, Ts: float, *, follow: bool = True):
     """A Meshcat viewer streaming the physics (every 8th tick, paced to real time); returns
     the walker's ``on_tick`` callback."""
     import time as _time
@@ -168,6 +175,9 @@ def _live_viewer(ctx, Ts: float):
     vis.initViewer(viewer=live)
     vis.loadViewerModel()
     live["ball"].set_object(mg.Sphere(0.045), mg.MeshLambertMaterial(color=0xF09A1A))
+    from ..viz.replay import LiveFollow
+
+    camera = LiveFollow(live, ("pinocchio", "ball", "Grid", "Axes")) if follow else None
     model = ctx.robot.model
     jq = [model.joints[model.getJointId(n)].idx_q for n in ctx.physics.joint_names]
     q = ctx.robot.q_nominal.copy()
@@ -181,6 +191,8 @@ def _live_viewer(ctx, Ts: float):
         q[3:7] = [bq[1], bq[2], bq[3], bq[0]]
         q[jq] = ctx.sim.joint_positions()
         vis.display(q)
+        if camera is not None:
+            camera.update(t, bp[:2])
         pp = ctx.sim.projectile_position()
         if pp is not None:
             live["ball"].set_transform(pin.SE3(np.eye(3), pp).homogeneous)
@@ -191,7 +203,7 @@ def _live_viewer(ctx, Ts: float):
     return on_tick
 
 
-def write_outputs(out, log, ctx, metrics: dict, *, html: bool = True) -> None:
+def write_outputs(out, log, ctx, metrics: dict, *, html: bool = True, follow: bool = True) -> None:
     """``metrics.json``, the figures (fig13, COM/ZMP/footsteps, joint tracking), the
     motion (``motion.npz``) and, with ``html``, the replay page in the folder ``out``."""
     import json
@@ -216,5 +228,12 @@ def write_outputs(out, log, ctx, metrics: dict, *, html: bool = True) -> None:
     motion.save(out / "motion.npz")
     if html:
         from ..viz.replay import export_html
+        from ..viz.scene import SceneOptions
 
-        export_html(motion, ctx.robot.model, ctx.robot.visual_model, out / "replay.html")
+        export_html(
+            motion,
+            ctx.robot.model,
+            ctx.robot.visual_model,
+            out / "replay.html",
+            options=SceneOptions(camera_follow=follow),
+        )

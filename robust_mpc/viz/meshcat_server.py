@@ -101,7 +101,8 @@ def _drain(stream) -> None:
 
 def live_visualizer():
     """A ``meshcat.Visualizer`` on a server started by :func:`start_server` (stopped at
-    exit, and when this process is killed). Its server process is ``vis.server_proc``."""
+    exit, and when this process is killed). Its server process is
+    ``vis.window.server_proc``."""
     import atexit
     import io
     from contextlib import redirect_stdout
@@ -112,7 +113,7 @@ def live_visualizer():
     atexit.register(_stop, proc)
     with redirect_stdout(io.StringIO()):
         vis = meshcat.Visualizer(zmq_url=zmq_url)
-    vis.server_proc = proc
+    vis.window.server_proc = proc
     return vis
 
 

@@ -44,7 +44,7 @@ from .scene import (
     scene_commands,
 )
 
-__all__ = ["html_document", "export_html", "LiveReplay", "viewer_script"]
+__all__ = ["html_document", "export_html", "LiveReplay", "LiveFollow", "viewer_script"]
 
 _PAGE = """<!DOCTYPE html>
 <html>
@@ -317,3 +317,45 @@ class LiveReplay:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class LiveFollow:
+    """A following camera for a live ``meshcat.Visualizer`` that is fed poses as they come
+    (``robust-mpc walk --view``): :meth:`update` shifts the scene's top-level nodes by the
+    start position minus the robot's low-passed horizontal position (the camera keeps its
+    place, the robot stays in view), as the HTML replay does.
+
+    Parameters
+    ----------
+    visualizer : meshcat.Visualizer
+    roots : sequence of str
+        top-level nodes to shift (e.g. ``("pinocchio", "ball", "Grid", "Axes")``).
+    smoothing : float
+        time constant of the low-pass [s].
+    """
+
+    def __init__(self, visualizer, roots, *, smoothing: float = 0.5) -> None:
+        if not (np.isfinite(smoothing) and smoothing >= 0):
+            raise ProblemDefinitionError(f"smoothing must be >= 0 s (got {smoothing!r})")
+        self.visualizer = visualizer
+        self.roots = tuple(roots)
+        self.smoothing = float(smoothing)
+        self._start: np.ndarray | None = None
+        self._pos = np.zeros(2)
+        self._t = 0.0
+
+    def update(self, t: float, xy) -> np.ndarray:
+        """Follow the robot at horizontal position ``xy`` [m] at time ``t`` [s]; returns the
+        shift (3,) applied [m]."""
+        p = np.asarray(xy, dtype=float).reshape(2)
+        if self._start is None:
+            self._start, self._pos = p.copy(), p.copy()
+        else:
+            a = 1.0 if self.smoothing == 0 else min(1.0, max(t - self._t, 0.0) / self.smoothing)
+            self._pos = self._pos + a * (p - self._pos)
+        self._t = float(t)
+        shift = np.eye(4)
+        shift[:2, 3] = self._start - self._pos
+        for root in self.roots:
+            self.visualizer[root].set_transform(shift)
+        return shift[:3, 3].copy()
