@@ -24,7 +24,16 @@ import numpy as np
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.walking.spec import CartTableSpec, WalkSpec
 
-__all__ = ["CONTACT", "DEFAULT", "SERVO_GAINS", "Context", "build", "metrics", "run"]
+__all__ = [
+    "CONTACT",
+    "DEFAULT",
+    "SERVO_GAINS",
+    "Context",
+    "build",
+    "metrics",
+    "resolved",
+    "run",
+]
 
 
 def _servo_gains():
@@ -68,12 +77,21 @@ def _make_generator(sc: WalkSpec):
     return sc.generator.build()
 
 
+def resolved(sc: WalkSpec) -> WalkSpec:
+    """The spec with the defaults of ``sc.plant.robot`` in the fields the user did not set
+    (:func:`robust_mpc.walking.spec.resolve_defaults`, the robot's
+    :class:`~robust_mpc.robots.profiles.WalkProfile`)."""
+    from robust_mpc.robots.profiles import profile
+    from robust_mpc.walking.spec import resolve_defaults
+
+    return resolve_defaults(sc, profile(sc.plant.robot).spec)
+
+
 def build(sc: WalkSpec = DEFAULT) -> Context:
     """Robot, MuJoCo model, simulator, IK, gait plan, generator and the walker."""
     from robust_mpc.physics.sim import Simulator
     from robust_mpc.robots.physics import walking_robot
     from robust_mpc.robots.profiles import profile
-    from robust_mpc.walking.spec import resolve_defaults
 
     if sc.cart_table != CartTableSpec():
         raise ProblemDefinitionError(
@@ -86,7 +104,7 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
             f"no DCM reference of the whole plan (got terminal={sc.generator.terminal!r})"
         )
     prof = profile(sc.plant.robot)
-    sc = resolve_defaults(sc, prof.spec)
+    sc = resolved(sc)
     gen = _make_generator(sc)  # first: a generator the options refuse fails before the set-up
     robot = walking_robot(sc.plant.robot, com_height=sc.plant.com_height)
     q0 = np.array(robot.q_nominal)

@@ -107,3 +107,24 @@ def test_generated_coman_urdf_loads_through_load_urdf(tmp_path):
     assert pin.computeTotalMass(model) == pytest.approx(28.893, rel=1e-4)
     assert len(visual.geometryObjects) > 30
     assert np.isfinite(pin.computeTotalMass(model))
+
+
+def test_a_robot_without_its_sole_frames_is_refused(monkeypatch):
+    import dataclasses
+
+    from robust_mpc.robots import registry
+
+    entry = dataclasses.replace(registry._ERD["talos"], left_sole="left_sole_frame")
+    monkeypatch.setitem(registry._ERD, "talos", entry)
+    with pytest.raises(RobotDescriptionError) as err:
+        load("talos")
+    assert str(err.value) == (
+        "talos: frame 'left_sole_frame' is missing from talos_data/robots/talos_reduced.urdf"
+    )
+
+
+def test_every_sole_is_longer_than_wide_along_the_sole_frame(robot):
+    # iCub's foot mesh is a Y_UP Collada file: turned z up, its long side is along x
+    assert robot.foot_length > 1.5 * robot.foot_width
+    lo, hi = measure_footprint(robot, "right")
+    assert hi[0] - lo[0] == pytest.approx(robot.foot_length, abs=0.01)

@@ -11,6 +11,9 @@ from robust_mpc.robots.physics import physics_model, walking_robot
 from robust_mpc.robots.profiles import COMAN_MASS, profile, walkable
 from robust_mpc.walking.spec import ROBOTS, WalkSpec, resolve_defaults
 
+#: the ``robust-mpc`` command in a subprocess
+CLI = "import sys; from robust_mpc.cli import main; sys.exit(main(sys.argv[1:]))"
+
 
 def test_the_walkable_robots_are_the_plant_choices():
     assert walkable() == ROBOTS == ("coman", "talos", "g1")
@@ -102,3 +105,46 @@ def test_two_steps_of_the_default_gait_without_falling(name):
     assert not m["fallen"]
     assert m["steps_walked"] >= 2
     assert m["base_tilt_max_deg"] < 10.0
+
+
+def test_walk_refuses_a_robot_without_physics_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", CLI, "walk", "--robot", "icub", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode != 0
+    lines = out.stderr.strip().splitlines()
+    assert lines == [
+        "robust-mpc: error: plant.robot must be one of 'coman', 'talos', 'g1' (got 'icub')"
+    ]
+    assert "Traceback" not in out.stderr
+
+
+def test_print_spec_shows_the_robots_defaults_under_the_users_flags(tmp_path):
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            CLI,
+            "walk",
+            "--robot",
+            "g1",
+            "--gait.step_cycle",
+            "0.7",
+            "--print-spec",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
+    assert "step_cycle = 0.7\n" in out.stdout and "step_width = 0.18\n" in out.stdout
+    assert 'robot = "g1"' in out.stdout and "com_height = 0.66\n" in out.stdout

@@ -45,11 +45,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def spec_from_args(args: argparse.Namespace):
     """The :class:`~robust_mpc.walking.spec.WalkSpec` of ``--spec FILE`` and the
-    ``--section.key`` flags (validated: a mistake raises a named error)."""
+    ``--section.key`` flags (validated: a mistake raises a named error), with the defaults
+    of the robot it selects in the fields they do not set."""
+    from ..problems import coman_walk
     from ..walking.spec import WalkSpec, from_arguments
 
     base = WalkSpec.from_toml(args.spec) if args.spec else WalkSpec()
-    return from_arguments(args, base)
+    return coman_walk.resolved(from_arguments(args, base))  # with the robot's defaults
 
 
 def motion_from_log(log, ctx):
