@@ -70,12 +70,23 @@ def _vertices(obj) -> np.ndarray | None:
     return None
 
 
-def link_boxes(robot, *, skip: tuple[str, ...] = ()) -> list[Any]:
+def link_boxes(robot, *, skip: tuple[str, ...] = (), clearance: float = 0.06) -> list[Any]:
     """A :class:`~robust_mpc.physics.model.BoxGeom` per link with collision geometry: the
-    bounding box of its geometry in the link frame (links in ``skip`` left out)."""
+    bounding box of its geometry in the link frame.
+
+    Links in ``skip`` are left out, and so are the links whose box comes closer to the
+    floor than ``clearance`` [m] in the nominal posture (the shins and ankles: a bounding
+    box is larger than the link, and a sole tilted by a few degrees would put it on the
+    floor, a false fall and a false contact; a fall on the knees is caught by the pelvis
+    height and tilt).
+    """
+    import pinocchio as pin
+
     from robust_mpc.physics.model import BoxGeom
 
     model = robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, robot.q_nominal)
     points: dict[str, list[np.ndarray]] = {}
     for obj in robot.collision_model.geometryObjects:
         v = _vertices(obj)
@@ -91,6 +102,12 @@ def link_boxes(robot, *, skip: tuple[str, ...] = ()) -> list[Any]:
     for link, pts in points.items():
         p = np.vstack(pts)
         lo, hi = p.min(axis=0), p.max(axis=0)
+        corners = np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
+        world = data.oMf[model.getFrameId(link)]
+        if float((corners @ world.rotation.T + world.translation)[:, 2].min()) < clearance:
+            continue
         half = np.maximum(0.5 * (hi - lo), 0.005)
         out.append(BoxGeom(link, tuple(half), tuple(0.5 * (lo + hi)), name=f"{link}_box"))
     return out

@@ -165,7 +165,7 @@ _G1 = WalkProfile(
         "gait.step_length": 0.15,
         "gait.step_width": 0.18,
         "gait.step_cycle": 0.6,
-        "gait.double_support_fraction": 0.25,
+        "gait.double_support_fraction": 0.30,
         "gait.swing_height": 0.04,
         "plant.fall_height": 0.45,
         "push.mass": _push_mass(_G1_MASS),

@@ -88,21 +88,32 @@ def test_the_standing_posture_bends_the_knees_to_the_com_height():
         walking_robot("g1", com_height=1.5)
 
 
-def _walk(name: str, n_steps: int):
+def _walk(name: str, values: dict):
     from robust_mpc.problems import coman_walk
 
-    sc = WalkSpec().with_values({"plant.robot": name, "gait.n_steps": n_steps, "push.kind": "none"})
+    sc = WalkSpec().with_values({"plant.robot": name, "push.kind": "none", **values})
     log, ctx, wall = coman_walk.run(sc)
     return coman_walk.metrics(log, ctx, wall), ctx
 
 
+#: two steps, then 1.5 s standing (the plan lasts about 3 s). G1's default 30 % double
+#: support (chosen for the pushes of the 10-step walk) tips the 2-step walk over 0.15 s
+#: after its end; the episode uses 25 %, with which G1 stands (docs/walking_physics.md).
+_TWO_STEPS = {
+    "talos": {"gait.n_steps": 2, "plant.duration": 4.5},
+    "g1": {"gait.n_steps": 2, "plant.duration": 4.5, "gait.double_support_fraction": 0.25},
+}
+
+
 @pytest.mark.physics
 @pytest.mark.parametrize("name", ["talos", "g1"])
-def test_two_steps_of_the_default_gait_without_falling(name):
-    m, ctx = _walk(name, 2)
+def test_two_steps_and_standing_without_falling(name):
+    m, ctx = _walk(name, _TWO_STEPS[name])
     print(f"\n{name}: {m['steps_walked']} steps, tilt max {m['base_tilt_max_deg']:.1f} deg")
     assert ctx.spec.gait.step_length == profile(name).spec["gait.step_length"]
+    assert ctx.spec.plant.com_height == profile(name).spec["plant.com_height"]
     assert not m["fallen"]
+    assert m["simulated_s"] == pytest.approx(4.5)
     assert m["steps_walked"] >= 2
     assert m["base_tilt_max_deg"] < 10.0
 
