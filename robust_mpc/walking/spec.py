@@ -53,6 +53,7 @@ else:  # pragma: no cover - Python 3.10
 __all__ = [
     "ADAPTATION_REFERENCES",
     "PUSH_USES",
+    "ROBOTS",
     "SWITCHES",
     "AdaptationSpec",
     "AnkleSpec",
@@ -74,6 +75,7 @@ __all__ = [
     "from_arguments",
     "markdown_table",
     "option",
+    "resolve_defaults",
     "schema",
 ]
 
@@ -97,6 +99,10 @@ SWITCHES: dict[str, tuple[str, tuple[Any, ...]]] = {
     "generator.terminal_tolerance": ("generator.terminal", ("dcm",)),
     "adaptation.baseline_rate": ("adaptation.baseline", (True,)),
 }
+
+#: the robots with a physics model (``plant.robot``); each has a table of walk defaults
+#: (``robust_mpc.robots.profiles``) applied by :func:`resolve_defaults`
+ROBOTS = ("coman", "talos", "g1")
 
 #: the DCMs the measured DCM is compared with (:attr:`AdaptationSpec.reference`)
 ADAPTATION_REFERENCES = ("relative", "model", "nominal")
@@ -763,10 +769,17 @@ class PlantSpec(Spec):
 
     section: ClassVar[str] = "plant"
     robot: str = option(
-        "coman", "robot (the registry robot with a physics model)", choices=("coman",)
+        "coman",
+        "robot (a registry robot with a physics model; its gait table sets the fields left "
+        "at their defaults)",
+        choices=ROBOTS,
     )
     com_height: float = option(
-        0.50, "COM height above the sole commanded to the IK", unit="m", low=0.1, high=2.0
+        0.50,
+        "COM height above the sole of the standing posture (sets the knee bend)",
+        unit="m",
+        low=0.1,
+        high=2.0,
     )
     physics_dt: float = option(0.001, "physics step", unit="s", low=0.0, low_open=True, high=0.001)
     duration: float | None = option(
@@ -835,7 +848,9 @@ class WalkSpec:
     """A whole walk: one instance of each section (defaults: the paper's walk with its push).
 
     ``WalkSpec.from_dict({"gait": {"step_length": 0.3}})`` builds one from TOML-like tables;
-    :meth:`with_values` changes fields by their dotted names.
+    :meth:`with_values` changes fields by their dotted names. ``explicit`` holds the dotted
+    names of the fields given to :meth:`from_dict` or :meth:`with_values` (not compared):
+    they keep their values under a robot's defaults (:func:`resolve_defaults`).
     """
 
     gait: GaitSpec = field(default_factory=GaitSpec)
@@ -847,6 +862,7 @@ class WalkSpec:
     push: PushSpec = field(default_factory=PushSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
     cart_table: CartTableSpec = field(default_factory=CartTableSpec)
+    explicit: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
     sections: ClassVar[dict[str, type[Spec]]] = _SECTIONS
 
@@ -854,6 +870,7 @@ class WalkSpec:
         for name, cls in _SECTIONS.items():
             if not isinstance(getattr(self, name), cls):
                 raise _fail(name, f"a {cls.__name__}", getattr(self, name))
+        object.__setattr__(self, "explicit", frozenset(str(p) for p in self.explicit))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> WalkSpec:
@@ -867,7 +884,8 @@ class WalkSpec:
                     f"(sections: {', '.join(_SECTIONS)})"
                 )
         sections: dict[str, Any] = {k: _SECTIONS[k].from_dict(v) for k, v in data.items()}
-        return cls(**sections)
+        given = frozenset(f"{k}.{key}" for k, table in data.items() for key in table)
+        return cls(**sections, explicit=given)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """``{section: {key: value}}`` of every field."""
@@ -896,7 +914,8 @@ class WalkSpec:
                     )
             current.update(table)
             changed[section] = _SECTIONS[section](**current)
-        return dataclasses.replace(self, **changed)
+        given = self.explicit | frozenset(str(p) for p in values)
+        return dataclasses.replace(self, **changed, explicit=given)
 
     @classmethod
     def from_toml(cls, path: str | os.PathLike[str]) -> WalkSpec:
@@ -939,6 +958,42 @@ class WalkSpec:
         for section, table in self.to_dict().items():
             for key, value in table.items():
                 yield f"{section}.{key}", value
+
+
+def resolve_defaults(spec: WalkSpec, defaults: Mapping[str, Any]) -> WalkSpec:
+    """The spec with a robot's defaults in the fields left at their defaults.
+
+    ``defaults`` maps dotted field names to values (a robot's table, e.g. TALOS's step
+    length). A field the user set keeps its value: a field of ``spec.explicit`` (given to
+    :meth:`WalkSpec.from_dict`, :meth:`WalkSpec.with_values`, a TOML file or a flag) or
+    whose value differs from the field's default. Another field takes the table's value,
+    unless it does not
+    act in the spec (a push field the push kind does not use, an option whose switch is
+    off: :data:`PUSH_USES`, :data:`SWITCHES`). The defaults of the walk spec are COMAN's,
+    so COMAN's table is empty.
+
+    Raises
+    ------
+    ProblemDefinitionError
+        a name of ``defaults`` is not a field, or a value is out of its range.
+    """
+    plain = WalkSpec().to_dict()
+    current = spec.to_dict()
+    values: dict[str, Any] = {}
+    for path, value in defaults.items():
+        section, _, key = str(path).partition(".")
+        if section not in plain or key not in plain[section]:
+            raise ProblemDefinitionError(f"robot default {path!r} is not a walk spec field")
+        if section == "push" and key != "kind" and key not in PUSH_USES[spec.push.kind]:
+            continue
+        switch = SWITCHES.get(str(path))
+        if switch is not None and dict(spec.items())[switch[0]] not in switch[1]:
+            continue
+        if path not in spec.explicit and current[section][key] == plain[section][key]:
+            values[path] = value
+    if not values:
+        return spec
+    return dataclasses.replace(spec.with_values(values), explicit=spec.explicit)
 
 
 # ------------------------------------------------------------------------------- derived
@@ -1022,6 +1077,10 @@ def _parser_of(f: SpecField) -> Any:
     return parse
 
 
+#: short command-line aliases of some fields
+_ALIASES: dict[str, tuple[str, ...]] = {"plant.robot": ("--robot",)}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """One ``--section.key`` flag per spec field (absent flags keep the spec's default)."""
     for section, fields in schema().items():
@@ -1043,7 +1102,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             kw["help"] = f"{f.info.doc}{unit} (default {_format_default(f)}{repeat})".replace(
                 "%", "%%"
             )
-            group.add_argument(f"--{section}.{f.name}", dest=f"spec:{section}.{f.name}", **kw)
+            flags = [f"--{section}.{f.name}", *_ALIASES.get(f"{section}.{f.name}", ())]
+            group.add_argument(*flags, dest=f"spec:{section}.{f.name}", **kw)
         if section == "gait":
             group.add_argument(
                 "--command",
