@@ -195,3 +195,24 @@ def test_coman_turns_in_place_without_falling(tmp_path):
     w, x, y, z = log.base_pose[-1, 3:]
     pelvis_yaw = math.degrees(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
     assert pelvis_yaw == pytest.approx(36.0, abs=5.0)
+
+
+def test_a_robot_table_leaves_the_fields_a_command_replaces():
+    """TALOS's table sets gait.step_length and gait.n_steps; with a walking command the
+    step length is the command's, with a path also the number of steps."""
+    from robust_mpc.robots.profiles import profile
+    from robust_mpc.walking.spec import WalkSpec, resolve_defaults
+
+    table = profile("talos").spec
+    turned = resolve_defaults(
+        WalkSpec.from_dict({"plant": {"robot": "talos"}, "gait": {"command": [[0, 0, 0, 0.2]]}}),
+        table,
+    )
+    assert turned.gait.step_length == WalkSpec().gait.step_length
+    assert turned.gait.n_steps == table["gait.n_steps"]
+    pathed = resolve_defaults(
+        WalkSpec.from_dict({"plant": {"robot": "talos"}, "gait": {"path": [[1.0, 0.0, 0.0]]}}),
+        table,
+    )
+    assert pathed.gait.n_steps == WalkSpec().gait.n_steps
+    assert pathed.plant.com_height == table["plant.com_height"]

@@ -960,6 +960,10 @@ class WalkSpec:
                 yield f"{section}.{key}", value
 
 
+# gait fields that a walking command or path replaces (see GaitSpec._check)
+_STEERED_OUT = {"gait.step_length": ("command", "path"), "gait.n_steps": ("path",)}
+
+
 def resolve_defaults(spec: WalkSpec, defaults: Mapping[str, Any]) -> WalkSpec:
     """The spec with a robot's defaults in the fields left at their defaults.
 
@@ -967,9 +971,9 @@ def resolve_defaults(spec: WalkSpec, defaults: Mapping[str, Any]) -> WalkSpec:
     length). A field the user set keeps its value: a field of ``spec.explicit`` (given to
     :meth:`WalkSpec.from_dict`, :meth:`WalkSpec.with_values`, a TOML file or a flag) or
     whose value differs from the field's default. Another field takes the table's value,
-    unless it does not
-    act in the spec (a push field the push kind does not use, an option whose switch is
-    off: :data:`PUSH_USES`, :data:`SWITCHES`). The defaults of the walk spec are COMAN's,
+    unless it does not act in the spec (a push field the push kind does not use, an option
+    whose switch is off: :data:`PUSH_USES`, :data:`SWITCHES`; the step length and count that
+    a walking command or path replaces). The defaults of the walk spec are COMAN's,
     so COMAN's table is empty.
 
     Raises
@@ -989,6 +993,8 @@ def resolve_defaults(spec: WalkSpec, defaults: Mapping[str, Any]) -> WalkSpec:
         switch = SWITCHES.get(str(path))
         if switch is not None and dict(spec.items())[switch[0]] not in switch[1]:
             continue
+        if any(getattr(spec.gait, k) for k in _STEERED_OUT.get(str(path), ())):
+            continue  # the command or path sets it
         if path not in spec.explicit and current[section][key] == plain[section][key]:
             values[path] = value
     if not values:
