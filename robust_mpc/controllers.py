@@ -26,10 +26,11 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from . import _validation as v
+from . import nepsac
+from ._solution import MoveSolution
 from .disturbance import DisturbanceModel
 from .exceptions import (
     InfeasibleProblemError,
@@ -46,7 +47,7 @@ from .prediction import (
     build_G,
     reference_trajectory,
 )
-from .qp import INF, DenseQp, QpSolution, SolveStatus, get_backend
+from .qp import DenseQp, QpSolution, SolveStatus, get_backend
 from .results import StepResult
 
 __all__ = ["Epsac"]
@@ -290,7 +291,6 @@ class Epsac:
         self._qp: DenseQp | None = None
         self._qp_full: DenseQp | None = None
         self._qp_soft: Epsac | None = None
-        self._nlp: Any = None
         self._work = np.zeros(0, dtype=int)
         self._last_qp: dict[str, Any] | None = None
         self._last_parts: tuple[Any, ...] | None = None
@@ -304,6 +304,29 @@ class Epsac:
         )
         self._scr_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._rs_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._nepsac: nepsac.NepsacProblem | None = None
+        self._ipopt: nepsac.IpoptNepsac | None = None
+        if self.nonlinear:
+            self._nepsac = nepsac.NepsacProblem(
+                pred_fun=self._pred_fun,
+                rows=self._rows,
+                Mfull=self._Mfull,
+                nu=nu,
+                ny=ny,
+                N2=self.N2,
+                n_rows=self.n_rows,
+                row_weights=self._wrow,
+                input_weight=self.input_weight,
+                slack_weight=self.slack_weight,
+                n_slack=self._n_slack,
+                A_static=self._A_static,
+                output_rows=self.output_constraints if self._has_out_rows else None,
+                tol=self.nepsac_tol,
+                max_iter=self.nepsac_max_iter,
+                solver_options=self.solver_options,
+            )
+            if self.solver == "ipopt":
+                self._ipopt = nepsac.IpoptNepsac(self._nepsac)
         self.reset()
 
     # ------------------------------------------------------------------ structure
@@ -532,11 +555,29 @@ class Epsac:
         # ---------------------------------------------- output bounds for this step
         ylo, yhi = self._step_output_bounds(y_min, y_max)
 
-        if self.nonlinear and self.solver == "ipopt":
+        if self._ipopt is not None:
             res = self._solve_ipopt(ub, R, n_pred, ylo, yhi)
+        elif self._nepsac is not None:
+            res = nepsac.solve(
+                self._nepsac,
+                self._xm,
+                ub,
+                R,
+                n_pred,
+                solve_linearised=lambda ub_k, G_k, e, ybase: self._solve_linearised(
+                    ub_k, e, ybase, ylo, yhi, G=G_k
+                ),
+            )
         else:
-            res = self._solve_epsac(ub, R, n_pred, ylo, yhi, held)
-        U, useq, ybase, ypred, sol_status, text, iters, qp_iters, slack, cost = res
+            res = self._solve_linear(ub, R, n_pred, ylo, yhi, held)
+        U, useq, ybase, ypred = res.U, res.u_sequence, res.y_base, res.y_pred
+        sol_status, text, iters, qp_iters = (
+            res.status,
+            res.status_text,
+            res.iterations,
+            res.qp_iterations,
+        )
+        slack, cost = res.slack, res.cost
 
         clipped = fallback = False
         u_now = useq[0].copy()
@@ -634,66 +675,43 @@ class Epsac:
             )
         return arr.T.reshape(-1).copy()
 
-    # ------------------------------------------------------------------ EPSAC / NEPSAC
-    def _base_response(
-        self, ub: np.ndarray, held: bool = False
-    ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Model free response under ``ub`` (rows N1..N2, output-major) and, for nonlinear
-        models, ``G`` about that base trajectory. ``held``: every row of ``ub`` is ``ub[0]``."""
-        if not self.nonlinear:
-            if held:
-                return self._O @ self._xm + self._S_hold @ ub[0], None
-            if self._forced is not None:
-                return self._O @ self._xm + self._forced(ub)[self._rows], None
-            return self._O @ self._xm + self._T @ ub.T.reshape(-1), None
-        Y, J = self._pred_fun(self._xm, ub.T.reshape(-1))
-        Y = np.asarray(Y, dtype=float).ravel()[self._rows]
-        J = np.asarray(J, dtype=float)[self._rows]
-        return Y, J @ self._Mfull
+    # ------------------------------------------------------------------ EPSAC
+    def _base_response(self, ub: np.ndarray, held: bool = False) -> np.ndarray:
+        """Free response of the linear model under ``ub`` (rows N1..N2, output-major).
+        ``held``: every row of ``ub`` is ``ub[0]``."""
+        if held:
+            return self._O @ self._xm + self._S_hold @ ub[0]
+        if self._forced is not None:
+            return self._O @ self._xm + self._forced(ub)[self._rows]
+        return self._O @ self._xm + self._T @ ub.T.reshape(-1)
 
-    def _solve_epsac(self, ub, R, n_pred, ylo, yhi, held=False):
-        iters = 0
-        qp_iters = 0
+    def _solve_linearised(
+        self, ub, e, ybase, ylo, yhi, *, G: np.ndarray | None = None
+    ) -> nepsac.LinearisedStep:
+        """The linear EPSAC problem about ``ub``: least squares or the constrained QP.
+        ``G`` (NEPSAC) replaces the controller's ``G`` first."""
+        if G is not None:
+            self._set_G(G)
+        if self.mode == "clipping" or not self._constrained:
+            return nepsac.LinearisedStep(
+                self._K @ e, np.zeros(self._n_slack), SolveStatus.UNCONSTRAINED, "least squares", 0
+            )
+        sol = self._solve_qp(ub, e, ybase, ylo, yhi)
+        return nepsac.LinearisedStep(
+            sol.x[: self.nU], sol.x[self.nU :], sol.status, sol.status_text, max(sol.iterations, 0)
+        )
+
+    def _solve_linear(self, ub, R, n_pred, ylo, yhi, held=False) -> MoveSolution:
+        ybase = self._base_response(ub, held) + n_pred
+        e = R - ybase
+        lin = self._solve_linearised(ub, e, ybase, ylo, yhi)
+        status, text, slack = lin.status, lin.status_text, lin.slack
         U_total = np.zeros(self.nU)
-        status, text = SolveStatus.UNCONSTRAINED, "least squares"
-        slack = np.zeros(self._n_slack)
-        ub_k = ub
-        ybase_first = None
-        while True:
-            iters += 1
-            ymodel, Gk = self._base_response(ub_k, held and iters == 1)
-            if Gk is not None:
-                self._set_G(Gk)
-            ybase = ymodel + n_pred
-            if ybase_first is None:
-                ybase_first = ybase
-            e = R - ybase
-            if self.mode == "clipping" or not self._constrained:
-                U = self._K @ e
-                status, text = SolveStatus.UNCONSTRAINED, "least squares"
-            else:
-                sol = self._solve_qp(ub_k, e, ybase, ylo, yhi)
-                qp_iters += max(sol.iterations, 0)
-                status, text = sol.status, sol.status_text
-                U = sol.x[: self.nU]
-                slack = sol.x[self.nU :]
-                if not status.ok:
-                    break
-            U_total = U_total + U
-            ub_k = ub_k + (self._Mfull @ U).reshape(self.nu, self.N2).T
-            if (
-                not self.nonlinear
-                or np.max(np.abs(U)) <= self.nepsac_tol
-                or iters >= self.nepsac_max_iter
-            ):
-                break
-        useq = ub_k  # u_base + M U_total
-        if self.nonlinear:
-            ypred = (
-                self._base_response(useq)[0] + n_pred
-            )  # nonlinear prediction of the final sequence
-        else:
-            ypred = ybase_first + self.G @ U_total
+        useq = ub
+        if status.ok:
+            U_total = U_total + lin.U
+            useq = ub + (self._Mfull @ lin.U).reshape(self.nu, self.N2).T
+        ypred = ybase + self.G @ U_total
         err = R - ypred
         cost = float(err @ (self._wrow * err))
         if self.input_weight:
@@ -702,7 +720,9 @@ class Epsac:
             cost += float(
                 self.slack_weight[0] * (slack @ slack) + self.slack_weight[1] * slack.sum()
             )
-        return U_total, useq, ybase_first, ypred, status, text, iters, qp_iters, slack, cost
+        return MoveSolution(
+            U_total, useq, ybase, ypred, status, text, 1, lin.qp_iterations, slack, cost
+        )
 
     # ------------------------------------------------------------------ the QP
     def _input_bounds(
@@ -1083,100 +1103,17 @@ class Epsac:
         return {k: np.array(val) for k, val in data.items()}
 
     # ------------------------------------------------------------------ IPOPT (nonlinear)
-    def _solve_ipopt(self, ub, R, n_pred, ylo, yhi):
-        if self._nlp is None:
-            self._build_nlp()
-        nlp = self._nlp
-        lbx, ubx, lba_s, uba_s = self._input_bounds(ub)
-        n_out = self._rows.size if self._has_out_rows else 0
-        if self._has_out_rows:
-            if self.output_constraints == "hard":
-                lbg = np.concatenate([lba_s, ylo - n_pred])
-                ubg = np.concatenate([uba_s, yhi - n_pred])
-            else:
-                inf = np.full(n_out, np.inf)
-                lbg = np.concatenate([lba_s, ylo - n_pred, -inf])
-                ubg = np.concatenate([uba_s, inf, yhi - n_pred])
-        else:
-            lbg, ubg = lba_s, uba_s
-        p = np.concatenate([self._xm, ub.T.reshape(-1), R, n_pred])
-        sol = nlp(
-            x0=self._z_prev,
-            p=p,
-            lbx=np.clip(lbx, -INF, INF),
-            ubx=np.clip(ubx, -INF, INF),
-            lbg=np.clip(lbg, -INF, INF),
-            ubg=np.clip(ubg, -INF, INF),
+    def _solve_ipopt(self, ub, R, n_pred, ylo, yhi) -> MoveSolution:
+        assert self._ipopt is not None
+        sol = self._ipopt.solve(
+            self._xm, ub, R, n_pred, ylo, yhi, bounds=self._input_bounds(ub), z0=self._z_prev
         )
-        stats = nlp.stats()
-        z = np.asarray(sol["x"], dtype=float).ravel()
-        text = str(stats.get("return_status", ""))
-        if stats.get("success", False):
-            status = SolveStatus.OPTIMAL
-        elif "Infeasible" in text:
-            status = SolveStatus.INFEASIBLE
-        elif "Maximum_Iterations" in text:
-            status = SolveStatus.MAX_ITERATIONS
-        else:
-            status = SolveStatus.FAILED
-        self._last_qp = {"nlp_p": p, "lbg": lbg, "ubg": ubg, "lbx": lbx, "ubx": ubx}
+        self._last_qp = sol.data
         self._last_parts = None
-        if status.ok:
-            self._z_prev = z
-        U = z[: self.nU]
-        slack = z[self.nU :]
-        useq = ub + (self._Mfull @ U).reshape(self.nu, self.N2).T
-        ybase_model, G0 = self._base_response(ub)
-        if G0 is not None:
-            self._set_G(G0)
-        ybase = ybase_model + n_pred
-        ypred = self._base_response(useq)[0] + n_pred
-        cost = float(np.asarray(sol["f"]).ravel()[0])
-        return U, useq, ybase, ypred, status, text, 1, int(stats.get("iter_count", -1)), slack, cost
-
-    def _build_nlp(self) -> None:
-        nz, nU = self._nz, self.nU
-        z = ca.MX.sym("z", nz)
-        x0 = ca.MX.sym("x0", self.model.nx)
-        ubv = ca.MX.sym("ub", self.nu * self.N2)
-        R = ca.MX.sym("R", self._rows.size)
-        npred = ca.MX.sym("n", self._rows.size)
-        useq = ubv + ca.DM(self._Mfull) @ z[:nU]
-        Y, _ = self._pred_fun(x0, useq)
-        Y = Y[self._rows.tolist()]
-        err = R - (Y + npred)
-        J = ca.sumsqr(ca.DM(self._sqrt_w) * err) + self.input_weight * ca.sumsqr(z[:nU])
-        g_rows = (
-            [ca.DM(np.hstack([self._A_static, np.zeros((self._n_lin, self._n_slack))])) @ z]
-            if self._n_lin
-            else []
-        )
-        if self._has_out_rows:
-            if self.output_constraints == "hard":
-                g_rows.append(Y)
-            else:
-                S = np.zeros((self._rows.size, self._n_slack))
-                S[np.arange(self._rows.size), np.repeat(np.arange(self.ny), self.n_rows)] = 1.0
-                s = ca.DM(S) @ z[nU:]
-                J = (
-                    J
-                    + self.slack_weight[0] * ca.sumsqr(z[nU:])
-                    + self.slack_weight[1] * ca.sum1(z[nU:])
-                )
-                g_rows += [Y + s, Y - s]
-        g = ca.vertcat(*g_rows) if g_rows else ca.MX(0, 1)
-        opts: dict[str, Any] = {
-            "print_time": False,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.tol": 1e-10,
-            "ipopt.max_iter": 200,
-        }
-        opts.update(self.solver_options)
-        nlp = ca.nlpsol(
-            "nepsac", "ipopt", {"x": z, "p": ca.vertcat(x0, ubv, R, npred), "f": J, "g": g}, opts
-        )
-        self._nlp = nlp
+        if sol.moves.status.ok:
+            self._z_prev = sol.z
+        self._set_G(sol.G)
+        return sol.moves
 
 
 def _row_scale(A: np.ndarray) -> np.ndarray:
