@@ -32,6 +32,7 @@ from . import _validation as v
 from . import nepsac
 from ._solution import MoveSolution
 from .disturbance import DisturbanceModel
+from .epsac_spec import FIXED_AFTER_CONSTRUCTION, EpsacSpec
 from .exceptions import (
     InfeasibleProblemError,
     MeasurementError,
@@ -137,11 +138,14 @@ class Epsac:
         *,
         alpha: float | Sequence[float] = 0.0,
         output_weights: Sequence[float] | None = None,
-        input_weight: float = 0.0,
+        input_weight: Any = 0.0,
+        terminal_weight: Any = 0.0,
         u_min: Any = None,
         u_max: Any = None,
         du_min: Any = None,
         du_max: Any = None,
+        input_constraints: str = "hard",
+        input_slack_weight: tuple[float, float] = _SOFT_DEFAULT,
         y_min: Any = None,
         y_max: Any = None,
         output_constraints: str = "soft",
@@ -153,6 +157,7 @@ class Epsac:
         disturbance: DisturbanceModel | Sequence[DisturbanceModel] | None = None,
         structure: str = "independent",
         parameterization: InputParameterization | None = None,
+        measured_disturbance: LinearModel | None = None,
         nepsac_tol: float = 1e-8,
         nepsac_max_iter: int = 20,
         on_infeasible: str = "raise",
@@ -167,88 +172,185 @@ class Epsac:
             raise ProblemDefinitionError(
                 f"model must be a LinearModel or a NonlinearModel (got {type(model).__name__})"
             )
+        spec = EpsacSpec(
+            N2=N2,
+            Nu=Nu,
+            N1=N1,
+            alpha=alpha,
+            output_weights=output_weights,
+            input_weight=input_weight,
+            terminal_weight=terminal_weight,
+            u_min=u_min,
+            u_max=u_max,
+            du_min=du_min,
+            du_max=du_max,
+            input_constraints=input_constraints,
+            input_slack_weight=input_slack_weight,
+            y_min=y_min,
+            y_max=y_max,
+            output_constraints=output_constraints,
+            slack_weight=slack_weight,
+            mode=mode,
+            solver=solver,
+            solver_options=dict(solver_options or {}),
+            base=base,
+            disturbance=disturbance,
+            structure=structure,
+            parameterization=parameterization,
+            measured_disturbance=measured_disturbance,
+            nepsac_tol=nepsac_tol,
+            nepsac_max_iter=nepsac_max_iter,
+            on_infeasible=on_infeasible,
+            on_failure=on_failure,
+            nan_policy=nan_policy,
+            screening=screening,
+            unconstrained_first=unconstrained_first,
+            u0=u0,
+            x0=x0,
+        )
+        self._build(model, spec)
+        self.reset()
+        self._frozen = True
+
+    @classmethod
+    def from_spec(cls, model: LinearModel | NonlinearModel, spec: EpsacSpec, **extra: Any) -> Any:
+        """The controller of ``spec`` for ``model``; ``extra``: a subclass's own keyword
+        arguments (e.g. ``sigma_map`` of :class:`~robust_mpc.RobustEpsac`)."""
+        if not isinstance(spec, EpsacSpec):
+            raise ProblemDefinitionError(f"spec must be an EpsacSpec (got {type(spec).__name__})")
+        return cls(model, spec.N2, spec.Nu, spec.N1, **spec.options(), **extra)
+
+    @property
+    def spec(self) -> EpsacSpec:
+        """The controller's validated, frozen tuning (change it with :meth:`retune`)."""
+        return self._spec
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name[0] != "_" and self.__dict__.get("_frozen", False):
+            cls = type(self).__name__
+            if name in EpsacSpec.__dataclass_fields__:
+                raise ProblemDefinitionError(
+                    f"{cls}.{name} cannot be set on a built controller (it would not reach the "
+                    f"prediction or the QP): use ctrl.retune({name}=...), which rebuilds what "
+                    "depends on it or says why it cannot change"
+                )
+            raise ProblemDefinitionError(
+                f"{cls}.{name} cannot be set on a built controller: its tuning changes through "
+                "ctrl.retune(**changes) (the fields of EpsacSpec), its state through reset()"
+            )
+        object.__setattr__(self, name, value)
+
+    def retune(self, **changes: Any) -> None:
+        """Change tuning parameters of a built controller, keeping its state.
+
+        ``changes`` are fields of :class:`~robust_mpc.EpsacSpec` (weights, bounds, constraint
+        kinds, solver and options, modes, policies, NEPSAC tolerances); the controller is
+        validated and rebuilt as a new one would be (``G`` and the gains, the QP, the rows),
+        while the model state, the last input, the disturbance history and the previous
+        sequence are kept. Fields that size or define the prediction (``N1``, ``N2``,
+        ``Nu``, ``parameterization``, ``structure``, the disturbance models, ``u0``, ``x0``)
+        raise :class:`ProblemDefinitionError` naming the field and the reason; so does a
+        change that the model cannot take.
+        """
+        fixed = [k for k in changes if k in FIXED_AFTER_CONSTRUCTION]
+        if fixed:
+            k = fixed[0]
+            raise ProblemDefinitionError(
+                f"{k} cannot change after construction ({FIXED_AFTER_CONSTRUCTION[k]}); "
+                f"build a new controller, e.g. {type(self).__name__}.from_spec(model, "
+                f"ctrl.spec.replace({k}=...))"
+            )
+        spec = self._spec.replace(**changes)
+        keep = {
+            k: self.__dict__[k]
+            for k in ("_xm", "_u_prev", "_useq_prev", "_n_prev", "_predictors", "_xd", "_d_prev")
+        }
+        self._retune_hook()
+        object.__setattr__(self, "_frozen", False)
+        try:
+            self._build(self.model, spec)
+        finally:
+            object.__setattr__(self, "_frozen", True)
+        self.reset()
+        self.__dict__.update(keep)
+
+    def _retune_hook(self) -> None:
+        """Hook: a subclass forgets what it derived from the old tuning before a rebuild."""
+
+    def _build(self, model: LinearModel | NonlinearModel, spec: EpsacSpec) -> None:
+        """Everything fixed between steps, from the model and a validated spec."""
+        self._spec = spec
         self.model = model
         self.nonlinear = isinstance(model, NonlinearModel)
         nu, ny = model.nu, model.ny
         self.nu, self.ny = nu, ny
-        self.N1 = v.integer("N1", N1, minimum=1)
-        self.N2 = v.integer("N2", N2, minimum=self.N1)
-        if parameterization is None:
-            n_free = self.N2 - self.N1 + 1
-            if (
-                isinstance(Nu, bool)
-                or not isinstance(Nu, (int, np.integer))
-                or not 1 <= Nu <= n_free
-            ):
-                raise ProblemDefinitionError(
-                    "control horizon must satisfy 1 <= Nu <= N2 - N1 + 1 "
-                    f"(got Nu={Nu!r}, N1={self.N1}, N2={self.N2})"
-                )
-            parameterization = EpsacMoves(int(Nu))
-        elif not isinstance(parameterization, InputParameterization):
-            raise ProblemDefinitionError(
-                "parameterization must be an InputParameterization "
-                f"(got {type(parameterization).__name__})"
-            )
+        self.N1, self.N2 = spec.N1, spec.N2
+        parameterization = (
+            EpsacMoves(spec.Nu) if spec.parameterization is None else spec.parameterization
+        )
         self.parameterization = parameterization
         self.Nu = int(parameterization.Nu)
         self.M = parameterization.basis(self.N2)  # (N2, Nu)
         self.n_rows = self.N2 - self.N1 + 1  # predicted samples per output
 
-        alpha_arr = v.as_vector("alpha", alpha, ny)
-        if np.any(alpha_arr < 0) or np.any(alpha_arr >= 1):
-            raise ProblemDefinitionError(f"alpha must lie in [0, 1) (got {alpha_arr.tolist()})")
-        self.alpha = alpha_arr
+        self.alpha = v.as_vector("alpha", spec.alpha, ny)
         q = (
             np.ones(ny)
-            if output_weights is None
-            else v.as_vector("output_weights", output_weights, ny)
+            if spec.output_weights is None
+            else v.as_vector("output_weights", spec.output_weights, ny)
         )
-        if np.any(q <= 0):
-            raise ProblemDefinitionError(f"output_weights must be > 0 (got {q.tolist()})")
         self.output_weights = q
-        self.input_weight = v.nonneg_float("input_weight", input_weight)
-        self.u_min, self.u_max = v.bounds_pair("u_min", u_min, "u_max", u_max, nu)
-        self.du_min, self.du_max = v.bounds_pair("du_min", du_min, "du_max", du_max, nu)
-        self._y_declared = y_min is not None or y_max is not None
-        self.y_min, self.y_max = v.bounds_pair("y_min", y_min, "y_max", y_max, ny)
+        lam = spec.input_weight
+        if lam.ndim == 0:
+            lam_vec = np.full(nu * self.Nu, float(lam))
+        elif lam.ndim == 1:
+            lam_vec = np.repeat(v.as_vector("input_weight", lam, nu), self.Nu)
+        else:
+            if lam.shape != (self.Nu, nu):
+                raise ProblemDefinitionError(
+                    f"input_weight as a profile must have shape (Nu, nu) = ({self.Nu}, {nu}) "
+                    f"(got shape {lam.shape})"
+                )
+            lam_vec = lam.T.reshape(-1).copy()  # input-major, like U
+        self._lam_vec = lam_vec
+        uniform = bool(np.all(lam_vec == lam_vec[0]))
+        #: the scalar move weight (None when it differs per input or move)
+        self.input_weight: float | None = float(lam_vec[0]) if uniform else None
+        self.terminal_weight = v.as_vector("terminal_weight", spec.terminal_weight, ny)
+        self._u_declared = spec.u_min is not None or spec.u_max is not None
+        self.u_min, self.u_max, self._u_lo_h, self._u_hi_h = self._input_limits(
+            spec.u_min, spec.u_max
+        )
+        self.du_min, self.du_max = v.bounds_pair("du_min", spec.du_min, "du_max", spec.du_max, nu)
+        self.input_constraints = spec.input_constraints
+        self.input_slack_weight = spec.input_slack_weight
+        self._y_declared = spec.y_min is not None or spec.y_max is not None
+        self.y_min, self.y_max = v.bounds_pair("y_min", spec.y_min, "y_max", spec.y_max, ny)
         self._ylo_default = np.repeat(self.y_min, self.N2 - self.N1 + 1)
         self._yhi_default = np.repeat(self.y_max, self.N2 - self.N1 + 1)
-        self.output_constraints = v.choice(
-            "output_constraints", output_constraints, ("soft", "hard")
-        )
-        if not (isinstance(slack_weight, (tuple, list)) and len(slack_weight) == 2):
-            raise ProblemDefinitionError(
-                f"slack_weight must be a pair (quadratic, linear) (got {slack_weight!r})"
-            )
-        self.slack_weight = (
-            v.positive_float("slack_weight[0]", slack_weight[0]),
-            v.nonneg_float("slack_weight[1]", slack_weight[1]),
-        )
-        self.mode = v.choice("mode", mode, ("constrained", "clipping"))
-        self.base = v.choice("base", base, ("hold", "shifted"))
-        self.structure = v.choice("structure", structure, ("independent", "realigned"))
-        self.on_infeasible = v.choice(
-            "on_infeasible", on_infeasible, ("raise", "soften", "fallback")
-        )
-        self.on_failure = v.choice("on_failure", on_failure, ("raise", "fallback"))
-        self.nan_policy = v.choice("nan_policy", nan_policy, ("raise", "predict"))
-        self.nepsac_tol = v.positive_float("nepsac_tol", nepsac_tol)
-        self.nepsac_max_iter = v.integer("nepsac_max_iter", nepsac_max_iter, minimum=1)
-        self.screening = bool(screening)
-        self.unconstrained_first = bool(unconstrained_first)
-        if disturbance is None:
-            disturbance = DisturbanceModel()
+        self.output_constraints = spec.output_constraints
+        self.slack_weight = spec.slack_weight
+        self.mode = spec.mode
+        self.base = spec.base
+        self.structure = spec.structure
+        self.on_infeasible = spec.on_infeasible
+        self.on_failure = spec.on_failure
+        self.nan_policy = spec.nan_policy
+        self.nepsac_tol = spec.nepsac_tol
+        self.nepsac_max_iter = spec.nepsac_max_iter
+        self.screening = spec.screening
+        self.unconstrained_first = spec.unconstrained_first
+        disturbance = spec.disturbance if spec.disturbance is not None else DisturbanceModel()
         dists = (
             [disturbance] * ny if isinstance(disturbance, DisturbanceModel) else list(disturbance)
         )
-        if len(dists) != ny or not all(isinstance(d, DisturbanceModel) for d in dists):
+        if len(dists) != ny:
             raise ProblemDefinitionError(
                 f"disturbance must be a DisturbanceModel or a sequence of {ny} of them "
                 f"(got {disturbance!r})"
             )
         self.disturbance = tuple(dists)
-        self.solver = str(solver)
+        self.solver = spec.solver
         if self.solver == "ipopt":
             if not self.nonlinear:
                 raise ProblemDefinitionError(
@@ -257,10 +359,26 @@ class Epsac:
                 )
             self._feas_tol = 1e-6
         else:
-            self._feas_tol = get_backend(self.solver).feasibility_tol  # also validates the name
-        self.solver_options = dict(solver_options or {})
-        self._u0 = v.as_vector("u0", u0, nu)
-        self._x0 = np.zeros(model.nx) if x0 is None else v.as_vector("x0", x0, model.nx)
+            self._feas_tol = get_backend(self.solver).feasibility_tol  # also checks the plugin
+        self.solver_options = dict(spec.solver_options)
+        self._u0 = v.as_vector("u0", spec.u0, nu)
+        self._x0 = np.zeros(model.nx) if spec.x0 is None else v.as_vector("x0", spec.x0, model.nx)
+        self._check_linear_only(spec, uniform)
+
+        # ------------------------------------------------------- measured disturbance
+        md = spec.measured_disturbance
+        self.measured_disturbance = md
+        self.nd = 0 if md is None else md.nu
+        if md is not None:
+            if md.ny != ny:
+                raise ProblemDefinitionError(
+                    f"measured_disturbance must have ny={ny} outputs like the model "
+                    f"(got ny={md.ny})"
+                )
+            if abs(md.Ts - model.Ts) > 1e-12 * model.Ts:
+                raise ProblemDefinitionError(
+                    f"measured_disturbance.Ts must equal the model's Ts={model.Ts} (got {md.Ts})"
+                )
 
         # ------------------------------------------------------- prediction structure
         self._Ac_cache: tuple[Any, np.ndarray] | None = None
@@ -268,10 +386,17 @@ class Epsac:
         self.nU = nu * self.Nu
         rows = np.concatenate([i * self.N2 + np.arange(self.N1 - 1, self.N2) for i in range(ny)])
         self._rows = rows
-        self._wrow = np.repeat(q, self.n_rows)  # weight per stacked row
+        wrow = np.repeat(q, self.n_rows)  # weight per stacked row
+        if np.any(self.terminal_weight):
+            wrow[np.arange(ny) * self.n_rows + self.n_rows - 1] += self.terminal_weight
+        self._wrow = wrow
         self._sqrt_w = np.sqrt(self._wrow)
         # the dynamic matrix G of a linear model; None for NEPSAC (no fixed G)
         self._G: np.ndarray | None = None
+        self._Gc: np.ndarray
+        if md is not None:
+            Od, Td = md.free_response_matrices(self.N2)
+            self._Od, self._Td = Od[rows], Td[rows]
         if not self.nonlinear:
             Obs, T = model.free_response_matrices(self.N2)  # type: ignore[union-attr]
             self._O = Obs[rows]
@@ -287,7 +412,7 @@ class Epsac:
         self._has_out_rows = self._y_declared and self.mode == "constrained"
         self._constrained = bool(self._ig_samples.size or self._has_out_rows)
         self._n_slack = ny if (self._has_out_rows and self.output_constraints == "soft") else 0
-        self._nz = self.nU + self._n_slack
+        self._nz = self.nU + self._n_slack + self._n_in_slack
         self._qp: DenseQp | None = None
         self._qp_full: DenseQp | None = None
         self._qp_soft: Epsac | None = None
@@ -316,7 +441,7 @@ class Epsac:
                 N2=self.N2,
                 n_rows=self.n_rows,
                 row_weights=self._wrow,
-                input_weight=self.input_weight,
+                input_weight=float(self.input_weight or 0.0),
                 slack_weight=self.slack_weight,
                 n_slack=self._n_slack,
                 A_static=self._A_static,
@@ -327,7 +452,58 @@ class Epsac:
             )
             if self.solver == "ipopt":
                 self._ipopt = nepsac.IpoptNepsac(self._nepsac)
-        self.reset()
+
+    def _check_linear_only(self, spec: EpsacSpec, uniform_weight: bool) -> None:
+        """The point-3 options that the NEPSAC/IPOPT paths do not take are refused there."""
+        if not self.nonlinear:
+            return
+        named = []
+        if not uniform_weight:
+            named.append("input_weight per input or move")
+        if spec.measured_disturbance is not None:
+            named.append("measured_disturbance")
+        if spec.input_constraints == "soft" and spec.solver == "ipopt":
+            named.append("input_constraints='soft' with solver='ipopt'")
+        if named:
+            raise ProblemDefinitionError(
+                f"{', '.join(named)} need(s) a LinearModel (got a NonlinearModel); "
+                "for NEPSAC use a scalar input_weight and model the measured disturbance as "
+                "an input of the NonlinearModel"
+            )
+
+    def _input_limits(
+        self, lo: Any, hi: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """``(u_min, u_max)`` of the first sample ``u(t|t)`` (used for clipping and the
+        fallback) and the (N2, nu) arrays over the horizon when they vary (else None)."""
+        nu, N2 = self.nu, self.N2
+        if np.ndim(lo) < 2 and np.ndim(hi) < 2:
+            u_lo, u_hi = v.bounds_pair("u_min", lo, "u_max", hi, nu)
+            return u_lo, u_hi, None, None
+        arrs = []
+        for name, b, fill in (("u_min", lo, -np.inf), ("u_max", hi, np.inf)):
+            if b is None:
+                arrs.append(np.full((N2, nu), fill))
+                continue
+            b = np.asarray(b, dtype=float)
+            if b.ndim == 2:
+                if b.shape != (N2, nu):
+                    raise ProblemDefinitionError(
+                        f"{name} over the horizon must have shape (N2, nu) = ({N2}, {nu}) "
+                        f"(got shape {b.shape})"
+                    )
+                arrs.append(b.copy())
+            else:
+                arrs.append(np.repeat(v.as_vector(name, b, nu, allow_inf=True)[None], N2, axis=0))
+        lo_h, hi_h = arrs
+        bad = np.argwhere(lo_h > hi_h)
+        if bad.size:
+            j, i = (int(k) for k in bad[0])
+            raise ProblemDefinitionError(
+                f"u_min must be <= u_max (got u_min={lo_h[j, i]:g} > u_max={hi_h[j, i]:g} "
+                f"at sample {j}, input {i})"
+            )
+        return lo_h[0].copy(), hi_h[0].copy(), lo_h, hi_h
 
     # ------------------------------------------------------------------ structure
     @property
@@ -353,7 +529,10 @@ class Epsac:
     @property
     def hessian(self) -> np.ndarray:
         """``H`` of the cost in the form ``U'HU + 2fU`` (paper eq. 8): ``G'QG + input_weight I``."""
-        return self._Gc.T @ (self._wrow[:, None] * self._Gc) + self.input_weight * np.eye(self.nU)
+        H = self._Gc.T @ (self._wrow[:, None] * self._Gc)
+        if self.input_weight is not None:
+            return H + self.input_weight * np.eye(self.nU)
+        return H + np.diag(self._lam_vec)
 
     def _cost_matrix(self, G: np.ndarray) -> np.ndarray:
         """Hook: the matrix used in the cost. Plain EPSAC uses ``G`` itself."""
@@ -366,7 +545,9 @@ class Epsac:
         self._Gc = self._cost_matrix(G)
         # unconstrained solution U = K (R - Ybar): least squares through the SVD (pinv)
         A = self._sqrt_w[:, None] * self._Gc
-        if self.input_weight > 0:
+        if self.input_weight is None:
+            A = np.vstack([A, np.diag(np.sqrt(self._lam_vec))])
+        elif self.input_weight > 0:
             A = np.vstack([A, np.sqrt(self.input_weight) * np.eye(self.nU)])
         K = np.linalg.pinv(A)[:, : self._Gc.shape[0]] * self._sqrt_w[None, :]
         self._K = K
@@ -386,24 +567,30 @@ class Epsac:
             self._groups[kind] = [(R[idx[0]].copy(), np.array(idx)) for idx in groups.values()]
         # per (kind, input): unit rows become variable bounds, the others linear rows.
         # Flattened so that a step computes every group's offset with two reduceat calls.
+        soft_u = self.input_constraints == "soft"
         kinds: list[int] = []
         inputs: list[int] = []
         targets: list[int] = []
         is_bound: list[bool] = []
         samples: list[np.ndarray] = []
         lin_rows: list[np.ndarray] = []
+        lin_soft: list[int] = []  # per linear row: the input whose slack relaxes it, or -1
         for code, kind in enumerate(("u", "du")):
-            lo = self.u_min if kind == "u" else self.du_min
-            hi = self.u_max if kind == "u" else self.du_max
+            if kind == "u":
+                lo = self.u_min if self._u_lo_h is None else self._u_lo_h.min(axis=0)
+                hi = self.u_max if self._u_hi_h is None else self._u_hi_h.max(axis=0)
+            else:
+                lo, hi = self.du_min, self.du_max
             for i in range(self.nu):
-                if not (np.isfinite(lo[i]) or np.isfinite(hi[i])):
+                declared = kind == "u" and self._u_declared
+                if not (declared or np.isfinite(lo[i]) or np.isfinite(hi[i])):
                     continue
                 for row, idx in self._groups[kind]:
                     nz = np.nonzero(row)[0]
                     kinds.append(code)
                     inputs.append(i)
                     samples.append(idx)
-                    if nz.size == 1 and row[nz[0]] == 1.0:
+                    if nz.size == 1 and row[nz[0]] == 1.0 and not (soft_u and kind == "u"):
                         is_bound.append(True)
                         targets.append(i * Nu + int(nz[0]))
                     else:
@@ -412,6 +599,7 @@ class Epsac:
                         full = np.zeros(self.nU)
                         full[i * Nu : (i + 1) * Nu] = row
                         lin_rows.append(full)
+                        lin_soft.append(i if (soft_u and kind == "u") else -1)
         self._ig_kind = np.array(kinds, dtype=int)
         self._ig_input = np.array(inputs, dtype=int)
         self._ig_target = np.array(targets, dtype=int)
@@ -432,6 +620,14 @@ class Epsac:
         self._ig_flat = (
             self._ig_kind_rep * self.N2 + self._ig_samples
         ) * self.nu + self._ig_input_rep
+        # bounds per sample (horizon-varying input bounds, per-step bounds): the entries of
+        # kind u index the (N2, nu) arrays at _ig_u_flat
+        self._ig_u_mask = self._ig_kind_rep == 0
+        self._ig_u_flat = (self._ig_samples * self.nu + self._ig_input_rep)[self._ig_u_mask]
+        self._ig_lo_rep: np.ndarray | None = None
+        self._ig_hi_rep: np.ndarray | None = None
+        if self._u_lo_h is not None and self._u_hi_h is not None:
+            self._ig_lo_rep, self._ig_hi_rep = self._per_sample_limits(self._u_lo_h, self._u_hi_h)
         bnd_idx = np.flatnonzero(self._ig_bound)
         order = bnd_idx[np.argsort(self._ig_target[bnd_idx], kind="stable")]
         tgt = self._ig_target[order]
@@ -439,9 +635,26 @@ class Epsac:
         self._bt_order, self._bt_starts, self._bt_targets = order, np.flatnonzero(first), tgt[first]
         self._lin_idx = np.flatnonzero(~self._ig_bound)
         self._lin_targets = self._ig_target[self._lin_idx]
-        self._n_lin = len(lin_rows)
-        self._A_static = np.array(lin_rows).reshape(self._n_lin, self.nU)
+        self._n_lin_base = len(lin_rows)
+        self._A_static = np.array(lin_rows).reshape(self._n_lin_base, self.nU)
+        soft_rows = np.array(lin_soft, dtype=int)
+        self._soft_idx = np.flatnonzero(soft_rows >= 0)
+        self._soft_input = soft_rows[self._soft_idx]
+        self._n_in_slack = self.nu if self._soft_idx.size else 0
+        # soft rows appear twice in the QP: a U + s_i >= lo and a U - s_i <= hi
+        self._A_lin = np.vstack([self._A_static, self._A_static[self._soft_idx]])
+        self._n_lin = self._A_lin.shape[0]
         self._n_bound_groups = int(self._ig_bound.sum())
+
+    def _per_sample_limits(
+        self, lo_h: np.ndarray, hi_h: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The limit of every (group, sample) entry for (N2, nu) input bounds."""
+        lo_rep = np.where(self._ig_kind_rep == 0, 0.0, self.du_min[self._ig_input_rep])
+        hi_rep = np.where(self._ig_kind_rep == 0, 0.0, self.du_max[self._ig_input_rep])
+        lo_rep[self._ig_u_mask] = lo_h.reshape(-1)[self._ig_u_flat]
+        hi_rep[self._ig_u_mask] = hi_h.reshape(-1)[self._ig_u_flat]
+        return lo_rep, hi_rep
 
     # ------------------------------------------------------------------ state
     def reset(self, *, x0: Any = None, u0: Any = None) -> None:
@@ -457,6 +670,10 @@ class Epsac:
         self._predictors = [d.predictor(self.N2) for d in self.disturbance]
         self._work = np.zeros(0, dtype=int)
         self._z_prev = np.zeros(self._nz)
+        md = self.measured_disturbance
+        self._xd = np.zeros(0 if md is None else md.nx)
+        self._d_prev = np.zeros(self.nd)
+        self._step_limits: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def model_state(self) -> np.ndarray:
@@ -476,6 +693,9 @@ class Epsac:
         u_base: Any = None,
         y_min: Any = None,
         y_max: Any = None,
+        u_min: Any = None,
+        u_max: Any = None,
+        d: Any = None,
     ) -> StepResult:
         """One control step.
 
@@ -489,6 +709,12 @@ class Epsac:
             overriding the ``base`` option.
         y_min, y_max : optional output bounds for this step, (ny,) or (N2-N1+1, ny) over
             the predicted samples; needs ``y_min``/``y_max`` declared at construction.
+        u_min, u_max : optional input bounds for this step, (nu,) or (N2, nu) over the
+            horizon (row ``j`` bounds ``u(t+j|t)``); needs ``u_min``/``u_max`` declared at
+            construction (``-inf``/``inf`` allowed).
+        d : measured disturbances (with ``measured_disturbance`` only, then required):
+            ``d(t)`` as (nd,), or a preview (n, nd) of ``d(t), d(t+1), ..`` (padded with its
+            last value up to ``N2``; a single row is held over the horizon).
         """
         t_start = time.perf_counter()
         ny, nu = self.ny, self.nu
@@ -517,6 +743,9 @@ class Epsac:
                 replaced = True
             self._xm = x_arr.copy()
         x_model_out = self.model.output(self._xm, self._u_prev)
+        D_seq = self._measured_disturbance(d)
+        if D_seq is not None:
+            x_model_out = x_model_out + self.measured_disturbance.output(self._xd, D_seq[0])  # type: ignore[union-attr]
         if not np.isfinite(y_arr).all():
             if self.nan_policy == "raise":
                 raise MeasurementError(
@@ -530,6 +759,8 @@ class Epsac:
         for i, pred in enumerate(self._predictors):
             pred.update(float(n_t[i]))
             n_pred[i * self.n_rows : (i + 1) * self.n_rows] = pred.predict()[self.N1 - 1 :]
+        if D_seq is not None:  # the measured disturbance's predicted effect joins the base
+            n_pred = n_pred + self._Od @ self._xd + self._Td @ D_seq.T.reshape(-1)
 
         # ---------------------------------------------- reference
         W = as_setpoint("w", w, self.N2, ny)
@@ -554,6 +785,7 @@ class Epsac:
 
         # ---------------------------------------------- output bounds for this step
         ylo, yhi = self._step_output_bounds(y_min, y_max)
+        u_lo0, u_hi0 = self._step_input_bounds(u_min, u_max)
 
         if self._ipopt is not None:
             res = self._solve_ipopt(ub, R, n_pred, ylo, yhi)
@@ -582,7 +814,7 @@ class Epsac:
         clipped = fallback = False
         u_now = useq[0].copy()
         if self.mode == "clipping":
-            u_sat = np.clip(u_now, self.u_min, self.u_max)
+            u_sat = np.clip(u_now, u_lo0, u_hi0)
             u_sat = np.clip(u_sat, self._u_prev + self.du_min, self._u_prev + self.du_max)
             clipped = bool(np.any(u_sat != u_now))
             u_now = u_sat
@@ -601,7 +833,7 @@ class Epsac:
                     qp_data=self._qp_data(),
                 )
             fallback = True
-            u_now = np.clip(ub[0], self.u_min, self.u_max)
+            u_now = np.clip(ub[0], u_lo0, u_hi0)
             u_now = np.clip(u_now, self._u_prev + self.du_min, self._u_prev + self.du_max)
             useq = np.repeat(u_now[None, :], self.N2, axis=0)
             U = np.zeros(self.nU)
@@ -609,6 +841,9 @@ class Epsac:
         # ---------------------------------------------- move on
         if self.structure == "independent":
             self._xm = self.model.step(self._xm, u_now)
+        if D_seq is not None:
+            self._xd = self.measured_disturbance.step(self._xd, D_seq[0])  # type: ignore[union-attr]
+            self._d_prev = D_seq[0].copy()
         self._u_prev = u_now.copy()
         self._useq_prev = useq
         return StepResult(
@@ -631,6 +866,78 @@ class Epsac:
             fallback=fallback,
             measurement_replaced=replaced,
         )
+
+    def _measured_disturbance(self, d: Any) -> np.ndarray | None:
+        """This step's (N2, nd) disturbance sequence ``d(t..t+N2-1)``, or None."""
+        if self.measured_disturbance is None:
+            if d is not None:
+                raise ProblemDefinitionError(
+                    "d (measured disturbances) needs measured_disturbance declared at "
+                    "construction (a LinearModel from d to the outputs)"
+                )
+            return None
+        nd = self.nd
+        if d is None:
+            raise MeasurementError(
+                f"the controller has {nd} measured disturbance(s): pass d=(nd,) or a "
+                f"preview (n, {nd}) to step()"
+            )
+        arr = np.asarray(d, dtype=float)
+        if arr.ndim == 0 and nd == 1:
+            arr = arr.reshape(1, 1)
+        elif arr.ndim == 1 and arr.size == nd:
+            arr = arr[None, :]
+        elif arr.ndim == 1 and nd == 1:
+            arr = arr[:, None]
+        if arr.ndim != 2 or arr.shape[1] != nd or arr.shape[0] == 0:
+            raise MeasurementError(
+                f"d must be ({nd},) or a preview (n, {nd}) (got shape {np.shape(d)})"
+            )
+        if not np.isfinite(arr).all():
+            raise MeasurementError(f"d must be finite (got {arr.tolist()})")
+        if arr.shape[0] >= self.N2:
+            return arr[: self.N2]
+        return np.vstack([arr, np.repeat(arr[-1:], self.N2 - arr.shape[0], axis=0)])
+
+    def _step_input_bounds(self, u_min: Any, u_max: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Set this step's per-sample input limits; returns the bounds of ``u(t|t)``."""
+        if u_min is None and u_max is None:
+            self._step_limits = None
+            return self.u_min, self.u_max
+        if not self._u_declared:
+            raise ProblemDefinitionError(
+                "per-step u_min/u_max need input bounds declared at construction "
+                "(pass u_min and/or u_max to the controller, -inf/inf allowed)"
+            )
+        N2, nu = self.N2, self.nu
+        arrs = []
+        for name, b, base in (
+            ("u_min", u_min, self._u_lo_h if self._u_lo_h is not None else self.u_min),
+            ("u_max", u_max, self._u_hi_h if self._u_hi_h is not None else self.u_max),
+        ):
+            if b is None:
+                arrs.append(np.broadcast_to(base, (N2, nu)))
+                continue
+            arr = np.asarray(b, dtype=float)
+            if arr.ndim == 0 or (arr.ndim == 1 and arr.size == nu):
+                arr = np.broadcast_to(arr, (N2, nu))
+            elif arr.ndim == 1 and nu == 1 and arr.size == N2:
+                arr = arr[:, None]
+            if arr.shape != (N2, nu) or np.isnan(arr).any():
+                raise ProblemDefinitionError(
+                    f"{name} must be ({nu},) or ({N2}, {nu}) without NaN (got shape {np.shape(b)})"
+                )
+            arrs.append(arr)
+        lo_h, hi_h = arrs
+        bad = np.argwhere(lo_h > hi_h)
+        if bad.size:
+            j, i = (int(k) for k in bad[0])
+            raise ProblemDefinitionError(
+                f"u_min must be <= u_max at every sample (sample {j}, input {i}: "
+                f"{lo_h[j, i]:g} > {hi_h[j, i]:g})"
+            )
+        self._step_limits = self._per_sample_limits(lo_h, hi_h)
+        return lo_h[0].copy(), hi_h[0].copy()
 
     def _step_output_bounds(self, y_min: Any, y_max: Any) -> tuple[np.ndarray, np.ndarray]:
         if y_min is None and y_max is None:
@@ -698,7 +1005,11 @@ class Epsac:
             )
         sol = self._solve_qp(ub, e, ybase, ylo, yhi)
         return nepsac.LinearisedStep(
-            sol.x[: self.nU], sol.x[self.nU :], sol.status, sol.status_text, max(sol.iterations, 0)
+            sol.x[: self.nU],
+            sol.x[self.nU : sol.x.size - self._n_in_slack],  # a softened twin has ny more
+            sol.status,
+            sol.status_text,
+            max(sol.iterations, 0),
         )
 
     def _solve_linear(self, ub, R, n_pred, ylo, yhi, held=False) -> MoveSolution:
@@ -742,17 +1053,27 @@ class Epsac:
             return self._free_bounds
         lbx = np.full(nz, -np.inf)
         ubx = np.full(nz, np.inf)
-        if self._n_slack:
+        if nz > self.nU:
             lbx[self.nU :] = 0.0
-        lba = np.empty(self._n_lin)
-        uba = np.empty(self._n_lin)
+        n_lin = self._n_lin_base
+        lba = np.empty(n_lin)
+        uba = np.empty(n_lin)
         offs = np.empty((2, self.N2, self.nu))
         offs[0] = ub
         offs[1, 0] = ub[0] - self._u_prev
         offs[1, 1:] = ub[1:] - ub[:-1]
         vals = offs.ravel().take(self._ig_flat)
-        lo = self._ig_lo - np.minimum.reduceat(vals, self._ig_starts)
-        hi = self._ig_hi - np.maximum.reduceat(vals, self._ig_starts)
+        limits = (
+            self._step_limits
+            if self._step_limits is not None
+            else ((self._ig_lo_rep, self._ig_hi_rep) if self._ig_lo_rep is not None else None)
+        )
+        if limits is None:
+            lo = self._ig_lo - np.minimum.reduceat(vals, self._ig_starts)
+            hi = self._ig_hi - np.maximum.reduceat(vals, self._ig_starts)
+        else:  # per-sample limits: the tightest of the group's samples
+            lo = np.maximum.reduceat(limits[0] - vals, self._ig_starts)
+            hi = np.minimum.reduceat(limits[1] - vals, self._ig_starts)
         if self._bt_targets.size:
             order = self._bt_order
             lbx[self._bt_targets] = np.maximum(
@@ -763,6 +1084,12 @@ class Epsac:
             )
         lba[self._lin_targets] = lo[self._lin_idx]
         uba[self._lin_targets] = hi[self._lin_idx]
+        if self._soft_idx.size:
+            soft = self._soft_idx
+            uba_soft = uba[soft].copy()
+            uba[soft] = np.inf
+            lba = np.concatenate([lba, np.full(soft.size, -np.inf)])
+            uba = np.concatenate([uba, uba_soft])
         return lbx, ubx, lba, uba
 
     def _output_rows(self, ybase: np.ndarray, ylo: np.ndarray, yhi: np.ndarray):
@@ -781,6 +1108,8 @@ class Epsac:
                 S = np.zeros((nrow, self._n_slack))
                 S[np.arange(nrow), np.repeat(np.arange(self.ny), self.n_rows)] = 1.0
                 A = np.vstack([np.hstack([G, S]), np.hstack([G, -S])])
+                if self._n_in_slack:
+                    A = np.hstack([A, np.zeros((2 * nrow, self._n_in_slack))])
             self._Ac_cache = (key, A)
         A = self._Ac_cache[1]
         if self.output_constraints == "hard":
@@ -792,13 +1121,19 @@ class Epsac:
         if self._Hqp is None or self._Hqp.shape[0] != self._nz:
             H = np.zeros((self._nz, self._nz))
             H[: self.nU, : self.nU] = 2.0 * self.hessian
+            n_out = self.nU + self._n_slack
             if self._n_slack:
-                H[self.nU :, self.nU :] = 2.0 * self.slack_weight[0] * np.eye(self._n_slack)
+                H[self.nU : n_out, self.nU : n_out] = (
+                    2.0 * self.slack_weight[0] * np.eye(self._n_slack)
+                )
+            if self._n_in_slack:
+                H[n_out:, n_out:] = 2.0 * self.input_slack_weight[0] * np.eye(self._n_in_slack)
             self._Hqp = H
             self._GcTw = -2.0 * self._Gc.T * self._wrow[None, :]
         g = np.empty(self._nz)
         g[: self.nU] = self._GcTw @ e
-        g[self.nU :] = self.slack_weight[1]
+        g[self.nU : self.nU + self._n_slack] = self.slack_weight[1]
+        g[self.nU + self._n_slack :] = self.input_slack_weight[1]
         return self._Hqp, g
 
     def _get_qp(self, m: int, full: bool) -> DenseQp:
@@ -814,7 +1149,11 @@ class Epsac:
         columns (constant: built once)."""
         if self._A_s is None or self._A_s.shape[1] != self._nz:
             A_s = np.zeros((self._n_lin, self._nz))
-            A_s[:, : self.nU] = self._A_static
+            A_s[:, : self.nU] = self._A_lin
+            if self._soft_idx.size:
+                n_base, col = self._n_lin_base, self.nU + self._n_slack + self._soft_input
+                A_s[self._soft_idx, col] = 1.0  # a U + s_i >= lo
+                A_s[n_base + np.arange(self._soft_idx.size), col] = -1.0  # a U - s_i <= hi
             self._A_s = A_s
         return self._A_s
 
@@ -893,7 +1232,7 @@ class Epsac:
             if max((lbx[:nU] - U).max(), (U - ubx[:nU]).max()) > tol:
                 return False
         if self._n_lin:
-            AU = self._A_static @ U
+            AU = self._A_lin @ U
             if max((lba_s - AU).max(), (AU - uba_s).max()) > tol:
                 return False
         if self._has_out_rows:
@@ -907,9 +1246,9 @@ class Epsac:
         if self._qp_soft is None:
             twin = object.__new__(type(self))
             twin.__dict__.update(self.__dict__)
-            twin.output_constraints = "soft"
+            object.__setattr__(twin, "output_constraints", "soft")
             twin._n_slack = self.ny
-            twin._nz = self.nU + self.ny
+            twin._nz = self.nU + self.ny + self._n_in_slack
             twin._qp = twin._qp_full = twin._qp_soft = None
             twin._Ac_cache = None
             twin._Hqp = None

@@ -111,7 +111,11 @@ class RobustEpsac(Epsac):
         self._conditioning: ConditionedG | None = None
         super().__init__(model, N2, Nu, N1, **kwargs)
 
-    # ------------------------------------------------------------------ the hook
+    # ------------------------------------------------------------------ the hooks
+    def _retune_hook(self) -> None:
+        self._sigma_set = None  # derived from the row weights, which retune may change
+        self._conditioning = None
+
     def _cost_matrix(self, G: np.ndarray) -> np.ndarray:
         if self.sigma_map == "identity":
             self._conditioning = condition(

@@ -85,10 +85,11 @@ def replay(
         counts[r.status.value] = counts.get(r.status.value, 0) + 1
         return r
 
-    c.step = timed
+    # instrumentation: a built controller refuses attribute writes, its step is wrapped here
+    object.__setattr__(c, "step", timed)
     # the y axis is not timed: it returns the x axis' result (the replayed states are recorded,
     # the jerks are not applied), which halves the run
-    cy.step = lambda *args, **kw: last[1]
+    object.__setattr__(cy, "step", lambda *args, **kw: last[1])
     t_end = time.perf_counter() + budget
     done = n
     try:
