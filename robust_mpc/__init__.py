@@ -6,8 +6,10 @@ Names follow the paper: ``N1``, ``N2`` (prediction window), ``Nu`` (control hori
 """
 
 from ._version import __version__
+from .condensed_qp import CondensedQp, ParametricQp, build_qp, parametric_qp
 from .controllers import Epsac
 from .disturbance import DisturbanceModel
+from .epsac_spec import EpsacSpec
 from .exceptions import (
     InfeasibleProblemError,
     MeasurementError,
@@ -27,15 +29,18 @@ from .simulation import simulate
 __all__ = [
     "BACKENDS",
     "ClosedLoopResult",
+    "CondensedQp",
     "DisturbanceModel",
     "Epsac",
     "EpsacMoves",
+    "EpsacSpec",
     "InfeasibleProblemError",
     "Laguerre",
     "LinearModel",
     "MeasurementError",
     "MoveBlocking",
     "NonlinearModel",
+    "ParametricQp",
     "ProblemDefinitionError",
     "RobotDescriptionError",
     "RobustEpsac",
@@ -46,5 +51,7 @@ __all__ = [
     "StepResult",
     "__version__",
     "available_backends",
+    "build_qp",
+    "parametric_qp",
     "simulate",
 ]

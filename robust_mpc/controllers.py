@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,6 +50,9 @@ from .prediction import (
 )
 from .qp import DenseQp, QpSolution, SolveStatus, get_backend
 from .results import StepResult
+
+if TYPE_CHECKING:
+    from .condensed_qp import CondensedQp, ParametricQp
 
 __all__ = ["Epsac"]
 
@@ -717,75 +720,10 @@ class Epsac:
             last value up to ``N2``; a single row is held over the horizon).
         """
         t_start = time.perf_counter()
-        ny, nu = self.ny, self.nu
-        y_arr = np.asarray(y, dtype=float).reshape(-1) if np.ndim(y) else np.array([float(y)])
-        if y_arr.size != ny:
-            raise MeasurementError(f"y must have {ny} entries (got shape {np.shape(y)})")
-        replaced = False
-
-        # ---------------------------------------------- model state and disturbance
-        if self.structure == "realigned":
-            if x is None:
-                raise MeasurementError(
-                    "the realigned structure needs the measured plant state x in step()"
-                )
-            x_arr = np.asarray(x, dtype=float).reshape(-1)
-            if x_arr.size != self.model.nx:
-                raise MeasurementError(
-                    f"x must have {self.model.nx} entries (got shape {np.shape(x)})"
-                )
-            if not np.isfinite(x_arr).all():
-                if self.nan_policy == "raise":
-                    raise MeasurementError(
-                        f"x must be finite (got {x_arr.tolist()}); nan_policy='predict' replaces it"
-                    )
-                x_arr = np.where(np.isfinite(x_arr), x_arr, self._xm)
-                replaced = True
-            self._xm = x_arr.copy()
-        x_model_out = self.model.output(self._xm, self._u_prev)
-        D_seq = self._measured_disturbance(d)
-        if D_seq is not None:
-            x_model_out = x_model_out + self.measured_disturbance.output(self._xd, D_seq[0])  # type: ignore[union-attr]
-        if not np.isfinite(y_arr).all():
-            if self.nan_policy == "raise":
-                raise MeasurementError(
-                    f"y must be finite (got {y_arr.tolist()}); nan_policy='predict' replaces it"
-                )
-            y_arr = np.where(np.isfinite(y_arr), y_arr, x_model_out + self._n_prev)
-            replaced = True
-        n_t = y_arr - x_model_out
-        self._n_prev = n_t
-        n_pred = np.empty(ny * self.n_rows)
-        for i, pred in enumerate(self._predictors):
-            pred.update(float(n_t[i]))
-            n_pred[i * self.n_rows : (i + 1) * self.n_rows] = pred.predict()[self.N1 - 1 :]
-        if D_seq is not None:  # the measured disturbance's predicted effect joins the base
-            n_pred = n_pred + self._Od @ self._xd + self._Td @ D_seq.T.reshape(-1)
-
-        # ---------------------------------------------- reference
-        W = as_setpoint("w", w, self.N2, ny)
-        R = reference_trajectory(y_arr, W, self.alpha)[self.N1 - 1 :].T.reshape(-1)  # output-major
-
-        # ---------------------------------------------- base input sequence
-        held = False
-        if u_base is not None:
-            ub = np.array(u_base, dtype=float)  # a copy: results hand out read-only arrays
-            if ub.ndim == 1 and nu == 1:
-                ub = ub[:, None]
-            if ub.shape != (self.N2, nu) or not np.isfinite(ub).all():
-                raise ProblemDefinitionError(
-                    f"u_base must be a finite array of shape ({self.N2}, {nu}) "
-                    f"(got {np.shape(u_base)})"
-                )
-        elif self.base == "shifted" and self._useq_prev is not None:
-            ub = np.vstack([self._useq_prev[1:], self._useq_prev[-1:]])
-        else:
-            ub = np.repeat(self._u_prev[None, :], self.N2, axis=0)
-            held = True
-
-        # ---------------------------------------------- output bounds for this step
-        ylo, yhi = self._step_output_bounds(y_min, y_max)
-        u_lo0, u_hi0 = self._step_input_bounds(u_min, u_max)
+        ny = self.ny
+        (y_arr, n_t, n_pred, R, ub, held, ylo, yhi, u_lo0, u_hi0, D_seq, replaced) = self._prepare(
+            y, w, x, u_base, y_min, y_max, u_min, u_max, d
+        )
 
         if self._ipopt is not None:
             res = self._solve_ipopt(ub, R, n_pred, ylo, yhi)
@@ -866,6 +804,82 @@ class Epsac:
             fallback=fallback,
             measurement_replaced=replaced,
         )
+
+    def _prepare(self, y, w, x, u_base, y_min, y_max, u_min, u_max, d) -> tuple[Any, ...]:
+        """Measurements, disturbance prediction, reference, base sequence and bounds of a
+        step (updates the model state of the realigned structure and the disturbance
+        filters)."""
+        ny, nu = self.ny, self.nu
+        y_arr = np.asarray(y, dtype=float).reshape(-1) if np.ndim(y) else np.array([float(y)])
+        if y_arr.size != ny:
+            raise MeasurementError(f"y must have {ny} entries (got shape {np.shape(y)})")
+        replaced = False
+
+        # ---------------------------------------------- model state and disturbance
+        if self.structure == "realigned":
+            if x is None:
+                raise MeasurementError(
+                    "the realigned structure needs the measured plant state x in step()"
+                )
+            x_arr = np.asarray(x, dtype=float).reshape(-1)
+            if x_arr.size != self.model.nx:
+                raise MeasurementError(
+                    f"x must have {self.model.nx} entries (got shape {np.shape(x)})"
+                )
+            if not np.isfinite(x_arr).all():
+                if self.nan_policy == "raise":
+                    raise MeasurementError(
+                        f"x must be finite (got {x_arr.tolist()}); nan_policy='predict' replaces it"
+                    )
+                x_arr = np.where(np.isfinite(x_arr), x_arr, self._xm)
+                replaced = True
+            self._xm = x_arr.copy()
+        x_model_out = self.model.output(self._xm, self._u_prev)
+        D_seq = self._measured_disturbance(d)
+        if D_seq is not None:
+            x_model_out = x_model_out + self.measured_disturbance.output(self._xd, D_seq[0])  # type: ignore[union-attr]
+        if not np.isfinite(y_arr).all():
+            if self.nan_policy == "raise":
+                raise MeasurementError(
+                    f"y must be finite (got {y_arr.tolist()}); nan_policy='predict' replaces it"
+                )
+            y_arr = np.where(np.isfinite(y_arr), y_arr, x_model_out + self._n_prev)
+            replaced = True
+        n_t = y_arr - x_model_out
+        self._n_prev = n_t
+        n_pred = np.empty(ny * self.n_rows)
+        for i, pred in enumerate(self._predictors):
+            pred.update(float(n_t[i]))
+            n_pred[i * self.n_rows : (i + 1) * self.n_rows] = pred.predict()[self.N1 - 1 :]
+        if D_seq is not None:  # the measured disturbance's predicted effect joins the base
+            n_pred = n_pred + self._Od @ self._xd + self._Td @ D_seq.T.reshape(-1)
+
+        # ---------------------------------------------- reference
+        W = as_setpoint("w", w, self.N2, ny)
+        R = reference_trajectory(y_arr, W, self.alpha)[self.N1 - 1 :].T.reshape(-1)  # output-major
+
+        # ---------------------------------------------- base input sequence
+        held = False
+        if u_base is not None:
+            ub = np.array(u_base, dtype=float)  # a copy: results hand out read-only arrays
+            if ub.ndim == 1 and nu == 1:
+                ub = ub[:, None]
+            if ub.shape != (self.N2, nu) or not np.isfinite(ub).all():
+                raise ProblemDefinitionError(
+                    f"u_base must be a finite array of shape ({self.N2}, {nu}) "
+                    f"(got {np.shape(u_base)})"
+                )
+        elif self.base == "shifted" and self._useq_prev is not None:
+            ub = np.vstack([self._useq_prev[1:], self._useq_prev[-1:]])
+        else:
+            ub = np.repeat(self._u_prev[None, :], self.N2, axis=0)
+            held = True
+
+        # ---------------------------------------------- output bounds for this step
+        ylo, yhi = self._step_output_bounds(y_min, y_max)
+        u_lo0, u_hi0 = self._step_input_bounds(u_min, u_max)
+
+        return y_arr, n_t, n_pred, R, ub, held, ylo, yhi, u_lo0, u_hi0, D_seq, replaced
 
     def _measured_disturbance(self, d: Any) -> np.ndarray | None:
         """This step's (N2, nd) disturbance sequence ``d(t..t+N2-1)``, or None."""
@@ -1432,6 +1446,20 @@ class Epsac:
                 "ubx": ubx,
             }
         return self._last_qp or {}
+
+    def build_qp(self, y: Any, w: Any, **step_kwargs: Any) -> CondensedQp:
+        """The condensed QP the next ``step(y, w, **step_kwargs)`` would solve, as data
+        (see :func:`robust_mpc.condensed_qp.build_qp`); the state is left unchanged."""
+        from .condensed_qp import build_qp
+
+        return build_qp(self, y, w, **step_kwargs)
+
+    def parametric_qp(self) -> ParametricQp:
+        """The condensed QP with gradient and bounds affine in the step's numbers (see
+        :func:`robust_mpc.condensed_qp.parametric_qp`)."""
+        from .condensed_qp import parametric_qp
+
+        return parametric_qp(self)
 
     def last_qp(self) -> dict[str, np.ndarray]:
         """The full numeric QP of the last constrained step (``H, g, A, lba, uba, lbx,
