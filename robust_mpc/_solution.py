@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -11,9 +11,9 @@ from .qp import SolveStatus
 __all__ = ["MoveSolution"]
 
 
-@dataclass(frozen=True)
-class MoveSolution:
-    """Optimal moves of one step, as the linear EPSAC, NEPSAC and IPOPT paths return them.
+class MoveSolution(NamedTuple):
+    """Optimal moves of one step, as the linear EPSAC, NEPSAC and IPOPT paths return them
+    (a named tuple: immutable, and cheap to build at every step).
 
     Attributes
     ----------

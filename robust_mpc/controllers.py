@@ -229,6 +229,8 @@ class Epsac:
         return self._spec
 
     def __setattr__(self, name: str, value: Any) -> None:
+        # (the per-step writes of private state go to __dict__ directly: this guard costs
+        # about 0.2 us per write)
         if name[0] != "_" and self.__dict__.get("_frozen", False):
             cls = type(self).__name__
             if name in EpsacSpec.__dataclass_fields__:
@@ -416,6 +418,8 @@ class Epsac:
         self._constrained = bool(self._ig_samples.size or self._has_out_rows)
         self._n_slack = ny if (self._has_out_rows and self.output_constraints == "soft") else 0
         self._nz = self.nU + self._n_slack + self._n_in_slack
+        self._no_slack = np.zeros(0)
+        self._no_slack.flags.writeable = False
         self._qp: DenseQp | None = None
         self._qp_full: DenseQp | None = None
         self._qp_soft: Epsac | None = None
@@ -740,14 +744,7 @@ class Epsac:
             )
         else:
             res = self._solve_linear(ub, R, n_pred, ylo, yhi, held)
-        U, useq, ybase, ypred = res.U, res.u_sequence, res.y_base, res.y_pred
-        sol_status, text, iters, qp_iters = (
-            res.status,
-            res.status_text,
-            res.iterations,
-            res.qp_iterations,
-        )
-        slack, cost = res.slack, res.cost
+        U, useq, ybase, ypred, sol_status, text, iters, qp_iters, slack, cost = res
 
         clipped = fallback = False
         u_now = useq[0].copy()
@@ -777,13 +774,14 @@ class Epsac:
             U = np.zeros(self.nU)
 
         # ---------------------------------------------- move on
+        st = self.__dict__  # hot path: past the write guard (see __setattr__)
         if self.structure == "independent":
-            self._xm = self.model.step(self._xm, u_now)
+            st["_xm"] = self.model.step(self._xm, u_now)
         if D_seq is not None:
             self._xd = self.measured_disturbance.step(self._xd, D_seq[0])  # type: ignore[union-attr]
             self._d_prev = D_seq[0].copy()
-        self._u_prev = u_now.copy()
-        self._useq_prev = useq
+        st["_u_prev"] = u_now.copy()
+        st["_useq_prev"] = useq
         return StepResult(
             u=u_now,
             U=U,
@@ -846,7 +844,7 @@ class Epsac:
             y_arr = np.where(np.isfinite(y_arr), y_arr, x_model_out + self._n_prev)
             replaced = True
         n_t = y_arr - x_model_out
-        self._n_prev = n_t
+        self.__dict__["_n_prev"] = n_t  # hot path: past the write guard (see __setattr__)
         n_pred = np.empty(ny * self.n_rows)
         for i, pred in enumerate(self._predictors):
             pred.update(float(n_t[i]))
@@ -916,7 +914,8 @@ class Epsac:
     def _step_input_bounds(self, u_min: Any, u_max: Any) -> tuple[np.ndarray, np.ndarray]:
         """Set this step's per-sample input limits; returns the bounds of ``u(t|t)``."""
         if u_min is None and u_max is None:
-            self._step_limits = None
+            if self._step_limits is not None:
+                self._step_limits = None
             return self.u_min, self.u_max
         if not self._u_declared:
             raise ProblemDefinitionError(
@@ -1009,16 +1008,17 @@ class Epsac:
     def _solve_linearised(
         self, ub, e, ybase, ylo, yhi, *, G: np.ndarray | None = None
     ) -> nepsac.LinearisedStep:
-        """The linear EPSAC problem about ``ub``: least squares or the constrained QP.
-        ``G`` (NEPSAC) replaces the controller's ``G`` first."""
+        """The linear EPSAC problem about ``ub`` for NEPSAC (``G`` about ``ub`` first)."""
         if G is not None:
             self._set_G(G)
+        return nepsac.LinearisedStep(*self._solve_moves(ub, e, ybase, ylo, yhi))
+
+    def _solve_moves(self, ub, e, ybase, ylo, yhi) -> tuple[Any, ...]:
+        """``(U, slack, status, text, qp_iterations)``: least squares or the QP about ``ub``."""
         if self.mode == "clipping" or not self._constrained:
-            return nepsac.LinearisedStep(
-                self._K @ e, np.zeros(self._n_slack), SolveStatus.UNCONSTRAINED, "least squares", 0
-            )
+            return self._K @ e, self._no_slack, SolveStatus.UNCONSTRAINED, "least squares", 0
         sol = self._solve_qp(ub, e, ybase, ylo, yhi)
-        return nepsac.LinearisedStep(
+        return (
             sol.x[: self.nU],
             sol.x[self.nU : sol.x.size - self._n_in_slack],  # a softened twin has ny more
             sol.status,
@@ -1029,13 +1029,12 @@ class Epsac:
     def _solve_linear(self, ub, R, n_pred, ylo, yhi, held=False) -> MoveSolution:
         ybase = self._base_response(ub, held) + n_pred
         e = R - ybase
-        lin = self._solve_linearised(ub, e, ybase, ylo, yhi)
-        status, text, slack = lin.status, lin.status_text, lin.slack
+        U, slack, status, text, qp_iters = self._solve_moves(ub, e, ybase, ylo, yhi)
         U_total = np.zeros(self.nU)
         useq = ub
         if status.ok:
-            U_total = U_total + lin.U
-            useq = ub + (self._Mfull @ lin.U).reshape(self.nu, self.N2).T
+            U_total = U_total + U
+            useq = ub + (self._Mfull @ U).reshape(self.nu, self.N2).T
         ypred = ybase + self.G @ U_total
         err = R - ypred
         cost = float(err @ (self._wrow * err))
@@ -1045,9 +1044,7 @@ class Epsac:
             cost += float(
                 self.slack_weight[0] * (slack @ slack) + self.slack_weight[1] * slack.sum()
             )
-        return MoveSolution(
-            U_total, useq, ybase, ypred, status, text, 1, lin.qp_iterations, slack, cost
-        )
+        return MoveSolution(U_total, useq, ybase, ypred, status, text, 1, qp_iters, slack, cost)
 
     # ------------------------------------------------------------------ the QP
     def _input_bounds(
@@ -1146,8 +1143,10 @@ class Epsac:
             self._GcTw = -2.0 * self._Gc.T * self._wrow[None, :]
         g = np.empty(self._nz)
         g[: self.nU] = self._GcTw @ e
-        g[self.nU : self.nU + self._n_slack] = self.slack_weight[1]
-        g[self.nU + self._n_slack :] = self.input_slack_weight[1]
+        if self._n_slack:
+            g[self.nU : self.nU + self._n_slack] = self.slack_weight[1]
+        if self._n_in_slack:
+            g[self.nU + self._n_slack :] = self.input_slack_weight[1]
         return self._Hqp, g
 
     def _get_qp(self, m: int, full: bool) -> DenseQp:
@@ -1175,8 +1174,9 @@ class Epsac:
         lbx, ubx, lba_s, uba_s = self._input_bounds(ub)
         # what it takes to rebuild the full numeric problem, for error reports, KKT checks
         # and users' inspection (built only when asked for, see _qp_data)
-        self._last_parts = (self, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx)
-        self._last_qp = None
+        st = self.__dict__  # hot path: past the write guard (see __setattr__)
+        st["_last_parts"] = (self, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx)
+        st["_last_qp"] = None
         if self._ig_samples.size and (
             (lbx > ubx + 1e-12).any() or (self._n_lin and (lba_s > uba_s + 1e-12).any())
         ):
@@ -1201,7 +1201,7 @@ class Epsac:
             if self._satisfies(U0, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi):
                 z = np.zeros(self._nz)
                 z[: self.nU] = U0
-                self._z_prev = z
+                st["_z_prev"] = z
                 _, g = self._qp_gradient(e)
                 # 0.5 U'HU + g'U at the unconstrained minimiser (H U0 = -g): -0.5 g'U0
                 return QpSolution(
@@ -1229,7 +1229,7 @@ class Epsac:
             sol = qp.solve(g, data["lba"], data["uba"], lbx, ubx, H=H, A=data["A"], x0=self._z_prev)
             sol = self._checked(sol, data)
         if sol.status.ok:
-            self._z_prev = sol.x.copy()
+            st["_z_prev"] = sol.x.copy()
         if (
             sol.status is SolveStatus.INFEASIBLE
             and self.on_infeasible == "soften"
