@@ -1,11 +1,20 @@
 """EPSAC, NEPSAC and Robust EPSAC controllers.
 
+The tuning is an :class:`~robust_mpc.EpsacSpec` (frozen, validated): ``Epsac(model, N2,
+Nu, **options)`` builds one from its keyword arguments, :meth:`Epsac.from_spec` takes one,
+:attr:`Epsac.spec` returns it. A built controller refuses attribute writes;
+:meth:`Epsac.retune` changes the tuning (rebuilding what depends on it, keeping the state)
+or says why a field cannot change. The condensed QP of a step is available as data from
+:mod:`robust_mpc.condensed_qp` (:meth:`Epsac.build_qp`, :meth:`Epsac.parametric_qp`); the
+NEPSAC iteration and IPOPT live in :mod:`robust_mpc.nepsac`.
+
 ``Epsac(model, N2=..., Nu=...)`` builds everything once: the move basis, ``G``, the
 free-response matrices, the QP (a CasADi conic of fixed size) and the disturbance
 predictors. :meth:`Epsac.step` then only updates numbers:
 
 1. disturbance ``n(t) = y(t) - x(t)`` and its prediction ``n(t+k|t)`` (C/D filter);
-2. base response ``Ybar`` = free response of the model under ``u_base`` + ``n(t+k|t)``;
+2. base response ``Ybar`` = free response of the model under ``u_base`` + ``n(t+k|t)``
+   (+ the predicted effect of the measured disturbances, when declared);
 3. reference ``R`` from the set-point with the first-order filter ``alpha``;
 4. the optimal deviations ``U``: least squares through the SVD (clipping mode or no
    constraints) or the constrained QP; for nonlinear models the NEPSAC loop repeats 2-4
@@ -14,7 +23,8 @@ predictors. :meth:`Epsac.step` then only updates numbers:
 
 Cost (paper eq. 7, with the optional terms off by default)::
 
-    J = sum_k q_i (r_i(t+k|t) - y_i(t+k|t))^2 + input_weight * |U|^2 + slack terms
+    J = sum_k q_i (r_i(t+k|t) - y_i(t+k|t))^2 + terminal_weight_i (r_i - y_i)^2 at k = N2
+        + sum_j input_weight_j U_j^2 + slack terms
 
 :class:`RobustEpsac` differs only by :meth:`Epsac._cost_matrix`: the Hessian and gradient
 use ``G_C = T diag(sigma_C) V'`` while predictions and output constraints keep ``G``.
@@ -78,10 +88,18 @@ class Epsac:
         reference filter constant(s) in [0, 1), per output.
     output_weights : sequence of float, optional
         positive weight per output (default all 1).
-    input_weight : float
-        weight of ``|U|^2`` (0 = the paper's cost).
-    u_min, u_max : float or sequence, optional
-        input bounds over the horizon.
+    input_weight : float, (nu,) or (Nu, nu)
+        weight of the squared moves ``U`` (0 = the paper's cost): one number, one per
+        input, or a profile per move and input [1/input unit^2].
+    terminal_weight : float or (ny,)
+        extra weight on the squared error of the last predicted sample ``y(t+N2|t)``
+        (0 = none) [1/output unit^2].
+    u_min, u_max : float, (nu,) or (N2, nu), optional
+        input bounds over the horizon; a (N2, nu) array varies over it (row ``j`` bounds
+        ``u(t+j|t)``). Declared bounds may be replaced per step in :meth:`step`.
+    input_constraints : {"hard", "soft"}
+        ``"soft"``: the input bounds (not the rate bounds) are relaxed by one slack per
+        input, weighted by ``input_slack_weight = (quadratic, linear)``.
     du_min, du_max : float or sequence, optional
         bounds on ``u(t+j) - u(t+j-1)`` over the horizon (per sample).
     y_min, y_max : float or sequence, optional
@@ -107,6 +125,10 @@ class Epsac:
         measured plant state passed to :meth:`step`.
     parameterization : InputParameterization, optional
         move basis (default :class:`~robust_mpc.prediction.EpsacMoves`).
+    measured_disturbance : LinearModel, optional
+        the channel from measured disturbances ``d`` (its inputs) to the outputs (same
+        ``ny`` and ``Ts``); :meth:`step` then needs ``d`` (the measured value, or a
+        preview for feed-forward). Linear models only.
     nepsac_tol, nepsac_max_iter :
         NEPSAC stops when ``max |U| <= nepsac_tol`` or after ``nepsac_max_iter`` iterations.
     on_infeasible : {"raise", "soften", "fallback"}

@@ -184,3 +184,18 @@ def test_per_step_input_bound_messages():
     with pytest.raises(ProblemDefinitionError, match="u_min must be <= u_max at every sample"):
         c.step(0.0, 1.0, u_min=2.0, u_max=1.0)
     assert c.step(0.0, 1.0, u_max=0.3).u[0] <= 0.3 + 1e-12
+
+
+def test_nepsac_takes_horizon_varying_bounds_the_terminal_weight_and_retune():
+    from robust_mpc import NonlinearModel
+
+    nl = NonlinearModel(lambda x, u: -x + u, lambda x, u: x, nx=1, nu=1, Ts=0.1)
+    u_max = np.full((15, 1), 2.0)
+    u_max[:2] = 0.3
+    c = Epsac(nl, 15, 4, u_min=-2.0, u_max=u_max, terminal_weight=5.0)
+    res = c.step(0.0, 1.0)
+    useq = np.asarray(res.u_sequence)[:, 0]
+    assert res.status.ok and res.u[0] == pytest.approx(0.3, abs=1e-9)
+    assert np.all(useq <= u_max[:, 0] + 1e-9) and useq[2:].max() > 0.3 + 1e-3
+    c.retune(u_max=0.2)
+    assert c.step(0.0, 1.0).u[0] == pytest.approx(0.2, abs=1e-9)
