@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -65,6 +65,8 @@ if TYPE_CHECKING:
     from .condensed_qp import CondensedQp, ParametricQp
 
 __all__ = ["Epsac"]
+
+_E = TypeVar("_E", bound="Epsac")
 
 _SOFT_DEFAULT = (1e6, 1e4)  # (quadratic, linear) slack weights
 _ROW_TOL = 1e-9  # an output row counts as violated (and joins the working set) above this
@@ -238,7 +240,9 @@ class Epsac:
         self._frozen = True
 
     @classmethod
-    def from_spec(cls, model: LinearModel | NonlinearModel, spec: EpsacSpec, **extra: Any) -> Any:
+    def from_spec(
+        cls: type[_E], model: LinearModel | NonlinearModel, spec: EpsacSpec, **extra: Any
+    ) -> _E:
         """The controller of ``spec`` for ``model``; ``extra``: a subclass's own keyword
         arguments (e.g. ``sigma_map`` of :class:`~robust_mpc.RobustEpsac`)."""
         if not isinstance(spec, EpsacSpec):
