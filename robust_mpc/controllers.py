@@ -292,21 +292,31 @@ class Epsac:
                 f"ctrl.spec.replace({k}=...))"
             )
         spec = self._spec.replace(**changes)
+        before = dict(self.__dict__)  # a refused change leaves the controller as it was
         keep = {
             k: self.__dict__[k]
             for k in ("_xm", "_u_prev", "_useq_prev", "_n_prev", "_predictors", "_xd", "_d_prev")
         }
-        self._retune_hook()
-        object.__setattr__(self, "_frozen", False)
         try:
+            self._retune_hook()
+            object.__setattr__(self, "_frozen", False)
             self._build(self.model, spec)
+            self.reset()
+            self.__dict__.update(keep)
+            self._retuned()
+        except BaseException:
+            self.__dict__.clear()
+            self.__dict__.update(before)
+            raise
         finally:
             object.__setattr__(self, "_frozen", True)
-        self.reset()
-        self.__dict__.update(keep)
 
     def _retune_hook(self) -> None:
         """Hook: a subclass forgets what it derived from the old tuning before a rebuild."""
+
+    def _retuned(self) -> None:
+        """Hook: a subclass checks the rebuilt controller after :meth:`retune` (e.g. a
+        stability check); a raise there refuses the change (the controller stays as it was)."""
 
     def _build(self, model: LinearModel | NonlinearModel, spec: EpsacSpec) -> None:
         """Everything fixed between steps, from the model and a validated spec."""

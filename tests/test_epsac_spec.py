@@ -167,13 +167,26 @@ def test_retune_refuses_what_cannot_change_naming_it(change, match):
     assert c.spec.N2 == 20  # unchanged after a refused retune
 
 
+def test_a_retune_that_the_model_refuses_leaves_the_controller_as_it_was():
+    c = Epsac(second_order(), 20, 3, u_max=1.0)
+    c.step(0.0, 1.0)
+    state, spec = c.model_state, c.spec
+    with pytest.raises(ProblemDefinitionError, match="output_weights must have 1 entries"):
+        c.retune(output_weights=[1.0, 2.0], u_max=0.1)
+    assert c.spec is spec and c.u_max[0] == 1.0
+    np.testing.assert_array_equal(c.model_state, state)
+    with pytest.raises(ProblemDefinitionError, match="cannot be set"):
+        c.u_max = 0.5  # still frozen
+    assert c.step(0.0, 1.0).u[0] == pytest.approx(1.0)
+
+
 def test_retune_of_robust_epsac_redoes_the_conditioning():
     m = second_order()
     unc = [LinearModel.from_transfer_function([1.2], [1.0, 1.2, 1.0], Ts=0.1)]
-    r = RobustEpsac(m, 20, 3, uncertainty=unc)
+    r = RobustEpsac(m, 30, 2, uncertainty=unc)
     before = r.robust_singular_values.copy()
     r.retune(output_weights=[4.0])
-    fresh = RobustEpsac(m, 20, 3, uncertainty=unc, output_weights=[4.0])
+    fresh = RobustEpsac(m, 30, 2, uncertainty=unc, output_weights=[4.0])
     np.testing.assert_allclose(r.robust_singular_values, fresh.robust_singular_values)
     assert not np.allclose(before, r.robust_singular_values)
 
