@@ -23,7 +23,9 @@ input bounds). Predicted rows are stacked output-major over the samples ``N1..N2
 
   Every input and rate bound there is a row of ``A`` (a variable bound that merges two
   rows would not be affine), so its ``A`` has more rows than :func:`build_qp`'s; the
-  solution is the same.
+  solution is the same. The input bounds are the declared ones (per-step input bounds of
+  :meth:`~robust_mpc.Epsac.step` are not parameters: the tightest bound of a group of
+  samples is not affine in them).
 """
 
 from __future__ import annotations

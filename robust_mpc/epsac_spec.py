@@ -264,6 +264,11 @@ class EpsacSpec:
             v.choice("input_constraints", self.input_constraints, ("hard", "soft")),
         )
         put(self, "input_slack_weight", _weight_pair("input_slack_weight", self.input_slack_weight))
+        if self.input_constraints == "soft" and self.u_min is None and self.u_max is None:
+            raise ProblemDefinitionError(
+                "input_constraints='soft' relaxes u_min/u_max: declare at least one of them "
+                "(got neither)"
+            )
         put(
             self,
             "output_constraints",

@@ -52,6 +52,11 @@ from robust_mpc import (
             ProblemDefinitionError,
             r"input_slack_weight\[0\] must be a positive",
         ),
+        (
+            {"N2": 5, "input_constraints": "soft"},
+            ProblemDefinitionError,
+            r"input_constraints='soft' relaxes u_min/u_max: declare at least one",
+        ),
         ({"N2": 5, "solver": "gurobi"}, SolverNotAvailableError, "solver must be one of"),
         ({"N2": 5, "solver": 3}, ProblemDefinitionError, "solver must be a name"),
         ({"N2": 5, "screening": "yes"}, ProblemDefinitionError, "screening must be a bool"),
