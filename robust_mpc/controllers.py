@@ -500,18 +500,20 @@ class Epsac:
         """The point-3 options that the NEPSAC/IPOPT paths do not take are refused there."""
         if not self.nonlinear:
             return
-        named = []
         if not uniform_weight:
-            named.append("input_weight per input or move")
-        if spec.measured_disturbance is not None:
-            named.append("measured_disturbance")
-        if spec.input_constraints == "soft" and spec.solver == "ipopt":
-            named.append("input_constraints='soft' with solver='ipopt'")
-        if named:
             raise ProblemDefinitionError(
-                f"{', '.join(named)} need(s) a LinearModel (got a NonlinearModel); "
-                "for NEPSAC use a scalar input_weight and model the measured disturbance as "
-                "an input of the NonlinearModel"
+                "input_weight per input or move needs a LinearModel (NEPSAC takes one scalar "
+                "input_weight; got a NonlinearModel)"
+            )
+        if spec.measured_disturbance is not None:
+            raise ProblemDefinitionError(
+                "measured_disturbance needs a LinearModel (got a NonlinearModel: make the "
+                "measured disturbance an input of the NonlinearModel)"
+            )
+        if spec.input_constraints == "soft" and spec.solver == "ipopt":
+            raise ProblemDefinitionError(
+                "input_constraints='soft' is not available with solver='ipopt' (use a QP "
+                "back-end: the NEPSAC iteration takes soft input bounds)"
             )
 
     def _input_limits(

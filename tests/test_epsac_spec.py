@@ -198,8 +198,12 @@ def test_retune_of_robust_epsac_redoes_the_conditioning():
 
 def test_point3_options_that_nepsac_does_not_take_are_refused_for_nonlinear_models():
     nl = NonlinearModel(lambda x, u: -x + u, lambda x, u: x, nx=1, nu=1, Ts=0.1)
-    with pytest.raises(ProblemDefinitionError, match="input_weight per input or move need"):
+    with pytest.raises(
+        ProblemDefinitionError, match="input_weight per input or move needs a LinearModel"
+    ):
         Epsac(nl, 10, 2, input_weight=np.array([[1.0], [2.0]]))
     d_model = LinearModel.from_transfer_function([1.0], [1.0, 1.0], Ts=0.1)
-    with pytest.raises(ProblemDefinitionError, match="measured_disturbance need.*LinearModel"):
+    with pytest.raises(ProblemDefinitionError, match="measured_disturbance needs a LinearModel"):
         Epsac(nl, 10, 2, measured_disturbance=d_model)
+    with pytest.raises(ProblemDefinitionError, match="'soft' is not available with solver='ipopt'"):
+        Epsac(nl, 10, 2, u_max=1.0, input_constraints="soft", solver="ipopt")
