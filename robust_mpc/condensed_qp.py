@@ -449,31 +449,32 @@ def _input_rows_affine(ctrl: Epsac) -> tuple[Any, ...]:
     """Every input/rate group as a row of ``A``, with bounds affine in ``u_prev`` under the
     held base: ``lo = lo_const + lo_u @ u_prev`` (``hi`` alike)."""
     nU, nz, nu, Nu = ctrl.nU, ctrl._nz, ctrl.nu, ctrl.Nu
-    n_groups = ctrl._ig_kind.size
+    ir = ctrl._inrows
+    n_groups = ir.kind.size
     if n_groups == 0:
         return _none(nz, nu)
     # the limit of each group: the tightest of its samples
-    if ctrl._ig_lo_rep is not None and ctrl._ig_hi_rep is not None:
-        lo = np.maximum.reduceat(ctrl._ig_lo_rep, ctrl._ig_starts)
-        hi = np.minimum.reduceat(ctrl._ig_hi_rep, ctrl._ig_starts)
+    if ir.lo_rep is not None and ir.hi_rep is not None:
+        lo = np.maximum.reduceat(ir.lo_rep, ir.starts)
+        hi = np.minimum.reduceat(ir.hi_rep, ir.starts)
     else:
-        lo, hi = ctrl._ig_lo.copy(), ctrl._ig_hi.copy()
+        lo, hi = ir.lo.copy(), ir.hi.copy()
     rows = np.zeros((n_groups, nz))
     soft_col = np.full(n_groups, -1)
-    lin_of_group = {int(g): int(t) for g, t in zip(ctrl._lin_idx, ctrl._lin_targets, strict=True)}
-    soft_lin = dict(zip(ctrl._soft_idx.tolist(), ctrl._soft_input.tolist(), strict=True))
+    lin_of_group = {int(g): int(t) for g, t in zip(ir.lin_idx, ir.lin_targets, strict=True)}
+    soft_lin = dict(zip(ir.soft_idx.tolist(), ir.soft_input.tolist(), strict=True))
     for gi in range(n_groups):
-        if ctrl._ig_bound[gi]:
-            rows[gi, ctrl._ig_target[gi]] = 1.0
+        if ir.is_bound[gi]:
+            rows[gi, ir.target[gi]] = 1.0
         else:
             t = lin_of_group[gi]
-            rows[gi, :nU] = ctrl._A_static[t]
+            rows[gi, :nU] = ir.A_static[t]
             if t in soft_lin:
                 soft_col[gi] = nU + ctrl._n_slack + soft_lin[t]
     # u rows: u_base = u_prev held, so the offset is u_prev[i]; rate rows: offset 0
     off = np.zeros((n_groups, nu))
-    u_groups = np.flatnonzero(ctrl._ig_kind == 0)
-    off[u_groups, ctrl._ig_input[u_groups]] = 1.0
+    u_groups = np.flatnonzero(ir.kind == 0)
+    off[u_groups, ir.input[u_groups]] = 1.0
     soft = np.flatnonzero(soft_col >= 0)
     hard_rows = rows.copy()
     lo_h, hi_h, lo_u, hi_u = lo.copy(), hi.copy(), -off, -off.copy()

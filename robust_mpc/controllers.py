@@ -49,6 +49,7 @@ from .exceptions import (
     ProblemDefinitionError,
     SolverError,
 )
+from .input_rows import InputRows
 from .models import LinearModel, NonlinearModel
 from .prediction import (
     EpsacMoves,
@@ -449,9 +450,21 @@ class Epsac:
         else:
             self._pred_fun = model.prediction_function(self.N2)  # type: ignore[union-attr]
 
-        self._build_input_rows()
+        self._inrows = InputRows(
+            self.M,
+            nu,
+            u_min=self.u_min,
+            u_max=self.u_max,
+            du_min=self.du_min,
+            du_max=self.du_max,
+            u_lo_h=self._u_lo_h,
+            u_hi_h=self._u_hi_h,
+            declared=self._u_declared,
+            soft=self.input_constraints == "soft",
+        )
+        self._n_in_slack = self._inrows.n_in_slack
         self._has_out_rows = self._y_declared and self.mode == "constrained"
-        self._constrained = bool(self._ig_samples.size or self._has_out_rows)
+        self._constrained = bool(self._inrows.samples.size or self._has_out_rows)
         self._n_slack = ny if (self._has_out_rows and self.output_constraints == "soft") else 0
         self._nz = self.nU + self._n_slack + self._n_in_slack
         self._no_slack = np.zeros(0)
@@ -463,7 +476,6 @@ class Epsac:
         self._last_qp: dict[str, Any] | None = None
         self._last_parts: tuple[Any, ...] | None = None
         self._Hqp: np.ndarray | None = None
-        self._free_bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._A_s: np.ndarray | None = None
         self._n_out_rows = (
             (2 if self.output_constraints == "soft" else 1) * ny * self.n_rows
@@ -487,7 +499,7 @@ class Epsac:
                 input_weight=float(self.input_weight or 0.0),
                 slack_weight=self.slack_weight,
                 n_slack=self._n_slack,
-                A_static=self._A_static,
+                A_static=self._inrows.A_static,
                 output_rows=self.output_constraints if self._has_out_rows else None,
                 tol=self.nepsac_tol,
                 max_iter=self.nepsac_max_iter,
@@ -596,110 +608,6 @@ class Epsac:
             A = np.vstack([A, np.sqrt(self.input_weight) * np.eye(self.nU)])
         K = np.linalg.pinv(A)[:, : self._Gc.shape[0]] * self._sqrt_w[None, :]
         self._K = K
-
-    def _build_input_rows(self) -> None:
-        """Group identical rows of the input and rate constraints once (see module doc)."""
-        N2, Nu = self.N2, self.Nu
-        M = self.M
-        D = np.vstack([M[:1], np.diff(M, axis=0)])  # rate rows: M_j - M_{j-1}, M_{-1} = 0
-        self._groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-        for kind, R in (("u", M), ("du", D)):
-            groups: dict[bytes, list[int]] = {}
-            for j in range(N2):
-                if not np.any(R[j]):
-                    continue  # a row that U cannot change
-                groups.setdefault(np.round(R[j], 14).tobytes(), []).append(j)
-            self._groups[kind] = [(R[idx[0]].copy(), np.array(idx)) for idx in groups.values()]
-        # per (kind, input): unit rows become variable bounds, the others linear rows.
-        # Flattened so that a step computes every group's offset with two reduceat calls.
-        soft_u = self.input_constraints == "soft"
-        kinds: list[int] = []
-        inputs: list[int] = []
-        targets: list[int] = []
-        is_bound: list[bool] = []
-        samples: list[np.ndarray] = []
-        lin_rows: list[np.ndarray] = []
-        lin_soft: list[int] = []  # per linear row: the input whose slack relaxes it, or -1
-        for code, kind in enumerate(("u", "du")):
-            if kind == "u":
-                lo = self.u_min if self._u_lo_h is None else self._u_lo_h.min(axis=0)
-                hi = self.u_max if self._u_hi_h is None else self._u_hi_h.max(axis=0)
-            else:
-                lo, hi = self.du_min, self.du_max
-            for i in range(self.nu):
-                declared = kind == "u" and self._u_declared
-                if not (declared or np.isfinite(lo[i]) or np.isfinite(hi[i])):
-                    continue
-                for row, idx in self._groups[kind]:
-                    nz = np.nonzero(row)[0]
-                    kinds.append(code)
-                    inputs.append(i)
-                    samples.append(idx)
-                    if nz.size == 1 and row[nz[0]] == 1.0 and not (soft_u and kind == "u"):
-                        is_bound.append(True)
-                        targets.append(i * Nu + int(nz[0]))
-                    else:
-                        is_bound.append(False)
-                        targets.append(len(lin_rows))
-                        full = np.zeros(self.nU)
-                        full[i * Nu : (i + 1) * Nu] = row
-                        lin_rows.append(full)
-                        lin_soft.append(i if (soft_u and kind == "u") else -1)
-        self._ig_kind = np.array(kinds, dtype=int)
-        self._ig_input = np.array(inputs, dtype=int)
-        self._ig_target = np.array(targets, dtype=int)
-        self._ig_bound = np.array(is_bound, dtype=bool)
-        lengths = np.array([len(x) for x in samples], dtype=int)
-        self._ig_starts = (
-            np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
-            if samples
-            else np.zeros(0, int)
-        )
-        self._ig_samples = np.concatenate(samples) if samples else np.zeros(0, int)
-        self._ig_kind_rep = np.repeat(self._ig_kind, lengths)
-        self._ig_input_rep = np.repeat(self._ig_input, lengths)
-        lims_lo = np.stack([self.u_min, self.du_min])
-        lims_hi = np.stack([self.u_max, self.du_max])
-        self._ig_lo = lims_lo[self._ig_kind, self._ig_input] if samples else np.zeros(0)
-        self._ig_hi = lims_hi[self._ig_kind, self._ig_input] if samples else np.zeros(0)
-        self._ig_flat = (
-            self._ig_kind_rep * self.N2 + self._ig_samples
-        ) * self.nu + self._ig_input_rep
-        # bounds per sample (horizon-varying input bounds, per-step bounds): the entries of
-        # kind u index the (N2, nu) arrays at _ig_u_flat
-        self._ig_u_mask = self._ig_kind_rep == 0
-        self._ig_u_flat = (self._ig_samples * self.nu + self._ig_input_rep)[self._ig_u_mask]
-        self._ig_lo_rep: np.ndarray | None = None
-        self._ig_hi_rep: np.ndarray | None = None
-        if self._u_lo_h is not None and self._u_hi_h is not None:
-            self._ig_lo_rep, self._ig_hi_rep = self._per_sample_limits(self._u_lo_h, self._u_hi_h)
-        bnd_idx = np.flatnonzero(self._ig_bound)
-        order = bnd_idx[np.argsort(self._ig_target[bnd_idx], kind="stable")]
-        tgt = self._ig_target[order]
-        first = np.r_[True, tgt[1:] != tgt[:-1]] if tgt.size else np.zeros(0, bool)
-        self._bt_order, self._bt_starts, self._bt_targets = order, np.flatnonzero(first), tgt[first]
-        self._lin_idx = np.flatnonzero(~self._ig_bound)
-        self._lin_targets = self._ig_target[self._lin_idx]
-        self._n_lin_base = len(lin_rows)
-        self._A_static = np.array(lin_rows).reshape(self._n_lin_base, self.nU)
-        soft_rows = np.array(lin_soft, dtype=int)
-        self._soft_idx = np.flatnonzero(soft_rows >= 0)
-        self._soft_input = soft_rows[self._soft_idx]
-        self._n_in_slack = self.nu if self._soft_idx.size else 0
-        # soft rows appear twice in the QP: a U + s_i >= lo and a U - s_i <= hi
-        self._A_lin = np.vstack([self._A_static, self._A_static[self._soft_idx]])
-        self._n_lin = self._A_lin.shape[0]
-        self._n_bound_groups = int(self._ig_bound.sum())
-
-    def _per_sample_limits(
-        self, lo_h: np.ndarray, hi_h: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The limit of every (group, sample) entry for (N2, nu) input bounds."""
-        lo_rep = np.where(self._ig_kind_rep == 0, 0.0, self.du_min[self._ig_input_rep])
-        hi_rep = np.where(self._ig_kind_rep == 0, 0.0, self.du_max[self._ig_input_rep])
-        lo_rep[self._ig_u_mask] = lo_h.reshape(-1)[self._ig_u_flat]
-        hi_rep[self._ig_u_mask] = hi_h.reshape(-1)[self._ig_u_flat]
-        return lo_rep, hi_rep
 
     # ------------------------------------------------------------------ state
     def reset(self, *, x0: Any = None, u0: Any = None) -> None:
@@ -987,7 +895,7 @@ class Epsac:
                 f"u_min must be <= u_max at every sample (sample {j}, input {i}: "
                 f"{lo_h[j, i]:g} > {hi_h[j, i]:g})"
             )
-        self._step_limits = self._per_sample_limits(lo_h, hi_h)
+        self._step_limits = self._inrows.per_sample_limits(lo_h, hi_h)
         return lo_h[0].copy(), hi_h[0].copy()
 
     def _step_output_bounds(self, y_min: Any, y_max: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -1089,57 +997,7 @@ class Epsac:
         self, ub: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Variable bounds and static-row bounds for this step's base sequence."""
-        nz = self._nz
-        if self._ig_samples.size == 0:
-            # no input or rate bound: the same (read-only) arrays at every step
-            if self._free_bounds is None or self._free_bounds[0].size != nz:
-                lbx = np.full(nz, -np.inf)
-                lbx[self.nU :] = 0.0  # slacks
-                parts = (lbx, np.full(nz, np.inf), np.empty(0), np.empty(0))
-                for a in parts:
-                    a.flags.writeable = False
-                self._free_bounds = parts
-            return self._free_bounds
-        lbx = np.full(nz, -np.inf)
-        ubx = np.full(nz, np.inf)
-        if nz > self.nU:
-            lbx[self.nU :] = 0.0
-        n_lin = self._n_lin_base
-        lba = np.empty(n_lin)
-        uba = np.empty(n_lin)
-        offs = np.empty((2, self.N2, self.nu))
-        offs[0] = ub
-        offs[1, 0] = ub[0] - self._u_prev
-        offs[1, 1:] = ub[1:] - ub[:-1]
-        vals = offs.ravel().take(self._ig_flat)
-        limits = (
-            self._step_limits
-            if self._step_limits is not None
-            else ((self._ig_lo_rep, self._ig_hi_rep) if self._ig_lo_rep is not None else None)
-        )
-        if limits is None:
-            lo = self._ig_lo - np.minimum.reduceat(vals, self._ig_starts)
-            hi = self._ig_hi - np.maximum.reduceat(vals, self._ig_starts)
-        else:  # per-sample limits: the tightest of the group's samples
-            lo = np.maximum.reduceat(limits[0] - vals, self._ig_starts)
-            hi = np.minimum.reduceat(limits[1] - vals, self._ig_starts)
-        if self._bt_targets.size:
-            order = self._bt_order
-            lbx[self._bt_targets] = np.maximum(
-                lbx[self._bt_targets], np.maximum.reduceat(lo[order], self._bt_starts)
-            )
-            ubx[self._bt_targets] = np.minimum(
-                ubx[self._bt_targets], np.minimum.reduceat(hi[order], self._bt_starts)
-            )
-        lba[self._lin_targets] = lo[self._lin_idx]
-        uba[self._lin_targets] = hi[self._lin_idx]
-        if self._soft_idx.size:
-            soft = self._soft_idx
-            uba_soft = uba[soft].copy()
-            uba[soft] = np.inf
-            lba = np.concatenate([lba, np.full(soft.size, -np.inf)])
-            uba = np.concatenate([uba, uba_soft])
-        return lbx, ubx, lba, uba
+        return self._inrows.bounds(ub, self._u_prev, self._nz, self._step_limits)
 
     def _output_rows(self, ybase: np.ndarray, ylo: np.ndarray, yhi: np.ndarray):
         """Candidate rows (A, lba, uba) of the output constraints over the horizon (nominal G);
@@ -1196,16 +1054,10 @@ class Epsac:
         return qp
 
     def _static_rows(self) -> np.ndarray:
-        """The input/rate rows that are not plain variable bounds, padded with zero slack
-        columns (constant: built once)."""
+        """The input/rate rows that are not plain variable bounds, padded with the slack
+        columns (constant: built once per controller and slack count)."""
         if self._A_s is None or self._A_s.shape[1] != self._nz:
-            A_s = np.zeros((self._n_lin, self._nz))
-            A_s[:, : self.nU] = self._A_lin
-            if self._soft_idx.size:
-                n_base, col = self._n_lin_base, self.nU + self._n_slack + self._soft_input
-                A_s[self._soft_idx, col] = 1.0  # a U + s_i >= lo
-                A_s[n_base + np.arange(self._soft_idx.size), col] = -1.0  # a U - s_i <= hi
-            self._A_s = A_s
+            self._A_s = self._inrows.static_rows(self._nz, self._n_slack)
         return self._A_s
 
     def _solve_qp(self, ub, e, ybase, ylo, yhi) -> QpSolution:
@@ -1215,8 +1067,9 @@ class Epsac:
         st = self.__dict__  # hot path: past the write guard (see __setattr__)
         st["_last_parts"] = (self, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx)
         st["_last_qp"] = None
-        if self._ig_samples.size and (
-            (lbx > ubx + 1e-12).any() or (self._n_lin and (lba_s > uba_s + 1e-12).any())
+        n_lin = self._inrows.n_lin
+        if self._inrows.samples.size and (
+            (lbx > ubx + 1e-12).any() or (n_lin and (lba_s > uba_s + 1e-12).any())
         ):
             return QpSolution(
                 np.zeros(self._nz),
@@ -1245,7 +1098,7 @@ class Epsac:
                 return QpSolution(
                     z,
                     -0.5 * float(g[: self.nU] @ U0),
-                    np.zeros(self._n_lin + self._n_out_rows),
+                    np.zeros(n_lin + self._n_out_rows),
                     np.zeros(self._nz),
                     SolveStatus.OPTIMAL,
                     "unconstrained optimum satisfies every constraint",
@@ -1279,12 +1132,13 @@ class Epsac:
 
     def _satisfies(self, U, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi) -> bool:
         tol = _ROW_TOL
-        if self._bt_targets.size:
+        ir = self._inrows
+        if ir.bt_targets.size:
             nU = self.nU
             if max((lbx[:nU] - U).max(), (U - ubx[:nU]).max()) > tol:
                 return False
-        if self._n_lin:
-            AU = self._A_lin @ U
+        if ir.n_lin:
+            AU = ir.A_lin @ U
             if max((lba_s - AU).max(), (AU - uba_s).max()) > tol:
                 return False
         if self._has_out_rows:
