@@ -59,8 +59,10 @@ from .prediction import (
     build_G,
     reference_trajectory,
 )
-from .qp import DenseQp, QpSolution, SolveStatus, get_backend
+from .qp import QpSolution, SolveStatus, get_backend
 from .results import StepResult
+from .screened_qp import ROW_TOL as _ROW_TOL
+from .screened_qp import ScreenedQp
 
 if TYPE_CHECKING:
     from .condensed_qp import CondensedQp, ParametricQp
@@ -70,7 +72,6 @@ __all__ = ["Epsac"]
 _E = TypeVar("_E", bound="Epsac")
 
 _SOFT_DEFAULT = (1e6, 1e4)  # (quadratic, linear) slack weights
-_ROW_TOL = 1e-9  # an output row counts as violated (and joins the working set) above this
 
 
 class Epsac:
@@ -469,10 +470,8 @@ class Epsac:
         self._nz = self.nU + self._n_slack + self._n_in_slack
         self._no_slack = np.zeros(0)
         self._no_slack.flags.writeable = False
-        self._qp: DenseQp | None = None
-        self._qp_full: DenseQp | None = None
+        self._qps = ScreenedQp(self._nz, self.solver, self.solver_options, self._feas_tol)
         self._qp_soft: Epsac | None = None
-        self._work = np.zeros(0, dtype=int)
         self._last_qp: dict[str, Any] | None = None
         self._last_parts: tuple[Any, ...] | None = None
         self._Hqp: np.ndarray | None = None
@@ -482,8 +481,6 @@ class Epsac:
             if self._has_out_rows
             else 0
         )
-        self._scr_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._rs_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._nepsac: nepsac.NepsacProblem | None = None
         self._ipopt: nepsac.IpoptNepsac | None = None
         if self.nonlinear:
@@ -621,7 +618,7 @@ class Epsac:
         self._useq_prev: np.ndarray | None = None
         self._n_prev = np.zeros(self.ny)
         self._predictors = [d.predictor(self.N2) for d in self.disturbance]
-        self._work = np.zeros(0, dtype=int)
+        self._qps.reset()
         self._z_prev = np.zeros(self._nz)
         md = self.measured_disturbance
         self._xd = np.zeros(0 if md is None else md.nx)
@@ -1045,14 +1042,6 @@ class Epsac:
             g[self.nU + self._n_slack :] = self.input_slack_weight[1]
         return self._Hqp, g
 
-    def _get_qp(self, m: int, full: bool) -> DenseQp:
-        attr = "_qp_full" if full else "_qp"
-        qp = getattr(self, attr)
-        if qp is None or qp.m != m:
-            qp = DenseQp(self._nz, m, solver=self.solver, options=self.solver_options)
-            setattr(self, attr, qp)
-        return qp
-
     def _static_rows(self) -> np.ndarray:
         """The input/rate rows that are not plain variable bounds, padded with the slack
         columns (constant: built once per controller and slack count)."""
@@ -1087,7 +1076,7 @@ class Epsac:
         # where no constraint is active. Tried only when no output row was active at the
         # previous step (otherwise it almost never holds and the check would only cost
         # time); the result is the same either way.
-        if self.unconstrained_first and self._work.size == 0:
+        if self.unconstrained_first and self._qps.work.size == 0:
             U0 = self._K @ e
             if self._satisfies(U0, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi):
                 z = np.zeros(self._nz)
@@ -1111,14 +1100,26 @@ class Epsac:
         m_c = A_c.shape[0]
         capacity = min(m_c, max(3 * self._nz, 24))
         if self.screening and m_c > capacity:
-            sol = self._solve_screened(
-                H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity
+            sol = self._qps.solve_screened(
+                H,
+                g,
+                A_s,
+                lba_s,
+                uba_s,
+                A_c,
+                lba_c,
+                uba_c,
+                lbx,
+                ubx,
+                capacity,
+                x0=self._z_prev,
+                full_data=self._qp_data,
             )
         else:
             data = self._qp_data()
-            qp = self._get_qp(A_s.shape[0] + m_c, full=True)
+            qp = self._qps.get(A_s.shape[0] + m_c, full=True)
             sol = qp.solve(g, data["lba"], data["uba"], lbx, ubx, H=H, A=data["A"], x0=self._z_prev)
-            sol = self._checked(sol, data)
+            sol = self._qps.checked(sol, data)
         if sol.status.ok:
             st["_z_prev"] = sol.x.copy()
         if (
@@ -1155,12 +1156,10 @@ class Epsac:
             object.__setattr__(twin, "output_constraints", "soft")
             twin._n_slack = self.ny
             twin._nz = self.nU + self.ny + self._n_in_slack
-            twin._qp = twin._qp_full = twin._qp_soft = None
+            twin._qp_soft = None
+            twin._qps = ScreenedQp(twin._nz, self.solver, self.solver_options, self._feas_tol)
             twin._Ac_cache = None
             twin._Hqp = None
-            twin._scr_buf = None
-            twin._rs_cache = None
-            twin._work = np.zeros(0, dtype=int)
             twin._z_prev = np.zeros(twin._nz)
             self._qp_soft = twin
         return self._qp_soft
@@ -1180,145 +1179,6 @@ class Epsac:
             f"hard output bounds infeasible, softened: {sol.status_text}",
             sol.iterations,
             sol.solve_time,
-        )
-
-    def _checked(self, sol: QpSolution, data: dict[str, np.ndarray]) -> QpSolution:
-        """Our own primal feasibility check of a solution the back-end called optimal."""
-        if sol.status is not SolveStatus.OPTIMAL:
-            return sol
-        viol = _violation(sol.x, data)
-        if viol > self._feas_tol * (1.0 + float(np.max(np.abs(sol.x), initial=0.0))):
-            return QpSolution(
-                sol.x,
-                sol.cost,
-                sol.lam_a,
-                sol.lam_x,
-                SolveStatus.FAILED,
-                f"{sol.status_text}; returned point violates the constraints by {viol:.3g}",
-                sol.iterations,
-                sol.solve_time,
-            )
-        return sol
-
-    def _at_bound(
-        self, rows: np.ndarray, Az: np.ndarray, lo: np.ndarray, hi: np.ndarray
-    ) -> np.ndarray:
-        """The rows (of ``rows``) at one of their bounds, within the row tolerance: the
-        active rows, whatever the back-end reports as multipliers (interior-point methods
-        leave small non-zero ones on every row)."""
-        gap = np.minimum(Az[rows] - lo[rows], hi[rows] - Az[rows])
-        return rows[gap <= 10.0 * max(_ROW_TOL, 1e-2 * self._feas_tol)]
-
-    def _solve_screened(
-        self, H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity
-    ) -> QpSolution:
-        """Row generation: solve with a working set of output rows; add violated rows."""
-        m_s = A_s.shape[0]
-        qp = self._get_qp(m_s + capacity, full=False)
-        qp.set_hessian(H)
-        work = self._work[self._work < A_c.shape[0]]
-        if self._scr_buf is None or self._scr_buf[0].shape != (m_s + capacity, self._nz):
-            self._scr_buf = (
-                np.zeros((m_s + capacity, self._nz)),
-                np.empty(m_s + capacity),
-                np.empty(m_s + capacity),
-            )
-        A_small, lba, uba = self._scr_buf  # reused every step (DenseQp copies what it is given)
-        A_small[:m_s] = A_s
-        lba[:m_s], uba[:m_s] = lba_s, uba_s
-        # row equilibration factors of the candidate rows, computed once per A_c
-        if self._rs_cache is None or self._rs_cache[0] is not A_c:
-            rs_c = _row_scale(A_c)
-            rs_small = np.ones(m_s + capacity)
-            rs_small[:m_s] = _row_scale(A_s)
-            self._rs_cache = (A_c, rs_c, rs_small)
-        _, rs_c, rs_small = self._rs_cache
-        rs_small[m_s:] = 1.0
-        total_iters, total_time = 0, 0.0
-        x0 = self._z_prev
-        for _ in range(8):
-            k = work.size
-            A_small[m_s : m_s + k] = A_c[work]
-            A_small[m_s + k :] = 0.0
-            lba[m_s : m_s + k], uba[m_s : m_s + k] = lba_c[work], uba_c[work]
-            lba[m_s + k :], uba[m_s + k :] = -np.inf, np.inf
-            rs_small[m_s : m_s + k] = rs_c[work]
-            sol = qp.solve(g, lba, uba, lbx, ubx, A=A_small, x0=x0, row_scale=rs_small)
-            total_iters += max(sol.iterations, 0)
-            total_time += sol.solve_time
-            if sol.status is SolveStatus.INFEASIBLE:
-                return sol  # a subset of the rows is infeasible: so is the full problem
-            if not sol.status.ok:
-                break
-            Az = A_c @ sol.x
-            viol = np.maximum(lba_c - Az, Az - uba_c)
-            viol[work] = -np.inf
-            new = np.flatnonzero(viol > max(_ROW_TOL, 1e-2 * self._feas_tol))
-            if new.size == 0:
-                # every output row holds; the working rows and the bounds were the solver's job
-                lam_a = np.zeros(m_s + A_c.shape[0])
-                lam_a[:m_s] = sol.lam_a[:m_s]
-                lam_a[m_s + work] = sol.lam_a[m_s : m_s + k]
-                active = self._at_bound(work, Az, lba_c, uba_c)
-                keep = np.zeros(A_c.shape[0] + 2, dtype=bool)
-                keep[active] = keep[active + 1] = keep[active + 2] = (
-                    True  # rows active-1 .. active+1
-                )
-                self._work = np.flatnonzero(keep[1:-1])[:capacity]
-                x = sol.x
-                if max((lbx - x).max(), (x - ubx).max()) > self._feas_tol * (1.0 + np.abs(x).max()):
-                    return QpSolution(
-                        sol.x,
-                        sol.cost,
-                        lam_a,
-                        sol.lam_x,
-                        SolveStatus.FAILED,
-                        f"{sol.status_text}; returned point violates its bounds",
-                        total_iters,
-                        total_time,
-                    )
-                return QpSolution(
-                    sol.x,
-                    sol.cost,
-                    lam_a,
-                    sol.lam_x,
-                    sol.status,
-                    sol.status_text,
-                    total_iters,
-                    total_time,
-                )
-            order = new[np.argsort(-viol[new])]
-            if work.size + new.size > capacity:
-                # no room for every violated row: keep the working rows that are active,
-                # fill the rest with the most violated ones (the relaxation then is not
-                # monotone, but its final solution is still checked against every row)
-                active_w = self._at_bound(work, Az, lba_c, uba_c)
-                room = capacity - active_w.size
-                if room <= 0:
-                    break
-                work = np.concatenate([active_w, order[:room]])
-            else:
-                work = np.concatenate([work, order])
-            x0 = sol.x
-        # overflow or failure: the full QP
-        data = self._qp_data()
-        full = self._get_qp(data["A"].shape[0], full=True)
-        sol = full.solve(g, data["lba"], data["uba"], lbx, ubx, H=H, A=data["A"], x0=self._z_prev)
-        if sol.status.ok:
-            rows = np.nonzero(np.abs(sol.lam_a[m_s:]) > 0)[0]
-            self._work = rows[:capacity]
-        return self._checked(
-            QpSolution(
-                sol.x,
-                sol.cost,
-                sol.lam_a,
-                sol.lam_x,
-                sol.status,
-                sol.status_text,
-                total_iters + max(sol.iterations, 0),
-                total_time + sol.solve_time,
-            ),
-            data,
         )
 
     # ------------------------------------------------------------------ inspection
@@ -1373,18 +1233,3 @@ class Epsac:
             self._z_prev = sol.z
         self._set_G(sol.G)
         return sol.moves
-
-
-def _row_scale(A: np.ndarray) -> np.ndarray:
-    """1 / max |A_i| per row (1 for zero rows), as DenseQp computes it."""
-    peak = np.abs(A).max(axis=1) if A.size else np.zeros(A.shape[0])
-    return np.where(peak > 0.0, 1.0 / np.where(peak > 0.0, peak, 1.0), 1.0)
-
-
-def _violation(x: np.ndarray, data: dict[str, np.ndarray]) -> float:
-    viol = 0.0
-    if data["A"].shape[0]:
-        Az = data["A"] @ x
-        viol = max(viol, float(np.max(np.maximum(data["lba"] - Az, Az - data["uba"]), initial=0.0)))
-    viol = max(viol, float(np.max(np.maximum(data["lbx"] - x, x - data["ubx"]), initial=0.0)))
-    return viol
