@@ -776,7 +776,7 @@ class Epsac:
                 replaced = True
             self._xm = x_arr.copy()
         x_model_out = self.model.output(self._xm, self._u_prev)
-        D_seq = self._measured_disturbance(d)
+        D_seq = None if (d is None and not self.nd) else self._measured_disturbance(d)
         if D_seq is not None:
             x_model_out = x_model_out + self.measured_disturbance.output(self._xd, D_seq[0])  # type: ignore[union-attr]
         if not np.isfinite(y_arr).all():
@@ -818,7 +818,10 @@ class Epsac:
 
         # ---------------------------------------------- output bounds for this step
         ylo, yhi = self._step_output_bounds(y_min, y_max)
-        u_lo0, u_hi0 = self._step_input_bounds(u_min, u_max)
+        if u_min is None and u_max is None and self._step_limits is None:
+            u_lo0, u_hi0 = self.u_min, self.u_max  # the common case, without a call
+        else:
+            u_lo0, u_hi0 = self._step_input_bounds(u_min, u_max)
 
         return y_arr, n_t, n_pred, R, ub, held, ylo, yhi, u_lo0, u_hi0, D_seq, replaced
 
@@ -972,10 +975,19 @@ class Epsac:
     def _solve_linear(self, ub, R, n_pred, ylo, yhi, held=False) -> MoveSolution:
         ybase = self._base_response(ub, held) + n_pred
         e = R - ybase
-        U, slack, status, text, qp_iters = self._solve_moves(ub, e, ybase, ylo, yhi)
+        if self.mode == "clipping" or not self._constrained:  # inline: the hot case
+            U, slack, status, text, qp_iters = (
+                self._K @ e,
+                self._no_slack,
+                SolveStatus.UNCONSTRAINED,
+                "least squares",
+                0,
+            )
+        else:
+            U, slack, status, text, qp_iters = self._solve_moves(ub, e, ybase, ylo, yhi)
         U_total = np.zeros(self.nU)
         useq = ub
-        if status.ok:
+        if status is SolveStatus.UNCONSTRAINED or status.ok:
             U_total = U_total + U
             useq = ub + (self._Mfull @ U).reshape(self.nu, self.N2).T
         ypred = ybase + self.G @ U_total
