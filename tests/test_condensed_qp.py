@@ -149,10 +149,10 @@ def test_parametric_form_with_a_measured_disturbance_and_robust_epsac():
             x=x, u_prev=u_prev, n=n, r=np.asarray(res.reference).ravel(), x_d=xd, d=dseq
         )
         np.testing.assert_allclose(_solve_conic(qp)[:3], res.U, atol=1e-8)
-    r = RobustEpsac(m, 20, 2, u_min=-2, u_max=2)
+    r = RobustEpsac(m, 15, 3, u_min=-2, u_max=2)  # Nu >= 3: the affine map acts
     rq = r.parametric_qp()
-    np.testing.assert_allclose(rq.H[:2, :2], 2 * r.hessian)
-    plain = Epsac(m, 20, 2, u_min=-2, u_max=2).parametric_qp()
+    np.testing.assert_allclose(rq.H[:3, :3], 2 * r.hessian)
+    plain = Epsac(m, 15, 3, u_min=-2, u_max=2).parametric_qp()
     assert not np.allclose(rq.H, plain.H)  # the conditioned cost, not EPSAC's
 
 
