@@ -1,11 +1,20 @@
 """EPSAC, NEPSAC and Robust EPSAC controllers.
 
+The tuning is an :class:`~robust_mpc.EpsacSpec` (frozen, validated): ``Epsac(model, N2,
+Nu, **options)`` builds one from its keyword arguments, :meth:`Epsac.from_spec` takes one,
+:attr:`Epsac.spec` returns it. A built controller refuses attribute writes;
+:meth:`Epsac.retune` changes the tuning (rebuilding what depends on it, keeping the state)
+or says why a field cannot change. The condensed QP of a step is available as data from
+:mod:`robust_mpc.condensed_qp` (:meth:`Epsac.build_qp`, :meth:`Epsac.parametric_qp`); the
+NEPSAC iteration and IPOPT live in :mod:`robust_mpc.nepsac`.
+
 ``Epsac(model, N2=..., Nu=...)`` builds everything once: the move basis, ``G``, the
 free-response matrices, the QP (a CasADi conic of fixed size) and the disturbance
 predictors. :meth:`Epsac.step` then only updates numbers:
 
 1. disturbance ``n(t) = y(t) - x(t)`` and its prediction ``n(t+k|t)`` (C/D filter);
-2. base response ``Ybar`` = free response of the model under ``u_base`` + ``n(t+k|t)``;
+2. base response ``Ybar`` = free response of the model under ``u_base`` + ``n(t+k|t)``
+   (+ the predicted effect of the measured disturbances, when declared);
 3. reference ``R`` from the set-point with the first-order filter ``alpha``;
 4. the optimal deviations ``U``: least squares through the SVD (clipping mode or no
    constraints) or the constrained QP; for nonlinear models the NEPSAC loop repeats 2-4
@@ -14,7 +23,8 @@ predictors. :meth:`Epsac.step` then only updates numbers:
 
 Cost (paper eq. 7, with the optional terms off by default)::
 
-    J = sum_k q_i (r_i(t+k|t) - y_i(t+k|t))^2 + input_weight * |U|^2 + slack terms
+    J = sum_k q_i (r_i(t+k|t) - y_i(t+k|t))^2 + terminal_weight_i (r_i - y_i)^2 at k = N2
+        + sum_j input_weight_j U_j^2 + slack terms
 
 :class:`RobustEpsac` differs only by :meth:`Epsac._cost_matrix`: the Hessian and gradient
 use ``G_C = T diag(sigma_C) V'`` while predictions and output constraints keep ``G``.
@@ -24,19 +34,22 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
-import casadi as ca
 import numpy as np
 
 from . import _validation as v
+from . import nepsac
+from ._solution import MoveSolution
 from .disturbance import DisturbanceModel
+from .epsac_spec import FIXED_AFTER_CONSTRUCTION, EpsacSpec
 from .exceptions import (
     InfeasibleProblemError,
     MeasurementError,
     ProblemDefinitionError,
     SolverError,
 )
+from .input_rows import InputRows
 from .models import LinearModel, NonlinearModel
 from .prediction import (
     EpsacMoves,
@@ -46,13 +59,19 @@ from .prediction import (
     build_G,
     reference_trajectory,
 )
-from .qp import INF, DenseQp, QpSolution, SolveStatus, get_backend
+from .qp import QpSolution, SolveStatus, get_backend
 from .results import StepResult
+from .screened_qp import ROW_TOL as _ROW_TOL
+from .screened_qp import ScreenedQp
+
+if TYPE_CHECKING:
+    from .condensed_qp import CondensedQp, ParametricQp
 
 __all__ = ["Epsac"]
 
+_E = TypeVar("_E", bound="Epsac")
+
 _SOFT_DEFAULT = (1e6, 1e4)  # (quadratic, linear) slack weights
-_ROW_TOL = 1e-9  # an output row counts as violated (and joins the working set) above this
 
 
 class Epsac:
@@ -73,10 +92,18 @@ class Epsac:
         reference filter constant(s) in [0, 1), per output.
     output_weights : sequence of float, optional
         positive weight per output (default all 1).
-    input_weight : float
-        weight of ``|U|^2`` (0 = the paper's cost).
-    u_min, u_max : float or sequence, optional
-        input bounds over the horizon.
+    input_weight : float, (nu,) or (Nu, nu)
+        weight of the squared moves ``U`` (0 = the paper's cost): one number, one per
+        input, or a profile per move and input [1/input unit^2].
+    terminal_weight : float or (ny,)
+        extra weight on the squared error of the last predicted sample ``y(t+N2|t)``
+        (0 = none) [1/output unit^2].
+    u_min, u_max : float, (nu,) or (N2, nu), optional
+        input bounds over the horizon; a (N2, nu) array varies over it (row ``j`` bounds
+        ``u(t+j|t)``). Declared bounds may be replaced per step in :meth:`step`.
+    input_constraints : {"hard", "soft"}
+        ``"soft"``: the input bounds (not the rate bounds) are relaxed by one slack per
+        input, weighted by ``input_slack_weight = (quadratic, linear)``.
     du_min, du_max : float or sequence, optional
         bounds on ``u(t+j) - u(t+j-1)`` over the horizon (per sample).
     y_min, y_max : float or sequence, optional
@@ -102,6 +129,10 @@ class Epsac:
         measured plant state passed to :meth:`step`.
     parameterization : InputParameterization, optional
         move basis (default :class:`~robust_mpc.prediction.EpsacMoves`).
+    measured_disturbance : LinearModel, optional
+        the channel from measured disturbances ``d`` (its inputs) to the outputs (same
+        ``ny`` and ``Ts``); :meth:`step` then needs ``d`` (the measured value, or a
+        preview for feed-forward). Linear models only.
     nepsac_tol, nepsac_max_iter :
         NEPSAC stops when ``max |U| <= nepsac_tol`` or after ``nepsac_max_iter`` iterations.
     on_infeasible : {"raise", "soften", "fallback"}
@@ -136,11 +167,14 @@ class Epsac:
         *,
         alpha: float | Sequence[float] = 0.0,
         output_weights: Sequence[float] | None = None,
-        input_weight: float = 0.0,
+        input_weight: Any = 0.0,
+        terminal_weight: Any = 0.0,
         u_min: Any = None,
         u_max: Any = None,
         du_min: Any = None,
         du_max: Any = None,
+        input_constraints: str = "hard",
+        input_slack_weight: tuple[float, float] = _SOFT_DEFAULT,
         y_min: Any = None,
         y_max: Any = None,
         output_constraints: str = "soft",
@@ -152,6 +186,7 @@ class Epsac:
         disturbance: DisturbanceModel | Sequence[DisturbanceModel] | None = None,
         structure: str = "independent",
         parameterization: InputParameterization | None = None,
+        measured_disturbance: LinearModel | None = None,
         nepsac_tol: float = 1e-8,
         nepsac_max_iter: int = 20,
         on_infeasible: str = "raise",
@@ -166,88 +201,199 @@ class Epsac:
             raise ProblemDefinitionError(
                 f"model must be a LinearModel or a NonlinearModel (got {type(model).__name__})"
             )
+        spec = EpsacSpec(
+            N2=N2,
+            Nu=Nu,
+            N1=N1,
+            alpha=alpha,
+            output_weights=output_weights,
+            input_weight=input_weight,
+            terminal_weight=terminal_weight,
+            u_min=u_min,
+            u_max=u_max,
+            du_min=du_min,
+            du_max=du_max,
+            input_constraints=input_constraints,
+            input_slack_weight=input_slack_weight,
+            y_min=y_min,
+            y_max=y_max,
+            output_constraints=output_constraints,
+            slack_weight=slack_weight,
+            mode=mode,
+            solver=solver,
+            solver_options=dict(solver_options or {}),
+            base=base,
+            disturbance=disturbance,
+            structure=structure,
+            parameterization=parameterization,
+            measured_disturbance=measured_disturbance,
+            nepsac_tol=nepsac_tol,
+            nepsac_max_iter=nepsac_max_iter,
+            on_infeasible=on_infeasible,
+            on_failure=on_failure,
+            nan_policy=nan_policy,
+            screening=screening,
+            unconstrained_first=unconstrained_first,
+            u0=u0,
+            x0=x0,
+        )
+        self._build(model, spec)
+        self.reset()
+        self._frozen = True
+
+    @classmethod
+    def from_spec(
+        cls: type[_E], model: LinearModel | NonlinearModel, spec: EpsacSpec, **extra: Any
+    ) -> _E:
+        """The controller of ``spec`` for ``model``; ``extra``: a subclass's own keyword
+        arguments (e.g. ``sigma_map`` of :class:`~robust_mpc.RobustEpsac`)."""
+        if not isinstance(spec, EpsacSpec):
+            raise ProblemDefinitionError(f"spec must be an EpsacSpec (got {type(spec).__name__})")
+        return cls(model, spec.N2, spec.Nu, spec.N1, **spec.options(), **extra)
+
+    @property
+    def spec(self) -> EpsacSpec:
+        """The controller's validated, frozen tuning (change it with :meth:`retune`)."""
+        return self._spec
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # (the per-step writes of private state go to __dict__ directly: this guard costs
+        # about 0.2 us per write)
+        if name[0] != "_" and self.__dict__.get("_frozen", False):
+            cls = type(self).__name__
+            if name in EpsacSpec.__dataclass_fields__:
+                raise ProblemDefinitionError(
+                    f"{cls}.{name} cannot be set on a built controller (it would not reach the "
+                    f"prediction or the QP): use ctrl.retune({name}=...), which rebuilds what "
+                    "depends on it or says why it cannot change"
+                )
+            raise ProblemDefinitionError(
+                f"{cls}.{name} cannot be set on a built controller: its tuning changes through "
+                "ctrl.retune(**changes) (the fields of EpsacSpec), its state through reset()"
+            )
+        object.__setattr__(self, name, value)
+
+    def retune(self, **changes: Any) -> None:
+        """Change tuning parameters of a built controller, keeping its state.
+
+        ``changes`` are fields of :class:`~robust_mpc.EpsacSpec` (weights, bounds, constraint
+        kinds, solver and options, modes, policies, NEPSAC tolerances); the controller is
+        validated and rebuilt as a new one would be (``G`` and the gains, the QP, the rows),
+        while the model state, the last input, the disturbance history and the previous
+        sequence are kept. Fields that size or define the prediction (``N1``, ``N2``,
+        ``Nu``, ``parameterization``, ``structure``, the disturbance models, ``u0``, ``x0``)
+        raise :class:`ProblemDefinitionError` naming the field and the reason; so does a
+        change that the model cannot take.
+        """
+        fixed = [k for k in changes if k in FIXED_AFTER_CONSTRUCTION]
+        if fixed:
+            k = fixed[0]
+            raise ProblemDefinitionError(
+                f"{k} cannot change after construction ({FIXED_AFTER_CONSTRUCTION[k]}); "
+                f"build a new controller, e.g. {type(self).__name__}.from_spec(model, "
+                f"ctrl.spec.replace({k}=...))"
+            )
+        spec = self._spec.replace(**changes)
+        before = dict(self.__dict__)  # a refused change leaves the controller as it was
+        keep = {
+            k: self.__dict__[k]
+            for k in ("_xm", "_u_prev", "_useq_prev", "_n_prev", "_predictors", "_xd", "_d_prev")
+        }
+        try:
+            self._retune_hook()
+            object.__setattr__(self, "_frozen", False)
+            self._build(self.model, spec)
+            self.reset()
+            self.__dict__.update(keep)
+            self._retuned()
+        except BaseException:
+            self.__dict__.clear()
+            self.__dict__.update(before)
+            raise
+        finally:
+            object.__setattr__(self, "_frozen", True)
+
+    def _retune_hook(self) -> None:
+        """Hook: a subclass forgets what it derived from the old tuning before a rebuild."""
+
+    def _retuned(self) -> None:
+        """Hook: a subclass checks the rebuilt controller after :meth:`retune` (e.g. a
+        stability check); a raise there refuses the change (the controller stays as it was)."""
+
+    def _build(self, model: LinearModel | NonlinearModel, spec: EpsacSpec) -> None:
+        """Everything fixed between steps, from the model and a validated spec."""
+        self._spec = spec
         self.model = model
         self.nonlinear = isinstance(model, NonlinearModel)
         nu, ny = model.nu, model.ny
         self.nu, self.ny = nu, ny
-        self.N1 = v.integer("N1", N1, minimum=1)
-        self.N2 = v.integer("N2", N2, minimum=self.N1)
-        if parameterization is None:
-            n_free = self.N2 - self.N1 + 1
-            if (
-                isinstance(Nu, bool)
-                or not isinstance(Nu, (int, np.integer))
-                or not 1 <= Nu <= n_free
-            ):
-                raise ProblemDefinitionError(
-                    "control horizon must satisfy 1 <= Nu <= N2 - N1 + 1 "
-                    f"(got Nu={Nu!r}, N1={self.N1}, N2={self.N2})"
-                )
-            parameterization = EpsacMoves(int(Nu))
-        elif not isinstance(parameterization, InputParameterization):
-            raise ProblemDefinitionError(
-                "parameterization must be an InputParameterization "
-                f"(got {type(parameterization).__name__})"
-            )
+        self.N1, self.N2 = spec.N1, spec.N2
+        parameterization = (
+            EpsacMoves(spec.Nu) if spec.parameterization is None else spec.parameterization
+        )
         self.parameterization = parameterization
         self.Nu = int(parameterization.Nu)
         self.M = parameterization.basis(self.N2)  # (N2, Nu)
         self.n_rows = self.N2 - self.N1 + 1  # predicted samples per output
 
-        alpha_arr = v.as_vector("alpha", alpha, ny)
-        if np.any(alpha_arr < 0) or np.any(alpha_arr >= 1):
-            raise ProblemDefinitionError(f"alpha must lie in [0, 1) (got {alpha_arr.tolist()})")
-        self.alpha = alpha_arr
+        self.alpha = v.as_vector("alpha", spec.alpha, ny)
         q = (
             np.ones(ny)
-            if output_weights is None
-            else v.as_vector("output_weights", output_weights, ny)
+            if spec.output_weights is None
+            else v.as_vector("output_weights", spec.output_weights, ny)
         )
-        if np.any(q <= 0):
-            raise ProblemDefinitionError(f"output_weights must be > 0 (got {q.tolist()})")
         self.output_weights = q
-        self.input_weight = v.nonneg_float("input_weight", input_weight)
-        self.u_min, self.u_max = v.bounds_pair("u_min", u_min, "u_max", u_max, nu)
-        self.du_min, self.du_max = v.bounds_pair("du_min", du_min, "du_max", du_max, nu)
-        self._y_declared = y_min is not None or y_max is not None
-        self.y_min, self.y_max = v.bounds_pair("y_min", y_min, "y_max", y_max, ny)
+        lam = spec.input_weight
+        if lam.ndim == 0:
+            lam_vec = np.full(nu * self.Nu, float(lam))
+        elif lam.ndim == 1:
+            lam_vec = np.repeat(v.as_vector("input_weight", lam, nu), self.Nu)
+        else:
+            if lam.shape != (self.Nu, nu):
+                raise ProblemDefinitionError(
+                    f"input_weight as a profile must have shape (Nu, nu) = ({self.Nu}, {nu}) "
+                    f"(got shape {lam.shape})"
+                )
+            lam_vec = lam.T.reshape(-1).copy()  # input-major, like U
+        self._lam_vec = lam_vec
+        uniform = bool(np.all(lam_vec == lam_vec[0]))
+        #: the scalar move weight (None when it differs per input or move)
+        self.input_weight: float | None = float(lam_vec[0]) if uniform else None
+        self.terminal_weight = v.as_vector("terminal_weight", spec.terminal_weight, ny)
+        self._u_declared = spec.u_min is not None or spec.u_max is not None
+        self.u_min, self.u_max, self._u_lo_h, self._u_hi_h = self._input_limits(
+            spec.u_min, spec.u_max
+        )
+        self.du_min, self.du_max = v.bounds_pair("du_min", spec.du_min, "du_max", spec.du_max, nu)
+        self.input_constraints = spec.input_constraints
+        self.input_slack_weight = spec.input_slack_weight
+        self._y_declared = spec.y_min is not None or spec.y_max is not None
+        self.y_min, self.y_max = v.bounds_pair("y_min", spec.y_min, "y_max", spec.y_max, ny)
         self._ylo_default = np.repeat(self.y_min, self.N2 - self.N1 + 1)
         self._yhi_default = np.repeat(self.y_max, self.N2 - self.N1 + 1)
-        self.output_constraints = v.choice(
-            "output_constraints", output_constraints, ("soft", "hard")
-        )
-        if not (isinstance(slack_weight, (tuple, list)) and len(slack_weight) == 2):
-            raise ProblemDefinitionError(
-                f"slack_weight must be a pair (quadratic, linear) (got {slack_weight!r})"
-            )
-        self.slack_weight = (
-            v.positive_float("slack_weight[0]", slack_weight[0]),
-            v.nonneg_float("slack_weight[1]", slack_weight[1]),
-        )
-        self.mode = v.choice("mode", mode, ("constrained", "clipping"))
-        self.base = v.choice("base", base, ("hold", "shifted"))
-        self.structure = v.choice("structure", structure, ("independent", "realigned"))
-        self.on_infeasible = v.choice(
-            "on_infeasible", on_infeasible, ("raise", "soften", "fallback")
-        )
-        self.on_failure = v.choice("on_failure", on_failure, ("raise", "fallback"))
-        self.nan_policy = v.choice("nan_policy", nan_policy, ("raise", "predict"))
-        self.nepsac_tol = v.positive_float("nepsac_tol", nepsac_tol)
-        self.nepsac_max_iter = v.integer("nepsac_max_iter", nepsac_max_iter, minimum=1)
-        self.screening = bool(screening)
-        self.unconstrained_first = bool(unconstrained_first)
-        if disturbance is None:
-            disturbance = DisturbanceModel()
+        self.output_constraints = spec.output_constraints
+        self.slack_weight = spec.slack_weight
+        self.mode = spec.mode
+        self.base = spec.base
+        self.structure = spec.structure
+        self.on_infeasible = spec.on_infeasible
+        self.on_failure = spec.on_failure
+        self.nan_policy = spec.nan_policy
+        self.nepsac_tol = spec.nepsac_tol
+        self.nepsac_max_iter = spec.nepsac_max_iter
+        self.screening = spec.screening
+        self.unconstrained_first = spec.unconstrained_first
+        disturbance = spec.disturbance if spec.disturbance is not None else DisturbanceModel()
         dists = (
             [disturbance] * ny if isinstance(disturbance, DisturbanceModel) else list(disturbance)
         )
-        if len(dists) != ny or not all(isinstance(d, DisturbanceModel) for d in dists):
+        if len(dists) != ny:
             raise ProblemDefinitionError(
                 f"disturbance must be a DisturbanceModel or a sequence of {ny} of them "
                 f"(got {disturbance!r})"
             )
         self.disturbance = tuple(dists)
-        self.solver = str(solver)
+        self.solver = spec.solver
         if self.solver == "ipopt":
             if not self.nonlinear:
                 raise ProblemDefinitionError(
@@ -256,10 +402,26 @@ class Epsac:
                 )
             self._feas_tol = 1e-6
         else:
-            self._feas_tol = get_backend(self.solver).feasibility_tol  # also validates the name
-        self.solver_options = dict(solver_options or {})
-        self._u0 = v.as_vector("u0", u0, nu)
-        self._x0 = np.zeros(model.nx) if x0 is None else v.as_vector("x0", x0, model.nx)
+            self._feas_tol = get_backend(self.solver).feasibility_tol  # also checks the plugin
+        self.solver_options = dict(spec.solver_options)
+        self._u0 = v.as_vector("u0", spec.u0, nu)
+        self._x0 = np.zeros(model.nx) if spec.x0 is None else v.as_vector("x0", spec.x0, model.nx)
+        self._check_linear_only(spec, uniform)
+
+        # ------------------------------------------------------- measured disturbance
+        md = spec.measured_disturbance
+        self.measured_disturbance = md
+        self.nd = 0 if md is None else md.nu
+        if md is not None:
+            if md.ny != ny:
+                raise ProblemDefinitionError(
+                    f"measured_disturbance must have ny={ny} outputs like the model "
+                    f"(got ny={md.ny})"
+                )
+            if abs(md.Ts - model.Ts) > 1e-12 * model.Ts:
+                raise ProblemDefinitionError(
+                    f"measured_disturbance.Ts must equal the model's Ts={model.Ts} (got {md.Ts})"
+                )
 
         # ------------------------------------------------------- prediction structure
         self._Ac_cache: tuple[Any, np.ndarray] | None = None
@@ -267,10 +429,17 @@ class Epsac:
         self.nU = nu * self.Nu
         rows = np.concatenate([i * self.N2 + np.arange(self.N1 - 1, self.N2) for i in range(ny)])
         self._rows = rows
-        self._wrow = np.repeat(q, self.n_rows)  # weight per stacked row
+        wrow = np.repeat(q, self.n_rows)  # weight per stacked row
+        if np.any(self.terminal_weight):
+            wrow[np.arange(ny) * self.n_rows + self.n_rows - 1] += self.terminal_weight
+        self._wrow = wrow
         self._sqrt_w = np.sqrt(self._wrow)
         # the dynamic matrix G of a linear model; None for NEPSAC (no fixed G)
         self._G: np.ndarray | None = None
+        self._Gc: np.ndarray
+        if md is not None:
+            Od, Td = md.free_response_matrices(self.N2)
+            self._Od, self._Td = Od[rows], Td[rows]
         if not self.nonlinear:
             Obs, T = model.free_response_matrices(self.N2)  # type: ignore[union-attr]
             self._O = Obs[rows]
@@ -282,29 +451,113 @@ class Epsac:
         else:
             self._pred_fun = model.prediction_function(self.N2)  # type: ignore[union-attr]
 
-        self._build_input_rows()
+        self._inrows = InputRows(
+            self.M,
+            nu,
+            u_min=self.u_min,
+            u_max=self.u_max,
+            du_min=self.du_min,
+            du_max=self.du_max,
+            u_lo_h=self._u_lo_h,
+            u_hi_h=self._u_hi_h,
+            declared=self._u_declared,
+            soft=self.input_constraints == "soft",
+        )
+        self._n_in_slack = self._inrows.n_in_slack
         self._has_out_rows = self._y_declared and self.mode == "constrained"
-        self._constrained = bool(self._ig_samples.size or self._has_out_rows)
+        self._constrained = bool(self._inrows.samples.size or self._has_out_rows)
         self._n_slack = ny if (self._has_out_rows and self.output_constraints == "soft") else 0
-        self._nz = self.nU + self._n_slack
-        self._qp: DenseQp | None = None
-        self._qp_full: DenseQp | None = None
+        self._nz = self.nU + self._n_slack + self._n_in_slack
+        self._no_slack = np.zeros(0)
+        self._no_slack.flags.writeable = False
+        self._qps = ScreenedQp(self._nz, self.solver, self.solver_options, self._feas_tol)
         self._qp_soft: Epsac | None = None
-        self._nlp: Any = None
-        self._work = np.zeros(0, dtype=int)
         self._last_qp: dict[str, Any] | None = None
         self._last_parts: tuple[Any, ...] | None = None
         self._Hqp: np.ndarray | None = None
-        self._free_bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._A_s: np.ndarray | None = None
         self._n_out_rows = (
             (2 if self.output_constraints == "soft" else 1) * ny * self.n_rows
             if self._has_out_rows
             else 0
         )
-        self._scr_buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._rs_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.reset()
+        self._nepsac: nepsac.NepsacProblem | None = None
+        self._ipopt: nepsac.IpoptNepsac | None = None
+        if self.nonlinear:
+            self._nepsac = nepsac.NepsacProblem(
+                pred_fun=self._pred_fun,
+                rows=self._rows,
+                Mfull=self._Mfull,
+                nu=nu,
+                ny=ny,
+                N2=self.N2,
+                n_rows=self.n_rows,
+                row_weights=self._wrow,
+                input_weight=float(self.input_weight or 0.0),
+                slack_weight=self.slack_weight,
+                n_slack=self._n_slack,
+                A_static=self._inrows.A_static,
+                output_rows=self.output_constraints if self._has_out_rows else None,
+                tol=self.nepsac_tol,
+                max_iter=self.nepsac_max_iter,
+                solver_options=self.solver_options,
+            )
+            if self.solver == "ipopt":
+                self._ipopt = nepsac.IpoptNepsac(self._nepsac)
+
+    def _check_linear_only(self, spec: EpsacSpec, uniform_weight: bool) -> None:
+        """The point-3 options that the NEPSAC/IPOPT paths do not take are refused there."""
+        if not self.nonlinear:
+            return
+        if not uniform_weight:
+            raise ProblemDefinitionError(
+                "input_weight per input or move needs a LinearModel (NEPSAC takes one scalar "
+                "input_weight; got a NonlinearModel)"
+            )
+        if spec.measured_disturbance is not None:
+            raise ProblemDefinitionError(
+                "measured_disturbance needs a LinearModel (got a NonlinearModel: make the "
+                "measured disturbance an input of the NonlinearModel)"
+            )
+        if spec.input_constraints == "soft" and spec.solver == "ipopt":
+            raise ProblemDefinitionError(
+                "input_constraints='soft' is not available with solver='ipopt' (use a QP "
+                "back-end: the NEPSAC iteration takes soft input bounds)"
+            )
+
+    def _input_limits(
+        self, lo: Any, hi: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """``(u_min, u_max)`` of the first sample ``u(t|t)`` (used for clipping and the
+        fallback) and the (N2, nu) arrays over the horizon when they vary (else None)."""
+        nu, N2 = self.nu, self.N2
+        if np.ndim(lo) < 2 and np.ndim(hi) < 2:
+            u_lo, u_hi = v.bounds_pair("u_min", lo, "u_max", hi, nu)
+            return u_lo, u_hi, None, None
+        arrs = []
+        for name, b, fill in (("u_min", lo, -np.inf), ("u_max", hi, np.inf)):
+            if b is None:
+                arrs.append(np.full((N2, nu), fill))
+                continue
+            b = np.asarray(b, dtype=float)
+            if b.ndim == 2:
+                if b.shape != (N2, nu):
+                    raise ProblemDefinitionError(
+                        f"{name} over the horizon must have shape (N2, nu) = ({N2}, {nu}) "
+                        f"(got shape {b.shape})"
+                    )
+                arrs.append(b.copy())
+            else:
+                arrs.append(np.repeat(v.as_vector(name, b, nu, allow_inf=True)[None], N2, axis=0))
+        lo_h, hi_h = arrs
+        bad = np.argwhere(lo_h > hi_h)
+        if bad.size:
+            j, i = (int(k) for k in bad[0])
+            raise ProblemDefinitionError(
+                f"u_min must be <= u_max (got u_min={lo_h[j, i]:g} > u_max={hi_h[j, i]:g} "
+                f"at sample {j}, input {i})"
+            )
+        return lo_h[0].copy(), hi_h[0].copy(), lo_h, hi_h
 
     # ------------------------------------------------------------------ structure
     @property
@@ -330,7 +583,10 @@ class Epsac:
     @property
     def hessian(self) -> np.ndarray:
         """``H`` of the cost in the form ``U'HU + 2fU`` (paper eq. 8): ``G'QG + input_weight I``."""
-        return self._Gc.T @ (self._wrow[:, None] * self._Gc) + self.input_weight * np.eye(self.nU)
+        H = self._Gc.T @ (self._wrow[:, None] * self._Gc)
+        if self.input_weight is not None:
+            return H + self.input_weight * np.eye(self.nU)
+        return H + np.diag(self._lam_vec)
 
     def _cost_matrix(self, G: np.ndarray) -> np.ndarray:
         """Hook: the matrix used in the cost. Plain EPSAC uses ``G`` itself."""
@@ -343,82 +599,12 @@ class Epsac:
         self._Gc = self._cost_matrix(G)
         # unconstrained solution U = K (R - Ybar): least squares through the SVD (pinv)
         A = self._sqrt_w[:, None] * self._Gc
-        if self.input_weight > 0:
+        if self.input_weight is None:
+            A = np.vstack([A, np.diag(np.sqrt(self._lam_vec))])
+        elif self.input_weight > 0:
             A = np.vstack([A, np.sqrt(self.input_weight) * np.eye(self.nU)])
         K = np.linalg.pinv(A)[:, : self._Gc.shape[0]] * self._sqrt_w[None, :]
         self._K = K
-
-    def _build_input_rows(self) -> None:
-        """Group identical rows of the input and rate constraints once (see module doc)."""
-        N2, Nu = self.N2, self.Nu
-        M = self.M
-        D = np.vstack([M[:1], np.diff(M, axis=0)])  # rate rows: M_j - M_{j-1}, M_{-1} = 0
-        self._groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-        for kind, R in (("u", M), ("du", D)):
-            groups: dict[bytes, list[int]] = {}
-            for j in range(N2):
-                if not np.any(R[j]):
-                    continue  # a row that U cannot change
-                groups.setdefault(np.round(R[j], 14).tobytes(), []).append(j)
-            self._groups[kind] = [(R[idx[0]].copy(), np.array(idx)) for idx in groups.values()]
-        # per (kind, input): unit rows become variable bounds, the others linear rows.
-        # Flattened so that a step computes every group's offset with two reduceat calls.
-        kinds: list[int] = []
-        inputs: list[int] = []
-        targets: list[int] = []
-        is_bound: list[bool] = []
-        samples: list[np.ndarray] = []
-        lin_rows: list[np.ndarray] = []
-        for code, kind in enumerate(("u", "du")):
-            lo = self.u_min if kind == "u" else self.du_min
-            hi = self.u_max if kind == "u" else self.du_max
-            for i in range(self.nu):
-                if not (np.isfinite(lo[i]) or np.isfinite(hi[i])):
-                    continue
-                for row, idx in self._groups[kind]:
-                    nz = np.nonzero(row)[0]
-                    kinds.append(code)
-                    inputs.append(i)
-                    samples.append(idx)
-                    if nz.size == 1 and row[nz[0]] == 1.0:
-                        is_bound.append(True)
-                        targets.append(i * Nu + int(nz[0]))
-                    else:
-                        is_bound.append(False)
-                        targets.append(len(lin_rows))
-                        full = np.zeros(self.nU)
-                        full[i * Nu : (i + 1) * Nu] = row
-                        lin_rows.append(full)
-        self._ig_kind = np.array(kinds, dtype=int)
-        self._ig_input = np.array(inputs, dtype=int)
-        self._ig_target = np.array(targets, dtype=int)
-        self._ig_bound = np.array(is_bound, dtype=bool)
-        lengths = np.array([len(x) for x in samples], dtype=int)
-        self._ig_starts = (
-            np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
-            if samples
-            else np.zeros(0, int)
-        )
-        self._ig_samples = np.concatenate(samples) if samples else np.zeros(0, int)
-        self._ig_kind_rep = np.repeat(self._ig_kind, lengths)
-        self._ig_input_rep = np.repeat(self._ig_input, lengths)
-        lims_lo = np.stack([self.u_min, self.du_min])
-        lims_hi = np.stack([self.u_max, self.du_max])
-        self._ig_lo = lims_lo[self._ig_kind, self._ig_input] if samples else np.zeros(0)
-        self._ig_hi = lims_hi[self._ig_kind, self._ig_input] if samples else np.zeros(0)
-        self._ig_flat = (
-            self._ig_kind_rep * self.N2 + self._ig_samples
-        ) * self.nu + self._ig_input_rep
-        bnd_idx = np.flatnonzero(self._ig_bound)
-        order = bnd_idx[np.argsort(self._ig_target[bnd_idx], kind="stable")]
-        tgt = self._ig_target[order]
-        first = np.r_[True, tgt[1:] != tgt[:-1]] if tgt.size else np.zeros(0, bool)
-        self._bt_order, self._bt_starts, self._bt_targets = order, np.flatnonzero(first), tgt[first]
-        self._lin_idx = np.flatnonzero(~self._ig_bound)
-        self._lin_targets = self._ig_target[self._lin_idx]
-        self._n_lin = len(lin_rows)
-        self._A_static = np.array(lin_rows).reshape(self._n_lin, self.nU)
-        self._n_bound_groups = int(self._ig_bound.sum())
 
     # ------------------------------------------------------------------ state
     def reset(self, *, x0: Any = None, u0: Any = None) -> None:
@@ -432,8 +618,12 @@ class Epsac:
         self._useq_prev: np.ndarray | None = None
         self._n_prev = np.zeros(self.ny)
         self._predictors = [d.predictor(self.N2) for d in self.disturbance]
-        self._work = np.zeros(0, dtype=int)
+        self._qps.reset()
         self._z_prev = np.zeros(self._nz)
+        md = self.measured_disturbance
+        self._xd = np.zeros(0 if md is None else md.nx)
+        self._d_prev = np.zeros(self.nd)
+        self._step_limits: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def model_state(self) -> np.ndarray:
@@ -453,6 +643,9 @@ class Epsac:
         u_base: Any = None,
         y_min: Any = None,
         y_max: Any = None,
+        u_min: Any = None,
+        u_max: Any = None,
+        d: Any = None,
     ) -> StepResult:
         """One control step.
 
@@ -466,8 +659,97 @@ class Epsac:
             overriding the ``base`` option.
         y_min, y_max : optional output bounds for this step, (ny,) or (N2-N1+1, ny) over
             the predicted samples; needs ``y_min``/``y_max`` declared at construction.
+        u_min, u_max : optional input bounds for this step, (nu,) or (N2, nu) over the
+            horizon (row ``j`` bounds ``u(t+j|t)``); needs ``u_min``/``u_max`` declared at
+            construction (``-inf``/``inf`` allowed).
+        d : measured disturbances (with ``measured_disturbance`` only, then required):
+            ``d(t)`` as (nd,), or a preview (n, nd) of ``d(t), d(t+1), ..`` (padded with its
+            last value up to ``N2``; a single row is held over the horizon).
         """
         t_start = time.perf_counter()
+        ny = self.ny
+        (y_arr, n_t, n_pred, R, ub, held, ylo, yhi, u_lo0, u_hi0, D_seq, replaced) = self._prepare(
+            y, w, x, u_base, y_min, y_max, u_min, u_max, d
+        )
+
+        if self._ipopt is not None:
+            res = self._solve_ipopt(ub, R, n_pred, ylo, yhi)
+        elif self._nepsac is not None:
+            res = nepsac.solve(
+                self._nepsac,
+                self._xm,
+                ub,
+                R,
+                n_pred,
+                solve_linearised=lambda ub_k, G_k, e, ybase: self._solve_linearised(
+                    ub_k, e, ybase, ylo, yhi, G=G_k
+                ),
+            )
+        else:
+            res = self._solve_linear(ub, R, n_pred, ylo, yhi, held)
+        U, useq, ybase, ypred, sol_status, text, iters, qp_iters, slack, cost = res
+
+        clipped = fallback = False
+        u_now = useq[0].copy()
+        if self.mode == "clipping":
+            u_sat = np.clip(u_now, u_lo0, u_hi0)
+            u_sat = np.clip(u_sat, self._u_prev + self.du_min, self._u_prev + self.du_max)
+            clipped = bool(np.any(u_sat != u_now))
+            u_now = u_sat
+            useq = useq.copy()
+            useq[0] = u_now
+        if not sol_status.ok:
+            policy = self.on_infeasible if sol_status is SolveStatus.INFEASIBLE else self.on_failure
+            if policy == "raise":
+                cls = (
+                    InfeasibleProblemError if sol_status is SolveStatus.INFEASIBLE else SolverError
+                )
+                raise cls(
+                    f"EPSAC step failed with solver {self.solver!r}: {sol_status.value} ({text})",
+                    solver=self.solver,
+                    status=text,
+                    qp_data=self._qp_data(),
+                )
+            fallback = True
+            u_now = np.clip(ub[0], u_lo0, u_hi0)
+            u_now = np.clip(u_now, self._u_prev + self.du_min, self._u_prev + self.du_max)
+            useq = np.repeat(u_now[None, :], self.N2, axis=0)
+            U = np.zeros(self.nU)
+
+        # ---------------------------------------------- move on
+        st = self.__dict__  # hot path: past the write guard (see __setattr__)
+        if self.structure == "independent":
+            st["_xm"] = self.model.step(self._xm, u_now)
+        if D_seq is not None:
+            self._xd = self.measured_disturbance.step(self._xd, D_seq[0])  # type: ignore[union-attr]
+            self._d_prev = D_seq[0].copy()
+        st["_u_prev"] = u_now.copy()
+        st["_useq_prev"] = useq
+        return StepResult(
+            u=u_now,
+            U=U,
+            u_sequence=useq,
+            u_base=ub,
+            y_pred=ypred.reshape(ny, self.n_rows).T,
+            y_base=ybase.reshape(ny, self.n_rows).T,
+            reference=R.reshape(ny, self.n_rows).T,
+            disturbance=n_t,
+            cost=cost,
+            status=sol_status,
+            status_text=text,
+            iterations=iters,
+            qp_iterations=qp_iters,
+            solve_time=time.perf_counter() - t_start,
+            slack=slack,
+            clipped=clipped,
+            fallback=fallback,
+            measurement_replaced=replaced,
+        )
+
+    def _prepare(self, y, w, x, u_base, y_min, y_max, u_min, u_max, d) -> tuple[Any, ...]:
+        """Measurements, disturbance prediction, reference, base sequence and bounds of a
+        step (updates the model state of the realigned structure and the disturbance
+        filters)."""
         ny, nu = self.ny, self.nu
         y_arr = np.asarray(y, dtype=float).reshape(-1) if np.ndim(y) else np.array([float(y)])
         if y_arr.size != ny:
@@ -494,6 +776,9 @@ class Epsac:
                 replaced = True
             self._xm = x_arr.copy()
         x_model_out = self.model.output(self._xm, self._u_prev)
+        D_seq = None if (d is None and not self.nd) else self._measured_disturbance(d)
+        if D_seq is not None:
+            x_model_out = x_model_out + self.measured_disturbance.output(self._xd, D_seq[0])  # type: ignore[union-attr]
         if not np.isfinite(y_arr).all():
             if self.nan_policy == "raise":
                 raise MeasurementError(
@@ -502,11 +787,13 @@ class Epsac:
             y_arr = np.where(np.isfinite(y_arr), y_arr, x_model_out + self._n_prev)
             replaced = True
         n_t = y_arr - x_model_out
-        self._n_prev = n_t
+        self.__dict__["_n_prev"] = n_t  # hot path: past the write guard (see __setattr__)
         n_pred = np.empty(ny * self.n_rows)
         for i, pred in enumerate(self._predictors):
             pred.update(float(n_t[i]))
             n_pred[i * self.n_rows : (i + 1) * self.n_rows] = pred.predict()[self.N1 - 1 :]
+        if D_seq is not None:  # the measured disturbance's predicted effect joins the base
+            n_pred = n_pred + self._Od @ self._xd + self._Td @ D_seq.T.reshape(-1)
 
         # ---------------------------------------------- reference
         W = as_setpoint("w", w, self.N2, ny)
@@ -531,65 +818,85 @@ class Epsac:
 
         # ---------------------------------------------- output bounds for this step
         ylo, yhi = self._step_output_bounds(y_min, y_max)
-
-        if self.nonlinear and self.solver == "ipopt":
-            res = self._solve_ipopt(ub, R, n_pred, ylo, yhi)
+        if u_min is None and u_max is None and self._step_limits is None:
+            u_lo0, u_hi0 = self.u_min, self.u_max  # the common case, without a call
         else:
-            res = self._solve_epsac(ub, R, n_pred, ylo, yhi, held)
-        U, useq, ybase, ypred, sol_status, text, iters, qp_iters, slack, cost = res
+            u_lo0, u_hi0 = self._step_input_bounds(u_min, u_max)
 
-        clipped = fallback = False
-        u_now = useq[0].copy()
-        if self.mode == "clipping":
-            u_sat = np.clip(u_now, self.u_min, self.u_max)
-            u_sat = np.clip(u_sat, self._u_prev + self.du_min, self._u_prev + self.du_max)
-            clipped = bool(np.any(u_sat != u_now))
-            u_now = u_sat
-            useq = useq.copy()
-            useq[0] = u_now
-        if not sol_status.ok:
-            policy = self.on_infeasible if sol_status is SolveStatus.INFEASIBLE else self.on_failure
-            if policy == "raise":
-                cls = (
-                    InfeasibleProblemError if sol_status is SolveStatus.INFEASIBLE else SolverError
-                )
-                raise cls(
-                    f"EPSAC step failed with solver {self.solver!r}: {sol_status.value} ({text})",
-                    solver=self.solver,
-                    status=text,
-                    qp_data=self._qp_data(),
-                )
-            fallback = True
-            u_now = np.clip(ub[0], self.u_min, self.u_max)
-            u_now = np.clip(u_now, self._u_prev + self.du_min, self._u_prev + self.du_max)
-            useq = np.repeat(u_now[None, :], self.N2, axis=0)
-            U = np.zeros(self.nU)
+        return y_arr, n_t, n_pred, R, ub, held, ylo, yhi, u_lo0, u_hi0, D_seq, replaced
 
-        # ---------------------------------------------- move on
-        if self.structure == "independent":
-            self._xm = self.model.step(self._xm, u_now)
-        self._u_prev = u_now.copy()
-        self._useq_prev = useq
-        return StepResult(
-            u=u_now,
-            U=U,
-            u_sequence=useq,
-            u_base=ub,
-            y_pred=ypred.reshape(ny, self.n_rows).T,
-            y_base=ybase.reshape(ny, self.n_rows).T,
-            reference=R.reshape(ny, self.n_rows).T,
-            disturbance=n_t,
-            cost=cost,
-            status=sol_status,
-            status_text=text,
-            iterations=iters,
-            qp_iterations=qp_iters,
-            solve_time=time.perf_counter() - t_start,
-            slack=slack,
-            clipped=clipped,
-            fallback=fallback,
-            measurement_replaced=replaced,
-        )
+    def _measured_disturbance(self, d: Any) -> np.ndarray | None:
+        """This step's (N2, nd) disturbance sequence ``d(t..t+N2-1)``, or None."""
+        if self.measured_disturbance is None:
+            if d is not None:
+                raise ProblemDefinitionError(
+                    "d (measured disturbances) needs measured_disturbance declared at "
+                    "construction (a LinearModel from d to the outputs)"
+                )
+            return None
+        nd = self.nd
+        if d is None:
+            raise MeasurementError(
+                f"the controller has {nd} measured disturbance(s): pass d=(nd,) or a "
+                f"preview (n, {nd}) to step()"
+            )
+        arr = np.asarray(d, dtype=float)
+        if arr.ndim == 0 and nd == 1:
+            arr = arr.reshape(1, 1)
+        elif arr.ndim == 1 and arr.size == nd:
+            arr = arr[None, :]
+        elif arr.ndim == 1 and nd == 1:
+            arr = arr[:, None]
+        if arr.ndim != 2 or arr.shape[1] != nd or arr.shape[0] == 0:
+            raise MeasurementError(
+                f"d must be ({nd},) or a preview (n, {nd}) (got shape {np.shape(d)})"
+            )
+        if not np.isfinite(arr).all():
+            raise MeasurementError(f"d must be finite (got {arr.tolist()})")
+        if arr.shape[0] >= self.N2:
+            return arr[: self.N2]
+        return np.vstack([arr, np.repeat(arr[-1:], self.N2 - arr.shape[0], axis=0)])
+
+    def _step_input_bounds(self, u_min: Any, u_max: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Set this step's per-sample input limits; returns the bounds of ``u(t|t)``."""
+        if u_min is None and u_max is None:
+            if self._step_limits is not None:
+                self._step_limits = None
+            return self.u_min, self.u_max
+        if not self._u_declared:
+            raise ProblemDefinitionError(
+                "per-step u_min/u_max need input bounds declared at construction "
+                "(pass u_min and/or u_max to the controller, -inf/inf allowed)"
+            )
+        N2, nu = self.N2, self.nu
+        arrs = []
+        for name, b, base in (
+            ("u_min", u_min, self._u_lo_h if self._u_lo_h is not None else self.u_min),
+            ("u_max", u_max, self._u_hi_h if self._u_hi_h is not None else self.u_max),
+        ):
+            if b is None:
+                arrs.append(np.broadcast_to(base, (N2, nu)))
+                continue
+            arr = np.asarray(b, dtype=float)
+            if arr.ndim == 0 or (arr.ndim == 1 and arr.size == nu):
+                arr = np.broadcast_to(arr, (N2, nu))
+            elif arr.ndim == 1 and nu == 1 and arr.size == N2:
+                arr = arr[:, None]
+            if arr.shape != (N2, nu) or np.isnan(arr).any():
+                raise ProblemDefinitionError(
+                    f"{name} must be ({nu},) or ({N2}, {nu}) without NaN (got shape {np.shape(b)})"
+                )
+            arrs.append(arr)
+        lo_h, hi_h = arrs
+        bad = np.argwhere(lo_h > hi_h)
+        if bad.size:
+            j, i = (int(k) for k in bad[0])
+            raise ProblemDefinitionError(
+                f"u_min must be <= u_max at every sample (sample {j}, input {i}: "
+                f"{lo_h[j, i]:g} > {hi_h[j, i]:g})"
+            )
+        self._step_limits = self._inrows.per_sample_limits(lo_h, hi_h)
+        return lo_h[0].copy(), hi_h[0].copy()
 
     def _step_output_bounds(self, y_min: Any, y_max: Any) -> tuple[np.ndarray, np.ndarray]:
         if y_min is None and y_max is None:
@@ -634,66 +941,56 @@ class Epsac:
             )
         return arr.T.reshape(-1).copy()
 
-    # ------------------------------------------------------------------ EPSAC / NEPSAC
-    def _base_response(
-        self, ub: np.ndarray, held: bool = False
-    ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Model free response under ``ub`` (rows N1..N2, output-major) and, for nonlinear
-        models, ``G`` about that base trajectory. ``held``: every row of ``ub`` is ``ub[0]``."""
-        if not self.nonlinear:
-            if held:
-                return self._O @ self._xm + self._S_hold @ ub[0], None
-            if self._forced is not None:
-                return self._O @ self._xm + self._forced(ub)[self._rows], None
-            return self._O @ self._xm + self._T @ ub.T.reshape(-1), None
-        Y, J = self._pred_fun(self._xm, ub.T.reshape(-1))
-        Y = np.asarray(Y, dtype=float).ravel()[self._rows]
-        J = np.asarray(J, dtype=float)[self._rows]
-        return Y, J @ self._Mfull
+    # ------------------------------------------------------------------ EPSAC
+    def _base_response(self, ub: np.ndarray, held: bool = False) -> np.ndarray:
+        """Free response of the linear model under ``ub`` (rows N1..N2, output-major).
+        ``held``: every row of ``ub`` is ``ub[0]``."""
+        if held:
+            return self._O @ self._xm + self._S_hold @ ub[0]
+        if self._forced is not None:
+            return self._O @ self._xm + self._forced(ub)[self._rows]
+        return self._O @ self._xm + self._T @ ub.T.reshape(-1)
 
-    def _solve_epsac(self, ub, R, n_pred, ylo, yhi, held=False):
-        iters = 0
-        qp_iters = 0
-        U_total = np.zeros(self.nU)
-        status, text = SolveStatus.UNCONSTRAINED, "least squares"
-        slack = np.zeros(self._n_slack)
-        ub_k = ub
-        ybase_first = None
-        while True:
-            iters += 1
-            ymodel, Gk = self._base_response(ub_k, held and iters == 1)
-            if Gk is not None:
-                self._set_G(Gk)
-            ybase = ymodel + n_pred
-            if ybase_first is None:
-                ybase_first = ybase
-            e = R - ybase
-            if self.mode == "clipping" or not self._constrained:
-                U = self._K @ e
-                status, text = SolveStatus.UNCONSTRAINED, "least squares"
-            else:
-                sol = self._solve_qp(ub_k, e, ybase, ylo, yhi)
-                qp_iters += max(sol.iterations, 0)
-                status, text = sol.status, sol.status_text
-                U = sol.x[: self.nU]
-                slack = sol.x[self.nU :]
-                if not status.ok:
-                    break
-            U_total = U_total + U
-            ub_k = ub_k + (self._Mfull @ U).reshape(self.nu, self.N2).T
-            if (
-                not self.nonlinear
-                or np.max(np.abs(U)) <= self.nepsac_tol
-                or iters >= self.nepsac_max_iter
-            ):
-                break
-        useq = ub_k  # u_base + M U_total
-        if self.nonlinear:
-            ypred = (
-                self._base_response(useq)[0] + n_pred
-            )  # nonlinear prediction of the final sequence
+    def _solve_linearised(
+        self, ub, e, ybase, ylo, yhi, *, G: np.ndarray | None = None
+    ) -> nepsac.LinearisedStep:
+        """The linear EPSAC problem about ``ub`` for NEPSAC (``G`` about ``ub`` first)."""
+        if G is not None:
+            self._set_G(G)
+        return nepsac.LinearisedStep(*self._solve_moves(ub, e, ybase, ylo, yhi))
+
+    def _solve_moves(self, ub, e, ybase, ylo, yhi) -> tuple[Any, ...]:
+        """``(U, slack, status, text, qp_iterations)``: least squares or the QP about ``ub``."""
+        if self.mode == "clipping" or not self._constrained:
+            return self._K @ e, self._no_slack, SolveStatus.UNCONSTRAINED, "least squares", 0
+        sol = self._solve_qp(ub, e, ybase, ylo, yhi)
+        return (
+            sol.x[: self.nU],
+            sol.x[self.nU : sol.x.size - self._n_in_slack],  # a softened twin has ny more
+            sol.status,
+            sol.status_text,
+            max(sol.iterations, 0),
+        )
+
+    def _solve_linear(self, ub, R, n_pred, ylo, yhi, held=False) -> MoveSolution:
+        ybase = self._base_response(ub, held) + n_pred
+        e = R - ybase
+        if self.mode == "clipping" or not self._constrained:  # inline: the hot case
+            U, slack, status, text, qp_iters = (
+                self._K @ e,
+                self._no_slack,
+                SolveStatus.UNCONSTRAINED,
+                "least squares",
+                0,
+            )
         else:
-            ypred = ybase_first + self.G @ U_total
+            U, slack, status, text, qp_iters = self._solve_moves(ub, e, ybase, ylo, yhi)
+        U_total = np.zeros(self.nU)
+        useq = ub
+        if status is SolveStatus.UNCONSTRAINED or status.ok:
+            U_total = U_total + U
+            useq = ub + (self._Mfull @ U).reshape(self.nu, self.N2).T
+        ypred = ybase + self.G @ U_total
         err = R - ypred
         cost = float(err @ (self._wrow * err))
         if self.input_weight:
@@ -702,48 +999,14 @@ class Epsac:
             cost += float(
                 self.slack_weight[0] * (slack @ slack) + self.slack_weight[1] * slack.sum()
             )
-        return U_total, useq, ybase_first, ypred, status, text, iters, qp_iters, slack, cost
+        return MoveSolution(U_total, useq, ybase, ypred, status, text, 1, qp_iters, slack, cost)
 
     # ------------------------------------------------------------------ the QP
     def _input_bounds(
         self, ub: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Variable bounds and static-row bounds for this step's base sequence."""
-        nz = self._nz
-        if self._ig_samples.size == 0:
-            # no input or rate bound: the same (read-only) arrays at every step
-            if self._free_bounds is None or self._free_bounds[0].size != nz:
-                lbx = np.full(nz, -np.inf)
-                lbx[self.nU :] = 0.0  # slacks
-                parts = (lbx, np.full(nz, np.inf), np.empty(0), np.empty(0))
-                for a in parts:
-                    a.flags.writeable = False
-                self._free_bounds = parts
-            return self._free_bounds
-        lbx = np.full(nz, -np.inf)
-        ubx = np.full(nz, np.inf)
-        if self._n_slack:
-            lbx[self.nU :] = 0.0
-        lba = np.empty(self._n_lin)
-        uba = np.empty(self._n_lin)
-        offs = np.empty((2, self.N2, self.nu))
-        offs[0] = ub
-        offs[1, 0] = ub[0] - self._u_prev
-        offs[1, 1:] = ub[1:] - ub[:-1]
-        vals = offs.ravel().take(self._ig_flat)
-        lo = self._ig_lo - np.minimum.reduceat(vals, self._ig_starts)
-        hi = self._ig_hi - np.maximum.reduceat(vals, self._ig_starts)
-        if self._bt_targets.size:
-            order = self._bt_order
-            lbx[self._bt_targets] = np.maximum(
-                lbx[self._bt_targets], np.maximum.reduceat(lo[order], self._bt_starts)
-            )
-            ubx[self._bt_targets] = np.minimum(
-                ubx[self._bt_targets], np.minimum.reduceat(hi[order], self._bt_starts)
-            )
-        lba[self._lin_targets] = lo[self._lin_idx]
-        uba[self._lin_targets] = hi[self._lin_idx]
-        return lbx, ubx, lba, uba
+        return self._inrows.bounds(ub, self._u_prev, self._nz, self._step_limits)
 
     def _output_rows(self, ybase: np.ndarray, ylo: np.ndarray, yhi: np.ndarray):
         """Candidate rows (A, lba, uba) of the output constraints over the horizon (nominal G);
@@ -761,6 +1024,8 @@ class Epsac:
                 S = np.zeros((nrow, self._n_slack))
                 S[np.arange(nrow), np.repeat(np.arange(self.ny), self.n_rows)] = 1.0
                 A = np.vstack([np.hstack([G, S]), np.hstack([G, -S])])
+                if self._n_in_slack:
+                    A = np.hstack([A, np.zeros((2 * nrow, self._n_in_slack))])
             self._Ac_cache = (key, A)
         A = self._Ac_cache[1]
         if self.output_constraints == "hard":
@@ -772,40 +1037,40 @@ class Epsac:
         if self._Hqp is None or self._Hqp.shape[0] != self._nz:
             H = np.zeros((self._nz, self._nz))
             H[: self.nU, : self.nU] = 2.0 * self.hessian
+            n_out = self.nU + self._n_slack
             if self._n_slack:
-                H[self.nU :, self.nU :] = 2.0 * self.slack_weight[0] * np.eye(self._n_slack)
+                H[self.nU : n_out, self.nU : n_out] = (
+                    2.0 * self.slack_weight[0] * np.eye(self._n_slack)
+                )
+            if self._n_in_slack:
+                H[n_out:, n_out:] = 2.0 * self.input_slack_weight[0] * np.eye(self._n_in_slack)
             self._Hqp = H
             self._GcTw = -2.0 * self._Gc.T * self._wrow[None, :]
         g = np.empty(self._nz)
         g[: self.nU] = self._GcTw @ e
-        g[self.nU :] = self.slack_weight[1]
+        if self._n_slack:
+            g[self.nU : self.nU + self._n_slack] = self.slack_weight[1]
+        if self._n_in_slack:
+            g[self.nU + self._n_slack :] = self.input_slack_weight[1]
         return self._Hqp, g
 
-    def _get_qp(self, m: int, full: bool) -> DenseQp:
-        attr = "_qp_full" if full else "_qp"
-        qp = getattr(self, attr)
-        if qp is None or qp.m != m:
-            qp = DenseQp(self._nz, m, solver=self.solver, options=self.solver_options)
-            setattr(self, attr, qp)
-        return qp
-
     def _static_rows(self) -> np.ndarray:
-        """The input/rate rows that are not plain variable bounds, padded with zero slack
-        columns (constant: built once)."""
+        """The input/rate rows that are not plain variable bounds, padded with the slack
+        columns (constant: built once per controller and slack count)."""
         if self._A_s is None or self._A_s.shape[1] != self._nz:
-            A_s = np.zeros((self._n_lin, self._nz))
-            A_s[:, : self.nU] = self._A_static
-            self._A_s = A_s
+            self._A_s = self._inrows.static_rows(self._nz, self._n_slack)
         return self._A_s
 
     def _solve_qp(self, ub, e, ybase, ylo, yhi) -> QpSolution:
         lbx, ubx, lba_s, uba_s = self._input_bounds(ub)
         # what it takes to rebuild the full numeric problem, for error reports, KKT checks
         # and users' inspection (built only when asked for, see _qp_data)
-        self._last_parts = (self, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx)
-        self._last_qp = None
-        if self._ig_samples.size and (
-            (lbx > ubx + 1e-12).any() or (self._n_lin and (lba_s > uba_s + 1e-12).any())
+        st = self.__dict__  # hot path: past the write guard (see __setattr__)
+        st["_last_parts"] = (self, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx)
+        st["_last_qp"] = None
+        n_lin = self._inrows.n_lin
+        if self._inrows.samples.size and (
+            (lbx > ubx + 1e-12).any() or (n_lin and (lba_s > uba_s + 1e-12).any())
         ):
             return QpSolution(
                 np.zeros(self._nz),
@@ -823,18 +1088,18 @@ class Epsac:
         # where no constraint is active. Tried only when no output row was active at the
         # previous step (otherwise it almost never holds and the check would only cost
         # time); the result is the same either way.
-        if self.unconstrained_first and self._work.size == 0:
+        if self.unconstrained_first and self._qps.work.size == 0:
             U0 = self._K @ e
             if self._satisfies(U0, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi):
                 z = np.zeros(self._nz)
                 z[: self.nU] = U0
-                self._z_prev = z
+                st["_z_prev"] = z
                 _, g = self._qp_gradient(e)
                 # 0.5 U'HU + g'U at the unconstrained minimiser (H U0 = -g): -0.5 g'U0
                 return QpSolution(
                     z,
                     -0.5 * float(g[: self.nU] @ U0),
-                    np.zeros(self._n_lin + self._n_out_rows),
+                    np.zeros(n_lin + self._n_out_rows),
                     np.zeros(self._nz),
                     SolveStatus.OPTIMAL,
                     "unconstrained optimum satisfies every constraint",
@@ -847,16 +1112,28 @@ class Epsac:
         m_c = A_c.shape[0]
         capacity = min(m_c, max(3 * self._nz, 24))
         if self.screening and m_c > capacity:
-            sol = self._solve_screened(
-                H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity
+            sol = self._qps.solve_screened(
+                H,
+                g,
+                A_s,
+                lba_s,
+                uba_s,
+                A_c,
+                lba_c,
+                uba_c,
+                lbx,
+                ubx,
+                capacity,
+                x0=self._z_prev,
+                full_data=self._qp_data,
             )
         else:
             data = self._qp_data()
-            qp = self._get_qp(A_s.shape[0] + m_c, full=True)
+            qp = self._qps.get(A_s.shape[0] + m_c, full=True)
             sol = qp.solve(g, data["lba"], data["uba"], lbx, ubx, H=H, A=data["A"], x0=self._z_prev)
-            sol = self._checked(sol, data)
+            sol = self._qps.checked(sol, data)
         if sol.status.ok:
-            self._z_prev = sol.x.copy()
+            st["_z_prev"] = sol.x.copy()
         if (
             sol.status is SolveStatus.INFEASIBLE
             and self.on_infeasible == "soften"
@@ -868,12 +1145,13 @@ class Epsac:
 
     def _satisfies(self, U, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi) -> bool:
         tol = _ROW_TOL
-        if self._bt_targets.size:
+        ir = self._inrows
+        if ir.bt_targets.size:
             nU = self.nU
             if max((lbx[:nU] - U).max(), (U - ubx[:nU]).max()) > tol:
                 return False
-        if self._n_lin:
-            AU = self._A_static @ U
+        if ir.n_lin:
+            AU = ir.A_lin @ U
             if max((lba_s - AU).max(), (AU - uba_s).max()) > tol:
                 return False
         if self._has_out_rows:
@@ -887,15 +1165,13 @@ class Epsac:
         if self._qp_soft is None:
             twin = object.__new__(type(self))
             twin.__dict__.update(self.__dict__)
-            twin.output_constraints = "soft"
+            object.__setattr__(twin, "output_constraints", "soft")
             twin._n_slack = self.ny
-            twin._nz = self.nU + self.ny
-            twin._qp = twin._qp_full = twin._qp_soft = None
+            twin._nz = self.nU + self.ny + self._n_in_slack
+            twin._qp_soft = None
+            twin._qps = ScreenedQp(twin._nz, self.solver, self.solver_options, self._feas_tol)
             twin._Ac_cache = None
             twin._Hqp = None
-            twin._scr_buf = None
-            twin._rs_cache = None
-            twin._work = np.zeros(0, dtype=int)
             twin._z_prev = np.zeros(twin._nz)
             self._qp_soft = twin
         return self._qp_soft
@@ -917,145 +1193,6 @@ class Epsac:
             sol.solve_time,
         )
 
-    def _checked(self, sol: QpSolution, data: dict[str, np.ndarray]) -> QpSolution:
-        """Our own primal feasibility check of a solution the back-end called optimal."""
-        if sol.status is not SolveStatus.OPTIMAL:
-            return sol
-        viol = _violation(sol.x, data)
-        if viol > self._feas_tol * (1.0 + float(np.max(np.abs(sol.x), initial=0.0))):
-            return QpSolution(
-                sol.x,
-                sol.cost,
-                sol.lam_a,
-                sol.lam_x,
-                SolveStatus.FAILED,
-                f"{sol.status_text}; returned point violates the constraints by {viol:.3g}",
-                sol.iterations,
-                sol.solve_time,
-            )
-        return sol
-
-    def _at_bound(
-        self, rows: np.ndarray, Az: np.ndarray, lo: np.ndarray, hi: np.ndarray
-    ) -> np.ndarray:
-        """The rows (of ``rows``) at one of their bounds, within the row tolerance: the
-        active rows, whatever the back-end reports as multipliers (interior-point methods
-        leave small non-zero ones on every row)."""
-        gap = np.minimum(Az[rows] - lo[rows], hi[rows] - Az[rows])
-        return rows[gap <= 10.0 * max(_ROW_TOL, 1e-2 * self._feas_tol)]
-
-    def _solve_screened(
-        self, H, g, A_s, lba_s, uba_s, A_c, lba_c, uba_c, lbx, ubx, capacity
-    ) -> QpSolution:
-        """Row generation: solve with a working set of output rows; add violated rows."""
-        m_s = A_s.shape[0]
-        qp = self._get_qp(m_s + capacity, full=False)
-        qp.set_hessian(H)
-        work = self._work[self._work < A_c.shape[0]]
-        if self._scr_buf is None or self._scr_buf[0].shape != (m_s + capacity, self._nz):
-            self._scr_buf = (
-                np.zeros((m_s + capacity, self._nz)),
-                np.empty(m_s + capacity),
-                np.empty(m_s + capacity),
-            )
-        A_small, lba, uba = self._scr_buf  # reused every step (DenseQp copies what it is given)
-        A_small[:m_s] = A_s
-        lba[:m_s], uba[:m_s] = lba_s, uba_s
-        # row equilibration factors of the candidate rows, computed once per A_c
-        if self._rs_cache is None or self._rs_cache[0] is not A_c:
-            rs_c = _row_scale(A_c)
-            rs_small = np.ones(m_s + capacity)
-            rs_small[:m_s] = _row_scale(A_s)
-            self._rs_cache = (A_c, rs_c, rs_small)
-        _, rs_c, rs_small = self._rs_cache
-        rs_small[m_s:] = 1.0
-        total_iters, total_time = 0, 0.0
-        x0 = self._z_prev
-        for _ in range(8):
-            k = work.size
-            A_small[m_s : m_s + k] = A_c[work]
-            A_small[m_s + k :] = 0.0
-            lba[m_s : m_s + k], uba[m_s : m_s + k] = lba_c[work], uba_c[work]
-            lba[m_s + k :], uba[m_s + k :] = -np.inf, np.inf
-            rs_small[m_s : m_s + k] = rs_c[work]
-            sol = qp.solve(g, lba, uba, lbx, ubx, A=A_small, x0=x0, row_scale=rs_small)
-            total_iters += max(sol.iterations, 0)
-            total_time += sol.solve_time
-            if sol.status is SolveStatus.INFEASIBLE:
-                return sol  # a subset of the rows is infeasible: so is the full problem
-            if not sol.status.ok:
-                break
-            Az = A_c @ sol.x
-            viol = np.maximum(lba_c - Az, Az - uba_c)
-            viol[work] = -np.inf
-            new = np.flatnonzero(viol > max(_ROW_TOL, 1e-2 * self._feas_tol))
-            if new.size == 0:
-                # every output row holds; the working rows and the bounds were the solver's job
-                lam_a = np.zeros(m_s + A_c.shape[0])
-                lam_a[:m_s] = sol.lam_a[:m_s]
-                lam_a[m_s + work] = sol.lam_a[m_s : m_s + k]
-                active = self._at_bound(work, Az, lba_c, uba_c)
-                keep = np.zeros(A_c.shape[0] + 2, dtype=bool)
-                keep[active] = keep[active + 1] = keep[active + 2] = (
-                    True  # rows active-1 .. active+1
-                )
-                self._work = np.flatnonzero(keep[1:-1])[:capacity]
-                x = sol.x
-                if max((lbx - x).max(), (x - ubx).max()) > self._feas_tol * (1.0 + np.abs(x).max()):
-                    return QpSolution(
-                        sol.x,
-                        sol.cost,
-                        lam_a,
-                        sol.lam_x,
-                        SolveStatus.FAILED,
-                        f"{sol.status_text}; returned point violates its bounds",
-                        total_iters,
-                        total_time,
-                    )
-                return QpSolution(
-                    sol.x,
-                    sol.cost,
-                    lam_a,
-                    sol.lam_x,
-                    sol.status,
-                    sol.status_text,
-                    total_iters,
-                    total_time,
-                )
-            order = new[np.argsort(-viol[new])]
-            if work.size + new.size > capacity:
-                # no room for every violated row: keep the working rows that are active,
-                # fill the rest with the most violated ones (the relaxation then is not
-                # monotone, but its final solution is still checked against every row)
-                active_w = self._at_bound(work, Az, lba_c, uba_c)
-                room = capacity - active_w.size
-                if room <= 0:
-                    break
-                work = np.concatenate([active_w, order[:room]])
-            else:
-                work = np.concatenate([work, order])
-            x0 = sol.x
-        # overflow or failure: the full QP
-        data = self._qp_data()
-        full = self._get_qp(data["A"].shape[0], full=True)
-        sol = full.solve(g, data["lba"], data["uba"], lbx, ubx, H=H, A=data["A"], x0=self._z_prev)
-        if sol.status.ok:
-            rows = np.nonzero(np.abs(sol.lam_a[m_s:]) > 0)[0]
-            self._work = rows[:capacity]
-        return self._checked(
-            QpSolution(
-                sol.x,
-                sol.cost,
-                sol.lam_a,
-                sol.lam_x,
-                sol.status,
-                sol.status_text,
-                total_iters + max(sol.iterations, 0),
-                total_time + sol.solve_time,
-            ),
-            data,
-        )
-
     # ------------------------------------------------------------------ inspection
     def _qp_data(self) -> dict[str, np.ndarray]:
         if self._last_qp is None and self._last_parts is not None:
@@ -1074,6 +1211,20 @@ class Epsac:
             }
         return self._last_qp or {}
 
+    def build_qp(self, y: Any, w: Any, **step_kwargs: Any) -> CondensedQp:
+        """The condensed QP the next ``step(y, w, **step_kwargs)`` would solve, as data
+        (see :func:`robust_mpc.condensed_qp.build_qp`); the state is left unchanged."""
+        from .condensed_qp import build_qp
+
+        return build_qp(self, y, w, **step_kwargs)
+
+    def parametric_qp(self) -> ParametricQp:
+        """The condensed QP with gradient and bounds affine in the step's numbers (see
+        :func:`robust_mpc.condensed_qp.parametric_qp`)."""
+        from .condensed_qp import parametric_qp
+
+        return parametric_qp(self)
+
     def last_qp(self) -> dict[str, np.ndarray]:
         """The full numeric QP of the last constrained step (``H, g, A, lba, uba, lbx,
         ubx`` of ``min 0.5 z'Hz + g'z``; ``z = [U, slacks]``), all output rows included."""
@@ -1083,112 +1234,14 @@ class Epsac:
         return {k: np.array(val) for k, val in data.items()}
 
     # ------------------------------------------------------------------ IPOPT (nonlinear)
-    def _solve_ipopt(self, ub, R, n_pred, ylo, yhi):
-        if self._nlp is None:
-            self._build_nlp()
-        nlp = self._nlp
-        lbx, ubx, lba_s, uba_s = self._input_bounds(ub)
-        n_out = self._rows.size if self._has_out_rows else 0
-        if self._has_out_rows:
-            if self.output_constraints == "hard":
-                lbg = np.concatenate([lba_s, ylo - n_pred])
-                ubg = np.concatenate([uba_s, yhi - n_pred])
-            else:
-                inf = np.full(n_out, np.inf)
-                lbg = np.concatenate([lba_s, ylo - n_pred, -inf])
-                ubg = np.concatenate([uba_s, inf, yhi - n_pred])
-        else:
-            lbg, ubg = lba_s, uba_s
-        p = np.concatenate([self._xm, ub.T.reshape(-1), R, n_pred])
-        sol = nlp(
-            x0=self._z_prev,
-            p=p,
-            lbx=np.clip(lbx, -INF, INF),
-            ubx=np.clip(ubx, -INF, INF),
-            lbg=np.clip(lbg, -INF, INF),
-            ubg=np.clip(ubg, -INF, INF),
+    def _solve_ipopt(self, ub, R, n_pred, ylo, yhi) -> MoveSolution:
+        assert self._ipopt is not None
+        sol = self._ipopt.solve(
+            self._xm, ub, R, n_pred, ylo, yhi, bounds=self._input_bounds(ub), z0=self._z_prev
         )
-        stats = nlp.stats()
-        z = np.asarray(sol["x"], dtype=float).ravel()
-        text = str(stats.get("return_status", ""))
-        if stats.get("success", False):
-            status = SolveStatus.OPTIMAL
-        elif "Infeasible" in text:
-            status = SolveStatus.INFEASIBLE
-        elif "Maximum_Iterations" in text:
-            status = SolveStatus.MAX_ITERATIONS
-        else:
-            status = SolveStatus.FAILED
-        self._last_qp = {"nlp_p": p, "lbg": lbg, "ubg": ubg, "lbx": lbx, "ubx": ubx}
+        self._last_qp = sol.data
         self._last_parts = None
-        if status.ok:
-            self._z_prev = z
-        U = z[: self.nU]
-        slack = z[self.nU :]
-        useq = ub + (self._Mfull @ U).reshape(self.nu, self.N2).T
-        ybase_model, G0 = self._base_response(ub)
-        if G0 is not None:
-            self._set_G(G0)
-        ybase = ybase_model + n_pred
-        ypred = self._base_response(useq)[0] + n_pred
-        cost = float(np.asarray(sol["f"]).ravel()[0])
-        return U, useq, ybase, ypred, status, text, 1, int(stats.get("iter_count", -1)), slack, cost
-
-    def _build_nlp(self) -> None:
-        nz, nU = self._nz, self.nU
-        z = ca.MX.sym("z", nz)
-        x0 = ca.MX.sym("x0", self.model.nx)
-        ubv = ca.MX.sym("ub", self.nu * self.N2)
-        R = ca.MX.sym("R", self._rows.size)
-        npred = ca.MX.sym("n", self._rows.size)
-        useq = ubv + ca.DM(self._Mfull) @ z[:nU]
-        Y, _ = self._pred_fun(x0, useq)
-        Y = Y[self._rows.tolist()]
-        err = R - (Y + npred)
-        J = ca.sumsqr(ca.DM(self._sqrt_w) * err) + self.input_weight * ca.sumsqr(z[:nU])
-        g_rows = (
-            [ca.DM(np.hstack([self._A_static, np.zeros((self._n_lin, self._n_slack))])) @ z]
-            if self._n_lin
-            else []
-        )
-        if self._has_out_rows:
-            if self.output_constraints == "hard":
-                g_rows.append(Y)
-            else:
-                S = np.zeros((self._rows.size, self._n_slack))
-                S[np.arange(self._rows.size), np.repeat(np.arange(self.ny), self.n_rows)] = 1.0
-                s = ca.DM(S) @ z[nU:]
-                J = (
-                    J
-                    + self.slack_weight[0] * ca.sumsqr(z[nU:])
-                    + self.slack_weight[1] * ca.sum1(z[nU:])
-                )
-                g_rows += [Y + s, Y - s]
-        g = ca.vertcat(*g_rows) if g_rows else ca.MX(0, 1)
-        opts: dict[str, Any] = {
-            "print_time": False,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.tol": 1e-10,
-            "ipopt.max_iter": 200,
-        }
-        opts.update(self.solver_options)
-        nlp = ca.nlpsol(
-            "nepsac", "ipopt", {"x": z, "p": ca.vertcat(x0, ubv, R, npred), "f": J, "g": g}, opts
-        )
-        self._nlp = nlp
-
-
-def _row_scale(A: np.ndarray) -> np.ndarray:
-    """1 / max |A_i| per row (1 for zero rows), as DenseQp computes it."""
-    peak = np.abs(A).max(axis=1) if A.size else np.zeros(A.shape[0])
-    return np.where(peak > 0.0, 1.0 / np.where(peak > 0.0, peak, 1.0), 1.0)
-
-
-def _violation(x: np.ndarray, data: dict[str, np.ndarray]) -> float:
-    viol = 0.0
-    if data["A"].shape[0]:
-        Az = data["A"] @ x
-        viol = max(viol, float(np.max(np.maximum(data["lba"] - Az, Az - data["uba"]), initial=0.0)))
-    viol = max(viol, float(np.max(np.maximum(data["lbx"] - x, x - data["ubx"]), initial=0.0)))
-    return viol
+        if sol.moves.status.ok:
+            self._z_prev = sol.z
+        self._set_G(sol.G)
+        return sol.moves

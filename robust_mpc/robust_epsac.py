@@ -159,7 +159,11 @@ class RobustEpsac(Epsac):
             raise ProblemDefinitionError(msg)
         warnings.warn(msg, StabilityWarning, stacklevel=3)
 
-    # ------------------------------------------------------------------ the hook
+    # ------------------------------------------------------------------ the hooks
+    def _retune_hook(self) -> None:
+        self._sigma_set = None  # derived from the row weights, which retune may change
+        self._conditioning = None
+
     def _cost_matrix(self, G: np.ndarray) -> np.ndarray:
         if self.sigma_map == "identity":
             self._conditioning = condition(
