@@ -28,6 +28,7 @@ class MoveSolution:
     qp_iterations : back-end iterations summed over the step.
     slack : output-constraint slacks (one per output when soft, else empty).
     cost : value of the cost at the solution.
+    last_change : NEPSAC: ``max |dU|`` of the last Gauss-Newton direction (0 otherwise).
     """
 
     U: np.ndarray
@@ -40,3 +41,4 @@ class MoveSolution:
     qp_iterations: int
     slack: np.ndarray
     cost: float
+    last_change: float = 0.0

@@ -27,7 +27,8 @@ is then the Euclidean norm over the outputs of the entries of row ``k`` of every
 (for one output, the absolute value). Only single-input ``G`` can be mapped (``Nu``
 columns); the identity map accepts any ``G``.
 
-Everything here is plain numpy.
+Everything here is plain numpy (and :func:`least_squares_gain`, the controllers'
+unconstrained gain, a Cholesky factor from SciPy).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from .exceptions import ProblemDefinitionError
 from .models import LinearModel
@@ -81,6 +83,33 @@ def _as_G(G: Any) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ProblemDefinitionError("G must contain only finite numbers")
     return arr
+
+
+#: the Cholesky path of :func:`least_squares_gain` is taken while the factor's smallest
+#: diagonal entry is at least this fraction of its largest (``cond(A)`` of about 1e3 or
+#: less): the normal equations then lose no more than about 1e-10 relative accuracy
+_CHOL_RATIO = 1e-3
+
+
+def least_squares_gain(A: np.ndarray, m: int) -> np.ndarray:
+    """The first ``m`` columns of ``pinv(A)``: the gain of ``min |b - A U|`` for
+    right-hand sides ``b`` that are zero below row ``m`` (the unconstrained EPSAC law,
+    with ``A`` the weighted ``G`` stacked on ``sqrt(input_weight) I``).
+
+    A well-conditioned ``A`` of full column rank (always so with an input weight) is
+    solved through the Cholesky factor of ``A'A`` (a few small triangular solves, no
+    SVD: several times faster for the matrices of a step and without the BLAS-thread
+    stalls of LAPACK's SVD under load, see docs/nepsac.md); otherwise the SVD
+    pseudo-inverse (rank-deficient or ill-conditioned ``A``)."""
+    H = A.T @ A
+    try:
+        c, low = scipy.linalg.cho_factor(H, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return np.linalg.pinv(A)[:, :m]
+    d = np.abs(np.diag(c))
+    if not np.isfinite(d).all() or d.min() < _CHOL_RATIO * d.max():
+        return np.linalg.pinv(A)[:, :m]
+    return scipy.linalg.cho_solve((c, low), A[:m].T, check_finite=False)
 
 
 def thin_svd(G: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

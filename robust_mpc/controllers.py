@@ -31,6 +31,8 @@ import numpy as np
 from . import _validation as v
 from . import nepsac
 from ._solution import MoveSolution
+from .blas import single_threaded
+from .conditioning import least_squares_gain
 from .disturbance import DisturbanceModel
 from .exceptions import (
     InfeasibleProblemError,
@@ -93,9 +95,10 @@ class Epsac:
         QP back-end: ``"qpoases"`` (default), ``"osqp"``, ``"daqp"``, ``"proxqp"``,
         ``"hpipm"``, ``"qrqp"``, ``"highs"``; ``"ipopt"`` for a nonlinear model solves
         the whole nonlinear problem with IPOPT instead of the NEPSAC loop.
-    base : {"hold", "shifted"}
+    base : {"hold", "shifted"}, optional
         base input sequence: the last applied input held (the paper), or the previous
-        optimal sequence shifted by one sample.
+        optimal sequence shifted by one sample. Default: ``"hold"`` for linear models,
+        ``"shifted"`` for nonlinear ones (NEPSAC linearises about it; see docs/nepsac.md).
     disturbance : DisturbanceModel or sequence of them
         ``C/D`` noise model per output (default ``1/(1 - q^-1)``).
     structure : {"independent", "realigned"}
@@ -104,7 +107,11 @@ class Epsac:
     parameterization : InputParameterization, optional
         move basis (default :class:`~robust_mpc.prediction.EpsacMoves`).
     nepsac_tol, nepsac_max_iter :
-        NEPSAC stops when ``max |U| <= nepsac_tol`` or after ``nepsac_max_iter`` iterations.
+        NEPSAC has converged when its Gauss-Newton direction has ``max |dU| <= nepsac_tol``
+        and stops after ``nepsac_max_iter`` iterations.
+    on_not_converged : {"warn", "raise", "accept"}
+        a NEPSAC step that did not converge (status ``NOT_CONVERGED``) warns and applies
+        the last iterate, raises :class:`SolverError`, or applies it silently.
     on_infeasible : {"raise", "soften", "fallback"}
         a hard-constrained infeasible step raises :class:`InfeasibleProblemError`, is
         re-solved with soft output bounds, or applies the safe action (see below).
@@ -149,12 +156,13 @@ class Epsac:
         mode: str = "constrained",
         solver: str = "qpoases",
         solver_options: dict[str, Any] | None = None,
-        base: str = "hold",
+        base: str | None = None,
         disturbance: DisturbanceModel | Sequence[DisturbanceModel] | None = None,
         structure: str = "independent",
         parameterization: InputParameterization | None = None,
         nepsac_tol: float = 1e-8,
         nepsac_max_iter: int = 20,
+        on_not_converged: str = "warn",
         on_infeasible: str = "raise",
         on_failure: str = "raise",
         nan_policy: str = "raise",
@@ -226,6 +234,7 @@ class Epsac:
             v.nonneg_float("slack_weight[1]", slack_weight[1]),
         )
         self.mode = v.choice("mode", mode, ("constrained", "clipping"))
+        base = base if base is not None else ("shifted" if self.nonlinear else "hold")
         self.base = v.choice("base", base, ("hold", "shifted"))
         self.structure = v.choice("structure", structure, ("independent", "realigned"))
         self.on_infeasible = v.choice(
@@ -323,6 +332,7 @@ class Epsac:
                 output_rows=self.output_constraints if self._has_out_rows else None,
                 tol=self.nepsac_tol,
                 max_iter=self.nepsac_max_iter,
+                on_not_converged=nepsac.check_on_not_converged(on_not_converged),
                 solver_options=self.solver_options,
             )
             if self.solver == "ipopt":
@@ -364,11 +374,11 @@ class Epsac:
         self._Hqp = None
         self._G = G
         self._Gc = self._cost_matrix(G)
-        # unconstrained solution U = K (R - Ybar): least squares through the SVD (pinv)
+        # unconstrained solution U = K (R - Ybar): least squares (Cholesky, else the SVD)
         A = self._sqrt_w[:, None] * self._Gc
         if self.input_weight > 0:
             A = np.vstack([A, np.sqrt(self.input_weight) * np.eye(self.nU)])
-        K = np.linalg.pinv(A)[:, : self._Gc.shape[0]] * self._sqrt_w[None, :]
+        K = least_squares_gain(A, self._Gc.shape[0]) * self._sqrt_w[None, :]
         self._K = K
 
     def _build_input_rows(self) -> None:
@@ -467,6 +477,7 @@ class Epsac:
         return self._u_prev.copy()
 
     # ------------------------------------------------------------------ step
+    @single_threaded  # one BLAS thread for the step's small matrices (robust_mpc.blas)
     def step(
         self,
         y: Any,
@@ -567,6 +578,9 @@ class Epsac:
                 solve_linearised=lambda ub_k, G_k, e, ybase: self._solve_linearised(
                     ub_k, e, ybase, ylo, yhi, G=G_k
                 ),
+                ylo=ylo,
+                yhi=yhi,
+                warm_start=self._useq_prev,
             )
         else:
             res = self._solve_linear(ub, R, n_pred, ylo, yhi, held)
@@ -630,6 +644,7 @@ class Epsac:
             clipped=clipped,
             fallback=fallback,
             measurement_replaced=replaced,
+            last_change=res.last_change,
         )
 
     def _step_output_bounds(self, y_min: Any, y_max: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -1106,7 +1121,15 @@ class Epsac:
     def _solve_ipopt(self, ub, R, n_pred, ylo, yhi) -> MoveSolution:
         assert self._ipopt is not None
         sol = self._ipopt.solve(
-            self._xm, ub, R, n_pred, ylo, yhi, bounds=self._input_bounds(ub), z0=self._z_prev
+            self._xm,
+            ub,
+            R,
+            n_pred,
+            ylo,
+            yhi,
+            bounds=self._input_bounds(ub),
+            z0=self._z_prev,
+            warm_start=self._useq_prev,
         )
         self._last_qp = sol.data
         self._last_parts = None

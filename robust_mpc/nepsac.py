@@ -1,41 +1,85 @@
-"""NEPSAC: EPSAC for nonlinear models (the iteration about the base sequence) and IPOPT.
+"""NEPSAC: EPSAC for nonlinear models (a line-searched Gauss-Newton iteration) and IPOPT.
 
 The controller (:class:`~robust_mpc.Epsac`) hands this module what it needs through a
 small, explicit interface:
 
 * :class:`NepsacProblem`, the structure of the problem, fixed at construction (prediction
-  function, stacked rows, move basis, weights, static input rows, output-row kind);
-* per step the model state ``x``, the base sequence ``ub``, the reference ``R`` and the
-  disturbance prediction ``n_pred``;
-* for the NEPSAC iteration, a callback ``solve_linearised(ub_k, G_k, e, ybase)`` that
-  solves the linear EPSAC sub-problem about ``ub_k`` (least squares or the constrained QP
-  of the controller, with ``G_k`` the Jacobian-based ``G``) and returns a
-  :class:`LinearisedStep`.
+  function, stacked rows, move basis, weights, static input rows, output-row kind, the
+  iteration's tolerance, limit and policy);
+* per step the model state ``x``, the base sequence ``ub``, the reference ``R``, the
+  disturbance prediction ``n_pred``, the output bounds and the previous optimal sequence
+  (the warm start);
+* for the NEPSAC iteration, a callback ``solve_linearised(ub, G_k, e, ybase)`` that solves
+  the linear EPSAC sub-problem ``min |R - (ybase + G_k U)|^2_Q + input_weight |U|^2``
+  subject to the step's input bounds about ``ub`` (least squares or the controller's
+  constrained QP) and returns a :class:`LinearisedStep`.
+
+The iteration (see ``docs/nepsac.md``)
+--------------------------------------
+The unknown is the total move ``U`` about the step's base ``ub`` (``u = ub + M U``); the
+cost is the true nonlinear one, ``|R - y(ub + M U)|^2_Q + input_weight |U|^2`` (+ the soft
+output penalty). At iterate ``U_k`` the model is linearised about ``u_k = ub + M U_k``
+(``y(u_k)`` and ``G_k = dy/dU``) and the sub-problem is solved *for the total move*: the
+callback gets ``e = R - y(u_k) + G_k U_k`` and ``ybase = y(u_k) - G_k U_k``, so the input
+weight acts on the total ``U`` (not on the increment) and the bounds stay those of the
+base. The Gauss-Newton direction ``d = V - U_k`` is then line-searched (backtracking,
+Armijo test against the decrease the linearised model predicts) on the true cost. On a
+linear model the first direction is the exact optimum, so NEPSAC equals EPSAC with any
+weights. The iteration has converged when ``max |d| <= tol``; a step that stops at the
+iteration limit, or whose line search finds no decrease, is reported as
+:attr:`~robust_mpc.qp.SolveStatus.NOT_CONVERGED` and handled by ``on_not_converged``.
 
 :func:`solve` returns a :class:`~robust_mpc._solution.MoveSolution`;
-:class:`IpoptNepsac` solves the whole nonlinear problem with IPOPT instead.
+:class:`IpoptNepsac` solves the whole nonlinear problem with IPOPT instead, built on the
+model's values only (IPOPT's derivatives come from CasADi) and warm-started.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from ._solution import MoveSolution
+from .exceptions import ProblemDefinitionError, SolverError
 from .qp import INF, SolveStatus
 
 __all__ = [
+    "ON_NOT_CONVERGED",
+    "NotConvergedWarning",
     "NepsacProblem",
     "LinearisedStep",
     "IpoptSolution",
     "IpoptNepsac",
     "base_response",
+    "check_on_not_converged",
     "solve",
 ]
+
+#: what a step that did not converge does: warn (and apply the last iterate), raise
+#: :class:`~robust_mpc.exceptions.SolverError`, or accept it silently
+ON_NOT_CONVERGED = ("warn", "raise", "accept")
+
+_ARMIJO = 1e-4  # sufficient-decrease fraction of the predicted decrease
+_MAX_HALVINGS = 30
+
+
+class NotConvergedWarning(UserWarning):
+    """A NEPSAC step stopped before its convergence test held (``on_not_converged="warn"``)."""
+
+
+def check_on_not_converged(value: Any) -> str:
+    """Validate the ``on_not_converged`` option (one of :data:`ON_NOT_CONVERGED`)."""
+    if not isinstance(value, str) or value not in ON_NOT_CONVERGED:
+        raise ProblemDefinitionError(
+            "on_not_converged must be one of "
+            f"{', '.join(map(repr, ON_NOT_CONVERGED))} (got {value!r})"
+        )
+    return value
 
 
 @dataclass(frozen=True)
@@ -49,13 +93,15 @@ class NepsacProblem:
     Mfull : (nu*N2, nu*Nu) move basis, input-major.
     nu, ny, N2, n_rows : sizes (``n_rows = N2 - N1 + 1``).
     row_weights : (ny*n_rows,) output weight of each stacked row.
-    input_weight : weight of ``|U|^2``.
+    input_weight : weight of ``|U|^2`` (a scalar, or one per move).
     slack_weight : (quadratic, linear) slack weights.
     n_slack : number of slack variables (``ny`` with soft output rows, else 0).
     A_static : (n_lin, nu*Nu) input/rate rows that are not plain variable bounds.
     output_rows : ``None`` (no output rows), ``"hard"`` or ``"soft"``.
-    tol, max_iter : NEPSAC stops when ``max |U| <= tol`` or after ``max_iter`` iterations.
+    tol, max_iter : the iteration has converged when the Gauss-Newton direction satisfies
+        ``max |d| <= tol`` [input units]; it stops after ``max_iter`` iterations.
     solver_options : extra IPOPT/CasADi options.
+    on_not_converged : {"warn", "raise", "accept"}, see :data:`ON_NOT_CONVERGED`.
     """
 
     pred_fun: Any
@@ -66,7 +112,7 @@ class NepsacProblem:
     N2: int
     n_rows: int
     row_weights: np.ndarray
-    input_weight: float
+    input_weight: Any
     slack_weight: tuple[float, float]
     n_slack: int
     A_static: np.ndarray
@@ -74,10 +120,75 @@ class NepsacProblem:
     tol: float
     max_iter: int
     solver_options: dict[str, Any]
+    on_not_converged: str = "warn"
+    _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        check_on_not_converged(self.on_not_converged)
 
     @property
     def nU(self) -> int:
         return int(self.Mfull.shape[1])
+
+    # ------------------------------------------------------------------ cached functions
+    def functions(self) -> tuple[Any, Any]:
+        """``(jacobian_fun, values_fun)``: CasADi functions ``(x0, vec(u)) -> (Y, dY/du)``
+        and ``-> Y`` (dense outputs), expanded to SX where the model allows it (several
+        times faster than the MX graph)."""
+        if "jac" not in self._cache:
+            xs = ca.MX.sym("x0", self.pred_fun.size1_in(0))
+            us = ca.MX.sym("u", self.pred_fun.size1_in(1))
+            Y, J = self.pred_fun(xs, us)
+            jac = _expanded(ca.Function("jacobian", [xs, us], [ca.densify(Y), ca.densify(J)]))
+            vals = _expanded(ca.Function("values", [xs, us], [ca.densify(Y)]))
+            self._cache["jac"], self._cache["vals"] = jac, vals
+            self._cache["fast_jac"], self._cache["fast_vals"] = _FastCall(jac), _FastCall(vals)
+            self._cache["identity_M"] = self.Mfull.shape[0] == self.Mfull.shape[1] and bool(
+                np.array_equal(self.Mfull, np.eye(self.Mfull.shape[0]))
+            )
+        return self._cache["jac"], self._cache["vals"]
+
+    def fast(self) -> tuple[_FastCall, _FastCall, bool]:
+        """The numeric calls of :meth:`functions` and whether ``Mfull`` is the identity."""
+        self.functions()
+        return self._cache["fast_jac"], self._cache["fast_vals"], self._cache["identity_M"]
+
+    def projector(self) -> np.ndarray:
+        """``pinv(Mfull)``: the moves of a sequence offset (for the warm start)."""
+        if "pinvM" not in self._cache:
+            self._cache["pinvM"] = np.linalg.pinv(self.Mfull)
+        return self._cache["pinvM"]
+
+
+class _FastCall:
+    """A CasADi function evaluated through its buffer interface: numpy arrays in and out
+    without DM conversions (dense outputs, column-major)."""
+
+    def __init__(self, fun: Any) -> None:
+        self._args = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
+        self._shapes = [(fun.size1_out(i), fun.size2_out(i)) for i in range(fun.n_out())]
+        self._res = [np.zeros(r * c) for r, c in self._shapes]
+        self._buf, self._eval = fun.buffer()
+        for i, a in enumerate(self._args):
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[arg-type]
+        for i, r in enumerate(self._res):
+            self._buf.set_res(i, memoryview(r))  # type: ignore[arg-type]
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        for dst, src in zip(self._args, args, strict=True):
+            dst[:] = src
+        self._eval()
+        return [
+            r.reshape(c, n).T.copy() if c > 1 else r.copy()
+            for r, (n, c) in zip(self._res, self._shapes, strict=True)
+        ]
+
+
+def _expanded(fun: Any) -> Any:
+    try:
+        return fun.expand()
+    except RuntimeError:  # a model with an MX-only part (e.g. a CVODES integrator)
+        return fun
 
 
 @dataclass(frozen=True)
@@ -102,26 +213,103 @@ class IpoptSolution:
     data: dict[str, np.ndarray]
 
 
+def _non_finite(what: str, values: np.ndarray, problem: NepsacProblem, x: np.ndarray, where: str):
+    """The error for a model that returned NaN/inf."""
+    bad = np.flatnonzero(~np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1))
+    k = int(bad[0])
+    if what == "output":
+        out, sample = divmod(k, problem.n_rows)
+        loc = f"{out} at predicted sample {sample + 1 + problem.N2 - problem.n_rows}"
+    else:
+        loc = f"row {k} of dY/du"
+    return SolverError(
+        f"NEPSAC: the model's prediction is not finite ({what} {loc} is "
+        f"{values.reshape(values.shape[0], -1)[k][0]!r}) {where}, from the model state "
+        f"x = {np.asarray(x).tolist()}; check the model (f, h) for NaN/inf in this region",
+        solver="nepsac",
+        status="non-finite model prediction",
+    )
+
+
 def base_response(
-    problem: NepsacProblem, x: np.ndarray, ub: np.ndarray
+    problem: NepsacProblem, x: np.ndarray, ub: np.ndarray, *, where: str = "in a step"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Model free response under ``ub`` (rows N1..N2, output-major) and ``G`` about it."""
-    Y, J = problem.pred_fun(x, ub.T.reshape(-1))
-    Y = np.asarray(Y, dtype=float).ravel()[problem.rows]
-    J = np.asarray(J, dtype=float)[problem.rows]
-    return Y, J @ problem.Mfull
+    """Model free response under ``ub`` (rows N1..N2, output-major) and ``G`` about it.
+
+    Raises
+    ------
+    SolverError
+        when the model returns a non-finite value (naming the output and sample).
+    """
+    jac, _, identity = problem.fast()
+    Y, J = jac(x, ub.T.reshape(-1))
+    Y = Y[problem.rows]
+    if not np.isfinite(Y).all():
+        raise _non_finite("output", Y, problem, x, where)
+    J = J[problem.rows]
+    if not np.isfinite(J).all():
+        raise _non_finite("derivative", J, problem, x, where)
+    return Y, (J if identity else J @ problem.Mfull)
 
 
-def _cost(problem: NepsacProblem, R, ypred, U, slack) -> float:
-    err = R - ypred
-    cost = float(err @ (problem.row_weights * err))
-    if problem.input_weight:
-        cost += problem.input_weight * float(U @ U)
-    if slack.size:
-        cost += float(
-            problem.slack_weight[0] * (slack @ slack) + problem.slack_weight[1] * slack.sum()
-        )
-    return cost
+def _values(problem: NepsacProblem, x: np.ndarray, useq_vec: np.ndarray) -> np.ndarray:
+    _, vals, _ = problem.fast()
+    return vals(x, useq_vec)[0][problem.rows]
+
+
+class _Merit:
+    """The true cost of a total move ``U`` (tracking + input weight + output penalty)."""
+
+    def __init__(self, problem, x, ub, R, n_pred, ylo, yhi) -> None:
+        self.pb = problem
+        self.x = x
+        self.ubv = ub.T.reshape(-1)
+        self.R = R
+        self.n_pred = n_pred
+        self.ylo, self.yhi = ylo, yhi
+        self.w_in = np.broadcast_to(np.asarray(problem.input_weight, dtype=float), problem.nU)
+        self.penalised = problem.output_rows is not None and ylo is not None and yhi is not None
+
+    def slack(self, y: np.ndarray) -> np.ndarray:
+        """Per output, the largest violation of its bounds over the horizon (>= 0)."""
+        pb = self.pb
+        if not self.penalised:
+            return np.zeros(pb.n_slack)
+        viol = np.maximum(np.maximum(self.ylo - y, y - self.yhi), 0.0)
+        return viol.reshape(pb.ny, pb.n_rows).max(axis=1)
+
+    def of(self, y: np.ndarray, U: np.ndarray) -> float:
+        """Cost of the predicted outputs ``y`` (disturbance included) and moves ``U``."""
+        err = self.R - y
+        cost = float(err @ (self.pb.row_weights * err)) + float(U @ (self.w_in * U))
+        if self.penalised:
+            s = self.slack(y)
+            q, lin = self.pb.slack_weight
+            cost += float(q * (s @ s) + lin * s.sum())
+        return cost
+
+    def at(self, U: np.ndarray) -> tuple[float, np.ndarray]:
+        """Cost and predicted outputs of the total move ``U`` (``inf`` if not finite)."""
+        useq = self.ubv + self.pb.Mfull @ U
+        y = _values(self.pb, self.x, useq) + self.n_pred
+        if not np.isfinite(y).all():
+            return np.inf, y
+        return self.of(y, U), y
+
+
+def _warm_start(problem: NepsacProblem, merit: _Merit, warm: np.ndarray | None, phi0: float):
+    """The previous optimal sequence shifted by one sample, as a total move about this
+    step's base, when the move basis represents it exactly and it lowers the cost."""
+    if warm is None:
+        return None
+    shifted = np.vstack([warm[1:], warm[-1:]])
+    target = shifted.T.reshape(-1) - merit.ubv
+    U0 = problem.projector() @ target
+    resid = float(np.max(np.abs(problem.Mfull @ U0 - target), initial=0.0))
+    if resid > 1e-9 * (1.0 + float(np.max(np.abs(target), initial=0.0))):
+        return None
+    phi, y = merit.at(U0)
+    return (U0, phi, y) if phi < phi0 else None
 
 
 def solve(
@@ -132,43 +320,130 @@ def solve(
     n_pred: np.ndarray,
     *,
     solve_linearised: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], LinearisedStep],
+    ylo: np.ndarray | None = None,
+    yhi: np.ndarray | None = None,
+    warm_start: np.ndarray | None = None,
 ) -> MoveSolution:
-    """The NEPSAC iteration: linearise about ``ub_k``, solve, update ``ub_k``, repeat."""
-    iters = 0
-    qp_iters = 0
-    U_total = np.zeros(problem.nU)
+    """The NEPSAC iteration (module docstring) about the base ``ub`` (N2, nu).
+
+    Parameters
+    ----------
+    problem, x, ub, R, n_pred :
+        structure, model state, base sequence, reference and disturbance prediction.
+    solve_linearised :
+        the controller's linear EPSAC solve (module docstring).
+    ylo, yhi :
+        the step's stacked output bounds (for the output penalty of the line search).
+    warm_start :
+        the previous step's optimal sequence (N2, nu), shifted here by one sample and used
+        as the first iterate when the move basis represents it and it lowers the cost.
+
+    Raises
+    ------
+    SolverError
+        for a non-finite model prediction, and for a step that did not converge when
+        ``on_not_converged="raise"``.
+    """
+    merit = _Merit(problem, x, ub, R, n_pred, ylo, yhi)
+    nU = problem.nU
+    U_t = np.zeros(nU)
+    phi, ybase_first = merit.at(U_t)
+    G_t: np.ndarray | None = None
+    if not np.isfinite(phi):
+        base_response(problem, x, ub, where="at the base sequence")  # raises, naming it
+    y_t = ybase_first
+    warm = _warm_start(problem, merit, warm_start, phi)
+    if warm is not None:
+        U_t, phi, y_t = warm
+    iters = qp_iters = 0
+    last_change = np.inf
+    converged = False
+    reason = ""
     status, text = SolveStatus.UNCONSTRAINED, "least squares"
-    slack = np.zeros(problem.n_slack)
-    ub_k = ub
-    ybase_first = None
-    while True:
+    while iters < problem.max_iter:
         iters += 1
-        ymodel, Gk = base_response(problem, x, ub_k)
-        ybase = ymodel + n_pred
-        if ybase_first is None:
-            ybase_first = ybase
-        e = R - ybase
-        lin = solve_linearised(ub_k, Gk, e, ybase)
+        if G_t is None:
+            ym, G_t = base_response(
+                problem,
+                x,
+                ub + (problem.Mfull @ U_t).reshape(problem.nu, problem.N2).T,
+                where=f"in NEPSAC iteration {iters}",
+            )
+            y_t = ym + n_pred
+        GU = G_t @ U_t
+        lin = solve_linearised(ub, G_t, R - y_t + GU, y_t - GU)
         qp_iters += lin.qp_iterations
         status, text = lin.status, lin.status_text
-        U = lin.U
-        slack = lin.slack
         if not status.ok:
             break
-        U_total = U_total + U
-        ub_k = ub_k + (problem.Mfull @ U).reshape(problem.nu, problem.N2).T
-        if np.max(np.abs(U)) <= problem.tol or iters >= problem.max_iter:
+        d = lin.U - U_t
+        last_change = float(np.max(np.abs(d), initial=0.0))
+        if last_change <= problem.tol:
+            U_t = lin.U
+            phi, y_t = merit.at(U_t)
+            converged = True
             break
-    useq = ub_k  # u_base + M U_total
-    ypred = base_response(problem, x, useq)[0] + n_pred  # nonlinear prediction of useq
-    cost = _cost(problem, R, ypred, U_total, slack)
+        # decrease predicted by the linearised model at the full step
+        pred = phi - merit.of(y_t + G_t @ d, lin.U)
+        if pred <= 1e-14 * (1.0 + abs(phi)):
+            # the linearised model sees no decrease along d: a stationary point to round-off
+            converged = True
+            break
+        a = 1.0
+        for _ in range(_MAX_HALVINGS):
+            phi_a, y_a = merit.at(U_t + a * d)
+            if phi_a <= phi - _ARMIJO * a * pred:
+                break
+            a *= 0.5
+        else:
+            reason = "the line search found no decrease"
+            break
+        U_t = U_t + a * d
+        phi, y_t = phi_a, y_a
+        G_t = None
+    if status.ok and not converged:
+        if not reason:
+            reason = f"the iteration limit nepsac_max_iter={problem.max_iter} was reached"
+        text = (
+            f"NEPSAC did not converge in {iters} iterations ({reason}; last change "
+            f"max|dU| = {last_change:.3g} > tol {problem.tol:.3g})"
+        )
+        status = SolveStatus.NOT_CONVERGED
+        if problem.on_not_converged == "raise":
+            raise SolverError(
+                text + "; on_not_converged='warn' or 'accept' applies the last iterate",
+                solver="nepsac",
+                status="not converged",
+            )
+        if problem.on_not_converged == "warn":
+            warnings.warn(text, NotConvergedWarning, stacklevel=4)
+    useq = ub + (problem.Mfull @ U_t).reshape(problem.nu, problem.N2).T
+    slack = merit.slack(y_t) if problem.n_slack else np.zeros(0)
     return MoveSolution(
-        U_total, useq, ybase_first, ypred, status, text, iters, qp_iters, slack, cost
+        U_t,
+        useq,
+        ybase_first,
+        y_t,
+        status,
+        text,
+        iters,
+        qp_iters,
+        slack,
+        phi,
+        last_change=last_change if np.isfinite(last_change) else 0.0,
     )
 
 
 class IpoptNepsac:
-    """The whole nonlinear problem of one step solved by IPOPT (built on first use)."""
+    """The whole nonlinear problem of one step solved by IPOPT (built on first use).
+
+    The NLP is built on the model's values only (``Y(x0, u)``, expanded to CasADi SX
+    where the model allows it): IPOPT's gradient, constraint Jacobian and exact Hessian
+    of the Lagrangian come from CasADi's algorithmic differentiation of that graph, not
+    from a prediction function that also builds ``dY/du``. It is single shooting in the
+    moves (the states are not unknowns). Each step starts from the previous solution
+    shifted by one sample (when the move basis represents it) or from the previous point.
+    """
 
     def __init__(self, problem: NepsacProblem) -> None:
         self.problem = problem
@@ -185,9 +460,10 @@ class IpoptNepsac:
         *,
         bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
         z0: np.ndarray,
+        warm_start: np.ndarray | None = None,
     ) -> IpoptSolution:
         """``bounds``: the controller's ``(lbx, ubx, lba, uba)`` of the moves for ``ub``;
-        ``z0``: the initial point (the previous solution)."""
+        ``z0``: the previous point; ``warm_start``: the previous optimal sequence."""
         pb = self.problem
         if self._nlp is None:
             self._nlp = self._build_nlp()
@@ -204,9 +480,18 @@ class IpoptNepsac:
                 ubg = np.concatenate([uba_s, inf, yhi - n_pred])
         else:
             lbg, ubg = lba_s, uba_s
+        x_init = np.array(z0, dtype=float)
+        if warm_start is not None:
+            shifted = np.vstack([warm_start[1:], warm_start[-1:]])
+            target = shifted.T.reshape(-1) - ub.T.reshape(-1)
+            U0 = pb.projector() @ target
+            if np.max(np.abs(pb.Mfull @ U0 - target), initial=0.0) <= 1e-9 * (
+                1.0 + float(np.max(np.abs(target), initial=0.0))
+            ):
+                x_init[: pb.nU] = np.clip(U0, lbx[: pb.nU], ubx[: pb.nU])
         p = np.concatenate([x, ub.T.reshape(-1), R, n_pred])
         sol = nlp(
-            x0=z0,
+            x0=x_init,
             p=p,
             lbx=np.clip(lbx, -INF, INF),
             ubx=np.clip(ubx, -INF, INF),
@@ -229,9 +514,9 @@ class IpoptNepsac:
         U = z[:nU]
         slack = z[nU:]
         useq = ub + (pb.Mfull @ U).reshape(pb.nu, pb.N2).T
-        ybase_model, G0 = base_response(pb, x, ub)
+        ybase_model, G0 = base_response(pb, x, ub, where="at the base sequence (IPOPT)")
         ybase = ybase_model + n_pred
-        ypred = base_response(pb, x, useq)[0] + n_pred
+        ypred = _values(pb, x, useq.T.reshape(-1)) + n_pred
         cost = float(np.asarray(sol["f"]).ravel()[0])
         moves = MoveSolution(
             U, useq, ybase, ypred, status, text, 1, int(stats.get("iter_count", -1)), slack, cost
@@ -244,17 +529,20 @@ class IpoptNepsac:
         nz = nU + pb.n_slack
         n_lin = pb.A_static.shape[0]
         nx = pb.pred_fun.size1_in(0)
-        z = ca.MX.sym("z", nz)
-        x0 = ca.MX.sym("x0", nx)
-        ubv = ca.MX.sym("ub", pb.nu * pb.N2)
-        R = ca.MX.sym("R", pb.rows.size)
-        npred = ca.MX.sym("n", pb.rows.size)
+        _, vals = pb.functions()
+        sym: Any = ca.SX if vals.is_a("SXFunction") else ca.MX
+        z = sym.sym("z", nz)
+        x0 = sym.sym("x0", nx)
+        ubv = sym.sym("ub", pb.nu * pb.N2)
+        R = sym.sym("R", pb.rows.size)
+        npred = sym.sym("n", pb.rows.size)
         useq = ubv + ca.DM(pb.Mfull) @ z[:nU]
-        Y, _ = pb.pred_fun(x0, useq)
+        Y = vals(x0, useq)
         Y = Y[pb.rows.tolist()]
         err = R - (Y + npred)
         sqrt_w = np.sqrt(pb.row_weights)
-        J = ca.sumsqr(ca.DM(sqrt_w) * err) + pb.input_weight * ca.sumsqr(z[:nU])
+        w_in = np.broadcast_to(np.asarray(pb.input_weight, dtype=float), nU)
+        J = ca.sumsqr(ca.DM(sqrt_w) * err) + ca.dot(ca.DM(w_in) * z[:nU], z[:nU])
         g_rows = (
             [ca.DM(np.hstack([pb.A_static, np.zeros((n_lin, pb.n_slack))])) @ z] if n_lin else []
         )
@@ -271,7 +559,7 @@ class IpoptNepsac:
                     + pb.slack_weight[1] * ca.sum1(z[nU:])
                 )
                 g_rows += [Y + s, Y - s]
-        g = ca.vertcat(*g_rows) if g_rows else ca.MX(0, 1)
+        g = ca.vertcat(*g_rows) if g_rows else sym(0, 1)
         opts: dict[str, Any] = {
             "print_time": False,
             "ipopt.print_level": 0,

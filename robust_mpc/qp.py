@@ -46,10 +46,13 @@ class SolveStatus(enum.Enum):
     """the back-end stopped at its iteration limit"""
     FAILED = "failed"
     """any other back-end failure, or a returned point that violates the constraints"""
+    NOT_CONVERGED = "not_converged"
+    """NEPSAC stopped before its convergence test held; the last iterate (feasible, not
+    worse than the base) is applied, see ``on_not_converged``"""
 
     @property
     def ok(self) -> bool:
-        return self in (SolveStatus.OPTIMAL, SolveStatus.UNCONSTRAINED)
+        return self in (SolveStatus.OPTIMAL, SolveStatus.UNCONSTRAINED, SolveStatus.NOT_CONVERGED)
 
 
 @dataclass(frozen=True)

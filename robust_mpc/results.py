@@ -52,6 +52,8 @@ class StepResult:
     status : :class:`~robust_mpc.qp.SolveStatus`.
     status_text : str, what the back-end said.
     iterations : int, NEPSAC iterations (1 for linear models).
+    last_change : float, NEPSAC: ``max |dU|`` of the last Gauss-Newton direction [input
+        units] (0 for linear models and IPOPT).
     qp_iterations : int, back-end iterations summed over the step (-1 if not reported).
     solve_time : float, wall time of the whole step [s].
     slack : (n_soft,) slack of the soft output constraints (0 when they hold).
@@ -78,6 +80,7 @@ class StepResult:
     clipped: bool = False
     fallback: bool = False
     measurement_replaced: bool = False
+    last_change: float = 0.0
 
     def __post_init__(self) -> None:
         # arrays become read-only in place (the controller hands over arrays it no longer
