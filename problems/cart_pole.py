@@ -6,7 +6,7 @@ A cart of mass ``M`` on a horizontal rail carries a pole: a point mass ``m`` at 
 a massless rod of length ``l``, hinged on the cart. State ``[x, xd, th, thd]``: cart
 position [m] and velocity [m/s], pole angle from the upright [rad] (positive: leaning
 towards +x) and its rate [rad/s]. Input: the horizontal force ``F`` [N] on the cart.
-Outputs ``y = [x, th]``. The equations of motion (Lagrange, no friction)::
+Outputs: the whole state (it is measured). The equations of motion (Lagrange, no friction)::
 
     xdd  = (F + m sin(th) (l thd^2 - g cos(th))) / (M + m sin(th)^2)
     thdd = (g sin(th) - xdd cos(th)) / l
@@ -23,18 +23,19 @@ The benchmark
   linearisation of that map about the upright (:func:`linear_model`).
 * Scenario (:data:`SCENARIO`, 250 steps = 5 s): the cart starts at rest at 0 with the pole
   upright; the cart set-point jumps to 0.5 m at step 5; at step 125 a kick adds
-  ``-2.5 rad/s`` to the pole rate (the pole then leans about 0.3 rad away, where
-  ``sin(th)`` and ``cos(th)`` differ from their linearisation and the force limit is hit).
+  ``-1.5 rad/s`` to the pole rate (the pole then leans about 0.3 rad away, where
+  ``sin(th)`` and ``cos(th)`` differ from their linearisation, and the force limit is hit).
 * Cost, the same for every controller's horizon and for the closed-loop score
   (:func:`stage_cost`, :func:`closed_loop_cost`)::
 
-      l(x, F) = Q_X (x - x_ref)^2 + Q_TH th^2 + R_F F^2
+      l(s, F) = Q |s - s_ref|^2 + R_F F^2,    s_ref = [x_ref, 0, 0, 0]
 
-  with ``Q_X = 1 m^-2``, ``Q_TH = 1 rad^-2``, ``R_F = 0.01 N^-2``; the horizon sums the
-  output terms over ``y(t+1..t+N)`` and the input terms over ``F(t..t+N-1)`` (no terminal
-  cost). The closed-loop score sums ``l(x(t+1), F(t))`` over the 250 steps. In EPSAC the
-  input term is ``input_weight |U|^2`` with the base input zero (``u_base = 0``), which is
-  exactly ``R_F sum F^2`` (:func:`controller`, :func:`zero_base`).
+  with ``Q = 1`` (in SI units, on every state: the form qpmpc accepts, a scalar weight on
+  the whole state) and ``R_F = 0.01 N^-2``; the horizon sums the state terms over
+  ``s(t+1..t+N)`` and the input terms over ``F(t..t+N-1)``. The closed-loop score sums
+  ``l(s(t+1), F(t))`` over the 250 steps. In EPSAC the input term is
+  ``input_weight |U|^2`` with the base input zero (``u_base = 0``), which is exactly
+  ``R_F sum F^2`` (:func:`controller`, :func:`zero_base`).
 """
 
 from __future__ import annotations
@@ -58,8 +59,7 @@ __all__ = [
     "F_MAX",
     "X_MAX",
     "SUBSTEPS",
-    "Q_X",
-    "Q_TH",
+    "Q",
     "R_F",
     "Scenario",
     "SCENARIO",
@@ -112,9 +112,8 @@ F_MAX = 5.0
 X_MAX = 1.0
 #: RK4 steps per sample of the plant and of the nonlinear model
 SUBSTEPS = 2
-#: cost weights: cart position error [1/m^2], pole angle [1/rad^2], force [1/N^2]
-Q_X = 1.0
-Q_TH = 1.0
+#: cost weights: every state (SI units), force [1/N^2]
+Q = 1.0
 R_F = 0.01
 
 
@@ -135,7 +134,7 @@ class Scenario:
     x_ref: float = 0.5
     t_ref: int = 5
     t_kick: int = 125
-    kick: float = -2.5
+    kick: float = -1.5
 
     def __post_init__(self) -> None:
         if not (isinstance(self.steps, int) and self.steps >= 1):
@@ -175,11 +174,8 @@ def ode(params: CartPoleParams = NOMINAL) -> ca.Function:
 def nonlinear_model(
     params: CartPoleParams = NOMINAL, *, Ts: float = TS, substeps: int = SUBSTEPS
 ) -> NonlinearModel:
-    """The cart-pole as a :class:`~robust_mpc.NonlinearModel` (RK4), outputs ``[x, th]``."""
-    s = ca.SX.sym("s", 4)
-    F = ca.SX.sym("F", 1)
-    h = ca.Function("y", [s, F], [ca.vertcat(s[0], s[2])], ["x", "u"], ["y"])
-    return NonlinearModel(ode(params), h, nx=4, nu=1, Ts=Ts, substeps=substeps, name="cart-pole")
+    """The cart-pole as a :class:`~robust_mpc.NonlinearModel` (RK4), outputs: the state."""
+    return NonlinearModel(ode(params), nx=4, nu=1, Ts=Ts, substeps=substeps, name="cart-pole")
 
 
 def linear_model(params: CartPoleParams = NOMINAL, *, Ts: float = TS) -> LinearModel:
@@ -207,8 +203,8 @@ def controller(kind: str = "epsac", *, params: CartPoleParams = NOMINAL, **optio
         overrides of the :class:`~robust_mpc.Epsac` arguments.
 
     The controller uses the realigned structure (the measured state resets the model every
-    sample), every sample free (``Nu = N``), output weights ``(Q_X, Q_TH)``, input weight
-    ``R_F``, ``|F| <= F_MAX`` and the soft bound ``|x| <= X_MAX``. Call its ``step`` with
+    sample), every sample free (``Nu = N``), output weight ``Q`` on every state, input
+    weight ``R_F``, ``|F| <= F_MAX`` and the soft bound ``|x| <= X_MAX``. Call its ``step`` with
     ``u_base=zero_base()`` (as :func:`epsac_policy` does) to score the benchmark's cost.
     """
     kinds = ("epsac", "nepsac", "ipopt")
@@ -217,12 +213,12 @@ def controller(kind: str = "epsac", *, params: CartPoleParams = NOMINAL, **optio
             f"kind must be one of {', '.join(map(repr, kinds))} (got {kind!r})"
         )
     common: dict[str, Any] = dict(
-        output_weights=(Q_X, Q_TH),
+        output_weights=(Q, Q, Q, Q),
         input_weight=R_F,
         u_min=-F_MAX,
         u_max=F_MAX,
-        y_min=[-X_MAX, -np.inf],
-        y_max=[X_MAX, np.inf],
+        y_min=[-X_MAX, -np.inf, -np.inf, -np.inf],
+        y_max=[X_MAX, np.inf, np.inf, np.inf],
         structure="realigned",
         x0=np.zeros(4),
     )
@@ -236,12 +232,12 @@ def controller(kind: str = "epsac", *, params: CartPoleParams = NOMINAL, **optio
 
 
 def stage_cost(x: np.ndarray, F: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
-    """``Q_X (x - x_ref)^2 + Q_TH th^2 + R_F F^2`` per sample, for states (n, 4), forces
-    (n,) and set-points (n,)."""
-    X = np.asarray(x, dtype=float).reshape(-1, 4)
+    """``Q |s - [x_ref, 0, 0, 0]|^2 + R_F F^2`` per sample, for states (n, 4), forces (n,)
+    and cart set-points (n,)."""
+    X = np.array(x, dtype=float).reshape(-1, 4)
     u = np.asarray(F, dtype=float).reshape(-1)
-    r = np.asarray(x_ref, dtype=float).reshape(-1)
-    return Q_X * (X[:, 0] - r) ** 2 + Q_TH * X[:, 2] ** 2 + R_F * u**2
+    X[:, 0] -= np.asarray(x_ref, dtype=float).reshape(-1)
+    return Q * (X**2).sum(axis=1) + R_F * u**2
 
 
 def closed_loop_cost(X: np.ndarray, U: np.ndarray, scenario: Scenario = SCENARIO) -> float:
@@ -312,12 +308,12 @@ def run_closed_loop(
 
 def epsac_policy(ctrl: Epsac) -> Policy:
     """A :func:`run_closed_loop` policy from an EPSAC controller of :func:`controller`:
-    the step with the measured state, the set-point ``[x_ref, 0]`` and ``u_base = 0``;
+    the step with the measured state, the set-point ``[x_ref, 0, 0, 0]`` and ``u_base = 0``;
     the info is the :class:`~robust_mpc.results.StepResult`."""
     base = zero_base(ctrl.N2)
 
     def policy(x: np.ndarray, x_ref: float) -> tuple[float, Any]:
-        res = ctrl.step([x[0], x[2]], [x_ref, 0.0], x=x, u_base=base)
+        res = ctrl.step(x, [x_ref, 0.0, 0.0, 0.0], x=x, u_base=base)
         return float(res.u[0]), res
 
     return policy

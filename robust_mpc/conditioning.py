@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 
 from .exceptions import ProblemDefinitionError
 from .models import LinearModel
@@ -85,31 +86,72 @@ def _as_G(G: Any) -> np.ndarray:
     return arr
 
 
-#: the Cholesky path of :func:`least_squares_gain` is taken while the factor's smallest
+#: the Cholesky path of :class:`LeastSquaresGain` is taken while the factor's smallest
 #: diagonal entry is at least this fraction of its largest (``cond(A)`` of about 1e3 or
 #: less): the normal equations then lose no more than about 1e-10 relative accuracy
 _CHOL_RATIO = 1e-3
+#: applications of a :class:`LeastSquaresGain` after which it keeps the dense matrix
+_DENSE_AFTER = 2
 
 
-def least_squares_gain(A: np.ndarray, m: int) -> np.ndarray:
-    """The first ``m`` columns of ``pinv(A)``: the gain of ``min |b - A U|`` for
-    right-hand sides ``b`` that are zero below row ``m`` (the unconstrained EPSAC law,
-    with ``A`` the weighted ``G`` stacked on ``sqrt(input_weight) I``).
+class LeastSquaresGain:
+    """The unconstrained EPSAC gain ``K = pinv(A)[:, :m] diag(col_scale)``, applied lazily.
+
+    ``U = K e`` is the solution of ``min |b - A U|`` for right-hand sides ``b`` that are
+    ``col_scale * e`` in the first ``m`` rows and zero below (``A`` the weighted ``G``
+    stacked on ``sqrt(input_weight) I``).
 
     A well-conditioned ``A`` of full column rank (always so with an input weight) is
-    solved through the Cholesky factor of ``A'A`` (a few small triangular solves, no
-    SVD: several times faster for the matrices of a step and without the BLAS-thread
-    stalls of LAPACK's SVD under load, see docs/nepsac.md); otherwise the SVD
-    pseudo-inverse (rank-deficient or ill-conditioned ``A``)."""
-    H = A.T @ A
-    try:
-        c, low = scipy.linalg.cho_factor(H, check_finite=False)
-    except (np.linalg.LinAlgError, ValueError):
-        return np.linalg.pinv(A)[:, :m]
-    d = np.abs(np.diag(c))
-    if not np.isfinite(d).all() or d.min() < _CHOL_RATIO * d.max():
-        return np.linalg.pinv(A)[:, :m]
-    return scipy.linalg.cho_solve((c, low), A[:m].T, check_finite=False)
+    handled through the Cholesky factor of ``A'A``: ``K @ e`` costs a matrix-vector
+    product and two small triangular solves, and the dense ``K`` is formed only once the
+    gain has been applied :data:`_DENSE_AFTER` times (a linear model's gain is used every
+    step; NEPSAC's, about a new trajectory each iteration, once or twice). No SVD: several
+    times faster for the matrices of a step and free of the BLAS-thread stalls of
+    LAPACK's SVD under load (docs/nepsac.md). A rank-deficient or ill-conditioned ``A``
+    uses the SVD pseudo-inverse. ``numpy.asarray(K)`` gives the dense matrix.
+    """
+
+    __array_priority__ = 1000.0
+
+    def __init__(self, A: np.ndarray, m: int, col_scale: np.ndarray) -> None:
+        self.shape = (A.shape[1], m)
+        self._uses = 0
+        self._dense: np.ndarray | None = None
+        self._Bt = A[:m].T * col_scale[None, :]
+        H = A.T @ A
+        c, info = scipy.linalg.lapack.dpotrf(H, lower=0, clean=1)
+        d = np.abs(np.diag(c))
+        if info != 0 or not np.isfinite(d).all() or d.min() < _CHOL_RATIO * d.max():
+            self._dense = np.linalg.pinv(A)[:, :m] * col_scale[None, :]
+        self._c = c
+
+    def dense(self) -> np.ndarray:
+        """The matrix ``K`` (nU, m)."""
+        if self._dense is None:
+            Hinv, info = scipy.linalg.lapack.dpotri(self._c, lower=0)  # upper triangle
+            Hinv = np.triu(Hinv) + np.triu(Hinv, 1).T
+            self._dense = Hinv @ self._Bt
+        return self._dense
+
+    def __matmul__(self, e: np.ndarray) -> np.ndarray:
+        if self._dense is not None:
+            return self._dense @ e
+        self._uses += 1
+        if self._uses >= _DENSE_AFTER:
+            return self.dense() @ e
+        x, _ = scipy.linalg.lapack.dpotrs(self._c, self._Bt @ e, lower=0)
+        return x
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        K = self.dense()
+        return K if dtype is None else K.astype(dtype)
+
+
+def least_squares_gain(A: np.ndarray, m: int, col_scale: np.ndarray | None = None) -> Any:
+    """:class:`LeastSquaresGain` of ``A`` for its first ``m`` rows (``col_scale`` default
+    ones)."""
+    scale = np.ones(m) if col_scale is None else np.asarray(col_scale, dtype=float)
+    return LeastSquaresGain(A, m, scale)
 
 
 def thin_svd(G: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

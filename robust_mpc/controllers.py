@@ -318,6 +318,7 @@ class Epsac:
         if self.nonlinear:
             self._nepsac = nepsac.NepsacProblem(
                 pred_fun=self._pred_fun,
+                model=model,
                 rows=self._rows,
                 Mfull=self._Mfull,
                 nu=nu,
@@ -378,7 +379,7 @@ class Epsac:
         A = self._sqrt_w[:, None] * self._Gc
         if self.input_weight > 0:
             A = np.vstack([A, np.sqrt(self.input_weight) * np.eye(self.nU)])
-        K = least_squares_gain(A, self._Gc.shape[0]) * self._sqrt_w[None, :]
+        K = least_squares_gain(A, self._Gc.shape[0], self._sqrt_w)
         self._K = K
 
     def _build_input_rows(self) -> None:

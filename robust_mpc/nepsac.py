@@ -102,6 +102,8 @@ class NepsacProblem:
         ``max |d| <= tol`` [input units]; it stops after ``max_iter`` iterations.
     solver_options : extra IPOPT/CasADi options.
     on_not_converged : {"warn", "raise", "accept"}, see :data:`ON_NOT_CONVERGED`.
+    model : the :class:`~robust_mpc.NonlinearModel` (its discrete map ``F`` and output map
+        ``h``): IPOPT then uses multiple shooting; ``None``: single shooting.
     """
 
     pred_fun: Any
@@ -121,6 +123,7 @@ class NepsacProblem:
     max_iter: int
     solver_options: dict[str, Any]
     on_not_converged: str = "warn"
+    model: Any = None
     _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -437,17 +440,22 @@ def solve(
 class IpoptNepsac:
     """The whole nonlinear problem of one step solved by IPOPT (built on first use).
 
-    The NLP is built on the model's values only (``Y(x0, u)``, expanded to CasADi SX
-    where the model allows it): IPOPT's gradient, constraint Jacobian and exact Hessian
-    of the Lagrangian come from CasADi's algorithmic differentiation of that graph, not
-    from a prediction function that also builds ``dY/du``. It is single shooting in the
-    moves (the states are not unknowns). Each step starts from the previous solution
-    shifted by one sample (when the move basis represents it) or from the previous point.
+    The NLP is built on the model's values only: IPOPT's gradient, constraint Jacobian
+    and exact Hessian of the Lagrangian come from CasADi's algorithmic differentiation of
+    that graph (expanded to SX where the model allows it), not from a prediction function
+    that also builds ``dY/du``. With the model's discrete map available
+    (``NepsacProblem.model``) it is multiple shooting: the predicted states are unknowns
+    tied by ``x(k+1) = F(x(k), u(k))`` (sparse derivatives, well conditioned for unstable
+    models); otherwise single shooting in the moves. Each step starts from the previous
+    solution shifted by one sample (when the move basis represents it) or from the
+    previous point, with the states rolled out from that input.
     """
 
     def __init__(self, problem: NepsacProblem) -> None:
         self.problem = problem
         self._nlp: Any = None
+        self._rollout: Any = None
+        self._multiple = problem.model is not None
 
     def solve(
         self,
@@ -463,12 +471,14 @@ class IpoptNepsac:
         warm_start: np.ndarray | None = None,
     ) -> IpoptSolution:
         """``bounds``: the controller's ``(lbx, ubx, lba, uba)`` of the moves for ``ub``;
-        ``z0``: the previous point; ``warm_start``: the previous optimal sequence."""
+        ``z0``: the previous point (moves and slacks); ``warm_start``: the previous
+        optimal sequence."""
         pb = self.problem
         if self._nlp is None:
             self._nlp = self._build_nlp()
         nlp = self._nlp
         lbx, ubx, lba_s, uba_s = bounds
+        nU, nz = pb.nU, pb.nU + pb.n_slack
         n_out = pb.rows.size if pb.output_rows is not None else 0
         if pb.output_rows is not None:
             if pb.output_rows == "hard":
@@ -480,7 +490,9 @@ class IpoptNepsac:
                 ubg = np.concatenate([uba_s, inf, yhi - n_pred])
         else:
             lbg, ubg = lba_s, uba_s
-        x_init = np.array(z0, dtype=float)
+        z_init = np.zeros(nz)
+        z0 = np.asarray(z0, dtype=float).ravel()
+        z_init[: min(nz, z0.size)] = z0[:nz]
         if warm_start is not None:
             shifted = np.vstack([warm_start[1:], warm_start[-1:]])
             target = shifted.T.reshape(-1) - ub.T.reshape(-1)
@@ -488,18 +500,31 @@ class IpoptNepsac:
             if np.max(np.abs(pb.Mfull @ U0 - target), initial=0.0) <= 1e-9 * (
                 1.0 + float(np.max(np.abs(target), initial=0.0))
             ):
-                x_init[: pb.nU] = np.clip(U0, lbx[: pb.nU], ubx[: pb.nU])
+                z_init[:nU] = U0
+        z_init[:nU] = np.clip(z_init[:nU], lbx[:nU], ubx[:nU])
+        lbx_full, ubx_full = lbx, ubx
+        if self._multiple:
+            nxN = x.size * pb.N2
+            useq0 = ub.T.reshape(-1) + pb.Mfull @ z_init[:nU]
+            Xr = np.asarray(self._rollout(x, useq0), dtype=float).T.reshape(-1)
+            if not np.isfinite(Xr).all():
+                Xr = np.tile(x, pb.N2)
+            z_init = np.concatenate([z_init, Xr])
+            lbx_full = np.concatenate([lbx, np.full(nxN, -np.inf)])
+            ubx_full = np.concatenate([ubx, np.full(nxN, np.inf)])
+            lbg = np.concatenate([np.zeros(nxN), lbg])
+            ubg = np.concatenate([np.zeros(nxN), ubg])
         p = np.concatenate([x, ub.T.reshape(-1), R, n_pred])
         sol = nlp(
-            x0=x_init,
+            x0=z_init,
             p=p,
-            lbx=np.clip(lbx, -INF, INF),
-            ubx=np.clip(ubx, -INF, INF),
+            lbx=np.clip(lbx_full, -INF, INF),
+            ubx=np.clip(ubx_full, -INF, INF),
             lbg=np.clip(lbg, -INF, INF),
             ubg=np.clip(ubg, -INF, INF),
         )
         stats = nlp.stats()
-        z = np.asarray(sol["x"], dtype=float).ravel()
+        z = np.asarray(sol["x"], dtype=float).ravel()[:nz]
         text = str(stats.get("return_status", ""))
         if stats.get("success", False):
             status = SolveStatus.OPTIMAL
@@ -509,8 +534,7 @@ class IpoptNepsac:
             status = SolveStatus.MAX_ITERATIONS
         else:
             status = SolveStatus.FAILED
-        data = {"nlp_p": p, "lbg": lbg, "ubg": ubg, "lbx": lbx, "ubx": ubx}
-        nU = pb.nU
+        data = {"nlp_p": p, "lbg": lbg, "ubg": ubg, "lbx": lbx_full, "ubx": ubx_full}
         U = z[:nU]
         slack = z[nU:]
         useq = ub + (pb.Mfull @ U).reshape(pb.nu, pb.N2).T
@@ -523,6 +547,24 @@ class IpoptNepsac:
         )
         return IpoptSolution(moves, z, G0, data)
 
+    def _outputs(self, sym: Any, x0: Any, useq: Any, g_dyn: list[Any], z_states: Any) -> Any:
+        """The stacked outputs ``Y`` (ny*N2, output-major) as an expression of the
+        unknowns; appends the shooting constraints to ``g_dyn`` (multiple shooting)."""
+        pb = self.problem
+        if not self._multiple:
+            _, vals = pb.functions()
+            return vals(x0, useq)
+        model = pb.model
+        nx, N = model.nx, pb.N2
+        Umat = ca.reshape(useq, N, pb.nu).T  # (nu, N): column j is u(t+j)
+        X = ca.reshape(z_states, nx, N)  # column k is x(t+k+1)
+        Xprev = ca.horzcat(x0, X[:, : N - 1]) if N > 1 else x0
+        Fmap = _expanded(model.F).map(N)
+        g_dyn.append(ca.reshape(Fmap(Xprev, Umat) - X, nx * N, 1))
+        U_next = ca.horzcat(Umat[:, 1:], Umat[:, N - 1]) if N > 1 else Umat
+        Ymat = _expanded(model.h).map(N)(X, U_next)  # (ny, N)
+        return ca.reshape(Ymat.T, pb.ny * N, 1)
+
     def _build_nlp(self) -> Any:
         pb = self.problem
         nU = pb.nU
@@ -531,21 +573,32 @@ class IpoptNepsac:
         nx = pb.pred_fun.size1_in(0)
         _, vals = pb.functions()
         sym: Any = ca.SX if vals.is_a("SXFunction") else ca.MX
-        z = sym.sym("z", nz)
+        if self._multiple:
+            try:
+                _expanded(pb.model.F).is_a("SXFunction") or (_ for _ in ()).throw(RuntimeError)
+            except RuntimeError:
+                sym = ca.MX
+        n_states = nx * pb.N2 if self._multiple else 0
+        w = sym.sym("w", nz + n_states)
+        z = w[:nz]
         x0 = sym.sym("x0", nx)
         ubv = sym.sym("ub", pb.nu * pb.N2)
         R = sym.sym("R", pb.rows.size)
         npred = sym.sym("n", pb.rows.size)
         useq = ubv + ca.DM(pb.Mfull) @ z[:nU]
-        Y = vals(x0, useq)
+        g_rows: list[Any] = []
+        Y = self._outputs(sym, x0, useq, g_rows, w[nz:])
+        if self._multiple:
+            xs, us = ca.MX.sym("x0", nx), ca.MX.sym("u", pb.nu * pb.N2)
+            Xr = pb.model.F.mapaccum("roll", pb.N2)(xs, ca.reshape(us, pb.N2, pb.nu).T)
+            self._rollout = ca.Function("rollout", [xs, us], [Xr])
         Y = Y[pb.rows.tolist()]
         err = R - (Y + npred)
         sqrt_w = np.sqrt(pb.row_weights)
         w_in = np.broadcast_to(np.asarray(pb.input_weight, dtype=float), nU)
         J = ca.sumsqr(ca.DM(sqrt_w) * err) + ca.dot(ca.DM(w_in) * z[:nU], z[:nU])
-        g_rows = (
-            [ca.DM(np.hstack([pb.A_static, np.zeros((n_lin, pb.n_slack))])) @ z] if n_lin else []
-        )
+        if n_lin:
+            g_rows.append(ca.DM(np.hstack([pb.A_static, np.zeros((n_lin, pb.n_slack))])) @ z)
         if pb.output_rows is not None:
             if pb.output_rows == "hard":
                 g_rows.append(Y)
@@ -569,5 +622,5 @@ class IpoptNepsac:
         }
         opts.update(pb.solver_options)
         return ca.nlpsol(
-            "nepsac", "ipopt", {"x": z, "p": ca.vertcat(x0, ubv, R, npred), "f": J, "g": g}, opts
+            "nepsac", "ipopt", {"x": w, "p": ca.vertcat(x0, ubv, R, npred), "f": J, "g": g}, opts
         )
