@@ -582,6 +582,7 @@ class Epsac:
                 ylo=ylo,
                 yhi=yhi,
                 warm_start=self._useq_prev,
+                bounds=self._input_bounds(ub),
             )
         else:
             res = self._solve_linear(ub, R, n_pred, ylo, yhi, held)

@@ -66,6 +66,9 @@ ON_NOT_CONVERGED = ("warn", "raise", "accept")
 
 _ARMIJO = 1e-4  # sufficient-decrease fraction of the predicted decrease
 _MAX_HALVINGS = 30
+_MAX_EXTRAPOLATION = 10.0
+#: Gauss-Newton iterations before the Newton sub-problem takes over (no output rows)
+_NEWTON_AFTER = 3  # the longest extended step, in full Gauss-Newton steps
 
 
 class NotConvergedWarning(UserWarning):
@@ -155,6 +158,24 @@ class NepsacProblem:
         """The numeric calls of :meth:`functions` and whether ``Mfull`` is the identity."""
         self.functions()
         return self._cache["fast_jac"], self._cache["fast_vals"], self._cache["identity_M"]
+
+    def tracking_hessian(self) -> Any:
+        """CasADi function ``(x0, vec(u), R, n_pred) -> d^2/du^2 |R - Y - n_pred|^2_Q``
+        (the exact Hessian of the tracking term in the input sequence)."""
+        if "hess" not in self._cache:
+            jac, vals = self.functions()
+            sym: Any = ca.SX if vals.is_a("SXFunction") else ca.MX
+            xs = sym.sym("x0", self.pred_fun.size1_in(0))
+            us = sym.sym("u", self.pred_fun.size1_in(1))
+            R = sym.sym("R", self.rows.size)
+            npred = sym.sym("n", self.rows.size)
+            Y = vals(xs, us)[self.rows.tolist()]
+            err = R - Y - npred
+            T = ca.dot(ca.DM(self.row_weights) * err, err)
+            self._cache["hess"] = ca.Function(
+                "tracking_hessian", [xs, us, R, npred], [ca.densify(ca.hessian(T, us)[0])]
+            )
+        return self._cache["hess"]
 
     def projector(self) -> np.ndarray:
         """``pinv(Mfull)``: the moves of a sequence offset (for the warm start)."""
@@ -315,6 +336,85 @@ def _warm_start(problem: NepsacProblem, merit: _Merit, warm: np.ndarray | None, 
     return (U0, phi, y) if phi < phi0 else None
 
 
+def _max_step(U: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """The largest ``a`` with ``lo <= U + a d <= hi`` (``U`` feasible; inf if unbounded)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = np.where(d > 0, (hi - U) / d, np.inf)
+        down = np.where(d < 0, (lo - U) / d, np.inf)
+    return float(max(0.0, min(np.min(up, initial=np.inf), np.min(down, initial=np.inf))))
+
+
+def _extrapolate(merit, G, y, U, d, phi0, phi1, y1, bounds):
+    """After a full Gauss-Newton step: where the true cost along ``d`` is much flatter
+    than the linearised model (large residuals and curvature, e.g. a reactor's exponential
+    kinetics), the model's steps are too short and the iteration creeps. The slope at 0 is
+    exact in the model; with the true value at 1 a parabola gives the step ``a*``; a longer
+    step (kept inside the input bounds) is taken when it lowers the true cost."""
+    m0 = merit.of(y, U)
+    mh = merit.of(y + 0.5 * (G @ d), U + 0.5 * d)
+    m1 = merit.of(y + G @ d, U + d)
+    slope = 4.0 * mh - 3.0 * m0 - m1  # exact d/da at 0 of the model (a quadratic there)
+    curv = phi1 - phi0 - slope  # the true cost's parabola through 0 and 1 with that slope
+    if slope >= 0.0:
+        return 1.0, phi1, y1
+    a_star = -slope / (2.0 * curv) if curv > 0.0 else _MAX_EXTRAPOLATION  # concave: go on
+    if a_star < 1.5:
+        return 1.0, phi1, y1
+    lbx, ubx, lba, uba = bounds
+    nU = U.size
+    a_max = _max_step(U, d, lbx[:nU], ubx[:nU])
+    if lba.size:
+        a_max = min(a_max, _max_step(merit.pb.A_static @ U, merit.pb.A_static @ d, lba, uba))
+    a = min(a_star, 0.999 * a_max if np.isfinite(a_max) else a_star, _MAX_EXTRAPOLATION)
+    while a > 1.2:  # the longest of a, a/2, a/4, ... that improves on the full step
+        phi_a, y_a = merit.at(U + a * d)
+        if phi_a < phi1:
+            return a, phi_a, y_a
+        a *= 0.5
+    return 1.0, phi1, y1
+
+
+def _newton_problem(problem, merit, x, ub, U, y, G):
+    """The sub-problem data that make the controller's linear EPSAC solve take a Newton
+    step (exact Hessian of the true cost, made positive definite) instead of the
+    Gauss-Newton one; ``None`` when it cannot be formed.
+
+    The callback minimises ``|e - G~ V|^2_Q + input_weight |V|^2``: with
+    ``G~ = Q^-1/2 O L'`` (``O`` orthonormal columns from a QR of ``Q^1/2 G``, ``L L'`` the
+    modified half Hessian of the tracking term) its Hessian is the Newton one, and
+    ``e = Q^-1/2 O L^-1 b`` gives the Newton gradient. Used only without output rows (the
+    rows would be built on ``G~``)."""
+    nU = problem.nU
+    rows, cols = G.shape
+    if rows < cols:
+        return None
+    hess = problem.tracking_hessian()
+    useq = merit.ubv + problem.Mfull @ U
+    Hu = np.asarray(hess(x, useq, merit.R, merit.n_pred), dtype=float)
+    M = problem.Mfull
+    Ht = 0.5 * (M.T @ Hu @ M)  # half the tracking term's Hessian in the moves
+    Ht = 0.5 * (Ht + Ht.T)
+    lam, V = np.linalg.eigh(Ht)
+    if not np.isfinite(lam).all():
+        return None
+    floor = max(1e-10 * float(np.max(np.abs(lam), initial=0.0)), 1e-14)
+    Hs = (V * np.maximum(lam, floor)) @ V.T
+    try:
+        L = np.linalg.cholesky(Hs)
+    except np.linalg.LinAlgError:
+        return None
+    sw = np.sqrt(problem.row_weights)
+    O, _ = np.linalg.qr(sw[:, None] * G)
+    G_new = (O @ L.T) / sw[:, None]
+    w_in = merit.w_in
+    r = merit.R - y
+    grad = -2.0 * G.T @ (problem.row_weights * r) + 2.0 * w_in * U  # exact gradient
+    Hn = Hs + np.diag(w_in)  # the callback's Hessian (objective V'HnV + ...)
+    b = Hn @ U - 0.5 * grad - w_in * U  # G~'Q e, the linear term's match
+    e = (O @ np.linalg.solve(L, b)) / sw
+    return G_new, e, y - G_new @ U, grad, Hn
+
+
 def solve(
     problem: NepsacProblem,
     x: np.ndarray,
@@ -326,6 +426,7 @@ def solve(
     ylo: np.ndarray | None = None,
     yhi: np.ndarray | None = None,
     warm_start: np.ndarray | None = None,
+    bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> MoveSolution:
     """The NEPSAC iteration (module docstring) about the base ``ub`` (N2, nu).
 
@@ -340,6 +441,9 @@ def solve(
     warm_start :
         the previous step's optimal sequence (N2, nu), shifted here by one sample and used
         as the first iterate when the move basis represents it and it lowers the cost.
+    bounds :
+        the controller's ``(lbx, ubx, lba, uba)`` of the moves about ``ub`` (the input and
+        rate bounds): with them a full step may be extended inside the bounds.
 
     Raises
     ------
@@ -373,8 +477,14 @@ def solve(
                 where=f"in NEPSAC iteration {iters}",
             )
             y_t = ym + n_pred
-        GU = G_t @ U_t
-        lin = solve_linearised(ub, G_t, R - y_t + GU, y_t - GU)
+        newton = None
+        if iters > _NEWTON_AFTER and problem.output_rows is None:
+            newton = _newton_problem(problem, merit, x, ub, U_t, y_t, G_t)
+        if newton is None:
+            GU = G_t @ U_t
+            lin = solve_linearised(ub, G_t, R - y_t + GU, y_t - GU)
+        else:
+            lin = solve_linearised(ub, *newton[:3])
         qp_iters += lin.qp_iterations
         status, text = lin.status, lin.status_text
         if not status.ok:
@@ -386,8 +496,12 @@ def solve(
             phi, y_t = merit.at(U_t)
             converged = True
             break
-        # decrease predicted by the linearised model at the full step
-        pred = phi - merit.of(y_t + G_t @ d, lin.U)
+        # decrease predicted by the linearised (or Newton) model at the full step
+        if newton is None:
+            pred = phi - merit.of(y_t + G_t @ d, lin.U)
+        else:
+            grad, Hn = newton[3], newton[4]
+            pred = -float(grad @ d + d @ (Hn @ d))
         if pred <= 1e-14 * (1.0 + abs(phi)):
             # the linearised model sees no decrease along d: a stationary point to round-off
             converged = True
@@ -401,6 +515,8 @@ def solve(
         else:
             reason = "the line search found no decrease"
             break
+        if a == 1.0 and bounds is not None and newton is None:
+            a, phi_a, y_a = _extrapolate(merit, G_t, y_t, U_t, d, phi, phi_a, y_a, bounds)
         U_t = U_t + a * d
         phi, y_t = phi_a, y_a
         G_t = None
