@@ -379,12 +379,11 @@ def _newton_problem(problem, merit, x, ub, U, y, G):
     step (exact Hessian of the true cost, made positive definite) instead of the
     Gauss-Newton one; ``None`` when it cannot be formed.
 
-    The callback minimises ``|e - G~ V|^2_Q + input_weight |V|^2``: with
-    ``G~ = Q^-1/2 O L'`` (``O`` orthonormal columns from a QR of ``Q^1/2 G``, ``L L'`` the
-    modified half Hessian of the tracking term) its Hessian is the Newton one, and
-    ``e = Q^-1/2 O L^-1 b`` gives the Newton gradient. Used only without output rows (the
-    rows would be built on ``G~``)."""
-    nU = problem.nU
+    The callback minimises ``|e - G~ V|^2_W + input_weight |V|^2`` (``W`` the row
+    weights): with ``G~ = W^-1/2 Qo L'`` (``Qo`` orthonormal columns from a QR of
+    ``W^1/2 G``, ``L L'`` the modified half Hessian of the tracking term) its Hessian is
+    the Newton one, and ``e = W^-1/2 Qo L^-1 b`` gives the Newton gradient. Used only
+    without output rows (the rows would be built on ``G~``)."""
     rows, cols = G.shape
     if rows < cols:
         return None
@@ -404,14 +403,14 @@ def _newton_problem(problem, merit, x, ub, U, y, G):
     except np.linalg.LinAlgError:
         return None
     sw = np.sqrt(problem.row_weights)
-    O, _ = np.linalg.qr(sw[:, None] * G)
-    G_new = (O @ L.T) / sw[:, None]
+    Qo, _ = np.linalg.qr(sw[:, None] * G)
+    G_new = (Qo @ L.T) / sw[:, None]
     w_in = merit.w_in
     r = merit.R - y
     grad = -2.0 * G.T @ (problem.row_weights * r) + 2.0 * w_in * U  # exact gradient
     Hn = Hs + np.diag(w_in)  # the callback's Hessian (objective V'HnV + ...)
     b = Hn @ U - 0.5 * grad - w_in * U  # G~'Q e, the linear term's match
-    e = (O @ np.linalg.solve(L, b)) / sw
+    e = (Qo @ np.linalg.solve(L, b)) / sw
     return G_new, e, y - G_new @ U, grad, Hn
 
 
