@@ -11,15 +11,17 @@ Parameters (:class:`CstrParams`, Seborg, Edgar, Mellichamp, Doyle, *Process Dyna
 Control*, and Henson & Seborg, *Nonlinear Process Control*): ``q = 100 L/min``,
 ``V = 100 L``, ``C_Af = 1 mol/L``, ``T_f = 350 K``, ``rho = 1000 g/L``,
 ``C_p = 0.239 J/(g K)``, ``dH = -5e4 J/mol``, ``E/R = 8750 K``, ``k0 = 7.2e10 1/min``,
-``UA = 5e4 J/(min K)``. With ``T_c = 300 K`` the reactor rests at ``C_A = 0.5 mol/L``,
-``T = 350 K`` (:data:`STEADY_STATE`).
+``UA = 5e4 J/(min K)``. With ``T_c = 300 K`` the reactor has a steady state at
+``C_A = 0.5 mol/L``, ``T = 350 K`` (:data:`STEADY_STATE`) that is open-loop unstable: held
+at ``T_c = 300 K`` it drifts to the cold branch (0.88 mol/L, 324 K, in 20 min); at
+``T_c = 305 K`` it settles hot (0.28 mol/L, 363 K).
 
-The heat released grows exponentially with ``T``: above about ``T_c = 305 K`` the low
-branch of steady states ends and the reactor *ignites* (``T`` runs away to about 440 K,
-``C_A`` to about 0.01 mol/L). The scenario of :func:`scenario_setpoint` asks for more
-conversion, ``C_A`` from 0.5 to 0.2 mol/L (``T`` about 375 K on the unstable middle branch,
-held only by feedback): a controller must first raise ``T_c`` and then cut it back before
-the reaction runs away.
+The heat released grows exponentially with ``T``. The scenario of
+:func:`scenario_setpoint` asks for more conversion, ``C_A`` from 0.5 to 0.2 mol/L (the
+steady state at about 370.5 K, :func:`steady_temperature`): a controller must first raise
+``T_c`` and then cut it back before the reaction runs away. A NEPSAC step that stops far
+from its optimum (e.g. one linearisation about the held input) lets the temperature run
+away to about 430-440 K before it recovers.
 
 Controller set-up (:func:`controller`): NEPSAC on :func:`nonlinear_model` (RK4,
 ``Ts = 0.05 min`` = 3 s), ``N2 = 40`` (2 min), ``Nu = 5``, output weights ``(1, 1e-4)``

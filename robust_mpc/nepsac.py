@@ -535,6 +535,11 @@ def solve(
             )
         if problem.on_not_converged == "warn":
             warnings.warn(text, NotConvergedWarning, stacklevel=4)
+    if converged:
+        text = (
+            f"{text}; NEPSAC converged in {iters} iteration{'s' if iters > 1 else ''} "
+            f"(max|dU| = {last_change:.3g})"
+        )
     useq = ub + (problem.Mfull @ U_t).reshape(problem.nu, problem.N2).T
     slack = merit.slack(y_t) if problem.n_slack else np.zeros(0)
     return MoveSolution(
