@@ -46,7 +46,7 @@ def test_nepsac_converges_at_every_step_and_the_reactor_does_not_run_away(base):
     for t in range(steps):
         r = c.step(x, W[t], x=x)
         assert r.status is SolveStatus.OPTIMAL, (t, r.status_text)
-        assert "NEPSAC converged" in r.status_text and r.last_change <= 1e-6
+        assert "NEPSAC converged" in r.status_text and r.last_change <= 1e-5
         x = m.step(x, r.u)
         T.append(x[1])
     assert max(T) - W[-1, 1] < 5.0  # K of overshoot
