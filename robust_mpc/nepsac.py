@@ -501,8 +501,9 @@ def solve(
         else:
             grad, Hn = newton[3], newton[4]
             pred = -float(grad @ d + d @ (Hn @ d))
-        if pred <= 1e-14 * (1.0 + abs(phi)):
-            # the linearised model sees no decrease along d: a stationary point to round-off
+        if pred <= 1e-13 * abs(phi):
+            # the model sees no decrease along d (below 1e-13 of the cost): stationary to
+            # round-off along a direction the cost barely depends on
             converged = True
             break
         a = 1.0

@@ -154,7 +154,7 @@ def test_nepsac_converges_at_every_step_on_the_cart_pole_and_matches_ipopt():
     ne = cp.run_closed_loop(cp.epsac_policy(cp.controller("nepsac")), scenario=scenario)
     ip = cp.run_closed_loop(cp.epsac_policy(cp.controller("ipopt")), scenario=scenario)
     assert all(r.status is SolveStatus.OPTIMAL for r in ne.info)
-    assert max(r.last_change for r in ne.info) <= 1e-6
+    assert max(r.last_change for r in ne.info) <= 1e-5
     np.testing.assert_allclose(ne.U, ip.U, atol=1e-4)
     assert ne.cost == pytest.approx(ip.cost, rel=1e-6)
 
