@@ -22,11 +22,16 @@ output penalty). At iterate ``U_k`` the model is linearised about ``u_k = ub + M
 (``y(u_k)`` and ``G_k = dy/dU``) and the sub-problem is solved *for the total move*: the
 callback gets ``e = R - y(u_k) + G_k U_k`` and ``ybase = y(u_k) - G_k U_k``, so the input
 weight acts on the total ``U`` (not on the increment) and the bounds stay those of the
-base. The Gauss-Newton direction ``d = V - U_k`` is then line-searched (backtracking,
-Armijo test against the decrease the linearised model predicts) on the true cost. On a
-linear model the first direction is the exact optimum, so NEPSAC equals EPSAC with any
-weights. The iteration has converged when ``max |d| <= tol``; a step that stops at the
-iteration limit, or whose line search finds no decrease, is reported as
+base. The Gauss-Newton direction ``d = V - U_k`` is then line-searched on the true cost
+(backtracking with an Armijo test against the decrease the linearised model predicts; a
+full step is extended, inside the input bounds, where the true cost is much flatter than
+the model). Without output rows, after three Gauss-Newton iterations the sub-problem is
+given the exact Hessian of the true cost (made positive definite) instead: Newton steps,
+for the large-residual problems (a reactor's exponential kinetics) on which Gauss-Newton
+creeps. On a linear model the first direction is the exact optimum, so NEPSAC equals
+EPSAC with any weights. The iteration has converged when ``max |d| <= tol``, or when the
+model predicts a decrease below 1e-13 of the cost along ``d`` (flat to round-off); a step
+that stops at the iteration limit, or whose line search finds no decrease, is reported as
 :attr:`~robust_mpc.qp.SolveStatus.NOT_CONVERGED` and handled by ``on_not_converged``.
 
 :func:`solve` returns a :class:`~robust_mpc._solution.MoveSolution`;
