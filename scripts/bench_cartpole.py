@@ -45,6 +45,7 @@ import importlib.util  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 import warnings  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -86,7 +87,7 @@ RATIOS = (
     ),
     ("nepsac-tight", "rockit", "as nepsac, NEPSAC stopping at max|dU| <= 1e-8 N"),
     ("nepsac", "do-mpc", "nonlinear path, as against rockit"),
-    ("ipopt", "rockit", "both IPOPT on the same problem (single vs multiple shooting)"),
+    ("ipopt", "rockit", "both IPOPT, multiple shooting on the same map (robust-mpc at tol 1e-10)"),
 )
 
 Policy = Callable[[np.ndarray, float], tuple[float, Any]]
@@ -280,7 +281,15 @@ def available(name: str) -> bool:
 
 
 def run_one(name: str, make: Callable[[], Policy], scenario: cp.Scenario) -> dict[str, Any]:
-    policy = make()
+    inner = make()
+    cpu: list[float] = []
+
+    def policy(x: np.ndarray, x_ref: float) -> tuple[float, Any]:
+        t0 = time.process_time()
+        out = inner(x, x_ref)
+        cpu.append(time.process_time() - t0)
+        return out
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         loop = cp.run_closed_loop(policy, scenario=scenario)
@@ -290,6 +299,8 @@ def run_one(name: str, make: Callable[[], Policy], scenario: cp.Scenario) -> dic
         "p95_ms": float(np.percentile(t, 95)),
         "p99_ms": float(np.percentile(t, 99)),
         "max_ms": float(t.max()),
+        # CPU time of the process per step: the wall time less the waits for a loaded CPU
+        "cpu_median_ms": float(np.median(cpu) * 1e3),
         "first_ms": float(t[0]),
         "cost": loop.cost,
         "max_abs_theta_rad": float(np.abs(loop.X[:, 2]).max()),
@@ -315,6 +326,7 @@ def ratios(results: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
                     "baseline": b,
                     "speedup_median": rb["median_ms"] / ra["median_ms"],
                     "speedup_p95": rb["p95_ms"] / ra["p95_ms"],
+                    "speedup_cpu_median": rb["cpu_median_ms"] / ra["cpu_median_ms"],
                     "cost_ratio": ra["cost"] / rb["cost"],
                     "relies_on": note,
                 }
@@ -354,14 +366,16 @@ def main(argv: list[str] | None = None) -> int:
             conv = f"  statuses {res['statuses']}  iterations mean {res['iterations_mean']:.2f}"
         print(
             f"{name:13s} median {res['median_ms']:8.3f} ms  p95 {res['p95_ms']:8.3f}  "
-            f"p99 {res['p99_ms']:8.3f}  cost {res['cost']:10.4f}{conv}",
+            f"p99 {res['p99_ms']:8.3f}  CPU median {res['cpu_median_ms']:8.3f}  "
+            f"cost {res['cost']:10.4f}{conv}",
             flush=True,
         )
     rat = ratios(results)
     for r in rat:
         print(
             f"{r['controller']} vs {r['baseline']}: {r['speedup_median']:.2f}x faster (median), "
-            f"{r['speedup_p95']:.2f}x (p95), cost ratio {r['cost_ratio']:.5f}  [{r['relies_on']}]"
+            f"{r['speedup_p95']:.2f}x (p95), {r['speedup_cpu_median']:.2f}x (CPU median), "
+            f"cost ratio {r['cost_ratio']:.7f}  [{r['relies_on']}]"
         )
     versions = {"robust_mpc": robust_mpc.__version__, "casadi": ca.__version__}
     for dist in ("qpmpc", "rockit-meco", "do-mpc", "daqp", "quadprog"):

@@ -119,12 +119,13 @@ def test_the_benchmark_runs_its_own_controllers_and_writes_json(tmp_path):
 def test_the_benchmark_ratios_and_its_choices():
     bench = _bench()
     fake = {
-        "nepsac": {"median_ms": 2.0, "p95_ms": 4.0, "cost": 10.0},
-        "rockit": {"median_ms": 8.0, "p95_ms": 10.0, "cost": 10.1},
+        "nepsac": {"median_ms": 2.0, "p95_ms": 4.0, "cpu_median_ms": 1.0, "cost": 10.0},
+        "rockit": {"median_ms": 8.0, "p95_ms": 10.0, "cpu_median_ms": 3.0, "cost": 10.1},
     }
     (row,) = bench.ratios(fake)
     assert (row["controller"], row["baseline"]) == ("nepsac", "rockit")
     assert row["speedup_median"] == pytest.approx(4.0) and row["speedup_p95"] == pytest.approx(2.5)
+    assert row["speedup_cpu_median"] == pytest.approx(3.0)
     assert row["cost_ratio"] == pytest.approx(10.0 / 10.1) and "warm-started" in row["relies_on"]
     assert bench.available("epsac") and set(bench.factories()) == set(bench.CONTROLLERS)
     with pytest.raises(SystemExit):
