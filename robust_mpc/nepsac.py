@@ -182,6 +182,21 @@ class NepsacProblem:
             )
         return self._cache["hess"]
 
+    def tracking_gradient(self) -> _FastCall:
+        """``(x0, vec(u), R, n_pred) -> d/du |R - Y - n_pred|^2_Q`` (reverse mode)."""
+        if "grad" not in self._cache:
+            _, vals = self.functions()
+            sym: Any = ca.SX if vals.is_a("SXFunction") else ca.MX
+            xs = sym.sym("x0", self.pred_fun.size1_in(0))
+            us = sym.sym("u", self.pred_fun.size1_in(1))
+            R = sym.sym("R", self.rows.size)
+            npred = sym.sym("n", self.rows.size)
+            err = R - vals(xs, us)[self.rows.tolist()] - npred
+            T = ca.dot(ca.DM(self.row_weights) * err, err)
+            fun = ca.Function("tracking_gradient", [xs, us, R, npred], [ca.gradient(T, us)])
+            self._cache["grad"] = _FastCall(fun)
+        return self._cache["grad"]
+
     def projector(self) -> np.ndarray:
         """``pinv(Mfull)``: the moves of a sequence offset (for the warm start)."""
         if "pinvM" not in self._cache:
@@ -419,6 +434,32 @@ def _newton_problem(problem, merit, x, ub, U, y, G):
     return G_new, e, y - G_new @ U, grad, Hn
 
 
+def _frozen_problem(problem, merit, x, U, y, G):
+    """A simplified Gauss-Newton sub-problem at ``U``: the exact gradient of the true cost
+    (one reverse sweep, several times cheaper than the Jacobian) with the Hessian
+    ``G'QG + input_weight I`` of the last exact Jacobian ``G``. Its solution is a descent
+    direction, and its fixed points are the stationary points of the true cost, so the
+    convergence test keeps its meaning; ``None`` where the output penalty acts (its
+    gradient is not in the sweep) or ``G'QG`` is singular."""
+    if merit.penalised and np.any(merit.slack(y) > 0.0):
+        return None
+    grad_fun = problem.tracking_gradient()
+    useq = merit.ubv + problem.Mfull @ U
+    gT = grad_fun(x, useq, merit.R, merit.n_pred)[0]
+    if not np.isfinite(gT).all():
+        return None
+    w = problem.row_weights
+    Hgn = G.T @ (w[:, None] * G)
+    c = -0.5 * (problem.Mfull.T @ gT)  # G_true' W r, the exact tracking gradient / -2
+    try:
+        delta = G @ np.linalg.solve(Hgn, c)  # G' W delta = c
+    except np.linalg.LinAlgError:
+        return None
+    grad = -2.0 * c + 2.0 * merit.w_in * U
+    Hn = Hgn + np.diag(merit.w_in)
+    return G, G @ U + delta, y - G @ U, grad, Hn
+
+
 def solve(
     problem: NepsacProblem,
     x: np.ndarray,
@@ -471,9 +512,15 @@ def solve(
     converged = False
     reason = ""
     status, text = SolveStatus.UNCONSTRAINED, "least squares"
+    G_prev: np.ndarray | None = None  # the last exact Jacobian, while its steps are good
     while iters < problem.max_iter:
         iters += 1
-        if G_t is None:
+        frozen = None
+        newton_turn = iters > _NEWTON_AFTER and problem.output_rows is None
+        if G_t is None and G_prev is not None and not newton_turn:
+            frozen = _frozen_problem(problem, merit, x, U_t, y_t, G_prev)
+        if G_t is None and frozen is None:
+            G_prev = None
             ym, G_t = base_response(
                 problem,
                 x,
@@ -482,9 +529,13 @@ def solve(
             )
             y_t = ym + n_pred
         newton = None
-        if iters > _NEWTON_AFTER and problem.output_rows is None:
+        if frozen is None and newton_turn:
+            assert G_t is not None
             newton = _newton_problem(problem, merit, x, ub, U_t, y_t, G_t)
-        if newton is None:
+        if frozen is not None:
+            lin = solve_linearised(ub, *frozen[:3])
+        elif newton is None:
+            assert G_t is not None
             GU = G_t @ U_t
             lin = solve_linearised(ub, G_t, R - y_t + GU, y_t - GU)
         else:
@@ -501,7 +552,11 @@ def solve(
             converged = True
             break
         # decrease predicted by the linearised (or Newton) model at the full step
-        if newton is None:
+        if frozen is not None:
+            grad, Hn = frozen[3], frozen[4]
+            pred = -float(grad @ d + d @ (Hn @ d))
+        elif newton is None:
+            assert G_t is not None
             pred = phi - merit.of(y_t + G_t @ d, lin.U)
         else:
             grad, Hn = newton[3], newton[4]
@@ -518,10 +573,20 @@ def solve(
                 break
             a *= 0.5
         else:
+            if frozen is not None:  # the frozen model was too far off: linearise here
+                G_prev = None
+                continue
             reason = "the line search found no decrease"
             break
-        if a == 1.0 and bounds is not None and newton is None:
+        if a == 1.0 and bounds is not None and newton is None and frozen is None:
+            assert G_t is not None
             a, phi_a, y_a = _extrapolate(merit, G_t, y_t, U_t, d, phi, phi_a, y_a, bounds)
+        if frozen is None:
+            # a full Gauss-Newton step: its Jacobian serves the next iteration's (cheaper)
+            # simplified step; a shorter, extended or Newton step: linearise again
+            G_prev = G_t if (a == 1.0 and newton is None) else None
+        elif a != 1.0:
+            G_prev = None
         U_t = U_t + a * d
         phi, y_t = phi_a, y_a
         G_t = None
