@@ -25,7 +25,9 @@ weight acts on the total ``U`` (not on the increment) and the bounds stay those 
 base. The Gauss-Newton direction ``d = V - U_k`` is then line-searched on the true cost
 (backtracking with an Armijo test against the decrease the linearised model predicts; a
 full step is extended, inside the input bounds, where the true cost is much flatter than
-the model). Without output rows, after three Gauss-Newton iterations the sub-problem is
+the model). After a full step, the next sub-problem keeps that step's ``G`` and takes
+the exact gradient of the true cost (simplified Gauss-Newton: one reverse sweep instead of
+a Jacobian). Without output rows, after three iterations the sub-problem is
 given the exact Hessian of the true cost (made positive definite) instead: Newton steps,
 for the large-residual problems (a reactor's exponential kinetics) on which Gauss-Newton
 creeps. On a linear model the first direction is the exact optimum, so NEPSAC equals
