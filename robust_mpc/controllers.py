@@ -41,6 +41,8 @@ import numpy as np
 from . import _validation as v
 from . import nepsac
 from ._solution import MoveSolution
+from .blas import single_threaded
+from .conditioning import least_squares_gain
 from .disturbance import DisturbanceModel
 from .epsac_spec import FIXED_AFTER_CONSTRUCTION, EpsacSpec
 from .exceptions import (
@@ -119,9 +121,10 @@ class Epsac:
         QP back-end: ``"qpoases"`` (default), ``"osqp"``, ``"daqp"``, ``"proxqp"``,
         ``"hpipm"``, ``"qrqp"``, ``"highs"``; ``"ipopt"`` for a nonlinear model solves
         the whole nonlinear problem with IPOPT instead of the NEPSAC loop.
-    base : {"hold", "shifted"}
+    base : {"hold", "shifted"}, optional
         base input sequence: the last applied input held (the paper), or the previous
-        optimal sequence shifted by one sample.
+        optimal sequence shifted by one sample. Default: ``"hold"`` for linear models,
+        ``"shifted"`` for nonlinear ones (NEPSAC linearises about it; see docs/nepsac.md).
     disturbance : DisturbanceModel or sequence of them
         ``C/D`` noise model per output (default ``1/(1 - q^-1)``).
     structure : {"independent", "realigned"}
@@ -134,7 +137,11 @@ class Epsac:
         ``ny`` and ``Ts``); :meth:`step` then needs ``d`` (the measured value, or a
         preview for feed-forward). Linear models only.
     nepsac_tol, nepsac_max_iter :
-        NEPSAC stops when ``max |U| <= nepsac_tol`` or after ``nepsac_max_iter`` iterations.
+        NEPSAC has converged when its Gauss-Newton direction has ``max |dU| <= nepsac_tol``
+        and stops after ``nepsac_max_iter`` iterations.
+    on_not_converged : {"warn", "raise", "accept"}
+        a NEPSAC step that did not converge (status ``NOT_CONVERGED``) warns and applies
+        the last iterate, raises :class:`SolverError`, or applies it silently.
     on_infeasible : {"raise", "soften", "fallback"}
         a hard-constrained infeasible step raises :class:`InfeasibleProblemError`, is
         re-solved with soft output bounds, or applies the safe action (see below).
@@ -182,13 +189,14 @@ class Epsac:
         mode: str = "constrained",
         solver: str = "qpoases",
         solver_options: dict[str, Any] | None = None,
-        base: str = "hold",
+        base: str | None = None,
         disturbance: DisturbanceModel | Sequence[DisturbanceModel] | None = None,
         structure: str = "independent",
         parameterization: InputParameterization | None = None,
         measured_disturbance: LinearModel | None = None,
         nepsac_tol: float = 1e-8,
         nepsac_max_iter: int = 20,
+        on_not_converged: str = "warn",
         on_infeasible: str = "raise",
         on_failure: str = "raise",
         nan_policy: str = "raise",
@@ -229,6 +237,7 @@ class Epsac:
             measured_disturbance=measured_disturbance,
             nepsac_tol=nepsac_tol,
             nepsac_max_iter=nepsac_max_iter,
+            on_not_converged=on_not_converged,
             on_infeasible=on_infeasible,
             on_failure=on_failure,
             nan_policy=nan_policy,
@@ -374,13 +383,14 @@ class Epsac:
         self.output_constraints = spec.output_constraints
         self.slack_weight = spec.slack_weight
         self.mode = spec.mode
-        self.base = spec.base
+        self.base = spec.base or ("shifted" if self.nonlinear else "hold")
         self.structure = spec.structure
         self.on_infeasible = spec.on_infeasible
         self.on_failure = spec.on_failure
         self.nan_policy = spec.nan_policy
         self.nepsac_tol = spec.nepsac_tol
         self.nepsac_max_iter = spec.nepsac_max_iter
+        self.on_not_converged = spec.on_not_converged
         self.screening = spec.screening
         self.unconstrained_first = spec.unconstrained_first
         disturbance = spec.disturbance if spec.disturbance is not None else DisturbanceModel()
@@ -486,6 +496,7 @@ class Epsac:
         if self.nonlinear:
             self._nepsac = nepsac.NepsacProblem(
                 pred_fun=self._pred_fun,
+                model=model,
                 rows=self._rows,
                 Mfull=self._Mfull,
                 nu=nu,
@@ -500,6 +511,7 @@ class Epsac:
                 output_rows=self.output_constraints if self._has_out_rows else None,
                 tol=self.nepsac_tol,
                 max_iter=self.nepsac_max_iter,
+                on_not_converged=nepsac.check_on_not_converged(self.on_not_converged),
                 solver_options=self.solver_options,
             )
             if self.solver == "ipopt":
@@ -597,13 +609,13 @@ class Epsac:
         self._Hqp = None
         self._G = G
         self._Gc = self._cost_matrix(G)
-        # unconstrained solution U = K (R - Ybar): least squares through the SVD (pinv)
+        # unconstrained solution U = K (R - Ybar): least squares (Cholesky, else the SVD)
         A = self._sqrt_w[:, None] * self._Gc
         if self.input_weight is None:
             A = np.vstack([A, np.diag(np.sqrt(self._lam_vec))])
         elif self.input_weight > 0:
             A = np.vstack([A, np.sqrt(self.input_weight) * np.eye(self.nU)])
-        K = np.linalg.pinv(A)[:, : self._Gc.shape[0]] * self._sqrt_w[None, :]
+        K = least_squares_gain(A, self._Gc.shape[0], self._sqrt_w)
         self._K = K
 
     # ------------------------------------------------------------------ state
@@ -634,6 +646,7 @@ class Epsac:
         return self._u_prev.copy()
 
     # ------------------------------------------------------------------ step
+    @single_threaded  # one BLAS thread for the step's small matrices (robust_mpc.blas)
     def step(
         self,
         y: Any,
@@ -684,10 +697,14 @@ class Epsac:
                 solve_linearised=lambda ub_k, G_k, e, ybase: self._solve_linearised(
                     ub_k, e, ybase, ylo, yhi, G=G_k
                 ),
+                ylo=ylo,
+                yhi=yhi,
+                warm_start=self._useq_prev,
+                bounds=self._input_bounds(ub),
             )
         else:
             res = self._solve_linear(ub, R, n_pred, ylo, yhi, held)
-        U, useq, ybase, ypred, sol_status, text, iters, qp_iters, slack, cost = res
+        U, useq, ybase, ypred, sol_status, text, iters, qp_iters, slack, cost = res[:10]
 
         clipped = fallback = False
         u_now = useq[0].copy()
@@ -744,6 +761,7 @@ class Epsac:
             clipped=clipped,
             fallback=fallback,
             measurement_replaced=replaced,
+            last_change=res.last_change,
         )
 
     def _prepare(self, y, w, x, u_base, y_min, y_max, u_min, u_max, d) -> tuple[Any, ...]:
@@ -1237,7 +1255,15 @@ class Epsac:
     def _solve_ipopt(self, ub, R, n_pred, ylo, yhi) -> MoveSolution:
         assert self._ipopt is not None
         sol = self._ipopt.solve(
-            self._xm, ub, R, n_pred, ylo, yhi, bounds=self._input_bounds(ub), z0=self._z_prev
+            self._xm,
+            ub,
+            R,
+            n_pred,
+            ylo,
+            yhi,
+            bounds=self._input_bounds(ub),
+            z0=self._z_prev,
+            warm_start=self._useq_prev,
         )
         self._last_qp = sol.data
         self._last_parts = None

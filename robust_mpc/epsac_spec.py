@@ -124,8 +124,10 @@ class EpsacSpec:
         (nonlinear models only).
     solver_options : dict
         extra back-end options.
-    base : {"hold", "shifted"}
-        base input sequence: last input held, or the previous optimum shifted.
+    base : {"hold", "shifted"}, optional
+        base input sequence: last input held, or the previous optimum shifted. Default
+        (None): ``"hold"`` for linear models, ``"shifted"`` for nonlinear ones (NEPSAC
+        linearises about it; see docs/nepsac.md).
     disturbance : DisturbanceModel or sequence of ny, optional
         ``C/D`` noise model per output (default ``1/(1 - q^-1)``).
     structure : {"independent", "realigned"}
@@ -137,9 +139,14 @@ class EpsacSpec:
         outputs (same ``ny`` and ``Ts`` as the controller's model); ``step(..., d=...)``
         then takes the measured values and an optional preview (feed-forward).
     nepsac_tol : float
-        NEPSAC stops when ``max |U| <= nepsac_tol`` [input unit], > 0.
+        NEPSAC has converged when its Gauss-Newton direction has ``max |dU| <= nepsac_tol``
+        [input unit], > 0.
     nepsac_max_iter : int
         NEPSAC iteration limit, >= 1.
+    on_not_converged : {"warn", "raise", "accept"}
+        a NEPSAC step that did not converge (status ``NOT_CONVERGED``) warns and applies
+        the last iterate, raises :class:`~robust_mpc.exceptions.SolverError`, or applies it
+        silently.
     on_infeasible : {"raise", "soften", "fallback"}
         what an infeasible hard-constrained step does.
     on_failure : {"raise", "fallback"}
@@ -176,13 +183,14 @@ class EpsacSpec:
     mode: str = "constrained"
     solver: str = "qpoases"
     solver_options: dict[str, Any] = field(default_factory=dict)
-    base: str = "hold"
+    base: str | None = None
     disturbance: DisturbanceModel | Sequence[DisturbanceModel] | None = None
     structure: str = "independent"
     parameterization: InputParameterization | None = None
     measured_disturbance: LinearModel | None = None
     nepsac_tol: float = 1e-8
     nepsac_max_iter: int = 20
+    on_not_converged: str = "warn"
     on_infeasible: str = "raise"
     on_failure: str = "raise"
     nan_policy: str = "raise"
@@ -286,7 +294,8 @@ class EpsacSpec:
                 f"solver_options must be a dict (got {type(self.solver_options).__name__})"
             )
         put(self, "solver_options", dict(self.solver_options))
-        put(self, "base", v.choice("base", self.base, ("hold", "shifted")))
+        if self.base is not None:
+            put(self, "base", v.choice("base", self.base, ("hold", "shifted")))
         put(self, "structure", v.choice("structure", self.structure, ("independent", "realigned")))
         dist = self.disturbance
         if dist is not None and not isinstance(dist, DisturbanceModel):
@@ -304,6 +313,11 @@ class EpsacSpec:
             )
         put(self, "nepsac_tol", v.positive_float("nepsac_tol", self.nepsac_tol))
         put(self, "nepsac_max_iter", v.integer("nepsac_max_iter", self.nepsac_max_iter, minimum=1))
+        put(
+            self,
+            "on_not_converged",
+            v.choice("on_not_converged", self.on_not_converged, ("warn", "raise", "accept")),
+        )
         put(
             self,
             "on_infeasible",

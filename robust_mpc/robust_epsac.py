@@ -5,7 +5,10 @@
 ``G_C = T diag(sigma_C) V'`` (see :mod:`robust_mpc.conditioning`), while the predictions
 ``Y = Ybar + G U`` and the output constraints keep the nominal ``G`` (soft by default,
 as the paper advises). Constrained and clipping modes and every QP back-end work as in
-EPSAC; with a nonlinear model the conditioning is redone at every NEPSAC iteration.
+EPSAC. The method is defined on a fixed ``G``, so the model is a ``LinearModel``: a
+``NonlinearModel`` is refused (NEPSAC's ``G`` changes at every iteration and its line search
+measures the nominal cost, not the conditioned one); condition a linearisation instead
+(``model.linearize(x0, u0)``).
 
 With output weights ``Q`` the decomposition is applied to ``Q^(1/2) G``, the matrix whose
 Gram matrix is the Hessian; with unit weights that is ``G`` itself.
@@ -22,10 +25,10 @@ import numpy as np
 from . import _validation as v
 from .conditioning import SIGMA_MAPS, ConditionedG, condition, set_singular_values
 from .controllers import Epsac
-from .exceptions import ProblemDefinitionError, SolverError, StabilityWarning
+from .exceptions import ProblemDefinitionError, StabilityWarning
 from .models import LinearModel, NonlinearModel
 from .prediction import EpsacMoves, build_G
-from .stability import ClosedLoopPoles, closed_loop_poles, unconstrained_gain
+from .stability import ClosedLoopPoles, _move_weights, closed_loop_poles, unconstrained_gain
 
 __all__ = ["RobustEpsac"]
 
@@ -72,7 +75,14 @@ class RobustEpsac(Epsac):
         stability_check: str = "raise",
         **kwargs: Any,
     ) -> None:
-        # attributes first: Epsac.__init__ calls _cost_matrix (linear models)
+        if isinstance(model, NonlinearModel):
+            raise ProblemDefinitionError(
+                "RobustEpsac needs a LinearModel (got NonlinearModel): the conditioning of "
+                "eq. 12 is defined on a fixed G, while NEPSAC's G changes at every iteration "
+                "and its line search measures the nominal cost; use Epsac for the nonlinear "
+                "model, or RobustEpsac on model.linearize(x0, u0)"
+            )
+        # attributes first: Epsac.__init__ calls _cost_matrix
         self.sigma_map = v.choice("sigma_map", sigma_map, SIGMA_MAPS)
         if not isinstance(clamp, (bool, np.bool_)):
             raise ProblemDefinitionError(f"clamp must be a bool (got {clamp!r})")
@@ -125,13 +135,17 @@ class RobustEpsac(Epsac):
         self._conditioning: ConditionedG | None = None
         self._stability: tuple[tuple[ClosedLoopPoles, ClosedLoopPoles], ...] = ()
         super().__init__(model, N2, Nu, N1, **kwargs)
-        if self.stability_check != "off" and not self.nonlinear:
+        if self.stability_check != "off":
             self._check_stability()
+
+    def _retuned(self) -> None:
+        if self.stability_check != "off":
+            self._check_stability()  # a raise refuses the change (retune restores the state)
 
     # ------------------------------------------------------------------ safeguard
     def _check_stability(self) -> None:
         """Closed-loop poles of the robust and the plain law (see ``stability_check``)."""
-        plain = unconstrained_gain(self.G, self.row_weights, self.input_weight)
+        plain = unconstrained_gain(self.G, self.row_weights, _move_weights(self))
         plants: list[tuple[str, LinearModel | None]] = [("nominal", None)]
         plants += [(f"uncertainty[{i}]", m) for i, m in enumerate(self.uncertainty or ())]
         found = []
@@ -172,28 +186,14 @@ class RobustEpsac(Epsac):
             return G  # plain EPSAC, bit for bit
         if self.uncertainty is not None and self._sigma_set is None:
             self._sigma_set = self._uncertainty_singular_values()
-        try:
-            cond = condition(
-                G * self._sqrt_w[:, None],
-                ny=self.ny,
-                sigma_map="affine",
-                clamp=self.clamp,
-                sigma_set=self._sigma_set,
-                last=self.last_singular_value,
-            )
-        except ProblemDefinitionError as err:
-            if not self.nonlinear:
-                raise
-            # NEPSAC: G is the Jacobian about this step's base trajectory
-            raise SolverError(
-                "Robust EPSAC cannot condition the NEPSAC matrix G about this step's base "
-                f"trajectory: {err}"
-            ) from err
-        if not np.all(np.isfinite(cond.G_C)):
-            raise SolverError(
-                "Robust EPSAC's conditioned matrix G_C is not finite (G has "
-                f"singular values {np.round(cond.sigma, 6).tolist()})"
-            )
+        cond = condition(
+            G * self._sqrt_w[:, None],
+            ny=self.ny,
+            sigma_map="affine",
+            clamp=self.clamp,
+            sigma_set=self._sigma_set,
+            last=self.last_singular_value,
+        )
         self._conditioning = cond
         return cond.G_C / self._sqrt_w[:, None]
 
@@ -209,18 +209,15 @@ class RobustEpsac(Epsac):
     @property
     def stability(self) -> tuple[tuple[ClosedLoopPoles, ClosedLoopPoles], ...]:
         """The construction-time check: per loop (``"nominal"``, then ``"uncertainty[i]"``),
-        the poles of the Robust EPSAC law and of the plain EPSAC law; empty for a nonlinear
-        model or with ``stability_check="off"``."""
+        the poles of the Robust EPSAC law and of the plain EPSAC law; empty with
+        ``stability_check="off"``."""
         return self._stability
 
     @property
     def conditioning(self) -> ConditionedG:
-        """The last decomposition (``T``, ``sigma``, ``V``, ``cp``, ``sigma_C``, ``G_C`` of the
-        weighted ``G``); for nonlinear models, the one of the last NEPSAC iteration."""
-        if self._conditioning is None:
-            raise ProblemDefinitionError(
-                "the conditioning of a nonlinear model exists only after the first step()"
-            )
+        """The decomposition (``T``, ``sigma``, ``V``, ``cp``, ``sigma_C``, ``G_C`` of the
+        weighted ``G``)."""
+        assert self._conditioning is not None  # built with G at construction
         return self._conditioning
 
     @property

@@ -59,14 +59,22 @@ class ClosedLoopPoles:
     plant: str
 
 
-def unconstrained_gain(cost_G: np.ndarray, row_weights: np.ndarray, input_weight: float) -> Any:
-    """``K`` of ``U = K (R - Ybar)``: the weighted least-squares solution through the
-    pseudo-inverse, as :class:`~robust_mpc.Epsac` computes it."""
+def unconstrained_gain(cost_G: np.ndarray, row_weights: np.ndarray, input_weight: Any) -> Any:
+    """``K`` of ``U = K (R - Ybar)``: the weighted least-squares solution, as
+    :class:`~robust_mpc.Epsac` computes it. ``input_weight``: one number or one per move
+    (``nu*Nu``, input-major like ``U``)."""
     sqrt_w = np.sqrt(np.asarray(row_weights, dtype=float))
+    lam = np.broadcast_to(np.asarray(input_weight, dtype=float), (cost_G.shape[1],))
     A = sqrt_w[:, None] * cost_G
-    if input_weight > 0:
-        A = np.vstack([A, np.sqrt(input_weight) * np.eye(cost_G.shape[1])])
+    if np.any(lam > 0):
+        A = np.vstack([A, np.diag(np.sqrt(lam))])
     return np.linalg.pinv(A)[:, : cost_G.shape[0]] * sqrt_w[None, :]
+
+
+def _move_weights(controller: Any) -> Any:
+    """The controller's weight of each move (``nu*Nu``)."""
+    lam = getattr(controller, "_lam_vec", None)
+    return controller.input_weight if lam is None else lam
 
 
 def _check(controller: Any, plant: LinearModel | None) -> LinearModel:
@@ -117,7 +125,7 @@ def closed_loop_matrix(
     nu, ny, N1, N2 = model.nu, model.ny, controller.N1, controller.N2
     realigned = controller.structure == "realigned"
     K = (
-        unconstrained_gain(controller.cost_G, controller.row_weights, controller.input_weight)
+        unconstrained_gain(controller.cost_G, controller.row_weights, _move_weights(controller))
         if gain is None
         else np.asarray(gain, dtype=float)
     )

@@ -102,14 +102,16 @@ def test_every_backend_agrees(solver):
     np.testing.assert_allclose(got.u, ref.u, atol=2e-4)
 
 
-def test_nonlinear_model_reconditions_each_iteration():
-    f = lambda x, u: [x[1], -np.sin(0) - 0.5 * x[1] - x[0] + u[0] - 0.1 * x[0] ** 3]  # noqa: E731
+def test_a_nonlinear_model_is_refused_with_the_remedy():
+    f = lambda x, u: [x[1], -0.5 * x[1] - x[0] + u[0] - 0.1 * x[0] ** 3]  # noqa: E731
     nl = NonlinearModel(f, lambda x, u: x[0], nx=2, nu=1, Ts=0.1)
-    c = RobustEpsac(nl, 10, 4, alpha=0.5, **LIMITS)
-    with pytest.raises(ProblemDefinitionError, match="only after the first step"):
-        c.singular_values  # noqa: B018
-    res = _run(c, nl, steps=30)
-    assert abs(res.y[-1, 0] - 1.0) < 0.05
+    with pytest.raises(
+        ProblemDefinitionError,
+        match=r"RobustEpsac needs a LinearModel \(got NonlinearModel\).*model\.linearize",
+    ):
+        RobustEpsac(nl, 10, 4, alpha=0.5, **LIMITS)
+    lin = nl.linearize([0.0, 0.0], [0.0])
+    c = RobustEpsac(lin, 10, 4, alpha=0.5, **LIMITS)
     assert c.robust_singular_values.shape == (4,)
 
 

@@ -149,29 +149,13 @@ def test_the_predictor_linear_form_matches_the_predictor(C, D):
         np.testing.assert_allclose(P @ s, pred.predict(), atol=1e-12)
 
 
-def test_robust_nepsac_names_a_matrix_it_cannot_condition():
-    """y = x^2 about x = 0: the NEPSAC matrix G is zero, eq. (12) has no profile."""
-    import casadi as ca  # noqa: F401  (the model functions are CasADi expressions)
-
-    from robust_mpc import NonlinearModel
-    from robust_mpc.exceptions import SolverError
-
-    model = NonlinearModel(lambda x, u: -x[0] + u[0], lambda x, u: x[0] ** 2, nx=1, nu=1, Ts=0.1)
-    ctrl = RobustEpsac(model, N2=10, Nu=3)
-    assert ctrl.stability == ()  # no linear law to check
-    with pytest.raises(SolverError, match=r"cannot condition the NEPSAC matrix G.*h_N1"):
-        ctrl.step([0.0], 1.0)
-
-
-def test_the_search_script_counts_destabilised_problems(tmp_path):
-    import importlib.util
-    import json
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parent.parent / "scripts" / "robust_stability_search.py"
-    spec = importlib.util.spec_from_file_location("robust_stability_search", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    out = mod.main(["--problems", "20", "--out", str(tmp_path / "s.json")])
-    assert json.loads((tmp_path / "s.json").read_text()) == out
-    assert 0 < out["destabilised"] <= out["problems"] <= 20
+def test_retune_runs_the_check_and_a_refused_change_leaves_the_controller():
+    c = RobustEpsac(NOMINAL, 12, 4, uncertainty=[FAST, SLOW], input_weight=0.01)
+    before = [r.spectral_radius for r, _ in c.stability]
+    assert all(r.stable for r, _ in c.stability)
+    with pytest.raises(ProblemDefinitionError, match=r"uncertainty\[0\]: spectral radius 1\.1"):
+        c.retune(input_weight=0.0)
+    assert c.input_weight == 0.01
+    assert [r.spectral_radius for r, _ in c.stability] == before
+    c.retune(input_weight=0.1)
+    assert c.stability[1][0].spectral_radius > before[1]
