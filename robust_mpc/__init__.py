@@ -5,6 +5,7 @@ Names follow the paper: ``N1``, ``N2`` (prediction window), ``Nu`` (control hori
 (base input and base response).
 """
 
+from . import codegen
 from ._version import __version__
 from .controllers import Epsac
 from .disturbance import DisturbanceModel
@@ -46,5 +47,6 @@ __all__ = [
     "StepResult",
     "__version__",
     "available_backends",
+    "codegen",
     "simulate",
 ]
