@@ -1,18 +1,35 @@
-"""Frozen results: one controller step, one closed-loop run."""
+"""Frozen results: one controller step, one closed-loop run.
+
+A :class:`ClosedLoopResult` is written as JSON (:meth:`ClosedLoopResult.to_json`) or CSV
+(:meth:`ClosedLoopResult.to_csv`) and read back by :meth:`ClosedLoopResult.load`; both files
+name their schema (:data:`RESULT_SCHEMA`) and version (:data:`RESULT_VERSION`).
+:meth:`ClosedLoopResult.plot` draws the run with matplotlib (the ``walking`` extra).
+"""
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .exceptions import ProblemDefinitionError
 from .qp import SolveStatus
 
-__all__ = ["StepResult", "ClosedLoopResult"]
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+__all__ = ["StepResult", "ClosedLoopResult", "RESULT_SCHEMA", "RESULT_VERSION"]
+
+#: the schema name written into result files (JSON key ``schema``, CSV column ``schema``)
+RESULT_SCHEMA = "robust-mpc/closed-loop-result"
+#: the version of that schema which :meth:`ClosedLoopResult.load` reads
+RESULT_VERSION = 1
 
 
 def _ro(a: Any) -> np.ndarray:
@@ -107,6 +124,11 @@ class ClosedLoopResult:
     iterations : (n,) NEPSAC iterations.
     y_pred : (n, ny) the one-step-ahead prediction ``y(t+N1|t)``.
     flags : dict of (n,) bool arrays: ``fallback``, ``clipped``, ``measurement_replaced``.
+    Ts : float, sampling period [s].
+    output_names, input_names : tuple of str, names of the signals (empty: ``y0, y1, ...``
+        and ``u0, u1, ...``).
+    u_min, u_max : (n, nu) input bounds in force at each step (``-inf``/``inf``: none), or
+        None when the run does not record them; :meth:`plot` draws them.
     """
 
     t: np.ndarray
@@ -123,6 +145,8 @@ class ClosedLoopResult:
     Ts: float
     output_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
+    u_min: np.ndarray | None = None
+    u_max: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for name in ("t", "y", "y_true", "u", "w", "x", "solve_time", "iterations", "y_pred"):
@@ -132,6 +156,11 @@ class ClosedLoopResult:
         )
         for arr in self.flags.values():
             arr.setflags(write=False)
+        for name in ("u_min", "u_max"):
+            val = getattr(self, name)
+            if val is not None:
+                arr = _ro(np.broadcast_to(np.asarray(val, dtype=float), self.u.shape))
+                object.__setattr__(self, name, arr)
 
     @property
     def n_steps(self) -> int:
@@ -148,9 +177,11 @@ class ClosedLoopResult:
         return yn, un
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain lists, JSON-ready."""
+        """Plain lists, JSON-ready (every field; ``schema`` and ``version`` name the format)."""
         yn, un = self._names()
-        return {
+        out: dict[str, Any] = {
+            "schema": RESULT_SCHEMA,
+            "version": RESULT_VERSION,
             "Ts": self.Ts,
             "t": self.t.tolist(),
             "outputs": yn,
@@ -166,16 +197,30 @@ class ClosedLoopResult:
             "iterations": self.iterations.tolist(),
             "flags": {k: v.tolist() for k, v in self.flags.items()},
         }
+        for f in dataclasses.fields(self):  # the optional arrays (None when not recorded)
+            if f.name not in _FIXED_FIELDS:
+                val = getattr(self, f.name)
+                out[f.name] = None if val is None else np.asarray(val).tolist()
+        return out
 
     def to_json(self, path: str | Path) -> Path:
+        """Write :meth:`to_dict` as strict JSON: NaN as ``null``, infinities as the strings
+        ``"Infinity"`` and ``"-Infinity"``."""
         path = Path(path)
-        path.write_text(json.dumps(_nan_to_none(self.to_dict())))
+        path.write_text(json.dumps(_encode_floats(self.to_dict())))
         return path
 
     def to_csv(self, path: str | Path) -> Path:
-        """One row per sample: t, outputs, true outputs, inputs, set-points, status, time."""
+        """One row per sample: t, outputs, true outputs, inputs, set-points, status, time,
+        iterations, flags, then ``Ts``, the predictions ``<y>_pred``, the plant state
+        ``x<j>`` at the sample and ``x<j>_next`` after it, the bounds ``<u>_min``/``<u>_max``
+        when recorded, and ``schema`` (the format and its version). Numbers are written with
+        every digit: :meth:`load` reads the same result back."""
         path = Path(path)
         yn, un = self._names()
+        nx = self.x.shape[1]
+        flag_names = sorted(self.flags)
+        bounds = self.u_min is not None or self.u_max is not None
         header = [
             "t",
             *yn,
@@ -185,26 +230,71 @@ class ClosedLoopResult:
             "status",
             "solve_time_s",
             "iterations",
-            *sorted(self.flags),
+            *flag_names,
+            "Ts",
+            *[f"{n}_pred" for n in yn],
+            *[f"x{j}" for j in range(nx)],
+            *[f"x{j}_next" for j in range(nx)],
         ]
+        if bounds:
+            header += [f"{n}_min" for n in un] + [f"{n}_max" for n in un]
+        header.append("schema")
+        lo = self.u_min if self.u_min is not None else np.full(self.u.shape, -np.inf)
+        hi = self.u_max if self.u_max is not None else np.full(self.u.shape, np.inf)
+        schema = f"{RESULT_SCHEMA}/{RESULT_VERSION}"
         with path.open("w", newline="") as fh:
             wr = csv.writer(fh)
             wr.writerow(header)
             for k in range(self.n_steps):
-                wr.writerow(
-                    [
-                        f"{self.t[k]:.9g}",
-                        *self.y[k],
-                        *self.y_true[k],
-                        *self.u[k],
-                        *self.w[k],
-                        self.status[k].value,
-                        f"{self.solve_time[k]:.6g}",
-                        int(self.iterations[k]),
-                        *[int(self.flags[f][k]) for f in sorted(self.flags)],
-                    ]
-                )
+                row: list[Any] = [
+                    repr(float(self.t[k])),
+                    *map(_num, self.y[k]),
+                    *map(_num, self.y_true[k]),
+                    *map(_num, self.u[k]),
+                    *map(_num, self.w[k]),
+                    self.status[k].value,
+                    repr(float(self.solve_time[k])),
+                    int(self.iterations[k]),
+                    *[int(self.flags[f][k]) for f in flag_names],
+                    repr(float(self.Ts)),
+                    *map(_num, self.y_pred[k]),
+                    *map(_num, self.x[k]),
+                    *map(_num, self.x[k + 1]),
+                ]
+                if bounds:
+                    row += [*map(_num, lo[k]), *map(_num, hi[k])]
+                row.append(schema)
+                wr.writerow(row)
         return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> ClosedLoopResult:
+        """Read a result written by :meth:`to_json` (``.json``) or :meth:`to_csv` (``.csv``).
+
+        Names equal to the defaults (``y0, y1, ...``, ``u0, ...``) come back as empty
+        ``output_names``/``input_names``. A CSV without bounds columns gives ``u_min`` and
+        ``u_max`` None.
+
+        Raises
+        ------
+        FileNotFoundError
+            no file at ``path``.
+        ProblemDefinitionError
+            another format (suffix other than ``.json``/``.csv``, or unreadable content), a
+            file of another schema, or a version this robust-mpc does not read.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no closed-loop result file at {str(path)!r}")
+        suffix = path.suffix.lower()
+        if suffix == ".json":
+            return _load_json(cls, path)
+        if suffix == ".csv":
+            return _load_csv(cls, path)
+        raise ProblemDefinitionError(
+            "path must be a result written by to_json or to_csv, ending in .json or .csv "
+            f"(got {path.name!r})"
+        )
 
     def timing(self) -> dict[str, float]:
         """Median, p99 and max of the per-step controller time [s]."""
@@ -215,12 +305,301 @@ class ClosedLoopResult:
             "max_s": float(st.max()),
         }
 
+    def plot(
+        self,
+        *,
+        u_min: Any = None,
+        u_max: Any = None,
+        step_times: bool = True,
+        title: str | None = None,
+        figsize: tuple[float, float] | None = None,
+    ) -> Figure:
+        """Draw the run: one axis per output (measured, true when it differs, set-point),
+        one per input (applied input and its bounds), and the controller step times.
 
-def _nan_to_none(obj: Any) -> Any:
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
+        Parameters
+        ----------
+        u_min, u_max : float, (nu,) or (n, nu), optional
+            input bounds to draw, overriding those recorded in the result (``u_min``,
+            ``u_max`` fields); for example a controller's ``ctrl.u_min``.
+        step_times : bool
+            add the axis of the per-step controller time [ms]; steps whose status is not
+            optimal/unconstrained are marked with a red cross.
+        title : str, optional
+            figure title.
+        figsize : (width, height) in inches, optional
+            default 8 wide and 2 per axis.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            not attached to pyplot (save it with ``fig.savefig(path)``).
+
+        Raises
+        ------
+        ModuleNotFoundError
+            matplotlib is not installed (it comes with the ``walking`` extra).
+        """
+        try:
+            from matplotlib.figure import Figure
+        except ImportError as err:
+            raise ModuleNotFoundError(
+                "ClosedLoopResult.plot needs matplotlib, which is not installed: "
+                "pip install 'robust-mpc[walking]' (or pip install matplotlib)",
+                name="matplotlib",
+            ) from err
+        yn, un = self._names()
+        ny, nu = len(yn), len(un)
+        lo = self.u_min if u_min is None else _bounds_arg("u_min", u_min, self.u.shape)
+        hi = self.u_max if u_max is None else _bounds_arg("u_max", u_max, self.u.shape)
+        n_ax = ny + nu + (1 if step_times else 0)
+        fig = Figure(figsize=figsize or (8.0, 2.0 * n_ax + 0.6), layout="constrained")
+        axes = fig.subplots(n_ax, 1, sharex=True, squeeze=False)[:, 0]
+        t = self.t
+        for i, name in enumerate(yn):
+            ax = axes[i]
+            ax.plot(t, self.y[:, i], label=f"{name} (measured)", color="C0")
+            if not np.array_equal(self.y[:, i], self.y_true[:, i], equal_nan=True):
+                ax.plot(t, self.y_true[:, i], label=f"{name} (true)", color="C2", ls=":")
+            ax.step(t, self.w[:, i], where="post", label=f"{name} set-point", color="k", ls="--")
+            ax.set_ylabel(name)
+            ax.legend(loc="best", fontsize="small")
+        for j, name in enumerate(un):
+            ax = axes[ny + j]
+            ax.step(t, self.u[:, j], where="post", label=name, color="C1")
+            for arr, label in ((lo, "min"), (hi, "max")):
+                if arr is not None and np.isfinite(arr[:, j]).any():
+                    ax.step(
+                        t,
+                        np.where(np.isfinite(arr[:, j]), arr[:, j], np.nan),
+                        where="post",
+                        label=f"{name} {label}",
+                        color="C3",
+                        ls="--",
+                    )
+            ax.set_ylabel(name)
+            ax.legend(loc="best", fontsize="small")
+        if step_times:
+            ax = axes[-1]
+            ms = 1e3 * self.solve_time
+            ax.plot(t, ms, ".", label="step time", color="C4", ms=3)
+            bad = np.array([not s.ok for s in self.status], dtype=bool)
+            if bad.any():
+                ax.plot(t[bad], ms[bad], "x", color="red", label="not optimal")
+            ax.set_ylabel("step [ms]")
+            ax.legend(loc="best", fontsize="small")
+        axes[-1].set_xlabel("t [s]")
+        if title:
+            fig.suptitle(title)
+        return fig
+
+
+#: the fields that :meth:`ClosedLoopResult.to_dict` writes under their own keys
+_FIXED_FIELDS = frozenset(
+    {
+        "t",
+        "y",
+        "y_true",
+        "u",
+        "w",
+        "x",
+        "status",
+        "solve_time",
+        "iterations",
+        "y_pred",
+        "flags",
+        "Ts",
+        "output_names",
+        "input_names",
+    }
+)
+
+
+def _num(x: Any) -> str:
+    return repr(float(x))
+
+
+def _bounds_arg(name: str, val: Any, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        return np.broadcast_to(np.asarray(val, dtype=float), shape)
+    except (ValueError, TypeError) as err:
+        raise ProblemDefinitionError(
+            f"{name} must be a number, ({shape[1]},) or {shape} (got {np.shape(val)})"
+        ) from err
+
+
+def _encode_floats(obj: Any) -> Any:
+    """NaN as null, infinities as the strings "Infinity" and "-Infinity" (strict JSON)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None if math.isnan(obj) else ("Infinity" if obj > 0 else "-Infinity")
     if isinstance(obj, list):
-        return [_nan_to_none(o) for o in obj]
+        return [_encode_floats(o) for o in obj]
     if isinstance(obj, dict):
-        return {k: _nan_to_none(v) for k, v in obj.items()}
+        return {k: _encode_floats(v) for k, v in obj.items()}
     return obj
+
+
+_SPECIAL = {"Infinity": math.inf, "-Infinity": -math.inf}
+
+
+def _decode(obj: Any) -> Any:
+    if isinstance(obj, str) and obj in _SPECIAL:
+        return _SPECIAL[obj]
+    if obj is None:  # NaN
+        return math.nan
+    if isinstance(obj, list):
+        return [_decode(o) for o in obj]
+    return obj
+
+
+def _array(name: str, val: Any, ndim: int) -> np.ndarray:
+    arr = np.array(_decode(val), dtype=float)
+    if arr.ndim != ndim:
+        raise ProblemDefinitionError(
+            f"result field {name!r} must be {ndim}-D (got shape {arr.shape})"
+        )
+    return arr
+
+
+def _check_schema(path: Path, schema: Any, version: Any) -> None:
+    if schema != RESULT_SCHEMA:
+        raise ProblemDefinitionError(
+            f"{path.name} is not a robust-mpc closed-loop result: schema must be "
+            f"{RESULT_SCHEMA!r} (got {schema!r})"
+        )
+    if version != RESULT_VERSION:
+        raise ProblemDefinitionError(
+            f"{path.name} has version {version!r} of {RESULT_SCHEMA!r}; this robust-mpc reads "
+            f"version {RESULT_VERSION}"
+        )
+
+
+def _names_back(names: list[str], prefix: str) -> tuple[str, ...]:
+    default = [f"{prefix}{i}" for i in range(len(names))]
+    return () if names == default else tuple(names)
+
+
+def _load_json(cls: type[ClosedLoopResult], path: Path) -> ClosedLoopResult:
+    try:
+        data = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ProblemDefinitionError(f"{path.name} is not valid JSON ({err})") from err
+    if not isinstance(data, dict):
+        raise ProblemDefinitionError(
+            f"{path.name} is not a robust-mpc closed-loop result: schema must be "
+            f"{RESULT_SCHEMA!r} (got a JSON {type(data).__name__})"
+        )
+    _check_schema(path, data.get("schema"), data.get("version"))
+    try:
+        kwargs: dict[str, Any] = {
+            "t": _array("t", data["t"], 1),
+            "y": _array("y", data["y"], 2),
+            "y_true": _array("y_true", data["y_true"], 2),
+            "u": _array("u", data["u"], 2),
+            "w": _array("w", data["w"], 2),
+            "x": _array("x", data["x"], 2),
+            "status": tuple(SolveStatus(s) for s in data["status"]),
+            "solve_time": _array("solve_time", data["solve_time"], 1),
+            "iterations": _array("iterations", data["iterations"], 1),
+            "y_pred": _array("y_pred", data["y_pred"], 2),
+            "flags": {k: np.array(v, dtype=bool) for k, v in data["flags"].items()},
+            "Ts": float(data["Ts"]),
+            "output_names": _names_back(list(data["outputs"]), "y"),
+            "input_names": _names_back(list(data["inputs"]), "u"),
+        }
+        for f in dataclasses.fields(cls):
+            if f.name not in _FIXED_FIELDS and data.get(f.name) is not None:
+                kwargs[f.name] = np.array(_decode(data[f.name]), dtype=float)
+    except KeyError as err:
+        raise ProblemDefinitionError(f"{path.name} lacks the result field {err}") from err
+    except ValueError as err:
+        if isinstance(err, ProblemDefinitionError):
+            raise
+        raise ProblemDefinitionError(f"{path.name} has an unreadable field ({err})") from err
+    return cls(**kwargs)
+
+
+def _load_csv(cls: type[ClosedLoopResult], path: Path) -> ClosedLoopResult:
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+    except UnicodeDecodeError as err:
+        raise ProblemDefinitionError(f"{path.name} is not a CSV text file ({err})") from err
+    if not rows or "schema" not in rows[0] or len(rows) < 2:
+        raise ProblemDefinitionError(
+            f"{path.name} is not a robust-mpc closed-loop result: it must have a header with a "
+            f"'schema' column and one row per sample (got {len(rows)} line(s))"
+        )
+    header, body = rows[0], rows[1:]
+    col = {name: k for k, name in enumerate(header)}
+    tag = body[0][col["schema"]] if len(body[0]) == len(header) else ""
+    schema, _, version = tag.rpartition("/")
+    _check_schema(path, schema, int(version) if version.isdigit() else version)
+    if any(len(r) != len(header) for r in body):
+        raise ProblemDefinitionError(f"{path.name}: every row must have {len(header)} cells")
+    try:
+        layout = _csv_layout(header)
+    except ValueError as err:
+        raise ProblemDefinitionError(f"{path.name}: unexpected columns ({err})") from err
+    yn, un, flag_names, nx, bounds = layout
+    table = np.array(body, dtype=object)
+
+    def cols(names: list[str]) -> np.ndarray:
+        idx = [col[n] for n in names]
+        return table[:, idx].astype(float).reshape(len(body), len(names))
+
+    x = cols([f"x{j}" for j in range(nx)])
+    x_next = cols([f"x{j}_next" for j in range(nx)])
+    kwargs: dict[str, Any] = {
+        "t": cols(["t"])[:, 0],
+        "y": cols(yn),
+        "y_true": cols([f"{n}_true" for n in yn]),
+        "u": cols(un),
+        "w": cols([f"{n}_setpoint" for n in yn]),
+        "x": np.vstack([x, x_next[-1:]]),
+        "status": tuple(SolveStatus(s) for s in table[:, col["status"]]),
+        "solve_time": cols(["solve_time_s"])[:, 0],
+        "iterations": cols(["iterations"])[:, 0],
+        "y_pred": cols([f"{n}_pred" for n in yn]),
+        "flags": {f: cols([f])[:, 0].astype(bool) for f in flag_names},
+        "Ts": float(table[0, col["Ts"]]),
+        "output_names": _names_back(yn, "y"),
+        "input_names": _names_back(un, "u"),
+    }
+    if bounds:
+        kwargs["u_min"] = cols([f"{n}_min" for n in un])
+        kwargs["u_max"] = cols([f"{n}_max" for n in un])
+    return cls(**kwargs)
+
+
+def _csv_layout(header: list[str]) -> tuple[list[str], list[str], list[str], int, bool]:
+    """Output and input names, flag names, state size and whether bounds are present, from
+    a header written by :meth:`ClosedLoopResult.to_csv`."""
+    if header[0] != "t" or "status" not in header or "Ts" not in header:
+        raise ValueError("the header must start with 't' and hold 'status' and 'Ts'")
+    p = header.index("status")
+    for ny in range(1, p):
+        nu = p - 1 - 3 * ny
+        if nu < 1:
+            break
+        yn = header[1 : 1 + ny]
+        un = header[1 + 2 * ny : 1 + 2 * ny + nu]
+        if header[1 + ny : 1 + 2 * ny] == [f"{n}_true" for n in yn] and header[
+            1 + 2 * ny + nu : p
+        ] == [f"{n}_setpoint" for n in yn]:
+            break
+    else:
+        raise ValueError("no outputs/inputs layout fits the columns before 'status'")
+    if header[p + 1 : p + 3] != ["solve_time_s", "iterations"]:
+        raise ValueError("'status' must be followed by 'solve_time_s' and 'iterations'")
+    q = header.index("Ts")
+    flag_names = header[p + 3 : q]
+    rest = header[q + 1 + ny : -1]
+    bounds = len(rest) >= 2 * nu and rest[len(rest) - 2 * nu :] == [f"{n}_min" for n in un] + [
+        f"{n}_max" for n in un
+    ]
+    states = rest[: len(rest) - 2 * nu] if bounds else rest
+    nx = len(states) // 2
+    if states != [f"x{j}" for j in range(nx)] + [f"x{j}_next" for j in range(nx)]:
+        raise ValueError("the state columns must be x0.. then x0_next..")
+    return yn, un, flag_names, nx, bounds

@@ -181,4 +181,6 @@ def simulate(
         Ts=Ts,
         output_names=tuple(output_names),
         input_names=tuple(input_names),
+        u_min=controller.u_min,
+        u_max=controller.u_max,
     )
