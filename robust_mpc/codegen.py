@@ -339,16 +339,55 @@ class StepFunction:
         lib = src.with_name(f"lib{self.name}.so")
         cflags, ldflags = compile_flags(self.backend)
         cmd = [cc, "-O2", "-fPIC", "-shared", *cflags, str(src), "-o", str(lib), *ldflags, "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if proc.returncode != 0:
-            raise RobustMPCError(
-                f"compiling the generated step failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}"
-            )
+        _run_compiler(cmd)
         return lib
+
+    def compile_program(
+        self,
+        directory: str | Path,
+        sources: list[str | Path],
+        *,
+        output: str = "program",
+        compiler: str | None = None,
+    ) -> Path:
+        """Generate the C code and build an executable from it and the user's C ``sources``
+        (one of them holds ``main``, which includes ``<name>.h``); returns its path.
+
+        Raises
+        ------
+        CompilerNotFoundError, RobustMPCError
+            as :meth:`compile`.
+        """
+        cc = compiler or find_compiler()
+        src = self.generate(directory)
+        exe = src.with_name(output)
+        cflags, ldflags = compile_flags(self.backend)
+        cmd = [
+            cc,
+            "-O2",
+            f"-I{src.parent}",
+            *cflags,
+            *[str(s) for s in sources],
+            str(src),
+            "-o",
+            str(exe),
+            *ldflags,
+            "-lm",
+        ]
+        _run_compiler(cmd)
+        return exe
 
     def load(self, library: str | Path) -> ca.Function:
         """The compiled step as a CasADi ``external`` function (same inputs and outputs)."""
         return ca.external(self.name, str(library))
+
+
+def _run_compiler(cmd: list[str]) -> None:
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise RobustMPCError(
+            f"compiling the generated step failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}"
+        )
 
 
 def find_compiler() -> str:

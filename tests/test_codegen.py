@@ -4,11 +4,15 @@ constrained QP with active bounds), SISO and 2x2 MIMO."""
 
 from __future__ import annotations
 
+import re
+import subprocess
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from _systems import mimo, second_order
-from robust_mpc import DisturbanceModel, Epsac, NonlinearModel, RobustEpsac
+from robust_mpc import DisturbanceModel, Epsac, LinearModel, NonlinearModel, RobustEpsac
 from robust_mpc.codegen import (
     CODEGEN_BACKENDS,
     CompilerNotFoundError,
@@ -276,3 +280,38 @@ def test_missing_compiler_is_a_named_error(monkeypatch):
     monkeypatch.delenv("CC", raising=False)
     with pytest.raises(CompilerNotFoundError, match="no C compiler found"):
         find_compiler()
+
+
+# ---------------------------------------------------------------------- the docs page
+DOC = Path(__file__).resolve().parent.parent / "docs" / "codegen.md"
+
+
+def _blocks(lang: str) -> list[str]:
+    return re.findall(rf"```{lang}\n(.*?)```", DOC.read_text(), re.S)
+
+
+@needs_cc
+def test_docs_python_example_runs():
+    (code,) = _blocks("python")
+    exec(compile(code, str(DOC), "exec"), {"__name__": "__docs__"})
+
+
+@needs_cc
+def test_docs_c_loop_prints_the_python_inputs(tmp_path):
+    (c_code,) = _blocks("c")
+    model = LinearModel([[0.9]], [[0.2]], [[1.0]], Ts=0.1)
+    ctrl = Epsac(model, N2=10, Nu=2, u_min=-1.0, u_max=1.0, du_max=0.5)
+    step = step_function(ctrl, backend="daqp", name="epsac_step")
+    assert step.n_state == 4 and not controller_state(ctrl).any()  # NS 4, s = {0}
+    (tmp_path / "loop.c").write_text(c_code)
+    exe = step.compile_program(tmp_path, [tmp_path / "loop.c"], output="loop")
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True, timeout=60)
+    u_c = np.array([float(v) for v in out.stdout.split()])
+    x, u_py = np.zeros(1), []
+    w = np.full((10, 1), 1.5)
+    for _ in range(30):
+        u = ctrl.step(model.output(x), w).u
+        u_py.append(u[0])
+        x = 0.9 * x + 0.22 * u
+    assert u_c.shape == (30,) and np.isclose(u_c, 1.0, atol=1e-9).sum() >= 2
+    np.testing.assert_allclose(u_c, u_py, rtol=0, atol=1e-9)
