@@ -7,8 +7,10 @@ Names follow the paper: ``N1``, ``N2`` (prediction window), ``Nu`` (control hori
 
 from . import codegen
 from ._version import __version__
+from .condensed_qp import CondensedQp, ParametricQp, build_qp, parametric_qp
 from .controllers import Epsac
 from .disturbance import DisturbanceModel
+from .epsac_spec import EpsacSpec
 from .exceptions import (
     InfeasibleProblemError,
     MeasurementError,
@@ -28,15 +30,18 @@ from .simulation import simulate
 __all__ = [
     "BACKENDS",
     "ClosedLoopResult",
+    "CondensedQp",
     "DisturbanceModel",
     "Epsac",
     "EpsacMoves",
+    "EpsacSpec",
     "InfeasibleProblemError",
     "Laguerre",
     "LinearModel",
     "MeasurementError",
     "MoveBlocking",
     "NonlinearModel",
+    "ParametricQp",
     "ProblemDefinitionError",
     "RobotDescriptionError",
     "RobustEpsac",
@@ -47,6 +52,8 @@ __all__ = [
     "StepResult",
     "__version__",
     "available_backends",
+    "build_qp",
     "codegen",
+    "parametric_qp",
     "simulate",
 ]
