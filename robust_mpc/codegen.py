@@ -3,13 +3,15 @@
 :func:`step_function` turns a built linear :class:`~robust_mpc.controllers.Epsac` (or
 :class:`~robust_mpc.robust_epsac.RobustEpsac`) into one CasADi ``Function``::
 
-    (y, w, s[, x]) -> (u, s_next)
+    (y, w, s[, x][, d]) -> (u, s_next)
 
 * ``y`` (ny,): the measured outputs ``y(t)``;
 * ``w`` (N2, ny): the set-point preview ``w(t+1..t+N2)`` (a constant set-point repeated);
 * ``s`` (n_state,): the controller's internal state: the model state, the last applied
   input and the memory of the disturbance filters (:attr:`StepFunction.state_layout`);
 * ``x`` (nx,): the measured plant state, only for the realigned structure;
+* ``d`` (N2, nd): the measured disturbances ``d(t..t+N2-1)``, only with a
+  ``measured_disturbance``;
 * ``u`` (nu,): the input to apply now; ``s_next``: the internal state of the next step.
 
 Feeding ``s_next`` back as ``s`` reproduces the Python loop ``u = ctrl.step(y, w).u`` step
@@ -17,8 +19,9 @@ after step. Two variants are generated:
 
 * ``"unconstrained"`` (``mode="clipping"``, or no bound at all): ``U = K (R - Ybar)``, then
   the input is saturated to the input and rate bounds as in clipping mode;
-* ``"constrained"``: the condensed QP of the step (input, rate and output rows, soft
-  output slacks) solved by a CasADi conic back-end whose C code CasADi generates:
+* ``"constrained"``: the condensed QP of the step
+  (:func:`~robust_mpc.condensed_qp.parametric_qp`: input, rate and output rows, soft input
+  and output slacks) solved by a CasADi conic back-end whose C code CasADi generates:
   ``"qrqp"`` (self-contained C, needs only ``libm``), ``"daqp"``, ``"osqp"`` and ``"highs"``
   (the C calls the solver's library, which the casadi wheel ships with its headers:
   :func:`compile_flags`). ``"qpoases"`` and ``"proxqp"`` cannot be generated; ``"hpipm"``
@@ -34,13 +37,14 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from .condensed_qp import ParametricQp, parametric_qp
 from .controllers import Epsac
 from .exceptions import ProblemDefinitionError, RobustMPCError
 from .models import LinearModel
@@ -105,32 +109,24 @@ class _StepData:
     C: np.ndarray
     D: np.ndarray
     feedthrough: bool
-    Obs: np.ndarray  # Ybar = Obs xm + S u_prev + n_pred (rows N1..N2, output-major)
-    S: np.ndarray
-    K: np.ndarray  # U = K (R - Ybar), the unconstrained law
-    M: np.ndarray  # (N2, Nu) move basis
-    G: np.ndarray  # prediction matrix (output rows)
-    Gc: np.ndarray  # matrix of the cost (G for EPSAC, G_C for Robust EPSAC)
-    hessian: np.ndarray  # G_c' Q G_c + input_weight I (U'HU + 2fU form)
-    row_weights: np.ndarray
+    md: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool] | None  # (A, B, C, D, ft)
+    nd: int
+    qp: ParametricQp  # the condensed QP, affine in the step's numbers
+    M0: np.ndarray  # first row of the move basis: du(t|t) = M0 . U_i
     alpha: np.ndarray
-    u_min: np.ndarray
+    u_min: np.ndarray  # bounds of u(t|t) (clipping)
     u_max: np.ndarray
     du_min: np.ndarray
     du_max: np.ndarray
-    y_rows: bool  # output rows in the QP
-    y_lo: np.ndarray  # (ny*n_rows,) declared output bounds, output-major
-    y_hi: np.ndarray
-    soft: bool
-    slack_weight: tuple[float, float]
     constrained: bool  # the step solves a QP (False: the least-squares law + clipping)
     realigned: bool
     predictors: tuple[tuple[np.ndarray, np.ndarray, np.ndarray, bool], ...]  # (c, d, P, const)
 
 
 def _controller_data(ctrl: Epsac) -> _StepData:
-    """Read what the generated step needs from a built linear controller (the one place that
-    touches the controller's internals: ``_K``, ``_O``, ``_S_hold``, the predictors)."""
+    """Read what the generated step needs from a built linear controller: the parametric
+    condensed QP (:func:`~robust_mpc.condensed_qp.parametric_qp`) and the disturbance
+    filters (their prediction matrices are the predictors' own)."""
     model = ctrl.model
     assert isinstance(model, LinearModel)
     preds = []
@@ -139,7 +135,16 @@ def _controller_data(ctrl: Epsac) -> _StepData:
         preds.append(
             (np.asarray(p._c, float), np.asarray(p._d, float), np.array(p._P), p._constant)
         )
-    has_rows = bool(ctrl._has_out_rows)
+    mdm = ctrl.measured_disturbance
+    md = None
+    if mdm is not None:
+        md = (
+            np.array(mdm.A),
+            np.array(mdm.B),
+            np.array(mdm.C),
+            np.array(mdm.D),
+            bool(np.any(mdm.D)),
+        )
     return _StepData(
         nx=model.nx,
         nu=ctrl.nu,
@@ -151,25 +156,16 @@ def _controller_data(ctrl: Epsac) -> _StepData:
         B=np.array(model.B),
         C=np.array(model.C),
         D=np.array(model.D),
-        feedthrough=bool(model._has_feedthrough),
-        Obs=np.array(ctrl._O),
-        S=np.array(ctrl._S_hold),
-        K=np.array(ctrl._K),
-        M=np.array(ctrl.M),
-        G=np.array(ctrl.G),
-        Gc=np.array(ctrl.cost_G),
-        hessian=np.array(ctrl.hessian),
-        row_weights=ctrl.row_weights,
+        feedthrough=bool(np.any(model.D)),
+        md=md,
+        nd=int(ctrl.nd) if mdm is not None else 0,
+        qp=parametric_qp(ctrl),
+        M0=np.array(ctrl.M[0]),
         alpha=np.array(ctrl.alpha),
         u_min=np.array(ctrl.u_min),
         u_max=np.array(ctrl.u_max),
         du_min=np.array(ctrl.du_min),
         du_max=np.array(ctrl.du_max),
-        y_rows=has_rows,
-        y_lo=np.array(ctrl._ylo_default),
-        y_hi=np.array(ctrl._yhi_default),
-        soft=ctrl.output_constraints == "soft",
-        slack_weight=tuple(ctrl.slack_weight),  # type: ignore[arg-type]
         constrained=bool(ctrl.mode == "constrained" and ctrl._constrained),
         realigned=ctrl.structure == "realigned",
         predictors=tuple(preds),
@@ -182,6 +178,8 @@ def _state_parts(ctrl: Epsac) -> list[tuple[str, np.ndarray]]:
     for i, pred in enumerate(ctrl._predictors):
         parts.append((f"n_history[{i}]", np.array(pred._n_hist)))
         parts.append((f"e_history[{i}]", np.array(pred._e_hist)))
+    if ctrl.measured_disturbance is not None:
+        parts.append(("disturbance_model_state", np.array(ctrl._xd)))
     return parts
 
 
@@ -272,11 +270,15 @@ class StepFunction:
     state_layout : dict of str to slice
         where each part of the internal state lies in ``s``: ``model_state`` (nx),
         ``last_input`` (nu), ``n_history[i]`` and ``e_history[i]`` per output (the memory of
-        the ``C/D`` disturbance filter, newest first).
+        the ``C/D`` disturbance filter, newest first), ``disturbance_model_state`` (with a
+        measured disturbance).
     n_state, nx, nu, ny, N2 : int
         sizes: ``s`` has ``n_state`` entries, ``w`` is (N2, ny).
     realigned : bool
         the function takes the measured plant state ``x`` as fourth input.
+    nd : int
+        number of measured disturbances (0: none); with them, the function takes their
+        preview ``d`` (N2, nd) of ``d(t..t+N2-1)`` as last input.
     """
 
     function: ca.Function
@@ -290,13 +292,17 @@ class StepFunction:
     ny: int
     N2: int
     realigned: bool = False
-    _libraries: tuple[str, ...] = field(default=(), repr=False)
+    nd: int = 0
 
-    def __call__(self, y: Any, w: Any, s: Any, x: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(
+        self, y: Any, w: Any, s: Any, x: Any = None, d: Any = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Evaluate the step in Python (CasADi's virtual machine): ``(u, s_next)``."""
         args = [np.reshape(np.asarray(y, float), (self.ny, 1)), np.asarray(w, float), s]
         if self.realigned:
             args.append(x)
+        if self.nd:
+            args.append(np.asarray(d, float))
         out = self.function(*args)
         return np.asarray(out[0], float).ravel(), np.asarray(out[1], float).ravel()
 
@@ -471,7 +477,7 @@ def step_function(
         ny=data.ny,
         N2=data.N2,
         realigned=data.realigned,
-        _libraries=CODEGEN_BACKENDS.get(bk, ()) if bk else (),
+        nd=data.nd,
     )
 
 
@@ -493,6 +499,7 @@ def _build(
     w = ca.MX.sym("w", d.N2, ny)
     s = ca.MX.sym("s", n_state)
     x_meas = ca.MX.sym("x", d.nx) if d.realigned else None
+    dist = ca.MX.sym("d", d.N2, d.nd) if d.md is not None else None
     xm = x_meas if x_meas is not None else s[layout["model_state"]]
     u_prev = s[layout["last_input"]]
 
@@ -500,6 +507,16 @@ def _build(
     x_out = _dm(d.C) @ xm
     if d.feedthrough:
         x_out = x_out + _dm(d.D) @ u_prev
+    theta: dict[str, Any] = {"x": xm, "u_prev": u_prev}
+    xd_next = None
+    if d.md is not None and dist is not None:
+        Ad, Bd, Cd, Dd, ft = d.md
+        xd = s[layout["disturbance_model_state"]]
+        d0 = dist[0, :].T
+        x_out = x_out + _dm(Cd) @ xd + (_dm(Dd) @ d0 if ft else 0)
+        xd_next = _dm(Ad) @ xd + _dm(Bd) @ d0
+        theta["x_d"] = xd
+        theta["d"] = ca.vec(dist)  # d(t..t+N2-1), input-major
     n_t = y - x_out
     n_pred_parts, hist_next = [], []
     for i, (c, dd, P, const) in enumerate(d.predictors):
@@ -518,7 +535,7 @@ def _build(
         else:
             pred = _dm(P) @ ca.vertcat(n_new, e_new)
         n_pred_parts.append(pred[d.N1 - 1 :])
-    n_pred = ca.vertcat(*n_pred_parts)
+    theta["n"] = ca.vertcat(*n_pred_parts)
 
     # reference r(t+k|t) = alpha r(t+k-1|t) + (1 - alpha) w(t+k), r(t|t) = y(t)
     R_parts = []
@@ -534,28 +551,31 @@ def _build(
                 rows.append(prev)
             r = ca.vertcat(*rows)
         R_parts.append(r[d.N1 - 1 :])
-    R = ca.vertcat(*R_parts)
+    theta["r"] = ca.vertcat(*R_parts)
 
-    # base response (held base input) and the optimal deviations
-    ybase = _dm(d.Obs) @ xm + _dm(d.S) @ u_prev + n_pred
-    e = R - ybase
+    # the optimal moves: the least-squares law, or the condensed QP
+    qp = d.qp
     if backend is None:
-        U = _dm(d.K) @ e
+        ybase = _affine(None, qp.ybase_params, theta, qp.K.shape[1])
+        U = _dm(qp.K) @ (theta["r"] - ybase)
     else:
-        U = _qp_moves(d, e, ybase, u_prev, backend, options)
-    first = d.M[0]  # du(t|t) = M[0] . U_i per input
-    du_now = ca.vertcat(
-        *[ca.dot(_dm(first), U[i * (d.nU // nu) : (i + 1) * (d.nU // nu)]) for i in range(nu)]
-    )
+        U = _qp_moves(qp, theta, backend, options)
+    Nu = d.nU // nu
+    du_now = ca.vertcat(*[ca.dot(_dm(d.M0), U[i * Nu : (i + 1) * Nu]) for i in range(nu)])
     u_now = u_prev + du_now
     if backend is None:
         u_now = _clip(u_now, d.u_min, d.u_max, None)
         u_now = _clip(u_now, d.du_min, d.du_max, u_prev)
 
     x_next = xm if d.realigned else _dm(d.A) @ xm + _dm(d.B) @ u_now
-    s_next = ca.vertcat(x_next, u_now, *hist_next)
-    inputs = [y, w, s] + ([x_meas] if x_meas is not None else [])
-    names = ["y", "w", "s"] + (["x"] if x_meas is not None else [])
+    s_next = ca.vertcat(x_next, u_now, *hist_next, *([xd_next] if xd_next is not None else []))
+    inputs, names = [y, w, s], ["y", "w", "s"]
+    if x_meas is not None:
+        inputs.append(x_meas)
+        names.append("x")
+    if dist is not None:
+        inputs.append(dist)
+        names.append("d")
     return ca.Function(name, inputs, [u_now, s_next], names, ["u", "s_next"])
 
 
@@ -572,118 +592,65 @@ def _clip(u: ca.MX, lo: np.ndarray, hi: np.ndarray, offset: ca.MX | None) -> ca.
     return ca.vertcat(*parts)
 
 
-def _input_rows(
-    d: _StepData, u_prev: ca.MX
-) -> tuple[list[tuple[int, list[ca.MX], list[ca.MX]]], list[tuple[np.ndarray, list, list]]]:
-    """The input and rate constraints of the moves: unit rows as variable bounds
-    ``(index, lows, highs)``, the others as linear rows ``(row, lows, highs)`` (identical rows
-    merged; with the held base the offsets are ``u_prev`` for input rows, 0 for rate rows)."""
-    Nu = d.nU // d.nu
-    Drate = np.vstack([d.M[:1], np.diff(d.M, axis=0)])
-    bounds: dict[int, tuple[list, list]] = {}
-    rows: dict[bytes, tuple[np.ndarray, list, list]] = {}
-    for i in range(d.nu):
-        for R, lo, hi, off in (
-            (d.M, d.u_min[i], d.u_max[i], u_prev[i]),
-            (Drate, d.du_min[i], d.du_max[i], None),
-        ):
-            if not (np.isfinite(lo) or np.isfinite(hi)):
-                continue
-            lo_e = None if not np.isfinite(lo) else (float(lo) if off is None else float(lo) - off)
-            hi_e = None if not np.isfinite(hi) else (float(hi) if off is None else float(hi) - off)
-            seen: set[bytes] = set()
-            for j in range(d.N2):
-                r = R[j]
-                if not np.any(r):
-                    continue
-                key = np.round(r, 14).tobytes()
-                if key in seen:
-                    continue
-                seen.add(key)
-                nz = np.flatnonzero(r)
-                if nz.size == 1 and r[nz[0]] == 1.0:
-                    lows, highs = bounds.setdefault(i * Nu + int(nz[0]), ([], []))
-                else:
-                    full = np.zeros(d.nU)
-                    full[i * Nu : (i + 1) * Nu] = r
-                    fkey = key + bytes([i])
-                    _, lows, highs = rows.setdefault(fkey, (full, [], []))
-                if lo_e is not None:
-                    lows.append(lo_e)
-                if hi_e is not None:
-                    highs.append(hi_e)
-    return [(k, lo, hi) for k, (lo, hi) in bounds.items()], list(rows.values())
-
-
-def _combine(vals: list, fn: Any, default: float) -> Any:
-    if not vals:
-        return default
-    out = vals[0]
-    for val in vals[1:]:
-        out = fn(out, val)
+def _affine(const: np.ndarray | None, mats: Any, theta: dict[str, Any], n: int) -> ca.MX:
+    """``const + sum_p mats[p] @ theta[p]`` over the parameters of ``theta``."""
+    out: Any = _dm(np.zeros(n) if const is None else const)
+    for p, mat in mats.items():
+        if p in theta and np.any(mat):
+            out = out + _dm(mat) @ theta[p]
     return out
 
 
 def _qp_moves(
-    d: _StepData, e: ca.MX, ybase: ca.MX, u_prev: ca.MX, backend: str, options: dict[str, Any]
+    qp: ParametricQp, theta: dict[str, Any], backend: str, options: dict[str, Any]
 ) -> ca.MX:
-    """``U`` from the condensed QP ``min 0.5 z'Hz + g'z`` with ``z = [U, slacks]``."""
-    nU = d.nU
-    n_slack = d.ny if (d.y_rows and d.soft) else 0
-    nz = nU + n_slack
-    H = np.zeros((nz, nz))
-    H[:nU, :nU] = 2.0 * d.hessian
-    if n_slack:
-        H[nU:, nU:] = 2.0 * d.slack_weight[0] * np.eye(n_slack)
-    H = 0.5 * (H + H.T)
-    GcTw = -2.0 * d.Gc.T * d.row_weights[None, :]
-    g = _dm(GcTw) @ e
-    if n_slack:
-        g = ca.vertcat(g, ca.DM.ones(n_slack) * d.slack_weight[1])
+    """``U`` from the condensed QP ``min 0.5 z'Hz + g'z``, ``z = [U, slacks]``.
 
-    var_bounds, lin = _input_rows(d, u_prev)
-    lbx = [(-np.inf if k < nU else 0.0) for k in range(nz)]
-    ubx: list[Any] = [np.inf] * nz
-    for k, lows, highs in var_bounds:
-        lbx[k] = _combine(lows, ca.fmax, -np.inf)
-        ubx[k] = _combine(highs, ca.fmin, np.inf)
-    A_rows: list[np.ndarray] = []
-    lba: list[Any] = []
-    uba: list[Any] = []
-    for row, lows, highs in lin:
-        A_rows.append(np.concatenate([row, np.zeros(n_slack)]))
+    Identical rows of ``A`` are merged (the tightest bounds kept) and unit rows become
+    variable bounds: the same feasible set, the same optimum, and no duplicated active
+    rows for the back-end. The declared output bounds are constants."""
+    nz = qp.H.shape[0]
+    g = _affine(qp.g_const, qp.g_params, theta, nz)
+    zero = {p: np.zeros(sz) for p, sz in qp.parameters if p not in qp.defaults}
+    const = qp.evaluate(**zero)  # the constant parts, declared output bounds included
+    groups: dict[bytes, tuple[np.ndarray, list[Any], list[Any]]] = {}
+    for k in range(qp.A.shape[0]):
+        row = qp.A[k]
+        if not np.any(row):
+            continue
+        lo = _bound(const.lba[k], qp.lba_params, theta, k)
+        hi = _bound(const.uba[k], qp.uba_params, theta, k)
+        if lo is None and hi is None:
+            continue
+        _, lows, highs = groups.setdefault(row.tobytes(), (row, [], []))
+        if lo is not None:
+            lows.append(lo)
+        if hi is not None:
+            highs.append(hi)
+    lbx: list[Any] = [float(v) for v in qp.lbx]
+    ubx: list[Any] = [float(v) for v in qp.ubx]
+    A_rows, lba, uba = [], [], []
+    for row, lows, highs in groups.values():
+        nzi = np.flatnonzero(row)
+        if nzi.size == 1 and row[nzi[0]] == 1.0:
+            j = int(nzi[0])
+            lbx[j] = _combine([lbx[j], *lows] if np.isfinite(lbx[j]) else lows, ca.fmax, -np.inf)
+            ubx[j] = _combine([ubx[j], *highs] if np.isfinite(ubx[j]) else highs, ca.fmin, np.inf)
+            continue
+        A_rows.append(row)
         lba.append(_combine(lows, ca.fmax, -np.inf))
         uba.append(_combine(highs, ca.fmin, np.inf))
-    if d.y_rows:
-        n_rows = d.G.shape[0] // d.ny
-        for k in range(d.G.shape[0]):
-            sl = np.zeros(n_slack)
-            if n_slack:
-                sl[k // n_rows] = 1.0
-            lo, hi = d.y_lo[k], d.y_hi[k]
-            if not d.soft:
-                if np.isfinite(lo) or np.isfinite(hi):
-                    A_rows.append(np.concatenate([d.G[k], sl]))
-                    lba.append(lo - ybase[k] if np.isfinite(lo) else -np.inf)
-                    uba.append(hi - ybase[k] if np.isfinite(hi) else np.inf)
-                continue
-            if np.isfinite(lo):
-                A_rows.append(np.concatenate([d.G[k], sl]))
-                lba.append(lo - ybase[k])
-                uba.append(np.inf)
-            if np.isfinite(hi):
-                A_rows.append(np.concatenate([d.G[k], -sl]))
-                lba.append(-np.inf)
-                uba.append(hi - ybase[k])
     A = np.array(A_rows).reshape(len(A_rows), nz)
     m = A.shape[0]
     a_sp = ca.DM(A).sparsity() if m else ca.Sparsity(0, nz)
-    opts = dict(options)
     solver = ca.conic(
-        f"qp_{backend}", _plugin(backend), {"h": ca.Sparsity.dense(nz, nz), "a": a_sp}, opts
+        f"qp_{backend}",
+        _plugin(backend),
+        {"h": ca.Sparsity.dense(nz, nz), "a": a_sp},
+        dict(options),
     )
     sol = solver(
-        h=_dm(H),
+        h=_dm(0.5 * (qp.H + qp.H.T)),
         g=g,
         a=ca.DM(A) if m else ca.DM(0, nz),
         lba=_vec(lba, m),
@@ -691,7 +658,27 @@ def _qp_moves(
         lbx=_vec(lbx, nz),
         ubx=_vec(ubx, nz),
     )
-    return sol["x"][:nU]
+    return sol["x"][: qp.n_moves]
+
+
+def _bound(const: float, mats: Any, theta: dict[str, Any], k: int) -> Any:
+    """Row ``k`` of an affine bound, or None where it is infinite (a free side)."""
+    if not np.isfinite(const):
+        return None
+    out: Any = float(const)
+    for p, mat in mats.items():
+        if p in theta and np.any(mat[k]):
+            out = out + ca.dot(_dm(mat[k]), theta[p])
+    return out
+
+
+def _combine(vals: list[Any], fn: Any, default: float) -> Any:
+    if not vals:
+        return default
+    out = vals[0]
+    for val in vals[1:]:
+        out = fn(out, val)
+    return out
 
 
 def _vec(vals: list[Any], n: int) -> Any:

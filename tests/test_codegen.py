@@ -195,6 +195,59 @@ def test_robust_epsac_soft_output_bounds_match_with_daqp(tmp_path):
     np.testing.assert_allclose(s_c, s_py, rtol=0, atol=1e-9)
 
 
+@needs_cc
+def test_measured_disturbance_soft_and_varying_bounds_terminal_and_input_weights(tmp_path):
+    """The tuning of the spec reaches the generated step: measured-disturbance feed-forward
+    with a preview, soft input bounds, input bounds varying over the horizon, a terminal
+    weight and per-input move weights (2x2 MIMO, DAQP)."""
+    model = mimo(Ts=0.1)
+    dist_model = LinearModel([[0.8]], [[0.5]], [[1.0], [0.4]], Ts=0.1)  # d -> both outputs
+    N2 = 10
+    u_max = np.repeat([[0.6, 0.5]], N2, axis=0)
+    u_max[4:] = [0.45, 0.4]  # tighter later in the horizon
+    ctrl = Epsac(
+        model,
+        N2,
+        3,
+        alpha=[0.3, 0.5],
+        input_weight=[0.02, 0.05],
+        terminal_weight=[5.0, 1.0],
+        u_min=-0.5,
+        u_max=u_max,
+        du_max=[0.3, 0.3],
+        input_constraints="soft",
+        measured_disturbance=dist_model,
+    )
+    sf = step_function(ctrl, backend="daqp", name="mimo_features")
+    assert sf.nd == 1 and sf.function.name_in() == ["y", "w", "s", "d"]
+    assert "disturbance_model_state" in sf.state_layout
+    fun = _compiled(sf, tmp_path)
+    ctrl.reset()
+    s = controller_state(ctrl)
+    x, xd = np.zeros(model.nx), np.zeros(1)
+    u_py, u_c, s_py, s_c = [], [], [], []
+    for k in range(35):
+        d_prev = np.array([[0.4 if j + k >= 12 else 0.0] for j in range(N2)])  # known ahead
+        y = model.output(x, ctrl.last_input) + dist_model.output(xd, d_prev[0])
+        w = np.repeat([[2.0, -1.5]], N2, axis=0)
+        res = ctrl.step(y, w, d=d_prev)
+        out = fun(y, w, s, d_prev)
+        u, s = np.asarray(out[0], float).ravel(), np.asarray(out[1], float).ravel()
+        u_py.append(res.u)
+        u_c.append(u)
+        s_py.append(controller_state(ctrl))
+        s_c.append(s)
+        x = _plant_mimo(model, x, res.u, k)
+        xd = dist_model.step(xd, d_prev[0])
+    u_py = np.array(u_py)
+    # the soft input bounds and the rate bound act (the slack weight keeps them held)
+    assert np.isclose(u_py[:, 0], 0.6, atol=1e-6).sum() >= 2
+    assert np.isclose(u_py[:, 1], -0.5, atol=1e-6).sum() >= 3
+    assert np.isclose(u_py[0, 0], 0.3, atol=1e-9)
+    np.testing.assert_allclose(np.array(u_c), u_py, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.array(s_c), np.array(s_py), rtol=0, atol=1e-9)
+
+
 def test_realigned_structure_takes_the_measured_state():
     ctrl = Epsac(SISO, 10, 2, alpha=0.2, u_min=-1, u_max=1, structure="realigned", solver="qrqp")
     sf = step_function(ctrl)
