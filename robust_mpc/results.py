@@ -238,6 +238,9 @@ class ClosedLoopResult:
         ]
         if bounds:
             header += [f"{n}_min" for n in un] + [f"{n}_max" for n in un]
+        extras = self._extra_columns()
+        for name, arr in extras:
+            header += [name] if arr.ndim == 1 else [f"{name}[{j}]" for j in range(arr.shape[1])]
         header.append("schema")
         lo = self.u_min if self.u_min is not None else np.full(self.u.shape, -np.inf)
         hi = self.u_max if self.u_max is not None else np.full(self.u.shape, np.inf)
@@ -263,9 +266,29 @@ class ClosedLoopResult:
                 ]
                 if bounds:
                     row += [*map(_num, lo[k]), *map(_num, hi[k])]
+                for _, arr in extras:
+                    row += list(map(_num, np.atleast_1d(arr[k])))
                 row.append(schema)
                 wr.writerow(row)
         return path
+
+    def _extra_columns(self) -> list[tuple[str, np.ndarray]]:
+        """The optional per-sample arrays other than the bounds, as CSV columns."""
+        out = []
+        for f in dataclasses.fields(self):
+            if f.name in _FIXED_FIELDS or f.name in ("u_min", "u_max"):
+                continue
+            val = getattr(self, f.name)
+            if val is None:
+                continue
+            arr = np.asarray(val, dtype=float)
+            if arr.ndim not in (1, 2) or arr.shape[0] != self.n_steps:
+                raise ProblemDefinitionError(
+                    f"{f.name} of shape {arr.shape} has no CSV columns (one row per sample "
+                    f"needs ({self.n_steps},) or ({self.n_steps}, k)); use to_json"
+                )
+            out.append((f.name, arr))
+        return out
 
     @classmethod
     def load(cls, path: str | Path) -> ClosedLoopResult:
@@ -541,7 +564,7 @@ def _load_csv(cls: type[ClosedLoopResult], path: Path) -> ClosedLoopResult:
         layout = _csv_layout(header)
     except ValueError as err:
         raise ProblemDefinitionError(f"{path.name}: unexpected columns ({err})") from err
-    yn, un, flag_names, nx, bounds = layout
+    yn, un, flag_names, nx, bounds, extras = layout
     table = np.array(body, dtype=object)
 
     def cols(names: list[str]) -> np.ndarray:
@@ -569,37 +592,57 @@ def _load_csv(cls: type[ClosedLoopResult], path: Path) -> ClosedLoopResult:
     if bounds:
         kwargs["u_min"] = cols([f"{n}_min" for n in un])
         kwargs["u_max"] = cols([f"{n}_max" for n in un])
+    known = {f.name for f in dataclasses.fields(cls)}
+    for name, columns in extras.items():
+        if name not in known or name in _FIXED_FIELDS:
+            raise ProblemDefinitionError(
+                f"{path.name}: column(s) {columns} are not fields of {cls.__name__}"
+            )
+        arr = cols(columns)
+        kwargs[name] = arr[:, 0] if columns == [name] else arr
     return cls(**kwargs)
 
 
-def _csv_layout(header: list[str]) -> tuple[list[str], list[str], list[str], int, bool]:
-    """Output and input names, flag names, state size and whether bounds are present, from
-    a header written by :meth:`ClosedLoopResult.to_csv`."""
+def _csv_layout(
+    header: list[str],
+) -> tuple[list[str], list[str], list[str], int, bool, dict[str, list[str]]]:
+    """Output and input names, flag names, state size, whether bounds are present and the
+    extra columns per field, from a header written by :meth:`ClosedLoopResult.to_csv`."""
     if header[0] != "t" or "status" not in header or "Ts" not in header:
         raise ValueError("the header must start with 't' and hold 'status' and 'Ts'")
     p = header.index("status")
-    for ny in range(1, p):
-        nu = p - 1 - 3 * ny
-        if nu < 1:
+    ny = nu = 0
+    for n_out in range(1, (p - 1) // 3 + 1):
+        n_in = p - 1 - 3 * n_out
+        outs = header[1 : 1 + n_out]
+        if (
+            n_in >= 1
+            and header[1 + n_out : 1 + 2 * n_out] == [f"{n}_true" for n in outs]
+            and header[1 + 2 * n_out + n_in : p] == [f"{n}_setpoint" for n in outs]
+        ):
+            ny, nu = n_out, n_in
             break
-        yn = header[1 : 1 + ny]
-        un = header[1 + 2 * ny : 1 + 2 * ny + nu]
-        if header[1 + ny : 1 + 2 * ny] == [f"{n}_true" for n in yn] and header[
-            1 + 2 * ny + nu : p
-        ] == [f"{n}_setpoint" for n in yn]:
-            break
-    else:
+    if ny == 0:
         raise ValueError("no outputs/inputs layout fits the columns before 'status'")
+    yn, un = header[1 : 1 + ny], header[1 + 2 * ny : 1 + 2 * ny + nu]
     if header[p + 1 : p + 3] != ["solve_time_s", "iterations"]:
         raise ValueError("'status' must be followed by 'solve_time_s' and 'iterations'")
     q = header.index("Ts")
     flag_names = header[p + 3 : q]
+    if header[q + 1 : q + 1 + ny] != [f"{n}_pred" for n in yn]:
+        raise ValueError("'Ts' must be followed by the predictions <output>_pred")
     rest = header[q + 1 + ny : -1]
-    bounds = len(rest) >= 2 * nu and rest[len(rest) - 2 * nu :] == [f"{n}_min" for n in un] + [
-        f"{n}_max" for n in un
-    ]
-    states = rest[: len(rest) - 2 * nu] if bounds else rest
-    nx = len(states) // 2
-    if states != [f"x{j}" for j in range(nx)] + [f"x{j}_next" for j in range(nx)]:
+    nx = 0
+    while nx < len(rest) and rest[nx] == f"x{nx}":
+        nx += 1
+    if rest[nx : 2 * nx] != [f"x{j}_next" for j in range(nx)]:
         raise ValueError("the state columns must be x0.. then x0_next..")
-    return yn, un, flag_names, nx, bounds
+    rest = rest[2 * nx :]
+    names = [f"{n}_min" for n in un] + [f"{n}_max" for n in un]
+    bounds = rest[: 2 * nu] == names
+    if bounds:
+        rest = rest[2 * nu :]
+    extras: dict[str, list[str]] = {}
+    for col in rest:
+        extras.setdefault(col.split("[", 1)[0], []).append(col)
+    return yn, un, flag_names, nx, bounds, extras

@@ -73,6 +73,34 @@ def test_round_trip_mimo_default_names_and_no_bounds(tmp_path, fmt):
     assert back.x.shape == (13, m.nx)
 
 
+@dataclasses.dataclass(frozen=True)
+class _WithEstimate(ClosedLoopResult):
+    """A result with one more optional per-sample field (as an observer's estimates)."""
+
+    x_estimate: np.ndarray | None = None
+
+
+@pytest.mark.parametrize("fmt", ["json", "csv"])
+def test_optional_fields_of_a_result_round_trip(tmp_path, fmt):
+    r = _run()
+    est = np.column_stack([np.arange(30.0), np.full(30, np.nan)])
+    r2 = _WithEstimate(
+        **{f.name: getattr(r, f.name) for f in dataclasses.fields(r)}, x_estimate=est
+    )
+    back = _WithEstimate.load(getattr(r2, f"to_{fmt}")(tmp_path / f"e.{fmt}"))
+    np.testing.assert_array_equal(back.x_estimate, est)
+    _assert_same(r, back)
+    # a plain ClosedLoopResult does not take a field it does not have
+    if fmt == "csv":
+        with pytest.raises(ProblemDefinitionError, match="are not fields of ClosedLoopResult"):
+            ClosedLoopResult.load(tmp_path / "e.csv")
+    bad = _WithEstimate(
+        **{f.name: getattr(r, f.name) for f in dataclasses.fields(r)}, x_estimate=np.zeros(3)
+    )
+    with pytest.raises(ProblemDefinitionError, match=r"x_estimate of shape \(3,\) has no CSV"):
+        bad.to_csv(tmp_path / "bad.csv")
+
+
 def test_files_name_their_schema(tmp_path):
     r = _run()
     data = json.loads(r.to_json(tmp_path / "r.json").read_text())
