@@ -3,7 +3,7 @@
 :func:`step_function` turns a built linear :class:`~robust_mpc.controllers.Epsac` (or
 :class:`~robust_mpc.robust_epsac.RobustEpsac`) into one CasADi ``Function``::
 
-    (y, w, s[, x][, d]) -> (u, s_next)
+    (y, w, s[, x][, d]) -> (u, s_next, qp_violation)
 
 * ``y`` (ny,): the measured outputs ``y(t)``;
 * ``w`` (N2, ny): the set-point preview ``w(t+1..t+N2)`` (a constant set-point repeated);
@@ -12,7 +12,10 @@
 * ``x`` (nx,): the measured plant state, only for the realigned structure;
 * ``d`` (N2, nd): the measured disturbances ``d(t..t+N2-1)``, only with a
   ``measured_disturbance``;
-* ``u`` (nu,): the input to apply now; ``s_next``: the internal state of the next step.
+* ``u`` (nu,): the input to apply now; ``s_next``: the internal state of the next step;
+* ``qp_violation``: the largest violation of a bound or row of the QP by the back-end's
+  point, checked by the generated code itself (0 for the unconstrained variant); the
+  caller compares it with its tolerance (a back-end may report success on a bad point).
 
 Feeding ``s_next`` back as ``s`` reproduces the Python loop ``u = ctrl.step(y, w).u`` step
 after step. Two variants are generated:
@@ -255,7 +258,8 @@ def _backend_options(ctrl: Epsac, name: str) -> dict[str, Any]:
 # ---------------------------------------------------------------------- the step
 @dataclass(frozen=True)
 class StepFunction:
-    """One EPSAC step as a CasADi function ``(y, w, s[, x]) -> (u, s_next)``.
+    """One EPSAC step as a CasADi function ``(y, w, s[, x][, d]) -> (u, s_next,
+    qp_violation)``.
 
     Attributes
     ----------
@@ -296,15 +300,20 @@ class StepFunction:
 
     def __call__(
         self, y: Any, w: Any, s: Any, x: Any = None, d: Any = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Evaluate the step in Python (CasADi's virtual machine): ``(u, s_next)``."""
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """Evaluate the step in Python (CasADi's virtual machine): ``(u, s_next,
+        qp_violation)``."""
         args = [np.reshape(np.asarray(y, float), (self.ny, 1)), np.asarray(w, float), s]
         if self.realigned:
             args.append(x)
         if self.nd:
             args.append(np.asarray(d, float))
         out = self.function(*args)
-        return np.asarray(out[0], float).ravel(), np.asarray(out[1], float).ravel()
+        return (
+            np.asarray(out[0], float).ravel(),
+            np.asarray(out[1], float).ravel(),
+            float(out[2]),
+        )
 
     def generate(self, directory: str | Path, *, main: bool = False) -> Path:
         """Write ``<name>.c`` and ``<name>.h`` into ``directory``; returns the ``.c`` path.
@@ -558,8 +567,9 @@ def _build(
     if backend is None:
         ybase = _affine(None, qp.ybase_params, theta, qp.K.shape[1])
         U = _dm(qp.K) @ (theta["r"] - ybase)
+        viol: Any = ca.MX(0.0)
     else:
-        U = _qp_moves(qp, theta, backend, options)
+        U, viol = _qp_moves(qp, theta, backend, options)
     Nu = d.nU // nu
     du_now = ca.vertcat(*[ca.dot(_dm(d.M0), U[i * Nu : (i + 1) * Nu]) for i in range(nu)])
     u_now = u_prev + du_now
@@ -576,7 +586,7 @@ def _build(
     if dist is not None:
         inputs.append(dist)
         names.append("d")
-    return ca.Function(name, inputs, [u_now, s_next], names, ["u", "s_next"])
+    return ca.Function(name, inputs, [u_now, s_next, viol], names, ["u", "s_next", "qp_violation"])
 
 
 def _clip(u: ca.MX, lo: np.ndarray, hi: np.ndarray, offset: ca.MX | None) -> ca.MX:
@@ -603,12 +613,13 @@ def _affine(const: np.ndarray | None, mats: Any, theta: dict[str, Any], n: int) 
 
 def _qp_moves(
     qp: ParametricQp, theta: dict[str, Any], backend: str, options: dict[str, Any]
-) -> ca.MX:
+) -> tuple[ca.MX, ca.MX]:
     """``U`` from the condensed QP ``min 0.5 z'Hz + g'z``, ``z = [U, slacks]``.
 
     Identical rows of ``A`` are merged (the tightest bounds kept) and unit rows become
     variable bounds: the same feasible set, the same optimum, and no duplicated active
-    rows for the back-end. The declared output bounds are constants."""
+    rows for the back-end. The declared output bounds are constants. Returns ``U`` and
+    the largest violation of a bound or row by the back-end's point (0 when feasible)."""
     nz = qp.H.shape[0]
     g = _affine(qp.g_const, qp.g_params, theta, nz)
     zero = {p: np.zeros(sz) for p, sz in qp.parameters if p not in qp.defaults}
@@ -649,16 +660,23 @@ def _qp_moves(
         {"h": ca.Sparsity.dense(nz, nz), "a": a_sp},
         dict(options),
     )
+    lba_v, uba_v, lbx_v, ubx_v = _vec(lba, m), _vec(uba, m), _vec(lbx, nz), _vec(ubx, nz)
     sol = solver(
         h=_dm(0.5 * (qp.H + qp.H.T)),
         g=g,
         a=ca.DM(A) if m else ca.DM(0, nz),
-        lba=_vec(lba, m),
-        uba=_vec(uba, m),
-        lbx=_vec(lbx, nz),
-        ubx=_vec(ubx, nz),
+        lba=lba_v,
+        uba=uba_v,
+        lbx=lbx_v,
+        ubx=ubx_v,
     )
-    return sol["x"][: qp.n_moves]
+    z = sol["x"]
+    # our own check of the returned point: the largest violation of a bound or row
+    viol = ca.mmax(ca.vertcat(0, lbx_v - z, z - ubx_v))
+    if m:
+        Az = ca.DM(A) @ z
+        viol = ca.fmax(viol, ca.mmax(ca.vertcat(lba_v - Az, Az - uba_v)))
+    return z[: qp.n_moves], viol
 
 
 def _bound(const: float, mats: Any, theta: dict[str, Any], k: int) -> Any:

@@ -51,7 +51,7 @@ def _closed_loop(ctrl, fun, sf: StepFunction, plant, w_of, n: int = 40, realigne
     ctrl.reset()
     s = controller_state(ctrl)
     x = np.zeros(ctrl.model.nx)
-    u_py, u_c, s_py, s_c, results = [], [], [], [], []
+    u_py, u_c, s_py, s_c, results, viol = [], [], [], [], [], []
     for k in range(n):
         y = ctrl.model.output(x, ctrl.last_input)
         w = np.repeat(np.atleast_1d(w_of(k))[None, :], ctrl.N2, axis=0)
@@ -64,7 +64,10 @@ def _closed_loop(ctrl, fun, sf: StepFunction, plant, w_of, n: int = 40, realigne
         s_py.append(controller_state(ctrl))
         s_c.append(s)
         results.append(res)
+        viol.append(float(out[2]))
         x = plant(x, res.u, k)
+    # the generated step's own check: the back-end's point holds the QP's bounds and rows
+    assert max(viol) <= 1e-6, max(viol)
     return np.array(u_py), np.array(u_c), np.array(s_py), np.array(s_c), results
 
 
@@ -263,14 +266,14 @@ def test_function_signature_and_state_layout():
     sf = step_function(ctrl, name="my_step")
     f = sf.function
     assert f.name() == "my_step"
-    assert f.name_in() == ["y", "w", "s"] and f.name_out() == ["u", "s_next"]
+    assert f.name_in() == ["y", "w", "s"] and f.name_out() == ["u", "s_next", "qp_violation"]
     assert f.size_in(1) == (8, 1) and f.size_in(2) == (sf.n_state, 1)
     lay = sf.state_layout
     assert list(lay) == ["model_state", "last_input", "n_history[0]", "e_history[0]"]
     assert [lay[k].stop - lay[k].start for k in lay] == [SISO.nx, 1, 2, 1]
     assert sf.n_state == controller_state(ctrl).size
-    u, s_next = sf(0.1, np.ones((8, 1)), controller_state(ctrl))
-    assert u.shape == (1,) and s_next.shape == (sf.n_state,)
+    u, s_next, viol = sf(0.1, np.ones((8, 1)), controller_state(ctrl))
+    assert u.shape == (1,) and s_next.shape == (sf.n_state,) and viol == 0.0
 
 
 def test_generated_files_have_the_function_and_its_header(tmp_path):
@@ -280,6 +283,35 @@ def test_generated_files_have_the_function_and_its_header(tmp_path):
     header = (tmp_path / "out" / "step_c.h").read_text()
     assert "int step_c(const casadi_real** arg, casadi_real** res" in header
     assert "#include <daqp" not in src.read_text()  # qrqp is self-contained
+
+
+def test_qp_violation_output_flags_a_bad_point_of_the_back_end():
+    """qrqp can report success on a point that violates a bound; the generated step's own
+    check says so: wherever its input differs from the exact one, qp_violation is large."""
+    ctrl = Epsac(
+        SISO,
+        12,
+        3,
+        alpha=0.3,
+        u_min=-0.8,
+        u_max=0.9,
+        du_max=0.3,
+        disturbance=DisturbanceModel(C=(1.0, -0.5), D=(1.0, -1.0)),
+    )
+    sf = step_function(ctrl, backend="qrqp")
+    s = controller_state(ctrl)
+    x = np.zeros(SISO.nx)
+    for k in range(30):
+        y = SISO.output(x)
+        w = np.full((12, 1), 1.2 if k >= 2 else 0.0)
+        u_exact = ctrl.step(y, w).u  # qpOASES
+        u, s, viol = sf(y, w, s)
+        if abs(u[0] - u_exact[0]) > 1e-6:
+            assert viol > 1e-6, (k, u, u_exact, viol)
+            s = controller_state(ctrl)  # go on from the exact step
+        else:
+            assert viol <= 1e-9
+        x = _plant_siso(x, u_exact, k)
 
 
 @needs_cc
