@@ -27,12 +27,15 @@ after step. Two variants are generated:
   and output slacks) solved by a CasADi conic back-end whose C code CasADi generates:
   ``"qrqp"`` (self-contained C, needs only ``libm``), ``"daqp"``, ``"osqp"`` and ``"highs"``
   (the C calls the solver's library, which the casadi wheel ships with its headers:
-  :func:`compile_flags`). ``"qpoases"`` and ``"proxqp"`` cannot be generated; ``"hpipm"``
-  is refused (its dense form fails on the generated step's QP).
+  :func:`compile_flags`). DAQP is exact and recommended; qrqp can stop on a point that
+  violates a bound while reporting success (``qp_violation`` says so). ``"qpoases"`` and
+  ``"proxqp"`` cannot be generated; ``"hpipm"`` is refused (its dense form fails on the
+  generated step's QP).
 
 :meth:`StepFunction.generate` writes the ``.c`` and ``.h`` files, :meth:`StepFunction.compile`
-builds a shared library with the system C compiler and :meth:`StepFunction.load` loads it
-back as a CasADi ``external`` function.
+builds a shared library with the system C compiler, :meth:`StepFunction.load` loads it back
+as a CasADi ``external`` function and :meth:`StepFunction.compile_program` builds an
+executable (the user's ``main``, or CasADi's command-line one).
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -360,7 +364,7 @@ class StepFunction:
     def compile_program(
         self,
         directory: str | Path,
-        sources: list[str | Path],
+        sources: Sequence[str | Path] = (),
         *,
         output: str = "program",
         compiler: str | None = None,
@@ -368,13 +372,18 @@ class StepFunction:
         """Generate the C code and build an executable from it and the user's C ``sources``
         (one of them holds ``main``, which includes ``<name>.h``); returns its path.
 
+        Without ``sources``, the program is CasADi's command-line ``main``: run as
+        ``program <name>``, it reads the inputs' numbers (``y``, ``w`` column-major, ``s``,
+        ...) from standard input and prints the outputs' (``u``, ``s_next``,
+        ``qp_violation``).
+
         Raises
         ------
         CompilerNotFoundError, RobustMPCError
             as :meth:`compile`.
         """
         cc = compiler or find_compiler()
-        src = self.generate(directory)
+        src = self.generate(directory, main=not sources)
         exe = src.with_name(output)
         cflags, ldflags = compile_flags(self.backend)
         cmd = [
@@ -503,9 +512,9 @@ def _build(
     backend: str | None,
     options: dict[str, Any],
 ) -> ca.Function:
-    ny, nu = d.ny, d.nu
-    y = ca.MX.sym("y", ny)
-    w = ca.MX.sym("w", d.N2, ny)
+    nu = d.nu
+    y = ca.MX.sym("y", d.ny)
+    w = ca.MX.sym("w", d.N2, d.ny)
     s = ca.MX.sym("s", n_state)
     x_meas = ca.MX.sym("x", d.nx) if d.realigned else None
     dist = ca.MX.sym("d", d.N2, d.nd) if d.md is not None else None
@@ -527,40 +536,8 @@ def _build(
         theta["x_d"] = xd
         theta["d"] = ca.vec(dist)  # d(t..t+N2-1), input-major
     n_t = y - x_out
-    n_pred_parts, hist_next = [], []
-    for i, (c, dd, P, const) in enumerate(d.predictors):
-        n_hist = s[layout[f"n_history[{i}]"]]
-        e_hist = s[layout[f"e_history[{i}]"]]
-        e_t = n_t[i]
-        if dd.size:
-            e_t = e_t + ca.dot(_dm(dd), n_hist[: dd.size])
-        if c.size:
-            e_t = e_t - ca.dot(_dm(c), e_hist[: c.size])
-        n_new = ca.vertcat(n_t[i], n_hist[:-1]) if n_hist.numel() > 1 else n_t[i]
-        e_new = ca.vertcat(e_t, e_hist[:-1]) if e_hist.numel() > 1 else e_t
-        hist_next += [n_new, e_new]
-        if const:
-            pred = ca.repmat(n_new[0], d.N2, 1)
-        else:
-            pred = _dm(P) @ ca.vertcat(n_new, e_new)
-        n_pred_parts.append(pred[d.N1 - 1 :])
-    theta["n"] = ca.vertcat(*n_pred_parts)
-
-    # reference r(t+k|t) = alpha r(t+k-1|t) + (1 - alpha) w(t+k), r(t|t) = y(t)
-    R_parts = []
-    for i in range(ny):
-        a = float(d.alpha[i])
-        if a == 0.0:
-            r = w[:, i]
-        else:
-            rows = []
-            prev = y[i]
-            for k in range(d.N2):
-                prev = (1.0 - a) * w[k, i] + a * prev
-                rows.append(prev)
-            r = ca.vertcat(*rows)
-        R_parts.append(r[d.N1 - 1 :])
-    theta["r"] = ca.vertcat(*R_parts)
+    theta["n"], hist_next = _filters(d, layout, s, n_t)
+    theta["r"] = _reference(d, y, w)
 
     # the optimal moves: the least-squares law, or the condensed QP
     qp = d.qp
@@ -587,6 +564,50 @@ def _build(
         inputs.append(dist)
         names.append("d")
     return ca.Function(name, inputs, [u_now, s_next, viol], names, ["u", "s_next", "qp_violation"])
+
+
+def _filters(
+    d: _StepData, layout: dict[str, slice], s: ca.MX, n_t: ca.MX
+) -> tuple[ca.MX, list[ca.MX]]:
+    """The ``C/D`` filters: record ``n(t)``, recover ``e(t) = D/C n(t)``, predict
+    ``n(t+k|t)`` over rows N1..N2 (output-major); returns it and the filters' next memory."""
+    n_pred_parts, hist_next = [], []
+    for i, (c, dd, P, const) in enumerate(d.predictors):
+        n_hist = s[layout[f"n_history[{i}]"]]
+        e_hist = s[layout[f"e_history[{i}]"]]
+        e_t = n_t[i]
+        if dd.size:
+            e_t = e_t + ca.dot(_dm(dd), n_hist[: dd.size])
+        if c.size:
+            e_t = e_t - ca.dot(_dm(c), e_hist[: c.size])
+        n_new = ca.vertcat(n_t[i], n_hist[:-1]) if n_hist.numel() > 1 else n_t[i]
+        e_new = ca.vertcat(e_t, e_hist[:-1]) if e_hist.numel() > 1 else e_t
+        hist_next += [n_new, e_new]
+        if const:
+            pred = ca.repmat(n_new[0], d.N2, 1)
+        else:
+            pred = _dm(P) @ ca.vertcat(n_new, e_new)
+        n_pred_parts.append(pred[d.N1 - 1 :])
+    return ca.vertcat(*n_pred_parts), hist_next
+
+
+def _reference(d: _StepData, y: ca.MX, w: ca.MX) -> ca.MX:
+    """``r(t+k|t) = alpha r(t+k-1|t) + (1 - alpha) w(t+k)``, ``r(t|t) = y(t)``, rows
+    N1..N2 stacked output-major."""
+    R_parts = []
+    for i in range(d.ny):
+        a = float(d.alpha[i])
+        if a == 0.0:
+            r = w[:, i]
+        else:
+            rows = []
+            prev = y[i]
+            for k in range(d.N2):
+                prev = (1.0 - a) * w[k, i] + a * prev
+                rows.append(prev)
+            r = ca.vertcat(*rows)
+        R_parts.append(r[d.N1 - 1 :])
+    return ca.vertcat(*R_parts)
 
 
 def _clip(u: ca.MX, lo: np.ndarray, hi: np.ndarray, offset: ca.MX | None) -> ca.MX:

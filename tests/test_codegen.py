@@ -276,6 +276,28 @@ def test_function_signature_and_state_layout():
     assert u.shape == (1,) and s_next.shape == (sf.n_state,) and viol == 0.0
 
 
+@needs_cc
+def test_command_line_program_reads_stdin_and_prints_the_step(tmp_path):
+    model = LinearModel([[0.9]], [[0.2]], [[1.0]], Ts=0.1)
+    ctrl = Epsac(model, N2=5, Nu=2, u_min=-1.0, u_max=0.8, solver="daqp")
+    sf = step_function(ctrl, name="cli_step")
+    exe = sf.compile_program(tmp_path, output="cli")
+    s0 = controller_state(ctrl) + np.array([0.1, 0.2, 0.0, 0.0])
+    numbers = [0.3, *np.linspace(1.0, 2.0, 5), *s0]
+    run = subprocess.run(
+        [str(exe), "cli_step"],
+        input=" ".join(repr(float(v)) for v in numbers),
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    )
+    printed = np.array([float(v) for v in run.stdout.split()])
+    u, s_next, viol = sf(0.3, np.linspace(1.0, 2.0, 5)[:, None], s0)
+    np.testing.assert_allclose(printed, np.r_[u, s_next, viol], rtol=0, atol=1e-14)
+    assert u[0] == pytest.approx(0.8)  # the bound is active
+
+
 def test_generated_files_have_the_function_and_its_header(tmp_path):
     ctrl = Epsac(SISO, 8, 2, u_max=1.0, solver="qrqp")
     src = step_function(ctrl, name="step_c").generate(tmp_path / "out")
