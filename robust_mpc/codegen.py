@@ -219,6 +219,11 @@ def _check_supported(ctrl: Any) -> None:
             "code generation supports base='hold' only: the generated step keeps no previous "
             f"input sequence (got base={ctrl.base!r})"
         )
+    if ctrl.nan_policy != "raise":
+        raise ProblemDefinitionError(
+            "code generation does not replace non-finite measurements: nan_policy must be "
+            f"'raise' (got nan_policy={ctrl.nan_policy!r}); the C caller checks its sensors"
+        )
     if (
         ctrl.mode == "constrained"
         and ctrl._has_out_rows

@@ -12,7 +12,15 @@ import numpy as np
 import pytest
 
 from _systems import mimo, second_order
-from robust_mpc import DisturbanceModel, Epsac, LinearModel, NonlinearModel, RobustEpsac
+from robust_mpc import (
+    DisturbanceModel,
+    Epsac,
+    Laguerre,
+    LinearModel,
+    MoveBlocking,
+    NonlinearModel,
+    RobustEpsac,
+)
 from robust_mpc.codegen import (
     CODEGEN_BACKENDS,
     CompilerNotFoundError,
@@ -261,6 +269,34 @@ def test_realigned_structure_takes_the_measured_state():
     np.testing.assert_allclose(u_c, u_py, rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize(
+    "parameterization",
+    [MoveBlocking((1, 2, 3)), Laguerre(3, 0.6)],
+    ids=["blocking", "laguerre"],
+)
+@pytest.mark.parametrize("mode", ["clipping", "constrained"])
+def test_move_parameterizations_match(parameterization, mode):
+    ctrl = Epsac(
+        SISO,
+        12,
+        alpha=0.2,
+        u_min=-0.8,
+        u_max=0.9,
+        du_min=-0.4,
+        du_max=0.4,
+        parameterization=parameterization,
+        mode=mode,
+        solver="daqp",
+    )
+    sf = step_function(ctrl)
+    u_py, u_c, s_py, s_c, res = _closed_loop(
+        ctrl, sf.function, sf, _plant_siso, lambda k: 1.2 if k >= 2 else 0.0, n=30
+    )
+    assert np.isclose(u_py, 0.9, atol=1e-9).any() or any(r.clipped for r in res)
+    np.testing.assert_allclose(u_c, u_py, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(s_c, s_py, rtol=0, atol=1e-9)
+
+
 def test_function_signature_and_state_layout():
     ctrl = Epsac(SISO, 8, 2, disturbance=DisturbanceModel(C=(1.0, -0.5), D=(1.0, -1.5, 0.5)))
     sf = step_function(ctrl, name="my_step")
@@ -374,6 +410,8 @@ def test_unsupported_options_are_refused():
     )
     with pytest.raises(ProblemDefinitionError, match="on_infeasible must be 'raise' or"):
         step_function(soften)
+    with pytest.raises(ProblemDefinitionError, match="nan_policy must be 'raise'"):
+        step_function(Epsac(SISO, 8, 2, nan_policy="predict"))
     with pytest.raises(ProblemDefinitionError, match="name must be a C identifier"):
         step_function(Epsac(SISO, 8, 2), name="my-step")
     with pytest.raises(ProblemDefinitionError, match="Epsac or RobustEpsac"):
