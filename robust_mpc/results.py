@@ -214,13 +214,13 @@ class ClosedLoopResult:
         """One row per sample: t, outputs, true outputs, inputs, set-points, status, time,
         iterations, flags, then ``Ts``, the predictions ``<y>_pred``, the plant state
         ``x<j>`` at the sample and ``x<j>_next`` after it, the bounds ``<u>_min``/``<u>_max``
-        when recorded, and ``schema`` (the format and its version). Numbers are written with
-        every digit: :meth:`load` reads the same result back."""
+        when recorded, the other optional per-sample fields as ``<field>[j]``, and
+        ``schema`` (the format and its version). Numbers are written with every digit:
+        :meth:`load` reads the same result back."""
         path = Path(path)
         yn, un = self._names()
         nx = self.x.shape[1]
         flag_names = sorted(self.flags)
-        bounds = self.u_min is not None or self.u_max is not None
         header = [
             "t",
             *yn,
@@ -236,14 +236,15 @@ class ClosedLoopResult:
             *[f"x{j}" for j in range(nx)],
             *[f"x{j}_next" for j in range(nx)],
         ]
-        if bounds:
-            header += [f"{n}_min" for n in un] + [f"{n}_max" for n in un]
+        bounds = [
+            (arr, tag) for arr, tag in ((self.u_min, "min"), (self.u_max, "max")) if arr is not None
+        ]
+        for _, tag in bounds:
+            header += [f"{n}_{tag}" for n in un]
         extras = self._extra_columns()
         for name, arr in extras:
             header += [name] if arr.ndim == 1 else [f"{name}[{j}]" for j in range(arr.shape[1])]
         header.append("schema")
-        lo = self.u_min if self.u_min is not None else np.full(self.u.shape, -np.inf)
-        hi = self.u_max if self.u_max is not None else np.full(self.u.shape, np.inf)
         schema = f"{RESULT_SCHEMA}/{RESULT_VERSION}"
         with path.open("w", newline="") as fh:
             wr = csv.writer(fh)
@@ -264,8 +265,8 @@ class ClosedLoopResult:
                     *map(_num, self.x[k]),
                     *map(_num, self.x[k + 1]),
                 ]
-                if bounds:
-                    row += [*map(_num, lo[k]), *map(_num, hi[k])]
+                for arr, _ in bounds:
+                    row += list(map(_num, arr[k]))
                 for _, arr in extras:
                     row += list(map(_num, np.atleast_1d(arr[k])))
                 row.append(schema)
@@ -589,9 +590,8 @@ def _load_csv(cls: type[ClosedLoopResult], path: Path) -> ClosedLoopResult:
         "output_names": _names_back(yn, "y"),
         "input_names": _names_back(un, "u"),
     }
-    if bounds:
-        kwargs["u_min"] = cols([f"{n}_min" for n in un])
-        kwargs["u_max"] = cols([f"{n}_max" for n in un])
+    for tag in bounds:
+        kwargs[f"u_{tag}"] = cols([f"{n}_{tag}" for n in un])
     known = {f.name for f in dataclasses.fields(cls)}
     for name, columns in extras.items():
         if name not in known or name in _FIXED_FIELDS:
@@ -605,9 +605,9 @@ def _load_csv(cls: type[ClosedLoopResult], path: Path) -> ClosedLoopResult:
 
 def _csv_layout(
     header: list[str],
-) -> tuple[list[str], list[str], list[str], int, bool, dict[str, list[str]]]:
-    """Output and input names, flag names, state size, whether bounds are present and the
-    extra columns per field, from a header written by :meth:`ClosedLoopResult.to_csv`."""
+) -> tuple[list[str], list[str], list[str], int, list[str], dict[str, list[str]]]:
+    """Output and input names, flag names, state size, the bounds present ("min", "max")
+    and the extra columns per field, from a header written by :meth:`ClosedLoopResult.to_csv`."""
     if header[0] != "t" or "status" not in header or "Ts" not in header:
         raise ValueError("the header must start with 't' and hold 'status' and 'Ts'")
     p = header.index("status")
@@ -638,10 +638,11 @@ def _csv_layout(
     if rest[nx : 2 * nx] != [f"x{j}_next" for j in range(nx)]:
         raise ValueError("the state columns must be x0.. then x0_next..")
     rest = rest[2 * nx :]
-    names = [f"{n}_min" for n in un] + [f"{n}_max" for n in un]
-    bounds = rest[: 2 * nu] == names
-    if bounds:
-        rest = rest[2 * nu :]
+    bounds = []
+    for tag in ("min", "max"):
+        if rest[:nu] == [f"{n}_{tag}" for n in un]:
+            bounds.append(tag)
+            rest = rest[nu:]
     extras: dict[str, list[str]] = {}
     for col in rest:
         extras.setdefault(col.split("[", 1)[0], []).append(col)

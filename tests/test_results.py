@@ -71,6 +71,10 @@ def test_round_trip_mimo_default_names_and_no_bounds(tmp_path, fmt):
     _assert_same(r, back)
     assert back.output_names == () and back.u_min is None
     assert back.x.shape == (13, m.nx)
+    only_max = dataclasses.replace(r, u_max=[1.0, np.inf])  # one side recorded
+    back = ClosedLoopResult.load(getattr(only_max, f"to_{fmt}")(tmp_path / f"b.{fmt}"))
+    _assert_same(only_max, back)
+    assert back.u_min is None and back.u_max.shape == (12, 2)
 
 
 @dataclasses.dataclass(frozen=True)
