@@ -434,7 +434,12 @@ def compile_flags(backend: str | None) -> tuple[list[str], list[str]]:
 
     ``qrqp`` (and the unconstrained variant, ``backend=None``) need none; the other
     generatable back-ends are compiled against the headers and libraries that the casadi
-    wheel ships (``casadi/include`` and the ``casadi`` package folder)."""
+    wheel ships (``casadi/include`` and the ``casadi`` package folder).
+
+    Raises
+    ------
+    RobustMPCError
+        the installed casadi lacks the back-end's header or library."""
     if backend is None or not CODEGEN_BACKENDS.get(backend, ()):
         if backend is not None and backend not in CODEGEN_BACKENDS:
             raise ProblemDefinitionError(
@@ -446,9 +451,25 @@ def compile_flags(backend: str | None) -> tuple[list[str], list[str]]:
     cflags = [f"-I{inc}"]
     if backend == "highs":
         cflags.append(f"-I{inc / 'highs'}")
+    for lib in CODEGEN_BACKENDS[backend]:
+        if not any(root.glob(f"lib{lib}.*")):
+            raise RobustMPCError(
+                f"the C of backend {backend!r} links against lib{lib}, which the installed "
+                f"casadi ({root}) does not ship; use backend='qrqp' or build {lib} yourself"
+            )
+    header = inc / _HEADERS[backend]
+    if not header.is_file():
+        raise RobustMPCError(
+            f"the C of backend {backend!r} includes {_HEADERS[backend]}, which the installed "
+            f"casadi ({inc}) does not ship; use backend='qrqp' or install its headers"
+        )
     ldflags = [f"-L{root}", f"-Wl,-rpath,{root}"]
     ldflags += [f"-l{lib}" for lib in CODEGEN_BACKENDS[backend]]
     return cflags, ldflags
+
+
+#: the header each generated back-end includes (relative to casadi/include)
+_HEADERS = {"daqp": "daqp/api.h", "osqp": "osqp/osqp.h", "highs": "highs/interfaces/highs_c_api.h"}
 
 
 def step_function(
