@@ -502,6 +502,8 @@ def step_function(
     if not (isinstance(name, str) and name.isidentifier() and name.isascii()):
         raise ProblemDefinitionError(f"name must be a C identifier (got {name!r})")
     data = _controller_data(ctrl)
+    if backend is not None:
+        _resolve_backend(ctrl, backend)  # a misspelled name is an error in either variant
     bk = _resolve_backend(ctrl, backend) if data.constrained else None
     layout: dict[str, slice] = {}
     start = 0

@@ -398,8 +398,10 @@ def test_backend_without_code_generation_is_refused():
     with pytest.raises(ProblemDefinitionError, match=r"must be one of daqp, highs, osqp, qrqp"):
         step_function(ctrl, backend="proxqp")
     assert "qpoases" not in CODEGEN_BACKENDS and "proxqp" not in CODEGEN_BACKENDS
-    # the unconstrained law needs no back-end: any solver is fine
+    # the unconstrained law needs no back-end: any solver is fine, a bad name is not
     assert step_function(Epsac(SISO, 8, 2)).variant == "unconstrained"
+    with pytest.raises(ProblemDefinitionError, match=r"backend 'daqpp' cannot be generated"):
+        step_function(Epsac(SISO, 8, 2), backend="daqpp")
 
 
 def test_unsupported_options_are_refused():
