@@ -373,6 +373,7 @@ class StepFunction:
         *,
         output: str = "program",
         compiler: str | None = None,
+        static: bool = False,
     ) -> Path:
         """Generate the C code and build an executable from it and the user's C ``sources``
         (one of them holds ``main``, which includes ``<name>.h``); returns its path.
@@ -380,7 +381,8 @@ class StepFunction:
         Without ``sources``, the program is CasADi's command-line ``main``: run as
         ``program <name>``, it reads the inputs' numbers (``y``, ``w`` column-major, ``s``,
         ...) from standard input and prints the outputs' (``u``, ``s_next``,
-        ``qp_violation``).
+        ``qp_violation``). ``static``: link the solver's static library
+        (:func:`compile_flags`).
 
         Raises
         ------
@@ -390,7 +392,7 @@ class StepFunction:
         cc = compiler or find_compiler()
         src = self.generate(directory, main=not sources)
         exe = src.with_name(output)
-        cflags, ldflags = compile_flags(self.backend)
+        cflags, ldflags = compile_flags(self.backend, static=static)
         cmd = [
             cc,
             "-O2",
@@ -429,15 +431,26 @@ def find_compiler() -> str:
     )
 
 
-def compile_flags(backend: str | None) -> tuple[list[str], list[str]]:
+def compile_flags(backend: str | None, *, static: bool = False) -> tuple[list[str], list[str]]:
     """Compiler and linker flags for the C of a back-end: ``(cflags, ldflags)``.
 
     ``qrqp`` (and the unconstrained variant, ``backend=None``) need none; the other
     generatable back-ends are compiled against the headers and libraries that the casadi
     wheel ships (``casadi/include`` and the ``casadi`` package folder).
 
+    Parameters
+    ----------
+    backend : str or None
+        one of :data:`CODEGEN_BACKENDS`, or None for the unconstrained variant.
+    static : bool
+        link the static library the wheel ships (``libdaqpstat.a``, ``libosqpstatic.a``)
+        instead of the shared one: a program that needs no solver library at run time
+        (DAQP and OSQP only).
+
     Raises
     ------
+    ProblemDefinitionError
+        an unknown back-end, or ``static`` for one without a static library.
     RobustMPCError
         the installed casadi lacks the back-end's header or library."""
     if backend is None or not CODEGEN_BACKENDS.get(backend, ()):
@@ -463,6 +476,16 @@ def compile_flags(backend: str | None) -> tuple[list[str], list[str]]:
             f"the C of backend {backend!r} includes {_HEADERS[backend]}, which the installed "
             f"casadi ({inc}) does not ship; use backend='qrqp' or install its headers"
         )
+    if static:
+        if backend not in _STATIC:
+            raise ProblemDefinitionError(
+                f"static linking needs backend {' or '.join(map(repr, _STATIC))} "
+                f"(got {backend!r}: the casadi wheel ships no static library of it)"
+            )
+        archive = root / _STATIC[backend]
+        if not archive.is_file():
+            raise RobustMPCError(f"the installed casadi does not ship {archive}")
+        return cflags, [str(archive)]
     ldflags = [f"-L{root}", f"-Wl,-rpath,{root}"]
     ldflags += [f"-l{lib}" for lib in CODEGEN_BACKENDS[backend]]
     return cflags, ldflags
@@ -470,6 +493,8 @@ def compile_flags(backend: str | None) -> tuple[list[str], list[str]]:
 
 #: the header each generated back-end includes (relative to casadi/include)
 _HEADERS = {"daqp": "daqp/api.h", "osqp": "osqp/osqp.h", "highs": "highs/interfaces/highs_c_api.h"}
+#: the static libraries of the casadi wheel
+_STATIC = {"daqp": "libdaqpstat.a", "osqp": "libosqpstatic.a"}
 
 
 def step_function(

@@ -420,6 +420,8 @@ def test_unsupported_options_are_refused():
         step_function("not a controller")  # type: ignore[arg-type]
     with pytest.raises(ProblemDefinitionError, match="backend must be one of"):
         compile_flags("qpoases")
+    with pytest.raises(ProblemDefinitionError, match="static linking needs backend 'daqp' or"):
+        compile_flags("highs", static=True)
 
 
 def test_missing_compiler_is_a_named_error(monkeypatch):
@@ -454,6 +456,10 @@ def test_docs_c_loop_prints_the_python_inputs(tmp_path):
     exe = step.compile_program(tmp_path, [tmp_path / "loop.c"], output="loop")
     out = subprocess.run([str(exe)], capture_output=True, text=True, check=True, timeout=60)
     u_c = np.array([float(v) for v in out.stdout.split()])
+    # linked with the wheel's static DAQP: the same program without a solver library
+    static = step.compile_program(tmp_path, [tmp_path / "loop.c"], output="loop_s", static=True)
+    out_s = subprocess.run([str(static)], capture_output=True, text=True, check=True, timeout=60)
+    assert out_s.stdout == out.stdout
     x, u_py = np.zeros(1), []
     w = np.full((10, 1), 1.5)
     for _ in range(30):
