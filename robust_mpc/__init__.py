@@ -5,6 +5,7 @@ Names follow the paper: ``N1``, ``N2`` (prediction window), ``Nu`` (control hori
 (base input and base response).
 """
 
+from . import codegen
 from ._version import __version__
 from .condensed_qp import CondensedQp, ParametricQp, build_qp, parametric_qp
 from .controllers import Epsac
@@ -55,6 +56,7 @@ __all__ = [
     "__version__",
     "available_backends",
     "build_qp",
+    "codegen",
     "parametric_qp",
     "simulate",
 ]
