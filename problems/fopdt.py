@@ -52,7 +52,7 @@ TS = 1.0
 N2 = 8
 #: moves
 NU = 1
-#: input bound |u| <= U_MAX [input unit]
+#: input bound ``|u| <= U_MAX`` [input unit]
 U_MAX = 3.0
 #: set-point step time [s]
 T_STEP = 5.0

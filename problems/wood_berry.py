@@ -65,7 +65,7 @@ TS = 1.0
 N2 = 30
 #: moves per input
 NU = 3
-#: input bounds |u_j| <= U_MAX[j] [lb/min] (the steady state of the run needs 0.157, 0.053)
+#: input bounds ``|u_j| <= U_MAX[j]`` [lb/min] (the steady state of the run needs 0.157, 0.053)
 U_MAX = (0.2, 0.2)
 #: set-point change time [min]
 T_STEP = 10.0

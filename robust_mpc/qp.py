@@ -237,11 +237,14 @@ class DenseQp:
                 opts[key] = val
         n, m = self.n, self.m
         self._noisy = self.backend.plugin == "qpoases"  # banner until the first solve
+        # CasADi's qpOASES ignores the variable bounds of a one-variable QP without rows
+        # (it returns the unconstrained minimiser): it gets one free row instead
+        pad = self.backend.plugin == "qpoases" and n == 1 and m == 0
         with _quiet_stdout(self._noisy):
             self._conic = ca.conic(
                 "qp",
                 self.backend.plugin,
-                {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)},
+                {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(1 if pad else m, n)},
                 opts,
             )
         sizes = [
@@ -263,20 +266,26 @@ class DenseQp:
             start += size
         p = ca.MX.sym("p", start)
         s = self._slices
+        rows: dict[str, Any] = {
+            "a": ca.reshape(p[s["A"]], m, n),
+            "lba": p[s["lba"]],
+            "uba": p[s["uba"]],
+            "lam_a0": p[s["lam_a0"]],
+        }
+        if pad:
+            rows = {"a": ca.DM.ones(1, n), "lba": -ca.inf, "uba": ca.inf, "lam_a0": 0.0}
         res = self._conic(
             h=ca.reshape(p[s["H"]], n, n),
             g=p[s["g"]],
-            a=ca.reshape(p[s["A"]], m, n),
-            lba=p[s["lba"]],
-            uba=p[s["uba"]],
             lbx=p[s["lbx"]],
             ubx=p[s["ubx"]],
             x0=p[s["x0"]],
-            lam_a0=p[s["lam_a0"]],
             lam_x0=p[s["lam_x0"]],
+            **rows,
         )
+        lam_a = ca.MX(0, 1) if pad else res["lam_a"]
         self._fun = ca.Function(
-            "qp_step", [p], [ca.vertcat(res["x"], res["cost"], res["lam_a"], res["lam_x"])]
+            "qp_step", [p], [ca.vertcat(res["x"], res["cost"], lam_a, res["lam_x"])]
         )
         self._pin = np.zeros(start)
         self._row_scale = np.ones(m)

@@ -116,10 +116,11 @@ def closed_loop_matrix(
 
     Returns
     -------
-    (n, n) array acting on ``[plant state, model state, previous input, disturbance filter
-    memories]``: the previous input is the whole previous sequence (N2, nu), row-major, with
-    the shifted base and the last input (nu,) with the held one; the plant state is left out
-    of the nominal loop and the model state out of the realigned structure.
+    (n, n) array acting on the stacked plant state, model state, previous input and
+    disturbance filter memories: the previous input is the whole previous sequence
+    (N2, nu), row-major, with the shifted base and the last input (nu,) with the held one;
+    the plant state is left out of the nominal loop and the model state out of the
+    realigned structure.
     """
     model = _check(controller, plant)
     nu, ny, N1, N2 = model.nu, model.ny, controller.N1, controller.N2

@@ -533,3 +533,14 @@ def test_closed_loop_result_exports(tmp_path):
     r2 = simulate(c, second_order(), steps=30, setpoint=1.0, noise_std=0.01, seed=4)
     np.testing.assert_array_equal(r.u, r2.u)  # seeded runs are reproducible
     assert set(r.timing()) == {"median_s", "p99_s", "max_s"}
+
+
+@pytest.mark.parametrize("solver", available_backends())
+def test_one_move_with_an_active_input_bound_on_every_backend(solver):
+    """A one-variable QP without rows: CasADi's qpOASES ignores its variable bounds unless
+    it gets a row (the controller gives it a free one)."""
+    m = LinearModel.from_transfer_function([2.0], [10.0, 1.0], Ts=1.0)
+    c = Epsac(m, N2=10, Nu=1, u_min=-1.0, u_max=1.0, solver=solver, unconstrained_first=False)
+    res = c.step(0.0, 5.0)
+    assert res.status.ok
+    assert res.u[0] == pytest.approx(1.0, abs=1e-6)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from _systems import mimo, second_order
-from robust_mpc import ClosedLoopResult, Epsac, SolveStatus, simulate
+from robust_mpc import ClosedLoopResult, Epsac, LinearModel, SolveStatus, simulate
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.results import RESULT_SCHEMA, RESULT_VERSION
 
@@ -79,9 +79,9 @@ def test_round_trip_mimo_default_names_and_no_bounds(tmp_path, fmt):
 
 @dataclasses.dataclass(frozen=True)
 class _WithEstimate(ClosedLoopResult):
-    """A result with one more optional per-sample field (as an observer's estimates)."""
+    """A result with one more optional per-sample field (a user's own)."""
 
-    x_estimate: np.ndarray | None = None
+    y_filtered: np.ndarray | None = None
 
 
 @pytest.mark.parametrize("fmt", ["json", "csv"])
@@ -89,19 +89,19 @@ def test_optional_fields_of_a_result_round_trip(tmp_path, fmt):
     r = _run()
     est = np.column_stack([np.arange(30.0), np.full(30, np.nan)])
     r2 = _WithEstimate(
-        **{f.name: getattr(r, f.name) for f in dataclasses.fields(r)}, x_estimate=est
+        **{f.name: getattr(r, f.name) for f in dataclasses.fields(r)}, y_filtered=est
     )
     back = _WithEstimate.load(getattr(r2, f"to_{fmt}")(tmp_path / f"e.{fmt}"))
-    np.testing.assert_array_equal(back.x_estimate, est)
+    np.testing.assert_array_equal(back.y_filtered, est)
     _assert_same(r, back)
     # a plain ClosedLoopResult does not take a field it does not have
     if fmt == "csv":
         with pytest.raises(ProblemDefinitionError, match="are not fields of ClosedLoopResult"):
             ClosedLoopResult.load(tmp_path / "e.csv")
     bad = _WithEstimate(
-        **{f.name: getattr(r, f.name) for f in dataclasses.fields(r)}, x_estimate=np.zeros(3)
+        **{f.name: getattr(r, f.name) for f in dataclasses.fields(r)}, y_filtered=np.zeros(3)
     )
-    with pytest.raises(ProblemDefinitionError, match=r"x_estimate of shape \(3,\) has no CSV"):
+    with pytest.raises(ProblemDefinitionError, match=r"y_filtered of shape \(3,\) has no CSV"):
         bad.to_csv(tmp_path / "bad.csv")
 
 
@@ -195,3 +195,15 @@ def test_plot_without_matplotlib_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
     with pytest.raises(ModuleNotFoundError, match=r"needs matplotlib.*robust-mpc\[walking\]"):
         _run().plot()
+
+
+@pytest.mark.parametrize("fmt", ["json", "csv"])
+def test_observer_estimates_round_trip(tmp_path, fmt):
+    from robust_mpc import KalmanFilter
+
+    m = LinearModel.from_transfer_function([1.0], [4.0, 1.0], Ts=1.0)
+    c = Epsac(m, N2=8, Nu=2, structure="realigned")
+    kf = KalmanFilter(m, Q=1e-4, R=1e-2)
+    r = simulate(c, m, steps=15, setpoint=1.0, observer=kf, noise_std=0.05)
+    back = ClosedLoopResult.load(getattr(r, f"to_{fmt}")(tmp_path / f"o.{fmt}"))
+    np.testing.assert_array_equal(back.x_estimate, r.x_estimate)
