@@ -329,6 +329,18 @@ class Epsac:
         """Hook: a subclass checks the rebuilt controller after :meth:`retune` (e.g. a
         stability check); a raise there refuses the change (the controller stays as it was)."""
 
+    def _check_moves_seen(self, model: LinearModel) -> None:
+        """A move that no predicted output sees (dead time longer than the window after it)
+        is refused."""
+        blind = np.flatnonzero(~np.any(self.G != 0.0, axis=0))
+        if blind.size and model.has_delay:
+            j, k = divmod(int(blind[0]), self.Nu)
+            raise ProblemDefinitionError(
+                f"move {k} of input {j} comes too late: with the dead time "
+                f"{model.min_dead_time().tolist()} samples no predicted output up to "
+                f"N2={self.N2} sees it; use fewer moves (got Nu={self.Nu}) or a longer N2"
+            )
+
     def _build(self, model: LinearModel | NonlinearModel, spec: EpsacSpec) -> None:
         """Everything fixed between steps, from the model and a validated spec."""
         self._spec = spec
@@ -337,6 +349,8 @@ class Epsac:
         nu, ny = model.nu, model.ny
         self.nu, self.ny = nu, ny
         self.N1, self.N2 = spec.N1, spec.N2
+        if isinstance(model, LinearModel):
+            model.check_horizon(self.N2)  # a window that no move reaches (dead time)
         parameterization = (
             EpsacMoves(spec.Nu) if spec.parameterization is None else spec.parameterization
         )
@@ -458,6 +472,7 @@ class Epsac:
             # T vec(u_base) by recursive filtering where it reproduces T (None: the product)
             self._forced = ForcedResponse.build(model.A, model.B, model.C, model.D, T, self.N2)  # type: ignore[union-attr]
             self._set_G(build_G(T, self.M, ny=ny, nu=nu, N1=self.N1, N2=self.N2))
+            self._check_moves_seen(model)  # type: ignore[arg-type]
         else:
             self._pred_fun = model.prediction_function(self.N2)  # type: ignore[union-attr]
 

@@ -434,3 +434,22 @@ def _numeric_onset(m):
 def test_the_structural_onset_is_the_first_nonzero_impulse_coefficient(make):
     m = make()
     assert m.response_onset().tolist() == _numeric_onset(m)
+
+
+def test_the_controller_refuses_a_window_or_a_move_that_the_dead_time_hides():
+    from robust_mpc import Epsac, RobustEpsac
+
+    m = LinearModel.from_transfer_function([2.0], [10.0, 1.0], Ts=1.0, delay=3.0)
+    with pytest.raises(
+        ProblemDefinitionError,
+        match=r"prediction horizon must reach past the dead time: N2 >= 4 .*\(got N2=3\)",
+    ):
+        Epsac(m, N2=3, Nu=1)
+    with pytest.raises(
+        ProblemDefinitionError,
+        match=r"move 2 of input 0 comes too late: with the dead time \[3\] samples .*N2=5.*Nu=3",
+    ):
+        Epsac(m, N2=5, Nu=3)
+    with pytest.raises(ProblemDefinitionError, match="choose N1 at least the dead time"):
+        RobustEpsac(m, N2=8, Nu=3)  # eq. 12 reads h_N1
+    assert Epsac(m, N2=8, Nu=2).G.shape == (8, 2)
