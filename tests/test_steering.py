@@ -172,8 +172,9 @@ def test_the_default_walk_keeps_its_straight_plan():
 
 
 # ------------------------------------------------------------------------------ physics
-@pytest.mark.physics
-def test_coman_turns_in_place_without_falling(tmp_path):
+@pytest.fixture(scope="module")
+def turn_walk():
+    """COMAN turning in place by 36 deg in 4 steps, in MuJoCo: (log, context, wall time)."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
@@ -181,7 +182,14 @@ def test_coman_turns_in_place_without_falling(tmp_path):
     spec = cw.DEFAULT.with_values(
         {"gait.command": [[0.0, 0.0, 0.0, wz]], "gait.n_steps": 4, "push.kind": "none"}
     )
-    log, ctx, wall = cw.run(spec)
+    return cw.run(spec)
+
+
+@pytest.mark.physics
+def test_coman_turns_in_place_without_falling(turn_walk):
+    from robust_mpc.problems import coman_walk as cw
+
+    log, ctx, wall = turn_walk
     m = cw.metrics(log, ctx, wall)
     assert m["fallen"] is False and m["steps_walked"] == 5
     assert m["commanded_final_heading_deg"] == pytest.approx(36.0, abs=1e-6)
@@ -195,6 +203,29 @@ def test_coman_turns_in_place_without_falling(tmp_path):
     w, x, y, z = log.base_pose[-1, 3:]
     pelvis_yaw = math.degrees(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
     assert pelvis_yaw == pytest.approx(36.0, abs=5.0)
+
+
+@pytest.mark.physics
+@pytest.mark.browser
+def test_the_replay_of_the_turn_keeps_the_robot_in_frame(turn_walk, chromium_path, tmp_path):
+    """The HTML replay of the physics turn, as `robust-mpc walk` writes it: the robot is
+    drawn in the middle of the picture, head and feet inside, at the start and the end."""
+    from test_replay import H, W, changed, screenshot
+
+    from robust_mpc.commands.walk import motion_from_log
+    from robust_mpc.viz.replay import export_html
+
+    log, ctx, _ = turn_walk
+    motion = motion_from_log(log, ctx)
+    page = export_html(motion, ctx.robot.model, ctx.robot.visual_model, tmp_path / "turn.html")
+    for label, t in (("start", 0.05), ("end", float(motion.times[-1]) - 0.05)):
+        a = screenshot(chromium_path, page, f"t={t}&controls=0", tmp_path / f"{label}.png")
+        bg = screenshot(chromium_path, page, f"t={t}&controls=0&robot=0", tmp_path / "bg.png")
+        px = changed(a, bg)
+        ys, xs = np.nonzero(px)
+        assert px.sum() > 0.02 * W * H, label  # drawn, not tiny
+        assert W * 0.3 < xs.mean() < W * 0.7 and H * 0.2 < ys.mean() < H * 0.8, label
+        assert ys.min() > 0 and ys.max() < H - 1, label  # head and feet in the picture
 
 
 def test_a_robot_table_leaves_the_fields_a_command_replaces():
