@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ProblemDefinitionError, SolverError
+from ..qp import _quiet_stdout
 from .tasks import (
     ComTask,
     FrameOrientationTask,
@@ -299,13 +300,15 @@ class WholeBodyIK:
             opts.update({"printLevel": "none", "sparse": False})
         elif self.options.solver == "osqp":
             opts.update({"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10}})
+        self._banner = self.options.solver == "qpoases"
         try:
-            self._qp = ca.conic(
-                "wbik",
-                self.options.solver,
-                {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity(0, nv)},
-                opts,
-            )
+            with _quiet_stdout(self._banner):
+                self._qp = ca.conic(
+                    "wbik",
+                    self.options.solver,
+                    {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity(0, nv)},
+                    opts,
+                )
         except RuntimeError as err:
             raise ProblemDefinitionError(
                 f"solver must be a CasADi conic plug-in available here (got "
@@ -369,7 +372,9 @@ class WholeBodyIK:
         import pinocchio as pin
 
         qp = self.build_qp(q)
-        sol = self._qp(h=qp["H"], g=qp["g"], lbx=qp["lbx"], ubx=qp["ubx"])
+        with _quiet_stdout(self._banner):  # qpOASES prints its licence at the first solve
+            sol = self._qp(h=qp["H"], g=qp["g"], lbx=qp["lbx"], ubx=qp["ubx"])
+        self._banner = False
         stats = self._qp.stats()
         if not stats.get("success", False):
             raise SolverError(
