@@ -159,3 +159,21 @@ def test_retune_runs_the_check_and_a_refused_change_leaves_the_controller():
     assert [r.spectral_radius for r, _ in c.stability] == before
     c.retune(input_weight=0.1)
     assert c.stability[1][0].spectral_radius > before[1]
+
+
+@pytest.mark.parametrize(
+    ("N2", "Nu", "robust", "plain", "warns"),
+    [(200, 5, 1.001, 0.981, True), (400, 10, 0.9992, 0.9857, False)],
+)
+def test_the_cart_table_figures_of_the_docs(N2, Nu, robust, plain, warns):
+    """docs/robust_epsac.md: the walking generator's Robust EPSAC with the held base, on the
+    cart-table at 5 ms, against plain EPSAC (spectral radii of the nominal loop)."""
+    from robust_mpc.walking.generator import CartTableGenerator
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gen = CartTableGenerator(0.41, 0.005, N2=N2, Nu=Nu, kind="robust-epsac", base="hold")
+    assert any(issubclass(w.category, StabilityWarning) for w in caught) is warns
+    r, p = gen.controllers[0].stability[0]
+    assert r.spectral_radius == pytest.approx(robust, abs=5e-4)
+    assert p.spectral_radius == pytest.approx(plain, abs=5e-4)
