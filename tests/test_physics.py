@@ -63,6 +63,33 @@ def test_standing_contacts_only_soles_and_cop_under_com(coman):
     assert m.base_height > 0.45 and m.base_tilt < 0.02
 
 
+def test_foot_wrenches_balance_the_weight_and_their_cops_lie_under_each_sole(coman):
+    sim = _sim(coman)
+    for _ in range(200):
+        sim.advance(0.005)
+    m = sim.measure()
+    w = m.foot_wrenches
+    assert w.shape == (2, 6) and m.foot_cops.shape == (2, 2)
+    np.testing.assert_allclose(w[:, 2], m.foot_forces, rtol=1e-9)
+    # standing still: the contact forces carry the weight, the horizontal ones cancel
+    assert w[:, 2].sum() == pytest.approx(28.8934 * 9.81, rel=0.02)
+    assert abs(w[:, 0].sum()) < 2.0 and abs(w[:, 1].sum()) < 2.0
+    # the vertical-force-weighted mean of the two foot CoPs is the total CoP
+    mean = (m.foot_cops * m.foot_forces[:, None]).sum(axis=0) / m.foot_forces.sum()
+    np.testing.assert_allclose(mean, m.cop, atol=1e-9)
+    for k, body in enumerate(("LFoot", "RFoot")):
+        origin = sim.body_position(body)
+        assert np.linalg.norm(m.foot_cops[k] - origin[:2]) < 0.08  # under its own sole
+        # moment about the foot origin of the vertical load at the CoP (horizontal parts)
+        r = np.array([*m.foot_cops[k], 0.0]) - origin
+        expected = np.cross(r, w[k, :3])
+        np.testing.assert_allclose(w[k, 3:5], expected[:2], atol=0.5)
+    sim.set_configuration([0.0, 0.0, 2.0], [1.0, 0.0, 0.0, 0.0], sim.joint_positions())
+    sim.advance(0.005)
+    m = sim.measure()  # in the air: no wrench, no CoP
+    assert not m.foot_wrenches.any() and np.isnan(m.foot_cops).all()
+
+
 def test_projectile_reaches_the_robot_with_the_requested_speed_and_momentum(coman):
     from robust_mpc.physics.model import ProjectileSpec
     from robust_mpc.physics.sim import aim_projectile

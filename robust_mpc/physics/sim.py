@@ -48,6 +48,11 @@ class Measurement:
     cop : (2,) array, centre of pressure of the floor contacts [m] (NaN without contact)
     normal_force : float, total vertical contact force on the robot [N]
     foot_forces : (n_feet,) array, vertical force under each foot body [N]
+    foot_wrenches : (n_feet, 6) array, contact wrench on each foot body in the world frame:
+        force ``[fx, fy, fz]`` [N] and moment ``[mx, my, mz]`` about the foot body's origin
+        [N m] (zero without contact)
+    foot_cops : (n_feet, 2) array, centre of pressure under each foot body [m] (NaN
+        without contact)
     base_height : float, height of the base body origin [m]
     base_tilt : float, angle of the base z axis from the vertical [rad]
     other_contact : bool, a robot geom other than a sole touches the floor
@@ -59,6 +64,8 @@ class Measurement:
     cop: np.ndarray
     normal_force: float
     foot_forces: np.ndarray
+    foot_wrenches: np.ndarray
+    foot_cops: np.ndarray
     base_height: float
     base_tilt: float
     other_contact: bool
@@ -294,6 +301,8 @@ class Simulator:
         fz_sum = 0.0
         mom = np.zeros(2)
         feet = np.zeros(len(p.foot_bodies))
+        wrenches = np.zeros((len(p.foot_bodies), 6))
+        foot_mom = np.zeros((len(p.foot_bodies), 2))
         other = False
         fg = p.floor_geom
         for i in range(d.ncon):
@@ -319,7 +328,16 @@ class Simulator:
             k = self._geom_foot[g]
             if k >= 0:
                 feet[k] += fn
+                foot_mom[k] += fn * c.pos[:2]
+                # the contact frame's rows are its axes in the world; the force acts on geom2
+                f = c.frame.reshape(3, 3).T @ self._cf[:3]
+                if g == g1:
+                    f = -f
+                wrenches[k, :3] += f
+                wrenches[k, 3:] += np.cross(c.pos - d.xpos[p.foot_bodies[k]], f)
         cop = mom / fz_sum if fz_sum > 0 else np.full(2, np.nan)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cops = np.where(feet[:, None] > 0, foot_mom / feet[:, None], np.nan)
         a = p.base_qpos_adr
         w, x, y, z = d.qpos[a + 3 : a + 7]
         cos_tilt = 1.0 - 2.0 * (x * x + y * y)
@@ -330,6 +348,8 @@ class Simulator:
             cop=cop,
             normal_force=fz_sum,
             foot_forces=feet,
+            foot_wrenches=wrenches,
+            foot_cops=cops,
             base_height=float(d.qpos[a + 2]),
             base_tilt=float(math.acos(max(-1.0, min(1.0, cos_tilt)))),
             other_contact=other,
