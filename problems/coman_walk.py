@@ -138,6 +138,7 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
         com_height=float(com0[2]),
         pushes=_pushes(sc, push_h, body=prof.torso_body),
         torque_ff=_torque_feedforward(sc, robot, physics.joint_names),
+        sensing=_sensing(sc, robot=robot, sim=sim, jq=jq, q0=q0, zc=gen.zc),
     )
     return Context(
         spec=sc,
@@ -321,7 +322,32 @@ def _torque_feedforward(sc: WalkSpec, robot, joint_names):
     )
 
 
-def _walker(sc: WalkSpec, *, robot, sim, ik, plan, gen, jq, q0, com_height, pushes, torque_ff):
+def _sensing(sc: WalkSpec, *, robot, sim, jq, q0, zc: float):
+    """The sensors and the state estimator of ``sc.sensors`` (None: the controller reads
+    the simulator's truth)."""
+    if sc.sensors.source == "truth":
+        return None
+    from robust_mpc.locomotion.estimator import Sensing, StateEstimator
+    from robust_mpc.physics.sensors import SensorParameters, Sensors
+    from robust_mpc.robots.profiles import profile
+
+    sensors = Sensors(sim, SensorParameters.from_spec(sc.sensors), Ts=sc.generator.Ts)
+    estimator = StateEstimator(
+        robot.model,
+        joint_q_index=jq,
+        sole_frames=(robot.left_sole, robot.right_sole),
+        sensor_frames=profile(sc.plant.robot).foot_bodies,
+        Ts=sc.generator.Ts,
+        zc=zc,
+        options=sc.estimator,
+        q_reference=q0,
+    )
+    return Sensing(sensors, estimator)
+
+
+def _walker(
+    sc: WalkSpec, *, robot, sim, ik, plan, gen, jq, q0, com_height, pushes, torque_ff, sensing
+):
     """The :class:`~robust_mpc.locomotion.Walker` with the scenario's options."""
     from robust_mpc.locomotion import Walker
 
@@ -344,6 +370,7 @@ def _walker(sc: WalkSpec, *, robot, sim, ik, plan, gen, jq, q0, com_height, push
         sole_correction=sc.ik.sole_correction,
         sole_correction_limit=sc.ik.sole_correction_limit,
         heading_tasks=_heading_tasks(ik),
+        sensing=sensing,
     )
 
 

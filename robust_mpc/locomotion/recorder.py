@@ -194,6 +194,11 @@ def log_shapes(K: int, n_joints: int, nq: int) -> dict[str, tuple[int, ...]]:
         "sole_tilt": (K, 2),
         "support_violation": (K,),
         "sole_correction": (K, 2, 2),
+        "est_com": (K, 3),
+        "est_com_velocity": (K, 3),
+        "est_cop": (K, 2),
+        "est_com_kinematic": (K, 3),
+        "contact_detected": (K, 2),
     }
 
 

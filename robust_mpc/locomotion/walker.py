@@ -67,6 +67,9 @@ class Walker:
         few millimetres off their targets, which the real robot accumulates into a drift
         of the feet from the plan. The vertical residual (the clearance) is left alone.
     sole_correction_limit : bound of each component of the accumulated correction [m]
+    sensing : :class:`~.estimator.Sensing` or None; the stages then read the state estimate
+        of the robot's sensors, the simulator's truth (``sim.measure()``) only the fall check
+        and the log (None: the stages read the truth)
     heading_tasks : orientation tasks of the IK (``set_target(R)``, ``target``) whose yaw
         follows the feet, e.g. a pelvis orientation task: each tick their target is their
         initial one turned by the mean of the planned sole yaws minus its initial value (the
@@ -96,6 +99,7 @@ class Walker:
         sole_correction: float = 1.0,
         sole_correction_limit: float = 0.02,
         heading_tasks: Sequence[Any] = (),
+        sensing: Any = None,
     ) -> None:
         _check_walker_args(
             simulator,
@@ -147,6 +151,7 @@ class Walker:
             (task, np.array(task.target, dtype=float).copy()) for task in heading_tasks
         )
         self._heading = self.heading0
+        self.sensing = sensing
 
     # ------------------------------------------------------------------ run
     def run(
@@ -202,6 +207,7 @@ class Walker:
                 "Ts": self.Ts,
                 "com_height": self.com_height,
                 "double_support": float(self.plan0.timing.double_support),
+                "contact_events": [] if self.sensing is None else self.sensing.events(),
                 "swing_times": [
                     [ph.swing[1], ph.t_start, ph.t_end]
                     for ph in self.plan0.phases
@@ -215,6 +221,8 @@ class Walker:
         nominal DCM, the generator reset, the log allocated."""
         Ts, gen, plan = self.Ts, self.gen, self.plan0
         meas = self.sim.measure()
+        if self.sensing is not None:
+            meas = self.sensing.start(self.q, meas)
         X = np.zeros((2, 3))
         X[:, 0] = meas.com[:2]
         nominal = nominal_com_trajectory(self.plan0, zc=gen.zc, Ts=Ts, com0=X[:, 0].copy())
@@ -250,11 +258,12 @@ class Walker:
         sim, gen, Ts = self.sim, self.gen, self.Ts
         t = k * Ts
         s.push_info.update(st.fire_pushes(sim, s.pushes, s.done_push, t))
-        meas = sim.measure()
+        truth = sim.measure()
+        meas = truth if self.sensing is None else self._sense(k, s, truth)
         s.v_filt, s.vm_filt = st.filter_velocities(
             s.v_filt, s.vm_filt, meas.com_velocity[:2], s.X[:, 1], s.velocity_alpha
         )
-        reason = st.fall_reason(meas, fall_height=self.fall_height, fall_tilt=self.fall_tilt)
+        reason = st.fall_reason(truth, fall_height=self.fall_height, fall_tilt=self.fall_tilt)
         if reason:
             s.fall_time, s.fall_reason = t, reason
             return False
@@ -270,7 +279,7 @@ class Walker:
             k,
             s,
             t=t,
-            meas=meas,
+            meas=truth,
             zmp=zmp_t,
             windows=(ref, bnd),
             u=u,
@@ -283,6 +292,19 @@ class Walker:
         self._inverse_kinematics(k, s, cmd, feet_yaw)
         self._actuate(k, s, zmp_t)
         return True
+
+    def _sense(self, k: int, s: st.WalkState, truth: Any) -> Any:
+        """The state estimate of this tick from the sensors (logged next to the truth)."""
+        t0 = time.perf_counter()
+        est = self.sensing.measure(truth)
+        s.timing["estimator"] = s.timing.get("estimator", 0.0) + time.perf_counter() - t0
+        self._meas = est
+        s.log["est_com"][k] = est.com
+        s.log["est_com_velocity"][k] = est.com_velocity
+        s.log["est_cop"][k] = est.cop
+        s.log["est_com_kinematic"][k] = est.com_kinematic
+        s.log["contact_detected"][k] = est.foot_contacts
+        return est
 
     def _adapt(self, k: int, s: st.WalkState, *, t: float, xi: np.ndarray, xi_nom: np.ndarray):
         """Step adaptation on the plan's phase at tick ``k``; returns the phase, the next
@@ -329,11 +351,15 @@ class Walker:
 
     # ------------------------------------------------------------------ stage helpers
     def _stance_sole(self, plan: GaitPlan, ph: Phase) -> tuple[np.ndarray, float] | None:
-        """Measured ``(position (2,), yaw)`` of the stance sole in single support."""
-        if ph.swing is None or self.sole_bodies is None:
+        """Measured ``(position (2,), yaw)`` of the stance sole in single support (the
+        estimated sole pose with sensing)."""
+        if ph.swing is None or (self.sole_bodies is None and self.sensing is None):
             return None
         side = plan.footsteps[ph.swing[1] - 1].side.index
-        p, R = self.sim.body_pose(self.sole_bodies[side])
+        if self.sensing is not None:
+            p, R = self._meas.sole_poses[side]
+        elif self.sole_bodies is not None:
+            p, R = self.sim.body_pose(self.sole_bodies[side])
         return p[:2], math.atan2(R[1, 0], R[0, 0])
 
     def _record(

@@ -11,6 +11,8 @@ A :class:`WalkSpec` has one section per concern::
     push        the disturbance                (PushSpec)
     plant       robot and physics              (PlantSpec)
     cart_table  the cart-table level's plant   (CartTableSpec)
+    sensors     sensor noise, bias and delay   (SensorsSpec)
+    estimator   state estimator, contact detection (EstimatorSpec)
 
 Every field carries its documentation, unit, range or choices (:func:`option`), and every
 section validates itself at construction: a choice that is not allowed names the allowed
@@ -58,6 +60,7 @@ __all__ = [
     "AdaptationSpec",
     "AnkleSpec",
     "CartTableSpec",
+    "EstimatorSpec",
     "FeedbackSpec",
     "FieldInfo",
     "GaitSpec",
@@ -65,6 +68,7 @@ __all__ = [
     "IKSpec",
     "PlantSpec",
     "PushSpec",
+    "SensorsSpec",
     "Spec",
     "SpecField",
     "WalkSpec",
@@ -830,6 +834,132 @@ class CartTableSpec(Spec):
     )
 
 
+@dataclass(frozen=True)
+class SensorsSpec(Spec):
+    """The robot's sensors (pelvis IMU, joint encoders, ankle force/torque sensors) and
+    what the controller reads: the state estimate from them or the simulator's truth.
+
+    The defaults are those of the hardware classes COMAN carries (``docs/estimation.md``):
+    a MEMS IMU sampled at 200 Hz (gyro 0.005 rad/s, accelerometer 0.05 m/s^2 per sample,
+    orientation 0.5 deg: a MicroStrain 3DM-GX3-class unit), 14-bit absolute joint encoders
+    (quantisation step 2 pi / 2^14 = 3.8e-4 rad, 1.1e-4 rad std) and ATI Mini45-class
+    six-axis force/torque sensors (0.2 N, 0.005 N m). A bias field is the standard
+    deviation of a constant offset drawn once per run from ``seed``."""
+
+    section: ClassVar[str] = "sensors"
+    source: str = option(
+        "estimate",
+        "what the controller reads: the state estimate from the sensors, or the simulator's "
+        "ground truth (the ablation)",
+        choices=("estimate", "truth"),
+    )
+    noise_scale: float = option(
+        1.0, "scale of every noise and bias std (0: ideal sensors)", low=0.0, high=100.0
+    )
+    delay: float = option(
+        0.005,
+        "latency of every sensor (rounded to control ticks), added to its own delay",
+        unit="s",
+        low=0.0,
+        high=0.2,
+    )
+    seed: int = option(0, "seed of the noise and the biases", low=0, high=2**31 - 1)
+    gyro_noise: float = option(0.005, "gyro white noise std", unit="rad/s", low=0.0, high=1.0)
+    gyro_bias: float = option(0.002, "gyro bias std", unit="rad/s", low=0.0, high=1.0)
+    accel_noise: float = option(
+        0.05, "accelerometer white noise std", unit="m/s^2", low=0.0, high=10.0
+    )
+    accel_bias: float = option(0.02, "accelerometer bias std", unit="m/s^2", low=0.0, high=10.0)
+    orientation_noise: float = option(
+        0.0087, "IMU orientation white noise std per axis", unit="rad", low=0.0, high=0.5
+    )
+    orientation_bias: float = option(
+        0.0035, "IMU orientation bias std per axis", unit="rad", low=0.0, high=0.5
+    )
+    encoder_noise: float = option(
+        1.1e-4, "joint encoder white noise std", unit="rad", low=0.0, high=0.1
+    )
+    encoder_bias: float = option(
+        2e-4, "joint encoder offset std (calibration)", unit="rad", low=0.0, high=0.1
+    )
+    force_noise: float = option(0.2, "F/T force white noise std", unit="N", low=0.0, high=100.0)
+    force_bias: float = option(
+        0.5, "F/T force bias std (after taring)", unit="N", low=0.0, high=100.0
+    )
+    torque_noise: float = option(
+        0.005, "F/T moment white noise std", unit="N m", low=0.0, high=10.0
+    )
+    torque_bias: float = option(
+        0.02, "F/T moment bias std (after taring)", unit="N m", low=0.0, high=10.0
+    )
+    imu_delay: float = option(0.0, "own latency of the IMU", unit="s", low=0.0, high=0.2)
+    encoder_delay: float = option(0.0, "own latency of the encoders", unit="s", low=0.0, high=0.2)
+    ft_delay: float = option(
+        0.0, "own latency of the force/torque sensors", unit="s", low=0.0, high=0.2
+    )
+
+
+@dataclass(frozen=True)
+class EstimatorSpec(Spec):
+    """The state estimator (base, COM, contacts) and the contact detector."""
+
+    section: ClassVar[str] = "estimator"
+    com_position_noise: float = option(
+        0.001,
+        "std of the kinematic COM measurement of the COM Kalman filter",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=1.0,
+    )
+    com_acceleration_noise: float = option(
+        5.0,
+        "std of the COM acceleration the LIPM does not explain (process noise)",
+        unit="m/s^2",
+        low=0.0,
+        low_open=True,
+        high=100.0,
+    )
+    orientation_gain: float = option(
+        0.05,
+        "gain per tick pulling the gyro-integrated base orientation to the IMU orientation",
+        low=0.0,
+        low_open=True,
+        high=1.0,
+    )
+    vertical_filter: float = option(
+        0.02, "time constant of the vertical COM filter", unit="s", low=0.0, high=1.0
+    )
+    predict_delay: bool = option(True, "predict the COM state over the sensor delay with the LIPM")
+    touchdown_force: float = option(
+        0.15,
+        "touch-down when the normal force exceeds this share of the robot's weight",
+        low=0.0,
+        low_open=True,
+        high=1.0,
+    )
+    liftoff_force: float = option(
+        0.05,
+        "lift-off when the normal force falls below this share of the robot's weight",
+        low=0.0,
+        low_open=True,
+        high=1.0,
+    )
+    touchdown_ticks: int = option(
+        1, "ticks over the touch-down threshold before a touch-down (debounce)", low=1, high=20
+    )
+    liftoff_ticks: int = option(
+        2, "ticks under the lift-off threshold before a lift-off (debounce)", low=1, high=20
+    )
+
+    def _check(self) -> None:
+        _require(
+            self.liftoff_force < self.touchdown_force,
+            "estimator.liftoff_force must be below estimator.touchdown_force (hysteresis; got "
+            f"liftoff_force={self.liftoff_force!r}, touchdown_force={self.touchdown_force!r})",
+        )
+
+
 _SECTIONS: dict[str, type[Spec]] = {
     "gait": GaitSpec,
     "generator": GeneratorSpec,
@@ -840,6 +970,8 @@ _SECTIONS: dict[str, type[Spec]] = {
     "push": PushSpec,
     "plant": PlantSpec,
     "cart_table": CartTableSpec,
+    "sensors": SensorsSpec,
+    "estimator": EstimatorSpec,
 }
 
 
@@ -862,6 +994,8 @@ class WalkSpec:
     push: PushSpec = field(default_factory=PushSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
     cart_table: CartTableSpec = field(default_factory=CartTableSpec)
+    sensors: SensorsSpec = field(default_factory=SensorsSpec)
+    estimator: EstimatorSpec = field(default_factory=EstimatorSpec)
     explicit: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
     sections: ClassVar[dict[str, type[Spec]]] = _SECTIONS
@@ -1084,7 +1218,11 @@ def _parser_of(f: SpecField) -> Any:
 
 
 #: short command-line aliases of some fields
-_ALIASES: dict[str, tuple[str, ...]] = {"plant.robot": ("--robot",)}
+_ALIASES: dict[str, tuple[str, ...]] = {
+    "plant.robot": ("--robot",),
+    "sensors.noise_scale": ("--sensor-noise",),
+    "sensors.delay": ("--sensor-delay",),
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
