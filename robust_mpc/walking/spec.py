@@ -863,7 +863,7 @@ class SensorsSpec(Spec):
         low=0.0,
         high=0.2,
     )
-    seed: int = option(0, "seed of the noise and the biases", low=0, high=2**31 - 1)
+    seed: int = option(0, "seed of the noise and the biases", low=0, high=1e9)
     gyro_noise: float = option(0.005, "gyro white noise std", unit="rad/s", low=0.0, high=1.0)
     gyro_bias: float = option(0.002, "gyro bias std", unit="rad/s", low=0.0, high=1.0)
     accel_noise: float = option(
