@@ -234,6 +234,10 @@ def write_outputs(out, log, ctx, metrics: dict, *, html: bool = True, follow: bo
         fig = plot(log)
         fig.savefig(out / name, dpi=dpi)
         plt.close(fig)
+    if walk_plots.has_estimate(log):
+        fig = walk_plots.plot_estimate(log)
+        fig.savefig(out / "estimate.png", dpi=110)
+        plt.close(fig)
     motion = motion_from_log(log, ctx)
     motion.save(out / "motion.npz")
     if html:

@@ -27,6 +27,7 @@ __all__ = [
     "steering_metrics",
     "zmp_by_phase",
     "recovery_metrics",
+    "estimation_metrics",
 ]
 
 
@@ -47,7 +48,10 @@ class WalkLog:
     ``base_height`` (K,), ``base_tilt`` (K,), ``q_target`` / ``q_measured`` (K, n),
     ``feet_command`` (K, 2, 3), ``next_step_length`` (K,) and ``next_step_width`` (K,)
     of the footstep to land next relative to the stance foot, ``dcm`` (K, 2) measured,
-    ``dcm_nominal`` (K, 2), ``q`` (K, nq) IK configuration,
+    ``dcm_nominal`` (K, 2), ``q`` (K, nq) IK configuration, with the state estimator
+    ``est_com`` / ``est_com_velocity`` (K, 3), ``est_cop`` (K, 2), ``est_com_kinematic``
+    (K, 3) and ``contact_detected`` (K, 2) (NaN without it; ``com``, ``cop``, ... are the
+    simulator's truth),
     ``footsteps`` (F, 3) final plan, ``footsteps_nominal`` (F, 3), ``touchdowns`` list of
     ``(t, index, x, y)``, ``fallen`` / ``fall_time`` / ``fall_reason``, ``push`` dict,
     ``timing`` dict of seconds spent, ``joint_names``.
@@ -393,7 +397,41 @@ def walk_metrics(
             out[f"generator_{key}"] = int(getattr(generator, key))
     if first_pushed is not None:
         out.update(recovery_metrics(log, first_pushed))
+    out.update(estimation_metrics(log, Ts))
     return out
+
+
+def estimation_metrics(log: WalkLog, Ts: float) -> dict:
+    """Errors of the state estimate against the truth (horizontal COM position [mm] and
+    velocity [mm/s], vertical COM [mm]) and the touch-down detection: latency from the
+    physical touch-down (:func:`~.contact.true_touchdowns`) to the detected one [ms],
+    the physical touch-downs missed, the detected events (empty without the estimator)."""
+    from .contact import touchdown_latencies, true_touchdowns
+
+    est = log.data.get("est_com")
+    if est is None or not np.isfinite(est).any():
+        return {"estimator": False}
+    ep = np.linalg.norm(est[:, :2] - log.com[:, :2], axis=1)
+    ev = np.linalg.norm(log.est_com_velocity[:, :2] - log.com_velocity[:, :2], axis=1)
+    ez = np.abs(est[:, 2] - log.com[:, 2])
+    events = list(log.info.get("contact_events", []))
+    detected = [(float(e[0]), int(e[1])) for e in events if e[2] == "touchdown"]
+    lat = np.array(touchdown_latencies(true_touchdowns(log.t, log.foot_forces, Ts=Ts), detected))
+    found = lat[np.isfinite(lat)]
+    return {
+        "estimator": True,
+        "com_estimate_error_rms_mm": float(1e3 * np.sqrt(np.nanmean(ep**2))),
+        "com_estimate_error_max_mm": float(1e3 * np.nanmax(ep)),
+        "com_velocity_estimate_error_rms_mm_s": float(1e3 * np.sqrt(np.nanmean(ev**2))),
+        "com_velocity_estimate_error_max_mm_s": float(1e3 * np.nanmax(ev)),
+        "com_height_estimate_error_max_mm": float(1e3 * np.nanmax(ez)),
+        "touchdown_latency_mean_ms": float(1e3 * found.mean()) if found.size else None,
+        "touchdown_latency_max_ms": float(1e3 * found.max()) if found.size else None,
+        "touchdowns_physical": int(lat.size),
+        "touchdowns_missed": int(lat.size - found.size),
+        "touchdown_events": [[float(e[0]), int(e[1])] for e in events if e[2] == "touchdown"],
+        "liftoff_events": [[float(e[0]), int(e[1])] for e in events if e[2] == "liftoff"],
+    }
 
 
 def transient_mask(log: WalkLog, push_time: float | None) -> np.ndarray:

@@ -152,6 +152,7 @@ class Walker:
         )
         self._heading = self.heading0
         self.sensing = sensing
+        self._meas: Any = None  # the estimate of the current tick (with sensing)
 
     # ------------------------------------------------------------------ run
     def run(

@@ -1,7 +1,8 @@
 """Figures of a physics walk (:class:`~robust_mpc.locomotion.recorder.WalkLog`).
 
 ``fig13`` (paper Fig. 13: step length over time, COM and ZMP, the push marked),
-``plot_com_zmp_footsteps`` (top view and x/y time plots) and ``plot_joint_tracking``.
+``plot_com_zmp_footsteps`` (top view and x/y time plots), ``plot_joint_tracking`` and
+``plot_estimate`` (the state estimate against the truth, the contacts detected).
 """
 
 from __future__ import annotations
@@ -10,7 +11,13 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["fig13", "plot_com_zmp_footsteps", "plot_joint_tracking"]
+__all__ = [
+    "fig13",
+    "has_estimate",
+    "plot_com_zmp_footsteps",
+    "plot_estimate",
+    "plot_joint_tracking",
+]
 
 
 def _push_time(log) -> float | None:
@@ -195,5 +202,49 @@ def plot_joint_tracking(log, *, joints: tuple[str, ...] | None = None):
         axes[-1, a].axis("off")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("joint servos: IK targets vs MuJoCo")
+    fig.tight_layout()
+    return fig
+
+
+def has_estimate(log) -> bool:
+    """The walk ran with the state estimator (its COM estimate is in the log)."""
+    est = log.data.get("est_com")
+    return est is not None and bool(np.isfinite(est).any())
+
+
+def plot_estimate(log):
+    """COM position and velocity (x, y) estimated against the truth, the estimation
+    errors, and the contacts detected from the F/T sensors against the true contacts."""
+    import matplotlib.pyplot as plt
+
+    t = log.t
+    fig, axes = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
+    for i, name in enumerate(("x", "y")):
+        ax = axes[0, i]
+        ax.plot(t, log.com[:, i], color="k", lw=1.2, label="truth")
+        ax.plot(t, log.est_com[:, i], color="C0", lw=0.9, ls="--", label="estimate")
+        ax.set_ylabel(f"COM {name} [m]")
+        ax = axes[1, i]
+        ax.plot(t, log.com_velocity[:, i], color="k", lw=1.0, label="truth")
+        ax.plot(t, log.est_com_velocity[:, i], color="C0", lw=0.8, label="estimate")
+        ax.set_ylabel(f"COM velocity {name} [m/s]")
+        ax = axes[2, i]
+        ax.plot(t, 1e3 * (log.est_com[:, i] - log.com[:, i]), color="C3", lw=0.9, label="position")
+        ax.set_ylabel(f"position error {name} [mm]")
+        ax2 = ax.twinx()
+        ev = 1e3 * (log.est_com_velocity[:, i] - log.com_velocity[:, i])
+        ax2.plot(t, ev, color="C1", lw=0.5, alpha=0.6)
+        ax2.set_ylabel("velocity error [mm/s]", color="C1")
+        ax = axes[3, i]
+        true = np.nan_to_num(log.foot_forces[:, i]) > 0.0
+        ax.step(t, true, where="post", color="gray", lw=4, alpha=0.4, label="true")
+        ax.step(t, log.contact_detected[:, i], where="post", color="C2", lw=1.0, label="detected")
+        ax.set_ylabel(f"{('left', 'right')[i]} foot contact")
+        ax.set_xlabel("t [s]")
+        for a in axes[:, i]:
+            _mark_push(a, log)
+    axes[0, 0].legend(loc="upper left", fontsize=8)
+    axes[3, 0].legend(loc="upper right", fontsize=8)
+    fig.suptitle("State estimate against the simulator's truth")
     fig.tight_layout()
     return fig
