@@ -96,16 +96,16 @@ class ContactDetector:
         """One tick with the measured normal forces (n_feet,) [N]; returns the new events
         (the contact state :attr:`contact` is updated)."""
         f = np.asarray(normal_forces, dtype=float)
-        if f.shape != (self.n_feet,) or not np.all(np.isfinite(f)):
+        if f.shape != (self.n_feet,) or not math.isfinite(float(f.sum())):
             raise ProblemDefinitionError(
                 f"normal_forces must be {self.n_feet} finite forces [N] (got {normal_forces!r})"
             )
         new: list[ContactEvent] = []
-        for i in range(self.n_feet):
+        for i, fi in enumerate(f.tolist()):
             if self.contact[i]:
-                crossing, need, kind = f[i] < self.off, self.liftoff_ticks, "liftoff"
+                crossing, need, kind = fi < self.off, self.liftoff_ticks, "liftoff"
             else:
-                crossing, need, kind = f[i] > self.on, self.touchdown_ticks, "touchdown"
+                crossing, need, kind = fi > self.on, self.touchdown_ticks, "touchdown"
             self._count[i] = self._count[i] + 1 if crossing else 0
             if self._count[i] >= need:
                 self.contact[i] = not self.contact[i]

@@ -271,31 +271,34 @@ class StateEstimator:
         """The F/T wrenches in the world (n_feet, 6) and the normal forces (n_feet,)."""
         out = np.empty((len(rot), 6))
         for i, Rs in enumerate(rot):
-            Rf = Rs @ self._R_sf[i]
-            out[i, :3] = Rf @ ft[i, :3]
-            out[i, 3:] = Rf @ ft[i, 3:]
+            out[i] = (ft[i].reshape(2, 3) @ (Rs @ self._R_sf[i]).T).reshape(6)
         return out, out[:, 2].copy()
 
     def _base_position(self, rel: list[np.ndarray], fn: np.ndarray) -> None:
         """Leg odometry from the feet in contact (weighted by their normal forces)."""
         c = self.detector.contact
-        if not np.any(c):
-            return
-        w = np.where(c, np.maximum(fn, 0.0) + 1e-3 * self.weight, 0.0)
-        est = sum(w[i] * (self.latched[i] - rel[i]) for i in range(len(rel)) if c[i])
-        self.p_base = np.asarray(est) / float(np.sum(w))
+        est, total = np.zeros(3), 0.0
+        for i in range(len(rel)):
+            if c[i]:
+                w = max(float(fn[i]), 0.0) + 1e-3 * self.weight
+                est += w * (self.latched[i] - rel[i])
+                total += w
+        if total > 0.0:
+            self.p_base = est / total
 
     def _cops(self, ft: np.ndarray, soles, fn: np.ndarray):
         """Per-foot CoPs (n_feet, 2), the total CoP (2,) and the total normal force."""
         cops = np.full((len(soles), 2), np.nan)
         mom, total = np.zeros(2), 0.0
         for i, (p, Rs) in enumerate(soles):
-            f_s = self._R_sf[i] @ ft[i, :3]
-            if f_s[2] <= 0.01 * self.weight or fn[i] <= 0.0:
+            fx, fy, fz = self._R_sf[i] @ ft[i, :3]
+            if fz <= 0.01 * self.weight or fn[i] <= 0.0:
                 continue
-            m_s = self._R_sf[i] @ ft[i, 3:] + np.cross(self._p_fs[i], f_s)
-            local = np.array([-m_s[1] / f_s[2], m_s[0] / f_s[2], 0.0])
-            cops[i] = (p + Rs @ local)[:2]
+            mx, my, _ = self._R_sf[i] @ ft[i, 3:]
+            rx, ry, rz = self._p_fs[i]  # moment about the sole origin: m + r x f
+            mx += ry * fz - rz * fy
+            my += rz * fx - rx * fz
+            cops[i] = (p + Rs @ np.array([-my / fz, mx / fz, 0.0]))[:2]
             mom += fn[i] * cops[i]
             total += float(fn[i])
         cop = mom / total if total > 0.0 else np.full(2, np.nan)
@@ -303,13 +306,12 @@ class StateEstimator:
 
     def _filter(self, c_kin: np.ndarray, cop: np.ndarray) -> None:
         """One predict-correct step of the COM Kalman filter (both axes)."""
-        p = cop if np.all(np.isfinite(cop)) else self.x[:, 0]
+        p = cop if math.isfinite(cop[0] + cop[1]) else self.x[:, 0]
         A, P = self.A, self.P
-        self.x = self.x @ A.T + np.outer(p, self.B)
+        x = self.x @ A.T + np.outer(p, self.B)
         P = A @ P @ A.T + self.Q
         K = P[:, 0] / (P[0, 0] + self.R)
-        innov = c_kin[:2] - self.x[:, 0]
-        self.x = self.x + np.outer(innov, K)
+        self.x = x + np.outer(c_kin[:2] - x[:, 0], K)
         self.P = P - np.outer(K, P[0, :])
         self._p_last = p
 
@@ -356,7 +358,7 @@ def _check_readings(r: Any, n_joints: int, n_feet: int) -> None:
         v = np.asarray(getattr(r, name))
         if v.shape != shape:
             raise ProblemDefinitionError(f"readings.{name} must have shape {shape} (got {v.shape})")
-        if not np.all(np.isfinite(v)):
+        if not math.isfinite(float(v.sum())) and not np.all(np.isfinite(v)):
             raise ProblemDefinitionError(f"readings.{name} has NaN or infinite entries ({v!r})")
 
 

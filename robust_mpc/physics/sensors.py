@@ -143,7 +143,7 @@ class SensorReadings:
 
 def quaternion_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion ``w x y z``."""
-    w, x, y, z = (float(v) for v in q)
+    w, x, y, z = np.asarray(q, dtype=float).tolist()
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -155,17 +155,18 @@ def quaternion_matrix(q: np.ndarray) -> np.ndarray:
 
 def rotation_quaternion(v: np.ndarray) -> np.ndarray:
     """Quaternion ``w x y z`` of the rotation vector ``v`` [rad]."""
-    a = float(math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
+    x, y, z = np.asarray(v, dtype=float).tolist()
+    a = math.sqrt(x * x + y * y + z * z)
     if a < 1e-12:
-        return np.array([1.0, 0.5 * v[0], 0.5 * v[1], 0.5 * v[2]])
+        return np.array([1.0, 0.5 * x, 0.5 * y, 0.5 * z])
     s = math.sin(0.5 * a) / a
-    return np.array([math.cos(0.5 * a), s * v[0], s * v[1], s * v[2]])
+    return np.array([math.cos(0.5 * a), s * x, s * y, s * z])
 
 
 def quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a b`` of quaternions ``w x y z``."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
+    aw, ax, ay, az = np.asarray(a, dtype=float).tolist()
+    bw, bx, by, bz = np.asarray(b, dtype=float).tolist()
     return np.array(
         [
             aw * bw - ax * bx - ay * by - az * bz,
