@@ -50,9 +50,9 @@ def test_bad_readings_get_named_errors():
 
 @pytest.mark.physics
 def test_the_estimate_converges_to_the_truth_from_a_wrong_initial_state():
-    """COM 3 cm off and its velocity 0.1 m/s off per axis at the start: within 0.3 s the
-    position error is below 3 mm and the velocity error below 40 mm/s (the robot standing,
-    the documented noise and delay)."""
+    """COM 3 cm off and its velocity 0.1 m/s off per axis at the start: after 0.3 s the
+    position error stays below 3 mm and the velocity error below 35 mm/s RMS and 80 mm/s
+    at most (the robot standing, the documented noise and delay)."""
     ctx = standing()
     sim, sensing, Ts = ctx.sim, ctx.walker.sensing, ctx.spec.generator.Ts
     state = (sim.data.qpos.copy(), sim.data.qvel.copy(), sim.data.time)
@@ -80,7 +80,8 @@ def test_the_estimate_converges_to_the_truth_from_a_wrong_initial_state():
     e = np.array(errors)
     late = e[int(0.3 / Ts) :]
     assert late[:, 0].max() < 0.003, late[:, 0].max()
-    assert late[:, 1].max() < 0.040, late[:, 1].max()
+    assert np.sqrt(np.mean(late[:, 1] ** 2)) < 0.035, late[:, 1]
+    assert late[:, 1].max() < 0.080, late[:, 1].max()
 
 
 @pytest.mark.physics

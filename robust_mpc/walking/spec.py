@@ -913,7 +913,7 @@ class EstimatorSpec(Spec):
         high=1.0,
     )
     com_acceleration_noise: float = option(
-        5.0,
+        20.0,
         "std of the COM acceleration the LIPM does not explain (process noise)",
         unit="m/s^2",
         low=0.0,
