@@ -59,6 +59,11 @@ def main() -> None:
         for k, v in log.timing.items()
         if k not in ("ticks", "plan_evaluations")
     }
+    # the machine's load in the same run: the IK's share (0.59 ms per tick on an idle core)
+    ik = result["walk_ms_per_tick"].get("ik")
+    if ik:
+        result["total_over_ik_mean"] = float(np.mean(total) * 1e3 / ik)
+        print(f"sensors + estimator per tick / IK per tick: {result['total_over_ik_mean']:.2f}")
     for key in ("sensors", "estimator", "total"):
         print(
             f"{key:9s} median {result[f'{key}_median_ms']:.3f} ms, "

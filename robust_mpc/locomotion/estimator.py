@@ -291,14 +291,15 @@ class StateEstimator:
         cops = np.full((len(soles), 2), np.nan)
         mom, total = np.zeros(2), 0.0
         for i, (p, Rs) in enumerate(soles):
-            fx, fy, fz = self._R_sf[i] @ ft[i, :3]
-            if fz <= 0.01 * self.weight or fn[i] <= 0.0:
+            if fn[i] <= 0.0:
                 continue
-            mx, my, _ = self._R_sf[i] @ ft[i, 3:]
+            (fx, fy, fz), (mx, my, _) = (ft[i].reshape(2, 3) @ self._R_sf[i].T).tolist()
+            if fz <= 0.01 * self.weight:
+                continue
             rx, ry, rz = self._p_fs[i]  # moment about the sole origin: m + r x f
             mx += ry * fz - rz * fy
             my += rz * fx - rx * fz
-            cops[i] = (p + Rs @ np.array([-my / fz, mx / fz, 0.0]))[:2]
+            cops[i] = p[:2] + Rs[:2, :2] @ np.array([-my / fz, mx / fz])
             mom += fn[i] * cops[i]
             total += float(fn[i])
         cop = mom / total if total > 0.0 else np.full(2, np.nan)
@@ -354,11 +355,19 @@ def _check_readings(r: Any, n_joints: int, n_feet: int) -> None:
         "joint_velocities": (n_joints,),
         "ft_wrenches": (n_feet, 6),
     }
+    total = 0.0
     for name, shape in shapes.items():
-        v = np.asarray(getattr(r, name))
-        if v.shape != shape:
-            raise ProblemDefinitionError(f"readings.{name} must have shape {shape} (got {v.shape})")
-        if not math.isfinite(float(v.sum())) and not np.all(np.isfinite(v)):
+        v = getattr(r, name)
+        if np.shape(v) != shape:
+            raise ProblemDefinitionError(
+                f"readings.{name} must have shape {shape} (got {np.shape(v)})"
+            )
+        total += float(np.sum(v))
+    if math.isfinite(total):
+        return
+    for name in shapes:
+        v = np.asarray(getattr(r, name), dtype=float)
+        if not np.all(np.isfinite(v)):
             raise ProblemDefinitionError(f"readings.{name} has NaN or infinite entries ({v!r})")
 
 

@@ -252,10 +252,8 @@ class Sensors:
         accel = R.T @ (d.qacc[v : v + 3] - GRAVITY_VECTOR)
         ft = np.empty((len(self._feet), 6))
         W = np.asarray(measurement.foot_wrenches, dtype=float)
-        for i, b in enumerate(self._feet):
-            Rf = d.xmat[b].reshape(3, 3)
-            ft[i, :3] = Rf.T @ W[i, :3]
-            ft[i, 3:] = Rf.T @ W[i, 3:]
+        for i, b in enumerate(self._feet):  # world -> foot frame: v_f = Rf^T v
+            ft[i] = (W[i].reshape(2, 3) @ d.xmat[b].reshape(3, 3)).reshape(6)
         return {
             "orientation": quat,
             "gyro": gyro,
