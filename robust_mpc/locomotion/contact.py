@@ -110,7 +110,7 @@ class ContactDetector:
             if self._count[i] >= need:
                 self.contact[i] = not self.contact[i]
                 self._count[i] = 0
-                new.append(ContactEvent(float(t), i, kind))
+                new.append(ContactEvent(round(float(t), 9), i, kind))
         self.events.extend(new)
         return new
 

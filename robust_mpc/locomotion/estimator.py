@@ -113,7 +113,8 @@ class StateEstimator:
     Ts : control period [s]
     zc : COM height of the LIPM [m]
     options : :class:`~robust_mpc.walking.spec.EstimatorSpec`
-    q_reference : (nq,) a configuration to measure the sole-to-sensor placements on
+    q_reference : (nq,) a configuration to measure the sole-to-sensor placements on (the
+        estimator starts there; :meth:`reset` starts it elsewhere)
     """
 
     def __init__(
@@ -164,9 +165,8 @@ class StateEstimator:
         T = self.Ts
         self.Q = sa * sa * np.array([[T**4 / 4, T**3 / 2], [T**3 / 2, T * T]])
         self.R = float(options.com_position_noise) ** 2
-        self.x = np.zeros((2, 2))
-        self.P = np.diag([self.R, 0.01])
         self._q = np.zeros(model.nq)
+        self.reset(q_ref)
 
     # ------------------------------------------------------------------ start
     def reset(self, q0: Any, *, com_offset=(0.0, 0.0), velocity=(0.0, 0.0)) -> None:
@@ -190,8 +190,8 @@ class StateEstimator:
         self.detector.reset([True] * len(self.sole_ids))
         self.x = np.column_stack([com[:2] + np.asarray(com_offset, float), velocity])
         self.P = np.diag([self.R, 0.01])
-        self.cz, self.vz, self._cz_prev = float(com[2]), 0.0, float(com[2])
-        self._q = q0.copy()
+        self.cz, self.vz = float(com[2]), 0.0
+        self._p_last = self.x[:, 0].copy()
 
     # ------------------------------------------------------------------ tick
     def update(self, r: SensorReadings) -> Estimate:
@@ -209,7 +209,7 @@ class StateEstimator:
         c_kin = self.p_base + r_com
         self._filter(c_kin, cop)
         lag = int(round((r.t - r.encoder_time) / self.Ts)) if self.options.predict_delay else 0
-        xy = self._predict(lag, cop)
+        xy = self._predict(lag)
         a = (
             1.0
             if self.options.vertical_filter <= 0
@@ -316,7 +316,7 @@ class StateEstimator:
         self.P = P - np.outer(K, P[0, :])
         self._p_last = p
 
-    def _predict(self, ticks: int, cop: np.ndarray) -> np.ndarray:
+    def _predict(self, ticks: int) -> np.ndarray:
         """The filter state predicted ``ticks`` ahead with the last CoP held (2, 2)."""
         x = self.x
         if ticks <= 0:

@@ -7,6 +7,10 @@ One control tick (period ``Ts``, 5 ms) of :class:`Walker` calls the stages of
     pushes -> measure -> fall check -> feedback -> adapt -> generate -> log -> swing
            -> ankle -> IK (sole correction) -> actuate (torque feed-forward, targets, advance)
 
+"measure" is the state estimate of the robot's sensors (``sensing``,
+:class:`~.estimator.Sensing`: IMU, encoders, ankle F/T, contact detection) for every stage,
+or the simulator's truth without it; the fall check and the log read the truth.
+
 Everything robot-specific comes in through the objects passed to :class:`Walker`: a
 simulator with the :class:`~robust_mpc.physics.interface.WalkingSimulator` interface, a
 :class:`~robust_mpc.kinematics.WholeBodyIK`, the map from physics joints to ``q`` indices.
