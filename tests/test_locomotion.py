@@ -318,7 +318,13 @@ def test_sole_correction_lands_the_feet_where_the_plan_puts_them():
     out = {}
     for gain in (0.0, 1.0):
         sc = cw.DEFAULT.with_values(
-            {"gait.n_steps": 4, "push.kind": "none", "ik.sole_correction": gain}
+            # the IK's residual alone: the controller reads the truth (no sensor noise)
+            {
+                "gait.n_steps": 4,
+                "push.kind": "none",
+                "ik.sole_correction": gain,
+                "sensors.source": "truth",
+            }
         )
         log, ctx, wall = cw.run(sc)
         m = cw.metrics(log, ctx, wall)

@@ -408,7 +408,7 @@ def estimation_metrics(log: WalkLog, Ts: float) -> dict:
     the physical touch-downs missed, the detected events (empty without the estimator)."""
     from .contact import touchdown_latencies, true_touchdowns
 
-    est = log.data.get("est_com")
+    est = getattr(log, "est_com", None)
     if est is None or not np.isfinite(est).any():
         return {"estimator": False}
     ep = np.linalg.norm(est[:, :2] - log.com[:, :2], axis=1)

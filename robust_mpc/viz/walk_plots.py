@@ -208,7 +208,7 @@ def plot_joint_tracking(log, *, joints: tuple[str, ...] | None = None):
 
 def has_estimate(log) -> bool:
     """The walk ran with the state estimator (its COM estimate is in the log)."""
-    est = log.data.get("est_com")
+    est = getattr(log, "est_com", None)
     return est is not None and bool(np.isfinite(est).any())
 
 
