@@ -78,7 +78,20 @@ def single_threaded(fn: F) -> F:
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        with single_blas_thread():
+        # single_blas_thread() inlined: a generator context manager costs a few us per call
+        n = _state["threads"]
+        if n is None:
             return fn(*args, **kwargs)
+        changed = []
+        for lc in _blas_libraries():
+            before = lc.num_threads
+            if before > n:
+                lc.set_num_threads(n)
+                changed.append((lc, before))
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            for lc, before in changed:
+                lc.set_num_threads(before)
 
     return wrapper  # type: ignore[return-value]

@@ -42,7 +42,6 @@ from . import _validation as v
 from . import nepsac
 from ._solution import MoveSolution
 from .blas import single_threaded
-from .conditioning import least_squares_gain
 from .disturbance import DisturbanceModel
 from .epsac_spec import FIXED_AFTER_CONSTRUCTION, EpsacSpec
 from .exceptions import (
@@ -65,6 +64,7 @@ from .qp import QpSolution, SolveStatus, get_backend
 from .results import StepResult
 from .screened_qp import ROW_TOL as _ROW_TOL
 from .screened_qp import ScreenedQp
+from .step_cost import StepCost
 
 if TYPE_CHECKING:
     from .condensed_qp import CondensedQp, ParametricQp
@@ -164,6 +164,11 @@ class Epsac:
     x0 : sequence, optional
         initial model state (independent structure), default zeros.
     """
+
+    # set per G (once for a linear model, per NEPSAC linearisation) by _set_G
+    _cost: StepCost
+    _K: Any
+    _GcTw: np.ndarray
 
     def __init__(
         self,
@@ -360,6 +365,7 @@ class Epsac:
         self.n_rows = self.N2 - self.N1 + 1  # predicted samples per output
 
         self.alpha = v.as_vector("alpha", spec.alpha, ny)
+        self._alpha_zero = not np.any(self.alpha)
         q = (
             np.ones(ny)
             if spec.output_weights is None
@@ -610,28 +616,23 @@ class Epsac:
     @property
     def hessian(self) -> np.ndarray:
         """``H`` of the cost in the form ``U'HU + 2fU`` (paper eq. 8): ``G'QG + input_weight I``."""
-        H = self._Gc.T @ (self._wrow[:, None] * self._Gc)
-        if self.input_weight is not None:
-            return H + self.input_weight * np.eye(self.nU)
-        return H + np.diag(self._lam_vec)
+        return np.array(self._cost.hessian)
 
     def _cost_matrix(self, G: np.ndarray) -> np.ndarray:
         """Hook: the matrix used in the cost. Plain EPSAC uses ``G`` itself."""
         return G
 
     def _set_G(self, G: np.ndarray) -> None:
-        self._Ac_cache = None
-        self._Hqp = None
-        self._G = G
-        self._Gc = self._cost_matrix(G)
-        # unconstrained solution U = K (R - Ybar): least squares (Cholesky, else the SVD)
-        A = self._sqrt_w[:, None] * self._Gc
-        if self.input_weight is None:
-            A = np.vstack([A, np.diag(np.sqrt(self._lam_vec))])
-        elif self.input_weight > 0:
-            A = np.vstack([A, np.sqrt(self.input_weight) * np.eye(self.nU)])
-        K = least_squares_gain(A, self._Gc.shape[0], self._sqrt_w)
-        self._K = K
+        st = self.__dict__  # NEPSAC sets G every iteration: past the write guard
+        st["_Ac_cache"] = None
+        st["_Hqp"] = None
+        st["_G"] = G
+        Gc = self._cost_matrix(G)
+        st["_Gc"] = Gc
+        # Hessian, G_C'W and the unconstrained gain U = K (R - Ybar) from one product
+        cost = StepCost(Gc, self._wrow, self._lam_vec)
+        st["_cost"] = cost
+        st["_K"] = cost.gain
 
     # ------------------------------------------------------------------ state
     def reset(self, *, x0: Any = None, u0: Any = None) -> None:
@@ -645,12 +646,14 @@ class Epsac:
         self._useq_prev: np.ndarray | None = None
         self._n_prev = np.zeros(self.ny)
         self._predictors = [d.predictor(self.N2) for d in self.disturbance]
+        self._constant_disturbance = all(getattr(p, "_constant", False) for p in self._predictors)
         self._qps.reset()
         self._z_prev = np.zeros(self._nz)
         md = self.measured_disturbance
         self._xd = np.zeros(0 if md is None else md.nx)
         self._d_prev = np.zeros(self.nd)
         self._step_limits: tuple[np.ndarray, np.ndarray] | None = None
+        self._forced_last: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def model_state(self) -> np.ndarray:
@@ -821,16 +824,20 @@ class Epsac:
             replaced = True
         n_t = y_arr - x_model_out
         self.__dict__["_n_prev"] = n_t  # hot path: past the write guard (see __setattr__)
-        n_pred = np.empty(ny * self.n_rows)
-        for i, pred in enumerate(self._predictors):
+        preds = self._predictors
+        for i, pred in enumerate(preds):
             pred.update(float(n_t[i]))
-            n_pred[i * self.n_rows : (i + 1) * self.n_rows] = pred.predict()[self.N1 - 1 :]
+        if self._constant_disturbance:  # 1/(1 - q^-1) on every output: n(t+k|t) = n(t)
+            n_pred = np.repeat(n_t, self.n_rows)
+        else:
+            n_pred = np.empty(ny * self.n_rows)
+            for i, pred in enumerate(preds):
+                n_pred[i * self.n_rows : (i + 1) * self.n_rows] = pred.predict()[self.N1 - 1 :]
         if D_seq is not None:  # the measured disturbance's predicted effect joins the base
             n_pred = n_pred + self._Od @ self._xd + self._Td @ D_seq.T.reshape(-1)
 
         # ---------------------------------------------- reference
-        W = as_setpoint("w", w, self.N2, ny)
-        R = reference_trajectory(y_arr, W, self.alpha)[self.N1 - 1 :].T.reshape(-1)  # output-major
+        R = self._reference(y_arr, w)
 
         # ---------------------------------------------- base input sequence
         held = False
@@ -857,6 +864,17 @@ class Epsac:
             u_lo0, u_hi0 = self._step_input_bounds(u_min, u_max)
 
         return y_arr, n_t, n_pred, R, ub, held, ylo, yhi, u_lo0, u_hi0, D_seq, replaced
+
+    def _reference(self, y_arr: np.ndarray, w: Any) -> np.ndarray:
+        """The stacked reference ``R`` (rows N1..N2, output-major) of the set-point ``w``."""
+        if self._alpha_zero:
+            arr = np.asarray(w, dtype=float)
+            if arr.shape == (self.ny,) and np.isfinite(arr).all():
+                return np.repeat(arr, self.n_rows)  # one set-point held: R = w on every row
+            if arr.ndim == 0 and np.isfinite(arr):
+                return np.full(self.ny * self.n_rows, float(arr))
+        W = as_setpoint("w", w, self.N2, self.ny)
+        return reference_trajectory(y_arr, W, self.alpha)[self.N1 - 1 :].T.reshape(-1)
 
     def _measured_disturbance(self, d: Any) -> np.ndarray | None:
         """This step's (N2, nd) disturbance sequence ``d(t..t+N2-1)``, or None."""
@@ -980,9 +998,21 @@ class Epsac:
         ``held``: every row of ``ub`` is ``ub[0]``."""
         if held:
             return self._O @ self._xm + self._S_hold @ ub[0]
+        return self._O @ self._xm + self._forced_rows(ub)
+
+    def _forced_rows(self, ub: np.ndarray) -> np.ndarray:
+        """``T vec(ub)`` on the predicted rows, reused while ``ub`` repeats (a feed-forward
+        or zero base sequence is often the same from step to step)."""
+        last = self._forced_last
+        if last is not None and (last[0] == ub).all():
+            return last[1]
         if self._forced is not None:
-            return self._O @ self._xm + self._forced(ub)[self._rows]
-        return self._O @ self._xm + self._T @ ub.T.reshape(-1)
+            out = self._forced(ub)[self._rows]
+        else:
+            out = self._T @ ub.T.reshape(-1)
+        out.flags.writeable = False
+        self.__dict__["_forced_last"] = (ub.copy(), out)  # past the write guard
+        return out
 
     def _solve_linearised(
         self, ub, e, ybase, ylo, yhi, *, G: np.ndarray | None = None
@@ -1067,9 +1097,10 @@ class Epsac:
         return A, np.concatenate([ylo - ybase, -inf]), np.concatenate([inf, yhi - ybase])
 
     def _qp_gradient(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self._Hqp is None or self._Hqp.shape[0] != self._nz:
+        H = self._Hqp
+        if H is None or H.shape[0] != self._nz:
             H = np.zeros((self._nz, self._nz))
-            H[: self.nU, : self.nU] = 2.0 * self.hessian
+            H[: self.nU, : self.nU] = 2.0 * self._cost.hessian
             n_out = self.nU + self._n_slack
             if self._n_slack:
                 H[self.nU : n_out, self.nU : n_out] = (
@@ -1077,15 +1108,16 @@ class Epsac:
                 )
             if self._n_in_slack:
                 H[n_out:, n_out:] = 2.0 * self.input_slack_weight[0] * np.eye(self._n_in_slack)
-            self._Hqp = H
-            self._GcTw = -2.0 * self._Gc.T * self._wrow[None, :]
+            st = self.__dict__  # past the write guard (NEPSAC: every iteration)
+            st["_Hqp"] = H
+            st["_GcTw"] = -2.0 * self._cost.GtW
         g = np.empty(self._nz)
         g[: self.nU] = self._GcTw @ e
         if self._n_slack:
             g[self.nU : self.nU + self._n_slack] = self.slack_weight[1]
         if self._n_in_slack:
             g[self.nU + self._n_slack :] = self.input_slack_weight[1]
-        return self._Hqp, g
+        return H, g
 
     def _static_rows(self) -> np.ndarray:
         """The input/rate rows that are not plain variable bounds, padded with the slack

@@ -59,6 +59,8 @@ class InputRows:
         self.declared = declared
         self.soft = soft
         self._free_bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        #: the last (ub, u_prev, nz, bounds) of :meth:`bounds`, reused while they repeat
+        self._last: tuple[np.ndarray, np.ndarray, int, tuple[np.ndarray, ...]] | None = None
         N2, Nu = self.N2, self.Nu
         D = np.vstack([M[:1], np.diff(M, axis=0)])  # rate rows: M_j - M_{j-1}, M_{-1} = 0
         self.groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
@@ -147,6 +149,7 @@ class InputRows:
         self.A_lin = np.vstack([self.A_static, self.A_static[self.soft_idx]])
         self.n_lin = self.A_lin.shape[0]
         self.n_bound_groups = int(self.is_bound.sum())
+        self.has_rate = bool(np.any(self.kind_rep == 1))  # rows that depend on u_prev
 
     def per_sample_limits(
         self, lo_h: np.ndarray, hi_h: np.ndarray
@@ -191,6 +194,28 @@ class InputRows:
                     a.flags.writeable = False
                 self._free_bounds = parts
             return self._free_bounds
+        last = self._last
+        if (
+            step_limits is None
+            and last is not None
+            and last[2] == nz
+            and (last[0] == ub).all()
+            and (not self.has_rate or (last[1] == u_prev).all())
+        ):
+            return last[3]  # type: ignore[return-value]
+        out = self._compute_bounds(ub, u_prev, nz, step_limits)
+        for a in out:
+            a.flags.writeable = False
+        self._last = (ub.copy(), u_prev.copy(), nz, out) if step_limits is None else None
+        return out
+
+    def _compute_bounds(
+        self,
+        ub: np.ndarray,
+        u_prev: np.ndarray,
+        nz: int,
+        step_limits: tuple[np.ndarray, np.ndarray] | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         lbx = np.full(nz, -np.inf)
         ubx = np.full(nz, np.inf)
         if nz > self.nU:

@@ -334,6 +334,17 @@ class _Merit:
             cost += float(q * (s @ s) + lin * s.sum())
         return cost
 
+    def noise(self, y: np.ndarray, U: np.ndarray) -> float:
+        """The rounding error of :meth:`of` at ``(y, U)``: each error ``r - y`` carries
+        about ``eps (|r| + |y|)``, each squared term twice that times its size (a cost
+        change below ten times this is not resolvable)."""
+        eps = np.finfo(float).eps
+        err = np.abs(self.R - y)
+        scale = np.abs(self.R) + np.abs(y)
+        tracking = float(self.pb.row_weights @ (err * scale))
+        moves = float(self.w_in @ (U * U))
+        return 20.0 * eps * (tracking + moves)
+
     def at(self, U: np.ndarray) -> tuple[float, np.ndarray]:
         """Cost and predicted outputs of the total move ``U`` (``inf`` if not finite)."""
         useq = self.ubv + self.pb.Mfull @ U
@@ -594,8 +605,9 @@ def solve(
         else:
             grad, Hn = newton[3], newton[4]
             pred = -float(grad @ d + d @ (Hn @ d))
-        if pred <= 1e-13 * abs(phi):
-            # the model sees no decrease along d (below 1e-13 of the cost): stationary to
+        if pred <= max(1e-13 * abs(phi), merit.noise(y_t, U_t)):
+            # the model sees no decrease along d that the cost can resolve (below 1e-13 of
+            # the cost, or below the rounding error of evaluating it): stationary to
             # round-off along a direction the cost barely depends on
             converged = True
             break
