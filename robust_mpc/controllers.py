@@ -456,6 +456,9 @@ class Epsac:
         # ------------------------------------------------------- prediction structure
         self._Ac_cache: tuple[Any, np.ndarray] | None = None
         self._Mfull = np.kron(np.eye(nu), self.M)  # (nu*N2, nu*Nu), input-major
+        self._M_identity = self._Mfull.shape[0] == self._Mfull.shape[1] and bool(
+            np.array_equal(self._Mfull, np.eye(self._Mfull.shape[0]))
+        )
         self.nU = nu * self.Nu
         rows = np.concatenate([i * self.N2 + np.arange(self.N1 - 1, self.N2) for i in range(ny)])
         self._rows = rows
@@ -624,6 +627,8 @@ class Epsac:
 
     def _set_G(self, G: np.ndarray) -> None:
         st = self.__dict__  # NEPSAC sets G every iteration: past the write guard
+        if G is st.get("_G"):
+            return  # NEPSAC's simplified iteration reuses the last Jacobian: nothing changes
         st["_Ac_cache"] = None
         st["_Hqp"] = None
         st["_G"] = G
@@ -654,6 +659,8 @@ class Epsac:
         self._d_prev = np.zeros(self.nd)
         self._step_limits: tuple[np.ndarray, np.ndarray] | None = None
         self._forced_last: tuple[np.ndarray, np.ndarray] | None = None
+        self._GU: tuple[np.ndarray, np.ndarray | None] | None = None
+        self._GU_checked: np.ndarray | None = None
 
     @property
     def model_state(self) -> np.ndarray:
@@ -1048,16 +1055,25 @@ class Epsac:
             )
         else:
             U, slack, status, text, qp_iters = self._solve_moves(ub, e, ybase, ylo, yhi)
-        U_total = np.zeros(self.nU)
         useq = ub
+        GU = None
         if status is SolveStatus.UNCONSTRAINED or status.ok:
-            U_total = U_total + U
-            useq = ub + (self._Mfull @ U).reshape(self.nu, self.N2).T
-        ypred = ybase + self.G @ U_total
+            U_total = U if U.base is None else U.copy()
+            moves = U if self._M_identity else self._Mfull @ U
+            useq = ub + moves.reshape(self.nu, self.N2).T
+            checked = self._GU
+            if checked is not None and U.base is checked[0]:
+                GU = checked[1]  # G U of the unconstrained-first check
+            self.__dict__["_GU"] = None
+        else:
+            U_total = np.zeros(self.nU)
+        ypred = ybase + (self.G @ U_total if GU is None else GU)
         err = R - ypred
         cost = float(err @ (self._wrow * err))
         if self.input_weight:
             cost += self.input_weight * float(U_total @ U_total)
+        elif self.input_weight is None:  # a weight per input or move
+            cost += float(U_total @ (self._lam_vec * U_total))
         if slack.size:
             cost += float(
                 self.slack_weight[0] * (slack @ slack) + self.slack_weight[1] * slack.sum()
@@ -1159,11 +1175,12 @@ class Epsac:
                 z = np.zeros(self._nz)
                 z[: self.nU] = U0
                 st["_z_prev"] = z
-                _, g = self._qp_gradient(e)
-                # 0.5 U'HU + g'U at the unconstrained minimiser (H U0 = -g): -0.5 g'U0
+                st["_GU"] = (z, self._GU_checked)  # G U0 of the check, for the prediction
+                # 0.5 z'Hz + g'z at the unconstrained minimiser (H z = -g, H = 2 hessian):
+                # 0.5 g'U0 = -U0' hessian U0 (slacks at 0)
                 return QpSolution(
                     z,
-                    -0.5 * float(g[: self.nU] @ U0),
+                    -float(U0 @ (self._cost.hessian @ U0)),
                     np.zeros(n_lin + self._n_out_rows),
                     np.zeros(self._nz),
                     SolveStatus.OPTIMAL,
@@ -1220,9 +1237,13 @@ class Epsac:
             if max((lba_s - AU).max(), (AU - uba_s).max()) > tol:
                 return False
         if self._has_out_rows:
-            y = ybase + self.G @ U
+            GU = self.G @ U
+            self.__dict__["_GU_checked"] = GU
+            y = ybase + GU
             if max((ylo - y).max(), (y - yhi).max()) > tol:
                 return False
+        else:
+            self.__dict__["_GU_checked"] = None
         return True
 
     def _soft_twin(self) -> Epsac:
@@ -1243,7 +1264,10 @@ class Epsac:
 
     def _solve_qp_from(self, owner: Epsac, ub, e, ybase, ylo, yhi) -> QpSolution:
         self._xm, self._u_prev = owner._xm, owner._u_prev
-        self._G, self._Gc = owner._G, owner._Gc
+        if self._G is not owner._G:  # NEPSAC: the owner's G of this iteration
+            st = self.__dict__
+            st["_G"], st["_Gc"], st["_cost"], st["_K"] = owner._G, owner._Gc, owner._cost, owner._K
+            st["_Hqp"] = st["_Ac_cache"] = None
         sol = self._solve_qp(ub, e, ybase, ylo, yhi)
         owner._last_qp, owner._last_parts = self._last_qp, self._last_parts
         # the slacks stay in sol.x: the owner reports them as the step's slack

@@ -117,7 +117,7 @@ class StepCost:
     def __init__(self, Gc: np.ndarray, row_weights: np.ndarray, move_weights: np.ndarray) -> None:
         self.GtW = Gc.T * row_weights[None, :]
         H = Gc.T @ (row_weights[:, None] * Gc)
-        H[np.diag_indices_from(H)] += move_weights
+        H.flat[:: H.shape[0] + 1] += move_weights  # the diagonal
         H.flags.writeable = False
         self.hessian = H
 

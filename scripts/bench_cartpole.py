@@ -280,38 +280,137 @@ def available(name: str) -> bool:
     return mod is None or importlib.util.find_spec(mod) is not None
 
 
-def run_one(name: str, make: Callable[[], Policy], scenario: cp.Scenario) -> dict[str, Any]:
-    inner = make()
-    cpu: list[float] = []
+class _Loop:
+    """One controller's closed loop, advanced one sample at a time (so that the loops of
+    several controllers can be interleaved): the same plant, kick and clipping as
+    :func:`robust_mpc.problems.cart_pole.run_closed_loop`."""
 
-    def policy(x: np.ndarray, x_ref: float) -> tuple[float, Any]:
-        t0 = time.process_time()
-        out = inner(x, x_ref)
-        cpu.append(time.process_time() - t0)
-        return out
+    def __init__(self, policy: Policy, scenario: cp.Scenario, plant: Any) -> None:
+        self.policy = policy
+        self.scenario = scenario
+        self.plant = plant
+        self.ref = scenario.reference()
+        n = scenario.steps
+        self.X = np.zeros((n + 1, 4))
+        self.U = np.zeros(n)
+        self.wall = np.zeros(n)
+        self.cpu = np.zeros(n)
+        self.info: list[Any] = []
+        self.warnings = 0
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        loop = cp.run_closed_loop(policy, scenario=scenario)
-    t = loop.times * 1e3
+    def step(self, t: int) -> None:
+        sc = self.scenario
+        if t == sc.t_kick:
+            self.X[t, 3] += sc.kick
+        x = self.X[t].copy()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            c0 = time.process_time()
+            w0 = time.perf_counter()
+            F, extra = self.policy(x, float(self.ref[t]))
+            self.wall[t] = time.perf_counter() - w0
+            self.cpu[t] = time.process_time() - c0
+        self.warnings += len(caught)
+        self.U[t] = float(np.clip(F, -cp.F_MAX, cp.F_MAX))
+        self.info.append(extra)
+        self.X[t + 1] = self.plant.step(self.X[t], [self.U[t]])
+
+
+def _summary(name: str, loop: _Loop) -> dict[str, Any]:
+    t = loop.wall * 1e3
+    cost = cp.closed_loop_cost(loop.X, loop.U, loop.scenario)
     out: dict[str, Any] = {
         "median_ms": float(np.median(t)),
         "p95_ms": float(np.percentile(t, 95)),
         "p99_ms": float(np.percentile(t, 99)),
         "max_ms": float(t.max()),
         # CPU time of the process per step: the wall time less the waits for a loaded CPU
-        "cpu_median_ms": float(np.median(cpu) * 1e3),
+        "cpu_median_ms": float(np.median(loop.cpu) * 1e3),
         "first_ms": float(t[0]),
-        "cost": loop.cost,
+        "cost": cost,
         "max_abs_theta_rad": float(np.abs(loop.X[:, 2]).max()),
         "max_abs_x_m": float(np.abs(loop.X[:, 0]).max()),
         "final_x_m": float(loop.X[-1, 0]),
-        "warnings": len(caught),
+        "warnings": loop.warnings,
     }
     if name in ("epsac", "epsac-qp", "nepsac", "nepsac-tight", "ipopt"):
         out.update(_epsac_info(loop.info))
     if name == "qpmpc":
         out["qp_solver"] = loop.info[0]
+    return out
+
+
+def run_repeat(
+    names: list[str],
+    make: dict[str, Callable[[], Policy]],
+    scenario: cp.Scenario,
+    *,
+    order: str = "interleaved",
+) -> dict[str, dict[str, Any]]:
+    """One run of every controller in ``names`` (each built anew, on its own plant).
+
+    ``order="interleaved"``: at each sample every controller takes its step, the order
+    reversed every other sample (A B C, C B A, ...), so that a burst of load from other
+    processes hits every controller alike; ``"sequential"``: all steps of one controller,
+    then the next.
+    """
+    plant = cp.nonlinear_model()
+    loops = {n: _Loop(make[n](), scenario, plant) for n in names}
+    if order == "interleaved":
+        for t in range(scenario.steps):
+            for n in names if t % 2 == 0 else names[::-1]:
+                loops[n].step(t)
+    else:
+        for n in names:
+            for t in range(scenario.steps):
+                loops[n].step(t)
+    return {n: _summary(n, loop) for n, loop in loops.items()}
+
+
+def run_one(name: str, make: Callable[[], Policy], scenario: cp.Scenario) -> dict[str, Any]:
+    """One controller alone (a repeat of :func:`run_repeat` with one name)."""
+    return run_repeat([name], {name: make}, scenario)[name]
+
+
+#: the per-step figures aggregated over repeats (median of the repeats, and their range)
+_TIMES = ("median_ms", "p95_ms", "p99_ms", "cpu_median_ms")
+
+
+def aggregate(runs: list[dict[str, dict[str, Any]]]) -> dict[str, dict[str, Any]]:
+    """Per controller: the first repeat's figures, with every timing replaced by the
+    median over the repeats and its range (``<figure>_range``: [min, max]), the costs of
+    the repeats (``cost_spread``: max - min; the runs are deterministic) and the
+    per-repeat timings."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in runs[0]:
+        rows = [r[name] for r in runs]
+        res = dict(rows[0])
+        for key in _TIMES:
+            vals = [row[key] for row in rows]
+            res[key] = float(np.median(vals))
+            res[f"{key}_range"] = [float(min(vals)), float(max(vals))]
+        res["max_ms"] = float(max(row["max_ms"] for row in rows))
+        costs = [row["cost"] for row in rows]
+        res["cost_spread"] = float(max(costs) - min(costs))
+        res["repeats"] = len(rows)
+        res["per_repeat"] = [{k: row[k] for k in _TIMES} for row in rows]
+        out[name] = res
+    return out
+
+
+def aggregate_ratios(runs: list[dict[str, dict[str, Any]]]) -> list[dict[str, Any]]:
+    """The ratios of every repeat (:func:`ratios`, numbers of the same repeat), as the
+    median over the repeats with the range (``<ratio>_range``) and the per-repeat values."""
+    per = [ratios(r) for r in runs]
+    out = []
+    for i, row in enumerate(per[0]):
+        agg = dict(row)
+        for key in ("speedup_median", "speedup_p95", "speedup_cpu_median"):
+            vals = [p[i][key] for p in per]
+            agg[key] = float(np.median(vals))
+            agg[f"{key}_range"] = [float(min(vals)), float(max(vals))]
+            agg[f"{key}_per_repeat"] = [float(x) for x in vals]
+        out.append(agg)
     return out
 
 
@@ -343,6 +442,18 @@ def main(argv: list[str] | None = None) -> int:
         help=f"comma-separated controllers among {', '.join(CONTROLLERS)}",
     )
     ap.add_argument("--steps", type=int, default=cp.SCENARIO.steps)
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=5,
+        help="runs of the whole set (medians over them are reported, with their range)",
+    )
+    ap.add_argument(
+        "--order",
+        choices=("interleaved", "sequential"),
+        default="interleaved",
+        help="interleaved: every controller steps at each sample, in alternating order",
+    )
     args = ap.parse_args(argv)
     names = [n.strip() for n in args.only.split(",") if n.strip()]
     unknown = [n for n in names if n not in CONTROLLERS]
@@ -350,32 +461,43 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"unknown controller(s) {unknown}; choose among {', '.join(CONTROLLERS)}")
     if args.steps < 1:
         ap.error(f"--steps must be >= 1 (got {args.steps})")
+    if args.repeats < 1:
+        ap.error(f"--repeats must be >= 1 (got {args.repeats})")
     scenario = cp.Scenario(steps=args.steps)
     make = factories()
-    results: dict[str, dict[str, Any]] = {}
     skipped: dict[str, str] = {}
+    run_names = []
     for name in names:
         if not available(name):
             skipped[name] = f"{PEER_MODULES[name]} is not installed (pip install -e '.[peers]')"
             print(f"{name:13s} skipped: {skipped[name]}", flush=True)
-            continue
-        res = run_one(name, make[name], scenario)
-        results[name] = res
+        else:
+            run_names.append(name)
+    runs = []
+    for k in range(args.repeats):
+        runs.append(run_repeat(run_names, make, scenario, order=args.order))
+        line = "  ".join(f"{n} {r['median_ms']:.3f}" for n, r in runs[-1].items())
+        print(f"repeat {k + 1}/{args.repeats} ({args.order}), median ms: {line}", flush=True)
+    results = aggregate(runs) if runs and run_names else {}
+    for name, res in results.items():
         conv = ""
         if "statuses" in res:
             conv = f"  statuses {res['statuses']}  iterations mean {res['iterations_mean']:.2f}"
+        lo, hi = res["median_ms_range"]
         print(
-            f"{name:13s} median {res['median_ms']:8.3f} ms  p95 {res['p95_ms']:8.3f}  "
-            f"p99 {res['p99_ms']:8.3f}  CPU median {res['cpu_median_ms']:8.3f}  "
-            f"cost {res['cost']:10.4f}{conv}",
+            f"{name:13s} median {res['median_ms']:8.3f} ms [{lo:.3f}, {hi:.3f}]  "
+            f"p95 {res['p95_ms']:8.3f}  p99 {res['p99_ms']:8.3f}  "
+            f"CPU median {res['cpu_median_ms']:8.3f}  cost {res['cost']:10.4f}{conv}",
             flush=True,
         )
-    rat = ratios(results)
+    rat = aggregate_ratios(runs) if results else []
     for r in rat:
+        lo, hi = r["speedup_median_range"]
         print(
-            f"{r['controller']} vs {r['baseline']}: {r['speedup_median']:.2f}x faster (median), "
-            f"{r['speedup_p95']:.2f}x (p95), {r['speedup_cpu_median']:.2f}x (CPU median), "
-            f"cost ratio {r['cost_ratio']:.7f}  [{r['relies_on']}]"
+            f"{r['controller']} vs {r['baseline']}: {r['speedup_median']:.2f}x faster (median "
+            f"of {args.repeats} repeats, range {lo:.2f}-{hi:.2f}x), {r['speedup_p95']:.2f}x "
+            f"(p95), {r['speedup_cpu_median']:.2f}x (CPU median), cost ratio "
+            f"{r['cost_ratio']:.7f}  [{r['relies_on']}]"
         )
     versions = {"robust_mpc": robust_mpc.__version__, "casadi": ca.__version__}
     for dist in ("qpmpc", "rockit-meco", "do-mpc", "daqp", "quadprog"):
@@ -395,6 +517,7 @@ def main(argv: list[str] | None = None) -> int:
             "R_F": cp.R_F,
             "scenario": scenario.__dict__,
         },
+        "protocol": {"repeats": args.repeats, "order": args.order},
         "machine": {
             "python": sys.version.split()[0],
             "platform": platform.platform(),
