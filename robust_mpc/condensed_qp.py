@@ -284,7 +284,7 @@ def build_qp(
     """
     _require_linear(ctrl, "build_qp")
     st = ctrl.__dict__
-    saved = {k: st[k] for k in ("_xm", "_n_prev", "_predictors", "_step_limits")}
+    saved = {k: st[k] for k in ("_xm", "_n_prev", "_predictors", "_step_limits", "_step_bounds_h")}
     st["_predictors"] = copy.deepcopy(saved["_predictors"])
     try:
         (_, _, n_pred, R, ub, held, ylo, yhi, _, _, _, _) = ctrl._prepare(

@@ -658,6 +658,7 @@ class Epsac:
         self._xd = np.zeros(0 if md is None else md.nx)
         self._d_prev = np.zeros(self.nd)
         self._step_limits: tuple[np.ndarray, np.ndarray] | None = None
+        self._step_bounds_h: tuple[np.ndarray, np.ndarray] | None = None  # (N2, nu) each
         self._forced_last: tuple[np.ndarray, np.ndarray] | None = None
         self._GU: tuple[np.ndarray, np.ndarray | None] | None = None
         self._GU_checked: np.ndarray | None = None
@@ -787,7 +788,17 @@ class Epsac:
             fallback=fallback,
             measurement_replaced=replaced,
             last_change=res.last_change,
+            input_slack=self._input_slack(useq) if self._n_in_slack else self._no_slack,
         )
+
+    def _input_slack(self, useq: np.ndarray) -> np.ndarray:
+        """Per input, the largest violation of this step's input bounds by ``useq`` (the
+        slack of the soft input bounds at the optimum)."""
+        lo, hi = self._step_bounds_h or (self._u_lo_h, self._u_hi_h)
+        if lo is None or hi is None:
+            lo, hi = self.u_min[None, :], self.u_max[None, :]
+        viol = np.maximum(lo - useq, useq - hi).max(axis=0)
+        return np.maximum(viol, 0.0)
 
     def _prepare(self, y, w, x, u_base, y_min, y_max, u_min, u_max, d) -> tuple[Any, ...]:
         """Measurements, disturbance prediction, reference, base sequence and bounds of a
@@ -920,6 +931,7 @@ class Epsac:
         if u_min is None and u_max is None:
             if self._step_limits is not None:
                 self._step_limits = None
+                self._step_bounds_h = None
             return self.u_min, self.u_max
         if not self._u_declared:
             raise ProblemDefinitionError(
@@ -954,6 +966,7 @@ class Epsac:
                 f"{lo_h[j, i]:g} > {hi_h[j, i]:g})"
             )
         self._step_limits = self._inrows.per_sample_limits(lo_h, hi_h)
+        self._step_bounds_h = (lo_h, hi_h)
         return lo_h[0].copy(), hi_h[0].copy()
 
     def _step_output_bounds(self, y_min: Any, y_max: Any) -> tuple[np.ndarray, np.ndarray]:

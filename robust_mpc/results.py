@@ -48,6 +48,7 @@ _STEP_ARRAYS = (
     "reference",
     "disturbance",
     "slack",
+    "input_slack",
 )
 
 
@@ -74,6 +75,9 @@ class StepResult:
     qp_iterations : int, back-end iterations summed over the step (-1 if not reported).
     solve_time : float, wall time of the whole step [s].
     slack : (n_soft,) slack of the soft output constraints (0 when they hold).
+    input_slack : (nu,) with ``input_constraints="soft"``: per input, how far the optimised
+        sequence ``u_sequence`` goes past its input bounds over the horizon (the largest
+        violation, 0 when they hold) [input units]; empty with hard input bounds.
     clipped : bool, clipping mode saturated the input.
     fallback : bool, the safe action was applied instead of a solution.
     measurement_replaced : bool, a non-finite measurement was replaced per the NaN policy.
@@ -98,6 +102,7 @@ class StepResult:
     fallback: bool = False
     measurement_replaced: bool = False
     last_change: float = 0.0
+    input_slack: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0)))
 
     def __post_init__(self) -> None:
         # arrays become read-only in place (the controller hands over arrays it no longer

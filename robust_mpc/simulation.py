@@ -74,6 +74,9 @@ def simulate(
     output_names: Sequence[str] = (),
     input_names: Sequence[str] = (),
     observer: GaussianFilter | None = None,
+    measured_disturbance: Signal | None = None,
+    disturbance_preview: int = 0,
+    disturbance_plant: LinearModel | None = None,
 ) -> ClosedLoopResult:
     """Run ``controller`` against ``plant`` for ``steps`` samples.
 
@@ -105,6 +108,22 @@ def simulate(
         ``x_estimate`` of the result, and ``flags["estimate_skipped"]`` marks the samples
         whose measurement update left out NaN outputs. The observer's model must have the
         controller model's inputs, outputs and ``Ts``; the plant may have other states.
+    measured_disturbance : constant, (nd,), (steps+p, nd) array or function of time, optional
+        the measured disturbances ``d(t)`` of a controller built with
+        ``measured_disturbance=`` (then required; ``nd`` its inputs). The controller's step
+        gets ``d = d(t..t+p)`` (``p = disturbance_preview``; an array shorter than
+        ``steps + p`` is padded with its last value). They act on the plant either as
+        its last ``nd`` inputs (a plant with ``nu + nd`` inputs: ``u`` first, then ``d``) or,
+        for a plant with the controller's ``nu`` inputs, through ``disturbance_plant``
+        (default: the controller's own ``measured_disturbance`` channel), whose output is
+        added to the plant's.
+    disturbance_preview : int
+        future samples of ``d`` the controller sees at each step (0: only the measured
+        ``d(t)``, which the controller holds over the horizon; ``p``: ``d(t)`` to
+        ``d(t+p)``, feed-forward of the known future).
+    disturbance_plant : LinearModel, optional
+        the true channel from ``d`` to the plant's outputs (same ``nd`` inputs, ``ny``
+        outputs and ``Ts`` as the controller's channel), for a plant without ``d`` inputs.
     """
     if not isinstance(controller, Epsac):
         raise ProblemDefinitionError(
@@ -115,9 +134,12 @@ def simulate(
             f"plant must be a LinearModel or NonlinearModel (got {type(plant).__name__})"
         )
     model = controller.model
-    if (plant.nu, plant.ny) != (model.nu, model.ny):
+    nd = controller.nd
+    d_inputs = nd > 0 and plant.nu == model.nu + nd  # d enters the plant as its last inputs
+    if (plant.nu, plant.ny) != (model.nu, model.ny) and not (d_inputs and plant.ny == model.ny):
+        extra = f" or nu={model.nu + nd} (u, then the {nd} measured disturbances)" if nd else ""
         raise ProblemDefinitionError(
-            f"plant must have the controller model's nu={model.nu}, ny={model.ny} "
+            f"plant must have the controller model's nu={model.nu}{extra}, ny={model.ny} "
             f"(got nu={plant.nu}, ny={plant.ny})"
         )
     if abs(plant.Ts - model.Ts) > 1e-12 * model.Ts:
@@ -133,6 +155,15 @@ def simulate(
         )
     n = v.integer("steps", steps, minimum=1)
     Ts, ny, nu = model.Ts, model.ny, model.nu
+    D, p, channel = _measured(
+        controller, measured_disturbance, disturbance_preview, disturbance_plant, n, d_inputs
+    )
+    if D is not None and observer is not None:
+        raise ProblemDefinitionError(
+            "observer with measured_disturbance is not supported: the observer's model has "
+            "no channel for d (estimate with a model that has d as inputs, or run without "
+            "an observer)"
+        )
     horizon = n + controller.N2 if preview else n
     sp = np.asarray(setpoint, dtype=float) if not callable(setpoint) else setpoint
     if preview and isinstance(sp, np.ndarray) and sp.ndim == 2 and 0 < sp.shape[0] < horizon:
@@ -164,13 +195,23 @@ def simulate(
         flags["estimate_skipped"] = []
     X[0] = x
     u_prev = controller.last_input
+    xd = None if channel is None else np.zeros(channel.nx)  # the channel starts at rest
     iterator: Any = range(n)
     if progress:
         from tqdm import tqdm
 
         iterator = tqdm(iterator, desc="closed loop", unit="step")
     for k in iterator:
-        y_true = plant.output(x, u_prev) + d_out[k]
+        d_k: Any = None
+        if D is None:
+            y_true = plant.output(x, u_prev) + d_out[k]
+        elif d_inputs:
+            y_true = plant.output(x, np.concatenate([u_prev, D[k]])) + d_out[k]
+        else:
+            assert channel is not None and xd is not None
+            y_true = plant.output(x, u_prev) + channel.output(xd, D[k]) + d_out[k]
+        if D is not None:
+            d_k = D[k : k + p + 1]
         y_meas = y_true + sigma * rng.standard_normal(ny)
         if k in nan_set:
             y_meas = np.full(ny, np.nan)
@@ -182,9 +223,14 @@ def simulate(
             x_ctrl: Any = observer.estimate_for(model.nx)
         else:
             x_ctrl = x if controller.structure == "realigned" else None
-        res = controller.step(y_meas, w_k, x=x_ctrl)
+        res = controller.step(y_meas, w_k, x=x_ctrl, d=d_k)
         u = res.u
-        x = plant.step(x, u + d_in[k])
+        if D is not None and d_inputs:
+            x = plant.step(x, np.concatenate([u + d_in[k], D[k]]))
+        else:
+            x = plant.step(x, u + d_in[k])
+        if channel is not None and D is not None:
+            xd = channel.step(xd, D[k])
         X[k + 1] = x
         Y[k], Yt[k], U[k], Yp[k] = y_meas, y_true, u, res.y_pred[0]
         st[k], its[k] = res.solve_time, res.iterations
@@ -212,6 +258,68 @@ def simulate(
         u_min=controller.u_min,
         u_max=controller.u_max,
     )
+
+
+def _measured(
+    controller: Epsac,
+    signal: Any,
+    preview: Any,
+    channel: Any,
+    n: int,
+    d_inputs: bool,
+) -> tuple[np.ndarray | None, int, LinearModel | None]:
+    """The measured-disturbance signal (n + p, nd), the preview ``p`` and the channel that
+    carries ``d`` to the plant's outputs (None when ``d`` enters the plant's inputs)."""
+    nd = controller.nd
+    p = v.integer("disturbance_preview", preview, minimum=0)
+    if signal is None:
+        if nd:
+            raise ProblemDefinitionError(
+                f"the controller has {nd} measured disturbance(s): pass "
+                "measured_disturbance= (a constant, an array or a function of time)"
+            )
+        if channel is not None:
+            raise ProblemDefinitionError(
+                "disturbance_plant needs measured_disturbance= (the signal it carries)"
+            )
+        return None, p, None
+    if not nd:
+        raise ProblemDefinitionError(
+            "measured_disturbance needs a controller built with measured_disturbance= "
+            "(a LinearModel from d to the outputs)"
+        )
+    md = controller.measured_disturbance
+    assert md is not None
+    sig = np.asarray(signal, dtype=float) if not callable(signal) else signal
+    total = n + p
+    if isinstance(sig, np.ndarray) and sig.ndim == 2 and 0 < sig.shape[0] < total:
+        sig = np.vstack([sig, np.repeat(sig[-1:], total - sig.shape[0], axis=0)])
+    elif isinstance(sig, np.ndarray) and sig.ndim == 1 and nd == 1 and 1 < sig.size < total:
+        sig = np.concatenate([sig, np.repeat(sig[-1:], total - sig.size)])
+    D = _signal("measured_disturbance", sig, total, nd, controller.model.Ts)
+    if d_inputs:
+        if channel is not None:
+            raise ProblemDefinitionError(
+                "disturbance_plant is for a plant without d inputs (got a plant with "
+                f"nu={controller.nu + nd}, whose last {nd} inputs are d)"
+            )
+        return D, p, None
+    if channel is None:
+        return D, p, md
+    if not isinstance(channel, LinearModel):
+        raise ProblemDefinitionError(
+            f"disturbance_plant must be a LinearModel (got {type(channel).__name__})"
+        )
+    if (channel.nu, channel.ny) != (md.nu, md.ny):
+        raise ProblemDefinitionError(
+            f"disturbance_plant must have nu={md.nu}, ny={md.ny} like the controller's "
+            f"measured_disturbance channel (got nu={channel.nu}, ny={channel.ny})"
+        )
+    if abs(channel.Ts - md.Ts) > 1e-12 * md.Ts:
+        raise ProblemDefinitionError(
+            f"disturbance_plant.Ts must equal the model's Ts={md.Ts} (got {channel.Ts})"
+        )
+    return D, p, channel
 
 
 def _check_observer(observer: Any, controller: Epsac) -> None:

@@ -153,6 +153,42 @@ def test_soft_input_bounds_give_way_where_hard_ones_make_the_step_infeasible():
     assert loose.step(0.0, 1.0).u[0] > 0.6
 
 
+def test_the_step_result_reports_the_input_slacks_of_soft_input_bounds():
+    m = second_order()
+    x_ss = np.linalg.solve(np.eye(m.nx) - m.A, m.B @ [1.0])
+    kw = dict(u_min=-0.5, u_max=0.5, y_min=0.9, output_constraints="hard", x0=x_ss, u0=1.0)
+    soft = Epsac(m, 20, 2, input_constraints="soft", input_slack_weight=(100.0, 1.0), **kw)
+    res = soft.step(1.0, 1.0)
+    assert res.input_slack.shape == (1,) and not res.input_slack.flags.writeable
+    # the largest excursion of the optimised sequence past u_max = 0.5
+    over = float(np.asarray(res.u_sequence)[:, 0].max()) - 0.5
+    assert over > 1e-3 and res.input_slack[0] == pytest.approx(over, abs=1e-9)
+    # it is the QP's own slack variable (the last of z = [U, slacks])
+    z_slack = soft.last_qp()["lbx"].size - 1
+    qp = soft.last_qp()
+    assert qp["lbx"][z_slack] == 0.0  # a slack, bounded below by 0
+    assert res.input_slack[0] == pytest.approx(float(soft._z_prev[z_slack]), abs=1e-6)
+    # bounds that hold: slack 0; hard input bounds: no slack at all
+    quiet = Epsac(m, 20, 2, u_min=-5.0, u_max=5.0, input_constraints="soft").step(0.0, 1.0)
+    np.testing.assert_array_equal(quiet.input_slack, [0.0])
+    assert Epsac(m, 20, 2, u_min=-0.5, u_max=0.5).step(0.0, 1.0).input_slack.shape == (0,)
+    # per-step and horizon-varying bounds are the ones measured against
+    per = Epsac(
+        m,
+        20,
+        2,
+        u_min=-5.0,
+        u_max=5.0,
+        input_constraints="soft",
+        **{k: kw[k] for k in ("y_min", "output_constraints", "x0", "u0")},
+    )
+    r = per.step(1.0, 1.0, u_max=0.5)
+    assert r.input_slack[0] == pytest.approx(
+        float(np.asarray(r.u_sequence)[:, 0].max()) - 0.5, abs=1e-9
+    )
+    assert r.input_slack[0] > 1e-3
+
+
 def test_input_bounds_that_vary_over_the_horizon_hold_sample_by_sample():
     m = second_order()
     N2 = 20
