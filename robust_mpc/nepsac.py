@@ -50,6 +50,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 
 from ._solution import MoveSolution
 from .exceptions import ProblemDefinitionError, SolverError
@@ -163,8 +164,41 @@ class NepsacProblem:
 
     def fast(self) -> tuple[_FastCall, _FastCall, bool]:
         """The numeric calls of :meth:`functions` and whether ``Mfull`` is the identity."""
-        self.functions()
-        return self._cache["fast_jac"], self._cache["fast_vals"], self._cache["identity_M"]
+        c = self._cache
+        if "fast_jac" not in c:
+            self.functions()
+        return c["fast_jac"], c["fast_vals"], c["identity_M"]
+
+    @property
+    def all_rows(self) -> bool:
+        """Every predicted sample is a row (``N1 = 1``): no selection of rows needed."""
+        c = self._cache
+        if "all_rows" not in c:
+            n = self.ny * self.N2
+            c["all_rows"] = self.rows.size == n and bool(np.array_equal(self.rows, np.arange(n)))
+        return bool(c["all_rows"])
+
+    def moves(self, U: np.ndarray) -> np.ndarray:
+        """``Mfull @ U``: the input-sequence offset of the moves ``U`` (input-major)."""
+        return U if self.fast()[2] else self.Mfull @ U
+
+    def frozen_hessian(self, G: np.ndarray) -> tuple[np.ndarray, Any]:
+        """``G'WG`` and its Cholesky factor (``scipy.linalg.cho_factor``) for the
+        simplified iteration, kept while the same ``G`` is reused.
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            when ``G'WG`` is not positive definite.
+        """
+        c = self._cache
+        hit = c.get("frozen")
+        if hit is not None and hit[0] is G:
+            return hit[1], hit[2]
+        Hgn = G.T @ (self.row_weights[:, None] * G)
+        fac = scipy.linalg.cho_factor(Hgn)
+        c["frozen"] = (G, Hgn, fac)
+        return Hgn, fac
 
     def tracking_hessian(self) -> Any:
         """CasADi function ``(x0, vec(u), R, n_pred) -> d^2/du^2 |R - Y - n_pred|^2_Q``
@@ -289,10 +323,10 @@ def base_response(
     """
     jac, _, identity = problem.fast()
     Y, J = jac(x, ub.T.reshape(-1))
-    Y = Y[problem.rows]
+    if not problem.all_rows:
+        Y, J = Y[problem.rows], J[problem.rows]
     if not np.isfinite(Y).all():
         raise _non_finite("output", Y, problem, x, where)
-    J = J[problem.rows]
     if not np.isfinite(J).all():
         raise _non_finite("derivative", J, problem, x, where)
     return Y, (J if identity else J @ problem.Mfull)
@@ -300,7 +334,8 @@ def base_response(
 
 def _values(problem: NepsacProblem, x: np.ndarray, useq_vec: np.ndarray) -> np.ndarray:
     _, vals, _ = problem.fast()
-    return vals(x, useq_vec)[0][problem.rows]
+    Y = vals(x, useq_vec)[0]
+    return Y if problem.all_rows else Y[problem.rows]
 
 
 class _Merit:
@@ -347,7 +382,7 @@ class _Merit:
 
     def at(self, U: np.ndarray) -> tuple[float, np.ndarray]:
         """Cost and predicted outputs of the total move ``U`` (``inf`` if not finite)."""
-        useq = self.ubv + self.pb.Mfull @ U
+        useq = self.ubv + self.pb.moves(U)
         y = _values(self.pb, self.x, useq) + self.n_pred
         if not np.isfinite(y).all():
             return np.inf, y
@@ -479,17 +514,16 @@ def _frozen_problem(problem, merit, x, U, y, G):
     if merit.penalised and np.any(merit.slack(y) > 0.0):
         return None
     grad_fun = problem.tracking_gradient()
-    useq = merit.ubv + problem.Mfull @ U
+    useq = merit.ubv + problem.moves(U)
     gT = grad_fun(x, useq, merit.R, merit.n_pred)[0]
     if not np.isfinite(gT).all():
         return None
-    w = problem.row_weights
-    Hgn = G.T @ (w[:, None] * G)
-    c = -0.5 * (problem.Mfull.T @ gT)  # G_true' W r, the exact tracking gradient / -2
+    c = -0.5 * (gT if problem.fast()[2] else problem.Mfull.T @ gT)  # G_true' W r (exact)
     try:
-        delta = G @ np.linalg.solve(Hgn, c)  # G' W delta = c
+        Hgn, fac = problem.frozen_hessian(G)
     except np.linalg.LinAlgError:
         return None
+    delta = G @ scipy.linalg.cho_solve(fac, c)  # G' W delta = c
     grad = -2.0 * c + 2.0 * merit.w_in * U
     Hn = Hgn + np.diag(merit.w_in)
     return G, G @ U + delta, y - G @ U, grad, Hn
