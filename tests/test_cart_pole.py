@@ -134,6 +134,47 @@ def test_the_benchmark_ratios_and_its_choices():
         bench.main(["--steps", "0"])
 
 
+def test_the_benchmark_repeats_interleave_and_aggregate(tmp_path):
+    bench = _bench()
+    out = tmp_path / "cp.json"
+    argv = ["--only", "epsac,epsac-qp", "--steps", "15", "--repeats", "2", "--out", str(out)]
+    assert bench.main(argv) == 0
+    report = json.loads(out.read_text())
+    assert report["protocol"] == {"repeats": 2, "order": "interleaved"}
+    res = report["results"]["epsac"]
+    assert res["repeats"] == 2 and len(res["per_repeat"]) == 2
+    lo, hi = res["median_ms_range"]
+    assert lo <= res["median_ms"] <= hi
+    assert res["cost_spread"] == 0.0  # the closed loop is deterministic
+    # interleaving does not change a closed loop: the same cost as one controller alone
+    scenario = cp.Scenario(steps=15)
+    alone = bench.run_repeat(["epsac"], bench.factories(), scenario, order="sequential")
+    assert alone["epsac"]["cost"] == res["cost"]
+    # the ratios of every repeat, their median and range
+    fake = [
+        {"a": {"median_ms": m, "p95_ms": 2 * m, "p99_ms": 3 * m, "cpu_median_ms": m}}
+        for m in (1.0, 2.0, 4.0)
+    ]
+    for run, base in zip(fake, (5.0, 8.0, 12.0), strict=True):
+        run["a"].update(max_ms=5 * run["a"]["median_ms"], cost=1.0)
+        run["rockit"] = dict(median_ms=base, p95_ms=base, p99_ms=base, cpu_median_ms=base)
+        run["rockit"].update(max_ms=base, cost=1.0)
+    bench_ratios = bench.RATIOS
+    try:
+        bench.RATIOS = (("a", "rockit", "test"),)
+        (row,) = bench.aggregate_ratios(fake)
+    finally:
+        bench.RATIOS = bench_ratios
+    assert row["speedup_median_per_repeat"] == [5.0, 4.0, 3.0]
+    assert row["speedup_median"] == 4.0 and row["speedup_median_range"] == [3.0, 5.0]
+    agg = bench.aggregate(fake)
+    assert agg["a"]["median_ms"] == 2.0 and agg["a"]["median_ms_range"] == [1.0, 4.0]
+    with pytest.raises(SystemExit):
+        bench.main(["--repeats", "0"])
+    with pytest.raises(SystemExit):
+        bench.main(["--order", "random"])
+
+
 def test_a_peer_that_is_not_installed_is_skipped(tmp_path, monkeypatch):
     bench = _bench()
     monkeypatch.setitem(bench.PEER_MODULES, "qpmpc", "no_such_module_for_the_test")
