@@ -335,6 +335,7 @@ class EpsacStructure(EpsacState):
         Gc = self._cost_matrix(G)
         st["_Gc"] = Gc
         # Hessian, G_C'W and the unconstrained gain U = K (R - Ybar) from one product
-        cost = StepCost(Gc, self._wrow, self._lam_vec)
+        # a linear model's gain serves every step (dense); NEPSAC's a few solves per G
+        cost = StepCost(Gc, self._wrow, self._lam_vec, dense_after=None if self.nonlinear else 2)
         st["_cost"] = cost
         st["_K"] = cost.gain

@@ -183,7 +183,7 @@ class NepsacProblem:
         return U if self.fast()[2] else self.Mfull @ U
 
     def frozen_hessian(self, G: np.ndarray) -> tuple[np.ndarray, Any]:
-        """``G'WG`` and its Cholesky factor (``scipy.linalg.cho_factor``) for the
+        """``G'WG`` and its upper Cholesky factor (LAPACK ``dpotrf``) for the
         simplified iteration, kept while the same ``G`` is reused.
 
         Raises
@@ -196,7 +196,9 @@ class NepsacProblem:
         if hit is not None and hit[0] is G:
             return hit[1], hit[2]
         Hgn = G.T @ (self.row_weights[:, None] * G)
-        fac = scipy.linalg.cho_factor(Hgn)
+        fac, info = scipy.linalg.lapack.dpotrf(Hgn, lower=0, clean=1)
+        if info != 0:
+            raise np.linalg.LinAlgError("G'WG is not positive definite")
         c["frozen"] = (G, Hgn, fac)
         return Hgn, fac
 
@@ -523,7 +525,10 @@ def _frozen_problem(problem, merit, x, U, y, G):
         Hgn, fac = problem.frozen_hessian(G)
     except np.linalg.LinAlgError:
         return None
-    delta = G @ scipy.linalg.cho_solve(fac, c)  # G' W delta = c
+    sol, info = scipy.linalg.lapack.dpotrs(fac, c, lower=0)
+    if info != 0 or not np.isfinite(sol).all():
+        return None
+    delta = G @ sol  # G' W delta = c
     grad = -2.0 * c + 2.0 * merit.w_in * U
     Hn = Hgn + np.diag(merit.w_in)
     return G, G @ U + delta, y - G @ U, grad, Hn
@@ -639,7 +644,7 @@ def solve(
         else:
             grad, Hn = newton[3], newton[4]
             pred = -float(grad @ d + d @ (Hn @ d))
-        if pred <= max(1e-13 * abs(phi), merit.noise(y_t, U_t)):
+        if pred <= 1e-13 * abs(phi) or (pred <= 1e-3 * abs(phi) and pred <= merit.noise(y_t, U_t)):
             # the model sees no decrease along d that the cost can resolve (below 1e-13 of
             # the cost, or below the rounding error of evaluating it): stationary to
             # round-off along a direction the cost barely depends on

@@ -43,6 +43,8 @@ class NormalEquationsGain:
     H : (nU, nU) Hessian ``G_C' W G_C + Lambda``.
     GtW : (nU, m) ``G_C' W``.
     weighted : callable returning ``(A, sqrt_w)`` for the pseudo-inverse fallback.
+    dense_after : applications after which the dense ``K`` is formed (None: never, for
+        a gain that serves only a few applications, e.g. NEPSAC's per linearisation).
     """
 
     __array_priority__ = 1000.0
@@ -52,8 +54,10 @@ class NormalEquationsGain:
         H: np.ndarray,
         GtW: np.ndarray,
         weighted: Callable[[], tuple[np.ndarray, np.ndarray]],
+        dense_after: int | None = _DENSE_AFTER,
     ) -> None:
         self.shape = GtW.shape
+        self._dense_after = dense_after
         self._H = H
         self._GtW = GtW
         self._weighted = weighted
@@ -88,7 +92,7 @@ class NormalEquationsGain:
             return self._dense @ e
         self._uses += 1
         c = self._factor()
-        if c is None or self._uses >= _DENSE_AFTER:
+        if c is None or (self._dense_after is not None and self._uses >= self._dense_after):
             return self.dense() @ e
         x, _ = scipy.linalg.lapack.dpotrs(c, self._GtW @ e, lower=0)
         return x
@@ -106,6 +110,7 @@ class StepCost:
     Gc : (m, nU) the matrix of the cost (``G``, or Robust EPSAC's ``G_C``).
     row_weights : (m,) weight of each stacked predicted row.
     move_weights : (nU,) weight of each squared move (``input_weight``).
+    dense_after : see :class:`NormalEquationsGain`.
 
     Attributes
     ----------
@@ -114,7 +119,14 @@ class StepCost:
     gain : :class:`NormalEquationsGain`, ``U = gain @ e`` the unconstrained optimum.
     """
 
-    def __init__(self, Gc: np.ndarray, row_weights: np.ndarray, move_weights: np.ndarray) -> None:
+    def __init__(
+        self,
+        Gc: np.ndarray,
+        row_weights: np.ndarray,
+        move_weights: np.ndarray,
+        *,
+        dense_after: int | None = _DENSE_AFTER,
+    ) -> None:
         self.GtW = Gc.T * row_weights[None, :]
         H = Gc.T @ (row_weights[:, None] * Gc)
         H.flat[:: H.shape[0] + 1] += move_weights  # the diagonal
@@ -128,4 +140,4 @@ class StepCost:
                 A = np.vstack([A, np.diag(np.sqrt(move_weights))])
             return A, sqrt_w
 
-        self.gain = NormalEquationsGain(H, self.GtW, weighted)
+        self.gain = NormalEquationsGain(H, self.GtW, weighted, dense_after)
