@@ -25,11 +25,18 @@ Controllers (each gets the same model, horizon, bounds, weights and plant):
 The peers run only when installed (``pip install -e ".[peers]"``); missing ones are
 listed as skipped. The process uses one BLAS/OpenMP thread (set below before numpy is
 imported, as docs/nepsac.md recommends for small problems on a shared machine).
-Prints the median, p95 and p99 per step, the closed-loop cost and the ratios against the
-baselines measured in the same run, and writes JSON::
+Each of ``--repeats`` runs (default 5) builds the controllers anew and, with
+``--order interleaved`` (the default), interleaves their closed loops sample by sample (at
+each sample every controller steps once, the order reversed every other sample), so that
+a burst of load from other processes hits all of them; ``--order sequential`` runs one
+whole loop after the other. Prints, per controller, the median over the runs of the
+per-step median (with its range), p95, p99, the CPU median and the closed-loop cost, and
+the ratios against the baselines taken within each run (median and range over the runs),
+and writes JSON::
 
     python scripts/bench_cartpole.py                       # bench_out/bench_cartpole.json
     python scripts/bench_cartpole.py --only epsac,nepsac --steps 60 --out /tmp/cp.json
+    python scripts/bench_cartpole.py --repeats 3 --order sequential
 """
 
 from __future__ import annotations
