@@ -8,6 +8,13 @@ or says why a field cannot change. The condensed QP of a step is available as da
 :mod:`robust_mpc.condensed_qp` (:meth:`Epsac.build_qp`, :meth:`Epsac.parametric_qp`); the
 NEPSAC iteration and IPOPT live in :mod:`robust_mpc.nepsac`.
 
+The class is assembled from parts in their own modules (:mod:`robust_mpc._epsac_state`):
+:class:`~robust_mpc.epsac_structure.EpsacStructure` (what is fixed between steps, and the
+cost about ``G``), :class:`~robust_mpc.step_inputs.StepInputs` (a step's measurements,
+disturbance prediction, reference, base sequence and bounds) and
+:class:`~robust_mpc.step_qp.StepQp` (the constrained QP of a step); this module keeps
+construction, tuning (:meth:`Epsac.retune`), state and the step itself.
+
 ``Epsac(model, N2=..., Nu=...)`` builds everything once: the move basis, ``G``, the
 free-response matrices, the QP (a CasADi conic of fixed size) and the disturbance
 predictors. :meth:`Epsac.step` then only updates numbers:
@@ -34,7 +41,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -42,32 +49,17 @@ from . import _validation as v
 from . import nepsac
 from ._solution import MoveSolution
 from .blas import single_threaded
-from .conditioning import least_squares_gain
 from .disturbance import DisturbanceModel
 from .epsac_spec import FIXED_AFTER_CONSTRUCTION, EpsacSpec
-from .exceptions import (
-    InfeasibleProblemError,
-    MeasurementError,
-    ProblemDefinitionError,
-    SolverError,
-)
-from .input_rows import InputRows
+from .epsac_structure import EpsacStructure
+from .exceptions import InfeasibleProblemError, ProblemDefinitionError, SolverError
 from .models import LinearModel, NonlinearModel
-from .prediction import (
-    EpsacMoves,
-    ForcedResponse,
-    InputParameterization,
-    as_setpoint,
-    build_G,
-    reference_trajectory,
-)
-from .qp import QpSolution, SolveStatus, get_backend
+from .prediction import InputParameterization
+from .qp import SolveStatus
 from .results import StepResult
-from .screened_qp import ROW_TOL as _ROW_TOL
-from .screened_qp import ScreenedQp
-
-if TYPE_CHECKING:
-    from .condensed_qp import CondensedQp, ParametricQp
+from .step_cost import StepCost
+from .step_inputs import StepInputs
+from .step_qp import StepQp
 
 __all__ = ["Epsac"]
 
@@ -76,7 +68,7 @@ _E = TypeVar("_E", bound="Epsac")
 _SOFT_DEFAULT = (1e6, 1e4)  # (quadratic, linear) slack weights
 
 
-class Epsac:
+class Epsac(EpsacStructure, StepInputs, StepQp):
     """EPSAC model predictive controller (De Keyser 2003), linear or nonlinear (NEPSAC).
 
     Parameters
@@ -164,6 +156,11 @@ class Epsac:
     x0 : sequence, optional
         initial model state (independent structure), default zeros.
     """
+
+    # set per G (once for a linear model, per NEPSAC linearisation) by _set_G
+    _cost: StepCost
+    _K: Any
+    _GcTw: np.ndarray
 
     def __init__(
         self,
@@ -329,310 +326,6 @@ class Epsac:
         """Hook: a subclass checks the rebuilt controller after :meth:`retune` (e.g. a
         stability check); a raise there refuses the change (the controller stays as it was)."""
 
-    def _check_moves_seen(self, model: LinearModel) -> None:
-        """A move that no predicted output sees (dead time longer than the window after it)
-        is refused."""
-        blind = np.flatnonzero(~np.any(self.G != 0.0, axis=0))
-        if blind.size and model.has_delay:
-            j, k = divmod(int(blind[0]), self.Nu)
-            raise ProblemDefinitionError(
-                f"move {k} of input {j} comes too late: with the dead time "
-                f"{model.min_dead_time().tolist()} samples no predicted output up to "
-                f"N2={self.N2} sees it; use fewer moves (got Nu={self.Nu}) or a longer N2"
-            )
-
-    def _build(self, model: LinearModel | NonlinearModel, spec: EpsacSpec) -> None:
-        """Everything fixed between steps, from the model and a validated spec."""
-        self._spec = spec
-        self.model = model
-        self.nonlinear = isinstance(model, NonlinearModel)
-        nu, ny = model.nu, model.ny
-        self.nu, self.ny = nu, ny
-        self.N1, self.N2 = spec.N1, spec.N2
-        if isinstance(model, LinearModel):
-            model.check_horizon(self.N2)  # a window that no move reaches (dead time)
-        parameterization = (
-            EpsacMoves(spec.Nu) if spec.parameterization is None else spec.parameterization
-        )
-        self.parameterization = parameterization
-        self.Nu = int(parameterization.Nu)
-        self.M = parameterization.basis(self.N2)  # (N2, Nu)
-        self.n_rows = self.N2 - self.N1 + 1  # predicted samples per output
-
-        self.alpha = v.as_vector("alpha", spec.alpha, ny)
-        q = (
-            np.ones(ny)
-            if spec.output_weights is None
-            else v.as_vector("output_weights", spec.output_weights, ny)
-        )
-        self.output_weights = q
-        lam = spec.input_weight
-        if lam.ndim == 0:
-            lam_vec = np.full(nu * self.Nu, float(lam))
-        elif lam.ndim == 1:
-            lam_vec = np.repeat(v.as_vector("input_weight", lam, nu), self.Nu)
-        else:
-            if lam.shape != (self.Nu, nu):
-                raise ProblemDefinitionError(
-                    f"input_weight as a profile must have shape (Nu, nu) = ({self.Nu}, {nu}) "
-                    f"(got shape {lam.shape})"
-                )
-            lam_vec = lam.T.reshape(-1).copy()  # input-major, like U
-        self._lam_vec = lam_vec
-        uniform = bool(np.all(lam_vec == lam_vec[0]))
-        #: the scalar move weight (None when it differs per input or move)
-        self.input_weight: float | None = float(lam_vec[0]) if uniform else None
-        self.terminal_weight = v.as_vector("terminal_weight", spec.terminal_weight, ny)
-        self._u_declared = spec.u_min is not None or spec.u_max is not None
-        self.u_min, self.u_max, self._u_lo_h, self._u_hi_h = self._input_limits(
-            spec.u_min, spec.u_max
-        )
-        self.du_min, self.du_max = v.bounds_pair("du_min", spec.du_min, "du_max", spec.du_max, nu)
-        self.input_constraints = spec.input_constraints
-        self.input_slack_weight = spec.input_slack_weight
-        self._y_declared = spec.y_min is not None or spec.y_max is not None
-        self.y_min, self.y_max = v.bounds_pair("y_min", spec.y_min, "y_max", spec.y_max, ny)
-        self._ylo_default = np.repeat(self.y_min, self.N2 - self.N1 + 1)
-        self._yhi_default = np.repeat(self.y_max, self.N2 - self.N1 + 1)
-        self.output_constraints = spec.output_constraints
-        self.slack_weight = spec.slack_weight
-        self.mode = spec.mode
-        self.base = spec.base or ("shifted" if self.nonlinear else "hold")
-        self.structure = spec.structure
-        self.on_infeasible = spec.on_infeasible
-        self.on_failure = spec.on_failure
-        self.nan_policy = spec.nan_policy
-        self.nepsac_tol = spec.nepsac_tol
-        self.nepsac_max_iter = spec.nepsac_max_iter
-        self.on_not_converged = spec.on_not_converged
-        self.screening = spec.screening
-        self.unconstrained_first = spec.unconstrained_first
-        disturbance = spec.disturbance if spec.disturbance is not None else DisturbanceModel()
-        dists = (
-            [disturbance] * ny if isinstance(disturbance, DisturbanceModel) else list(disturbance)
-        )
-        if len(dists) != ny:
-            raise ProblemDefinitionError(
-                f"disturbance must be a DisturbanceModel or a sequence of {ny} of them "
-                f"(got {disturbance!r})"
-            )
-        self.disturbance = tuple(dists)
-        self.solver = spec.solver
-        if self.solver == "ipopt":
-            if not self.nonlinear:
-                raise ProblemDefinitionError(
-                    "solver 'ipopt' is for NonlinearModel (NEPSAC); "
-                    "use a QP back-end for linear models"
-                )
-            self._feas_tol = 1e-6
-        else:
-            self._feas_tol = get_backend(self.solver).feasibility_tol  # also checks the plugin
-        self.solver_options = dict(spec.solver_options)
-        self._u0 = v.as_vector("u0", spec.u0, nu)
-        self._x0 = np.zeros(model.nx) if spec.x0 is None else v.as_vector("x0", spec.x0, model.nx)
-        self._check_linear_only(spec, uniform)
-
-        # ------------------------------------------------------- measured disturbance
-        md = spec.measured_disturbance
-        self.measured_disturbance = md
-        self.nd = 0 if md is None else md.nu
-        if md is not None:
-            if md.ny != ny:
-                raise ProblemDefinitionError(
-                    f"measured_disturbance must have ny={ny} outputs like the model "
-                    f"(got ny={md.ny})"
-                )
-            if abs(md.Ts - model.Ts) > 1e-12 * model.Ts:
-                raise ProblemDefinitionError(
-                    f"measured_disturbance.Ts must equal the model's Ts={model.Ts} (got {md.Ts})"
-                )
-
-        # ------------------------------------------------------- prediction structure
-        self._Ac_cache: tuple[Any, np.ndarray] | None = None
-        self._Mfull = np.kron(np.eye(nu), self.M)  # (nu*N2, nu*Nu), input-major
-        self.nU = nu * self.Nu
-        rows = np.concatenate([i * self.N2 + np.arange(self.N1 - 1, self.N2) for i in range(ny)])
-        self._rows = rows
-        wrow = np.repeat(q, self.n_rows)  # weight per stacked row
-        if np.any(self.terminal_weight):
-            wrow[np.arange(ny) * self.n_rows + self.n_rows - 1] += self.terminal_weight
-        self._wrow = wrow
-        self._sqrt_w = np.sqrt(self._wrow)
-        # the dynamic matrix G of a linear model; None for NEPSAC (no fixed G)
-        self._G: np.ndarray | None = None
-        self._Gc: np.ndarray
-        if md is not None:
-            Od, Td = md.free_response_matrices(self.N2)
-            self._Od, self._Td = Od[rows], Td[rows]
-        if not self.nonlinear:
-            Obs, T = model.free_response_matrices(self.N2)  # type: ignore[union-attr]
-            self._O = Obs[rows]
-            self._T = T[rows]
-            self._S_hold = self._T @ np.kron(np.eye(nu), np.ones((self.N2, 1)))  # (rows, nu)
-            # T vec(u_base) by recursive filtering where it reproduces T (None: the product)
-            self._forced = ForcedResponse.build(model.A, model.B, model.C, model.D, T, self.N2)  # type: ignore[union-attr]
-            self._set_G(build_G(T, self.M, ny=ny, nu=nu, N1=self.N1, N2=self.N2))
-            self._check_moves_seen(model)  # type: ignore[arg-type]
-        else:
-            self._pred_fun = model.prediction_function(self.N2)  # type: ignore[union-attr]
-
-        self._inrows = InputRows(
-            self.M,
-            nu,
-            u_min=self.u_min,
-            u_max=self.u_max,
-            du_min=self.du_min,
-            du_max=self.du_max,
-            u_lo_h=self._u_lo_h,
-            u_hi_h=self._u_hi_h,
-            declared=self._u_declared,
-            soft=self.input_constraints == "soft",
-        )
-        self._n_in_slack = self._inrows.n_in_slack
-        self._has_out_rows = self._y_declared and self.mode == "constrained"
-        self._constrained = bool(self._inrows.samples.size or self._has_out_rows)
-        self._n_slack = ny if (self._has_out_rows and self.output_constraints == "soft") else 0
-        self._nz = self.nU + self._n_slack + self._n_in_slack
-        self._no_slack = np.zeros(0)
-        self._no_slack.flags.writeable = False
-        self._qps = ScreenedQp(self._nz, self.solver, self.solver_options, self._feas_tol)
-        self._qp_soft: Epsac | None = None
-        self._last_qp: dict[str, Any] | None = None
-        self._last_parts: tuple[Any, ...] | None = None
-        self._Hqp: np.ndarray | None = None
-        self._A_s: np.ndarray | None = None
-        self._n_out_rows = (
-            (2 if self.output_constraints == "soft" else 1) * ny * self.n_rows
-            if self._has_out_rows
-            else 0
-        )
-        self._nepsac: nepsac.NepsacProblem | None = None
-        self._ipopt: nepsac.IpoptNepsac | None = None
-        if self.nonlinear:
-            self._nepsac = nepsac.NepsacProblem(
-                pred_fun=self._pred_fun,
-                model=model,
-                rows=self._rows,
-                Mfull=self._Mfull,
-                nu=nu,
-                ny=ny,
-                N2=self.N2,
-                n_rows=self.n_rows,
-                row_weights=self._wrow,
-                input_weight=float(self.input_weight or 0.0),
-                slack_weight=self.slack_weight,
-                n_slack=self._n_slack,
-                A_static=self._inrows.A_static,
-                output_rows=self.output_constraints if self._has_out_rows else None,
-                tol=self.nepsac_tol,
-                max_iter=self.nepsac_max_iter,
-                on_not_converged=nepsac.check_on_not_converged(self.on_not_converged),
-                solver_options=self.solver_options,
-            )
-            if self.solver == "ipopt":
-                self._ipopt = nepsac.IpoptNepsac(self._nepsac)
-
-    def _check_linear_only(self, spec: EpsacSpec, uniform_weight: bool) -> None:
-        """The point-3 options that the NEPSAC/IPOPT paths do not take are refused there."""
-        if not self.nonlinear:
-            return
-        if not uniform_weight:
-            raise ProblemDefinitionError(
-                "input_weight per input or move needs a LinearModel (NEPSAC takes one scalar "
-                "input_weight; got a NonlinearModel)"
-            )
-        if spec.measured_disturbance is not None:
-            raise ProblemDefinitionError(
-                "measured_disturbance needs a LinearModel (got a NonlinearModel: make the "
-                "measured disturbance an input of the NonlinearModel)"
-            )
-        if spec.input_constraints == "soft" and spec.solver == "ipopt":
-            raise ProblemDefinitionError(
-                "input_constraints='soft' is not available with solver='ipopt' (use a QP "
-                "back-end: the NEPSAC iteration takes soft input bounds)"
-            )
-
-    def _input_limits(
-        self, lo: Any, hi: Any
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """``(u_min, u_max)`` of the first sample ``u(t|t)`` (used for clipping and the
-        fallback) and the (N2, nu) arrays over the horizon when they vary (else None)."""
-        nu, N2 = self.nu, self.N2
-        if np.ndim(lo) < 2 and np.ndim(hi) < 2:
-            u_lo, u_hi = v.bounds_pair("u_min", lo, "u_max", hi, nu)
-            return u_lo, u_hi, None, None
-        arrs = []
-        for name, b, fill in (("u_min", lo, -np.inf), ("u_max", hi, np.inf)):
-            if b is None:
-                arrs.append(np.full((N2, nu), fill))
-                continue
-            b = np.asarray(b, dtype=float)
-            if b.ndim == 2:
-                if b.shape != (N2, nu):
-                    raise ProblemDefinitionError(
-                        f"{name} over the horizon must have shape (N2, nu) = ({N2}, {nu}) "
-                        f"(got shape {b.shape})"
-                    )
-                arrs.append(b.copy())
-            else:
-                arrs.append(np.repeat(v.as_vector(name, b, nu, allow_inf=True)[None], N2, axis=0))
-        lo_h, hi_h = arrs
-        bad = np.argwhere(lo_h > hi_h)
-        if bad.size:
-            j, i = (int(k) for k in bad[0])
-            raise ProblemDefinitionError(
-                f"u_min must be <= u_max (got u_min={lo_h[j, i]:g} > u_max={hi_h[j, i]:g} "
-                f"at sample {j}, input {i})"
-            )
-        return lo_h[0].copy(), hi_h[0].copy(), lo_h, hi_h
-
-    # ------------------------------------------------------------------ structure
-    @property
-    def G(self) -> np.ndarray:
-        """The EPSAC matrix ``G`` (ny*(N2-N1+1), nu*Nu); for nonlinear models, the one of
-        the last step (about its base trajectory)."""
-        if self._G is None:
-            raise ProblemDefinitionError(
-                "G of a nonlinear model exists only after the first step()"
-            )
-        return self._G
-
-    @property
-    def row_weights(self) -> np.ndarray:
-        """Weight of each stacked predicted row (output weights repeated over the horizon)."""
-        return self._wrow.copy()
-
-    @property
-    def cost_G(self) -> np.ndarray:
-        """The matrix in the Hessian and gradient (``G`` for EPSAC, ``G_C`` for Robust EPSAC)."""
-        return self._Gc
-
-    @property
-    def hessian(self) -> np.ndarray:
-        """``H`` of the cost in the form ``U'HU + 2fU`` (paper eq. 8): ``G'QG + input_weight I``."""
-        H = self._Gc.T @ (self._wrow[:, None] * self._Gc)
-        if self.input_weight is not None:
-            return H + self.input_weight * np.eye(self.nU)
-        return H + np.diag(self._lam_vec)
-
-    def _cost_matrix(self, G: np.ndarray) -> np.ndarray:
-        """Hook: the matrix used in the cost. Plain EPSAC uses ``G`` itself."""
-        return G
-
-    def _set_G(self, G: np.ndarray) -> None:
-        self._Ac_cache = None
-        self._Hqp = None
-        self._G = G
-        self._Gc = self._cost_matrix(G)
-        # unconstrained solution U = K (R - Ybar): least squares (Cholesky, else the SVD)
-        A = self._sqrt_w[:, None] * self._Gc
-        if self.input_weight is None:
-            A = np.vstack([A, np.diag(np.sqrt(self._lam_vec))])
-        elif self.input_weight > 0:
-            A = np.vstack([A, np.sqrt(self.input_weight) * np.eye(self.nU)])
-        K = least_squares_gain(A, self._Gc.shape[0], self._sqrt_w)
-        self._K = K
-
     # ------------------------------------------------------------------ state
     def reset(self, *, x0: Any = None, u0: Any = None) -> None:
         """Forget the past: model state, last input, disturbance history, warm starts."""
@@ -645,12 +338,17 @@ class Epsac:
         self._useq_prev: np.ndarray | None = None
         self._n_prev = np.zeros(self.ny)
         self._predictors = [d.predictor(self.N2) for d in self.disturbance]
+        self._constant_disturbance = all(getattr(p, "_constant", False) for p in self._predictors)
         self._qps.reset()
         self._z_prev = np.zeros(self._nz)
         md = self.measured_disturbance
         self._xd = np.zeros(0 if md is None else md.nx)
         self._d_prev = np.zeros(self.nd)
         self._step_limits: tuple[np.ndarray, np.ndarray] | None = None
+        self._step_bounds_h: tuple[np.ndarray, np.ndarray] | None = None  # (N2, nu) each
+        self._forced_last: tuple[np.ndarray, np.ndarray] | None = None
+        self._GU: tuple[np.ndarray, np.ndarray | None] | None = None
+        self._GU_checked: np.ndarray | None = None
 
     @property
     def model_state(self) -> np.ndarray:
@@ -777,202 +475,8 @@ class Epsac:
             fallback=fallback,
             measurement_replaced=replaced,
             last_change=res.last_change,
+            input_slack=self._input_slack(useq) if self._n_in_slack else self._no_slack,
         )
-
-    def _prepare(self, y, w, x, u_base, y_min, y_max, u_min, u_max, d) -> tuple[Any, ...]:
-        """Measurements, disturbance prediction, reference, base sequence and bounds of a
-        step (updates the model state of the realigned structure and the disturbance
-        filters)."""
-        ny, nu = self.ny, self.nu
-        y_arr = np.asarray(y, dtype=float).reshape(-1) if np.ndim(y) else np.array([float(y)])
-        if y_arr.size != ny:
-            raise MeasurementError(f"y must have {ny} entries (got shape {np.shape(y)})")
-        replaced = False
-
-        # ---------------------------------------------- model state and disturbance
-        if self.structure == "realigned":
-            if x is None:
-                raise MeasurementError(
-                    "the realigned structure needs the measured plant state x in step()"
-                )
-            x_arr = np.asarray(x, dtype=float).reshape(-1)
-            if x_arr.size != self.model.nx:
-                raise MeasurementError(
-                    f"x must have {self.model.nx} entries (got shape {np.shape(x)})"
-                )
-            if not np.isfinite(x_arr).all():
-                if self.nan_policy == "raise":
-                    raise MeasurementError(
-                        f"x must be finite (got {x_arr.tolist()}); nan_policy='predict' replaces it"
-                    )
-                x_arr = np.where(np.isfinite(x_arr), x_arr, self._xm)
-                replaced = True
-            self._xm = x_arr.copy()
-        x_model_out = self.model.output(self._xm, self._u_prev)
-        D_seq = None if (d is None and not self.nd) else self._measured_disturbance(d)
-        if D_seq is not None:
-            x_model_out = x_model_out + self.measured_disturbance.output(self._xd, D_seq[0])  # type: ignore[union-attr]
-        if not np.isfinite(y_arr).all():
-            if self.nan_policy == "raise":
-                raise MeasurementError(
-                    f"y must be finite (got {y_arr.tolist()}); nan_policy='predict' replaces it"
-                )
-            y_arr = np.where(np.isfinite(y_arr), y_arr, x_model_out + self._n_prev)
-            replaced = True
-        n_t = y_arr - x_model_out
-        self.__dict__["_n_prev"] = n_t  # hot path: past the write guard (see __setattr__)
-        n_pred = np.empty(ny * self.n_rows)
-        for i, pred in enumerate(self._predictors):
-            pred.update(float(n_t[i]))
-            n_pred[i * self.n_rows : (i + 1) * self.n_rows] = pred.predict()[self.N1 - 1 :]
-        if D_seq is not None:  # the measured disturbance's predicted effect joins the base
-            n_pred = n_pred + self._Od @ self._xd + self._Td @ D_seq.T.reshape(-1)
-
-        # ---------------------------------------------- reference
-        W = as_setpoint("w", w, self.N2, ny)
-        R = reference_trajectory(y_arr, W, self.alpha)[self.N1 - 1 :].T.reshape(-1)  # output-major
-
-        # ---------------------------------------------- base input sequence
-        held = False
-        if u_base is not None:
-            ub = np.array(u_base, dtype=float)  # a copy: results hand out read-only arrays
-            if ub.ndim == 1 and nu == 1:
-                ub = ub[:, None]
-            if ub.shape != (self.N2, nu) or not np.isfinite(ub).all():
-                raise ProblemDefinitionError(
-                    f"u_base must be a finite array of shape ({self.N2}, {nu}) "
-                    f"(got {np.shape(u_base)})"
-                )
-        elif self.base == "shifted" and self._useq_prev is not None:
-            ub = np.vstack([self._useq_prev[1:], self._useq_prev[-1:]])
-        else:
-            ub = np.repeat(self._u_prev[None, :], self.N2, axis=0)
-            held = True
-
-        # ---------------------------------------------- output bounds for this step
-        ylo, yhi = self._step_output_bounds(y_min, y_max)
-        if u_min is None and u_max is None and self._step_limits is None:
-            u_lo0, u_hi0 = self.u_min, self.u_max  # the common case, without a call
-        else:
-            u_lo0, u_hi0 = self._step_input_bounds(u_min, u_max)
-
-        return y_arr, n_t, n_pred, R, ub, held, ylo, yhi, u_lo0, u_hi0, D_seq, replaced
-
-    def _measured_disturbance(self, d: Any) -> np.ndarray | None:
-        """This step's (N2, nd) disturbance sequence ``d(t..t+N2-1)``, or None."""
-        if self.measured_disturbance is None:
-            if d is not None:
-                raise ProblemDefinitionError(
-                    "d (measured disturbances) needs measured_disturbance declared at "
-                    "construction (a LinearModel from d to the outputs)"
-                )
-            return None
-        nd = self.nd
-        if d is None:
-            raise MeasurementError(
-                f"the controller has {nd} measured disturbance(s): pass d=(nd,) or a "
-                f"preview (n, {nd}) to step()"
-            )
-        arr = np.asarray(d, dtype=float)
-        if arr.ndim == 0 and nd == 1:
-            arr = arr.reshape(1, 1)
-        elif arr.ndim == 1 and arr.size == nd:
-            arr = arr[None, :]
-        elif arr.ndim == 1 and nd == 1:
-            arr = arr[:, None]
-        if arr.ndim != 2 or arr.shape[1] != nd or arr.shape[0] == 0:
-            raise MeasurementError(
-                f"d must be ({nd},) or a preview (n, {nd}) (got shape {np.shape(d)})"
-            )
-        if not np.isfinite(arr).all():
-            raise MeasurementError(f"d must be finite (got {arr.tolist()})")
-        if arr.shape[0] >= self.N2:
-            return arr[: self.N2]
-        return np.vstack([arr, np.repeat(arr[-1:], self.N2 - arr.shape[0], axis=0)])
-
-    def _step_input_bounds(self, u_min: Any, u_max: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Set this step's per-sample input limits; returns the bounds of ``u(t|t)``."""
-        if u_min is None and u_max is None:
-            if self._step_limits is not None:
-                self._step_limits = None
-            return self.u_min, self.u_max
-        if not self._u_declared:
-            raise ProblemDefinitionError(
-                "per-step u_min/u_max need input bounds declared at construction "
-                "(pass u_min and/or u_max to the controller, -inf/inf allowed)"
-            )
-        N2, nu = self.N2, self.nu
-        arrs = []
-        for name, b, base in (
-            ("u_min", u_min, self._u_lo_h if self._u_lo_h is not None else self.u_min),
-            ("u_max", u_max, self._u_hi_h if self._u_hi_h is not None else self.u_max),
-        ):
-            if b is None:
-                arrs.append(np.broadcast_to(base, (N2, nu)))
-                continue
-            arr = np.asarray(b, dtype=float)
-            if arr.ndim == 0 or (arr.ndim == 1 and arr.size == nu):
-                arr = np.broadcast_to(arr, (N2, nu))
-            elif arr.ndim == 1 and nu == 1 and arr.size == N2:
-                arr = arr[:, None]
-            if arr.shape != (N2, nu) or np.isnan(arr).any():
-                raise ProblemDefinitionError(
-                    f"{name} must be ({nu},) or ({N2}, {nu}) without NaN (got shape {np.shape(b)})"
-                )
-            arrs.append(arr)
-        lo_h, hi_h = arrs
-        bad = np.argwhere(lo_h > hi_h)
-        if bad.size:
-            j, i = (int(k) for k in bad[0])
-            raise ProblemDefinitionError(
-                f"u_min must be <= u_max at every sample (sample {j}, input {i}: "
-                f"{lo_h[j, i]:g} > {hi_h[j, i]:g})"
-            )
-        self._step_limits = self._inrows.per_sample_limits(lo_h, hi_h)
-        return lo_h[0].copy(), hi_h[0].copy()
-
-    def _step_output_bounds(self, y_min: Any, y_max: Any) -> tuple[np.ndarray, np.ndarray]:
-        if y_min is None and y_max is None:
-            return self._ylo_default, self._yhi_default
-        if not self._y_declared:
-            raise ProblemDefinitionError(
-                "per-step y_min/y_max need output constraints declared at construction "
-                "(pass y_min and/or y_max to the controller, -inf/inf allowed)"
-            )
-        lo = self._ylo_default if y_min is None else self._horizon_bound("y_min", y_min)
-        hi = self._yhi_default if y_max is None else self._horizon_bound("y_max", y_max)
-        ok = lo <= hi  # False where either is NaN, too
-        if not ok.all():
-            for name, b in (("y_min", lo), ("y_max", hi)):
-                if np.isnan(b).any():
-                    raise ProblemDefinitionError(
-                        f"{name} must not contain NaN "
-                        f"(got NaN at row {int(np.flatnonzero(np.isnan(b))[0])})"
-                    )
-            k = int(np.flatnonzero(~ok)[0])
-            raise ProblemDefinitionError(
-                f"y_min must be <= y_max at every predicted sample (row {k}: {lo[k]:g} > {hi[k]:g})"
-            )
-        return lo, hi
-
-    def _horizon_bound(self, name: str, b: Any) -> np.ndarray:
-        """A per-step bound as a stacked (ny*n_rows,) array, output-major (NaN is caught by
-        the caller's ordering check)."""
-        arr = np.asarray(b, dtype=float)
-        n, ny = self.n_rows, self.ny
-        if arr.shape == (n, ny):
-            return arr.T.reshape(-1).copy()  # a copy: last_qp() reads it after the step
-        if arr.ndim == 0:
-            arr = np.full((n, ny), float(arr))
-        elif arr.ndim == 1 and arr.size == ny and not (ny == 1 and n != 1 and arr.size == n):
-            arr = np.repeat(arr[None, :], n, axis=0)
-        elif arr.ndim == 1 and ny == 1 and arr.size == n:
-            arr = arr[:, None]
-        if arr.shape != (n, ny):
-            raise ProblemDefinitionError(
-                f"{name} must be ({ny},) or ({n}, {ny}) without NaN (got shape {np.shape(b)})"
-            )
-        return arr.T.reshape(-1).copy()
 
     # ------------------------------------------------------------------ EPSAC
     def _base_response(self, ub: np.ndarray, held: bool = False) -> np.ndarray:
@@ -980,9 +484,21 @@ class Epsac:
         ``held``: every row of ``ub`` is ``ub[0]``."""
         if held:
             return self._O @ self._xm + self._S_hold @ ub[0]
+        return self._O @ self._xm + self._forced_rows(ub)
+
+    def _forced_rows(self, ub: np.ndarray) -> np.ndarray:
+        """``T vec(ub)`` on the predicted rows, reused while ``ub`` repeats (a feed-forward
+        or zero base sequence is often the same from step to step)."""
+        last = self._forced_last
+        if last is not None and (last[0] == ub).all():
+            return last[1]
         if self._forced is not None:
-            return self._O @ self._xm + self._forced(ub)[self._rows]
-        return self._O @ self._xm + self._T @ ub.T.reshape(-1)
+            out = self._forced(ub)[self._rows]
+        else:
+            out = self._T @ ub.T.reshape(-1)
+        out.flags.writeable = False
+        self.__dict__["_forced_last"] = (ub.copy(), out)  # past the write guard
+        return out
 
     def _solve_linearised(
         self, ub, e, ybase, ylo, yhi, *, G: np.ndarray | None = None
@@ -1018,253 +534,30 @@ class Epsac:
             )
         else:
             U, slack, status, text, qp_iters = self._solve_moves(ub, e, ybase, ylo, yhi)
-        U_total = np.zeros(self.nU)
         useq = ub
+        GU = None
         if status is SolveStatus.UNCONSTRAINED or status.ok:
-            U_total = U_total + U
-            useq = ub + (self._Mfull @ U).reshape(self.nu, self.N2).T
-        ypred = ybase + self.G @ U_total
+            U_total = U if U.base is None else U.copy()
+            moves = U if self._M_identity else self._Mfull @ U
+            useq = ub + moves.reshape(self.nu, self.N2).T
+            checked = self._GU
+            if checked is not None and U.base is checked[0]:
+                GU = checked[1]  # G U of the unconstrained-first check
+            self.__dict__["_GU"] = None
+        else:
+            U_total = np.zeros(self.nU)
+        ypred = ybase + (self.G @ U_total if GU is None else GU)
         err = R - ypred
         cost = float(err @ (self._wrow * err))
         if self.input_weight:
             cost += self.input_weight * float(U_total @ U_total)
+        elif self.input_weight is None:  # a weight per input or move
+            cost += float(U_total @ (self._lam_vec * U_total))
         if slack.size:
             cost += float(
                 self.slack_weight[0] * (slack @ slack) + self.slack_weight[1] * slack.sum()
             )
         return MoveSolution(U_total, useq, ybase, ypred, status, text, 1, qp_iters, slack, cost)
-
-    # ------------------------------------------------------------------ the QP
-    def _input_bounds(
-        self, ub: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Variable bounds and static-row bounds for this step's base sequence."""
-        return self._inrows.bounds(ub, self._u_prev, self._nz, self._step_limits)
-
-    def _output_rows(self, ybase: np.ndarray, ylo: np.ndarray, yhi: np.ndarray):
-        """Candidate rows (A, lba, uba) of the output constraints over the horizon (nominal G);
-        no rows when the controller has no output constraints in its QP."""
-        if not self._has_out_rows:
-            return np.zeros((0, self._nz)), np.zeros(0), np.zeros(0)
-        G = self.G
-        nrow = G.shape[0]
-        key = (id(G), self.output_constraints)
-        if self._Ac_cache is None or self._Ac_cache[0] != key:
-            if self.output_constraints == "hard":
-                A = np.zeros((nrow, self._nz))
-                A[:, : self.nU] = G
-            else:
-                S = np.zeros((nrow, self._n_slack))
-                S[np.arange(nrow), np.repeat(np.arange(self.ny), self.n_rows)] = 1.0
-                A = np.vstack([np.hstack([G, S]), np.hstack([G, -S])])
-                if self._n_in_slack:
-                    A = np.hstack([A, np.zeros((2 * nrow, self._n_in_slack))])
-            self._Ac_cache = (key, A)
-        A = self._Ac_cache[1]
-        if self.output_constraints == "hard":
-            return A, ylo - ybase, yhi - ybase
-        inf = np.full(nrow, np.inf)
-        return A, np.concatenate([ylo - ybase, -inf]), np.concatenate([inf, yhi - ybase])
-
-    def _qp_gradient(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self._Hqp is None or self._Hqp.shape[0] != self._nz:
-            H = np.zeros((self._nz, self._nz))
-            H[: self.nU, : self.nU] = 2.0 * self.hessian
-            n_out = self.nU + self._n_slack
-            if self._n_slack:
-                H[self.nU : n_out, self.nU : n_out] = (
-                    2.0 * self.slack_weight[0] * np.eye(self._n_slack)
-                )
-            if self._n_in_slack:
-                H[n_out:, n_out:] = 2.0 * self.input_slack_weight[0] * np.eye(self._n_in_slack)
-            self._Hqp = H
-            self._GcTw = -2.0 * self._Gc.T * self._wrow[None, :]
-        g = np.empty(self._nz)
-        g[: self.nU] = self._GcTw @ e
-        if self._n_slack:
-            g[self.nU : self.nU + self._n_slack] = self.slack_weight[1]
-        if self._n_in_slack:
-            g[self.nU + self._n_slack :] = self.input_slack_weight[1]
-        return self._Hqp, g
-
-    def _static_rows(self) -> np.ndarray:
-        """The input/rate rows that are not plain variable bounds, padded with the slack
-        columns (constant: built once per controller and slack count)."""
-        if self._A_s is None or self._A_s.shape[1] != self._nz:
-            self._A_s = self._inrows.static_rows(self._nz, self._n_slack)
-        return self._A_s
-
-    def _solve_qp(self, ub, e, ybase, ylo, yhi) -> QpSolution:
-        lbx, ubx, lba_s, uba_s = self._input_bounds(ub)
-        # what it takes to rebuild the full numeric problem, for error reports, KKT checks
-        # and users' inspection (built only when asked for, see _qp_data)
-        st = self.__dict__  # hot path: past the write guard (see __setattr__)
-        st["_last_parts"] = (self, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx)
-        st["_last_qp"] = None
-        n_lin = self._inrows.n_lin
-        if self._inrows.samples.size and (
-            (lbx > ubx + 1e-12).any() or (n_lin and (lba_s > uba_s + 1e-12).any())
-        ):
-            return QpSolution(
-                np.zeros(self._nz),
-                np.nan,
-                np.zeros(0),
-                np.zeros(0),
-                SolveStatus.INFEASIBLE,
-                "input/rate bounds cannot hold together with the base sequence",
-                0,
-                0.0,
-            )
-        # The unconstrained optimum (the least-squares gain) is the QP's solution when it
-        # satisfies every bound and row: zero multipliers, slacks at their bound 0 (their
-        # linear weight is positive). Exact, and it skips the back-end in the many steps
-        # where no constraint is active. Tried only when no output row was active at the
-        # previous step (otherwise it almost never holds and the check would only cost
-        # time); the result is the same either way.
-        if self.unconstrained_first and self._qps.work.size == 0:
-            U0 = self._K @ e
-            if self._satisfies(U0, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi):
-                z = np.zeros(self._nz)
-                z[: self.nU] = U0
-                st["_z_prev"] = z
-                _, g = self._qp_gradient(e)
-                # 0.5 U'HU + g'U at the unconstrained minimiser (H U0 = -g): -0.5 g'U0
-                return QpSolution(
-                    z,
-                    -0.5 * float(g[: self.nU] @ U0),
-                    np.zeros(n_lin + self._n_out_rows),
-                    np.zeros(self._nz),
-                    SolveStatus.OPTIMAL,
-                    "unconstrained optimum satisfies every constraint",
-                    0,
-                    0.0,
-                )
-        H, g = self._qp_gradient(e)
-        A_s = self._static_rows()
-        A_c, lba_c, uba_c = self._output_rows(ybase, ylo, yhi)
-        m_c = A_c.shape[0]
-        capacity = min(m_c, max(3 * self._nz, 24))
-        if self.screening and m_c > capacity:
-            sol = self._qps.solve_screened(
-                H,
-                g,
-                A_s,
-                lba_s,
-                uba_s,
-                A_c,
-                lba_c,
-                uba_c,
-                lbx,
-                ubx,
-                capacity,
-                x0=self._z_prev,
-                full_data=self._qp_data,
-            )
-        else:
-            data = self._qp_data()
-            qp = self._qps.get(A_s.shape[0] + m_c, full=True)
-            sol = qp.solve(g, data["lba"], data["uba"], lbx, ubx, H=H, A=data["A"], x0=self._z_prev)
-            sol = self._qps.checked(sol, data)
-        if sol.status.ok:
-            st["_z_prev"] = sol.x.copy()
-        if (
-            sol.status is SolveStatus.INFEASIBLE
-            and self.on_infeasible == "soften"
-            and self.output_constraints == "hard"
-            and self._has_out_rows
-        ):
-            sol = self._soft_twin()._solve_qp_from(self, ub, e, ybase, ylo, yhi)
-        return sol
-
-    def _satisfies(self, U, lbx, ubx, lba_s, uba_s, ybase, ylo, yhi) -> bool:
-        tol = _ROW_TOL
-        ir = self._inrows
-        if ir.bt_targets.size:
-            nU = self.nU
-            if max((lbx[:nU] - U).max(), (U - ubx[:nU]).max()) > tol:
-                return False
-        if ir.n_lin:
-            AU = ir.A_lin @ U
-            if max((lba_s - AU).max(), (AU - uba_s).max()) > tol:
-                return False
-        if self._has_out_rows:
-            y = ybase + self.G @ U
-            if max((ylo - y).max(), (y - yhi).max()) > tol:
-                return False
-        return True
-
-    def _soft_twin(self) -> Epsac:
-        """A soft-constrained copy of this controller's QP (used by on_infeasible='soften')."""
-        if self._qp_soft is None:
-            twin = object.__new__(type(self))
-            twin.__dict__.update(self.__dict__)
-            object.__setattr__(twin, "output_constraints", "soft")
-            twin._n_slack = self.ny
-            twin._nz = self.nU + self.ny + self._n_in_slack
-            twin._qp_soft = None
-            twin._qps = ScreenedQp(twin._nz, self.solver, self.solver_options, self._feas_tol)
-            twin._Ac_cache = None
-            twin._Hqp = None
-            twin._z_prev = np.zeros(twin._nz)
-            self._qp_soft = twin
-        return self._qp_soft
-
-    def _solve_qp_from(self, owner: Epsac, ub, e, ybase, ylo, yhi) -> QpSolution:
-        self._xm, self._u_prev = owner._xm, owner._u_prev
-        self._G, self._Gc = owner._G, owner._Gc
-        sol = self._solve_qp(ub, e, ybase, ylo, yhi)
-        owner._last_qp, owner._last_parts = self._last_qp, self._last_parts
-        # the slacks stay in sol.x: the owner reports them as the step's slack
-        return QpSolution(
-            sol.x,
-            sol.cost,
-            sol.lam_a,
-            sol.lam_x,
-            sol.status,
-            f"hard output bounds infeasible, softened: {sol.status_text}",
-            sol.iterations,
-            sol.solve_time,
-        )
-
-    # ------------------------------------------------------------------ inspection
-    def _qp_data(self) -> dict[str, np.ndarray]:
-        if self._last_qp is None and self._last_parts is not None:
-            owner, e, ybase, ylo, yhi, lba_s, uba_s, lbx, ubx = self._last_parts
-            H, g = owner._qp_gradient(e)
-            A_s = owner._static_rows()
-            A_c, lba_c, uba_c = owner._output_rows(ybase, ylo, yhi)
-            self._last_qp = {
-                "H": H,
-                "g": g,
-                "A": np.vstack([A_s, A_c]),
-                "lba": np.concatenate([lba_s, lba_c]),
-                "uba": np.concatenate([uba_s, uba_c]),
-                "lbx": lbx,
-                "ubx": ubx,
-            }
-        return self._last_qp or {}
-
-    def build_qp(self, y: Any, w: Any, **step_kwargs: Any) -> CondensedQp:
-        """The condensed QP the next ``step(y, w, **step_kwargs)`` would solve, as data
-        (see :func:`robust_mpc.condensed_qp.build_qp`); the state is left unchanged."""
-        from .condensed_qp import build_qp
-
-        return build_qp(self, y, w, **step_kwargs)
-
-    def parametric_qp(self) -> ParametricQp:
-        """The condensed QP with gradient and bounds affine in the step's numbers (see
-        :func:`robust_mpc.condensed_qp.parametric_qp`)."""
-        from .condensed_qp import parametric_qp
-
-        return parametric_qp(self)
-
-    def last_qp(self) -> dict[str, np.ndarray]:
-        """The full numeric QP of the last constrained step (``H, g, A, lba, uba, lbx,
-        ubx`` of ``min 0.5 z'Hz + g'z``; ``z = [U, slacks]``), all output rows included."""
-        data = self._qp_data()
-        if not data:
-            raise ProblemDefinitionError("no constrained QP has been solved yet")
-        return {k: np.array(val) for k, val in data.items()}
 
     # ------------------------------------------------------------------ IPOPT (nonlinear)
     def _solve_ipopt(self, ub, R, n_pred, ylo, yhi) -> MoveSolution:
