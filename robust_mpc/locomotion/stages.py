@@ -6,9 +6,11 @@ stage updates the walker's state), testable without a physics engine::
     fire_pushes        launch the projectile / apply the impulse when due
     filter_velocities  30 ms low-pass of the measured COM velocity (and of the model's)
     fall_reason        contact other than the soles, base too low or tilted
-    feedback           X <- X + K (X_measured - X) on the cart-table state
+    feedback           X <- X + K (X_measured - X) on the cart-table state (open loop)
+    measured_state     closed loop: the measured COM state and output the generator sees
     adapt              DCM error, dead bands, freeze time, rate limit (adapt_step), touch-downs
-    generate           jerk of the generator; model_step advances the cart-table state
+    generate           jerk of the generator; model_step / command_step advance the
+                       commanded cart-table state
     swing_commands     the feet at t + Ts, swing re-planned towards the (moved) target
     ankle              foot damping of the stance ankle (CoP stabiliser)
     (ik)               sole targets, IK, sole-residual correction (:mod:`.ik`)
@@ -45,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import ProblemDefinitionError
+from ..exceptions import MeasurementError, ProblemDefinitionError
 from ..walking.gait import GaitPlan, Phase
 from ..walking.spec import ADAPTATION_REFERENCES, AdaptationSpec, AnkleSpec, FeedbackSpec
 from ..walking.step_adaptation import adapt_next_footstep
@@ -70,6 +72,10 @@ __all__ = [
     "adapt_step",
     "adapt",
     "generate",
+    "measured_state",
+    "filtered_state",
+    "closed_loop_input",
+    "command_step",
     "model_step",
     "swing_commands",
     "stance_foot",
@@ -100,6 +106,8 @@ class WalkState:
     correction : the sole-residual correction (:class:`~.ik.SoleCorrection`)
     log : per-tick records (:mod:`.recorder`); ``timing`` seconds per stage
     fall_time, fall_reason : set on a fall
+    state_error : (2, 3) closed loop: the filtered measured-minus-model state error
+        (:func:`filtered_state`)
     """
 
     X: np.ndarray
@@ -129,6 +137,7 @@ class WalkState:
     )
     fall_time: float | None = None
     fall_reason: str = ""
+    state_error: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
 
 
 class DcmBaseline:
@@ -430,10 +439,122 @@ def adapt(
 
 
 # ============================================================================ generator
-def generate(generator: Any, X: np.ndarray, reference: np.ndarray, bounds: np.ndarray):
+def generate(
+    generator: Any,
+    X: np.ndarray,
+    reference: np.ndarray,
+    bounds: np.ndarray,
+    *,
+    zmp: np.ndarray | None = None,
+):
     """Jerk (2,) of the gait generator for the state (2, 3) and the ZMP reference
-    (H+1, 2) and bounds (H+1, 4) windows."""
-    return generator.jerk(X, reference, bounds)
+    (H+1, 2) and bounds (H+1, 4) windows; ``zmp`` (2,) the measured output (None: the
+    model ZMP of ``X``)."""
+    return generator.jerk(X, reference, bounds, zmp=zmp)
+
+
+def measured_state(
+    meas: Any,
+    velocity: np.ndarray,
+    X: np.ndarray,
+    *,
+    model_velocity: np.ndarray,
+    zc: float,
+    g: float,
+    options: FeedbackSpec,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The closed loop's cart-table state (2, 3) and measured output (2,) [m].
+
+    The state is the measured COM position ``meas.com[:2]``, the velocity of
+    ``options.velocity`` (the filtered measured ``velocity`` (2,), or the model's ``X[:, 1]``
+    plus ``velocity - model_velocity``, the filtered model velocity: the same low-pass on
+    both, so its lag cancels and only the error is fed back) and the acceleration of
+    ``options.acceleration``: the model's
+    (``X[:, 2]``, the commanded one) or ``g / zc (x - p_CoP)`` of the measured CoP. The
+    output is the model ZMP ``x - zc / g xddot`` of that state (``"model-zmp"``) or the
+    measured CoP (``"cop"``). Raises :class:`~robust_mpc.exceptions.MeasurementError` for a
+    COM or velocity that is not finite or of the wrong shape; a CoP that is not finite (no
+    contact) falls back to the model ZMP."""
+    com = np.asarray(meas.com, dtype=float)
+    vel = np.asarray(velocity, dtype=float)
+    if com.shape != (3,) or not np.all(np.isfinite(com)):
+        raise MeasurementError(f"meas.com must be 3 finite numbers [m] (got {com!r})")
+    if vel.shape != (2,) or not np.all(np.isfinite(vel)):
+        raise MeasurementError(f"the COM velocity must be 2 finite numbers [m/s] (got {vel!r})")
+    cop = np.asarray(meas.cop, dtype=float)
+    has_cop = cop.shape == (2,) and bool(np.all(np.isfinite(cop)))
+    Xm = np.empty((2, 3))
+    Xm[:, 0] = com[:2]
+    if options.velocity == "lag-matched":
+        Xm[:, 1] = X[:, 1] + (vel - model_velocity)
+    else:
+        Xm[:, 1] = vel
+    if options.acceleration == "cop" and has_cop:
+        Xm[:, 2] = (g / zc) * (com[:2] - cop)
+    else:
+        Xm[:, 2] = X[:, 2]
+    if options.output == "cop" and has_cop:
+        return Xm, cop.copy()
+    return Xm, Xm[:, 0] - (zc / g) * Xm[:, 2]
+
+
+def filtered_state(
+    X: np.ndarray, Xm: np.ndarray, error: np.ndarray, *, Ts: float, options: FeedbackSpec
+) -> tuple[np.ndarray, np.ndarray]:
+    """The state the closed-loop generator predicts from (2, 3) and the filtered error.
+
+    The state error ``n = Xm - X`` (measured minus model) is a disturbance of the model
+    state; ``C/D = (1 - c q^-1)/(1 - q^-1)`` is its EPSAC disturbance model (integrated
+    white noise seen through the robustness filter ``C``), whose optimal predictor
+    ``n(t+k|t)`` is the exponential smoothing ``n_f <- c n_f + (1 - c) n`` for every ``k``,
+    ``c = tau / (tau + Ts)`` with ``tau = options.error_filter`` [s]. Returns
+    ``(X + n_f, n_f)``; ``tau = 0`` gives the measured state itself."""
+    tau = options.error_filter
+    if tau <= 0.0:
+        return Xm, Xm - X
+    c = tau / (tau + Ts)
+    nf = c * error + (1.0 - c) * (Xm - X)
+    return X + nf, nf
+
+
+def closed_loop_input(
+    X: np.ndarray,
+    Xm: np.ndarray,
+    y: np.ndarray,
+    error: np.ndarray,
+    *,
+    zc: float,
+    g: float,
+    Ts: float,
+    options: FeedbackSpec,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the closed-loop generator gets: ``(state (2, 3), output (2,), filtered error)``.
+
+    ``options.state == "measured"``: the model state realigned on the filtered measured
+    state (:func:`filtered_state`), the output of ``options.output`` of that state (the
+    model ZMP) or the measured CoP ``y``. ``"model"``: the model's own state ``X`` (the
+    commanded one); the measurement enters only through the output (the model ZMP of the
+    measured state ``Xm``, or the CoP ``y``) and so through EPSAC's disturbance
+    ``n = y - x`` and its model ``C/D``."""
+    if options.state == "model":
+        return X, (y if options.output == "cop" else Xm[:, 0] - (zc / g) * Xm[:, 2]), error
+    Xp, nf = filtered_state(X, Xm, error, Ts=Ts, options=options)
+    return Xp, (y if options.output == "cop" else Xp[:, 0] - (zc / g) * Xp[:, 2]), nf
+
+
+def command_step(
+    X: np.ndarray,
+    Xm: np.ndarray,
+    u: np.ndarray,
+    Ad: np.ndarray,
+    Bd: np.ndarray,
+    *,
+    options: FeedbackSpec,
+) -> np.ndarray:
+    """The commanded cart-table state after the tick (2, 3): the model ``X`` advanced by
+    the jerk ``u`` (2,) (``options.command == "model"``, continuous for the IK) or the
+    measured state ``Xm`` advanced by it (``"measured"``)."""
+    return model_step(Xm if options.command == "measured" else X, u, Ad, Bd)
 
 
 def model_step(X: np.ndarray, u: np.ndarray, Ad: np.ndarray, Bd: np.ndarray) -> np.ndarray:

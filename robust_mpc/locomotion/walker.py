@@ -258,12 +258,23 @@ class Walker:
         if reason:
             s.fall_time, s.fall_reason = t, reason
             return False
-        s.X = st.feedback(s.X, meas.com, s.v_filt, self.feedback)
+        fb = self.feedback
+        if not fb.closed_loop:
+            s.X = st.feedback(s.X, meas.com, s.v_filt, fb)
         xi = st.dcm(meas.com, s.v_filt, self.omega)
         xi_nom = s.xi_nominal[min(k, len(s.xi_nominal) - 1)]
         ph, nxt, err, ref, bnd = self._adapt(k, s, t=t, xi=xi, xi_nom=xi_nom)
         t0 = time.perf_counter()
-        u = st.generate(gen, s.X, ref, bnd)
+        if fb.closed_loop:
+            Xm, y = st.measured_state(
+                meas, s.v_filt, s.X, model_velocity=s.vm_filt, zc=gen.zc, g=gen.g, options=fb
+            )
+            Xm, y, s.state_error = st.closed_loop_input(
+                s.X, Xm, y, s.state_error, zc=gen.zc, g=gen.g, Ts=Ts, options=fb
+            )
+            u = st.generate(gen, Xm, ref, bnd, zmp=y)
+        else:
+            Xm, u = s.X, st.generate(gen, s.X, ref, bnd)
         s.timing["generator"] += time.perf_counter() - t0
         zmp_t = gen.zmp(s.X)
         self._record(
@@ -278,7 +289,7 @@ class Walker:
             dcms=(xi, xi_nom, err),
             nxt=nxt,
         )
-        s.X = st.model_step(s.X, u, gen.model.Ad, gen.model.Bd)
+        s.X = st.command_step(s.X, Xm, u, gen.model.Ad, gen.model.Bd, options=fb)
         cmd, feet_yaw = self._feet(k, s, ph=ph, meas=meas, t=t)
         self._inverse_kinematics(k, s, cmd, feet_yaw)
         self._actuate(k, s, zmp_t)

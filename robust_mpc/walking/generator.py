@@ -62,6 +62,7 @@ __all__ = [
     "BASES",
     "BOUND_CONSTRAINTS",
     "KINDS",
+    "OUTPUTS",
     "PARAMETERIZATIONS",
     "SATURATIONS",
     "STRUCTURES",
@@ -88,6 +89,9 @@ TERMINALS = ("none", "dcm")
 PARAMETERIZATIONS = ("epsac", "blocking", "laguerre")
 #: EPSAC model structures
 STRUCTURES = ("realigned", "independent")
+#: the output y the generator closes on: the measured ZMP passed to :meth:`jerk`, or the
+#: model ZMP of the (measured) state
+OUTPUTS = ("measured", "model-zmp")
 
 
 def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
@@ -136,6 +140,14 @@ def _check_numbers(
     _unit_interval("laguerre_pole", laguerre_pole)
 
 
+def _disturbance(pole: Any, period: Any) -> tuple[float, int]:
+    """The disturbance model's pole in [0, 1] and period >= 1 [samples]."""
+    a = _v.finite("disturbance_pole", pole)
+    if not 0.0 <= a <= 1.0:
+        raise ProblemDefinitionError(f"disturbance_pole must lie in [0, 1] (got {a})")
+    return a, _v.integer_at_least("disturbance_period", period, 1)
+
+
 def _horizons(N2: Any, Nu: Any, bound_rows: Any, terminal_rows: Any) -> tuple[int, int, int, int]:
     n2 = _v.integer_at_least("N2", N2, 1)
     nu = _v.integer_at_least("Nu", Nu, 1)
@@ -171,6 +183,15 @@ class CartTableGenerator:
         growth=blocking_growth)`` or ``Laguerre(Nu, laguerre_pole)``
     alpha : float, reference filter in [0, 1)
     structure : {"realigned", "independent"}, EPSAC model structure
+    disturbance_pole, disturbance_period : float in [0, 1] and int >= 1, ``a`` and ``P``
+        of the EPSAC disturbance model ``n = 1/(1 - a q^-P) e`` of the ZMP channel:
+        ``n(t+k|t) = a n(t+k-P|t)``. ``P = 1``: ``n(t+k|t) = a^k n(t)``, with ``a = 1``
+        (default) the integrated white noise (an offset that persists), ``a = 0`` white
+        noise (nothing predicted); ``P`` = the samples of a stride, ``a = 1``: a
+        disturbance that repeats every stride (a model error of a periodic gait)
+    output : {"measured", "model-zmp"}, the output ``y`` of EPSAC (and of the preview
+        integral): the ``zmp`` passed to :meth:`jerk` or, ignoring it, the model ZMP
+        ``x - zc/g xddot`` of the state passed (no model error enters the disturbance)
     solver : str, QP back-end of :class:`~robust_mpc.Epsac`
     unconstrained_first : bool, skip the back-end when the unconstrained optimum is feasible
     slack_weight : (quadratic, linear) weights of the soft rows per metre of violation
@@ -212,6 +233,9 @@ class CartTableGenerator:
         laguerre_pole: float = 0.98,
         alpha: float = 0.0,
         structure: str = "realigned",
+        disturbance_pole: float = 1.0,
+        disturbance_period: int = 1,
+        output: str = "measured",
         solver: str = "qpoases",
         unconstrained_first: bool = True,
         slack_weight: tuple[float, float] = (1e6, 1e4),
@@ -234,6 +258,10 @@ class CartTableGenerator:
         self.terminal_tolerance = _v.non_negative("terminal_tolerance", terminal_tolerance, " m")
         self.structure = _choice("structure", structure, STRUCTURES)
         self.alpha = _unit_interval("alpha", alpha)
+        self.disturbance_pole, self.disturbance_period = _disturbance(
+            disturbance_pole, disturbance_period
+        )
+        self.output = _choice("output", output, OUTPUTS)
         self.N2, self.Nu, self.bound_rows, self.terminal_rows = _horizons(
             N2, Nu, bound_rows, terminal_rows
         )
@@ -246,13 +274,9 @@ class CartTableGenerator:
         self.controllers: tuple[Any, ...] = ()
         self._rollout: PreviewRollout | None = None
         self._preview: PreviewController | None = None
-        self.dcm_output = False
-        self._bounded = False
+        self.dcm_output = self._bounded = False
         if self.kind == "preview":
-            pg = self.preview_gains
-            assert pg is not None
-            self._preview = PreviewController(pg, n_axes=2)
-            self._preview_law, self.horizon = (pg.Gi, pg.Gx, pg.Gd, pg.NL), pg.NL
+            self._build_preview()
         else:
             self._build_epsac(
                 parameterization,
@@ -269,6 +293,12 @@ class CartTableGenerator:
         self.reset()
 
     # ------------------------------------------------------------------ construction
+    def _build_preview(self) -> None:
+        pg = self.preview_gains
+        assert pg is not None
+        self._preview = PreviewController(pg, n_axes=2)
+        self._preview_law, self.horizon = (pg.Gi, pg.Gx, pg.Gd, pg.NL), pg.NL
+
     def _set_model(self, zc: float, Ts: float, g: float) -> None:
         self.zc = _v.positive("zc", zc, " m")
         self.Ts = _v.positive("Ts", Ts, " s")
@@ -317,9 +347,14 @@ class CartTableGenerator:
         dcm = self.terminal == "dcm"
         self.dcm_output = dcm
         self._bounded = self.zmp_bounds != "none" or dcm
+        from ..disturbance import DisturbanceModel
+
         kw: dict[str, Any] = {
             "parameterization": self._parameterization(
                 parameterization, blocking_growth, laguerre_pole
+            ),
+            "disturbance": DisturbanceModel(
+                (1.0,), (1.0, *([0.0] * (self.disturbance_period - 1)), -self.disturbance_pole)
             ),
             "structure": self.structure,
             "solver": solver,
@@ -417,7 +452,8 @@ class CartTableGenerator:
         bnd = (
             _window("bounds", bounds, self._bound_rows_used, 4) if self._bound_rows_used else bounds
         )
-        if zmp is None:
+        if zmp is None or self.output == "model-zmp":
+            zmp = None
             y = self.zmp(X)
         elif type(zmp) is np.ndarray and zmp.shape == (2,):
             y = zmp

@@ -52,6 +52,11 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "ADAPTATION_REFERENCES",
+    "FEEDBACK_ACCELERATIONS",
+    "FEEDBACK_COMMANDS",
+    "FEEDBACK_OUTPUTS",
+    "FEEDBACK_STATES",
+    "FEEDBACK_VELOCITIES",
     "PUSH_USES",
     "ROBOTS",
     "SWITCHES",
@@ -98,11 +103,28 @@ SWITCHES: dict[str, tuple[str, tuple[Any, ...]]] = {
     "generator.terminal_rows": ("generator.terminal", ("dcm",)),
     "generator.terminal_tolerance": ("generator.terminal", ("dcm",)),
     "adaptation.baseline_rate": ("adaptation.baseline", (True,)),
+    "feedback.output": ("feedback.closed_loop", (True,)),
+    "feedback.state": ("feedback.closed_loop", (True,)),
+    "feedback.error_filter": ("feedback.closed_loop", (True,)),
+    "feedback.velocity": ("feedback.closed_loop", (True,)),
+    "feedback.acceleration": ("feedback.closed_loop", (True,)),
+    "feedback.command": ("feedback.closed_loop", (True,)),
 }
 
 #: the robots with a physics model (``plant.robot``); each has a table of walk defaults
 #: (``robust_mpc.robots.profiles``) applied by :func:`resolve_defaults`
 ROBOTS = ("coman", "talos", "g1")
+
+#: closed loop (:class:`FeedbackSpec`): the measured output EPSAC is given
+FEEDBACK_OUTPUTS = ("model-zmp", "cop")
+#: closed loop: the state the generator predicts from
+FEEDBACK_STATES = ("measured", "model")
+#: closed loop: the COM velocity of the measured state
+FEEDBACK_VELOCITIES = ("lag-matched", "measured")
+#: closed loop: the COM acceleration of the measured state
+FEEDBACK_ACCELERATIONS = ("model", "cop")
+#: closed loop: the COM commanded to the IK
+FEEDBACK_COMMANDS = ("model", "measured")
 
 #: the DCMs the measured DCM is compared with (:attr:`AdaptationSpec.reference`)
 ADAPTATION_REFERENCES = ("relative", "model", "nominal")
@@ -508,6 +530,28 @@ class GeneratorSpec(Spec):
         choices=gen.STRUCTURES,
     )
     alpha: float = option(0.0, "reference filter of EPSAC", low=0.0, high=1.0, high_open=True)
+    disturbance_pole: float = option(
+        1.0,
+        "pole a of the EPSAC disturbance model C/D = 1/(1 - a q^-1) of the ZMP: n(t+k|t) = "
+        "a^k n(t) (1: integrated white noise, 0: white noise)",
+        low=0.0,
+        high=1.0,
+    )
+    disturbance_period: int = option(
+        1,
+        "period P of the disturbance model C/D = 1/(1 - a q^-P): n(t+k|t) = a n(t+k-P|t) "
+        "(1: an offset; the samples of a stride: a disturbance that repeats every stride)",
+        unit="samples",
+        low=1,
+        high=5000,
+    )
+    output: str = option(
+        "measured",
+        "the output y EPSAC and the preview integral close on: the measured ZMP handed to the "
+        "generator (the cart-table plant's; the walk's feedback.output) or the model ZMP of "
+        "the state",
+        choices=gen.OUTPUTS,
+    )
     solver: str = option("qpoases", "QP back-end of EPSAC", choices=tuple(sorted(BACKENDS)))
     unconstrained_first: bool = option(
         True, "try the unconstrained optimum before the QP (exact: it is kept only if feasible)"
@@ -562,6 +606,9 @@ class GeneratorSpec(Spec):
             laguerre_pole=self.laguerre_pole,
             alpha=self.alpha,
             structure=self.structure,
+            disturbance_pole=self.disturbance_pole,
+            disturbance_period=self.disturbance_period,
+            output=self.output,
             solver=self.solver,
             unconstrained_first=self.unconstrained_first,
             preview_time=self.preview_time,
@@ -641,9 +688,52 @@ class AdaptationSpec(Spec):
 
 @dataclass(frozen=True)
 class FeedbackSpec(Spec):
-    """Measured-COM feedback into the cart-table state, per tick (0: open loop)."""
+    """The generator's view of the robot: open loop on its own cart-table state (pulled
+    towards the measured COM by the two gains) or closed on the measured COM state."""
 
     section: ClassVar[str] = "feedback"
+    closed_loop: bool = option(
+        False,
+        "the generator predicts from the measured COM state and the measured output every tick "
+        "(false: from its own model state)",
+    )
+    state: str = option(
+        "measured",
+        "closed loop: the state EPSAC predicts from, the (filtered) measured state or the model's "
+        "(the measurement then enters through the output y and the disturbance model only)",
+        choices=FEEDBACK_STATES,
+    )
+    error_filter: float = option(
+        0.2,
+        "closed loop: time constant of the C/D = (1 - c q^-1)/(1 - q^-1) filter of the state "
+        "error (measured - model), c = tau/(tau + Ts) (0: the raw measured state)",
+        unit="s",
+        low=0.0,
+        high=5.0,
+    )
+    output: str = option(
+        "model-zmp",
+        "closed loop: the measured output y of EPSAC, the model ZMP of the measured state or "
+        "the measured CoP",
+        choices=FEEDBACK_OUTPUTS,
+    )
+    velocity: str = option(
+        "lag-matched",
+        "closed loop: the COM velocity of the measured state, the filtered measured velocity or "
+        "the model's plus (filtered measured - filtered model) (the filter's lag cancels)",
+        choices=FEEDBACK_VELOCITIES,
+    )
+    acceleration: str = option(
+        "model",
+        "closed loop: the COM acceleration of the measured state, the model's or g/zc (x - CoP)",
+        choices=FEEDBACK_ACCELERATIONS,
+    )
+    command: str = option(
+        "model",
+        "closed loop: the COM commanded to the IK, the model state advanced by the jerk or the "
+        "measured state advanced by it",
+        choices=FEEDBACK_COMMANDS,
+    )
     position_gain: float = option(
         0.0, "X[0] += gain (x_measured - X[0]) per tick", low=0.0, high=1.0
     )
