@@ -341,6 +341,8 @@ SHIPPED_RUNS = {
     "best_robust_feedforward": 2,
     "cart_table_push_sweep": 5,
     "cart_table_push_sweep_preview": 5,
+    "cart_table_height_mismatch_preview": 4,
+    "cart_table_height_mismatch_robust": 4,
     "paper_epsac_constrained": 2,
     "paper_epsac_soft": 2,
     "paper_epsac_unconstrained": 2,
