@@ -136,7 +136,7 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
         jq=jq,
         q0=q0,
         com_height=float(com0[2]),
-        pushes=_pushes(sc, push_h, body=prof.torso_body),
+        pushes=_pushes(sc, push_h, body=prof.torso_body, plan=plan),
         torque_ff=_torque_feedforward(sc, robot, physics.joint_names),
     )
     return Context(
@@ -277,17 +277,21 @@ def _heading_tasks(ik) -> list:
     return [t for t in ik.tasks if isinstance(t, FrameOrientationTask) and t is not ik.torso_task]
 
 
-def _pushes(sc: WalkSpec, push_h: float, *, body: str) -> list:
-    """The scenario's push (none, a projectile at ``push_h`` [m], or an impulse)."""
+def _pushes(sc: WalkSpec, push_h: float, *, body: str, plan) -> list:
+    """The scenario's push (none, a projectile at ``push_h`` [m], or an impulse), arriving
+    at ``sc.push.arrival_time(plan)`` (``push.time`` or the gait phase of ``push.phase``)."""
     from robust_mpc.locomotion import ImpulsePush, ProjectilePush
 
+    if sc.push.kind == "none":
+        return []
+    t_push = sc.push.arrival_time(plan)
     d = np.asarray(sc.push.direction, dtype=float)
     d = d / np.linalg.norm(d)
     pushes: list = []
     if sc.push.kind == "projectile":
         pushes.append(
             ProjectilePush(
-                t_hit=sc.push.time,
+                t_hit=t_push,
                 height=push_h,
                 speed=sc.push.speed,
                 direction=(float(d[0]), float(d[1])),
@@ -297,7 +301,7 @@ def _pushes(sc: WalkSpec, push_h: float, *, body: str) -> list:
     elif sc.push.kind == "impulse":
         pushes.append(
             ImpulsePush(
-                t=sc.push.time,
+                t=t_push,
                 impulse=(float(sc.push.impulse * d[0]), float(sc.push.impulse * d[1]), 0.0),
                 body=body,
             )

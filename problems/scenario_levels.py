@@ -368,10 +368,12 @@ def run_cart_table(cfg: dict[str, Any]) -> dict[str, Any]:
     kicks: dict[int, np.ndarray] = {}
     impulse = push_impulse(spec.push)
     if spec.push.kind != "none":
-        k = int(math.ceil(spec.push.time / params.Ts - 1e-9))
+        t_push = spec.push.arrival_time(plan)
+        k = int(math.ceil(t_push / params.Ts - 1e-9))
         if k >= K:
             raise ProblemDefinitionError(
-                f"push.time={spec.push.time} s is after the end of the run ({K * params.Ts:.3f} s)"
+                f"the push at {t_push} s (push.time or push.phase) is after the end of the "
+                f"run ({K * params.Ts:.3f} s)"
             )
         kicks[k] = impulse * np.asarray(spec.push.direction, dtype=float) / mass
     res = simulate(

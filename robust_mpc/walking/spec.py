@@ -52,6 +52,7 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "ADAPTATION_REFERENCES",
+    "PUSH_PHASES",
     "PUSH_USES",
     "ROBOTS",
     "SWITCHES",
@@ -83,9 +84,19 @@ S = TypeVar("S", bound="Spec")
 
 #: the push fields each push kind uses (the others must keep their defaults)
 PUSH_USES: dict[str, tuple[str, ...]] = {
-    "projectile": ("time", "height", "speed", "mass", "direction_deg"),
-    "impulse": ("time", "impulse", "direction_deg"),
+    "projectile": ("time", "phase", "step", "height", "speed", "mass", "direction_deg"),
+    "impulse": ("time", "phase", "step", "impulse", "direction_deg"),
     "none": (),
+}
+
+#: the push phases of ``push.phase`` other than ``"time"``: (the phase of the step's swing,
+#: the share of it at which the push arrives): the middle of the double support before the
+#: swing, 20 %, 50 % and 80 % of the single support
+PUSH_PHASES: dict[str, tuple[str, float]] = {
+    "double-support": ("double", 0.5),
+    "early-single": ("single", 0.2),
+    "mid-single": ("single", 0.5),
+    "late-single": ("single", 0.8),
 }
 
 #: options that act only with another one: ``field -> (switch, values that turn it on)``;
@@ -98,7 +109,10 @@ SWITCHES: dict[str, tuple[str, tuple[Any, ...]]] = {
     "generator.terminal_rows": ("generator.terminal", ("dcm",)),
     "generator.terminal_tolerance": ("generator.terminal", ("dcm",)),
     "adaptation.baseline_rate": ("adaptation.baseline", (True,)),
+    "push.time": ("push.phase", ("time",)),
+    "push.step": ("push.phase", tuple(PUSH_PHASES)),
 }
+
 
 #: the robots with a physics model (``plant.robot``); each has a table of walk defaults
 #: (``robust_mpc.robots.profiles``) applied by :func:`resolve_defaults`
@@ -725,7 +739,23 @@ class PushSpec(Spec):
     kind: str = option(
         "projectile", "what pushes the robot", choices=("projectile", "impulse", "none")
     )
-    time: float = option(5.5, "time the push arrives", unit="s", low=0.0, high=1e4)
+    time: float = option(
+        5.5, "time the push arrives (with phase = 'time')", unit="s", low=0.0, high=1e4
+    )
+    phase: str = option(
+        "time",
+        "when the push arrives: at push.time, or in the plan's gait phase of footstep "
+        "push.step: the middle of the double support before its swing, 20 %, 50 % or 80 % "
+        "of its single support",
+        choices=("time", *PUSH_PHASES),
+    )
+    step: int | None = option(
+        None,
+        "footstep whose swing (or the double support before it) push.phase means; 2 is the "
+        "first step (None: the middle swing of the plan)",
+        low=2,
+        high=1000,
+    )
     height: float | None = option(
         None,
         "height of the hit above the floor (None: the middle of the torso)",
@@ -755,6 +785,31 @@ class PushSpec(Spec):
                     f"{', '.join(used) or 'no other field'}; "
                     f"got {f.name}={getattr(self, f.name)!r})"
                 )
+
+    def arrival_time(self, plan: Any) -> float:
+        """The time the push arrives [s] in the walk of ``plan`` (a
+        :class:`~robust_mpc.walking.gait.GaitPlan`): :attr:`time`, or the instant of
+        :attr:`phase` (:data:`PUSH_PHASES`) in the swing of footstep :attr:`step` (default:
+        the middle swing, footstep ``2 + (len(footsteps) - 3) // 2``).
+
+        Raises
+        ------
+        ProblemDefinitionError
+            ``push.step`` is not a footstep of the plan that is stepped to
+        """
+        if self.phase == "time":
+            return float(self.time)
+        last = len(plan.footsteps) - 1
+        step = 2 + (last - 2) // 2 if self.step is None else int(self.step)
+        _require(
+            2 <= step <= last,
+            f"push.step must be a footstep of the plan, 2 <= step <= {last} "
+            f"(got step={step} for a plan of {last + 1} footsteps)",
+        )
+        single = plan.swing_phase(step)
+        which, share = PUSH_PHASES[self.phase]
+        ph = single if which == "single" else plan.phases[single.index - 1]
+        return float(ph.t_start + share * ph.duration)
 
     @property
     def direction(self) -> tuple[float, float]:
