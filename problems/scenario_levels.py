@@ -61,6 +61,8 @@ __all__ = [
     "SECTIONS",
     "check_cart_table",
     "check_physics",
+    "controller_label",
+    "envelope_ladders",
     "level_defaults",
     "levels",
     "markdown_table",
@@ -432,17 +434,30 @@ def check_physics(cfg: dict[str, Any]) -> None:
     walk_spec(cfg)
 
 
-def run_physics(cfg: dict[str, Any]) -> dict[str, Any]:
-    """One MuJoCo walk of a validated scenario; flat metrics."""
+def run_physics(cfg: dict[str, Any], *, steps_after: float | None = None) -> dict[str, Any]:
+    """One MuJoCo walk of a validated scenario; flat metrics.
+
+    ``steps_after``: the walk ends ``steps_after`` step cycles after the push arrives (or
+    at the end of the plan or ``plant.duration``, whichever comes first); None: the whole
+    walk. The push envelope (``robust-mpc bench envelope``) shortens its runs this way.
+    """
     from robust_mpc.problems import coman_walk
 
     sc = walk_spec(cfg)
+    ctx = coman_walk.build(sc)
+    duration = ctx.plan.duration if sc.plant.duration is None else sc.plant.duration
+    t_push = sc.push.arrival_time(ctx.plan) if sc.push.kind != "none" else None
+    if steps_after is not None and t_push is not None:
+        duration = min(duration, t_push + steps_after * sc.gait.step_cycle)
     stamps: list[float] = [time.perf_counter()]
-    log, ctx, wall = coman_walk.run(sc, on_tick=lambda t, q: stamps.append(time.perf_counter()))
-    m = coman_walk.metrics(log, ctx, wall)
+    t0 = time.perf_counter()
+    log = ctx.walker.run(duration, on_tick=lambda t, q: stamps.append(time.perf_counter()))
+    m = coman_walk.metrics(log, ctx, time.perf_counter() - t0)
     ticks = np.diff(np.asarray(stamps)) * 1e3
     cop = m["cop_tracking_rms_mm"]
     return {
+        "push_time_s": t_push,
+        "walk_end_s": float(duration),
         "tracking_rms_mm": float(math.hypot(*cop)),
         # the support polygon of the soles in planned contact at their measured poses
         "support_violation_max_mm": m["cop_outside_support_polygon_max_not_transient_mm"],
@@ -464,6 +479,62 @@ def run_physics(cfg: dict[str, Any]) -> dict[str, Any]:
         "pelvis_height_min_m": m["pelvis_height_min"],
         "joint_tracking_rms_deg": m["joint_tracking_rms_deg"],
     }
+
+
+# ---------------------------------------------------------------------------- push envelope
+
+
+def controller_label(values: Mapping[str, Any]) -> str:
+    """A short name of a controller of the push envelope from its dotted spec values, e.g.
+    ``"robust-epsac, adaptation, open loop"``."""
+    words = {
+        "adaptation.enabled": ("adaptation", "no adaptation"),
+        "feedback.closed_loop": ("closed loop", "open loop"),
+    }
+    parts = []
+    for key, value in values.items():
+        if key in words and isinstance(value, bool):
+            parts.append(words[key][0 if value else 1])
+        elif key == "generator.kind":
+            parts.append(str(value))
+        else:
+            parts.append(f"{key}={value}")
+    return ", ".join(parts)
+
+
+def _push_value(run: Any, key: str) -> Any:
+    value = run.config["push"][key]
+    return getattr(level_defaults(run.level).push, key) if value is None else value
+
+
+def envelope_ladders(runs: Any, *, ladder: str) -> list[Any]:
+    """The ladders of the push envelope (:func:`robust_mpc.bench.envelope.ladders_of`) of a
+    walking scenario's runs: the rungs are the values of the swept key ``ladder`` (e.g.
+    ``push.speed`` or ``push.impulse``), their impulses :func:`push_impulse` [N s]."""
+    import dataclasses
+
+    from robust_mpc.bench.envelope import ladders_of
+
+    out = []
+    for ld in ladders_of(
+        runs,
+        ladder=ladder,
+        impulse=lambda r: push_impulse(walk_spec(r.config).push),
+        direction=lambda r: float(_push_value(r, "direction_deg")),
+        phase=lambda r: str(_push_value(r, "phase")),
+        label=controller_label,
+    ):
+        # the generator and the adaptation switch name the controller, swept or not
+        spec = walk_spec(ld.points[-1][0].config)
+        fixed = {
+            "generator.kind": spec.generator.kind,
+            "adaptation.enabled": spec.adaptation.enabled,
+        }
+        values = {**fixed, **{k: v for k, v in ld.labels.items() if "." in k}}
+        labels = {k: v for k, v in ld.labels.items() if "." not in k}
+        labels.update(values, controller=controller_label(values))
+        out.append(dataclasses.replace(ld, labels=labels))
+    return out
 
 
 def levels() -> dict[str, Level]:

@@ -4,7 +4,9 @@
 ``docs/scenarios.md``), expands their sweeps, runs every point on a local process pool (or
 serially, or on a Dask cluster with ``--scheduler``) and writes ``DIR/results.csv`` and
 ``DIR/results.json``. ``bench report DIR`` renders ``report.md`` / ``report.html`` with
-plots; ``bench compare A B`` prints the change between two result sets.
+plots; ``bench compare A B`` prints the change between two result sets. ``bench envelope
+[SCENARIO]`` runs the push envelope (``docs/push_envelope.md``): an impulse-ladder search
+per (direction, phase, controller) of a scenario's sweep, on the same pool.
 
 This module is the application layer: it hands the walking schema, report columns and the
 cart-table and physics levels of :mod:`robust_mpc.problems.scenario_levels` to the generic
@@ -105,7 +107,7 @@ def load(files: list[Path], overrides: Sequence[tuple[str, Any]] = ()) -> tuple[
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="bench_command", metavar="{run,report,compare,list}")
+    sub = parser.add_subparsers(dest="bench_command", metavar="{run,report,compare,list,envelope}")
     p = sub.add_parser(
         "run",
         help="run scenarios (and their sweeps); write results.csv/json",
@@ -168,6 +170,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub.add_parser(
         "list", help="list the shipped scenarios", description="List the shipped scenarios."
     )
+    _add_envelope_arguments(sub)
     parser.set_defaults(_bench_parser=parser)
 
 
@@ -293,5 +296,193 @@ def run(args: argparse.Namespace) -> int:
         return _compare(args)
     if cmd == "list":
         return _list()
+    if cmd == "envelope":
+        return _envelope(args)
     args._bench_parser.print_help()
     return 0
+
+
+# ------------------------------------------------------------------------------ envelope
+
+
+def _add_envelope_arguments(sub: Any) -> None:
+    from ..bench.envelope import SEARCHES
+
+    p = sub.add_parser(
+        "envelope",
+        help="the push envelope: an impulse-ladder search per direction, phase and controller",
+        description="Search the impulse ladder of every (direction, phase, controller) of a "
+        "scenario's sweep (the swept key of [summary] threshold_of is the ladder) and write "
+        "push_envelope.json, push_envelope.md and push_envelope.png. Without options: the "
+        "full shipped sweep (push_envelope).",
+    )
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        default="push_envelope",
+        metavar="SCENARIO",
+        help="a TOML file or shipped name (default: push_envelope; push_envelope_quick is "
+        "the quick variant)",
+    )
+    p.add_argument(
+        "--out", default="push_envelope", metavar="DIR", help="output folder (default: %(default)s)"
+    )
+    p.add_argument(
+        "--search",
+        choices=SEARCHES,
+        default="ascend",
+        help="ascend: from the smallest rung up to the first fall; bisect: bisection over the "
+        "rungs; full: every rung (both others assume that survival is monotone in the "
+        "impulse) (default: %(default)s)",
+    )
+    p.add_argument(
+        "--check-monotone",
+        type=int,
+        default=4,
+        metavar="N",
+        help="ladders (spread over the sweep) run on every rung to check the monotonicity "
+        "assumption (default: %(default)s)",
+    )
+    p.add_argument(
+        "--steps-after",
+        type=float,
+        default=3.0,
+        metavar="N",
+        help="each walk ends N step cycles after the push (0: the whole walk; default: "
+        "%(default)s)",
+    )
+    p.add_argument(
+        "--sweep",
+        dest="sweeps",
+        action="append",
+        default=[],
+        metavar="KEY=[V,...]",
+        help="replace the values of a swept key, e.g. --sweep push.phase='[\"mid-single\"]' "
+        "(repeatable)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a key of the scenario (repeatable)",
+    )
+    p.add_argument("--jobs", "-j", dest="workers", type=int, default=None, help="processes")
+    p.add_argument("--serial", action="store_true", help="run in this process")
+    p.add_argument("--scheduler", default=None, metavar="ADDR", help="a Dask scheduler")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plot", action="store_true", help="no push_envelope.png")
+    p.add_argument("--dry-run", action="store_true", help="validate and list the ladders only")
+
+
+def _replace_sweeps(sc: Any, items: Sequence[tuple[str, Any]]) -> Any:
+    """The scenario with the values of some swept keys replaced (each point validated)."""
+    import dataclasses
+
+    from ..bench import OverrideError
+    from ..bench.schema import suggest
+
+    sweep = dict(sc.sweep)
+    for key, values in items:
+        if key not in sweep:
+            raise OverrideError(
+                f"--sweep {key}: not a swept key of {sc.name} (swept: {', '.join(sweep)})"
+                f"{suggest(key, sweep)}"
+            )
+        if not isinstance(values, list) or not values:
+            raise OverrideError(
+                f"--sweep {key} must be a non-empty list of values (got {values!r})"
+            )
+        sweep[key] = tuple(values)
+    return dataclasses.replace(sc, sweep=tuple(sweep.items()))
+
+
+def _envelope(args: argparse.Namespace) -> int:
+    import functools
+    import time
+
+    from ..bench import BackendError, ScenarioError, check_backend, environment, parse_overrides
+    from ..bench.envelope import (
+        envelope_result,
+        execute_point,
+        monotone_checks,
+        search_ladders,
+        write_envelope,
+    )
+    from ..bench.runner import _executor
+    from ..problems.scenario_levels import envelope_ladders, run_physics
+
+    if args.workers is not None and args.workers < 1:
+        raise BackendError(f"--jobs must be an integer >= 1 (got {args.workers})")
+    if args.check_monotone < 0:
+        raise BackendError(f"--check-monotone must be >= 0 (got {args.check_monotone})")
+    if not args.steps_after >= 0:
+        raise BackendError(f"--steps-after must be >= 0 step cycles (got {args.steps_after})")
+    backend = check_backend("serial" if args.serial else "process", args.workers, args.scheduler)
+    _check_out(args.out)
+    scs, _ = load(resolve([args.scenario]), parse_overrides(args.overrides))
+    sc = _replace_sweeps(scs[0], parse_overrides(args.sweeps))
+    ladder_key = (sc.summary or {}).get("threshold_of")
+    if sc.level != "physics" or ladder_key is None:
+        raise ScenarioError(
+            f"{sc.source}: the push envelope needs a physics scenario whose [summary] "
+            f"threshold_of names the swept ladder key (got level={sc.level!r}, "
+            f"threshold_of={ladder_key!r})"
+        )
+    ladders = envelope_ladders(sc.runs(), ladder=ladder_key)
+    check = monotone_checks(len(ladders), args.check_monotone)
+    if args.dry_run:
+        for i, ld in enumerate(ladders):
+            full = " (every rung)" if i in check else ""
+            print(
+                f"{ld.labels['controller']}, {ld.labels['direction_deg']:g} deg, "
+                f"{ld.labels['phase']}: {', '.join(f'{v:g}' for v in ld.impulses)} N s{full}"
+            )
+        print(f"{len(ladders)} ladders, at most {sum(len(ld.impulses) for ld in ladders)} runs")
+        return 0
+    steps_after = args.steps_after if args.steps_after > 0 else None
+    fn = functools.partial(run_physics, steps_after=steps_after)
+    evaluate = functools.partial(execute_point, fn=fn)
+    bar = None
+    if not args.no_progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(desc="envelope", unit="run", file=sys.stderr)
+    t0 = time.perf_counter()
+    with _executor(backend, args.workers, args.scheduler, len(ladders)) as ex:
+        searched = search_ladders(
+            ladders,
+            evaluate,
+            executor=ex,
+            search=args.search,
+            check=check,
+            progress=None if bar is None else (lambda n: bar.update(1)),
+        )
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - t0
+    runs = [row for _, rows in searched for row in rows.values()]
+    meta = {
+        "scenario": sc.name,
+        "source": sc.source,
+        "ladder_key": ladder_key,
+        "search": args.search,
+        "steps_after": steps_after,
+        "backend": backend,
+        "workers": args.workers,
+        "wall_s": wall,
+        "run_wall_s_mean": sum(r["wall_s"] for r in runs) / max(1, len(runs)),
+        "simulated_s": sum(r.get("simulated_s") or 0.0 for r in runs),
+        **environment(),
+    }
+    result = envelope_result(ladders, searched, meta=meta)
+    paths = write_envelope(args.out, result, row_key="generator.kind", plot=not args.no_plot)
+    bad = [r for r in result["runs"] if r["status"] != "ok"]
+    print(
+        f"{len(runs)} runs of {len(ladders)} ladders ({backend}) in {wall:.1f} s -> "
+        + ", ".join(str(p) for p in paths.values())
+    )
+    for r in bad:
+        print(f"  failed: {r['run_id']}: {r['error']}", file=sys.stderr)
+    return 1 if bad else 0
