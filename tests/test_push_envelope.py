@@ -22,6 +22,7 @@ from robust_mpc.bench.envelope import (
     ablation_markdown,
     check_ladder,
     envelope_result,
+    merge_results,
     monotone_checks,
     search_ladders,
     write_envelope,
@@ -268,6 +269,12 @@ def test_the_envelope_table_report_and_polar_plot_of_a_small_table(tmp_path):
     assert json.loads(paths["json"].read_text())["envelope"] == json.loads(json.dumps(env))
     png = paths["png"].read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    # two disjoint tables merge into the same envelope; a ladder twice is refused
+    a, b = (envelope_result(ladders[i::2], searched[i::2]) for i in (0, 1))
+    merged = merge_results([a, b])
+    assert merged["envelope"] == env and merged["meta"]["runs"] == len(res["runs"])
+    with pytest.raises(ProblemDefinitionError, match=r"hold the ladder .* twice"):
+        merge_results([a, a])
 
 
 def test_ladders_run_concurrently_on_the_process_pool():

@@ -48,6 +48,7 @@ __all__ = [
     "envelope_result",
     "execute_point",
     "ladders_of",
+    "merge_results",
     "monotone_checks",
     "search_ladders",
     "write_envelope",
@@ -416,6 +417,41 @@ def envelope_result(
         monotone_checked=sum(ld["monotone"] is not None for ld in table),
     )
     return {"meta": info, "runs": runs, "ladders": table, "envelope": _envelopes(table)}
+
+
+def merge_results(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One envelope table of several (e.g. one per generator, run one after the other):
+    the runs and ladders concatenated, the envelope recomputed; ``meta`` sums the runs,
+    ladders, wall and simulated times and lists the parts' ``meta`` under ``parts``.
+
+    Raises
+    ------
+    ProblemDefinitionError
+        no table, or two tables holding the same (direction, phase, controller) ladder
+    """
+    if not results:
+        raise ProblemDefinitionError("merge_results needs at least one envelope table (got 0)")
+    runs = [r for res in results for r in res["runs"]]
+    ladders = [ld for res in results for ld in res["ladders"]]
+    seen: set[tuple[Any, ...]] = set()
+    for ld in ladders:
+        key = (ld["direction_deg"], ld["phase"], ld["controller"])
+        if key in seen:
+            raise ProblemDefinitionError(
+                f"the tables to merge hold the ladder {key} twice: merge disjoint sweeps"
+            )
+        seen.add(key)
+    metas = [dict(res.get("meta", {})) for res in results]
+    meta = {**metas[0], "parts": metas}
+    for name in ("wall_s", "simulated_s"):
+        meta[name] = sum(float(m.get(name) or 0.0) for m in metas)
+    meta.update(
+        runs=len(runs),
+        ladders=len(ladders),
+        non_monotone=sum(ld["monotone"] is False for ld in ladders),
+        monotone_checked=sum(ld["monotone"] is not None for ld in ladders),
+    )
+    return {"meta": meta, "runs": runs, "ladders": ladders, "envelope": _envelopes(ladders)}
 
 
 def _fmt(v: float | None) -> str:

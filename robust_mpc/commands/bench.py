@@ -374,6 +374,14 @@ def _add_envelope_arguments(sub: Any) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plot", action="store_true", help="no push_envelope.png")
     p.add_argument("--dry-run", action="store_true", help="validate and list the ladders only")
+    p.add_argument(
+        "--merge",
+        nargs="+",
+        default=None,
+        metavar="DIR",
+        help="run nothing: merge the push_envelope.json of these folders (disjoint sweeps) "
+        "into --out",
+    )
 
 
 def _replace_sweeps(sc: Any, items: Sequence[tuple[str, Any]]) -> Any:
@@ -421,6 +429,8 @@ def _envelope(args: argparse.Namespace) -> int:
         raise BackendError(f"--steps-after must be >= 0 step cycles (got {args.steps_after})")
     backend = check_backend("serial" if args.serial else "process", args.workers, args.scheduler)
     _check_out(args.out)
+    if args.merge:
+        return _merge_envelopes(args.merge, args.out, plot=not args.no_plot)
     scs, _ = load(resolve([args.scenario]), parse_overrides(args.overrides))
     sc = _replace_sweeps(scs[0], parse_overrides(args.sweeps))
     ladder_key = (sc.summary or {}).get("threshold_of")
@@ -486,3 +496,20 @@ def _envelope(args: argparse.Namespace) -> int:
     for r in bad:
         print(f"  failed: {r['run_id']}: {r['error']}", file=sys.stderr)
     return 1 if bad else 0
+
+
+def _merge_envelopes(folders: Sequence[str], out: str, *, plot: bool) -> int:
+    import json
+
+    from ..bench import ResultsError
+    from ..bench.envelope import merge_results, write_envelope
+
+    tables = []
+    for folder in folders:
+        path = Path(folder) / "push_envelope.json"
+        if not path.is_file():
+            raise ResultsError(f"--merge {folder}: no push_envelope.json in this folder")
+        tables.append(json.loads(path.read_text()))
+    paths = write_envelope(out, merge_results(tables), row_key="generator.kind", plot=plot)
+    print("merged -> " + ", ".join(str(p) for p in paths.values()))
+    return 0
