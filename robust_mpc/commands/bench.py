@@ -346,10 +346,10 @@ def _add_envelope_arguments(sub: Any) -> None:
     p.add_argument(
         "--steps-after",
         type=float,
-        default=3.0,
+        default=0.0,
         metavar="N",
-        help="each walk ends N step cycles after the push (0: the whole walk; default: "
-        "%(default)s)",
+        help="each walk ends N step cycles after the push (0, the default: the whole walk; a "
+        "short window misses late falls, see docs/push_envelope.md)",
     )
     p.add_argument(
         "--sweep",
