@@ -302,6 +302,12 @@ def test_the_shipped_envelope_scenarios_and_the_command_validation(capsys):
     assert "robust-epsac, no adaptation, 315 deg, late-single: 2, 4, 5.5, 7, 8.5, 11, 14, 17" in out
     assert main(["bench", "envelope", "push_envelope_quick", "--dry-run"]) == 0
     assert "8 ladders, at most 64 runs" in capsys.readouterr().out
+    # `bench run all` leaves the envelopes (1536 walks) to `bench envelope`
+    from robust_mpc.commands.bench import resolve
+
+    names = {p.stem for p in resolve(["all"])}
+    assert "physics_push_sweep" in names and not names & {"push_envelope", "push_envelope_quick"}
+    assert [p.stem for p in resolve(["push_envelope"])] == ["push_envelope"]
     for extra, message in [
         (["--sweep", "push.dir=[0.0]"], r"--sweep push.dir: not a swept key .*'push.speed'"),
         (["--sweep", "push.phase=[]"], r"--sweep push.phase must be a non-empty list"),

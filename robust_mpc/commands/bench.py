@@ -53,9 +53,22 @@ def shipped_names() -> dict[str, Path]:
     return out
 
 
+def _is_envelope(path: Path) -> bool:
+    """A push-envelope scenario (tagged ``envelope``): ``bench envelope`` runs it, ``all``
+    leaves it out (its full grid is some thousand walks)."""
+    from ..bench import ScenarioError, read_toml
+
+    try:
+        tags = read_toml(path).get("scenario", {}).get("tags", [])
+    except ScenarioError:
+        return False
+    return isinstance(tags, list) and "envelope" in tags
+
+
 def resolve(items: list[str]) -> list[Path]:
     """Scenario arguments -> files: a file, a folder (its ``*.toml``), a shipped file stem or
-    scenario name (e.g. ``physics_push_sweep`` or ``physics/push-sweep``), or ``all``.
+    scenario name (e.g. ``physics_push_sweep`` or ``physics/push-sweep``), or ``all`` (the
+    shipped scenarios but the push envelopes, see :func:`_is_envelope`).
 
     Raises
     ------
@@ -77,7 +90,7 @@ def resolve(items: list[str]) -> list[Path]:
         elif p.is_file():
             files.append(p)
         elif item == "all":
-            files.extend(known.values())
+            files.extend(p for p in known.values() if not _is_envelope(p))
         elif item in known:
             files.append(known[item])
         elif item in names:
