@@ -523,6 +523,7 @@ def envelope_ladders(runs: Any, *, ladder: str) -> list[Any]:
         direction=lambda r: float(_push_value(r, "direction_deg")),
         phase=lambda r: str(_push_value(r, "phase")),
         label=controller_label,
+        axes=("push.direction_deg", "push.phase"),
     ):
         # the generator and the adaptation switch name the controller, swept or not
         spec = walk_spec(ld.points[-1][0].config)

@@ -244,7 +244,7 @@ def test_the_envelope_table_report_and_polar_plot_of_a_small_table(tmp_path):
     ladders = _fake_ladders()
     check = [3]  # (90, mid-single, A) on every rung
     searched = search_ladders(ladders, fake_run, executor=_SerialExecutor(), check=check)
-    res = envelope_result(ladders, searched, meta={"search": "ascend"})
+    res = envelope_result(ladders, searched, meta={"search": "ascend"}, columns=["fall_time_s"])
     by = {(ld["direction_deg"], ld["phase"], ld["controller"]): ld for ld in res["ladders"]}
     for cell, k in CELLS.items():
         assert by[cell]["largest_survived_Ns"] == (RUNGS[k] if k >= 0 else None)
@@ -261,11 +261,13 @@ def test_the_envelope_table_report_and_polar_plot_of_a_small_table(tmp_path):
     )
     falls = [r for r in res["runs"] if not r["survived"]]
     assert all(r["fall_time_s"] is not None for r in falls)
-    md = ablation_markdown(res, row_key="generator.kind")
+    md = ablation_markdown(res, row_key="generator.kind", title="Push envelope")
+    assert md.startswith("# Push envelope\n")
     assert "| A | 4 |" in md and "| B | 0 |" in md
     assert "| A | 4 | 5.5 | 4 |" in md  # per phase: double support, mid single, worst
     assert "not monotone" in md
-    paths = write_envelope(tmp_path / "env", res, row_key="generator.kind")
+    paths = write_envelope(tmp_path / "env", res, row_key="generator.kind", stem="push_envelope")
+    assert paths["png"].name == "push_envelope.png"
     assert json.loads(paths["json"].read_text())["envelope"] == json.loads(json.dumps(env))
     png = paths["png"].read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000

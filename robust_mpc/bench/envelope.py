@@ -1,7 +1,8 @@
-"""Push envelopes: impulse-ladder searches over push directions, gait phases and controllers.
+"""Disturbance envelopes: impulse-ladder searches over directions, phases and controllers.
 
 A *ladder* is one (direction, phase, controller) cell of an envelope: a list of rungs of
-increasing impulse [N s], each a run that either survives the push or falls. The envelope
+increasing impulse [N s], each a run that either survives the disturbance or fails. The
+envelope
 of a cell is the largest impulse survived with every smaller rung survived. The search of a
 ladder (:class:`LadderSearch`) is one of
 
@@ -12,8 +13,8 @@ ladder (:class:`LadderSearch`) is one of
 ``"full"``
     every rung; a rung survived above a fall marks the ladder *non-monotone*.
 
-``"ascend"`` and ``"bisect"`` assume that survival is monotone in the impulse (a push that
-fells the robot fells it at every larger impulse); :func:`search_ladders` runs a chosen
+``"ascend"`` and ``"bisect"`` assume that survival is monotone in the impulse (an impulse
+that fails a run fails it at every larger impulse); :func:`search_ladders` runs a chosen
 number of ladders in ``"full"`` mode to check that assumption, and the report lists the
 ladders where it fails. The ladders run concurrently on any ``concurrent.futures``
 executor (the engine's process pool or Dask): the next rung of a ladder is submitted when
@@ -22,8 +23,8 @@ the previous one of that ladder returns.
 :func:`envelope_result` turns the searched ladders into the JSON table (per run and per
 ladder, and per controller the envelope by direction at the worst phase and by phase at
 the worst direction); :func:`ablation_markdown` writes its tables as Markdown;
-:func:`write_envelope` writes ``push_envelope.json``, ``push_envelope.md`` and
-``push_envelope.png`` (:func:`robust_mpc.viz.envelope_plots.polar_envelope`).
+:func:`write_envelope` writes ``STEM.json``, ``STEM.md`` and ``STEM.png``
+(:func:`robust_mpc.viz.envelope_plots.polar_envelope`).
 """
 
 from __future__ import annotations
@@ -260,11 +261,11 @@ def ladders_of(
     direction: Callable[[Any], float],
     phase: Callable[[Any], str],
     label: Callable[[Mapping[str, Any]], str] | None = None,
-    axes: Sequence[str] = ("push.direction_deg", "push.phase"),
+    axes: Sequence[str] = (),
 ) -> list[Ladder]:
     """The ladders of a scenario's runs (:class:`~robust_mpc.bench.sweeps.Run`).
 
-    The runs that differ only in the swept key ``ladder`` (e.g. ``"push.speed"``) form one
+    The runs that differ only in the swept key ``ladder`` (e.g. a speed) form one
     ladder, ordered by ``impulse(run)`` [N s]; the ladder's labels are ``direction(run)``
     [deg], ``phase(run)``, the swept values other than the ladder's and the ``axes``
     (direction and phase keys): the controller's, by dotted name, and
@@ -324,8 +325,10 @@ def _impulse(ld: Ladder, k: int) -> float | None:
     return float(ld.impulses[k]) if k >= 0 else None
 
 
-def _run_record(ld: Ladder, ri: int, row: Mapping[str, Any]) -> dict[str, Any]:
-    keep = ("run_id", "status", "error", "fall_time_s", "push_time_s", "simulated_s", "wall_s")
+def _run_record(
+    ld: Ladder, ri: int, row: Mapping[str, Any], columns: Sequence[str]
+) -> dict[str, Any]:
+    keep = ("run_id", "status", "error", "wall_s", *columns)
     rec: dict[str, Any] = {**ld.labels, "impulse_Ns": float(ld.impulses[ri])}
     rec["survived"] = _survived(row)
     rec.update({k: row.get(k) for k in keep})
@@ -384,8 +387,10 @@ def envelope_result(
     searched: Sequence[tuple[LadderSearch, Mapping[int, Mapping[str, Any]]]],
     *,
     meta: Mapping[str, Any] | None = None,
+    columns: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """The JSON table of a searched envelope.
+    """The JSON table of a searched envelope (``columns``: the row columns kept per run
+    besides ``run_id``, ``status``, ``error`` and ``wall_s``, e.g. a failure time).
 
     Returns
     -------
@@ -402,7 +407,7 @@ def envelope_result(
             f"one search per ladder (got {len(searched)} for {len(ladders)} ladders)"
         )
     runs = [
-        _run_record(ld, ri, rows[ri])
+        _run_record(ld, ri, rows[ri], columns)
         for ld, (_, rows) in zip(ladders, searched, strict=True)
         for ri in sorted(rows)
     ]
@@ -489,7 +494,9 @@ def _ablation(env: Mapping[str, Any], row_key: str | None) -> list[str]:
     return _md([row_key, *cols], body)
 
 
-def ablation_markdown(result: Mapping[str, Any], *, row_key: str | None = None) -> str:
+def ablation_markdown(
+    result: Mapping[str, Any], *, row_key: str | None = None, title: str = "Envelope"
+) -> str:
     """The envelope's tables as Markdown: the ablation (worst cell per controller, rows
     ``row_key``, e.g. ``"generator.kind"``, columns the other controller values), the
     envelope per phase (worst direction), per direction (worst phase), and the ladders
@@ -497,7 +504,7 @@ def ablation_markdown(result: Mapping[str, Any], *, row_key: str | None = None) 
     env = result["envelope"]
     meta = result.get("meta", {})
     out = [
-        "# Push envelope",
+        f"# {title}",
         "",
         f"{meta.get('ladders', 0)} ladders, {meta.get('runs', 0)} runs; search "
         f"{meta.get('search', '?')!r}; the largest impulse survived [N s] with every smaller "
@@ -553,18 +560,20 @@ def write_envelope(
     *,
     row_key: str | None = None,
     plot: bool = True,
+    stem: str = "envelope",
+    title: str = "Envelope",
 ) -> dict[str, Path]:
-    """Write ``push_envelope.json``, ``push_envelope.md`` (:func:`ablation_markdown`) and,
-    with ``plot``, ``push_envelope.png`` into the folder ``out``; returns their paths."""
+    """Write ``STEM.json``, ``STEM.md`` (:func:`ablation_markdown` with ``title``) and,
+    with ``plot``, ``STEM.png`` into the folder ``out``; returns their paths."""
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
         raise ProblemDefinitionError(f"out must be a folder (got the file {str(folder)!r})")
     folder.mkdir(parents=True, exist_ok=True)
-    paths = {"json": folder / "push_envelope.json", "markdown": folder / "push_envelope.md"}
+    paths = {"json": folder / f"{stem}.json", "markdown": folder / f"{stem}.md"}
     paths["json"].write_text(json.dumps(result, indent=1, default=float) + "\n")
-    paths["markdown"].write_text(ablation_markdown(result, row_key=row_key))
+    paths["markdown"].write_text(ablation_markdown(result, row_key=row_key, title=title))
     if plot:
         from ..viz.envelope_plots import polar_envelope
 
-        paths["png"] = polar_envelope(result, folder / "push_envelope.png")
+        paths["png"] = polar_envelope(result, folder / f"{stem}.png")
     return paths

@@ -318,6 +318,16 @@ def run(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------ envelope
 
 
+#: the row columns of a physics run the envelope's JSON keeps per run
+_ENVELOPE_COLUMNS = ("fall_time_s", "push_time_s", "simulated_s")
+#: the envelope's files: push_envelope.json/.md/.png, the ablation by generator
+_ENVELOPE_FILES: dict[str, Any] = {
+    "stem": "push_envelope",
+    "title": "Push envelope",
+    "row_key": "generator.kind",
+}
+
+
 def _add_envelope_arguments(sub: Any) -> None:
     from ..bench.envelope import SEARCHES
 
@@ -499,8 +509,8 @@ def _envelope(args: argparse.Namespace) -> int:
         "simulated_s": sum(r.get("simulated_s") or 0.0 for r in runs),
         **environment(),
     }
-    result = envelope_result(ladders, searched, meta=meta)
-    paths = write_envelope(args.out, result, row_key="generator.kind", plot=not args.no_plot)
+    result = envelope_result(ladders, searched, meta=meta, columns=_ENVELOPE_COLUMNS)
+    paths = write_envelope(args.out, result, plot=not args.no_plot, **_ENVELOPE_FILES)
     bad = [r for r in result["runs"] if r["status"] != "ok"]
     print(
         f"{len(runs)} runs of {len(ladders)} ladders ({backend}) in {wall:.1f} s -> "
@@ -523,6 +533,6 @@ def _merge_envelopes(folders: Sequence[str], out: str, *, plot: bool) -> int:
         if not path.is_file():
             raise ResultsError(f"--merge {folder}: no push_envelope.json in this folder")
         tables.append(json.loads(path.read_text()))
-    paths = write_envelope(out, merge_results(tables), row_key="generator.kind", plot=plot)
+    paths = write_envelope(out, merge_results(tables), plot=plot, **_ENVELOPE_FILES)
     print("merged -> " + ", ".join(str(p) for p in paths.values()))
     return 0
