@@ -17,7 +17,22 @@ from typing import Any
 
 __all__ = ["polar_envelope"]
 
-_STYLES = ("-", "--", "-.", ":")
+_STYLES = (("-", "o"), ("--", "s"), ("-.", "^"), (":", "D"))
+
+
+def _styles(env: Mapping[str, Any]) -> tuple[dict[str, str], dict[str, tuple[str, str]]]:
+    """A colour per value of the controllers' first dotted value (e.g. the generator) and a
+    line style and marker per combination of the others (e.g. step adaptation on / off)."""
+
+    def split(e: Mapping[str, Any]) -> tuple[str, str]:
+        items = list(e.get("values", {}).items())
+        return (repr(items[:1]), repr(items[1:]))
+
+    firsts = list(dict.fromkeys(split(e)[0] for e in env.values()))
+    rests = list(dict.fromkeys(split(e)[1] for e in env.values()))
+    colors = {lab: f"C{firsts.index(split(e)[0]) % 10}" for lab, e in env.items()}
+    styles = {lab: _STYLES[rests.index(split(e)[1]) % len(_STYLES)] for lab, e in env.items()}
+    return colors, styles
 
 
 def polar_envelope(
@@ -49,6 +64,7 @@ def polar_envelope(
     for m in marks:
         ax.plot(circle, [m] * len(circle), color="0.35", ls=(0, (4, 3)), lw=1.0)
         ax.annotate(f"{m:g} N s", (math.radians(340), m), color="0.3", fontsize=8)
+    colors, styles = _styles(env)
     for i, (label, e) in enumerate(env.items()):
         by_dir = e["by_direction_worst_phase_Ns"]
         deg = [float(d) for d in by_dir]
@@ -56,14 +72,16 @@ def polar_envelope(
         th = [math.radians(d) for d in deg]
         if len(th) > 2:  # a closed ring
             th, val = [*th, th[0]], [*val, val[0]]
+        ls, marker = styles[label]
         ax.plot(
             th,
             val,
-            marker="o",
-            ms=4,
-            lw=1.6,
-            color=f"C{i % 10}",
-            ls=_STYLES[(i // 10) % len(_STYLES)],
+            marker=marker,
+            ms=max(3.0, 7.0 - 0.5 * i),
+            lw=max(1.0, 3.2 - 0.35 * i),  # the rings drawn first are wider: overlaps show
+            color=colors[label],
+            ls=ls,
+            alpha=0.9,
             label=f"{label} (worst {e['worst_Ns']:g} N s)",
         )
     ax.set_rmax(top * 1.05)
