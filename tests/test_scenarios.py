@@ -351,6 +351,8 @@ SHIPPED_RUNS = {
     "physics_push_sweep": 6 * 4 * 2,
     "physics_push_sweep_impulse": 2 * 2 * 7,
     "preview": 2,
+    "push_envelope": 8 * 4 * 3 * 2 * 8,
+    "push_envelope_quick": 4 * 2 * 8,
 }
 
 
