@@ -340,6 +340,7 @@ def _walker(sc: WalkSpec, *, robot, sim, ik, plan, gen, jq, q0, com_height, push
         sole_bodies=(robot.left_sole, robot.right_sole),
         ik_iterations=sc.ik.iterations,
         ankle=sc.ankle,
+        stabiliser=sc.stabiliser,
         torque_feedforward=torque_ff,
         sole_correction=sc.ik.sole_correction,
         sole_correction_limit=sc.ik.sole_correction_limit,

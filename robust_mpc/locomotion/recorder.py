@@ -194,6 +194,10 @@ def log_shapes(K: int, n_joints: int, nq: int) -> dict[str, tuple[int, ...]]:
         "sole_tilt": (K, 2),
         "support_violation": (K,),
         "sole_correction": (K, 2, 2),
+        "zmp_desired": (K, 2),
+        "force_share": (K, 2),
+        "com_offset": (K, 2),
+        "sole_height": (K, 2),
     }
 
 

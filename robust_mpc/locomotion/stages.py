@@ -10,7 +10,9 @@ stage updates the walker's state), testable without a physics engine::
     adapt              DCM error, dead bands, freeze time, rate limit (adapt_step), touch-downs
     generate           jerk of the generator; model_step advances the cart-table state
     swing_commands     the feet at t + Ts, swing re-planned towards the (moved) target
-    ankle              foot damping of the stance ankle (CoP stabiliser)
+    stabilise          DCM/ZMP stabiliser (:mod:`.stabiliser`): COM, sole height and
+                       sole rotation corrections of the IK targets
+    ankle              foot damping of the stance ankle (without the stabiliser)
     (ik)               sole targets, IK, sole-residual correction (:mod:`.ik`)
     feed_forward, actuate  torque feed-forward, joint targets, advance the physics
 
@@ -73,6 +75,7 @@ __all__ = [
     "model_step",
     "swing_commands",
     "stance_foot",
+    "stabilise",
     "ankle",
     "feed_forward",
     "actuate",
@@ -90,6 +93,10 @@ class WalkState:
     plan : current plan; ``plan_committed`` the plan at the start of the current swing
     current_swing : index of the footstep in swing (None in double support)
     tilt : (2, [roll, pitch]) ankle compliance rotations [rad]
+    com_offset : (2,) stabiliser offset of the IK's COM target [m]
+    sole_height : (2,) stabiliser offset of the sole heights (left, right) [m]
+    stance_offset : (2,) measured minus planned stance sole position (held in double
+        support) [m]
     sole_offset : (2, 2) horizontal sole target correction [m]
     q_prev_target : (n,) joint targets of the last tick [rad]
     windows : PlanWindows; ``swing`` SwingReplanner; ``baseline`` DcmBaseline
@@ -119,6 +126,9 @@ class WalkState:
     done_push: list[bool] = field(default_factory=list)
     current_swing: int | None = None
     tilt: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
+    com_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    sole_height: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    stance_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
     sole_offset: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
     touchdowns: list = field(default_factory=list)
     push_info: dict = field(default_factory=dict)
@@ -479,6 +489,13 @@ def stance_foot(swinging: bool, feet_contact: np.ndarray) -> int | None:
         return None
     left, right = bool(feet_contact[0]), bool(feet_contact[1])
     return 0 if left and not right else (1 if right and not left else None)
+
+
+def stabilise(stabiliser: Any, meas: Any, **inputs: Any) -> Any:
+    """One tick of the DCM/ZMP stabiliser (:class:`~.stabiliser.Stabiliser`, its
+    ``update(meas, dcm=, dcm_model=, zmp_model=, feet=, planned_contact=, offset=)``):
+    the corrections of the IK targets (:class:`~.stabiliser.StabiliserOutput`)."""
+    return stabiliser.update(meas, **inputs)
 
 
 def ankle(

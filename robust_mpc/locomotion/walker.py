@@ -4,8 +4,9 @@ adaptation, swing re-planning and whole-body IK, driving a simulator.
 One control tick (period ``Ts``, 5 ms) of :class:`Walker` calls the stages of
 :mod:`.stages` in order::
 
-    pushes -> measure -> fall check -> feedback -> adapt -> generate -> log -> swing
-           -> ankle -> IK (sole correction) -> actuate (torque feed-forward, targets, advance)
+    pushes -> measure -> fall check -> feedback -> adapt -> generate -> log -> stabilise
+           -> swing (ankle without the stabiliser) -> IK (sole correction)
+           -> actuate (torque feed-forward, targets, advance)
 
 Everything robot-specific comes in through the objects passed to :class:`Walker`: a
 simulator with the :class:`~robust_mpc.physics.interface.WalkingSimulator` interface, a
@@ -25,7 +26,7 @@ from ..exceptions import ProblemDefinitionError
 from ..walking.cart_table import GRAVITY
 from ..walking.gait import GaitPlan, Phase
 from ..walking.generator import CartTableGenerator, nominal_com_trajectory
-from ..walking.spec import AdaptationSpec, AnkleSpec, FeedbackSpec
+from ..walking.spec import AdaptationSpec, AnkleSpec, FeedbackSpec, StabiliserSpec
 from . import stages as st
 from .ik import SoleCorrection, sole_targets, solve_ik
 from .options import (
@@ -33,6 +34,7 @@ from .options import (
     ProjectilePush,
 )
 from .recorder import WalkLog, finish_log, new_log, write_tick
+from .stabiliser import Stabiliser
 from .swing import SwingReplanner
 from .windows import PlanWindows
 
@@ -51,8 +53,9 @@ class Walker:
     joint_q_index : (n,) int, index in the IK configuration ``q`` of each simulator joint
     q0 : (nq,) initial IK configuration (both soles on the footsteps 0 and 1)
     com_height : float, constant COM height commanded to the IK [m]
-    feedback, adaptation, ankle : sections of the walk spec
-        (:class:`~robust_mpc.walking.spec.FeedbackSpec`, ``AdaptationSpec``, ``AnkleSpec``)
+    feedback, adaptation, ankle, stabiliser : sections of the walk spec
+        (:class:`~robust_mpc.walking.spec.FeedbackSpec`, ``AdaptationSpec``, ``AnkleSpec``,
+        ``StabiliserSpec``; None: no stabiliser, the ankle foot damping)
     pushes : sequence of ProjectilePush / ImpulsePush
     fall_height : float, base height under which the robot counts as fallen [m]
     fall_tilt : float, base tilt over which it counts as fallen [rad]
@@ -96,6 +99,7 @@ class Walker:
         sole_correction: float = 1.0,
         sole_correction_limit: float = 0.02,
         heading_tasks: Sequence[Any] = (),
+        stabiliser: StabiliserSpec | None = None,
     ) -> None:
         _check_walker_args(
             simulator,
@@ -147,6 +151,8 @@ class Walker:
             (task, np.array(task.target, dtype=float).copy()) for task in heading_tasks
         )
         self._heading = self.heading0
+        self.stabiliser_spec = stabiliser if stabiliser is not None and stabiliser.enabled else None
+        self.stabiliser: Stabiliser | None = None
 
     # ------------------------------------------------------------------ run
     def run(
@@ -223,6 +229,10 @@ class Walker:
         pushes = sorted(self.pushes, key=lambda p: getattr(p, "t_hit", getattr(p, "t", 0.0)))
         if self.torque_ff is not None:
             self.torque_ff.reset()
+        if self.stabiliser_spec is not None:
+            self.stabiliser = Stabiliser(
+                self.stabiliser_spec, sole=plan.sole, omega=self.omega, Ts=Ts
+            )
         return st.WalkState(
             X=X,
             v_filt=meas.com_velocity[:2].copy(),
@@ -278,6 +288,8 @@ class Walker:
             dcms=(xi, xi_nom, err),
             nxt=nxt,
         )
+        if self.stabiliser is not None:
+            self._stabilise(k, s, ph=ph, meas=meas, xi=xi, zmp=zmp_t)
         s.X = st.model_step(s.X, u, gen.model.Ad, gen.model.Bd)
         cmd, feet_yaw = self._feet(k, s, ph=ph, meas=meas, t=t)
         self._inverse_kinematics(k, s, cmd, feet_yaw)
@@ -313,7 +325,7 @@ class Walker:
         feet_position, feet_yaw, feet_contact = s.windows.feet_at(s.plan, k + 1)
         cmd = st.swing_commands(s.swing, s.plan, ph, feet_position, feet_contact, t=t, Ts=self.Ts)
         s.log["feet_command"][k] = cmd
-        if self.ankle.enabled:
+        if self.stabiliser is None and self.ankle.enabled:
             s.tilt = st.ankle(
                 s.tilt,
                 stance=st.stance_foot(ph.swing is not None, feet_contact),
@@ -326,6 +338,36 @@ class Walker:
             )
         s.log["ankle_tilt"][k] = s.tilt
         return cmd, feet_yaw
+
+    def _stabilise(
+        self, k: int, s: st.WalkState, *, ph: Phase, meas: Any, xi: np.ndarray, zmp: np.ndarray
+    ) -> None:
+        """The stabiliser at tick ``k`` (:mod:`.stabiliser`): its corrections of the IK
+        targets into ``s.com_offset``, ``s.sole_height`` and ``s.tilt``."""
+        t0 = time.perf_counter()
+        stance = self._stance_sole(s.plan, ph)
+        if stance is not None:  # the measured stance sole minus the planned one, held in DS
+            s.stance_offset = stance[0] - np.array(s.plan.footsteps[ph.contacts[0]].pose[:2])
+        pos, yaw, contact = s.windows.feet_at(s.plan, k)
+        out = st.stabilise(
+            self.stabiliser,
+            meas,
+            dcm=xi,
+            dcm_model=s.X[:, 0] + s.vm_filt / self.omega,
+            zmp_model=zmp,
+            feet=np.column_stack([pos[:, :2], yaw]),
+            planned_contact=contact > 0.5,
+            offset=s.stance_offset,
+        )
+        s.com_offset, s.sole_height, s.tilt = out.com_offset, out.sole_height, out.tilt
+        for key, val in (
+            ("zmp_desired", out.zmp_desired),
+            ("force_share", out.force_share),
+            ("com_offset", out.com_offset),
+            ("sole_height", out.sole_height),
+        ):
+            s.log[key][k] = val
+        s.timing["stabiliser"] = s.timing.get("stabiliser", 0.0) + time.perf_counter() - t0
 
     # ------------------------------------------------------------------ stage helpers
     def _stance_sole(self, plan: GaitPlan, ph: Phase) -> tuple[np.ndarray, float] | None:
@@ -393,7 +435,10 @@ class Walker:
         """IK for the model COM (at ``com_height``) and the corrected sole targets."""
         t0 = time.perf_counter()
         com_t = np.array([s.X[0, 0], s.X[1, 0], self.com_height])
-        lpose, rpose = sole_targets(cmd, feet_yaw, s.tilt, s.sole_offset)
+        com_t[:2] += s.com_offset
+        raised = cmd.copy()
+        raised[:, 2] += s.sole_height
+        lpose, rpose = sole_targets(raised, feet_yaw, s.tilt, s.sole_offset)
         self._follow_heading(0.5 * (float(feet_yaw[0]) + float(feet_yaw[1])))
         self.q = solve_ik(
             self.ik,

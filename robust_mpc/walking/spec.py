@@ -7,6 +7,7 @@ A :class:`WalkSpec` has one section per concern::
     adaptation  DCM step adaptation            (AdaptationSpec)
     feedback    measured-COM feedback          (FeedbackSpec)
     ankle       stance-ankle compliance        (AnkleSpec)
+    stabiliser  DCM/ZMP stabiliser             (StabiliserSpec)
     ik          whole-body IK and servo feed-forward (IKSpec)
     push        the disturbance                (PushSpec)
     plant       robot and physics              (PlantSpec)
@@ -67,6 +68,7 @@ __all__ = [
     "PushSpec",
     "Spec",
     "SpecField",
+    "StabiliserSpec",
     "WalkSpec",
     "add_arguments",
     "did_you_mean",
@@ -679,6 +681,126 @@ class AnkleSpec(Spec):
 
 
 @dataclass(frozen=True)
+class StabiliserSpec(Spec):
+    """DCM/ZMP stabiliser (docs/stabiliser.md): DCM feedback gives the desired ZMP, split
+    between the feet in double support; COM, foot force difference and ankle (CoP)
+    admittances correct the IK targets of the position-controlled robot. While it is on,
+    it replaces the foot damping of ``[ankle]``."""
+
+    section: ClassVar[str] = "stabiliser"
+    enabled: bool = option(True, "run the stabiliser (false: the [ankle] foot damping)")
+    dcm_gain: float = option(
+        2.0,
+        "DCM feedback: desired ZMP = model ZMP + (1 + dcm_gain / omega) DCM error",
+        unit="1/s",
+        low=0.0,
+        high=50.0,
+    )
+    dcm_integral_gain: float = option(
+        0.0,
+        "DCM feedback on the moving average of the DCM error (times 1 / omega)",
+        unit="1/s",
+        low=0.0,
+        high=50.0,
+    )
+    dcm_average_time: float = option(
+        5.0,
+        "time constant of the moving average of the DCM error",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        high=100.0,
+    )
+    dcm_error_limit: float = option(
+        0.05,
+        "each component of the DCM error is clipped to +-this before the feedback",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=1.0,
+    )
+    cop_margin: float = option(
+        0.015,
+        "desired ZMP and foot CoPs are kept this far inside the soles",
+        unit="m",
+        low=0.0,
+        high=0.05,
+    )
+    cop_gain: float = option(
+        2.0,
+        "ankle admittance: sole rotation rate per metre of CoP error at full load",
+        unit="rad/(s m)",
+        low=0.0,
+        high=100.0,
+    )
+    cop_leak: float = option(
+        0.3,
+        "time constant of the return of the sole rotations to zero",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        high=10.0,
+    )
+    cop_max_angle: float = option(
+        0.1, "largest sole rotation per axis", unit="rad", low=0.0, low_open=True, high=0.5
+    )
+    force_gain: float = option(
+        0.02,
+        "foot force difference control: rate of the sole height difference per unit of "
+        "force-difference error (as a fraction of the total normal force)",
+        unit="m/s",
+        low=0.0,
+        high=1.0,
+    )
+    force_leak: float = option(
+        0.5,
+        "time constant of the return of the sole height difference to zero",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        high=10.0,
+    )
+    force_max_offset: float = option(
+        0.015,
+        "largest sole height difference",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=0.1,
+    )
+    com_gain: float = option(
+        0.0,
+        "COM admittance: COM offset rate per metre of ZMP error (measured minus desired)",
+        unit="1/s",
+        low=0.0,
+        high=50.0,
+    )
+    com_leak: float = option(
+        1.0,
+        "time constant of the return of the COM offset to zero",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        high=10.0,
+    )
+    com_max_offset: float = option(
+        0.03, "largest COM offset per axis", unit="m", low=0.0, low_open=True, high=0.2
+    )
+    contact_force: float = option(
+        20.0,
+        "a foot whose normal force exceeds this is in contact (when no detector says so)",
+        unit="N",
+        low=0.0,
+        high=1e4,
+    )
+    solver: str = option(
+        "daqp",
+        "QP back-end of the double-support wrench distribution",
+        choices=tuple(BACKENDS),
+    )
+
+
+@dataclass(frozen=True)
 class IKSpec(Spec):
     """Whole-body IK per tick and the servo feed-forward."""
 
@@ -836,6 +958,7 @@ _SECTIONS: dict[str, type[Spec]] = {
     "adaptation": AdaptationSpec,
     "feedback": FeedbackSpec,
     "ankle": AnkleSpec,
+    "stabiliser": StabiliserSpec,
     "ik": IKSpec,
     "push": PushSpec,
     "plant": PlantSpec,
@@ -858,6 +981,7 @@ class WalkSpec:
     adaptation: AdaptationSpec = field(default_factory=AdaptationSpec)
     feedback: FeedbackSpec = field(default_factory=FeedbackSpec)
     ankle: AnkleSpec = field(default_factory=AnkleSpec)
+    stabiliser: StabiliserSpec = field(default_factory=StabiliserSpec)
     ik: IKSpec = field(default_factory=IKSpec)
     push: PushSpec = field(default_factory=PushSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
