@@ -107,7 +107,7 @@ class WrenchDistributor:
     moment, ``f_L + f_R = 1`` and ``sum_i f_i (o_i - r) + n_i = p_d - r`` (``r`` the middle
     of the ankles), ``0 <= f_i <= 1``, and each CoP inside its sole shrunk by the margin,
     ``f_i lo <= R_i^T n_i <= f_i hi``. Cost: the ankle torques ``sum_i ||n_i||^2`` plus
-    ``1e-6 ||f||^2``. The matrices depend on the feet only (built once per double
+    ``1e-8 ||f||^2``. The matrices depend on the feet only (built once per double
     support); each tick changes the right-hand side ``p_d - r``.
 
     Parameters
@@ -126,7 +126,7 @@ class WrenchDistributor:
         cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
         self.lo = (min(x0 + margin, cx), min(y0 + margin, cy))
         self.hi = (max(x1 - margin, cx), max(y1 - margin, cy))
-        self.H = np.diag([1e-6, 1e-6, 2.0, 2.0, 2.0, 2.0])
+        self.H = np.diag([1e-8, 1e-8, 2.0, 2.0, 2.0, 2.0])
         self._feet_key: tuple | None = None
         self._A = np.zeros((11, 6))
         self._r = np.zeros(2)
@@ -195,8 +195,9 @@ class WrenchDistributor:
         share /= max(float(share.sum()), 1e-12)
         cops = np.full((2, 2), np.nan)
         for i, f in enumerate(feet):
-            if sol.x[i] > 1e-6:
-                cops[i] = (float(f[0]), float(f[1])) + sol.x[2 + 2 * i : 4 + 2 * i] / sol.x[i]
+            if share[i] > 1e-5:  # below, the CoP of a foot that carries nothing is moot
+                c = (float(f[0]), float(f[1])) + sol.x[2 + 2 * i : 4 + 2 * i] / sol.x[i]
+                cops[i] = self.clip_to_sole(c, f)  # the QP's round-off over a small share
         return share, cops, "qp"
 
     def _lever_rule(self, p_d: np.ndarray, feet: tuple[Any, Any]) -> tuple[np.ndarray, np.ndarray]:
