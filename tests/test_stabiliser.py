@@ -239,11 +239,11 @@ def test_saturation_and_leak():
 def test_dcm_feedback_and_its_limit():
     """The desired ZMP is the model ZMP plus (1 + dcm_gain / omega) times the DCM error
     (clipped to dcm_error_limit), then clipped to the support polygon."""
-    stab = _stabiliser(dcm_gain=3.0)
+    stab = _stabiliser(dcm_gain=3.0, dcm_deadband=0.004)
     meas = _meas(cops=[[0.0, 0.1], [0.0, -0.1]], forces=[150.0, 150.0])
     out = stab.update(
         meas,
-        dcm=np.array([0.01, 0.0]),
+        dcm=np.array([0.014, 0.003]),  # 1 cm beyond the dead band in x, inside in y
         dcm_model=np.zeros(2),
         zmp_model=np.zeros(2),
         feet=np.array(SS_FEET),
@@ -273,6 +273,7 @@ BAD = {
     "dcm_gain": -1.0,
     "dcm_integral_gain": 51.0,
     "dcm_average_time": 0.0,
+    "dcm_deadband": -0.01,
     "dcm_error_limit": 0.0,
     "cop_margin": 0.06,
     "cop_gain": -0.1,

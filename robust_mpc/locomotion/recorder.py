@@ -47,7 +47,11 @@ class WalkLog:
     ``base_height`` (K,), ``base_tilt`` (K,), ``q_target`` / ``q_measured`` (K, n),
     ``feet_command`` (K, 2, 3), ``next_step_length`` (K,) and ``next_step_width`` (K,)
     of the footstep to land next relative to the stance foot, ``dcm`` (K, 2) measured,
-    ``dcm_nominal`` (K, 2), ``q`` (K, nq) IK configuration,
+    ``dcm_nominal`` (K, 2), ``q`` (K, nq) IK configuration, ``ankle_tilt`` (K, 2, 2)
+    sole rotations ``[roll, pitch]`` [rad], and of the stabiliser (NaN without it)
+    ``zmp_desired`` (K, 2) its desired ZMP (world), ``force_share`` (K, 2) each foot's
+    desired share of the normal force, ``com_offset`` (K, 2) and ``sole_height`` (K, 2)
+    its offsets of the COM and sole targets [m],
     ``footsteps`` (F, 3) final plan, ``footsteps_nominal`` (F, 3), ``touchdowns`` list of
     ``(t, index, x, y)``, ``fallen`` / ``fall_time`` / ``fall_reason``, ``push`` dict,
     ``timing`` dict of seconds spent, ``joint_names``.
@@ -385,6 +389,7 @@ def walk_metrics(
         }
     )
     out.update(measured_footstep_metrics(log))
+    out.update(stabiliser_metrics(log))
     out.update(steering_metrics(log))
     out["zmp_by_phase_mm"] = zmp_by_phase(log, robot_model, Ts) if robot_model is not None else {}
     for key in ("saturated", "fallbacks"):
@@ -393,6 +398,26 @@ def walk_metrics(
     if first_pushed is not None:
         out.update(recovery_metrics(log, first_pushed))
     return out
+
+
+def stabiliser_metrics(log: WalkLog) -> dict:
+    """The stabiliser's tracking and corrections (empty without it): RMS of the measured
+    CoP against its desired ZMP [mm] (x, y), the largest COM offset and sole height
+    difference [mm] and sole rotation [deg]."""
+    zd = np.asarray(log.data.get("zmp_desired", np.empty((0, 2))))
+    ok = np.all(np.isfinite(zd), axis=1) & np.all(np.isfinite(log.cop), axis=1)
+    if not ok.any():
+        return {}
+    err = log.cop[ok] - zd[ok]
+    com, height = log.data["com_offset"][ok], log.data["sole_height"][ok]
+    return {
+        "stabiliser_zmp_tracking_rms_mm": [float(v) for v in 1e3 * np.sqrt(np.mean(err**2, 0))],
+        "stabiliser_com_offset_max_mm": float(1e3 * np.max(np.abs(com))),
+        "stabiliser_sole_height_difference_max_mm": float(
+            1e3 * np.max(np.abs(height[:, 0] - height[:, 1]))
+        ),
+        "stabiliser_sole_tilt_max_deg": float(np.degrees(np.nanmax(np.abs(log.ankle_tilt[ok])))),
+    }
 
 
 def transient_mask(log: WalkLog, push_time: float | None) -> np.ndarray:

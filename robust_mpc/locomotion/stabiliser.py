@@ -6,7 +6,7 @@ Per tick, in the frame of the plan (the measured robot shifted by ``offset``, th
 stance sole minus the planned one, so that a slow drift of the real feet from the plan is
 no dynamic error)::
 
-    e      = clip(xi_measured - offset - xi_model, +-dcm_error_limit)     DCM error
+    e      = clip(deadband(xi_measured - offset - xi_model), +-dcm_error_limit)  DCM error
     e_avg += Ts / T_avg (e - e_avg)                                       its moving average
     p_d    = clip_polygon(p_model + (1 + k_p / omega) e + (k_i / omega) e_avg)
     (f_i, c_i) = distribute(p_d)      the desired force and CoP of each foot in contact
@@ -349,11 +349,11 @@ class Stabiliser:
         """
         sp, st = self.spec, self.state
         ox, oy = (0.0, 0.0) if offset is None else (float(offset[0]), float(offset[1]))
-        lim = sp.dcm_error_limit
+        lim, band = sp.dcm_error_limit, sp.dcm_deadband
         err = np.array(
             [
-                _clip(float(dcm[0]) - ox - float(dcm_model[0]), lim),
-                _clip(float(dcm[1]) - oy - float(dcm_model[1]), lim),
+                _clip(_deadband(float(dcm[0]) - ox - float(dcm_model[0]), band), lim),
+                _clip(_deadband(float(dcm[1]) - oy - float(dcm_model[1]), band), lim),
             ]
         )
         contact = self.contacts(meas, planned_contact)
@@ -442,6 +442,11 @@ class Stabiliser:
 def _clip(v: float, limit: float) -> float:
     """``v`` clipped to ``[-limit, limit]``."""
     return -limit if v < -limit else (limit if v > limit else v)
+
+
+def _deadband(v: float, width: float) -> float:
+    """``sign(v) max(|v| - width, 0)``."""
+    return v - width if v > width else (v + width if v < -width else 0.0)
 
 
 def _finite(v: tuple[float, float]) -> bool:

@@ -361,7 +361,7 @@ class Walker:
         )
         s.com_offset, s.sole_height, s.tilt = out.com_offset, out.sole_height, out.tilt
         for key, val in (
-            ("zmp_desired", out.zmp_desired),
+            ("zmp_desired", out.zmp_desired + s.stance_offset),  # in the world
             ("force_share", out.force_share),
             ("com_offset", out.com_offset),
             ("sole_height", out.sole_height),

@@ -711,6 +711,14 @@ class StabiliserSpec(Spec):
         low_open=True,
         high=100.0,
     )
+    dcm_deadband: float = option(
+        0.01,
+        "soft dead band on each component of the DCM error (the undisturbed gait's "
+        "multibody DCM error gets no feedback)",
+        unit="m",
+        low=0.0,
+        high=0.2,
+    )
     dcm_error_limit: float = option(
         0.05,
         "each component of the DCM error is clipped to +-this before the feedback",
