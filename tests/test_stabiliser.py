@@ -286,7 +286,7 @@ BAD = {
     "com_leak": 11.0,
     "com_max_offset": 0.0,
     "contact_force": -1.0,
-    "solver": "dapq",
+    "solver": "qpoaes",
 }
 
 
@@ -296,8 +296,8 @@ def test_every_field_is_validated_with_a_named_message():
     for name, value in BAD.items():
         with pytest.raises(ProblemDefinitionError, match=rf"stabiliser\.{name}"):
             StabiliserSpec(**{name: value})
-    with pytest.raises(ProblemDefinitionError, match="did you mean 'daqp'"):
-        StabiliserSpec(solver="dapq")
+    with pytest.raises(ProblemDefinitionError, match="did you mean 'qpoases'"):
+        StabiliserSpec(solver="qpoaes")
     with pytest.raises(ProblemDefinitionError, match="stabiliser has no key 'gain'"):
         WalkSpec.from_dict({"stabiliser": {"gain": 1.0}})
 
@@ -309,3 +309,26 @@ def test_the_section_round_trips_through_toml(tmp_path):
     back = WalkSpec.from_toml(path)
     assert back.stabiliser == sc.stabiliser
     assert back.stabiliser.dcm_gain == 3.5 and not back.stabiliser.enabled
+
+
+def test_the_split_is_exact_on_random_feet_and_zmps():
+    """Staggered, turned feet and desired ZMPs inside and outside their polygon: the net
+    moment is the (clipped) desired ZMP and each loaded CoP lies in its shrunk sole."""
+    rng = np.random.default_rng(14)
+    dist = WrenchDistributor(SOLE, margin=MARGIN)
+    for _ in range(200):
+        feet = (
+            (rng.uniform(-0.1, 0.3), rng.uniform(0.05, 0.15), rng.uniform(-0.3, 0.3)),
+            (rng.uniform(-0.1, 0.3), rng.uniform(-0.15, -0.05), rng.uniform(-0.3, 0.3)),
+        )
+        p = np.array([rng.uniform(-0.1, 0.4), rng.uniform(-0.2, 0.2)])
+        w = distribute_wrench(p, feet=feet, contact=(True, True), distributor=dist)
+        assert w.status == "qp"
+        assert polygon_violation(dist.hull(feet), w.zmp) <= 1e-9
+        net = sum(w.share[i] * w.cops[i] for i in range(2) if w.share[i] > 1e-5)
+        np.testing.assert_allclose(net, w.zmp, atol=1e-5)
+        for i in range(2):
+            if w.share[i] > 1e-5:
+                assert (
+                    polygon_violation(shrunk_sole_corners(feet[i], SOLE, MARGIN), w.cops[i]) <= 1e-9
+                )

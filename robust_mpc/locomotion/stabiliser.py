@@ -108,7 +108,9 @@ class WrenchDistributor:
     of the ankles), ``0 <= f_i <= 1``, and each CoP inside its sole shrunk by the margin,
     ``f_i lo <= R_i^T n_i <= f_i hi``. Cost: the ankle torques ``sum_i ||n_i||^2`` plus
     ``1e-8 ||f||^2``. The matrices depend on the feet only (built once per double
-    support); each tick changes the right-hand side ``p_d - r``.
+    support); each tick changes the right-hand side ``p_d - r``. When the minimiser under
+    the equalities alone (a linear map of ``p_d``, fixed per double support) satisfies the
+    inequalities, it is the QP's solution and the back-end is not called.
 
     Parameters
     ----------
@@ -117,7 +119,7 @@ class WrenchDistributor:
     solver : QP back-end (:data:`robust_mpc.qp.BACKENDS`)
     """
 
-    def __init__(self, sole: SoleGeometry, *, margin: float, solver: str = "daqp") -> None:
+    def __init__(self, sole: SoleGeometry, *, margin: float, solver: str = "qpoases") -> None:
         self.sole = sole
         self.margin = float(margin)
         self.qp = DenseQp(6, 11, solver=solver)
@@ -128,6 +130,8 @@ class WrenchDistributor:
         self.hi = (max(x1 - margin, cx), max(y1 - margin, cy))
         self.H = np.diag([1e-8, 1e-8, 2.0, 2.0, 2.0, 2.0])
         self._feet_key: tuple | None = None
+        self._changed = True
+        self._K = np.zeros((6, 3))
         self._A = np.zeros((11, 6))
         self._r = np.zeros(2)
         self._lba = np.full(11, -np.inf)
@@ -171,32 +175,45 @@ class WrenchDistributor:
             A[r : r + 2, i] = (-self.lo[0], -self.lo[1])
             A[r + 2 : r + 4, i] = (-self.hi[0], -self.hi[1])
         self._A = A
+        # the minimiser under the equalities only (rows 0-2): z = K [1, p_d - r]
+        E, Hinv = A[:3], np.diag(1.0 / np.diag(self.H))
+        self._K = Hinv @ E.T @ np.linalg.inv(E @ Hinv @ E.T)
+        self._changed = True
 
     def split(self, p_d: np.ndarray, feet: tuple[Any, Any]) -> tuple[np.ndarray, np.ndarray, str]:
         """``(share (2,), cops (2, 2), status)`` for the desired ZMP ``p_d`` (2,) inside the
         support polygon of ``feet`` (left, right) ``(x, y, yaw)``."""
-        changed = self._feet_key is None or self._feet_key != tuple(
-            float(v) for f in feet for v in f
-        )
         self._matrix(feet)
-        self._lba[1:3] = self._uba[1:3] = p_d - self._r
-        sol = self.qp.solve(
-            np.zeros(6),
-            self._lba,
-            self._uba,
-            self._lbx,
-            self._ubx,
-            H=self.H,
-            A=self._A if changed else None,
-        )
-        if not sol.status.ok or not np.all(np.isfinite(sol.x)):
-            return (*self._lever_rule(p_d, feet), "fallback")
-        share = np.clip(sol.x[:2], 0.0, 1.0)
+        rhs = p_d - self._r
+        z = self._K @ np.array([1.0, rhs[0], rhs[1]])
+        rows = self._A[3:] @ z
+        tol = 1e-12
+        if not (  # the equality-constrained minimiser is feasible: it is the QP's solution
+            np.all(z >= self._lbx - tol)
+            and np.all(z <= self._ubx + tol)
+            and np.all(rows[[0, 1, 4, 5]] >= -tol)
+            and np.all(rows[[2, 3, 6, 7]] <= tol)
+        ):
+            self._lba[1:3] = self._uba[1:3] = rhs
+            sol = self.qp.solve(
+                np.zeros(6),
+                self._lba,
+                self._uba,
+                self._lbx,
+                self._ubx,
+                H=self.H,
+                A=self._A if self._changed else None,
+            )
+            self._changed = False
+            if not sol.status.ok or not np.all(np.isfinite(sol.x)):
+                return (*self._lever_rule(p_d, feet), "fallback")
+            z = sol.x
+        share = np.clip(z[:2], 0.0, 1.0)
         share /= max(float(share.sum()), 1e-12)
         cops = np.full((2, 2), np.nan)
         for i, f in enumerate(feet):
             if share[i] > 1e-5:  # below, the CoP of a foot that carries nothing is moot
-                c = (float(f[0]), float(f[1])) + sol.x[2 + 2 * i : 4 + 2 * i] / sol.x[i]
+                c = (float(f[0]), float(f[1])) + z[2 + 2 * i : 4 + 2 * i] / z[i]
                 cops[i] = self.clip_to_sole(c, f)  # the QP's round-off over a small share
         return share, cops, "qp"
 

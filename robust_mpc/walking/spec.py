@@ -802,7 +802,7 @@ class StabiliserSpec(Spec):
         high=1e4,
     )
     solver: str = option(
-        "daqp",
+        "qpoases",
         "QP back-end of the double-support wrench distribution",
         choices=tuple(BACKENDS),
     )
