@@ -332,3 +332,34 @@ def test_the_split_is_exact_on_random_feet_and_zmps():
                 assert (
                     polygon_violation(shrunk_sole_corners(feet[i], SOLE, MARGIN), w.cops[i]) <= 1e-9
                 )
+
+
+# ---------------------------------------------------------------- physics
+@pytest.mark.physics
+def test_a_push_from_the_front_that_fells_the_walk_without_the_stabiliser_is_survived():
+    """An 8-step walk, the paper's projectile (0.5 kg at 11 m/s, 5.5 N s) from the front at
+    2.5 s: with the ``[ankle]`` foot damping only the robot falls about 2.7 s later; with
+    the stabiliser (default gains) it walks on. Not a coincidence of this push: on the
+    default 16-step walk the stabiliser also survives the front push at 5.5 s, a 20 %
+    larger one (6.6 N s) and one from the front-right (210 deg), all of which fell the walk
+    without it (``scripts/stabiliser_study.py``, docs/stabiliser.md)."""
+    pytest.importorskip("mujoco")
+    from robust_mpc.problems import coman_walk as cw
+
+    values = {
+        "gait.n_steps": 8,
+        "push.direction_deg": 180.0,
+        "push.time": 2.5,
+        "plant.duration": 5.6,
+    }
+    outcome = {}
+    for enabled in (False, True):
+        sc = cw.resolved(cw.DEFAULT.with_values({**values, "stabiliser.enabled": enabled}))
+        log, ctx, wall = cw.run(sc)
+        outcome[enabled] = (log.fallen, log.fall_time)
+        if enabled:  # the stabiliser ran every tick, its metrics are in metrics.json
+            assert np.isfinite(log.data["zmp_desired"]).all()
+            assert "stabiliser_zmp_tracking_rms_mm" in cw.metrics(log, ctx, wall)
+    assert outcome[False][0], f"without the stabiliser the push no longer fells it: {outcome}"
+    assert outcome[False][1] > 2.6  # the fall follows the push
+    assert not outcome[True][0], f"with the stabiliser it falls: {outcome}"
