@@ -144,7 +144,7 @@ def _meas(*, cops, forces) -> Measurement:
 
 
 def _stabiliser(**values) -> Stabiliser:
-    return Stabiliser(StabiliserSpec(**values), sole=SOLE, omega=OMEGA, Ts=TS)
+    return Stabiliser(StabiliserSpec(enabled=True, **values), sole=SOLE, omega=OMEGA, Ts=TS)
 
 
 def _run(stab, meas, n, *, feet=((0.0, 0.1, 0.0), (0.0, -0.1, 0.0)), contact=(True, True)):
@@ -180,12 +180,12 @@ def test_a_cop_in_front_of_the_desired_one_pitches_the_sole_toe_up():
     out = _run(stab, meas, 5, contact=(True, False))
     assert out.tilt[0, 0] > 0.0 and out.tilt[0, 1] == pytest.approx(0.0, abs=1e-12)
     assert np.all(out.tilt[1] == 0.0)  # the swing foot is left alone
-    # the rate: cop_gain per metre of error at full load
+    # the rate: cop_gain per metre of error at full load (the default gain)
     stab = _stabiliser()
     out = _run(
         stab, _meas(cops=[[0.03, 0.1], [0, -0.1]], forces=[300.0, 0.0]), 1, contact=(True, False)
     )
-    assert out.tilt[0, 1] == pytest.approx(-TS * StabiliserSpec().cop_gain * 0.03)
+    assert out.tilt[0, 1] == pytest.approx(-TS * StabiliserSpec(enabled=True).cop_gain * 0.03)
 
 
 def test_a_foot_with_too_much_force_is_raised_relative_to_the_other():
@@ -216,7 +216,7 @@ def test_the_com_admittance_moves_the_com_towards_the_zmp_error():
 def test_saturation_and_leak():
     """A persistent error drives every correction to its saturation; without contact the
     corrections return to zero with their leak time constants."""
-    stab = _stabiliser(com_gain=5.0, force_gain=0.5, cop_gain=20.0)
+    stab = _stabiliser(com_gain=5.0, force_gain=0.5, cop_gain=20.0, cop_double_support=True)
     sp = stab.spec
     meas = _meas(cops=[[0.04, 0.13], [0.04, -0.07]], forces=[280.0, 20.5])
     out = _run(stab, meas, 2000)
@@ -260,7 +260,7 @@ def test_dcm_feedback_and_its_limit():
         planned_contact=np.array([True, True]),
         offset=np.array([0.0, 0.1]),  # the measured robot is 0.1 m to the left of the plan
     )
-    assert big.dcm_error[1] == pytest.approx(StabiliserSpec().dcm_error_limit)
+    assert big.dcm_error[1] == pytest.approx(StabiliserSpec(enabled=True).dcm_error_limit)
     # a foot planned in contact that carries under contact_force is not in contact
     assert stab.contacts(
         _meas(cops=[[0, 0], [0, 0]], forces=[300.0, 5.0]), np.array([True, True])
@@ -273,10 +273,12 @@ BAD = {
     "dcm_gain": -1.0,
     "dcm_integral_gain": 51.0,
     "dcm_average_time": 0.0,
+    "frame": "stanse",
     "dcm_deadband": -0.01,
     "dcm_error_limit": 0.0,
     "cop_margin": 0.06,
     "cop_gain": -0.1,
+    "cop_double_support": 0,
     "cop_leak": 0.0,
     "cop_max_angle": 0.6,
     "force_gain": 2.0,
@@ -295,20 +297,22 @@ def test_every_field_is_validated_with_a_named_message():
     assert names == set(BAD), "a new [stabiliser] field needs a bad value here"
     for name, value in BAD.items():
         with pytest.raises(ProblemDefinitionError, match=rf"stabiliser\.{name}"):
-            StabiliserSpec(**{name: value})
+            StabiliserSpec(**{"enabled": True, name: value})
     with pytest.raises(ProblemDefinitionError, match="did you mean 'qpoases'"):
-        StabiliserSpec(solver="qpoaes")
+        StabiliserSpec(enabled=True, solver="qpoaes")
     with pytest.raises(ProblemDefinitionError, match="stabiliser has no key 'gain'"):
         WalkSpec.from_dict({"stabiliser": {"gain": 1.0}})
 
 
 def test_the_section_round_trips_through_toml(tmp_path):
-    sc = WalkSpec().with_values({"stabiliser.dcm_gain": 3.5, "stabiliser.enabled": False})
+    sc = WalkSpec().with_values({"stabiliser.dcm_gain": 3.5, "stabiliser.enabled": True})
     path = tmp_path / "walk.toml"
     path.write_text(sc.to_toml())
     back = WalkSpec.from_toml(path)
     assert back.stabiliser == sc.stabiliser
-    assert back.stabiliser.dcm_gain == 3.5 and not back.stabiliser.enabled
+    assert back.stabiliser.dcm_gain == 3.5 and back.stabiliser.enabled
+    with pytest.raises(ProblemDefinitionError, match="acts only with stabiliser.enabled"):
+        WalkSpec().with_values({"stabiliser.dcm_gain": 3.5})  # off by default
 
 
 def test_the_split_is_exact_on_random_feet_and_zmps():
@@ -363,3 +367,10 @@ def test_a_push_from_the_front_that_fells_the_walk_without_the_stabiliser_is_sur
     assert outcome[False][0], f"without the stabiliser the push no longer fells it: {outcome}"
     assert outcome[False][1] > 2.6  # the fall follows the push
     assert not outcome[True][0], f"with the stabiliser it falls: {outcome}"
+
+
+def test_the_ankle_admittance_acts_in_double_support_only_when_asked():
+    meas = _meas(cops=[[0.03, 0.1], [0.03, -0.1]], forces=[150.0, 150.0])
+    assert np.all(_run(_stabiliser(cop_double_support=False), meas, 5).tilt == 0.0)
+    tilt = _run(_stabiliser(), meas, 5).tilt
+    assert tilt[0, 1] < 0.0 and tilt[1, 1] < 0.0  # both CoPs 3 cm in front: both toe-up

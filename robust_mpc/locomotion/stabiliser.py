@@ -2,9 +2,9 @@
 
 In the spirit of the stabiliser of mc_rtc's LIPM walking controller, adapted to joint
 servos that take position targets: every output is a correction of the IK targets.
-Per tick, in the frame of the plan (the measured robot shifted by ``offset``, the measured
+Per tick (``offset`` is zero with ``frame = "world"``; with ``"stance"`` it is the measured
 stance sole minus the planned one, so that a slow drift of the real feet from the plan is
-no dynamic error)::
+no error)::
 
     e      = clip(deadband(xi_measured - offset - xi_model), +-dcm_error_limit)  DCM error
     e_avg += Ts / T_avg (e - e_avg)                                       its moving average
@@ -392,6 +392,7 @@ class Stabiliser:
             c = (float(meas.foot_cops[i][0]) - ox, float(meas.foot_cops[i][1]) - oy)
             d = (float(split.cops[i][0]), float(split.cops[i][1]))
             ok = contact[i] and loaded and _finite(c) and _finite(d)
+            ok = ok and (sp.cop_double_support or not both)
             self._ankle(i, c, d, forces[i] / max(total, 1e-9), float(feet[i][2]), active=ok)
         dz = st.height_difference
         return StabiliserOutput(

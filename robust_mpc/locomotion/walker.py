@@ -345,7 +345,9 @@ class Walker:
         """The stabiliser at tick ``k`` (:mod:`.stabiliser`): its corrections of the IK
         targets into ``s.com_offset``, ``s.sole_height`` and ``s.tilt``."""
         t0 = time.perf_counter()
-        stance = self._stance_sole(s.plan, ph)
+        assert self.stabiliser is not None
+        relative = self.stabiliser.spec.frame == "stance"
+        stance = self._stance_sole(s.plan, ph) if relative else None
         if stance is not None:  # the measured stance sole minus the planned one, held in DS
             s.stance_offset = stance[0] - np.array(s.plan.footsteps[ph.contacts[0]].pose[:2])
         pos, yaw, contact = s.windows.feet_at(s.plan, k)
@@ -357,17 +359,22 @@ class Walker:
             zmp_model=zmp,
             feet=np.column_stack([pos[:, :2], yaw]),
             planned_contact=contact > 0.5,
-            offset=s.stance_offset,
+            offset=s.stance_offset if relative else None,
         )
         s.com_offset, s.sole_height, s.tilt = out.com_offset, out.sole_height, out.tilt
         for key, val in (
-            ("zmp_desired", out.zmp_desired + s.stance_offset),  # in the world
+            ("zmp_desired", out.zmp_desired + self._stabiliser_offset(s)),  # in the world
             ("force_share", out.force_share),
             ("com_offset", out.com_offset),
             ("sole_height", out.sole_height),
         ):
             s.log[key][k] = val
         s.timing["stabiliser"] = s.timing.get("stabiliser", 0.0) + time.perf_counter() - t0
+
+    def _stabiliser_offset(self, s: st.WalkState) -> np.ndarray:
+        """The offset of the stabiliser's frame from the world (2,) [m]."""
+        assert self.stabiliser is not None
+        return s.stance_offset if self.stabiliser.spec.frame == "stance" else np.zeros(2)
 
     # ------------------------------------------------------------------ stage helpers
     def _stance_sole(self, plan: GaitPlan, ph: Phase) -> tuple[np.ndarray, float] | None:

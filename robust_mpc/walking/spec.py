@@ -55,6 +55,7 @@ __all__ = [
     "ADAPTATION_REFERENCES",
     "PUSH_USES",
     "ROBOTS",
+    "STABILISER_FRAMES",
     "SWITCHES",
     "AdaptationSpec",
     "AnkleSpec",
@@ -100,11 +101,38 @@ SWITCHES: dict[str, tuple[str, tuple[Any, ...]]] = {
     "generator.terminal_rows": ("generator.terminal", ("dcm",)),
     "generator.terminal_tolerance": ("generator.terminal", ("dcm",)),
     "adaptation.baseline_rate": ("adaptation.baseline", (True,)),
+    **{
+        f"stabiliser.{name}": ("stabiliser.enabled", (True,))
+        for name in (
+            "frame",
+            "dcm_gain",
+            "dcm_integral_gain",
+            "dcm_average_time",
+            "dcm_deadband",
+            "dcm_error_limit",
+            "cop_margin",
+            "cop_gain",
+            "cop_double_support",
+            "cop_leak",
+            "cop_max_angle",
+            "force_gain",
+            "force_leak",
+            "force_max_offset",
+            "com_gain",
+            "com_leak",
+            "com_max_offset",
+            "contact_force",
+            "solver",
+        )
+    },
 }
 
 #: the robots with a physics model (``plant.robot``); each has a table of walk defaults
 #: (``robust_mpc.robots.profiles``) applied by :func:`resolve_defaults`
 ROBOTS = ("coman", "talos", "g1")
+
+#: where the stabiliser compares the measurement with the model (:attr:`StabiliserSpec.frame`)
+STABILISER_FRAMES = ("world", "stance")
 
 #: the DCMs the measured DCM is compared with (:attr:`AdaptationSpec.reference`)
 ADAPTATION_REFERENCES = ("relative", "model", "nominal")
@@ -659,10 +687,14 @@ class FeedbackSpec(Spec):
 
 @dataclass(frozen=True)
 class AnkleSpec(Spec):
-    """Foot damping control of the stance ankle (a CoP stabiliser for position servos)."""
+    """Foot damping control of the stance ankle (a CoP stabiliser for position servos),
+    the crude version of the ``[stabiliser]``'s ankle admittance: it acts only with
+    ``stabiliser.enabled = false``."""
 
     section: ClassVar[str] = "ankle"
-    enabled: bool = option(True, "rotate the stance sole's target by the CoP error")
+    enabled: bool = option(
+        True, "rotate the stance sole's target by the CoP error (without the stabiliser)"
+    )
     gain: float = option(
         2.0,
         "rotation rate per metre of CoP error",
@@ -688,7 +720,7 @@ class StabiliserSpec(Spec):
     it replaces the foot damping of ``[ankle]``."""
 
     section: ClassVar[str] = "stabiliser"
-    enabled: bool = option(True, "run the stabiliser (false: the [ankle] foot damping)")
+    enabled: bool = option(False, "run the stabiliser (false: the [ankle] foot damping)")
     dcm_gain: float = option(
         2.0,
         "DCM feedback: desired ZMP = model ZMP + (1 + dcm_gain / omega) DCM error",
@@ -710,6 +742,13 @@ class StabiliserSpec(Spec):
         low=0.0,
         low_open=True,
         high=100.0,
+    )
+    frame: str = option(
+        "stance",
+        "where the measured DCM and CoPs are compared with the model: in the world (a drift "
+        "of the real feet from the plan is corrected) or relative to the measured stance "
+        "sole (it is not)",
+        choices=STABILISER_FRAMES,
     )
     dcm_deadband: float = option(
         0.01,
@@ -740,6 +779,11 @@ class StabiliserSpec(Spec):
         unit="rad/(s m)",
         low=0.0,
         high=100.0,
+    )
+    cop_double_support: bool = option(
+        True,
+        "the ankle admittance also acts in double support (else only on the stance foot of "
+        "a single support; the double-support split then acts through the sole heights)",
     )
     cop_leak: float = option(
         0.3,
