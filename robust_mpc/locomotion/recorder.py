@@ -404,12 +404,12 @@ def stabiliser_metrics(log: WalkLog) -> dict:
     """The stabiliser's tracking and corrections (empty without it): RMS of the measured
     CoP against its desired ZMP [mm] (x, y), the largest COM offset and sole height
     difference [mm] and sole rotation [deg]."""
-    zd = np.asarray(log.data.get("zmp_desired", np.empty((0, 2))))
+    zd = np.asarray(getattr(log, "zmp_desired", np.empty((0, 2))))
     ok = np.all(np.isfinite(zd), axis=1) & np.all(np.isfinite(log.cop), axis=1)
     if not ok.any():
         return {}
     err = log.cop[ok] - zd[ok]
-    com, height = log.data["com_offset"][ok], log.data["sole_height"][ok]
+    com, height = log.com_offset[ok], log.sole_height[ok]
     return {
         "stabiliser_zmp_tracking_rms_mm": [float(v) for v in 1e3 * np.sqrt(np.mean(err**2, 0))],
         "stabiliser_com_offset_max_mm": float(1e3 * np.max(np.abs(com))),
