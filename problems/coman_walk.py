@@ -370,6 +370,7 @@ def _walker(
         sole_bodies=(robot.left_sole, robot.right_sole),
         ik_iterations=sc.ik.iterations,
         ankle=sc.ankle,
+        stabiliser=sc.stabiliser,
         torque_feedforward=torque_ff,
         sole_correction=sc.ik.sole_correction,
         sole_correction_limit=sc.ik.sole_correction_limit,

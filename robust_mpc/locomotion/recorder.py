@@ -52,6 +52,11 @@ class WalkLog:
     ``est_com`` / ``est_com_velocity`` (K, 3), ``est_cop`` (K, 2), ``est_com_kinematic``
     (K, 3) and ``contact_detected`` (K, 2) (NaN without it; ``com``, ``cop``, ... are the
     simulator's truth),
+    ``dcm_nominal`` (K, 2), ``q`` (K, nq) IK configuration, ``ankle_tilt`` (K, 2, 2)
+    sole rotations ``[roll, pitch]`` [rad], and of the stabiliser (NaN without it)
+    ``zmp_desired`` (K, 2) its desired ZMP (world), ``force_share`` (K, 2) each foot's
+    desired share of the normal force, ``com_offset`` (K, 2) and ``sole_height`` (K, 2)
+    its offsets of the COM and sole targets [m],
     ``footsteps`` (F, 3) final plan, ``footsteps_nominal`` (F, 3), ``touchdowns`` list of
     ``(t, index, x, y)``, ``fallen`` / ``fall_time`` / ``fall_reason``, ``push`` dict,
     ``timing`` dict of seconds spent, ``joint_names``.
@@ -203,6 +208,10 @@ def log_shapes(K: int, n_joints: int, nq: int) -> dict[str, tuple[int, ...]]:
         "est_cop": (K, 2),
         "est_com_kinematic": (K, 3),
         "contact_detected": (K, 2),
+        "zmp_desired": (K, 2),
+        "force_share": (K, 2),
+        "com_offset": (K, 2),
+        "sole_height": (K, 2),
     }
 
 
@@ -390,6 +399,7 @@ def walk_metrics(
         }
     )
     out.update(measured_footstep_metrics(log))
+    out.update(stabiliser_metrics(log))
     out.update(steering_metrics(log))
     out["zmp_by_phase_mm"] = zmp_by_phase(log, robot_model, Ts) if robot_model is not None else {}
     for key in ("saturated", "fallbacks"):
@@ -431,6 +441,26 @@ def estimation_metrics(log: WalkLog, Ts: float) -> dict:
         "touchdowns_missed": int(lat.size - found.size),
         "touchdown_events": [[float(e[0]), int(e[1])] for e in events if e[2] == "touchdown"],
         "liftoff_events": [[float(e[0]), int(e[1])] for e in events if e[2] == "liftoff"],
+    }
+
+
+def stabiliser_metrics(log: WalkLog) -> dict:
+    """The stabiliser's tracking and corrections (empty without it): RMS of the measured
+    CoP against its desired ZMP [mm] (x, y), the largest COM offset and sole height
+    difference [mm] and sole rotation [deg]."""
+    zd = np.asarray(getattr(log, "zmp_desired", np.empty((0, 2))))
+    ok = np.all(np.isfinite(zd), axis=1) & np.all(np.isfinite(log.cop), axis=1)
+    if not ok.any():
+        return {}
+    err = log.cop[ok] - zd[ok]
+    com, height = log.com_offset[ok], log.sole_height[ok]
+    return {
+        "stabiliser_zmp_tracking_rms_mm": [float(v) for v in 1e3 * np.sqrt(np.mean(err**2, 0))],
+        "stabiliser_com_offset_max_mm": float(1e3 * np.max(np.abs(com))),
+        "stabiliser_sole_height_difference_max_mm": float(
+            1e3 * np.max(np.abs(height[:, 0] - height[:, 1]))
+        ),
+        "stabiliser_sole_tilt_max_deg": float(np.degrees(np.nanmax(np.abs(log.ankle_tilt[ok])))),
     }
 
 

@@ -7,6 +7,7 @@ A :class:`WalkSpec` has one section per concern::
     adaptation  DCM step adaptation            (AdaptationSpec)
     feedback    measured-COM feedback          (FeedbackSpec)
     ankle       stance-ankle compliance        (AnkleSpec)
+    stabiliser  DCM/ZMP stabiliser             (StabiliserSpec)
     ik          whole-body IK and servo feed-forward (IKSpec)
     push        the disturbance                (PushSpec)
     plant       robot and physics              (PlantSpec)
@@ -62,6 +63,7 @@ __all__ = [
     "PUSH_PHASES",
     "PUSH_USES",
     "ROBOTS",
+    "STABILISER_FRAMES",
     "SWITCHES",
     "AdaptationSpec",
     "AnkleSpec",
@@ -77,6 +79,7 @@ __all__ = [
     "SensorsSpec",
     "Spec",
     "SpecField",
+    "StabiliserSpec",
     "WalkSpec",
     "add_arguments",
     "did_you_mean",
@@ -126,6 +129,30 @@ SWITCHES: dict[str, tuple[str, tuple[Any, ...]]] = {
     "feedback.command": ("feedback.closed_loop", (True,)),
     "push.time": ("push.phase", ("time",)),
     "push.step": ("push.phase", tuple(PUSH_PHASES)),
+    **{
+        f"stabiliser.{name}": ("stabiliser.enabled", (True,))
+        for name in (
+            "frame",
+            "dcm_gain",
+            "dcm_integral_gain",
+            "dcm_average_time",
+            "dcm_deadband",
+            "dcm_error_limit",
+            "cop_margin",
+            "cop_gain",
+            "cop_double_support",
+            "cop_leak",
+            "cop_max_angle",
+            "force_gain",
+            "force_leak",
+            "force_max_offset",
+            "com_gain",
+            "com_leak",
+            "com_max_offset",
+            "contact_force",
+            "solver",
+        )
+    },
 }
 
 
@@ -143,6 +170,8 @@ FEEDBACK_VELOCITIES = ("lag-matched", "measured")
 FEEDBACK_ACCELERATIONS = ("model", "cop")
 #: closed loop: the COM commanded to the IK
 FEEDBACK_COMMANDS = ("model", "measured")
+#: where the stabiliser compares the measurement with the model (:attr:`StabiliserSpec.frame`)
+STABILISER_FRAMES = ("world", "stance")
 
 #: the DCMs the measured DCM is compared with (:attr:`AdaptationSpec.reference`)
 ADAPTATION_REFERENCES = ("relative", "model", "nominal")
@@ -765,10 +794,14 @@ class FeedbackSpec(Spec):
 
 @dataclass(frozen=True)
 class AnkleSpec(Spec):
-    """Foot damping control of the stance ankle (a CoP stabiliser for position servos)."""
+    """Foot damping control of the stance ankle (a CoP stabiliser for position servos),
+    the crude version of the ``[stabiliser]``'s ankle admittance: it acts only with
+    ``stabiliser.enabled = false``."""
 
     section: ClassVar[str] = "ankle"
-    enabled: bool = option(True, "rotate the stance sole's target by the CoP error")
+    enabled: bool = option(
+        True, "rotate the stance sole's target by the CoP error (without the stabiliser)"
+    )
     gain: float = option(
         2.0,
         "rotation rate per metre of CoP error",
@@ -783,6 +816,146 @@ class AnkleSpec(Spec):
     max_angle: float = option(0.1, "largest rotation", unit="rad", low=0.0, low_open=True, high=0.5)
     margin: float = option(
         0.02, "the model ZMP is clipped to the sole shrunk by this", unit="m", low=0.0, high=0.1
+    )
+
+
+@dataclass(frozen=True)
+class StabiliserSpec(Spec):
+    """DCM/ZMP stabiliser (docs/stabiliser.md): DCM feedback gives the desired ZMP, split
+    between the feet in double support; COM, foot force difference and ankle (CoP)
+    admittances correct the IK targets of the position-controlled robot. While it is on,
+    it replaces the foot damping of ``[ankle]``."""
+
+    section: ClassVar[str] = "stabiliser"
+    enabled: bool = option(False, "run the stabiliser (false: the [ankle] foot damping)")
+    dcm_gain: float = option(
+        2.0,
+        "DCM feedback: desired ZMP = model ZMP + (1 + dcm_gain / omega) DCM error",
+        unit="1/s",
+        low=0.0,
+        high=50.0,
+    )
+    dcm_integral_gain: float = option(
+        0.0,
+        "DCM feedback on the moving average of the DCM error (times 1 / omega)",
+        unit="1/s",
+        low=0.0,
+        high=50.0,
+    )
+    dcm_average_time: float = option(
+        5.0,
+        "time constant of the moving average of the DCM error",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        high=100.0,
+    )
+    frame: str = option(
+        "stance",
+        "where the measured DCM and CoPs are compared with the model: in the world (a drift "
+        "of the real feet from the plan is corrected) or relative to the measured stance "
+        "sole (it is not)",
+        choices=STABILISER_FRAMES,
+    )
+    dcm_deadband: float = option(
+        0.01,
+        "soft dead band on each component of the DCM error (the undisturbed gait's "
+        "multibody DCM error gets no feedback)",
+        unit="m",
+        low=0.0,
+        high=0.2,
+    )
+    dcm_error_limit: float = option(
+        0.05,
+        "each component of the DCM error is clipped to +-this before the feedback",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=1.0,
+    )
+    cop_margin: float = option(
+        0.015,
+        "desired ZMP and foot CoPs are kept this far inside the soles",
+        unit="m",
+        low=0.0,
+        high=0.05,
+    )
+    cop_gain: float = option(
+        2.0,
+        "ankle admittance: sole rotation rate per metre of CoP error at full load",
+        unit="rad/(s m)",
+        low=0.0,
+        high=100.0,
+    )
+    cop_double_support: bool = option(
+        True,
+        "the ankle admittance also acts in double support (else only on the stance foot of "
+        "a single support; the double-support split then acts through the sole heights)",
+    )
+    cop_leak: float = option(
+        0.3,
+        "time constant of the return of the sole rotations to zero",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        high=10.0,
+    )
+    cop_max_angle: float = option(
+        0.1, "largest sole rotation per axis", unit="rad", low=0.0, low_open=True, high=0.5
+    )
+    force_gain: float = option(
+        0.02,
+        "foot force difference control: rate of the sole height difference per unit of "
+        "force-difference error (as a fraction of the total normal force)",
+        unit="m/s",
+        low=0.0,
+        high=1.0,
+    )
+    force_leak: float = option(
+        0.5,
+        "time constant of the return of the sole height difference to zero",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        high=10.0,
+    )
+    force_max_offset: float = option(
+        0.015,
+        "largest sole height difference",
+        unit="m",
+        low=0.0,
+        low_open=True,
+        high=0.1,
+    )
+    com_gain: float = option(
+        0.0,
+        "COM admittance: COM offset rate per metre of ZMP error (measured minus desired)",
+        unit="1/s",
+        low=0.0,
+        high=50.0,
+    )
+    com_leak: float = option(
+        1.0,
+        "time constant of the return of the COM offset to zero",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        high=10.0,
+    )
+    com_max_offset: float = option(
+        0.03, "largest COM offset per axis", unit="m", low=0.0, low_open=True, high=0.2
+    )
+    contact_force: float = option(
+        20.0,
+        "a foot whose normal force exceeds this is in contact (when no detector says so)",
+        unit="N",
+        low=0.0,
+        high=1e4,
+    )
+    solver: str = option(
+        "qpoases",
+        "QP back-end of the double-support wrench distribution",
+        choices=tuple(BACKENDS),
     )
 
 
@@ -1111,6 +1284,7 @@ _SECTIONS: dict[str, type[Spec]] = {
     "adaptation": AdaptationSpec,
     "feedback": FeedbackSpec,
     "ankle": AnkleSpec,
+    "stabiliser": StabiliserSpec,
     "ik": IKSpec,
     "push": PushSpec,
     "plant": PlantSpec,
@@ -1135,6 +1309,7 @@ class WalkSpec:
     adaptation: AdaptationSpec = field(default_factory=AdaptationSpec)
     feedback: FeedbackSpec = field(default_factory=FeedbackSpec)
     ankle: AnkleSpec = field(default_factory=AnkleSpec)
+    stabiliser: StabiliserSpec = field(default_factory=StabiliserSpec)
     ik: IKSpec = field(default_factory=IKSpec)
     push: PushSpec = field(default_factory=PushSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
