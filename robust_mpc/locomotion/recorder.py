@@ -382,6 +382,7 @@ def walk_metrics(
     )
     out.update(measured_footstep_metrics(log))
     out.update(steering_metrics(log))
+    out.update(log.info.get("stepping", {}))
     out["zmp_by_phase_mm"] = zmp_by_phase(log, robot_model, Ts) if robot_model is not None else {}
     for key in ("saturated", "fallbacks"):
         if hasattr(generator, key):

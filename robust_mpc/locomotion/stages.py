@@ -38,6 +38,7 @@ baseline (:class:`DcmBaseline`, ``baseline=True``) is off by default."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -47,8 +48,16 @@ import numpy as np
 
 from ..exceptions import ProblemDefinitionError
 from ..walking.gait import GaitPlan, Phase
+from ..walking.planner import swing_gap
 from ..walking.spec import ADAPTATION_REFERENCES, AdaptationSpec, AnkleSpec, FeedbackSpec
-from ..walking.step_adaptation import adapt_next_footstep
+from ..walking.step_adaptation import (
+    StepLimits,
+    adapt_next_footstep,
+    adapt_step_and_timing,
+    crossing_free_width,
+    path_correction,
+)
+from ..walking.support import sole_corners, sole_gap
 from .ik import SoleCorrection
 from .options import (
     ImpulsePush,
@@ -68,7 +77,11 @@ __all__ = [
     "soft_deadband",
     "dcm_error",
     "adapt_step",
+    "adapt_step_timing",
+    "path_feedback",
+    "crossing_safe",
     "adapt",
+    "stepping_record",
     "generate",
     "model_step",
     "swing_commands",
@@ -100,6 +113,7 @@ class WalkState:
     correction : the sole-residual correction (:class:`~.ik.SoleCorrection`)
     log : per-tick records (:mod:`.recorder`); ``timing`` seconds per stage
     fall_time, fall_reason : set on a fall
+    capture_gap_max : largest miss of the capture bound by the timing adaptation [m]
     """
 
     X: np.ndarray
@@ -129,6 +143,7 @@ class WalkState:
     )
     fall_time: float | None = None
     fall_reason: str = ""
+    capture_gap_max: float = 0.0
 
 
 class DcmBaseline:
@@ -329,7 +344,7 @@ def adapt_step(
         return plan
     stance = np.array(committed.footsteps[j - 1].pose[:2])
     yaw = committed.footsteps[j - 1].yaw
-    fn = stance + (footsteps_nominal[j, :2] - footsteps_nominal[j - 1, :2])
+    fn = _nominal_target(committed, j, footsteps_nominal, options)
     delta = math.exp(omega * time_left) * error
     delta = soft_deadband(delta, ad.deadband, yaw=yaw)
     if not ad.lateral:  # no move across the stance foot's heading
@@ -345,9 +360,9 @@ def adapt_step(
         zc=zc,
         dcm_offset=-(fn + delta),
         stance_yaw=committed.footsteps[j - 1].yaw,
-        limits=ad.limits,
+        limits=_safe_limits(committed, ad),
     )
-    target = np.asarray(res.footstep)
+    target = crossing_safe(committed, j, np.asarray(res.footstep), options=ad)
     cur = np.array(plan.footsteps[j].pose[:2])
     step = target - cur
     nrm = float(np.linalg.norm(step))
@@ -359,6 +374,238 @@ def adapt_step(
             j, x=float(new[0]), y=float(new[1]), shift_following=ad.shift_following
         )
     return plan
+
+
+def _nominal_target(
+    committed: GaitPlan, j: int, footsteps_nominal: np.ndarray, options: AdaptationSpec
+) -> np.ndarray:
+    """The footstep ``j`` (2,) of no DCM error: the committed plan's (with
+    ``shift_following`` it is the committed stance foot plus the nominal step, turned and
+    moved by the path feedback), else the stance foot plus the nominal step."""
+    if options.shift_following:
+        return np.array(committed.footsteps[j].pose[:2])
+    stance = np.array(committed.footsteps[j - 1].pose[:2])
+    return stance + (footsteps_nominal[j, :2] - footsteps_nominal[j - 1, :2])
+
+
+def _safe_limits(plan: GaitPlan, options: AdaptationSpec) -> StepLimits:
+    """``options.limits`` with the smallest width raised to the crossing-free one."""
+    lim = options.limits
+    w = crossing_free_width(
+        lim.min_step_width, sole_width=plan.sole.width, clearance=options.clearance
+    )
+    if w <= lim.min_step_width:
+        return lim
+    return StepLimits(
+        max_step_length=lim.max_step_length,
+        min_step_length=lim.min_step_length,
+        min_step_width=w,
+        max_step_width=max(lim.max_step_width, w),
+    )
+
+
+def crossing_safe(
+    plan: GaitPlan, j: int, target: np.ndarray, *, options: AdaptationSpec
+) -> np.ndarray:
+    """``target`` (2,) of footstep ``j``, moved outwards (in the stance frame, 2.5 mm at a
+    time, at most 5 cm) while the swing from footstep ``j - 2`` to it would pass the stance
+    sole ``j - 1`` closer than ``options.clearance`` (the planner's
+    :func:`~robust_mpc.walking.planner.swing_gap`). Parallel feet at the crossing-free width
+    never need it: it is checked only when a turned sole comes near."""
+    lift, stance, fj = plan.footsteps[j - 2], plan.footsteps[j - 1], plan.footsteps[j]
+    lat = np.array([-math.sin(stance.yaw), math.cos(stance.yaw)]) * fj.side.sign
+    out = np.asarray(target, dtype=float)
+    # the soles cannot come closer than their lateral distance minus what the turn of
+    # either sole brings its corners inwards
+    turn = max(abs(lift.yaw - stance.yaw), abs(fj.yaw - stance.yaw))
+    reach = plan.sole.width + options.clearance + 2.0 * plan.sole.length * math.sin(min(turn, 1.5))
+    lateral = min((out - stance.pose[:2]) @ lat, (np.array(lift.pose[:2]) - stance.pose[:2]) @ lat)
+    if lateral >= reach:
+        return out
+    for _ in range(20):
+        cand = dataclasses.replace(fj, x=float(out[0]), y=float(out[1]))
+        if swing_gap(lift, stance, cand, plan.sole) >= options.clearance:
+            break
+        out = out + 0.0025 * lat
+    return out
+
+
+def path_feedback(
+    plan: GaitPlan,
+    j: int,
+    stance_sole: tuple[np.ndarray, float],
+    *,
+    footsteps_nominal: np.ndarray,
+    options: AdaptationSpec,
+) -> GaitPlan:
+    """At the lift-off of footstep ``j``: the plan from ``j`` on turned and moved so that the
+    robot, drifting like its measured stance sole ``stance_sole`` (position (2,), yaw)
+    shows, lands on the nominal footsteps
+    (:func:`~robust_mpc.walking.step_adaptation.path_correction`)."""
+    pos, yaw = stance_sole
+    fs = path_correction(
+        plan.footstep_array,
+        footsteps_nominal,
+        j,
+        stance_measured=(float(pos[0]), float(pos[1]), float(yaw)),
+        gain=options.path_gain,
+        max_shift=options.path_max_shift,
+        max_turn=options.path_max_turn,
+    )
+    return plan.with_poses({i: fs[i] for i in range(j, len(fs))})
+
+
+def _timing_bounds(plan: GaitPlan, j: int, elapsed: float, ad: AdaptationSpec) -> dict:
+    """The bounds of :func:`adapt_step_timing`'s problem: remaining swing time, footstep
+    box (crossing-free, stance frame) and capture box (the next sole shrunk by the margin)."""
+    Tss = plan.timing.single_support
+    lo = max(min(ad.min_swing_duration, Tss) - elapsed, ad.freeze_time)
+    hi = max(max(ad.max_swing_duration, Tss) - elapsed, ad.freeze_time)
+    lim = _safe_limits(plan, ad)
+    w0, w1 = lim.min_step_width, lim.max_step_width
+    wy = (w0, w1) if plan.footsteps[j].side.sign > 0 else (-w1, -w0)
+    sole, m = plan.sole, ad.capture_margin
+    return {
+        "time_bounds": (lo, hi),
+        "step_box": (lim.min_step_length, lim.max_step_length, *wy),
+        "capture_box": (-sole.heel + m, sole.toe - m, -0.5 * sole.width + m, 0.5 * sole.width - m),
+    }
+
+
+def adapt_step_timing(
+    plan: GaitPlan,
+    committed: GaitPlan,
+    j: int,
+    error: np.ndarray,
+    *,
+    dcm_model: np.ndarray,
+    t: float,
+    phase: Phase,
+    Ts: float,
+    omega: float,
+    footsteps_nominal: np.ndarray,
+    options: AdaptationSpec,
+) -> tuple[GaitPlan, GaitPlan, float]:
+    """Footstep ``j`` and the remaining swing time together
+    (:func:`~robust_mpc.walking.step_adaptation.adapt_step_and_timing`, stance frame):
+    ``dcm_model`` (2,) the model DCM relative to the committed stance foot, ``error`` (2,)
+    the DCM error. The step moves by at most ``max_rate`` per tick, the touch-down time by
+    at most ``2 Ts``. Returns the plan, the committed plan (with the new timing) and the
+    capture gap [m]."""
+    ad = options
+    time_left = phase.t_end - t
+    if not (ad.enabled and time_left > ad.freeze_time):
+        return plan, committed, 0.0
+    if (
+        not np.any(error)
+        and plan is committed
+        and phase.duration == committed.timing.single_support
+    ):
+        return plan, committed, 0.0  # undisturbed: the nominal step and timing
+    st_ = committed.footsteps[j - 1]
+    c, s_ = math.cos(st_.yaw), math.sin(st_.yaw)
+    R = np.array([[c, -s_], [s_, c]])
+    stance = np.array(st_.pose[:2])
+    fn = R.T @ (_nominal_target(committed, j, footsteps_nominal, ad) - stance)
+    rn = R.T @ dcm_model
+    elapsed = t - phase.t_start
+    Tss = committed.timing.single_support
+    res = adapt_step_and_timing(
+        rn + R.T @ error,
+        rn,
+        fn,
+        time_left=time_left,
+        time_reference=Tss - elapsed,
+        omega=omega,
+        timing_weight=ad.timing_weight,
+        offset_weight=ad.offset_weight,
+        swing_duration=Tss,
+        **_timing_bounds(committed, j, elapsed, ad),
+    )
+    d = soft_deadband(np.asarray(res.step) - fn, ad.deadband)
+    target = crossing_safe(committed, j, stance + R @ (fn + d), options=ad)
+    dur = phase.duration
+    dev = elapsed + res.time_left - Tss  # soft dead band of two ticks on the timing change
+    new_dur = Tss + math.copysign(max(abs(dev) - 2.0 * Ts, 0.0), dev)
+    if abs(new_dur - dur) > 0.5 * Ts:
+        dur = dur + float(np.clip(new_dur - dur, -2.0 * Ts, 2.0 * Ts))
+        committed = committed.with_swing_duration(j, dur)
+        plan = plan.with_swing_duration(j, dur)
+    cur = np.array(plan.footsteps[j].pose[:2])
+    step = target - cur
+    nrm = float(np.linalg.norm(step))
+    if nrm > ad.max_rate:
+        step *= ad.max_rate / nrm
+    if nrm > 5e-4:
+        new = cur + step
+        plan = committed.with_footstep(
+            j, x=float(new[0]), y=float(new[1]), shift_following=ad.shift_following
+        )
+    return plan, committed, res.capture_gap
+
+
+def _move_step(
+    state: WalkState,
+    j: int,
+    err: np.ndarray,
+    *,
+    phase: Phase,
+    t: float,
+    Ts: float,
+    omega: float,
+    zc: float,
+    footsteps_nominal: np.ndarray,
+    options: AdaptationSpec,
+) -> None:
+    """The DCM error ``err`` on footstep ``j`` (and the timing with ``options.timing``)."""
+    if options.timing:
+        s_plan = np.array(state.plan_committed.footsteps[j - 1].pose[:2])
+        state.plan, state.plan_committed, gap = adapt_step_timing(
+            state.plan,
+            state.plan_committed,
+            j,
+            err,
+            dcm_model=state.X[:, 0] + state.vm_filt / omega - s_plan,
+            t=t,
+            phase=phase,
+            Ts=Ts,
+            omega=omega,
+            footsteps_nominal=footsteps_nominal,
+            options=options,
+        )
+        state.capture_gap_max = max(state.capture_gap_max, gap)
+    else:
+        state.plan = adapt_step(
+            state.plan,
+            state.plan_committed,
+            j,
+            err,
+            time_left=phase.t_end - t,
+            omega=omega,
+            zc=zc,
+            footsteps_nominal=footsteps_nominal,
+            options=options,
+        )
+
+
+def stepping_record(state: WalkState, plan0: GaitPlan) -> dict:
+    """Metrics of the stepping strategy: the swing durations of the final plan and their
+    largest change from the nominal one [ms], the largest miss of the capture bound [mm]
+    and the smallest gap between the soles of consecutive footsteps of the final plan
+    [mm] (crossing-free: at least the clearance)."""
+    plan = state.plan
+    n = plan.n_steps
+    durs = [plan.swing_duration(j) for j in range(2, n + 2)]
+    nominal = [plan0.swing_duration(j) for j in range(2, n + 2)]
+    corners = [sole_corners(*f.pose, plan.sole) for f in plan.footsteps]
+    gaps = [sole_gap(corners[j - 1], corners[j]) for j in range(2, len(corners))]
+    return {
+        "swing_durations_s": durs,
+        "swing_duration_change_max_ms": 1e3
+        * max(abs(a - b) for a, b in zip(durs, nominal, strict=True)),
+        "capture_gap_max_mm": 1e3 * state.capture_gap_max,
+        "adapted_sole_gap_min_mm": 1e3 * min(gaps),
+    }
 
 
 def adapt(
@@ -385,6 +632,14 @@ def adapt(
         j = phase.swing[1]
         if state.current_swing != j:
             state.current_swing = j
+            if options.enabled and options.path_feedback and stance_sole is not None:
+                state.plan = path_feedback(
+                    state.plan,
+                    j,
+                    stance_sole,
+                    footsteps_nominal=footsteps_nominal,
+                    options=options,
+                )
             state.plan_committed = state.plan
         stance = state.plan.footsteps[j - 1]
         s_meas, yaw_meas = (np.array(stance.pose[:2]), None) if stance_sole is None else stance_sole
@@ -409,12 +664,13 @@ def adapt(
             err = raw_err.copy()
         if options.error_deadband > 0:
             err = soft_deadband(err, options.error_deadband, yaw=stance.yaw)
-        state.plan = adapt_step(
-            state.plan,
-            state.plan_committed,
+        _move_step(
+            state,
             j,
             err,
-            time_left=phase.t_end - t,
+            phase=phase,
+            t=t,
+            Ts=Ts,
             omega=omega,
             zc=zc,
             footsteps_nominal=footsteps_nominal,

@@ -207,6 +207,7 @@ class Walker:
                     for ph in self.plan0.phases
                     if ph.swing is not None
                 ],
+                "stepping": st.stepping_record(state, self.plan0),
             },
         )
 
@@ -289,7 +290,7 @@ class Walker:
         touch-down (of the plan before the adaptation), the DCM error and the windows."""
         t0 = time.perf_counter()
         ph = s.windows.phase_at(s.plan, k)
-        nxt = s.plan.next_touchdown(t)
+        nxt = s.windows.next_touchdown(s.plan, k)
         err = st.adapt(
             s,
             phase=ph,

@@ -16,30 +16,42 @@ class PlanWindows:
     changes (a re-plan) or the window leaves the chunk. Equal to evaluating the plan at
     every tick (tested): the plan is a pure function of time.
 
+    The feet are needed at two ticks only (now and the next): they are evaluated over
+    ``feet_chunk`` ticks. After a re-plan (the step adaptation changes the plan at most
+    once per tick) the windows cover ``replan_chunk`` ticks beyond the horizon, since the
+    next re-plan is likely to come soon.
+
     Parameters
     ----------
     Ts : tick period [s]
     horizon : samples after the current one the windows need
     chunk : ticks covered by one evaluation beyond the horizon
+    feet_chunk : ticks covered by one evaluation of the feet
+    replan_chunk : ticks beyond the horizon evaluated after a re-plan
     """
 
-    def __init__(self, Ts: float, horizon: int, chunk: int = 200) -> None:
+    def __init__(
+        self, Ts: float, horizon: int, chunk: int = 200, feet_chunk: int = 24, replan_chunk: int = 8
+    ) -> None:
         self.Ts = float(Ts)
         self.H = int(horizon)
         self.chunk = int(chunk)
+        self.feet_chunk = max(int(feet_chunk), 3)
+        self.replan_chunk = max(int(replan_chunk), 1)
         self.plan: GaitPlan | None = None
         self.k0 = 0
         self.n = 0
         self.evaluations = 0
         self._hulls: dict[int, np.ndarray] = {}
+        self._feet_plan: GaitPlan | None = None
+        self._feet_k0 = 0
 
     def _fill(self, plan: GaitPlan, k: int) -> None:
-        n = self.H + self.chunk + 2
+        replan = self.plan is not None and plan is not self.plan
+        n = self.H + (self.replan_chunk if replan else self.chunk) + 2
         t = (k + np.arange(n)) * self.Ts
         self.ref = plan.zmp_reference(t)
         self.bnd = plan.zmp_bounds(t)
-        f = plan.feet(t)
-        self.feet_pos, self.feet_yaw, self.feet_contact = f.position, f.yaw, f.contact
         self.phase = plan.phase_index(t)
         if plan is not self.plan:
             self._hulls = {}
@@ -62,9 +74,22 @@ class PlanWindows:
         i = self.at(plan, k)
         return plan.phases[int(self.phase[i])]
 
+    def next_touchdown(self, plan: GaitPlan, k: int) -> tuple[int, float] | None:
+        """``(footstep index, time [s])`` of the next touch-down after tick ``k`` (the
+        current swing's in single support), None after the last one
+        (:meth:`~robust_mpc.walking.gait.GaitPlan.next_touchdown`)."""
+        for ph in plan.phases[int(self.phase[self.at(plan, k)]) :]:
+            if ph.swing is not None:
+                return ph.swing[1], ph.t_end
+        return None
+
     def feet_at(self, plan: GaitPlan, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(position (2, 3), yaw (2,), contact (2,))`` at tick ``k``."""
-        i = self.at(plan, k)
+        i = k - self._feet_k0
+        if plan is not self._feet_plan or i < 0 or i >= self.feet_chunk:
+            f = plan.feet((k + np.arange(self.feet_chunk)) * self.Ts)
+            self.feet_pos, self.feet_yaw, self.feet_contact = f.position, f.yaw, f.contact
+            self._feet_plan, self._feet_k0, i = plan, int(k), 0
         return self.feet_pos[i], self.feet_yaw[i], self.feet_contact[i]
 
     def support_violation(self, plan: GaitPlan, k: int, p: np.ndarray) -> float:

@@ -53,8 +53,9 @@ gives everything at a time ``t``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -413,6 +414,15 @@ class ZmpReference:
         return self.zmp_reference[idx], self.zmp_bounds[idx]
 
 
+@functools.lru_cache(maxsize=4096)
+def _cached_box(hull_mode: bool, x: float, y: float, yaw: float, sole: SoleGeometry) -> np.ndarray:
+    """The (read-only) bounding box (hull mode) or inner box of a sole pose; re-plans move
+    one footstep at a time, so the boxes of the others are reused."""
+    box = (sole_box if hull_mode else sole_inner_box)(x, y, yaw, sole)
+    box.setflags(write=False)
+    return box
+
+
 def _box_hull(boxes: Sequence[np.ndarray]) -> np.ndarray:
     b = np.array(boxes)
     return np.array([b[:, 0].min(), b[:, 1].max(), b[:, 2].min(), b[:, 3].max()])
@@ -433,6 +443,9 @@ class GaitPlan:
         ankle projection, the paper's ``x_foot``)
     zmp_transition : ``"linear"`` (default) or ``"smooth"``, ZMP motion in double support
     bounds_mode : ``"interpolated"`` (default) or ``"hull"``, see the module docstring
+    swing_durations : tuple of float, the single-support duration of each step (one per
+        step, ``n_steps`` values) [s]; empty (default): ``timing.single_support`` for all.
+        Set by the timing adaptation (:meth:`with_swing_duration`)
 
     Notes
     -----
@@ -446,6 +459,7 @@ class GaitPlan:
     zmp_offset: tuple[float, float] = (0.0, 0.0)
     zmp_transition: str = "linear"
     bounds_mode: str = "interpolated"
+    swing_durations: tuple[float, ...] = ()
     _phases: tuple[Phase, ...] = field(init=False, repr=False, compare=False)
     _t_start: np.ndarray = field(init=False, repr=False, compare=False)
     _t_end: np.ndarray = field(init=False, repr=False, compare=False)
@@ -495,7 +509,19 @@ class GaitPlan:
             raise ProblemDefinitionError(
                 f"bounds_mode must be 'interpolated' or 'hull' (got {self.bounds_mode!r})"
             )
+        self._check_swing_durations()
         self._build_phases()
+
+    def _check_swing_durations(self) -> None:
+        durs = tuple(float(d) for d in self.swing_durations)
+        if durs and len(durs) != len(self.footsteps) - 2:
+            raise ProblemDefinitionError(
+                f"swing_durations must give one duration per step ({len(self.footsteps) - 2}) "
+                f"or none (got {len(durs)})"
+            )
+        for i, d in enumerate(durs):
+            _v.positive(f"swing_durations[{i}]", d, " s")
+        object.__setattr__(self, "swing_durations", durs)
 
     def _zmp_point(self, i: int) -> np.ndarray:
         f = self.footsteps[i]
@@ -512,8 +538,8 @@ class GaitPlan:
         hull_mode = self.bounds_mode == "hull"
         # a turned sole: its bounding box in "hull" mode (necessary), the largest box inside
         # it in "interpolated" mode (sufficient); both are the sole itself for yaw = 0
-        boxer = sole_box if hull_mode else sole_inner_box
-        box = [boxer(f.x, f.y, f.yaw, self.sole) for f in steps]
+        box = [_cached_box(hull_mode, f.x, f.y, f.yaw, self.sole) for f in steps]
+        durs = self.swing_durations
         raw: list[tuple] = []
 
         def double(label: str, dur: float, a: int, b: int, z0, z1, b_from, b_to) -> None:
@@ -528,7 +554,8 @@ class GaitPlan:
         for j in range(2, M + 1):
             zs, bs = zp[j - 1], box[j - 1]
             raw.append(
-                ("single", SupportKind.SINGLE, tm.single_support, (j - 1,), (j - 2, j), zs, zs)
+                ("single", SupportKind.SINGLE, durs[j - 2] if durs else tm.single_support)
+                + ((j - 1,), (j - 2, j), zs, zs)
                 + (bs, bs)
             )
             if j < M:
@@ -901,7 +928,48 @@ class GaitPlan:
         if shift_following:
             for j in range(index + 1, n):
                 steps[j] = dataclasses.replace(steps[j], x=steps[j].x + dx, y=steps[j].y + dy)
-        return dataclasses.replace(self, footsteps=tuple(steps))
+        return self._derived(footsteps=tuple(steps))
+
+    def _derived(self, **changes) -> GaitPlan:
+        """A copy with ``footsteps`` (valid Footsteps of the same sides) or
+        ``swing_durations`` (validated by the caller) replaced, without re-validating the
+        rest: the re-plans of a walk build one plan per tick."""
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        for k, v in changes.items():
+            object.__setattr__(new, k, v)
+        new._build_phases()
+        return new
+
+    def with_poses(self, poses: Mapping[int, Sequence[float]]) -> GaitPlan:
+        """A new plan with the footsteps ``index -> (x, y, yaw)`` [m, m, rad] of ``poses``
+        moved (sides and timing unchanged)."""
+        steps = list(self.footsteps)
+        for i, pose in poses.items():
+            if not 0 <= int(i) < len(steps):
+                raise ProblemDefinitionError(
+                    f"footstep index must be in 0 .. {len(steps) - 1} (got {i!r})"
+                )
+            x, y, yaw = (_v.finite("footstep pose", float(v)) for v in pose)
+            steps[int(i)] = dataclasses.replace(steps[int(i)], x=x, y=y, yaw=yaw)
+        return self._derived(footsteps=tuple(steps))
+
+    def swing_duration(self, j: int) -> float:
+        """Single-support duration of the swing that reaches footstep ``j`` (>= 2) [s]."""
+        return self.swing_durations[j - 2] if self.swing_durations else self.timing.single_support
+
+    def with_swing_duration(self, j: int, duration: float) -> GaitPlan:
+        """A new plan in which the swing reaching footstep ``j`` (>= 2) lasts ``duration``
+        [s] (> 0); the later phases move with its end (the timing adaptation)."""
+        n = len(self.footsteps) - 2
+        if isinstance(j, bool) or not isinstance(j, (int, np.integer)) or not 2 <= j <= n + 1:
+            raise ProblemDefinitionError(
+                f"footstep index must be an integer in 2 .. {n + 1} (got {j!r})"
+            )
+        d = _v.positive("swing duration", duration, " s")
+        durs = list(self.swing_durations or (self.timing.single_support,) * n)
+        durs[j - 2] = d
+        return self._derived(swing_durations=tuple(durs))
 
 
 def footstep_sequence(

@@ -615,8 +615,71 @@ class AdaptationSpec(Spec):
     max_step_width: float = option(
         0.30, "largest lateral distance of the feet", unit="m", low=0.0, high=2.0
     )
+    timing: bool = option(
+        True, "adapt the remaining swing time together with the footstep (a small QP)"
+    )
+    min_swing_duration: float = option(
+        0.3,
+        "shortest swing of the timing adaptation (the nominal one if shorter)",
+        unit="s",
+        low=0.05,
+        high=2.0,
+    )
+    max_swing_duration: float = option(
+        0.6,
+        "longest swing of the timing adaptation (the nominal one if longer)",
+        unit="s",
+        low=0.05,
+        high=2.0,
+    )
+    timing_weight: float = option(
+        0.5,
+        "cost of changing the swing by its whole duration, against the step change squared",
+        unit="m^2",
+        low=0.0,
+        low_open=True,
+        high=100.0,
+    )
+    offset_weight: float = option(
+        10.0,
+        "weight of the DCM offset at touch-down against the step change",
+        low=0.0,
+        low_open=True,
+        high=1e4,
+    )
+    capture_margin: float = option(
+        0.01,
+        "the capture bound: the DCM offset error must fit the next sole shrunk by this",
+        unit="m",
+        low=0.0,
+        high=0.05,
+    )
+    clearance: float = option(
+        0.01,
+        "smallest gap between the soles of an adapted step (crossing-free)",
+        unit="m",
+        low=0.0,
+        high=0.1,
+    )
+    path_feedback: bool = option(
+        True, "move the rest of the plan so the measured feet land on the nominal footsteps"
+    )
+    path_gain: float = option(
+        0.7, "share of the measured drift corrected at each step", low=0.0, low_open=True, high=1.0
+    )
+    path_max_shift: float = option(
+        0.03, "largest path correction per step", unit="m", low=0.0, high=0.2
+    )
+    path_max_turn: float = option(
+        0.035, "largest heading correction per step", unit="rad", low=0.0, high=0.3
+    )
 
     def _check(self) -> None:
+        _require(
+            self.min_swing_duration <= self.max_swing_duration,
+            "adaptation.min_swing_duration must be <= adaptation.max_swing_duration "
+            f"(got {self.min_swing_duration} and {self.max_swing_duration})",
+        )
         _require(
             self.min_step_length <= self.max_step_length,
             "adaptation.min_step_length must be <= adaptation.max_step_length "

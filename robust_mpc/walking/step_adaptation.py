@@ -35,6 +35,23 @@ the direction of the push. The offset ``b`` is taken from, in order of preferenc
 The result is clipped, in the stance foot's frame, to the kinematic limits
 (:class:`StepLimits`): forward step length, lateral foot distance (no leg crossing) and an
 optional maximum displacement from the nominal footstep.
+
+Step and timing together (:func:`adapt_step_and_timing`). With the ZMP on the stance foot
+the DCM relative to it, ``r``, grows as ``r tau``, ``tau = exp(omega T)`` for the time
+``T`` left; the footstep ``f`` and the DCM offset at touch-down ``b = r tau - f`` of the
+nominal (model) gait are ``f_n`` and ``b_n = r_n tau_n - f_n``. The step and the timing
+minimise
+
+    |f - f_n|^2 + w_b |b - b_n|^2 + w_T ((T - T_n) / T_ss)^2                   (A3)
+
+with ``f`` inside the kinematic, crossing-free box, ``T`` inside the swing-time bounds and,
+when it can be met, the capture bound: ``b - b_n`` inside the next sole (shrunk by a
+margin), so that the next stance can bring the DCM back under its ZMP; otherwise the
+footstep nearest to it, with a penalty on the gap that makes the timing help. For a fixed
+``T`` the problem separates per axis and is solved in closed form (a clipped weighted mean);
+``T`` is searched on a grid. Undisturbed (``r = r_n``) the nominal step and timing are the
+solution; pushed forward, a longer and earlier step; pushed towards the stance foot, the
+narrowest crossing-free step, early, and the next step takes the rest.
 """
 
 from __future__ import annotations
@@ -51,8 +68,12 @@ from .cart_table import GRAVITY
 __all__ = [
     "StepAdaptation",
     "StepLimits",
+    "StepTiming",
     "adapt_next_footstep",
+    "adapt_step_and_timing",
+    "crossing_free_width",
     "divergent_component",
+    "path_correction",
     "periodic_dcm_offset",
     "predict_dcm",
 ]
@@ -260,3 +281,196 @@ def adapt_next_footstep(
         dcm_offset=ro(b),
         clipped=clipped,
     )
+
+
+# ============================================================================ step and timing
+@dataclass(frozen=True)
+class StepTiming:
+    """Result of :func:`adapt_step_and_timing`, in the stance foot's frame.
+
+    Attributes
+    ----------
+    step : (2,) array, next footstep relative to the stance foot (forward, left) [m]
+    time_left : float, remaining swing time [s]
+    dcm_offset : (2,) array, DCM at touch-down minus the footstep ``b`` [m]
+    capture_gap : float, how far [m] the DCM offset lies outside the capture bound (0: the
+        DCM at touch-down is brought inside the next sole's bound)
+    cost : float, the value of the cost at the solution [m^2]
+    """
+
+    step: np.ndarray
+    time_left: float
+    dcm_offset: np.ndarray
+    capture_gap: float
+    cost: float
+
+
+def _axis_solution(u, fn, w_b, kin, cap):
+    """Per axis (arrays over the grid of times): the footstep minimising
+    ``(f - fn)^2 + w_b (u - f)^2`` with ``f`` in the kinematic interval ``kin`` and, when
+    possible, ``u - f`` (the offset deviation) in ``cap``; returns ``(f, gap)``."""
+    f = (fn + w_b * u) / (1.0 + w_b)
+    lo = np.maximum(kin[0], u - cap[1])
+    hi = np.minimum(kin[1], u - cap[0])
+    ok = lo <= hi
+    # the capture interval misses the kinematic one: the kinematic point nearest to it
+    near = np.where(u - cap[1] > kin[1], kin[1], kin[0])
+    gap = np.where(ok, 0.0, np.maximum(u - cap[1] - kin[1], kin[0] - (u - cap[0])))
+    f = np.where(ok, np.clip(f, lo, np.maximum(lo, hi)), near)
+    return f, np.maximum(gap, 0.0)
+
+
+def _step_timing_cost(T, *, r, bn, fn, Tn, omega, boxes, w):
+    """Cost of :func:`adapt_step_and_timing` on the times ``T`` (array) with the best
+    footstep of each, and the footstep and capture gap per axis."""
+    (step_box, capture_box), (w_t, w_b, rho, Tss) = boxes, w
+    tau = np.exp(omega * T)
+    out = w_t * ((T - Tn) / Tss) ** 2
+    fs = []
+    for a in range(2):
+        u = r[a] * tau - bn[a]
+        f, gap = _axis_solution(
+            u, fn[a], w_b, step_box[2 * a : 2 * a + 2], capture_box[2 * a : 2 * a + 2]
+        )
+        out = out + (f - fn[a]) ** 2 + w_b * (u - f) ** 2 + rho * gap**2
+        fs.append((f, gap))
+    return out, fs
+
+
+def adapt_step_and_timing(
+    dcm: np.ndarray,
+    dcm_nominal: np.ndarray,
+    step_nominal: np.ndarray,
+    *,
+    time_left: float,
+    time_bounds: tuple[float, float],
+    omega: float,
+    step_box: tuple[float, float, float, float],
+    capture_box: tuple[float, float, float, float],
+    timing_weight: float,
+    offset_weight: float,
+    swing_duration: float,
+    time_reference: float | None = None,
+    grid: int = 25,
+) -> StepTiming:
+    """Next footstep and remaining swing time chosen together, in the stance foot's frame
+    (eq. A3 of the module docstring): a grid over the time, the footstep of each time in
+    closed form per axis, then a finer grid around the best time.
+
+    Parameters
+    ----------
+    dcm : (2,) array, measured DCM relative to the stance foot, stance frame [m]
+    dcm_nominal : (2,) array, the same of the nominal (model) gait [m]
+    step_nominal : (2,) array, nominal footstep relative to the stance foot [m]
+    time_left : float, remaining swing time of the current plan [s], >= 0: the nominal
+        offset ``b_n`` is the model's with it
+    time_bounds : (float, float), allowed remaining swing time [s]
+    omega : float, LIPM eigenfrequency [1/s]
+    step_box : (fx_min, fx_max, fy_min, fy_max), limits of ``f`` [m]
+    capture_box : (bx_min, bx_max, by_min, by_max), bound of ``b - b_n`` [m]
+    timing_weight : float, ``w_T`` [m^2]
+    offset_weight : float, ``w_b`` [-]
+    swing_duration : float, ``T_ss`` the nominal single-support duration [s]
+    time_reference : float or None, ``T_n`` of the timing cost, the remaining time of the
+        nominal timing [s] (None: ``time_left``)
+    grid : int, points of each of the two grids over the time
+
+    Returns
+    -------
+    StepTiming
+    """
+    r = np.asarray(dcm, dtype=float)
+    rn = np.asarray(dcm_nominal, dtype=float)
+    fn = np.asarray(step_nominal, dtype=float)
+    Tc = max(float(time_left), 0.0)
+    Tn = Tc if time_reference is None else float(time_reference)
+    lo, hi = float(min(time_bounds)), float(max(time_bounds))
+    bn = rn * math.exp(omega * Tc) - fn
+    boxes = (step_box, capture_box)
+    weights = (timing_weight, offset_weight, 1e4 * (1.0 + offset_weight), swing_duration)
+
+    def cost(T: np.ndarray):
+        return _step_timing_cost(T, r=r, bn=bn, fn=fn, Tn=Tn, omega=omega, boxes=boxes, w=weights)
+
+    if hi - lo < 1e-6:
+        T = np.array([lo])
+    else:
+        T = np.linspace(lo, hi, grid)
+        J, _ = cost(T)
+        i = int(np.argmin(J))
+        step = (hi - lo) / (grid - 1)
+        T = np.linspace(max(lo, T[i] - step), min(hi, T[i] + step), grid)
+        # the current and the nominal time exactly, when allowed
+        T = np.append(T, [min(max(Tc, lo), hi), min(max(Tn, lo), hi)])
+    J, fs = cost(T)
+    i = int(np.argmin(J))
+    f = np.array([fs[0][0][i], fs[1][0][i]])
+    b = r * math.exp(omega * T[i]) - f
+    gap = float(math.hypot(fs[0][1][i], fs[1][1][i]))
+    ro = _v.read_only
+    return StepTiming(
+        step=ro(f), time_left=float(T[i]), dcm_offset=ro(b), capture_gap=gap, cost=float(J[i])
+    )
+
+
+def crossing_free_width(min_step_width: float, *, sole_width: float, clearance: float) -> float:
+    """Smallest lateral distance [m] between the feet (on the swing foot's side of the
+    stance foot) that keeps the parallel soles ``clearance`` apart: the swing foot then never
+    reaches or crosses the stance sole."""
+    return max(float(min_step_width), float(sole_width) + float(clearance))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def path_correction(
+    footsteps: np.ndarray,
+    nominal: np.ndarray,
+    j: int,
+    *,
+    stance_measured: tuple[float, float, float],
+    gain: float,
+    max_shift: float,
+    max_turn: float,
+) -> np.ndarray:
+    """Footsteps ``j ..`` of the plan moved towards where the nominal ones must be commanded
+    for the robot to land on them (heading and lateral feedback).
+
+    The commanded feet are realised relative to the measured stance foot: the robot's
+    drift is the rigid transform ``D = M P^-1`` from the planned stance pose ``P``
+    (``footsteps[j - 1]``) to the measured one ``M``. The nominal footstep ``N_j`` is reached
+    by commanding ``D^-1 N_j``; the remaining plan is turned about footstep ``j`` and
+    translated (a rigid motion, so the step lengths stay) by ``gain`` of the way there, at
+    most ``max_shift`` [m] and ``max_turn`` [rad].
+
+    Parameters
+    ----------
+    footsteps : (n, 3) array, plan ``(x, y, yaw)`` [m, m, rad]
+    nominal : (n, 3) array, nominal plan
+    j : int, first footstep to move (the one in swing), >= 1
+    stance_measured : (x, y, yaw) of the stance sole ``j - 1`` as measured
+
+    Returns
+    -------
+    (n, 3) array, the corrected footsteps (rows before ``j`` unchanged)
+    """
+    fs = np.array(footsteps, dtype=float)
+    P, N = fs[j - 1], np.asarray(nominal, dtype=float)[j]
+    dpsi = _wrap(float(stance_measured[2]) - P[2])
+    c, s_ = math.cos(dpsi), math.sin(dpsi)
+    t = np.array(stance_measured[:2], dtype=float) - np.array(
+        [c * P[0] - s_ * P[1], s_ * P[0] + c * P[1]]
+    )
+    d = N[:2] - t
+    want = np.array([c * d[0] + s_ * d[1], -s_ * d[0] + c * d[1], N[2] - dpsi])
+    turn = float(np.clip(gain * _wrap(want[2] - fs[j, 2]), -max_turn, max_turn))
+    shift = gain * (want[:2] - fs[j, :2])
+    n = float(np.linalg.norm(shift))
+    if n > max_shift:
+        shift *= max_shift / n
+    c, s_ = math.cos(turn), math.sin(turn)
+    rel = fs[j:, :2] - fs[j, :2]
+    fs[j:, :2] = fs[j, :2] + shift + rel @ np.array([[c, s_], [-s_, c]])
+    fs[j:, 2] += turn
+    return fs
