@@ -38,7 +38,6 @@ baseline (:class:`DcmBaseline`, ``baseline=True``) is off by default."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -48,7 +47,6 @@ import numpy as np
 
 from ..exceptions import ProblemDefinitionError
 from ..walking.gait import GaitPlan, Phase
-from ..walking.planner import swing_gap
 from ..walking.spec import ADAPTATION_REFERENCES, AdaptationSpec, AnkleSpec, FeedbackSpec
 from ..walking.step_adaptation import (
     StepLimits,
@@ -56,6 +54,7 @@ from ..walking.step_adaptation import (
     adapt_step_and_timing,
     crossing_free_width,
     path_correction,
+    swing_clearance,
 )
 from ..walking.support import sole_corners, sole_gap
 from .ik import SoleCorrection
@@ -407,11 +406,12 @@ def _safe_limits(plan: GaitPlan, options: AdaptationSpec) -> StepLimits:
 def crossing_safe(
     plan: GaitPlan, j: int, target: np.ndarray, *, options: AdaptationSpec
 ) -> np.ndarray:
-    """``target`` (2,) of footstep ``j``, moved outwards (in the stance frame, 2.5 mm at a
-    time, at most 5 cm) while the swing from footstep ``j - 2`` to it would pass the stance
-    sole ``j - 1`` closer than ``options.clearance`` (the planner's
-    :func:`~robust_mpc.walking.planner.swing_gap`). Parallel feet at the crossing-free width
-    never need it: it is checked only when a turned sole comes near."""
+    """``target`` (2,) of footstep ``j``, moved outwards (in the stance frame, by the missing
+    gap) while the swing from footstep ``j - 2`` to it would pass the stance sole ``j - 1``
+    closer than ``options.clearance``
+    (:func:`~robust_mpc.walking.step_adaptation.swing_clearance`, the planner's
+    :func:`~robust_mpc.walking.planner.swing_gap` vectorised). Parallel feet at the
+    crossing-free width never need it: it is checked only when a turned sole comes near."""
     lift, stance, fj = plan.footsteps[j - 2], plan.footsteps[j - 1], plan.footsteps[j]
     lat = np.array([-math.sin(stance.yaw), math.cos(stance.yaw)]) * fj.side.sign
     out = np.asarray(target, dtype=float)
@@ -422,11 +422,14 @@ def crossing_safe(
     lateral = min((out - stance.pose[:2]) @ lat, (np.array(lift.pose[:2]) - stance.pose[:2]) @ lat)
     if lateral >= reach:
         return out
-    for _ in range(20):
-        cand = dataclasses.replace(fj, x=float(out[0]), y=float(out[1]))
-        if swing_gap(lift, stance, cand, plan.sole) >= options.clearance:
+    sole = plan.sole
+    box = (-sole.heel, sole.toe, -0.5 * sole.width, 0.5 * sole.width)
+    for _ in range(5):
+        pose = (float(out[0]), float(out[1]), fj.yaw)
+        gap = swing_clearance(lift.pose, stance.pose, pose, sole_box=box)
+        if gap >= options.clearance:
             break
-        out = out + 0.0025 * lat
+        out = out + (options.clearance - gap + 1e-3) * lat
     return out
 
 
@@ -457,18 +460,21 @@ def path_feedback(
 
 def _timing_bounds(plan: GaitPlan, j: int, elapsed: float, ad: AdaptationSpec) -> dict:
     """The bounds of :func:`adapt_step_timing`'s problem: remaining swing time, footstep
-    box (crossing-free, stance frame) and capture box (the next sole shrunk by the margin)."""
+    box (crossing-free, stance frame), capture box (the next sole shrunk by the margin) and
+    the stance sole's ZMP box (the same, about the measured stance sole)."""
     Tss = plan.timing.single_support
     lo = max(min(ad.min_swing_duration, Tss) - elapsed, ad.freeze_time)
-    hi = max(max(ad.max_swing_duration, Tss) - elapsed, ad.freeze_time)
+    hi = max(max(ad.max_swing_duration or Tss, Tss) - elapsed, ad.freeze_time)
     lim = _safe_limits(plan, ad)
     w0, w1 = lim.min_step_width, lim.max_step_width
     wy = (w0, w1) if plan.footsteps[j].side.sign > 0 else (-w1, -w0)
     sole, m = plan.sole, ad.capture_margin
+    box = (-sole.heel + m, sole.toe - m, -0.5 * sole.width + m, 0.5 * sole.width - m)
     return {
         "time_bounds": (lo, hi),
         "step_box": (lim.min_step_length, lim.max_step_length, *wy),
-        "capture_box": (-sole.heel + m, sole.toe - m, -0.5 * sole.width + m, 0.5 * sole.width - m),
+        "capture_box": box,
+        "stance_box": box,
     }
 
 

@@ -625,9 +625,9 @@ class AdaptationSpec(Spec):
         low=0.05,
         high=2.0,
     )
-    max_swing_duration: float = option(
-        0.6,
-        "longest swing of the timing adaptation (the nominal one if longer)",
+    max_swing_duration: float | None = option(
+        None,
+        "longest swing of the timing adaptation (None or shorter: the nominal one)",
         unit="s",
         low=0.05,
         high=2.0,
@@ -676,7 +676,7 @@ class AdaptationSpec(Spec):
 
     def _check(self) -> None:
         _require(
-            self.min_swing_duration <= self.max_swing_duration,
+            self.max_swing_duration is None or self.min_swing_duration <= self.max_swing_duration,
             "adaptation.min_swing_duration must be <= adaptation.max_swing_duration "
             f"(got {self.min_swing_duration} and {self.max_swing_duration})",
         )

@@ -45,8 +45,10 @@ minimise
     |f - f_n|^2 + w_b |b - b_n|^2 + w_T ((T - T_n) / T_ss)^2                   (A3)
 
 with ``f`` inside the kinematic, crossing-free box, ``T`` inside the swing-time bounds and,
-when it can be met, the capture bound: ``b - b_n`` inside the next sole (shrunk by a
-margin), so that the next stance can bring the DCM back under its ZMP; otherwise the
+when it can be met, the capture bound of the real support polygon: ``b - b_n`` inside
+the next sole (shrunk by a margin), for some ZMP on the stance sole at its measured pose
+(a ZMP ``p`` moves the DCM at touch-down by ``-p (tau - 1)``), so that the next stance can
+bring the DCM back under its ZMP; otherwise the
 footstep nearest to it, with a penalty on the gap that makes the timing help. For a fixed
 ``T`` the problem separates per axis and is solved in closed form (a clipped weighted mean);
 ``T`` is searched on a grid. Undisturbed (``r = r_n``) the nominal step and timing are the
@@ -72,6 +74,7 @@ __all__ = [
     "adapt_next_footstep",
     "adapt_step_and_timing",
     "crossing_free_width",
+    "swing_clearance",
     "divergent_component",
     "path_correction",
     "periodic_dcm_offset",
@@ -323,15 +326,18 @@ def _axis_solution(u, fn, w_b, kin, cap):
 def _step_timing_cost(T, *, r, bn, fn, Tn, omega, boxes, w):
     """Cost of :func:`adapt_step_and_timing` on the times ``T`` (array) with the best
     footstep of each, and the footstep and capture gap per axis."""
-    (step_box, capture_box), (w_t, w_b, rho, Tss) = boxes, w
+    (step_box, capture_box, stance_box), (w_t, w_b, rho, Tss) = boxes, w
     tau = np.exp(omega * T)
     out = w_t * ((T - Tn) / Tss) ** 2
     fs = []
     for a in range(2):
         u = r[a] * tau - bn[a]
-        f, gap = _axis_solution(
-            u, fn[a], w_b, step_box[2 * a : 2 * a + 2], capture_box[2 * a : 2 * a + 2]
+        # the ZMP anywhere on the stance sole moves the DCM at touch-down by -p (tau - 1)
+        cap = (
+            capture_box[2 * a] + stance_box[2 * a] * (tau - 1.0),
+            capture_box[2 * a + 1] + stance_box[2 * a + 1] * (tau - 1.0),
         )
+        f, gap = _axis_solution(u, fn[a], w_b, step_box[2 * a : 2 * a + 2], cap)
         out = out + (f - fn[a]) ** 2 + w_b * (u - f) ** 2 + rho * gap**2
         fs.append((f, gap))
     return out, fs
@@ -351,6 +357,7 @@ def adapt_step_and_timing(
     offset_weight: float,
     swing_duration: float,
     time_reference: float | None = None,
+    stance_box: tuple[float, float, float, float] | None = None,
     grid: int = 25,
 ) -> StepTiming:
     """Next footstep and remaining swing time chosen together, in the stance foot's frame
@@ -373,6 +380,9 @@ def adapt_step_and_timing(
     swing_duration : float, ``T_ss`` the nominal single-support duration [s]
     time_reference : float or None, ``T_n`` of the timing cost, the remaining time of the
         nominal timing [s] (None: ``time_left``)
+    stance_box : (px_min, px_max, py_min, py_max) or None, where the ZMP can be on the
+        stance sole at its measured pose, relative to the stance point [m]: the capture bound
+        holds for some ZMP in it (None: the ZMP on the stance point)
     grid : int, points of each of the two grids over the time
 
     Returns
@@ -386,7 +396,7 @@ def adapt_step_and_timing(
     Tn = Tc if time_reference is None else float(time_reference)
     lo, hi = float(min(time_bounds)), float(max(time_bounds))
     bn = rn * math.exp(omega * Tc) - fn
-    boxes = (step_box, capture_box)
+    boxes = (step_box, capture_box, (0.0, 0.0, 0.0, 0.0) if stance_box is None else stance_box)
     weights = (timing_weight, offset_weight, 1e4 * (1.0 + offset_weight), swing_duration)
 
     def cost(T: np.ndarray):
@@ -474,3 +484,53 @@ def path_correction(
     fs[j:, :2] = fs[j, :2] + shift + rel @ np.array([[c, s_], [-s_, c]])
     fs[j:, 2] += turn
     return fs
+
+
+def _box_distance(p: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:
+    """Signed distance of points ``p`` (..., 2) to the axis-aligned box ``(x0, x1, y0, y1)``
+    (negative inside)."""
+    dx = np.maximum(box[0] - p[..., 0], p[..., 0] - box[1])
+    dy = np.maximum(box[2] - p[..., 1], p[..., 1] - box[3])
+    out = np.hypot(np.maximum(dx, 0.0), np.maximum(dy, 0.0))
+    return np.where((dx <= 0.0) & (dy <= 0.0), np.maximum(dx, dy), out)
+
+
+def swing_clearance(
+    lift: tuple[float, float, float],
+    stance: tuple[float, float, float],
+    target: tuple[float, float, float],
+    *,
+    sole_box: tuple[float, float, float, float],
+    samples: int = 11,
+) -> float:
+    """Smallest gap [m] between the stance sole and the swing sole moving in a straight line
+    from ``lift`` to ``target`` (poses ``(x, y, yaw)``, the yaw blended along it; the swing
+    of :class:`~robust_mpc.walking.gait.GaitPlan`), vectorised over ``samples`` points.
+
+    The gap of two separated rectangles is reached at a corner of one of them, so the
+    corners of each against the other's box give it (negative: they overlap, by about the
+    depth). ``sole_box`` is the sole ``(x_min, x_max, y_min, y_max)`` in the foot frame.
+    """
+    u = np.linspace(0.0, 1.0, samples)[:, None]
+    a, t = np.asarray(lift, dtype=float), np.asarray(target, dtype=float)
+    dyaw = _wrap(float(t[2] - a[2]))
+    xy = a[:2] + u * (t[:2] - a[:2])
+    yaw = (a[2] + u[:, 0] * dyaw) - float(stance[2])
+    corners = np.array([[sole_box[i], sole_box[k]] for i, k in ((0, 2), (1, 2), (1, 3), (0, 3))])
+    cs, sn = math.cos(float(stance[2])), math.sin(float(stance[2]))
+    rel = xy - np.asarray(stance[:2], dtype=float)
+    rel = np.stack([cs * rel[:, 0] + sn * rel[:, 1], -sn * rel[:, 0] + cs * rel[:, 1]], axis=1)
+    c, s_ = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    # the swing sole's corners in the stance frame, against the stance box
+    sw = np.stack(
+        [
+            rel[:, :1] + c * corners[:, 0] - s_ * corners[:, 1],
+            rel[:, 1:] + s_ * corners[:, 0] + c * corners[:, 1],
+        ],
+        axis=-1,
+    )
+    gap = float(np.min(_box_distance(sw, sole_box)))
+    # the stance sole's corners in each swing frame, against the swing box
+    d = corners[None, :, :] - rel[:, None, :]
+    st = np.stack([c * d[..., 0] + s_ * d[..., 1], -s_ * d[..., 0] + c * d[..., 1]], axis=-1)
+    return min(gap, float(np.min(_box_distance(st, sole_box))))
