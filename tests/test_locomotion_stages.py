@@ -205,6 +205,7 @@ def test_adapt_stage_commits_the_plan_at_swing_start_and_records_the_touchdown(p
         current_swing=None,
         baseline=st.DcmBaseline(100),
         touchdowns=[],
+        capture_gap_max=0.0,
     )
     stance = plan.footsteps[j - 1]
     xi = np.array(stance.pose[:2]) + np.array([0.03, 0.0])  # DCM 3 cm ahead of the model's

@@ -38,6 +38,7 @@ baseline (:class:`DcmBaseline`, ``baseline=True``) is off by default."""
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -389,10 +390,13 @@ def _nominal_target(
 
 def _safe_limits(plan: GaitPlan, options: AdaptationSpec) -> StepLimits:
     """``options.limits`` with the smallest width raised to the crossing-free one."""
+    return _crossing_free_limits(plan.sole.width, options)
+
+
+@functools.lru_cache(maxsize=64)
+def _crossing_free_limits(sole_width: float, options: AdaptationSpec) -> StepLimits:
     lim = options.limits
-    w = crossing_free_width(
-        lim.min_step_width, sole_width=plan.sole.width, clearance=options.clearance
-    )
+    w = crossing_free_width(lim.min_step_width, sole_width=sole_width, clearance=options.clearance)
     if w <= lim.min_step_width:
         return lim
     return StepLimits(
@@ -455,7 +459,14 @@ def path_feedback(
         max_shift=options.path_max_shift,
         max_turn=options.path_max_turn,
     )
+    if np.allclose(fs[j:], plan.footstep_array[j:], rtol=0.0, atol=1e-9):
+        return plan
     return plan.with_poses({i: fs[i] for i in range(j, len(fs))})
+
+
+#: smallest footstep move [m] the step-and-timing law re-plans for: a re-plan rebuilds the
+#: plan and its windows, and the swing re-planner follows a target within this anyway
+_REPLAN_MOVE = 2e-3
 
 
 def _timing_bounds(plan: GaitPlan, j: int, elapsed: float, ad: AdaptationSpec) -> dict:
@@ -496,8 +507,9 @@ def adapt_step_timing(
     (:func:`~robust_mpc.walking.step_adaptation.adapt_step_and_timing`, stance frame):
     ``dcm_model`` (2,) the model DCM relative to the committed stance foot, ``error`` (2,)
     the DCM error. The step moves by at most ``max_rate`` per tick, the touch-down time by
-    at most ``2 Ts``. Returns the plan, the committed plan (with the new timing) and the
-    capture gap [m]."""
+    at most ``2 Ts``. The timing is searched only when the footstep alone cannot do it (at
+    a kinematic limit or outside the capture bound) or the swing is re-timed already.
+    Returns the plan, the committed plan (with the new timing) and the capture gap [m]."""
     ad = options
     time_left = phase.t_end - t
     if not (ad.enabled and time_left > ad.freeze_time):
@@ -516,18 +528,24 @@ def adapt_step_timing(
     rn = R.T @ dcm_model
     elapsed = t - phase.t_start
     Tss = committed.timing.single_support
-    res = adapt_step_and_timing(
-        rn + R.T @ error,
-        rn,
-        fn,
-        time_left=time_left,
-        time_reference=Tss - elapsed,
-        omega=omega,
-        timing_weight=ad.timing_weight,
-        offset_weight=ad.offset_weight,
-        swing_duration=Tss,
-        **_timing_bounds(committed, j, elapsed, ad),
-    )
+    bounds = _timing_bounds(committed, j, elapsed, ad)
+    full = bounds["time_bounds"]
+    kw: dict[str, Any] = {
+        "time_left": time_left,
+        "time_reference": Tss - elapsed,
+        "omega": omega,
+        "timing_weight": ad.timing_weight,
+        "offset_weight": ad.offset_weight,
+        "swing_duration": Tss,
+    }
+    bounds["time_bounds"] = (time_left, time_left)
+    res = adapt_step_and_timing(rn + R.T @ error, rn, fn, **kw, **bounds)
+    box = np.array(bounds["step_box"]).reshape(2, 2)
+    at_limit = np.any(np.isclose(np.asarray(res.step)[:, None], box, rtol=0.0, atol=1e-9))
+    if res.capture_gap > 0.0 or at_limit or abs(phase.duration - Tss) > 1e-9:
+        # the footstep alone cannot do it (or the swing is re-timed): search the timing
+        bounds["time_bounds"] = full
+        res = adapt_step_and_timing(rn + R.T @ error, rn, fn, **kw, **bounds)
     d = soft_deadband(np.asarray(res.step) - fn, ad.deadband)
     target = crossing_safe(committed, j, stance + R @ (fn + d), options=ad)
     dur = phase.duration
@@ -542,7 +560,7 @@ def adapt_step_timing(
     nrm = float(np.linalg.norm(step))
     if nrm > ad.max_rate:
         step *= ad.max_rate / nrm
-    if nrm > 5e-4:
+    if nrm > _REPLAN_MOVE:
         new = cur + step
         plan = committed.with_footstep(
             j, x=float(new[0]), y=float(new[1]), shift_following=ad.shift_following

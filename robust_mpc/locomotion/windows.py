@@ -50,9 +50,7 @@ class PlanWindows:
         replan = self.plan is not None and plan is not self.plan
         n = self.H + (self.replan_chunk if replan else self.chunk) + 2
         t = (k + np.arange(n)) * self.Ts
-        self.ref = plan.zmp_reference(t)
-        self.bnd = plan.zmp_bounds(t)
-        self.phase = plan.phase_index(t)
+        self.ref, self.bnd, self.phase = plan.zmp_windows(t)
         if plan is not self.plan:
             self._hulls = {}
         self.plan, self.k0, self.n = plan, int(k), n

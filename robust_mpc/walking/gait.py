@@ -586,10 +586,10 @@ class GaitPlan:
                     t_end=t + dur,
                     contacts=contacts,
                     swing=swing,
-                    zmp_start=(float(z0[0]), float(z0[1])),
-                    zmp_end=(float(z1[0]), float(z1[1])),
-                    bounds_start=tuple(float(v) for v in b0),  # type: ignore[arg-type]
-                    bounds_end=tuple(float(v) for v in b1),  # type: ignore[arg-type]
+                    zmp_start=tuple(np.asarray(z0, dtype=float).tolist()),
+                    zmp_end=tuple(np.asarray(z1, dtype=float).tolist()),
+                    bounds_start=tuple(np.asarray(b0, dtype=float).tolist()),
+                    bounds_end=tuple(np.asarray(b1, dtype=float).tolist()),
                 )
             )
             rest.append((current[Side.LEFT], current[Side.RIGHT]))
@@ -667,6 +667,15 @@ class GaitPlan:
         s = self._blend(tt, idx)[..., None]
         return self._zmp0[idx] + s * (self._zmp1[idx] - self._zmp0[idx])
 
+    def zmp_windows(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(zmp_reference, zmp_bounds, phase_index)`` at the times ``t`` in one pass (the
+        phase look-up and the blend shared)."""
+        tt = self._clamp(t)
+        idx = self.phase_index(tt)
+        s = self._blend(tt, idx)[..., None]
+        ref = self._zmp0[idx] + s * (self._zmp1[idx] - self._zmp0[idx])
+        return ref, self._b0[idx] + s * (self._b1[idx] - self._b0[idx]), idx
+
     def zmp_bounds(self, t: np.ndarray | float) -> np.ndarray:
         """Per-axis ZMP bounds ``[x_min, x_max, y_min, y_max]`` at ``t``: ``t.shape + (4,)`` [m]."""
         tt = self._clamp(t)
@@ -733,12 +742,11 @@ class GaitPlan:
         vel = np.zeros_like(pos)
         acc = np.zeros_like(pos)
         contact = np.ones(tt.shape + (2,), dtype=bool)
-        for ph in self._phases:
+        for p in np.unique(idx):
+            ph = self._phases[int(p)]
             if ph.swing is None:
                 continue
             mask = idx == ph.index
-            if not np.any(mask):
-                continue
             a, b = ph.swing
             col = self.footsteps[b].side.index
             sw = swing_foot_trajectory(

@@ -343,6 +343,38 @@ def _step_timing_cost(T, *, r, bn, fn, Tn, omega, boxes, w):
     return out, fs
 
 
+def _fixed_time_solution(T, *, r, bn, fn, Tn, omega, boxes, w) -> StepTiming:
+    """:func:`adapt_step_and_timing` at the one time ``T`` [s], in scalars (the common case
+    of a small error: no timing search)."""
+    (step_box, capture_box, stance_box), (w_t, w_b, rho, Tss) = boxes, w
+    tau = math.exp(omega * T)
+    f, gaps, J = [0.0, 0.0], [0.0, 0.0], w_t * ((T - Tn) / Tss) ** 2
+    for a in range(2):
+        u = float(r[a]) * tau - float(bn[a])
+        c0 = capture_box[2 * a] + stance_box[2 * a] * (tau - 1.0)
+        c1 = capture_box[2 * a + 1] + stance_box[2 * a + 1] * (tau - 1.0)
+        k0, k1 = step_box[2 * a], step_box[2 * a + 1]
+        lo, hi = max(k0, u - c1), min(k1, u - c0)
+        fa = (float(fn[a]) + w_b * u) / (1.0 + w_b)
+        if lo <= hi:
+            fa, gap = min(max(fa, lo), hi), 0.0
+        elif u - c1 > k1:
+            fa, gap = k1, u - c1 - k1
+        else:
+            fa, gap = k0, k0 - (u - c0)
+        f[a], gaps[a] = fa, gap
+        J += (fa - float(fn[a])) ** 2 + w_b * (u - fa) ** 2 + rho * gap**2
+    ro = _v.read_only
+    fv = np.array(f)
+    return StepTiming(
+        step=ro(fv),
+        time_left=float(T),
+        dcm_offset=ro(r * tau - fv),
+        capture_gap=math.hypot(*gaps),
+        cost=J,
+    )
+
+
 def adapt_step_and_timing(
     dcm: np.ndarray,
     dcm_nominal: np.ndarray,
@@ -358,7 +390,7 @@ def adapt_step_and_timing(
     swing_duration: float,
     time_reference: float | None = None,
     stance_box: tuple[float, float, float, float] | None = None,
-    grid: int = 25,
+    grid: int = 15,
 ) -> StepTiming:
     """Next footstep and remaining swing time chosen together, in the stance foot's frame
     (eq. A3 of the module docstring): a grid over the time, the footstep of each time in
@@ -403,7 +435,9 @@ def adapt_step_and_timing(
         return _step_timing_cost(T, r=r, bn=bn, fn=fn, Tn=Tn, omega=omega, boxes=boxes, w=weights)
 
     if hi - lo < 1e-6:
-        T = np.array([lo])
+        return _fixed_time_solution(
+            lo, r=r, bn=bn, fn=fn, Tn=Tn, omega=omega, boxes=boxes, w=weights
+        )
     else:
         T = np.linspace(lo, hi, grid)
         J, _ = cost(T)
