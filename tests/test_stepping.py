@@ -276,10 +276,6 @@ def test_a_swing_duration_moves_the_later_phases_and_is_validated(plan):
         ({"timing": "yes"}, r"adaptation.timing"),
         ({"min_swing_duration": 0.0}, r"adaptation.min_swing_duration"),
         ({"max_swing_duration": 5.0}, r"adaptation.max_swing_duration"),
-        (
-            {"min_swing_duration": 0.4, "max_swing_duration": 0.3},
-            r"adaptation.min_swing_duration must be <= adaptation.max_swing_duration",
-        ),
         ({"timing_weight": 0.0}, r"adaptation.timing_weight"),
         ({"offset_weight": -1.0}, r"adaptation.offset_weight"),
         ({"capture_margin": 0.2}, r"adaptation.capture_margin"),

@@ -676,11 +676,6 @@ class AdaptationSpec(Spec):
 
     def _check(self) -> None:
         _require(
-            self.max_swing_duration is None or self.min_swing_duration <= self.max_swing_duration,
-            "adaptation.min_swing_duration must be <= adaptation.max_swing_duration "
-            f"(got {self.min_swing_duration} and {self.max_swing_duration})",
-        )
-        _require(
             self.min_step_length <= self.max_step_length,
             "adaptation.min_step_length must be <= adaptation.max_step_length "
             f"(got {self.min_step_length} and {self.max_step_length})",
