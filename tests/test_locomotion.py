@@ -318,7 +318,12 @@ def test_sole_correction_lands_the_feet_where_the_plan_puts_them():
     out = {}
     for gain in (0.0, 1.0):
         sc = cw.DEFAULT.with_values(
-            {"gait.n_steps": 4, "push.kind": "none", "ik.sole_correction": gain}
+            {
+                "gait.n_steps": 4,
+                "push.kind": "none",
+                "ik.sole_correction": gain,
+                "adaptation.path_feedback": False,  # it would take the drift back as well
+            }
         )
         log, ctx, wall = cw.run(sc)
         m = cw.metrics(log, ctx, wall)
