@@ -616,7 +616,8 @@ class AdaptationSpec(Spec):
         0.30, "largest lateral distance of the feet", unit="m", low=0.0, high=2.0
     )
     timing: bool = option(
-        True, "adapt the remaining swing time together with the footstep (a small QP)"
+        True,
+        "adapt the remaining swing time together with the footstep (eq. A3 of step_adaptation)",
     )
     min_swing_duration: float = option(
         0.3,

@@ -40,7 +40,7 @@ Step and timing together (:func:`adapt_step_and_timing`). With the ZMP on the st
 the DCM relative to it, ``r``, grows as ``r tau``, ``tau = exp(omega T)`` for the time
 ``T`` left; the footstep ``f`` and the DCM offset at touch-down ``b = r tau - f`` of the
 nominal (model) gait are ``f_n`` and ``b_n = r_n tau_n - f_n``. The step and the timing
-minimise
+minimise::
 
     |f - f_n|^2 + w_b |b - b_n|^2 + w_T ((T - T_n) / T_ss)^2                   (A3)
 
