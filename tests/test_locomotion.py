@@ -322,7 +322,9 @@ def test_sole_correction_lands_the_feet_where_the_plan_puts_them():
                 "gait.n_steps": 4,
                 "push.kind": "none",
                 "ik.sole_correction": gain,
-                "adaptation.path_feedback": False,  # it would take the drift back as well
+                # the footstep-only law: the path feedback would take the drift back too
+                "adaptation.path_feedback": False,
+                "adaptation.timing": False,
             }
         )
         log, ctx, wall = cw.run(sc)
