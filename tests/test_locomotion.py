@@ -318,12 +318,15 @@ def test_sole_correction_lands_the_feet_where_the_plan_puts_them():
     out = {}
     for gain in (0.0, 1.0):
         sc = cw.DEFAULT.with_values(
-            # the IK's residual alone: the controller reads the truth (no sensor noise)
+            # the IK's residual alone: the controller reads the truth (no sensor noise) and
+            # the footstep-only law (the path feedback would take the drift back too)
             {
                 "gait.n_steps": 4,
                 "push.kind": "none",
                 "ik.sole_correction": gain,
                 "sensors.source": "truth",
+                "adaptation.path_feedback": False,
+                "adaptation.timing": False,
             }
         )
         log, ctx, wall = cw.run(sc)
