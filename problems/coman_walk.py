@@ -110,11 +110,13 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
     q0 = np.array(robot.q_nominal)
     data = robot.model.createData()
     plan, com0 = _plan(sc, robot, data, q0)
-    physics = _physics(sc, robot)
+    terrain = terrain_of(sc, plan)
+    physics = _physics(sc, robot, terrain)
     sim = Simulator(physics)
     jq = _joint_q_index(robot.model, physics.joint_names)
-    sim.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[jq])
-    base_height = float(sim.base_pose()[0][2])
+    base0 = q0[:3] + np.array([0.0, 0.0, _stance_lift(terrain, plan)])
+    sim.set_configuration(base0, np.array([q0[6], q0[3], q0[4], q0[5]]), q0[jq])
+    base_height = float(sim.base_pose()[0][2]) - terrain.height_at(*base0[:2])
     if sc.plant.fall_height >= base_height:
         raise ProblemDefinitionError(
             f"plant.fall_height must be below the starting pelvis height {base_height:.3f} m "
@@ -230,14 +232,73 @@ def _steered_plan(sc: WalkSpec, model, width: float, timing, sole):
     )
 
 
-def _physics(sc: WalkSpec, robot):
+def terrain_of(sc: WalkSpec, plan):
+    """The :class:`~robust_mpc.physics.terrain.Terrain` of ``sc.terrain`` for ``plan``.
+
+    A slope turns about the lateral axis through the start (the middle of footsteps 0 and
+    1), uphill along the start heading. A floor step's edge is perpendicular to the heading
+    of footstep ``j = floor_step_at`` (default: the middle footstep), in the middle of the
+    gap between the toe of footstep ``j - 1`` and the heel of footstep ``j`` (5 mm ahead of
+    that toe when the soles overlap along the heading, short steps).
+    """
+    import math
+
+    from robust_mpc.physics.terrain import Terrain
+
+    ts, fs = sc.terrain, plan.footsteps
+    if ts.floor_step != 0.0:
+        n = len(fs)
+        j = n // 2 if ts.floor_step_at is None else int(ts.floor_step_at)
+        if not 2 <= j <= n - 1:
+            raise ProblemDefinitionError(
+                f"terrain.floor_step_at must be a footstep index in 2 .. {n - 1} of the plan "
+                f"(got {j})"
+            )
+        normal = np.array([math.cos(fs[j].yaw), math.sin(fs[j].yaw)])
+        lo_x, hi_x = plan.sole.local_box[:2]
+        toe = float(np.array(fs[j - 1].pose[:2]) @ normal) + hi_x
+        heel = float(np.array(fs[j].pose[:2]) @ normal) + lo_x
+        along = 0.5 * (toe + heel) if heel > toe else toe + 0.005
+        p = np.array(fs[j].pose[:2])
+        edge = p + (along - float(p @ normal)) * normal
+        return Terrain(step_height=ts.floor_step, edge_point=tuple(edge), edge_normal=tuple(normal))
+    if ts.slope_deg != 0.0:
+        heading = 0.5 * (fs[0].yaw + fs[1].yaw)
+        origin = 0.5 * (np.array(fs[0].pose[:2]) + np.array(fs[1].pose[:2]))
+        return Terrain(
+            slope_deg=ts.slope_deg,
+            origin=tuple(origin),
+            direction=(math.cos(heading), math.sin(heading)),
+        )
+    return Terrain()
+
+
+def _stance_lift(terrain, plan) -> float:
+    """Height [m] to raise the robot so that its initial soles (footsteps 0 and 1) rest on
+    the terrain: the highest ground under their corners."""
+    from robust_mpc.walking.support import sole_corners
+
+    if terrain.flat:
+        return 0.0
+    pts = np.vstack([sole_corners(*plan.footsteps[i].pose, plan.sole) for i in (0, 1)])
+    return max(0.0, float(np.max(terrain.height_at(pts[:, 0], pts[:, 1]))))
+
+
+def _physics(sc: WalkSpec, robot, terrain=None):
     """The MuJoCo model of the robot (collision geoms, floating base, servos of its
-    profile) with the push object of the spec."""
+    profile) with the push object, the terrain, friction and mass scale of the spec."""
     from robust_mpc.physics.model import ProjectileSpec
     from robust_mpc.robots.physics import physics_model
 
     projectile = ProjectileSpec(mass=sc.push.mass) if sc.push.kind == "projectile" else None
-    return physics_model(robot, timestep=sc.plant.physics_dt, projectile=projectile)
+    return physics_model(
+        robot,
+        timestep=sc.plant.physics_dt,
+        projectile=projectile,
+        terrain=terrain,
+        friction=sc.terrain.friction,
+        mass_scale=sc.plant.mass_scale,
+    )
 
 
 def _ik(sc: WalkSpec, robot, data, q0: np.ndarray, *, base_link: str):
@@ -344,6 +405,7 @@ def _walker(sc: WalkSpec, *, robot, sim, ik, plan, gen, jq, q0, com_height, push
         sole_correction=sc.ik.sole_correction,
         sole_correction_limit=sc.ik.sole_correction_limit,
         heading_tasks=_heading_tasks(ik),
+        terrain=sim.physics.terrain,
     )
 
 
@@ -364,7 +426,7 @@ def metrics(log, ctx: Context, wall: float) -> dict:
     from robust_mpc.locomotion.recorder import walk_metrics
 
     sc = ctx.spec
-    return walk_metrics(
+    out = walk_metrics(
         log,
         Ts=sc.generator.Ts,
         wall=wall,
@@ -373,3 +435,42 @@ def metrics(log, ctx: Context, wall: float) -> dict:
         generator=ctx.generator,
         robot_model=ctx.robot.model,
     )
+    out["perturbations"] = perturbations(ctx)
+    out["outcome"] = outcome(log, out)
+    return out
+
+
+def perturbations(ctx: Context) -> dict:
+    """Every perturbation of the walk (terrain, friction, mass scale, the sensor fields of
+    the spec when it has them), SI units with the unit in the names."""
+    sc, physics = ctx.spec, ctx.physics
+    out = physics.terrain.describe()
+    if sc.terrain.floor_step != 0.0:
+        at = sc.terrain.floor_step_at
+        out["floor_step_at"] = len(ctx.plan.footsteps) // 2 if at is None else at
+    out["friction"] = float(physics.contact.friction[0])
+    out["mass_scale"] = float(sc.plant.mass_scale)
+    out["robot_mass_kg"] = physics.robot_mass
+    out["push"] = sc.push.kind
+    sensors = getattr(sc, "sensors", None)
+    if sensors is not None:
+        for key in ("noise_scale", "delay"):
+            if hasattr(sensors, key):
+                out[f"sensor_{key}" + ("_s" if key == "delay" else "")] = getattr(sensors, key)
+    return out
+
+
+def outcome(log, m: dict) -> dict:
+    """The outcome of a walk: fallen, fall time [s] and reason, final pose error [m, deg],
+    the largest slip of a stance foot [mm]
+    (:func:`~robust_mpc.locomotion.recorder.stance_slip_mm`)."""
+    from robust_mpc.locomotion.recorder import stance_slip_mm
+
+    return {
+        "fallen": bool(log.fallen),
+        "fall_time_s": log.fall_time,
+        "fall_reason": log.fall_reason,
+        "final_position_error_m": m.get("final_position_error_m"),
+        "final_heading_error_deg": m.get("final_heading_error_deg"),
+        "stance_slip_max_mm": stance_slip_mm(log),
+    }

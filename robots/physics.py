@@ -151,6 +151,9 @@ def physics_model(
     timestep: float = 0.001,
     projectile: Any = None,
     walk_profile: WalkProfile | None = None,
+    terrain: Any = None,
+    friction: float | None = None,
+    mass_scale: float = 1.0,
 ):
     """The MuJoCo :class:`~robust_mpc.physics.model.PhysicsModel` of a registry robot.
 
@@ -164,15 +167,27 @@ def physics_model(
         the push object.
     walk_profile : WalkProfile or None
         servo gains and bodies (default: :func:`~.profiles.profile` of the robot).
+    terrain : :class:`~robust_mpc.physics.terrain.Terrain` or None
+        the ground (None: the flat floor).
+    friction : float or None
+        sliding friction coefficient of the floor and the soles (None: the profile's).
+    mass_scale : float
+        factor of every link mass and inertia of the simulated robot.
 
     Raises
     ------
     RobotDescriptionError
         the robot has no physics profile (see :func:`~.profiles.profile`).
     """
+    import dataclasses
+
     from robust_mpc.physics.model import build_model
 
     prof = walk_profile or profile(robot.name)
+    contact = prof.contact
+    if friction is not None:
+        contact = dataclasses.replace(contact, friction=(float(friction), *contact.friction[1:]))
+    extra = {"terrain": terrain, "mass_scale": mass_scale}
     if robot.name == "coman":
         from .coman import build_urdf
 
@@ -183,8 +198,9 @@ def physics_model(
             foot_bodies=prof.foot_bodies,
             timestep=timestep,
             servos=prof.servos,
-            contact=prof.contact,
+            contact=contact,
             projectile=projectile,
+            **extra,
         )
     model = robot.model
     foot_links = tuple(
@@ -196,9 +212,10 @@ def physics_model(
         foot_bodies=robot.sole_frames,
         timestep=timestep,
         servos=prof.servos,
-        contact=prof.contact,
+        contact=contact,
         projectile=projectile,
         free_joint=True,
+        **extra,
         fixed_bodies=_fixed_sole_bodies(robot),
         boxes=[*sole_boxes(robot, prof.sole_thickness), *link_boxes(robot, skip=foot_links)],
     )

@@ -391,6 +391,28 @@ def walk_metrics(
     return out
 
 
+def stance_slip_mm(log: WalkLog, *, load: float = 20.0, settle: float = 0.03) -> float:
+    """The largest horizontal slip of a stance foot [mm]: over each interval where a foot
+    carries more than ``load`` [N], the largest distance of its measured sole from where
+    it was ``settle`` [s] into the interval (0 without such an interval)."""
+    t = np.asarray(log.t)
+    poses = np.asarray(log.data["sole_pose"])[:, :, :2]
+    forces = np.asarray(log.data["foot_forces"])
+    if len(t) < 2:
+        return 0.0
+    n_settle = max(1, int(round(settle / max(float(t[1] - t[0]), 1e-9))))
+    worst = 0.0
+    for f in range(forces.shape[1]):
+        loaded = np.nan_to_num(forces[:, f]) > load
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], loaded.astype(int), [0]])))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            seg = poses[a + n_settle : b, f]
+            seg = seg[np.all(np.isfinite(seg), axis=1)]
+            if len(seg) > 1:
+                worst = max(worst, float(np.max(np.linalg.norm(seg - seg[0], axis=1))))
+    return 1e3 * worst
+
+
 def transient_mask(log: WalkLog, push_time: float | None) -> np.ndarray:
     """(K,) the 30 ms after each touch-down and planned contact change, and the 0.3 s after
     the push at ``push_time`` [s]."""

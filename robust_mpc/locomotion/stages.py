@@ -220,12 +220,16 @@ def filter_velocities(
     return v_filt + alpha * (measured - v_filt), vm_filt + alpha * (model - vm_filt)
 
 
-def fall_reason(meas: Any, *, fall_height: float, fall_tilt: float) -> str:
+def fall_reason(
+    meas: Any, *, fall_height: float, fall_tilt: float, ground_height: float = 0.0
+) -> str:
     """Why the robot counts as fallen ("" when it does not): a contact other than the soles,
-    the base below ``fall_height`` [m], or tilted more than ``fall_tilt`` [rad]."""
+    the base less than ``fall_height`` [m] above the ground under it (at ``ground_height``
+    [m], :meth:`~robust_mpc.physics.terrain.Terrain.height_at` of the base), or tilted more
+    than ``fall_tilt`` [rad] from the vertical."""
     if meas.other_contact:
         return "contact other than the soles"
-    if meas.base_height < fall_height:
+    if meas.base_height - ground_height < fall_height:
         return "base too low"
     if meas.base_tilt > fall_tilt:
         return "base tilted"

@@ -71,6 +71,9 @@ class Walker:
         follows the feet, e.g. a pelvis orientation task: each tick their target is their
         initial one turned by the mean of the planned sole yaws minus its initial value (the
         torso task of the IK follows the feet by itself)
+    terrain : :class:`~robust_mpc.physics.terrain.Terrain` or None (the flat floor): the
+        ground under the robot for the fall check only (the controller finds the ground by
+        touch-down)
     """
 
     def __init__(
@@ -96,6 +99,7 @@ class Walker:
         sole_correction: float = 1.0,
         sole_correction_limit: float = 0.02,
         heading_tasks: Sequence[Any] = (),
+        terrain: Any = None,
     ) -> None:
         _check_walker_args(
             simulator,
@@ -147,6 +151,7 @@ class Walker:
             (task, np.array(task.target, dtype=float).copy()) for task in heading_tasks
         )
         self._heading = self.heading0
+        self.terrain = terrain
 
     # ------------------------------------------------------------------ run
     def run(
@@ -254,7 +259,12 @@ class Walker:
         s.v_filt, s.vm_filt = st.filter_velocities(
             s.v_filt, s.vm_filt, meas.com_velocity[:2], s.X[:, 1], s.velocity_alpha
         )
-        reason = st.fall_reason(meas, fall_height=self.fall_height, fall_tilt=self.fall_tilt)
+        reason = st.fall_reason(
+            meas,
+            fall_height=self.fall_height,
+            fall_tilt=self.fall_tilt,
+            ground_height=self._ground_under_base(),
+        )
         if reason:
             s.fall_time, s.fall_reason = t, reason
             return False
@@ -328,6 +338,13 @@ class Walker:
         return cmd, feet_yaw
 
     # ------------------------------------------------------------------ stage helpers
+    def _ground_under_base(self) -> float:
+        """Height of the terrain under the base [m] (ground truth, for the fall check)."""
+        if self.terrain is None or self.terrain.flat:
+            return 0.0
+        p = self.sim.base_pose()[0]
+        return float(self.terrain.height_at(p[0], p[1]))
+
     def _stance_sole(self, plan: GaitPlan, ph: Phase) -> tuple[np.ndarray, float] | None:
         """Measured ``(position (2,), yaw)`` of the stance sole in single support."""
         if ph.swing is None or self.sole_bodies is None:

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ProblemDefinitionError
+from .terrain import Terrain
 
 __all__ = [
     "BoxGeom",
@@ -205,6 +206,8 @@ class PhysicsModel:
     foot_geoms : frozenset of int, collision geoms of the feet
     robot_geoms : frozenset of int, all collision geoms of the robot
     floor_geom : int
+    ground_geoms : frozenset of int, the geoms of the ground (the floor and the terrain's)
+    terrain : Terrain, the ground's shape; ``mass_scale`` the factor of the robot's masses
     projectile_body : int or None, its qpos / qvel addresses ``projectile_qpos_adr``,
         ``projectile_dof_adr``
     contact, servos, projectile : the specifications used
@@ -234,6 +237,9 @@ class PhysicsModel:
     servos: ServoGains
     projectile: ProjectileSpec | None
     xml: str = ""
+    ground_geoms: frozenset[int] = frozenset()
+    terrain: Terrain = field(default_factory=Terrain)
+    mass_scale: float = 1.0
 
     @property
     def timestep(self) -> float:
@@ -279,6 +285,8 @@ def build_model(
     free_joint: bool = False,
     fixed_bodies: Sequence[FixedBody] = (),
     boxes: Sequence[BoxGeom] = (),
+    terrain: Terrain | None = None,
+    mass_scale: float = 1.0,
 ) -> PhysicsModel:
     """Compile a URDF (with a floating joint) into a MuJoCo model for walking.
 
@@ -304,6 +312,10 @@ def build_model(
         massless bodies added first (e.g. sole frames), in order.
     boxes : sequence of BoxGeom
         collision boxes added to named bodies (e.g. the soles).
+    terrain : Terrain or None
+        the shape of the ground (:mod:`.terrain`; None: the flat floor ``z = 0``).
+    mass_scale : float
+        factor of every link mass and inertia of the robot (the simulated robot only).
 
     Raises
     ------
@@ -312,13 +324,17 @@ def build_model(
     """
     contact = contact or ContactParameters()
     servos = servos or ServoGains()
+    terrain = terrain or Terrain()
+    if not (math.isfinite(mass_scale) and 0.0 < mass_scale <= 10.0):
+        raise ProblemDefinitionError(f"mass_scale must be in (0, 10] (got {mass_scale!r})")
     if not (0 < timestep <= 0.002):
         raise ProblemDefinitionError(f"timestep must be in (0, 0.002] s (got {timestep!r})")
     spec = _parse_urdf(urdf)
     _set_options(spec, timestep=timestep, integrator=integrator, contact=contact)
     _add_bodies(spec, base_body, free_joint, fixed_bodies, boxes)
     _check_bodies(spec, base_body, foot_bodies)
-    _add_floor(spec, contact, floor_size)
+    _scale_masses(spec, mass_scale)
+    _add_floor(spec, contact, floor_size, terrain)
     jnames = _add_servos(spec, servos)
     if projectile is not None:
         _add_projectile(spec, projectile)
@@ -335,6 +351,8 @@ def build_model(
         servos=servos,
         projectile=projectile,
         xml=spec.to_xml(),
+        terrain=terrain,
+        mass_scale=float(mass_scale),
     )
 
 
@@ -438,8 +456,21 @@ def _check_bodies(spec: Any, base_body: str, foot_bodies: Sequence[str]) -> None
         )
 
 
-def _add_floor(spec: Any, contact: ContactParameters, floor_size: float) -> None:
-    """Robot geoms colliding with the floor and the projectile only; the floor; a light."""
+def _scale_masses(spec: Any, scale: float) -> None:
+    """Every body mass and inertia of the robot (all bodies so far) times ``scale``."""
+    if scale == 1.0:
+        return
+    for b in spec.bodies:
+        if b.name == "world":
+            continue
+        b.mass = float(b.mass) * scale
+        b.inertia = [float(v) * scale for v in b.inertia]
+        b.fullinertia = [float(v) * scale for v in b.fullinertia]
+
+
+def _add_floor(spec: Any, contact: ContactParameters, floor_size: float, terrain: Terrain) -> None:
+    """Robot geoms colliding with the floor and the projectile only; the floor shaped by
+    the terrain; a light."""
     import mujoco
 
     for g in spec.geoms:
@@ -460,6 +491,13 @@ def _add_floor(spec: Any, contact: ContactParameters, floor_size: float) -> None
     floor.solref = list(contact.solref)
     floor.solimp = list(contact.solimp)
     floor.condim = contact.condim
+    for g in terrain.add_to(floor, world, size=floor_size):
+        g.contype = _WORLD_CONTYPE
+        g.conaffinity = _WORLD_CONAFFINITY
+        g.friction = list(contact.friction)
+        g.solref = list(contact.solref)
+        g.solimp = list(contact.solimp)
+        g.condim = contact.condim
     light = world.add_light()
     light.pos = [0, 0, 3]
     light.dir = [0, 0, -1]
@@ -536,6 +574,8 @@ def _physics_model(
     servos: ServoGains,
     projectile: ProjectileSpec | None,
     xml: str,
+    terrain: Terrain,
+    mass_scale: float,
 ) -> PhysicsModel:
     """The compiled model with the indices the simulator needs."""
     import mujoco
@@ -589,4 +629,7 @@ def _physics_model(
         servos=servos,
         projectile=projectile,
         xml=xml,
+        ground_geoms=frozenset(g for g in range(model.ngeom) if int(model.geom_bodyid[g]) == 0),
+        terrain=terrain,
+        mass_scale=mass_scale,
     )

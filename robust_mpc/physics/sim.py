@@ -150,6 +150,8 @@ class Simulator:
         self._robot_geoms[list(physics.robot_geoms)] = True
         self._foot_geoms = np.zeros(ngeom, dtype=np.bool_)
         self._foot_geoms[list(physics.foot_geoms)] = True
+        self._ground_geoms = np.zeros(ngeom, dtype=np.bool_)
+        self._ground_geoms[list(physics.ground_geoms or {physics.floor_geom})] = True
         self._geom_foot = np.full(ngeom, -1, dtype=np.int64)
         self._body_ids: dict[str, int] = {}
         for k, b in enumerate(physics.foot_bodies):
@@ -304,13 +306,13 @@ class Simulator:
         wrenches = np.zeros((len(p.foot_bodies), 6))
         foot_mom = np.zeros((len(p.foot_bodies), 2))
         other = False
-        fg = p.floor_geom
+        ground = self._ground_geoms
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
-            if g1 == fg:
+            if ground[g1]:
                 g = g2
-            elif g2 == fg:
+            elif ground[g2]:
                 g = g1
             else:
                 continue

@@ -10,6 +10,7 @@ A :class:`WalkSpec` has one section per concern::
     ik          whole-body IK and servo feed-forward (IKSpec)
     push        the disturbance                (PushSpec)
     plant       robot and physics              (PlantSpec)
+    terrain     slope, floor step, friction    (TerrainSpec)
     cart_table  the cart-table level's plant   (CartTableSpec)
 
 Every field carries its documentation, unit, range or choices (:func:`option`), and every
@@ -55,6 +56,7 @@ __all__ = [
     "PUSH_USES",
     "ROBOTS",
     "SWITCHES",
+    "TerrainSpec",
     "AdaptationSpec",
     "AnkleSpec",
     "CartTableSpec",
@@ -791,8 +793,68 @@ class PlantSpec(Spec):
         high=1e4,
     )
     fall_height: float = option(
-        0.30, "the robot has fallen when the pelvis is below this", unit="m", low=0.0, high=2.0
+        0.30,
+        "the robot has fallen when the pelvis is below this above the ground under it",
+        unit="m",
+        low=0.0,
+        high=2.0,
     )
+    mass_scale: float = option(
+        1.0,
+        "factor of every link mass and inertia of the simulated robot (the controller's "
+        "models keep the nominal masses)",
+        low=0.2,
+        high=5.0,
+    )
+
+
+@dataclass(frozen=True)
+class TerrainSpec(Spec):
+    """The ground of the physics walk: a slope, a floor step, the friction (the walker does
+    not know it: it finds the ground by touch-down)."""
+
+    section: ClassVar[str] = "terrain"
+    slope_deg: float = option(
+        0.0,
+        "tilt of the floor about the lateral axis through the start (positive: uphill)",
+        unit="deg",
+        low=-10.0,
+        high=10.0,
+    )
+    floor_step: float = option(
+        0.0,
+        "height of an edge in the floor (positive: up, negative: down; 0: none)",
+        unit="m",
+        low=-0.08,
+        high=0.08,
+    )
+    floor_step_at: int | None = option(
+        None,
+        "the planned footstep that lands first on the new level; the edge lies between it "
+        "and the previous one (None: the middle footstep of the plan)",
+        low=2,
+        high=400,
+    )
+    friction: float | None = option(
+        None,
+        "sliding friction coefficient of the floor and the soles (None: the robot's, 1.0 "
+        "for COMAN)",
+        low=0.0,
+        low_open=True,
+        high=5.0,
+    )
+
+    def _check(self) -> None:
+        _require(
+            not (self.slope_deg != 0.0 and self.floor_step != 0.0),
+            "terrain.slope_deg and terrain.floor_step exclude each other (got slope_deg="
+            f"{self.slope_deg!r} with floor_step={self.floor_step!r})",
+        )
+        _require(
+            self.floor_step_at is None or self.floor_step != 0.0,
+            "terrain.floor_step_at acts only with a floor step (got floor_step_at="
+            f"{self.floor_step_at!r} with floor_step=0.0)",
+        )
 
 
 @dataclass(frozen=True)
@@ -839,6 +901,7 @@ _SECTIONS: dict[str, type[Spec]] = {
     "ik": IKSpec,
     "push": PushSpec,
     "plant": PlantSpec,
+    "terrain": TerrainSpec,
     "cart_table": CartTableSpec,
 }
 
@@ -861,6 +924,7 @@ class WalkSpec:
     ik: IKSpec = field(default_factory=IKSpec)
     push: PushSpec = field(default_factory=PushSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
+    terrain: TerrainSpec = field(default_factory=TerrainSpec)
     cart_table: CartTableSpec = field(default_factory=CartTableSpec)
     explicit: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
@@ -1084,7 +1148,13 @@ def _parser_of(f: SpecField) -> Any:
 
 
 #: short command-line aliases of some fields
-_ALIASES: dict[str, tuple[str, ...]] = {"plant.robot": ("--robot",)}
+_ALIASES: dict[str, tuple[str, ...]] = {
+    "plant.robot": ("--robot",),
+    "terrain.slope_deg": ("--slope",),
+    "terrain.floor_step": ("--floor-step",),
+    "terrain.friction": ("--friction",),
+    "plant.mass_scale": ("--mass-scale",),
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
