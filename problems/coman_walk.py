@@ -114,8 +114,9 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
     physics = _physics(sc, robot, terrain)
     sim = Simulator(physics)
     jq = _joint_q_index(robot.model, physics.joint_names)
-    base0 = q0[:3] + np.array([0.0, 0.0, _stance_lift(terrain, plan)])
-    sim.set_configuration(base0, np.array([q0[6], q0[3], q0[4], q0[5]]), q0[jq])
+    q_start = _soles_on_slope(robot, q0, terrain.slope_deg)
+    base0 = q_start[:3] + np.array([0.0, 0.0, _stance_lift(terrain, plan)])
+    sim.set_configuration(base0, np.array([q0[6], q0[3], q0[4], q0[5]]), q_start[jq])
     base_height = float(sim.base_pose()[0][2]) - terrain.height_at(*base0[:2])
     if sc.plant.fall_height >= base_height:
         raise ProblemDefinitionError(
@@ -136,7 +137,7 @@ def build(sc: WalkSpec = DEFAULT) -> Context:
         plan=plan,
         gen=gen,
         jq=jq,
-        q0=q0,
+        q0=q_start,
         com_height=float(com0[2]),
         pushes=_pushes(sc, push_h, body=prof.torso_body),
         torque_ff=_torque_feedforward(sc, robot, physics.joint_names),
@@ -274,14 +275,53 @@ def terrain_of(sc: WalkSpec, plan):
 
 
 def _stance_lift(terrain, plan) -> float:
-    """Height [m] to raise the robot so that its initial soles (footsteps 0 and 1) rest on
-    the terrain: the highest ground under their corners."""
+    """Height [m] to raise the robot so that its initial soles (footsteps 0 and 1; turned to
+    a slope by :func:`_soles_on_slope`) rest on the terrain: the highest ground under their
+    corners (under their origins on a slope)."""
     from robust_mpc.walking.support import sole_corners
 
     if terrain.flat:
         return 0.0
-    pts = np.vstack([sole_corners(*plan.footsteps[i].pose, plan.sole) for i in (0, 1)])
+    if terrain.slope_deg != 0.0:
+        pts = np.array([plan.footsteps[i].pose[:2] for i in (0, 1)])
+    else:
+        pts = np.vstack([sole_corners(*plan.footsteps[i].pose, plan.sole) for i in (0, 1)])
     return max(0.0, float(np.max(terrain.height_at(pts[:, 0], pts[:, 1]))))
+
+
+def _soles_on_slope(robot, q0: np.ndarray, slope_deg: float) -> np.ndarray:
+    """``q0`` with each sole pitched to a slope of ``slope_deg`` (uphill along the sole's
+    x axis), the pelvis unchanged: the joint of its leg closest to the sole that pitches
+    it, found by finite differences, turns by the difference."""
+    import math
+
+    import pinocchio as pin
+
+    q = np.array(q0, dtype=float)
+    if slope_deg == 0.0:
+        return q
+    model = robot.model
+    data = model.createData()
+    goal = -math.radians(slope_deg)  # Ry pitch of the sole: positive toe down
+
+    def pitch(qq: np.ndarray, fid: int) -> float:
+        pin.framesForwardKinematics(model, data, qq)
+        R = data.oMf[fid].rotation
+        return math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+
+    for sole in (robot.left_sole, robot.right_sole):
+        fid = model.getFrameId(sole)
+        j = int(model.frames[fid].parentJoint)
+        while j > 1:
+            iq = model.joints[j].idx_q
+            dq = q.copy()
+            dq[iq] += 1e-4
+            gain = (pitch(dq, fid) - pitch(q, fid)) / 1e-4
+            if abs(gain) > 0.9:
+                q[iq] += (goal - pitch(q, fid)) / gain
+                break
+            j = int(model.parents[j])
+    return q
 
 
 def _physics(sc: WalkSpec, robot, terrain=None):

@@ -54,7 +54,7 @@ from .options import (
     ImpulsePush,
     ProjectilePush,
 )
-from .swing import SwingReplanner
+from .swing import GroundFinder, SwingReplanner
 from .windows import PlanWindows
 
 __all__ = [
@@ -100,6 +100,7 @@ class WalkState:
     correction : the sole-residual correction (:class:`~.ik.SoleCorrection`)
     log : per-tick records (:mod:`.recorder`); ``timing`` seconds per stage
     fall_time, fall_reason : set on a fall
+    ground : the ground under the feet found by touch-down (:class:`~.swing.GroundFinder`)
     """
 
     X: np.ndarray
@@ -129,6 +130,7 @@ class WalkState:
     )
     fall_time: float | None = None
     fall_reason: str = ""
+    ground: GroundFinder = field(default_factory=GroundFinder)
 
 
 class DcmBaseline:

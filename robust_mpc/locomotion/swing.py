@@ -1,10 +1,16 @@
-"""Swing feet: a minimum-jerk quintic re-planned every tick towards a possibly moving target."""
+"""Swing feet: a minimum-jerk quintic re-planned every tick towards a possibly moving target,
+and the ground under the feet found by touch-down (:class:`GroundFinder`)."""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+
 import numpy as np
 
-__all__ = ["quintic_to_target", "SwingReplanner"]
+from ..walking.swing import quintic_blend
+
+__all__ = ["quintic_to_target", "SwingReplanner", "GroundFinder"]
 
 
 def quintic_to_target(p0, v0, a0, target, T: float, t: float):
@@ -64,3 +70,187 @@ class SwingReplanner:
         self.state[foot] = (p, v, a)
         out[:2] = p
         return out
+
+
+class GroundFinder:
+    """The ground under the feet, found by touch-down: the walker does not know the terrain.
+
+    Each foot has the height of the ground under its footstep (``height``, 0 at the start),
+    measured at its touch-down: the first tick past mid-swing at which its vertical force
+    exceeds ``threshold``, the measured height of its sole (``measure``, e.g. from the
+    joint encoders; without one the commanded height). The swing foot goes from its
+    lift-off height to the expected height of its footstep along the blend of the swing,
+    the plan's height bump on top: the last touch-down's height, extended along a slope when
+    the last three touch-downs lie on one (their forward spread at least 0.1 m, the line
+    within ``slope_tolerance`` of each, at most ``max_slope_deg`` steep). An early
+    touch-down stops the descent (the foot stays at that height while it finishes its
+    horizontal motion); a late one (no contact ``grace`` after the end of the swing)
+    continues the descent at ``descent_speed``, at most ``max_descent`` below the expected
+    height. A touch-down within ``snap`` of the expected height lands on it (the walk on a
+    flat floor is the plan's). After a touch-down the commanded height moves to the
+    measured one at ``settle_speed``. The support height ``level``, the mean height of the
+    two footsteps through a first-order low-pass of ``level_filter`` [s], raises the
+    commanded COM; ``pitch`` turns the soles to the slope found, at most ``pitch_rate``.
+
+    Parameters
+    ----------
+    threshold : vertical force of a contact [N]
+    descent_speed, settle_speed : speeds of a late descent and of the settling [m/s]
+    grace : wait after the end of the swing before a late descent [s]
+    max_descent : deepest late descent below the expected height [m]
+    snap : tolerance of the expected height [m]
+    slope_tolerance : largest distance of a touch-down from the slope's line [m]
+    max_slope_deg : steepest slope followed [deg]
+    level_filter : time constant of the support height [s]
+    pitch_rate : largest change of the sole pitch [rad/s]
+    """
+
+    def __init__(
+        self,
+        *,
+        threshold: float = 20.0,
+        descent_speed: float = 0.15,
+        settle_speed: float = 0.1,
+        grace: float = 0.02,
+        max_descent: float = 0.1,
+        snap: float = 0.004,
+        slope_tolerance: float = 0.004,
+        max_slope_deg: float = 10.0,
+        level_filter: float = 0.15,
+        pitch_rate: float = 0.5,
+    ) -> None:
+        self.threshold = float(threshold)
+        self.descent_speed = float(descent_speed)
+        self.settle_speed = float(settle_speed)
+        self.grace = float(grace)
+        self.max_descent = float(max_descent)
+        self.snap = float(snap)
+        self.slope_tolerance = float(slope_tolerance)
+        self.max_slope = math.tan(math.radians(max_slope_deg))
+        self.level_filter = float(level_filter)
+        self.pitch_rate = float(pitch_rate)
+        self.height = np.zeros(2)
+        self.landings: list[tuple[float, float, float, float]] = []  # (t, x, y, z)
+        self.level = 0.0
+        self.pitch = 0.0
+        self.slope = 0.0
+        self._z = np.zeros(2)  # commanded ground part of each sole's height [m]
+        self._out = np.zeros(2)  # last commanded sole heights [m]
+        self._swing: dict[int, dict] = {}
+
+    def start(self, sole_pitch: float, *, tolerance: float = 0.01) -> None:
+        """The ground under the initial stance: its slope along the soles from their
+        measured pitch [rad] (``Ry`` of the sole frame, positive toe down; a pitch under
+        ``tolerance`` is a flat floor)."""
+        if abs(sole_pitch) >= tolerance and abs(math.tan(sole_pitch)) <= self.max_slope:
+            self.pitch = float(sole_pitch)
+            self.slope = -math.tan(sole_pitch)
+
+    def expected_height(self, target, heading: float) -> float:
+        """Expected ground height [m] at ``target`` (x, y): the last touch-down's, along the
+        slope found."""
+        if not self.landings:
+            return 0.0
+        _, x, y, z = self.landings[-1]
+        d = (math.cos(heading), math.sin(heading))
+        return z + self.slope * ((target[0] - x) * d[0] + (target[1] - y) * d[1])
+
+    def _fit_slope(self, heading: float) -> float:
+        """Slope of the last three touch-downs along ``heading`` (0 when they are not on
+        one line)."""
+        if len(self.landings) < 3:
+            return 0.0
+        pts = np.array(self.landings[-3:])[:, 1:]
+        u = pts[:, 0] * math.cos(heading) + pts[:, 1] * math.sin(heading)
+        if np.ptp(u) < 0.1:
+            return 0.0
+        b, a = np.polyfit(u, pts[:, 2], 1)
+        ok = np.max(np.abs(a + b * u - pts[:, 2])) <= self.slope_tolerance
+        return float(b) if ok and abs(b) <= self.max_slope else 0.0
+
+    def _land(self, f: int, sw: dict, t: float, measure: Callable[[int], float] | None) -> None:
+        """Touch-down of foot ``f``: its ground height measured, the slope refitted."""
+        z = float(measure(f)) if measure is not None else float(self._out[f])
+        if abs(z - sw["expected"]) < self.snap:
+            z = sw["expected"]
+        sw["landed"] = True
+        self._z[f] = self._out[f]  # the command continues from where it is
+        self.height[f] = z
+        self.landings.append((t, float(sw["target"][0]), float(sw["target"][1]), z))
+        self.slope = self._fit_slope(sw["heading"])
+
+    def _settle(self, f: int, Ts: float) -> None:
+        step = self.settle_speed * Ts
+        self._z[f] += min(max(self.height[f] - self._z[f], -step), step)
+
+    def commands(
+        self,
+        cmd: np.ndarray,
+        *,
+        swing_foot: int | None,
+        target,
+        t_lift: float,
+        t_touchdown: float,
+        forces: np.ndarray,
+        t: float,
+        Ts: float,
+        measure: Callable[[int], float] | None = None,
+    ) -> np.ndarray:
+        """The sole commands ``cmd`` (2, 3) at ``t + Ts`` with their heights on the ground
+        found (the plan's z, the swing bump, on top until a touch-down); ``target`` the
+        swing footstep ``(x, y, yaw)``; ``measure(f)`` the measured height of sole ``f``."""
+        if not self.landings:
+            self.landings = [(t, float(c[0]), float(c[1]), 0.0) for c in cmd]
+        out = np.array(cmd, dtype=float)
+        for f in range(2):
+            sw = self._swing.get(f)
+            if f == swing_foot:
+                if sw is None or sw["t_lift"] != t_lift:
+                    sw = self._swing[f] = self._new_swing(f, target, t_lift, t_touchdown)
+                sw["target"] = target
+                tau = (t + Ts - t_lift) / max(t_touchdown - t_lift, Ts)
+                if not sw["landed"] and tau > 0.5 and forces[f] > self.threshold:
+                    self._land(f, sw, t, measure)
+                if sw["landed"]:
+                    self._settle(f, Ts)
+                    out[f, 2] = self._z[f]
+                else:
+                    s = float(quintic_blend(tau)[0])
+                    self._z[f] = sw["lift"] + s * (sw["expected"] - sw["lift"])
+                    out[f, 2] = cmd[f, 2] + self._z[f]
+            elif sw is not None and not sw["landed"]:  # late: descend until contact
+                if forces[f] > self.threshold:
+                    self._land(f, sw, t, measure)
+                elif t >= sw["t_touchdown"] + self.grace:
+                    floor = sw["expected"] - self.max_descent
+                    self._z[f] = max(floor, self._z[f] - self.descent_speed * Ts)
+                out[f, 2] = self._z[f]
+            else:
+                self._settle(f, Ts)
+                out[f, 2] = cmd[f, 2] + self._z[f]
+        self._out = out[:, 2].copy()
+        self._follow(Ts)
+        return out
+
+    def _new_swing(self, f: int, target, t_lift: float, t_touchdown: float) -> dict:
+        heading = float(target[2])
+        return {
+            "t_lift": t_lift,
+            "t_touchdown": t_touchdown,
+            "lift": float(self._z[f]),
+            "expected": self.expected_height(target, heading),
+            "target": target,
+            "heading": heading,
+            "landed": False,
+        }
+
+    def _follow(self, Ts: float) -> None:
+        """Support height and sole pitch one tick on."""
+        self.level += Ts / (self.level_filter + Ts) * (float(np.mean(self.height)) - self.level)
+        goal = -math.atan(self.slope)
+        step = self.pitch_rate * Ts
+        self.pitch += min(max(goal - self.pitch, -step), step)
+
+    def sole_tilt(self) -> np.ndarray:
+        """(2, [roll, pitch]) rotation of the soles to the slope found [rad]."""
+        return np.array([[0.0, self.pitch], [0.0, self.pitch]])

@@ -152,6 +152,7 @@ class Walker:
         )
         self._heading = self.heading0
         self.terrain = terrain
+        self._fk: Any = None
 
     # ------------------------------------------------------------------ run
     def run(
@@ -188,6 +189,7 @@ class Walker:
                 on_tick(t1, self.q)
         timing = {**state.timing, "loop": time.perf_counter() - t_loop0}
         self.plan = state.plan
+        self.ground = state.ground
         return finish_log(
             state.log,
             ticks,
@@ -228,7 +230,7 @@ class Walker:
         pushes = sorted(self.pushes, key=lambda p: getattr(p, "t_hit", getattr(p, "t", 0.0)))
         if self.torque_ff is not None:
             self.torque_ff.reset()
-        return st.WalkState(
+        state = st.WalkState(
             X=X,
             v_filt=meas.com_velocity[:2].copy(),
             vm_filt=X[:, 1].copy(),
@@ -247,6 +249,8 @@ class Walker:
             ),
             done_push=[False] * len(pushes),
         )
+        self._ground_at_start(state)
+        return state
 
     # ------------------------------------------------------------------ one tick
     def tick(self, k: int, s: st.WalkState) -> bool:
@@ -322,6 +326,18 @@ class Walker:
         the commands (2, 3) and the plan's yaws (2,)."""
         feet_position, feet_yaw, feet_contact = s.windows.feet_at(s.plan, k + 1)
         cmd = st.swing_commands(s.swing, s.plan, ph, feet_position, feet_contact, t=t, Ts=self.Ts)
+        swing = None if ph.swing is None else s.plan.footsteps[ph.swing[1]]
+        cmd = s.ground.commands(  # the heights of the ground found by touch-down
+            cmd,
+            swing_foot=None if swing is None else swing.side.index,
+            target=None if swing is None else swing.pose,
+            t_lift=ph.t_start,
+            t_touchdown=ph.t_end,
+            forces=meas.foot_forces,
+            t=t,
+            Ts=self.Ts,
+            measure=lambda f: self._sole_height(s, f),
+        )
         s.log["feet_command"][k] = cmd
         if self.ankle.enabled:
             s.tilt = st.ankle(
@@ -338,6 +354,36 @@ class Walker:
         return cmd, feet_yaw
 
     # ------------------------------------------------------------------ stage helpers
+    def _measured_soles(self) -> list[Any]:
+        """The sole frames (left, right; ``pinocchio.SE3``) from the joint encoders and the
+        pelvis orientation (the IMU's) through the IK's kinematic model."""
+        import pinocchio as pin
+
+        if self._fk is None:
+            self._fk = (self.ik.model.createData(), (self.ik.left_task, self.ik.right_task))
+        data, tasks = self._fk
+        q = self.q.copy()
+        q[self.jq] = self.sim.joint_positions()
+        w, x, y, z = self.sim.base_pose()[1]
+        q[3:7] = (x, y, z, w)
+        pin.framesForwardKinematics(self.ik.model, data, q)
+        return [data.oMf[task.frame_id] for task in tasks]
+
+    def _sole_height(self, s: st.WalkState, f: int) -> float:
+        """Measured height [m] of sole ``f`` at its touch-down: the other foot's ground
+        height plus the height of sole ``f`` above it (:meth:`_measured_soles`)."""
+        soles = self._measured_soles()
+        dz = float(soles[f].translation[2] - soles[1 - f].translation[2])
+        return float(s.ground.height[1 - f]) + dz
+
+    def _ground_at_start(self, s: st.WalkState) -> None:
+        """The slope under the initial stance, from the measured sole pitch."""
+        pitch = [
+            math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+            for R in (sole.rotation for sole in self._measured_soles())
+        ]
+        s.ground.start(float(np.mean(pitch)))
+
     def _ground_under_base(self) -> float:
         """Height of the terrain under the base [m] (ground truth, for the fall check)."""
         if self.terrain is None or self.terrain.flat:
@@ -407,10 +453,12 @@ class Walker:
     def _inverse_kinematics(
         self, k: int, s: st.WalkState, cmd: np.ndarray, feet_yaw: np.ndarray
     ) -> None:
-        """IK for the model COM (at ``com_height``) and the corrected sole targets."""
+        """IK for the model COM (``com_height`` above the support height found by touch-down)
+        and the corrected sole targets (turned to the slope found)."""
         t0 = time.perf_counter()
-        com_t = np.array([s.X[0, 0], s.X[1, 0], self.com_height])
-        lpose, rpose = sole_targets(cmd, feet_yaw, s.tilt, s.sole_offset)
+        com_t = np.array([s.X[0, 0], s.X[1, 0], self.com_height + s.ground.level])
+        tilt = s.tilt + s.ground.sole_tilt()  # the ankle's and the slope found
+        lpose, rpose = sole_targets(cmd, feet_yaw, tilt, s.sole_offset)
         self._follow_heading(0.5 * (float(feet_yaw[0]) + float(feet_yaw[1])))
         self.q = solve_ik(
             self.ik,
