@@ -238,7 +238,8 @@ def terrain_of(sc: WalkSpec, plan):
 
     A slope turns about the lateral axis through the start (the middle of footsteps 0 and
     1), uphill along the start heading. A floor step's edge is perpendicular to the heading
-    of footstep ``j = floor_step_at`` (default: the middle footstep), in the middle of the
+    of footstep ``j = floor_step_at`` (default: the middle footstep; the last footstep,
+    beside the previous one, cannot be it), in the middle of the
     gap between the toe of footstep ``j - 1`` and the heel of footstep ``j`` (5 mm ahead of
     that toe when the soles overlap along the heading, short steps).
     """
@@ -250,9 +251,9 @@ def terrain_of(sc: WalkSpec, plan):
     if ts.floor_step != 0.0:
         n = len(fs)
         j = n // 2 if ts.floor_step_at is None else int(ts.floor_step_at)
-        if not 2 <= j <= n - 1:
+        if not 2 <= j <= n - 2:  # the last footstep closes the stance beside the previous one
             raise ProblemDefinitionError(
-                f"terrain.floor_step_at must be a footstep index in 2 .. {n - 1} of the plan "
+                f"terrain.floor_step_at must be a footstep index in 2 .. {n - 2} of the plan "
                 f"(got {j})"
             )
         normal = np.array([math.cos(fs[j].yaw), math.sin(fs[j].yaw)])
