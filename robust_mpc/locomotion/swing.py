@@ -8,8 +8,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..walking.swing import quintic_blend
-
 __all__ = ["quintic_to_target", "SwingReplanner", "GroundFinder"]
 
 
@@ -215,7 +213,8 @@ class GroundFinder:
                     self._settle(f, Ts)
                     out[f, 2] = self._z[f]
                 else:
-                    s = float(quintic_blend(tau)[0])
+                    u = min(max(tau, 0.0), 1.0)  # the blend of walking.swing.quintic_blend
+                    s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
                     self._z[f] = sw["lift"] + s * (sw["expected"] - sw["lift"])
                     out[f, 2] = cmd[f, 2] + self._z[f]
             elif sw is not None and not sw["landed"]:  # late: descend until contact
@@ -246,7 +245,8 @@ class GroundFinder:
 
     def _follow(self, Ts: float) -> None:
         """Support height and sole pitch one tick on."""
-        self.level += Ts / (self.level_filter + Ts) * (float(np.mean(self.height)) - self.level)
+        mean = 0.5 * (float(self.height[0]) + float(self.height[1]))
+        self.level += Ts / (self.level_filter + Ts) * (mean - self.level)
         goal = -math.atan(self.slope)
         step = self.pitch_rate * Ts
         self.pitch += min(max(goal - self.pitch, -step), step)
