@@ -325,8 +325,6 @@ def build_model(
     contact = contact or ContactParameters()
     servos = servos or ServoGains()
     terrain = terrain or Terrain()
-    if not (math.isfinite(mass_scale) and 0.0 < mass_scale <= 10.0):
-        raise ProblemDefinitionError(f"mass_scale must be in (0, 10] (got {mass_scale!r})")
     if not (0 < timestep <= 0.002):
         raise ProblemDefinitionError(f"timestep must be in (0, 0.002] s (got {timestep!r})")
     spec = _parse_urdf(urdf)
@@ -458,6 +456,8 @@ def _check_bodies(spec: Any, base_body: str, foot_bodies: Sequence[str]) -> None
 
 def _scale_masses(spec: Any, scale: float) -> None:
     """Every body mass and inertia of the robot (all bodies so far) times ``scale``."""
+    if not (math.isfinite(scale) and 0.0 < scale <= 10.0):
+        raise ProblemDefinitionError(f"mass_scale must be in (0, 10] (got {scale!r})")
     if scale == 1.0:
         return
     for b in spec.bodies:
