@@ -312,9 +312,7 @@ def build_model(
         massless bodies added first (e.g. sole frames), in order.
     boxes : sequence of BoxGeom
         collision boxes added to named bodies (e.g. the soles).
-    terrain : Terrain or None
-        the shape of the ground (:mod:`.terrain`; None: the flat floor ``z = 0``).
-    mass_scale : float
+    terrain, mass_scale : the ground (:mod:`.terrain`; None: the floor ``z = 0``) and the
         factor of every link mass and inertia of the robot (the simulated robot only).
 
     Raises
