@@ -477,7 +477,7 @@ def metrics(log, ctx: Context, wall: float) -> dict:
         robot_model=ctx.robot.model,
     )
     out["perturbations"] = perturbations(ctx)
-    out["outcome"] = outcome(log, out)
+    out["outcome"] = outcome(log, out, terrain=ctx.physics.terrain)
     return out
 
 
@@ -501,13 +501,18 @@ def perturbations(ctx: Context) -> dict:
     return out
 
 
-def outcome(log, m: dict) -> dict:
+def outcome(log, m: dict, *, terrain=None) -> dict:
     """The outcome of a walk: fallen, fall time [s] and reason, final pose error [m, deg],
     the largest slip of a stance foot [mm]
-    (:func:`~robust_mpc.locomotion.recorder.stance_slip_mm`)."""
+    (:func:`~robust_mpc.locomotion.recorder.stance_slip_mm`), the lowest pelvis height
+    above the ground under it [m] (``terrain``: the walk's
+    :class:`~robust_mpc.physics.terrain.Terrain`, None: the floor ``z = 0``)."""
     from robust_mpc.locomotion.recorder import stance_slip_mm
 
+    base = np.asarray(log.base_pose)[:, :3]
+    ground = 0.0 if terrain is None else terrain.height_at(base[:, 0], base[:, 1])
     return {
+        "pelvis_height_above_ground_min_m": float(np.nanmin(base[:, 2] - ground)),
         "fallen": bool(log.fallen),
         "fall_time_s": log.fall_time,
         "fall_reason": log.fall_reason,

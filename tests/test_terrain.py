@@ -254,6 +254,7 @@ def test_a_floor_step_up_and_down_is_walked_and_found_by_touch_down(height):
     per = m["perturbations"]
     assert per["floor_step_m"] == height and per["floor_step_at"] == 3
     assert m["outcome"]["fallen"] is False and m["outcome"]["stance_slip_max_mm"] >= 0.0
+    assert m["outcome"]["pelvis_height_above_ground_min_m"] > ctx.spec.plant.fall_height
 
 
 @pytest.mark.physics

@@ -74,6 +74,9 @@ class Walker:
     terrain : :class:`~robust_mpc.physics.terrain.Terrain` or None (the flat floor): the
         ground under the robot for the fall check only (the controller finds the ground by
         touch-down)
+
+    After :meth:`run`, ``plan`` is the final plan and ``ground`` the
+    :class:`~.swing.GroundFinder` of the walk (its ``landings``: the touch-downs found).
     """
 
     def __init__(
