@@ -119,7 +119,8 @@ def did_you_mean(value: str, allowed: Sequence[str]) -> str:
 def enabling_values(path: str) -> dict[str, Any]:
     """The values of other fields under which the field ``path`` (``"section.key"``) acts:
     its switch (:data:`SWITCHES`), the push kind that uses it (:data:`PUSH_USES`), plain
-    EPSAC for moves other than the paper's (Robust EPSAC's eq. 12 map needs those)."""
+    EPSAC for moves other than the paper's (Robust EPSAC's eq. 12 map needs those), a
+    floor step for ``terrain.floor_step_at``."""
     out: dict[str, Any] = {}
     if path in SWITCHES:
         switch, on = SWITCHES[path]
@@ -134,6 +135,8 @@ def enabling_values(path: str) -> dict[str, Any]:
         or out.get("generator.parameterization", "epsac") != "epsac"
     ):
         out["generator.kind"] = "epsac"
+    if path == "terrain.floor_step_at":  # acts with a floor step of any height
+        out["terrain.floor_step"] = 0.02
     return out
 
 
