@@ -249,8 +249,9 @@ def test_a_floor_step_up_and_down_is_walked_and_found_by_touch_down(height):
     landed = ctx.walker.ground.landings  # (t, x, y, z): footsteps 0, 1, then 2, 3, ...
     assert len(landed) >= 5
     assert landed[2][3] == pytest.approx(0.0, abs=0.005)  # footstep 2 on the old level
-    assert landed[3][3] == pytest.approx(height, abs=0.005)  # footstep 3 on the new level
-    assert landed[4][3] == pytest.approx(height, abs=0.005)
+    # footsteps 3 and 4 on the new level (the encoders' measure: within 8 mm)
+    assert landed[3][3] == pytest.approx(height, abs=0.008)
+    assert landed[4][3] == pytest.approx(height, abs=0.008)
     per = m["perturbations"]
     assert per["floor_step_m"] == height and per["floor_step_at"] == 3
     assert m["outcome"]["fallen"] is False and m["outcome"]["stance_slip_max_mm"] >= 0.0

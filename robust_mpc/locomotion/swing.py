@@ -75,20 +75,21 @@ class GroundFinder:
 
     Each foot has the height of the ground under its footstep (``height``, 0 at the start),
     measured at its touch-down: the first tick past mid-swing at which its vertical force
-    exceeds ``threshold``, the measured height of its sole (``measure``, e.g. from the
-    joint encoders; without one the commanded height). The swing foot goes from its
-    lift-off height to the expected height of its footstep along the blend of the swing,
-    the plan's height bump on top: the last touch-down's height, extended along a slope when
-    the last three touch-downs lie on one (their forward spread at least 0.1 m, the line
-    within ``slope_tolerance`` of each, at most ``max_slope_deg`` steep). An early
-    touch-down stops the descent (the foot stays at that height while it finishes its
+    exceeds ``threshold``, the measured height of its sole (``measure``, e.g. from the joint
+    encoders; without one the commanded height). The swing foot goes from its lift-off
+    height to the expected height of its footstep along the blend of the swing, the plan's
+    height bump on top: the last touch-down's height, extended along a slope when the last
+    three touch-downs lie on one (their forward spread at least 0.1 m, the line within
+    ``slope_tolerance`` of each, at most ``max_slope_deg`` steep). An early touch-down on
+    higher ground stops the descent (the foot stays at that height while it finishes its
     horizontal motion); a late one (no contact ``grace`` after the end of the swing)
     continues the descent at ``descent_speed``, at most ``max_descent`` below the expected
-    height. A touch-down within ``snap`` of the expected height lands on it (the walk on a
-    flat floor is the plan's). After a touch-down the commanded height moves to the
-    measured one at ``settle_speed``. The support height ``level``, the mean height of the
-    two footsteps through a first-order low-pass of ``level_filter`` [s], raises the
-    commanded COM; ``pitch`` turns the soles to the slope found, at most ``pitch_rate``.
+    height. A touch-down within ``snap`` of the expected height lands on it and the swing
+    goes on as planned (the walk on a flat floor is the plan's). After a touch-down the
+    commanded height moves to the measured one at ``settle_speed``. The support height
+    ``level``, the mean height of the two footsteps through a first-order low-pass of
+    ``level_filter`` [s], raises the commanded COM; ``pitch`` turns the soles to the slope
+    found, at most ``pitch_rate``.
 
     Parameters
     ----------
@@ -109,7 +110,7 @@ class GroundFinder:
         threshold: float = 20.0,
         descent_speed: float = 0.3,
         settle_speed: float = 0.1,
-        grace: float = 0.0,
+        grace: float = 0.04,
         max_descent: float = 0.1,
         snap: float = 0.004,
         slope_tolerance: float = 0.004,
@@ -166,13 +167,24 @@ class GroundFinder:
         ok = np.max(np.abs(a + b * u - pts[:, 2])) <= self.slope_tolerance
         return float(b) if ok and abs(b) <= self.max_slope else 0.0
 
-    def _land(self, f: int, sw: dict, t: float, measure: Callable[[int], float] | None) -> None:
-        """Touch-down of foot ``f``: its ground height measured, the slope refitted."""
+    def _land(
+        self,
+        f: int,
+        sw: dict,
+        t: float,
+        measure: Callable[[int], float] | None,
+        *,
+        swinging: bool,
+    ) -> None:
+        """Touch-down of foot ``f`` (``swinging``: before the end of its swing): its ground
+        height measured, the slope refitted."""
         z = float(measure(f)) if measure is not None else float(self._out[f])
-        if abs(z - sw["expected"]) < self.snap:
-            z = sw["expected"]
         sw["landed"] = True
-        self._z[f] = self._out[f]  # the command continues from where it is
+        sw["hold"] = abs(z - sw["expected"]) >= self.snap  # on the expected ground: go on
+        if not sw["hold"]:
+            z = sw["expected"]
+        elif swinging:  # the descent stops: the command continues from where it is
+            self._z[f] = self._out[f]
         self.height[f] = z
         self.landings.append((t, float(sw["target"][0]), float(sw["target"][1]), z))
         self.slope = self._fit_slope(sw["heading"])
@@ -208,8 +220,8 @@ class GroundFinder:
                 sw["target"] = target
                 tau = (t + Ts - t_lift) / max(t_touchdown - t_lift, Ts)
                 if not sw["landed"] and tau > 0.5 and forces[f] > self.threshold:
-                    self._land(f, sw, t, measure)
-                if sw["landed"]:
+                    self._land(f, sw, t, measure, swinging=True)
+                if sw["landed"] and sw["hold"]:
                     self._settle(f, Ts)
                     out[f, 2] = self._z[f]
                 else:
@@ -219,7 +231,7 @@ class GroundFinder:
                     out[f, 2] = cmd[f, 2] + self._z[f]
             elif sw is not None and not sw["landed"]:  # late: descend until contact
                 if forces[f] > self.threshold:
-                    self._land(f, sw, t, measure)
+                    self._land(f, sw, t, measure, swinging=False)
                 elif t >= sw["t_touchdown"] + self.grace:
                     floor = sw["expected"] - self.max_descent
                     self._z[f] = max(floor, self._z[f] - self.descent_speed * Ts)
@@ -241,6 +253,7 @@ class GroundFinder:
             "target": target,
             "heading": heading,
             "landed": False,
+            "hold": False,
         }
 
     def _follow(self, Ts: float) -> None:
