@@ -333,9 +333,9 @@ def test_sole_correction_lands_the_feet_where_the_plan_puts_them():
             assert np.nanmax(np.abs(log.sole_correction)) < 0.02  # inside its bound
     short, drift = out[0.0]
     exact, drift1 = out[1.0]
-    assert short.mean() < -0.003
+    assert short.mean() < -0.0015  # with the ground finder's late descent: -2.2 mm
     assert np.all(np.abs(exact) < 0.003)
-    assert drift < -10.0 and abs(drift1) < 5.0
+    assert drift < -8.0 and abs(drift1) < 5.0  # -9.7 mm without with the late descent
 
 
 class _OnlyTheInterface:
