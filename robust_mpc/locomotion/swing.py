@@ -95,7 +95,8 @@ class GroundFinder:
     ----------
     threshold : vertical force of a contact [N]
     descent_speed, settle_speed : speeds of a late descent and of the settling [m/s]
-    grace : wait after the end of the swing before a late descent [s]
+    grace : wait after the end of the swing before a late descent [s] (default: none; the
+        walker's ground finder descends late only when given one, e.g. 0.04 s)
     max_descent : deepest late descent below the expected height [m]
     snap : tolerance of the expected height [m]
     slope_tolerance : largest distance of a touch-down from the slope's line [m]
@@ -110,7 +111,7 @@ class GroundFinder:
         threshold: float = 20.0,
         descent_speed: float = 0.3,
         settle_speed: float = 0.1,
-        grace: float = 0.04,
+        grace: float = math.inf,
         max_descent: float = 0.1,
         snap: float = 0.004,
         slope_tolerance: float = 0.004,
