@@ -67,7 +67,7 @@ from .options import (
     ImpulsePush,
     ProjectilePush,
 )
-from .swing import SwingReplanner
+from .swing import GroundFinder, SwingReplanner
 from .windows import PlanWindows
 
 __all__ = [
@@ -129,6 +129,7 @@ class WalkState:
     state_error : (2, 3) closed loop: the filtered measured-minus-model state error
         (:func:`filtered_state`)
     capture_gap_max : largest miss of the capture bound by the timing adaptation [m]
+    ground : the ground under the feet found by touch-down (:class:`~.swing.GroundFinder`)
     """
 
     X: np.ndarray
@@ -163,6 +164,7 @@ class WalkState:
     fall_reason: str = ""
     state_error: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
     capture_gap_max: float = 0.0
+    ground: GroundFinder = field(default_factory=GroundFinder)
 
 
 class DcmBaseline:
@@ -254,12 +256,16 @@ def filter_velocities(
     return v_filt + alpha * (measured - v_filt), vm_filt + alpha * (model - vm_filt)
 
 
-def fall_reason(meas: Any, *, fall_height: float, fall_tilt: float) -> str:
+def fall_reason(
+    meas: Any, *, fall_height: float, fall_tilt: float, ground_height: float = 0.0
+) -> str:
     """Why the robot counts as fallen ("" when it does not): a contact other than the soles,
-    the base below ``fall_height`` [m], or tilted more than ``fall_tilt`` [rad]."""
+    the base less than ``fall_height`` [m] above the ground under it (at ``ground_height``
+    [m], :meth:`~robust_mpc.physics.terrain.Terrain.height_at` of the base), or tilted more
+    than ``fall_tilt`` [rad] from the vertical."""
     if meas.other_contact:
         return "contact other than the soles"
-    if meas.base_height < fall_height:
+    if meas.base_height - ground_height < fall_height:
         return "base too low"
     if meas.base_tilt > fall_tilt:
         return "base tilted"

@@ -81,6 +81,12 @@ class Walker:
         follows the feet, e.g. a pelvis orientation task: each tick their target is their
         initial one turned by the mean of the planned sole yaws minus its initial value (the
         torso task of the IK follows the feet by itself)
+    terrain : :class:`~robust_mpc.physics.terrain.Terrain` or None (the flat floor): the
+        ground under the robot for the fall check only (the controller finds the ground by
+        touch-down)
+
+    After :meth:`run`, ``plan`` is the final plan and ``ground`` the
+    :class:`~.swing.GroundFinder` of the walk (its ``landings``: the touch-downs found).
     """
 
     def __init__(
@@ -108,6 +114,7 @@ class Walker:
         heading_tasks: Sequence[Any] = (),
         sensing: Any = None,
         stabiliser: StabiliserSpec | None = None,
+        terrain: Any = None,
     ) -> None:
         _check_walker_args(
             simulator,
@@ -163,6 +170,8 @@ class Walker:
         self._meas: Any = None  # the estimate of the current tick (with sensing)
         self.stabiliser_spec = stabiliser if stabiliser is not None and stabiliser.enabled else None
         self.stabiliser: Stabiliser | None = None
+        self.terrain = terrain
+        self._fk: Any = None
 
     # ------------------------------------------------------------------ run
     def run(
@@ -199,6 +208,7 @@ class Walker:
                 on_tick(t1, self.q)
         timing = {**state.timing, "loop": time.perf_counter() - t_loop0}
         self.plan = state.plan
+        self.ground = state.ground
         return finish_log(
             state.log,
             ticks,
@@ -247,7 +257,7 @@ class Walker:
             self.stabiliser = Stabiliser(
                 self.stabiliser_spec, sole=plan.sole, omega=self.omega, Ts=Ts
             )
-        return st.WalkState(
+        state = st.WalkState(
             X=X,
             v_filt=meas.com_velocity[:2].copy(),
             vm_filt=X[:, 1].copy(),
@@ -266,6 +276,8 @@ class Walker:
             ),
             done_push=[False] * len(pushes),
         )
+        self._ground_at_start(state)
+        return state
 
     # ------------------------------------------------------------------ one tick
     def tick(self, k: int, s: st.WalkState) -> bool:
@@ -279,7 +291,12 @@ class Walker:
         s.v_filt, s.vm_filt = st.filter_velocities(
             s.v_filt, s.vm_filt, meas.com_velocity[:2], s.X[:, 1], s.velocity_alpha
         )
-        reason = st.fall_reason(truth, fall_height=self.fall_height, fall_tilt=self.fall_tilt)
+        reason = st.fall_reason(
+            truth,
+            fall_height=self.fall_height,
+            fall_tilt=self.fall_tilt,
+            ground_height=self._ground_under_base(),
+        )
         if reason:
             s.fall_time, s.fall_reason = t, reason
             return False
@@ -363,6 +380,18 @@ class Walker:
         the commands (2, 3) and the plan's yaws (2,)."""
         feet_position, feet_yaw, feet_contact = s.windows.feet_at(s.plan, k + 1)
         cmd = st.swing_commands(s.swing, s.plan, ph, feet_position, feet_contact, t=t, Ts=self.Ts)
+        swing = None if ph.swing is None else s.plan.footsteps[ph.swing[1]]
+        cmd = s.ground.commands(  # the heights of the ground found by touch-down
+            cmd,
+            swing_foot=None if swing is None else swing.side.index,
+            target=None if swing is None else swing.pose,
+            t_lift=ph.t_start,
+            t_touchdown=ph.t_end,
+            forces=meas.foot_forces,
+            t=t,
+            Ts=self.Ts,
+            measure=lambda f: self._sole_height(s, f),
+        )
         s.log["feet_command"][k] = cmd
         if self.stabiliser is None and self.ankle.enabled:
             s.tilt = st.ankle(
@@ -416,6 +445,46 @@ class Walker:
         return s.stance_offset if self.stabiliser.spec.frame == "stance" else np.zeros(2)
 
     # ------------------------------------------------------------------ stage helpers
+    def _measured_soles(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The sole frames (left, right; ``(position (3,), rotation (3, 3))``): the state
+        estimate's with sensing once it runs, else the forward kinematics of the joint
+        encoders and the pelvis orientation through the IK's kinematic model."""
+        if self._meas is not None and getattr(self._meas, "sole_poses", None) is not None:
+            return list(self._meas.sole_poses)
+        import pinocchio as pin
+
+        if self._fk is None:
+            self._fk = (self.ik.model.createData(), (self.ik.left_task, self.ik.right_task))
+        data, tasks = self._fk
+        q = self.q.copy()
+        q[self.jq] = self.sim.joint_positions()
+        w, x, y, z = self.sim.base_pose()[1]
+        q[3:7] = (x, y, z, w)
+        pin.framesForwardKinematics(self.ik.model, data, q)
+        return [(data.oMf[t.frame_id].translation, data.oMf[t.frame_id].rotation) for t in tasks]
+
+    def _sole_height(self, s: st.WalkState, f: int) -> float:
+        """Measured height [m] of sole ``f`` at its touch-down: the other foot's ground
+        height plus the height of sole ``f`` above it (:meth:`_measured_soles`)."""
+        soles = self._measured_soles()
+        dz = float(soles[f][0][2] - soles[1 - f][0][2])
+        return float(s.ground.height[1 - f]) + dz
+
+    def _ground_at_start(self, s: st.WalkState) -> None:
+        """The slope under the initial stance, from the measured sole pitch."""
+        pitch = [
+            math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+            for R in (sole[1] for sole in self._measured_soles())
+        ]
+        s.ground.start(float(np.mean(pitch)))
+
+    def _ground_under_base(self) -> float:
+        """Height of the terrain under the base [m] (ground truth, for the fall check)."""
+        if self.terrain is None or self.terrain.flat:
+            return 0.0
+        p = self.sim.base_pose()[0]
+        return float(self.terrain.height_at(p[0], p[1]))
+
     def _stance_sole(self, plan: GaitPlan, ph: Phase) -> tuple[np.ndarray, float] | None:
         """Measured ``(position (2,), yaw)`` of the stance sole in single support (the
         estimated sole pose with sensing)."""
@@ -482,13 +551,15 @@ class Walker:
     def _inverse_kinematics(
         self, k: int, s: st.WalkState, cmd: np.ndarray, feet_yaw: np.ndarray
     ) -> None:
-        """IK for the model COM (at ``com_height``) and the corrected sole targets."""
+        """IK for the model COM (``com_height`` above the support height found by touch-down)
+        and the corrected sole targets (turned to the slope found)."""
         t0 = time.perf_counter()
-        com_t = np.array([s.X[0, 0], s.X[1, 0], self.com_height])
+        com_t = np.array([s.X[0, 0], s.X[1, 0], self.com_height + s.ground.level])
         com_t[:2] += s.com_offset
         raised = cmd.copy()
         raised[:, 2] += s.sole_height
-        lpose, rpose = sole_targets(raised, feet_yaw, s.tilt, s.sole_offset)
+        tilt = s.tilt + s.ground.sole_tilt()  # the ankle's and the slope found
+        lpose, rpose = sole_targets(raised, feet_yaw, tilt, s.sole_offset)
         self._follow_heading(0.5 * (float(feet_yaw[0]) + float(feet_yaw[1])))
         self.q = solve_ik(
             self.ik,

@@ -11,6 +11,7 @@ A :class:`WalkSpec` has one section per concern::
     ik          whole-body IK and servo feed-forward (IKSpec)
     push        the disturbance                (PushSpec)
     plant       robot and physics              (PlantSpec)
+    terrain     slope, floor step, friction    (TerrainSpec)
     cart_table  the cart-table level's plant   (CartTableSpec)
     sensors     sensor noise, bias and delay   (SensorsSpec)
     estimator   state estimator, contact detection (EstimatorSpec)
@@ -65,6 +66,7 @@ __all__ = [
     "ROBOTS",
     "STABILISER_FRAMES",
     "SWITCHES",
+    "TerrainSpec",
     "AdaptationSpec",
     "AnkleSpec",
     "CartTableSpec",
@@ -186,7 +188,8 @@ def did_you_mean(value: str, allowed: Sequence[str]) -> str:
 def enabling_values(path: str) -> dict[str, Any]:
     """The values of other fields under which the field ``path`` (``"section.key"``) acts:
     its switch (:data:`SWITCHES`), the push kind that uses it (:data:`PUSH_USES`), plain
-    EPSAC for moves other than the paper's (Robust EPSAC's eq. 12 map needs those)."""
+    EPSAC for moves other than the paper's (Robust EPSAC's eq. 12 map needs those), a
+    floor step for ``terrain.floor_step_at``."""
     out: dict[str, Any] = {}
     if path in SWITCHES:
         switch, on = SWITCHES[path]
@@ -201,6 +204,8 @@ def enabling_values(path: str) -> dict[str, Any]:
         or out.get("generator.parameterization", "epsac") != "epsac"
     ):
         out["generator.kind"] = "epsac"
+    if path == "terrain.floor_step_at":  # acts with a floor step of any height
+        out["terrain.floor_step"] = 0.02
     return out
 
 
@@ -1172,8 +1177,68 @@ class PlantSpec(Spec):
         high=1e4,
     )
     fall_height: float = option(
-        0.30, "the robot has fallen when the pelvis is below this", unit="m", low=0.0, high=2.0
+        0.30,
+        "the robot has fallen when the pelvis is below this above the ground under it",
+        unit="m",
+        low=0.0,
+        high=2.0,
     )
+    mass_scale: float = option(
+        1.0,
+        "factor of every link mass and inertia of the simulated robot (the controller's "
+        "models keep the nominal masses)",
+        low=0.2,
+        high=5.0,
+    )
+
+
+@dataclass(frozen=True)
+class TerrainSpec(Spec):
+    """The ground of the physics walk: a slope, a floor step, the friction (the walker does
+    not know it: it finds the ground by touch-down)."""
+
+    section: ClassVar[str] = "terrain"
+    slope_deg: float = option(
+        0.0,
+        "tilt of the floor about the lateral axis through the start (positive: uphill)",
+        unit="deg",
+        low=-10.0,
+        high=10.0,
+    )
+    floor_step: float = option(
+        0.0,
+        "height of an edge in the floor (positive: up, negative: down; 0: none)",
+        unit="m",
+        low=-0.08,
+        high=0.08,
+    )
+    floor_step_at: int | None = option(
+        None,
+        "the planned footstep that lands first on the new level; the edge lies between it "
+        "and the previous one (None: the middle footstep of the plan)",
+        low=2,
+        high=400,
+    )
+    friction: float | None = option(
+        None,
+        "sliding friction coefficient of the floor and the soles (None: the robot's, 1.0 "
+        "for COMAN)",
+        low=0.0,
+        low_open=True,
+        high=5.0,
+    )
+
+    def _check(self) -> None:
+        _require(
+            not (self.slope_deg != 0.0 and self.floor_step != 0.0),
+            "terrain.slope_deg and terrain.floor_step exclude each other (got slope_deg="
+            f"{self.slope_deg!r} with floor_step={self.floor_step!r})",
+        )
+        _require(
+            self.floor_step_at is None or self.floor_step != 0.0,
+            "terrain.floor_step_at acts only with a floor step (got floor_step_at="
+            f"{self.floor_step_at!r} with floor_step=0.0)",
+        )
 
 
 @dataclass(frozen=True)
@@ -1347,6 +1412,7 @@ _SECTIONS: dict[str, type[Spec]] = {
     "ik": IKSpec,
     "push": PushSpec,
     "plant": PlantSpec,
+    "terrain": TerrainSpec,
     "cart_table": CartTableSpec,
     "sensors": SensorsSpec,
     "estimator": EstimatorSpec,
@@ -1372,6 +1438,7 @@ class WalkSpec:
     ik: IKSpec = field(default_factory=IKSpec)
     push: PushSpec = field(default_factory=PushSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
+    terrain: TerrainSpec = field(default_factory=TerrainSpec)
     cart_table: CartTableSpec = field(default_factory=CartTableSpec)
     sensors: SensorsSpec = field(default_factory=SensorsSpec)
     estimator: EstimatorSpec = field(default_factory=EstimatorSpec)
@@ -1601,6 +1668,10 @@ _ALIASES: dict[str, tuple[str, ...]] = {
     "plant.robot": ("--robot",),
     "sensors.noise_scale": ("--sensor-noise",),
     "sensors.delay": ("--sensor-delay",),
+    "terrain.slope_deg": ("--slope",),
+    "terrain.floor_step": ("--floor-step",),
+    "terrain.friction": ("--friction",),
+    "plant.mass_scale": ("--mass-scale",),
 }
 
 
