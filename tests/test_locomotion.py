@@ -96,7 +96,9 @@ def test_short_physics_episode_stands_and_walks_two_steps():
 def test_walker_adapts_the_step_after_a_push_in_its_direction():
     """In the loop: a forward impulse in single support (swing of footstep 5, 2.45-2.9 s)
     lengthens that step, more for a bigger push, and leaves the other steps nominal.
-    Measured: +0.045 m for 4 N s, +0.081 m for 6 N s."""
+    Measured: +0.045 m for 4 N s, +0.081 m for 6 N s. The footstep law alone (the timing
+    adaptation, on by default, also shortens the swing and so lengthens the step less:
+    +0.027 m for 4 N s)."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
@@ -110,6 +112,7 @@ def test_walker_adapts_the_step_after_a_push_in_its_direction():
                 "push.time": 2.5,
                 "push.impulse": imp,
                 "plant.duration": 3.0,
+                "adaptation.timing": False,
             }
         )
         log, ctx, wall = cw.run(sc)

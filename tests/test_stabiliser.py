@@ -346,7 +346,10 @@ def test_a_push_from_the_front_that_fells_the_walk_without_the_stabiliser_is_sur
     the stabiliser (default gains) it walks on. Not a coincidence of this push: on the
     default 16-step walk the stabiliser also survives the front push at 5.5 s, a 20 %
     larger one (6.6 N s) and one from the front-right (210 deg), all of which fell the walk
-    without it (``scripts/stabiliser_study.py``, docs/stabiliser.md)."""
+    without it (``scripts/stabiliser_study.py``, docs/stabiliser.md). Measured, as there,
+    on the simulator's truth with the footstep-only step adaptation: with the state
+    estimate and the timing and path feedback of the default walk this push no longer
+    fells the walk without the stabiliser (docs/stabiliser.md)."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
@@ -355,6 +358,9 @@ def test_a_push_from_the_front_that_fells_the_walk_without_the_stabiliser_is_sur
         "push.direction_deg": 180.0,
         "push.time": 2.5,
         "plant.duration": 5.6,
+        "sensors.source": "truth",
+        "adaptation.timing": False,
+        "adaptation.path_feedback": False,
     }
     outcome = {}
     for enabled in (False, True):

@@ -296,25 +296,28 @@ def test_the_new_adaptation_fields_are_validated(values, match):
 @pytest.mark.parametrize("direction", [90.0, -90.0])
 def test_a_side_push_in_the_loop_moves_the_next_footstep_its_way(direction):
     """A 4 N s impulse from the side in the swing of footstep 5 (2.45-2.9 s): that
-    footstep moves towards the side pushed, the soles stay apart (crossing-free), no fall."""
+    footstep moves towards the side pushed (at least 5 mm more than in the same walk
+    without the push, whose path feedback moves it too), the soles stay apart
+    (crossing-free), no fall."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
+    values = {"gait.n_steps": 6, "plant.duration": 3.6}
     sc = cw.DEFAULT.with_values(
         {
-            "gait.n_steps": 6,
-            "push.kind": "impulse",
+            **values,
             "push.time": 2.5,
+            "push.kind": "impulse",
             "push.impulse": 4.0,
             "push.direction_deg": direction,
-            "plant.duration": 3.6,
         }
     )
     log, ctx, wall = cw.run(sc)
     assert not log.fallen, log.fall_reason
     m = cw.metrics(log, ctx, wall)
-    dy = log.footsteps[5, 1] - log.footsteps_nominal[5, 1]
-    assert dy * math.copysign(1.0, math.sin(math.radians(direction))) > 0.01
+    calm, _, _ = cw.run(cw.DEFAULT.with_values({**values, "push.kind": "none"}))
+    dy = log.footsteps[5, 1] - calm.footsteps[5, 1]
+    assert dy * math.copysign(1.0, math.sin(math.radians(direction))) > 0.005
     assert m["adapted_sole_gap_min_mm"] >= 10.0 - 1e-6
 
 

@@ -128,18 +128,9 @@ class Walker:
             ik_iterations=ik_iterations,
         )
         self._ran = False
-        sole_correction = float(sole_correction)
-        if not 0.0 <= sole_correction <= 1.0:
-            raise ProblemDefinitionError(
-                f"sole_correction must be a gain in [0, 1] (got {sole_correction})"
-            )
-        sole_correction_limit = float(sole_correction_limit)
-        if not (math.isfinite(sole_correction_limit) and sole_correction_limit > 0.0):
-            raise ProblemDefinitionError(
-                f"sole_correction_limit must be a positive length [m] (got {sole_correction_limit})"
-            )
-        self.sole_correction = sole_correction
-        self.sole_correction_limit = sole_correction_limit
+        self.sole_correction, self.sole_correction_limit = _check_sole_correction(
+            sole_correction, sole_correction_limit
+        )
         self.fast_ik = bool(fast_ik)
         self.torque_ff = torque_feedforward
         self.ankle = ankle or AnkleSpec()
@@ -600,6 +591,18 @@ class Walker:
         t0 = time.perf_counter()
         s.q_prev_target = st.actuate(self.sim, qt, s.q_prev_target, tau, Ts=self.Ts)
         s.timing["physics"] += time.perf_counter() - t0
+
+
+def _check_sole_correction(gain: Any, limit: Any) -> tuple[float, float]:
+    """The validated ``(sole_correction, sole_correction_limit)`` of :class:`Walker`."""
+    gain, limit = float(gain), float(limit)
+    if not 0.0 <= gain <= 1.0:
+        raise ProblemDefinitionError(f"sole_correction must be a gain in [0, 1] (got {gain})")
+    if not (math.isfinite(limit) and limit > 0.0):
+        raise ProblemDefinitionError(
+            f"sole_correction_limit must be a positive length [m] (got {limit})"
+        )
+    return gain, limit
 
 
 def _check_walker_args(
