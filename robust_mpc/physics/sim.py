@@ -157,6 +157,13 @@ class Simulator:
         for k, b in enumerate(physics.foot_bodies):
             self._geom_foot[self.model.geom_bodyid == b] = k
         self._cf = np.zeros(6)
+        # the lookups of measure() as lists (a list index is cheaper than an array's)
+        self._geom_lists = (
+            self._ground_geoms.tolist(),
+            self._robot_geoms.tolist(),
+            self._foot_geoms.tolist(),
+        )
+        self._foot_body_ids = [int(b) for b in physics.foot_bodies]
         self.steps = 0
 
     # ------------------------------------------------------------------ state
@@ -306,37 +313,8 @@ class Simulator:
         wrenches = np.zeros((len(p.foot_bodies), 6))
         foot_mom = np.zeros((len(p.foot_bodies), 2))
         other = False
-        ground = self._ground_geoms
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if ground[g1]:
-                g = g2
-            elif ground[g2]:
-                g = g1
-            else:
-                continue
-            if not self._robot_geoms[g]:
-                continue
-            if not self._foot_geoms[g]:
-                other = True
-                continue
-            mj.mj_contactForce(m, d, i, self._cf)
-            fn = float(self._cf[0])  # normal force in the contact frame (normal = +z)
-            if fn <= 0:
-                continue
-            fz_sum += fn
-            mom += fn * c.pos[:2]
-            k = self._geom_foot[g]
-            if k >= 0:
-                feet[k] += fn
-                foot_mom[k] += fn * c.pos[:2]
-                # the contact frame's rows are its axes in the world; the force acts on geom2
-                f = c.frame.reshape(3, 3).T @ self._cf[:3]
-                if g == g1:
-                    f = -f
-                wrenches[k, :3] += f
-                wrenches[k, 3:] += np.cross(c.pos - d.xpos[p.foot_bodies[k]], f)
+        if d.ncon:
+            other, fz_sum = self._contact_sums(mom, feet, wrenches, foot_mom)
         cop = mom / fz_sum if fz_sum > 0 else np.full(2, np.nan)
         with np.errstate(invalid="ignore", divide="ignore"):
             cops = np.where(feet[:, None] > 0, foot_mom / feet[:, None], np.nan)
@@ -356,6 +334,60 @@ class Simulator:
             base_tilt=float(math.acos(max(-1.0, min(1.0, cos_tilt)))),
             other_contact=other,
         )
+
+    def _contact_sums(
+        self, mom: np.ndarray, feet: np.ndarray, wrenches: np.ndarray, foot_mom: np.ndarray
+    ) -> tuple[bool, float]:
+        """Sum the floor contacts into ``mom`` (2,), ``feet`` (n_feet,), ``wrenches``
+        (n_feet, 6) and ``foot_mom`` (n_feet, 2) in place (contact order, the arithmetic of
+        one contact at a time); returns ``(other_contact, total normal force [N])``."""
+        mj, m, d = self._mj, self.model, self.data
+        ground, robot, foot = self._geom_lists
+        con = d.contact
+        g1s, g2s = con.geom1.tolist(), con.geom2.tolist()
+        pos, frames = con.pos, con.frame
+        cf, geom_foot, xpos = self._cf, self._geom_foot, d.xpos
+        fz_sum = m0 = m1 = 0.0
+        other = False
+        for i in range(d.ncon):
+            g1, g2 = g1s[i], g2s[i]
+            if ground[g1]:
+                g = g2
+            elif ground[g2]:
+                g = g1
+            else:
+                continue
+            if not robot[g]:
+                continue
+            if not foot[g]:
+                other = True
+                continue
+            mj.mj_contactForce(m, d, i, cf)
+            fn = float(cf[0])  # normal force in the contact frame (normal = +z)
+            if fn <= 0:
+                continue
+            px, py, pz = pos[i].tolist()
+            fz_sum += fn
+            m0 += fn * px
+            m1 += fn * py
+            k = int(geom_foot[g])
+            if k >= 0:
+                feet[k] += fn
+                foot_mom[k, 0] += fn * px
+                foot_mom[k, 1] += fn * py
+                # the contact frame's rows are its axes in the world; the force acts on geom2
+                f = frames[i].reshape(3, 3).T @ cf[:3]
+                if g == g1:
+                    f = -f
+                wrenches[k, :3] += f
+                fx, fy, fz = f.tolist()
+                bx, by, bz = xpos[self._foot_body_ids[k]].tolist()
+                rx, ry, rz = px - bx, py - by, pz - bz
+                wrenches[k, 3] += ry * fz - rz * fy
+                wrenches[k, 4] += rz * fx - rx * fz
+                wrenches[k, 5] += rx * fy - ry * fx
+        mom[0], mom[1] = m0, m1
+        return other, fz_sum
 
     def robot_momentum(self) -> np.ndarray:
         """Linear momentum of the robot (without the projectile) [N s]."""
