@@ -8,7 +8,8 @@ tens of milliseconds (see docs/nepsac.md, "Threads"). :func:`single_blas_thread`
 every BLAS library loaded in the process to ``step_blas_threads()`` threads (default 1)
 for the duration of a step and restores the previous setting afterwards, through
 ``threadpoolctl`` (the controller of each library is looked up once; a step pays two
-calls per library, a few microseconds).
+calls per library, a few microseconds). Regions nest: a step inside a region (the walking
+generator runs its two axes and the preview roll-out in one) pays nothing.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ __all__ = ["single_blas_thread", "single_threaded", "set_step_blas_threads", "st
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-_state: dict[str, Any] = {"threads": 1, "libs": None}
+_state: dict[str, Any] = {"threads": 1, "libs": None, "depth": 0}
 
 
 def set_step_blas_threads(n: int | None) -> None:
@@ -55,22 +56,35 @@ def _blas_libraries() -> list[Any]:
 
 @contextmanager
 def single_blas_thread() -> Iterator[None]:
-    """Run the block with at most ``step_blas_threads()`` BLAS threads."""
+    """Run the block with at most ``step_blas_threads()`` BLAS threads (inside another such
+    block: as it is)."""
     n = _state["threads"]
-    if n is None:
+    if n is None or _state["depth"]:
         yield
         return
+    changed = _limit(n)
+    _state["depth"] = 1
+    try:
+        yield
+    finally:
+        _state["depth"] = 0
+        _restore(changed)
+
+
+def _limit(n: int) -> list[tuple[Any, int]]:
+    """Limit every BLAS library to ``n`` threads; returns what to restore."""
     changed = []
     for lc in _blas_libraries():
         before = lc.num_threads
         if before > n:
             lc.set_num_threads(n)
             changed.append((lc, before))
-    try:
-        yield
-    finally:
-        for lc, before in changed:
-            lc.set_num_threads(before)
+    return changed
+
+
+def _restore(changed: list[tuple[Any, int]]) -> None:
+    for lc, before in changed:
+        lc.set_num_threads(before)
 
 
 def single_threaded(fn: F) -> F:
@@ -80,18 +94,14 @@ def single_threaded(fn: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         # single_blas_thread() inlined: a generator context manager costs a few us per call
         n = _state["threads"]
-        if n is None:
+        if n is None or _state["depth"]:
             return fn(*args, **kwargs)
-        changed = []
-        for lc in _blas_libraries():
-            before = lc.num_threads
-            if before > n:
-                lc.set_num_threads(n)
-                changed.append((lc, before))
+        changed = _limit(n)
+        _state["depth"] = 1
         try:
             return fn(*args, **kwargs)
         finally:
-            for lc, before in changed:
-                lc.set_num_threads(before)
+            _state["depth"] = 0
+            _restore(changed)
 
     return wrapper  # type: ignore[return-value]

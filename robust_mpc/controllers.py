@@ -367,6 +367,7 @@ class Epsac(EpsacStructure, StepInputs, StepQp):
         *,
         x: Any = None,
         u_base: Any = None,
+        base_response: Any = None,
         y_min: Any = None,
         y_max: Any = None,
         u_min: Any = None,
@@ -383,6 +384,12 @@ class Epsac(EpsacStructure, StepInputs, StepQp):
         x : (nx,) measured plant state; required by the realigned structure.
         u_base : (N2, nu) optional base input sequence for this step (feed-forward),
             overriding the ``base`` option.
+        base_response : (ny*(N2-N1+1),) optional, the model's forced response to ``u_base``
+            over the predicted rows, output-major: ``T vec(u_base)`` from a zero state,
+            without the free response of the state and without the disturbance. A caller
+            that has it already (the walking generator filters both of its axes in one
+            pass) saves its computation; the step is the same as without it. Needs
+            ``u_base`` and a linear model.
         y_min, y_max : optional output bounds for this step, (ny,) or (N2-N1+1, ny) over
             the predicted samples; needs ``y_min``/``y_max`` declared at construction.
         u_min, u_max : optional input bounds for this step, (nu,) or (N2, nu) over the
@@ -397,6 +404,7 @@ class Epsac(EpsacStructure, StepInputs, StepQp):
         (y_arr, n_t, n_pred, R, ub, held, ylo, yhi, u_lo0, u_hi0, D_seq, replaced) = self._prepare(
             y, w, x, u_base, y_min, y_max, u_min, u_max, d
         )
+        forced = None if base_response is None else self._given_response(base_response, u_base)
 
         if self._ipopt is not None:
             res = self._solve_ipopt(ub, R, n_pred, ylo, yhi)
@@ -416,7 +424,7 @@ class Epsac(EpsacStructure, StepInputs, StepQp):
                 bounds=self._input_bounds(ub),
             )
         else:
-            res = self._solve_linear(ub, R, n_pred, ylo, yhi, held)
+            res = self._solve_linear(ub, R, n_pred, ylo, yhi, held, forced)
         U, useq, ybase, ypred, sol_status, text, iters, qp_iters, slack, cost = res[:10]
 
         clipped = fallback = False
@@ -521,8 +529,29 @@ class Epsac(EpsacStructure, StepInputs, StepQp):
             max(sol.iterations, 0),
         )
 
-    def _solve_linear(self, ub, R, n_pred, ylo, yhi, held=False) -> MoveSolution:
-        ybase = self._base_response(ub, held) + n_pred
+    def _given_response(self, base_response: Any, u_base: Any) -> np.ndarray:
+        """The checked ``base_response`` of :meth:`step`."""
+        if u_base is None or self.nonlinear:
+            raise ProblemDefinitionError(
+                "base_response needs u_base and a linear model (got "
+                f"{'no u_base' if u_base is None else 'a nonlinear model'})"
+            )
+        n = self.ny * self.n_rows
+        arr = base_response
+        if type(arr) is not np.ndarray or arr.dtype != np.float64:
+            arr = np.asarray(arr, dtype=float)
+        if arr.shape != (n,) or not np.isfinite(arr).all():
+            raise ProblemDefinitionError(
+                f"base_response must be a finite array of shape ({n},) "
+                f"(got {'a non-finite array' if arr.shape == (n,) else np.shape(base_response)})"
+            )
+        return arr
+
+    def _solve_linear(self, ub, R, n_pred, ylo, yhi, held=False, forced=None) -> MoveSolution:
+        if forced is None:
+            ybase = self._base_response(ub, held) + n_pred
+        else:  # the caller's T vec(ub)
+            ybase = (self._O @ self._xm + forced) + n_pred
         e = R - ybase
         if self.mode == "clipping" or not self._constrained:  # inline: the hot case
             U, slack, status, text, qp_iters = (

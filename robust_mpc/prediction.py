@@ -232,6 +232,24 @@ class ForcedResponse:
             y[i] += filt(self._num[i, j], self._den, np.ascontiguousarray(u_ext[:, j]))[1:]
         return y.reshape(-1)
 
+    def columns(self, u: np.ndarray) -> np.ndarray:
+        """``T u[:, k]`` for every column of ``u`` (n, m) of a single-input single-output
+        model, in one pass of the filter: (m, n), row ``k`` what :meth:`__call__` returns
+        for ``u[:, k:k+1]`` (the same numbers)."""
+        if (self.ny, self.nu) != (1, 1):
+            raise ProblemDefinitionError(
+                f"columns() needs a single-input single-output model (got ny={self.ny}, "
+                f"nu={self.nu})"
+            )
+        n = self.n
+        u_ext = np.empty((u.shape[1], n + 1))
+        u_ext[:, :n] = u.T
+        u_ext[:, n] = u[-1]  # u(t+n) = u(t+n-1): the last input held
+        y = np.zeros((u.shape[1], n))
+        if self._pairs:
+            y += self._filter(self._num[0, 0], self._den, u_ext)[:, 1:]
+        return y
+
 
 def _public_filter(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
     return scipy.signal.lfilter(b, a, x)

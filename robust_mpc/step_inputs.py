@@ -124,6 +124,10 @@ class StepInputs(EpsacState):
                 return np.repeat(arr, self.n_rows)  # one set-point held: R = w on every row
             if arr.ndim == 0 and np.isfinite(arr):
                 return np.full(self.ny * self.n_rows, float(arr))
+            if arr.shape == (self.N2, self.ny):  # a full preview: R = w on the predicted rows
+                if not np.isfinite(arr).all():
+                    raise ProblemDefinitionError("w must contain only finite numbers")
+                return arr[self.N1 - 1 :].T.flatten()  # a copy
         W = as_setpoint("w", w, self.N2, self.ny)
         return reference_trajectory(y_arr, W, self.alpha)[self.N1 - 1 :].T.reshape(-1)
 

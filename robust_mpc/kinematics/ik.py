@@ -353,12 +353,19 @@ class WholeBodyIK:
         nv = self.model.nv
         h = np.zeros((nv, nv))
         g = np.zeros(nv)
+        model, data = self.model, self.data
         for t in self.tasks:
-            j = t.jacobian(self.model, self.data)
-            r = t.residual(self.model, self.data)
+            r = t.residual(model, data)
+            if type(t) is PostureTask:
+                # J = [0 | I]: J'J is 1 on the joints' diagonal, J'r is [0, r] (the same
+                # numbers as the products, without them)
+                h.flat[6 * (nv + 1) :: nv + 1] += 2.0 * t.weight
+                g[6:] += (2.0 * t.weight) * r
+                continue
+            j = t.jacobian(model, data)
             h += (2.0 * t.weight) * (j.T @ j)
             g += (2.0 * t.weight) * (j.T @ r)
-        h[np.diag_indices(nv)] += 2.0 * self.weights.damping
+        h.flat[:: nv + 1] += 2.0 * self.weights.damping
         step = self.options.max_step
         lbx = np.full(nv, -step)
         ubx = np.full(nv, step)

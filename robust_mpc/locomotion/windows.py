@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..walking.gait import GaitPlan, Phase
-from ..walking.support import convex_hull, polygon_violation, sole_corners
+from ..walking.support import convex_hull, polygon_edges, sole_corners
 
 __all__ = ["PlanWindows"]
 
@@ -42,7 +44,9 @@ class PlanWindows:
         self.k0 = 0
         self.n = 0
         self.evaluations = 0
-        self._hulls: dict[int, np.ndarray] = {}
+        # the support polygon's edges per set of contact poses (kept across re-plans: a
+        # re-plan moves the swing target, not the feet on the ground)
+        self._hulls: dict[tuple, list[tuple[float, float, float, float]]] = {}
         self._feet_plan: GaitPlan | None = None
         self._feet_k0 = 0
 
@@ -51,8 +55,6 @@ class PlanWindows:
         n = self.H + (self.replan_chunk if replan else self.chunk) + 2
         t = (k + np.arange(n)) * self.Ts
         self.ref, self.bnd, self.phase = plan.zmp_windows(t)
-        if plan is not self.plan:
-            self._hulls = {}
         self.plan, self.k0, self.n = plan, int(k), n
         self.evaluations += 1
 
@@ -94,9 +96,19 @@ class PlanWindows:
         """Signed distance of ``p`` (2,) to the planned support polygon at tick ``k``."""
         i = self.at(plan, k)
         ip = int(self.phase[i])
-        hull = self._hulls.get(ip)
-        if hull is None:
-            ph = plan.phases[ip]
-            pts = np.vstack([sole_corners(*plan.footsteps[i].pose, plan.sole) for i in ph.contacts])
-            hull = self._hulls[ip] = convex_hull(pts)
-        return float(polygon_violation(hull, np.asarray(p, dtype=float)[None])[0])
+        poses = tuple(plan.footsteps[j].pose for j in plan.phases[ip].contacts)
+        key = (plan.sole, poses)
+        edges = self._hulls.get(key)
+        if edges is None:
+            if len(self._hulls) > 64:
+                self._hulls.clear()
+            pts = np.vstack([sole_corners(*pose, plan.sole) for pose in poses])
+            a, normal = polygon_edges(convex_hull(pts))
+            edges = self._hulls[key] = [
+                (*e, *n) for e, n in zip(a.tolist(), normal.tolist(), strict=True)
+            ]
+        p0, p1 = (float(v) for v in p)
+        if not (math.isfinite(p0) and math.isfinite(p1)):
+            return math.nan
+        # polygon_violation's numbers, one point in scalar arithmetic
+        return max((p0 - x0) * n0 + (p1 - x1) * n1 for x0, x1, n0, n1 in edges)

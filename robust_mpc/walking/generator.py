@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from ..blas import single_threaded
 from ..exceptions import MeasurementError, ProblemDefinitionError
 from . import _validate as _v
 from .cart_table import GRAVITY, CartTable, cart_table_model, dcm_reference
@@ -114,6 +115,12 @@ def _window(name: str, arr: Any, rows: int, cols: int) -> np.ndarray:
             f"{name} must have shape (n, {cols}) with n >= {rows} (got {a.shape})"
         )
     return a
+
+
+def _flag(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ProblemDefinitionError(f"{name} must be a bool (got {value!r})")
+    return bool(value)
 
 
 def _bad_state(X: np.ndarray) -> None:
@@ -194,6 +201,10 @@ class CartTableGenerator:
         ``x - zc/g xddot`` of the state passed (no model error enters the disturbance)
     solver : str, QP back-end of :class:`~robust_mpc.Epsac`
     unconstrained_first : bool, skip the back-end when the unconstrained optimum is feasible
+    precompute_base : bool, filter the base sequences of both axes in one pass and hand
+        each controller its base response (``Epsac.step(base_response=...)``; the same
+        numbers as each controller computing its own, in less time); False: the plain
+        path (each controller filters its own)
     slack_weight : (quadratic, linear) weights of the soft rows per metre of violation
     preview_time, Qe, R, Qx : Kajita's preview controller (kind ``"preview"`` and base
         ``"preview"``; :func:`~robust_mpc.walking.preview.design_preview_controller`)
@@ -238,6 +249,7 @@ class CartTableGenerator:
         output: str = "measured",
         solver: str = "qpoases",
         unconstrained_first: bool = True,
+        precompute_base: bool = True,
         slack_weight: tuple[float, float] = (1e6, 1e4),
         preview_time: float = 1.6,
         Qe: float = 1.0,
@@ -272,6 +284,7 @@ class CartTableGenerator:
                 self.zc, self.Ts, Qe=Qe, R=R, Qx=Qx, preview_time=preview_time, g=self.g
             )
         self.controllers: tuple[Any, ...] = ()
+        self._forced: Any = None
         self._rollout: PreviewRollout | None = None
         self._preview: PreviewController | None = None
         self.dcm_output = self._bounded = False
@@ -287,6 +300,8 @@ class CartTableGenerator:
                 slack_weight=slack_weight,
                 epsac_options=epsac_options,
             )
+        self.precompute_base = _flag("precompute_base", precompute_base)
+        self._forced = self._shared_forced_response()
         # rows of the bounds window that are used (checked in jerk): support rows, eq. 16
         support = self._bounded and self.zmp_bounds == "support"
         self._bound_rows_used = self.N2 + 1 if support else 2 * (self.saturation == "eq16")
@@ -336,10 +351,7 @@ class CartTableGenerator:
         from ..controllers import Epsac
         from ..robust_epsac import RobustEpsac
 
-        if not isinstance(unconstrained_first, (bool, np.bool_)):
-            raise ProblemDefinitionError(
-                f"unconstrained_first must be a bool (got {unconstrained_first!r})"
-            )
+        _flag("unconstrained_first", unconstrained_first)
         if epsac_options is not None and not isinstance(epsac_options, Mapping):
             raise ProblemDefinitionError(
                 f"epsac_options must be a mapping or None (got {type(epsac_options).__name__})"
@@ -389,6 +401,17 @@ class CartTableGenerator:
             self._rollout = PreviewRollout(self.preview_gains, self.N2)
             self.horizon = self.N2 + self.preview_gains.NL
 
+    def _shared_forced_response(self) -> Any:
+        """The forced-response filter of the (identical) axis models when each controller
+        predicts one output from one input over rows 1..N2 (else None: the plain path)."""
+        if not self.controllers:
+            return None
+        c = self.controllers[0]
+        fr = getattr(c, "_forced", None)
+        if fr is None or (c.ny, c.nu, c.N1) != (1, 1, 1):
+            return None
+        return fr
+
     # ------------------------------------------------------------------ running
     def reset(self, state: np.ndarray | None = None, zmp_reference: Any = None) -> None:
         """Forget the past (controllers, applied jerks, preview integral, counters).
@@ -424,6 +447,7 @@ class CartTableGenerator:
         """Model ZMP (2,) of a state (2, 3) [m]."""
         return state[:, 0] - (self.zc / self.model.g) * state[:, 2]
 
+    @single_threaded  # one BLAS thread for the roll-out and both axes (robust_mpc.blas)
     def jerk(
         self,
         state: np.ndarray,
@@ -516,6 +540,12 @@ class CartTableGenerator:
         self, a: int, ny: int, w_zmp: np.ndarray, bnd: np.ndarray, w_dcm: np.ndarray | None
     ) -> dict[str, Any]:
         N2 = self.N2
+        if self.zmp_bounds == "support" and ny == 1 and self.bound_rows == N2:
+            # the support window's columns as they are (the controller copies them)
+            return {
+                "y_min": bnd[1 : N2 + 1, 2 * a : 2 * a + 1],
+                "y_max": bnd[1 : N2 + 1, 2 * a + 1 : 2 * a + 2],
+            }
         lo = np.full((N2, ny), -np.inf)
         hi = np.full((N2, ny), np.inf)
         if self.zmp_bounds == "support":
@@ -549,6 +579,9 @@ class CartTableGenerator:
             w_dcm = _window("dcm_reference", dcm, N2 + 1, 2)[1 : N2 + 1]
         results = []
         u = np.empty(2)
+        # the base responses T u_base of both axes in one filter pass
+        fr = self._forced if self.precompute_base else None
+        forced = None if fr is None else fr.columns(ub)
         for a, c in enumerate(self.controllers):
             Xa = X[a]
             if w_dcm is not None:
@@ -560,13 +593,16 @@ class CartTableGenerator:
             kw = self._bounds_rows(a, c.ny, w_zmp, bnd, w_dcm) if self._bounded else {}
             if self.structure == "realigned":
                 kw["x"] = Xa
+            if forced is not None:
+                kw["base_response"] = forced[a]
             r = c.step(y, w, u_base=ub[:, a : a + 1], **kw)
             if r.fallback:
                 self.fallbacks += 1
             results.append(r)
             u[a] = r.u[0]
         self.last_results = tuple(results)
-        self._useq_prev = np.column_stack([r.u_sequence[:, 0] for r in results])
+        if self.base == "shifted":  # the only base that reads it
+            self._useq_prev = np.column_stack([r.u_sequence[:, 0] for r in results])
         return u
 
 

@@ -23,7 +23,9 @@ from . import _validate as _v
 __all__ = [
     "SoleGeometry",
     "convex_hull",
+    "edge_violation",
     "point_in_polygon",
+    "polygon_edges",
     "polygon_violation",
     "sole_box",
     "sole_corners",
@@ -218,14 +220,26 @@ def polygon_violation(polygon: np.ndarray, points: np.ndarray) -> np.ndarray:
     -------
     float array of shape ``points.shape[:-1]``.
     """
-    poly = np.asarray(polygon, dtype=float)
-    p = np.asarray(points, dtype=float)
-    a = poly
-    b = np.roll(poly, -1, axis=0)
+    a, normal = polygon_edges(polygon)
+    return edge_violation(a, normal, np.asarray(points, dtype=float))
+
+
+def polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The edges of a convex counter-clockwise polygon (m, 2) [m] as :func:`edge_violation`
+    takes them: their start points (m, 2) [m] and outward unit normals (m, 2)."""
+    a = np.asarray(polygon, dtype=float)
+    b = np.roll(a, -1, axis=0)
     edge = b - a
     normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for a CCW polygon
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
-    d = np.einsum("...ej,ej->...e", p[..., None, :] - a, normal)
+    return a, normal
+
+
+def edge_violation(start: np.ndarray, normal: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """:func:`polygon_violation` of ``points`` (2,) or (n, 2) [m] from the polygon's
+    :func:`polygon_edges` (computed once for a polygon that many points are checked
+    against)."""
+    d = np.einsum("...ej,ej->...e", points[..., None, :] - start, normal)
     return d.max(axis=-1)
 
 
