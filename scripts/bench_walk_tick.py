@@ -6,8 +6,9 @@ Usage::
                                       [--configs default,stabiliser] [--out FILE]
 
 Every run is one walk of the default plan without a push (``push.kind = "none"``), in a
-fresh process, driven tick by tick through ``Walker.start`` / ``Walker.tick`` so that each
-stage's time is known per tick (the stages of ``metrics.json`` ``ms_per_tick``: plan,
+fresh process, through ``Walker.run`` (as ``robust-mpc walk`` runs it), its stage timers
+read after every tick so that each stage's time is known per tick (the stages of
+``metrics.json`` ``ms_per_tick``: plan,
 generator, IK, feed-forward, physics, estimator, stabiliser; ``other`` is the rest of the
 tick: the measurement, the fall check, the log, the swing). Two configurations: the
 default walk (``default``) and the default walk with the stabiliser on (``stabiliser``).
@@ -24,11 +25,12 @@ The baseline:
 
 Prints, per configuration and variant, the median and p99 over all ticks of the ms per
 tick of each stage, the mean ms per tick (what ``metrics.json`` reports; median over the
-runs), the real-time factor of the loop (median over the runs) and the ratio to the
-baseline; the largest difference of the final joint configuration between the two
-variants (the numbers must agree: the speed-ups do not change what the controller does),
-and ``uptime``. Writes everything to JSON. With no options (3 runs of each, 16 steps) it
-takes a few minutes on 2 cores.
+runs), the post-processing of the log per tick, the real-time factor (simulated time over
+the wall time of ``Walker.run``, as ``robust-mpc walk`` reports it, and of the loop
+alone; medians over the runs) and the ratio to the baseline; the largest difference of
+the final joint configuration between the two variants (the numbers must agree: the
+speed-ups do not change what the controller does), and ``uptime``. Writes everything to
+JSON. With no options (3 runs of each, 16 steps) it takes a few minutes on 2 cores.
 """
 
 from __future__ import annotations
@@ -78,31 +80,42 @@ def walk(values: dict[str, Any], *, plain: bool) -> dict[str, Any]:
         gen.precompute_base = False
     duration = ctx.plan.duration if sc.plant.duration is None else sc.plant.duration
     K = int(round(duration / w.Ts))
-    state = w.start(K)
     keys = [k for k in STAGES if k not in ("other", "loop")]
     per_tick = {k: np.zeros(K) for k in STAGES}
-    ticks = K
-    t_loop = time.perf_counter()
-    for k in range(K):
-        before = [state.timing.get(s, 0.0) for s in keys]
-        t0 = time.perf_counter()
-        alive = w.tick(k, state)
-        dt = time.perf_counter() - t0
-        if not alive:
-            ticks = k
-            break
+    seen: dict[str, Any] = {"n": 0}
+    start = w.start
+
+    def started(n: int) -> Any:  # Walker.run's state, read after every tick
+        seen["state"] = start(n)
+        seen["before"] = [0.0] * len(keys)
+        seen["t"] = time.perf_counter()
+        return seen["state"]
+
+    def on_tick(t: float, q: Any) -> None:
+        now = time.perf_counter()
+        k, timing = seen["n"], seen["state"].timing
+        dt = now - seen["t"]
         staged = 0.0
-        for s, b in zip(keys, before, strict=True):
-            d = state.timing.get(s, 0.0) - b
-            per_tick[s][k] = 1e3 * d
-            staged += d
+        for i, s in enumerate(keys):
+            v = timing.get(s, 0.0)
+            per_tick[s][k] = 1e3 * (v - seen["before"][i])
+            staged += v - seen["before"][i]
+            seen["before"][i] = v
         per_tick["loop"][k] = 1e3 * dt
         per_tick["other"][k] = 1e3 * (dt - staged)
-    wall = time.perf_counter() - t_loop
+        seen["n"], seen["t"] = k + 1, time.perf_counter()
+
+    w.start = started  # type: ignore[method-assign]
+    t0 = time.perf_counter()
+    log = w.run(sc.plant.duration, on_tick=on_tick)
+    wall = time.perf_counter() - t0
+    ticks = seen["n"]
     return {
         "ticks": ticks,
-        "fell": ticks < K,
-        "loop_s": wall,
+        "fell": bool(log.fallen),
+        "wall_s": wall,
+        "loop_s": float(log.timing["loop"]),
+        "postprocess_s": float(log.timing.get("postprocess", 0.0)),
         "simulated_s": ticks * w.Ts,
         "per_tick_ms": {k: v[:ticks].tolist() for k, v in per_tick.items()},
         "q_final": np.asarray(w.q).tolist(),
@@ -129,11 +142,15 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "p99_ms": float(np.percentile(pooled, 99)),
             "mean_ms": float(np.median(means)),
         }
-    rtf = [r["simulated_s"] / r["loop_s"] for r in runs]
+    rtf = [r["simulated_s"] / r["wall_s"] for r in runs]
+    rtf_loop = [r["simulated_s"] / r["loop_s"] for r in runs]
+    post = [1e3 * r["postprocess_s"] / max(1, r["ticks"]) for r in runs]
     return {
         "stages": out,
+        "postprocess_ms_per_tick": float(np.median(post)),
         "real_time_factor": float(np.median(rtf)),
         "real_time_factor_runs": rtf,
+        "real_time_factor_loop": float(np.median(rtf_loop)),
         "fell": [r["fell"] for r in runs],
     }
 
@@ -208,9 +225,19 @@ def _print(res: dict[str, Any]) -> None:
             cell = lambda d: f"{d['median_ms']:.3f} / {d['p99_ms']:.3f} / {d['mean_ms']:.3f}"  # noqa: E731
             ratio = a["mean_ms"] / b["mean_ms"] if b["mean_ms"] > 0 else float("nan")
             print(f"{s:<12}{cell(a):>28}{cell(b):>28}{ratio:>28.3f}")
+        a, b = c["this"], c["baseline"]
         print(
-            f"real-time factor (loop): this {c['this']['real_time_factor']:.2f}, "
-            f"baseline {c['baseline']['real_time_factor']:.2f}; fell: this "
+            f"{'postprocess':<12}{a['postprocess_ms_per_tick']:>28.3f}"
+            f"{b['postprocess_ms_per_tick']:>28.3f}"
+            f"{a['postprocess_ms_per_tick'] / max(1e-12, b['postprocess_ms_per_tick']):>28.3f}"
+        )
+        print(
+            f"real-time factor (Walker.run, as robust-mpc walk): this "
+            f"{a['real_time_factor']:.2f}, baseline {b['real_time_factor']:.2f}; loop only: "
+            f"this {a['real_time_factor_loop']:.2f}, baseline {b['real_time_factor_loop']:.2f}"
+        )
+        print(
+            f"fell: this "
             f"{c['this']['fell']}, baseline {c['baseline']['fell']}; final q max difference "
             f"{c['q_final_max_difference']}"
         )

@@ -227,3 +227,20 @@ def test_the_contact_sums_of_measure_are_those_of_one_contact_at_a_time():
         np.testing.assert_array_equal(meas.foot_forces, feet)
         np.testing.assert_array_equal(meas.foot_wrenches, wrenches)
         np.testing.assert_array_equal(meas.cop, mom / fz)
+
+
+def test_the_convex_hull_in_scalar_arithmetic_is_numpys_row_by_row_hull():
+    from robust_mpc.walking.support import _convex_hull_of_rows, convex_hull
+
+    rng = np.random.default_rng(5)
+    for t in range(400):
+        pts = [
+            rng.normal(size=(8, 2)),
+            np.round(rng.normal(size=(10, 2)), 1),  # duplicates and collinear points
+            rng.normal(size=(2, 2)),
+            np.zeros((0, 2)),
+        ][t % 4]
+        want = _convex_hull_of_rows(np.unique(pts, axis=0))
+        got = convex_hull(pts)
+        assert got.shape == want.shape
+        np.testing.assert_array_equal(got, want)

@@ -245,11 +245,13 @@ class Simulator:
         else:
             self._qd_target[:] = np.asarray(qd_target, dtype=float).reshape(n)
 
-    def _apply_ctrl(self, s: float) -> None:
+    def _apply_ctrl(self, s: float, step: np.ndarray | None = None) -> None:
+        """Servo targets at the fraction ``s`` of the ramp; ``step``: the ramp's
+        ``target - previous target`` (computed once per :meth:`advance`)."""
         p = self.physics
-        self.data.ctrl[p.position_actuators] = self._q_target_prev + s * (
-            self._q_target - self._q_target_prev
-        )
+        if step is None:
+            step = self._q_target - self._q_target_prev
+        self.data.ctrl[p.position_actuators] = self._q_target_prev + s * step
         self.data.ctrl[p.velocity_actuators] = self._qd_target
 
     # ------------------------------------------------------------------ stepping
@@ -259,8 +261,9 @@ class Simulator:
         n = max(1, int(round(duration / dt)))
         mj, m, d = self._mj, self.model, self.data
         pb = self.physics.projectile_body
+        step = self._q_target - self._q_target_prev
         for i in range(n):
-            self._apply_ctrl((i + 1) / n)
+            self._apply_ctrl((i + 1) / n, step)
             if self._force_body is not None:
                 if d.time < self._force_until - 1e-12:
                     d.xfrc_applied[self._force_body, :3] = self._force

@@ -222,6 +222,10 @@ class CartTableGenerator:
     last_unsaturated : (2,) array, the last jerk before the saturation [m/s^3]
     """
 
+    #: the forced-response filter shared by the axes (EPSAC kinds; None: the plain path)
+    _forced: Any = None
+    precompute_base: bool = True
+
     def __init__(
         self,
         zc: float,
@@ -259,8 +263,7 @@ class CartTableGenerator:
         epsac_options: Mapping[str, Any] | None = None,
     ) -> None:
         self._set_model(zc, Ts, g)
-        self.kind = _choice("kind", kind, KINDS)
-        self.name = self.kind
+        self.kind = self.name = _choice("kind", kind, KINDS)
         self.base = _choice("base", base, BASES)
         self.zmp_bounds = _choice("zmp_bounds", zmp_bounds, ZMP_BOUNDS)
         self.bound_constraints = _choice("bound_constraints", bound_constraints, BOUND_CONSTRAINTS)
@@ -284,7 +287,6 @@ class CartTableGenerator:
                 self.zc, self.Ts, Qe=Qe, R=R, Qx=Qx, preview_time=preview_time, g=self.g
             )
         self.controllers: tuple[Any, ...] = ()
-        self._forced: Any = None
         self._rollout: PreviewRollout | None = None
         self._preview: PreviewController | None = None
         self.dcm_output = self._bounded = False
@@ -297,17 +299,20 @@ class CartTableGenerator:
                 laguerre_pole=laguerre_pole,
                 solver=solver,
                 unconstrained_first=unconstrained_first,
+                precompute_base=precompute_base,
                 slack_weight=slack_weight,
                 epsac_options=epsac_options,
             )
-        self.precompute_base = _flag("precompute_base", precompute_base)
-        self._forced = self._shared_forced_response()
-        # rows of the bounds window that are used (checked in jerk): support rows, eq. 16
-        support = self._bounded and self.zmp_bounds == "support"
-        self._bound_rows_used = self.N2 + 1 if support else 2 * (self.saturation == "eq16")
+        self._bound_rows_used = self._used_bound_rows()
         self.reset()
 
     # ------------------------------------------------------------------ construction
+    def _used_bound_rows(self) -> int:
+        """Rows of the bounds window that are used (checked in :meth:`jerk`): the support
+        rows, the next sample's for eq. 16, or none."""
+        support = self._bounded and self.zmp_bounds == "support"
+        return self.N2 + 1 if support else 2 * (self.saturation == "eq16")
+
     def _build_preview(self) -> None:
         pg = self.preview_gains
         assert pg is not None
@@ -345,6 +350,7 @@ class CartTableGenerator:
         laguerre_pole: float,
         solver: str,
         unconstrained_first: bool,
+        precompute_base: bool,
         slack_weight: tuple[float, float],
         epsac_options: Mapping[str, Any] | None,
     ) -> None:
@@ -352,6 +358,7 @@ class CartTableGenerator:
         from ..robust_epsac import RobustEpsac
 
         _flag("unconstrained_first", unconstrained_first)
+        self.precompute_base = _flag("precompute_base", precompute_base)
         if epsac_options is not None and not isinstance(epsac_options, Mapping):
             raise ProblemDefinitionError(
                 f"epsac_options must be a mapping or None (got {type(epsac_options).__name__})"
@@ -400,6 +407,7 @@ class CartTableGenerator:
             assert self.preview_gains is not None
             self._rollout = PreviewRollout(self.preview_gains, self.N2)
             self.horizon = self.N2 + self.preview_gains.NL
+        self._forced = self._shared_forced_response()
 
     def _shared_forced_response(self) -> Any:
         """The forced-response filter of the (identical) axis models when each controller

@@ -183,7 +183,33 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
     -------
     (m, 2) array of hull vertices in counter-clockwise order, collinear points removed.
     """
-    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)  # sorted by x, y
+    arr = np.asarray(points, dtype=float).reshape(-1, 2)
+    if not np.isfinite(arr).all():
+        return _convex_hull_of_rows(np.unique(arr, axis=0))
+    # the sorted distinct points (np.unique's rows) as tuples: scalar arithmetic below
+    rows = sorted(set(map(tuple, arr.tolist())))
+    if len(rows) <= 2:
+        return np.array(rows, dtype=float).reshape(-1, 2)
+
+    def cross(o: tuple, a: tuple, b: tuple) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[tuple] = []
+    for p in rows:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 1e-15:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple] = []
+    for p in reversed(rows):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 1e-15:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1], dtype=float)
+
+
+def _convex_hull_of_rows(pts: np.ndarray) -> np.ndarray:
+    """:func:`convex_hull` of sorted distinct rows with non-finite entries (numpy's
+    comparisons of NaN)."""
     if len(pts) <= 2:
         return pts
 
@@ -228,9 +254,10 @@ def polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The edges of a convex counter-clockwise polygon (m, 2) [m] as :func:`edge_violation`
     takes them: their start points (m, 2) [m] and outward unit normals (m, 2)."""
     a = np.asarray(polygon, dtype=float)
-    b = np.roll(a, -1, axis=0)
+    b = np.concatenate([a[1:], a[:1]])  # the next vertex
     edge = b - a
-    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for a CCW polygon
+    normal = np.empty_like(edge)  # outward for a CCW polygon
+    normal[:, 0], normal[:, 1] = edge[:, 1], -edge[:, 0]
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     return a, normal
 
