@@ -72,6 +72,8 @@ class Estimate:
     sole_poses : per foot ``(position (3,), rotation (3, 3))`` of the sole frame
     base_position : (3,) [m]; base_rotation : (3, 3); heading : base yaw [rad]
     com_kinematic : (3,) the COM of the leg kinematics (the filter's measurement) [m]
+    contact_points : (n_feet, 3) each foot's CoP on its sole plane in the world [m] (the
+        point that rests on the ground; NaN without force)
     """
 
     t: float
@@ -91,6 +93,7 @@ class Estimate:
     base_rotation: np.ndarray
     heading: float
     com_kinematic: np.ndarray
+    contact_points: np.ndarray
 
 
 def lipm_matrices(omega: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -190,6 +193,7 @@ class StateEstimator:
         self.detector.reset([True] * len(self.sole_ids))
         self.x = np.column_stack([com[:2] + np.asarray(com_offset, float), velocity])
         self.P = np.diag([self.R, 0.01])
+        self._rot_prev: list[np.ndarray] | None = None
         self.cz, self.vz = float(com[2]), 0.0
         self._p_last = self.x[:, 0].copy()
 
@@ -200,12 +204,14 @@ class StateEstimator:
         R = self._orientation(r.orientation, r.gyro)
         rel, rot, r_com = self._kinematics(r.joint_positions, R)
         wrenches, fn = self._world_wrenches(r.ft_wrenches, rot)
+        local = self._local_cops(r.ft_wrenches, fn)
+        self._pivot(rot, local)
         self._base_position(rel, fn)
         for ev in self.detector.update(r.t, fn):
             if ev.kind == "touchdown":
                 self.latched[ev.foot] = self.p_base + rel[ev.foot]
         soles = tuple((self.p_base + rel[i], rot[i]) for i in range(len(rel)))
-        cops, cop, total = self._cops(r.ft_wrenches, soles, fn)
+        cops, cop, total = self._cops(local, soles, fn)
         c_kin = self.p_base + r_com
         self._filter(c_kin, cop)
         lag = int(round((r.t - r.encoder_time) / self.Ts)) if self.options.predict_delay else 0
@@ -236,6 +242,9 @@ class StateEstimator:
             base_rotation=R,
             heading=float(math.atan2(R[1, 0], R[0, 0])),
             com_kinematic=c_kin,
+            contact_points=np.array(
+                [p + Rs[:, :2] @ c for (p, Rs), c in zip(soles, local, strict=True)]
+            ),
         )
 
     def _orientation(self, imu_quat: np.ndarray, gyro: np.ndarray) -> np.ndarray:
@@ -286,11 +295,11 @@ class StateEstimator:
         if total > 0.0:
             self.p_base = est / total
 
-    def _cops(self, ft: np.ndarray, soles, fn: np.ndarray):
-        """Per-foot CoPs (n_feet, 2), the total CoP (2,) and the total normal force."""
-        cops = np.full((len(soles), 2), np.nan)
-        mom, total = np.zeros(2), 0.0
-        for i, (p, Rs) in enumerate(soles):
+    def _local_cops(self, ft: np.ndarray, fn: np.ndarray) -> np.ndarray:
+        """The CoP of each foot in its sole frame (n_feet, 2) [m] from its F/T wrench (NaN
+        without force or under 1 % of the weight: too little force for a CoP)."""
+        out = np.full((len(self.sole_ids), 2), np.nan)
+        for i in range(len(self.sole_ids)):
             if fn[i] <= 0.0:
                 continue
             (fx, fy, fz), (mx, my, _) = (ft[i].reshape(2, 3) @ self._R_sf[i].T).tolist()
@@ -299,7 +308,33 @@ class StateEstimator:
             rx, ry, rz = self._p_fs[i]  # moment about the sole origin: m + r x f
             mx += ry * fz - rz * fy
             my += rz * fx - rx * fz
-            cops[i] = p[:2] + Rs[:2, :2] @ np.array([-my / fz, mx / fz])
+            out[i] = (-my / fz, mx / fz)
+        return out
+
+    def _pivot(self, rot: list[np.ndarray], local: np.ndarray) -> None:
+        """A foot in contact turns about its CoP, not about its sole origin: when its sole
+        rotation changes from the last tick's, its latched origin moves so that the CoP
+        (the point that rests on the ground: an edge it rolls on, the point it yaws about)
+        stays where it is, ``p <- p + (R_prev - R) c`` with ``c`` the CoP in the sole frame.
+        A flat foot at rest keeps its latch (``R = R_prev``)."""
+        prev, self._rot_prev = self._rot_prev, rot
+        if prev is None or not self.options.pivot_on_cop:
+            return
+        for i, c in enumerate(self.detector.contact):
+            if c and math.isfinite(local[i, 0] + local[i, 1]):
+                self.latched[i] = self.latched[i] + (prev[i] - rot[i]) @ np.array(
+                    [local[i, 0], local[i, 1], 0.0]
+                )
+
+    def _cops(self, local: np.ndarray, soles, fn: np.ndarray):
+        """Per-foot CoPs in the world (n_feet, 2), the total CoP (2,) and the total normal
+        force, from the CoPs in the sole frames ``local`` (n_feet, 2)."""
+        cops = np.full((len(soles), 2), np.nan)
+        mom, total = np.zeros(2), 0.0
+        for i, (p, Rs) in enumerate(soles):
+            if not math.isfinite(local[i, 0] + local[i, 1]):
+                continue
+            cops[i] = p[:2] + Rs[:2, :2] @ local[i]
             mom += fn[i] * cops[i]
             total += float(fn[i])
         cop = mom / total if total > 0.0 else np.full(2, np.nan)

@@ -1373,6 +1373,10 @@ class EstimatorSpec(Spec):
         0.02, "time constant of the vertical COM filter", unit="s", low=0.0, high=1.0
     )
     predict_delay: bool = option(True, "predict the COM state over the sensor delay with the LIPM")
+    pivot_on_cop: bool = option(
+        True,
+        "a foot in contact turns about its CoP (the leg odometry keeps the CoP in place)",
+    )
     touchdown_force: float = option(
         0.15,
         "touch-down when the normal force exceeds this share of the robot's weight",
