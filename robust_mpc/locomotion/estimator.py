@@ -72,8 +72,6 @@ class Estimate:
     sole_poses : per foot ``(position (3,), rotation (3, 3))`` of the sole frame
     base_position : (3,) [m]; base_rotation : (3, 3); heading : base yaw [rad]
     com_kinematic : (3,) the COM of the leg kinematics (the filter's measurement) [m]
-    contact_points : (n_feet, 3) each foot's CoP on its sole plane in the world [m] (the
-        point that rests on the ground; NaN without force)
     """
 
     t: float
@@ -93,7 +91,6 @@ class Estimate:
     base_rotation: np.ndarray
     heading: float
     com_kinematic: np.ndarray
-    contact_points: np.ndarray
 
 
 def lipm_matrices(omega: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -242,9 +239,6 @@ class StateEstimator:
             base_rotation=R,
             heading=float(math.atan2(R[1, 0], R[0, 0])),
             com_kinematic=c_kin,
-            contact_points=np.array(
-                [p + Rs[:, :2] @ c for (p, Rs), c in zip(soles, local, strict=True)]
-            ),
         )
 
     def _orientation(self, imu_quat: np.ndarray, gyro: np.ndarray) -> np.ndarray:

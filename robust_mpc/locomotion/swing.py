@@ -81,11 +81,14 @@ class GroundFinder:
     height bump on top: the last touch-down's height, extended along a slope when the last
     three touch-downs lie on one (their forward spread at least 0.1 m, the line within
     ``slope_tolerance`` of each, at most ``max_slope_deg`` steep). An early touch-down on
-    higher ground stops the descent (the foot stays at that height while it finishes its
-    horizontal motion); a late one (no contact ``grace`` after the end of the swing)
-    continues the descent at ``descent_speed``, at most ``max_descent`` below the expected
-    height. A touch-down within ``snap`` of the expected height lands on it and the swing
-    goes on as planned (the walk on a flat floor is the plan's). After a touch-down the
+    higher ground stops the descent (the command is not lower than the height found); a
+    foot that is then still more than ``relift_distance`` from its target lifts by
+    ``relift`` over that height and finishes its horizontal motion above it, coming down
+    on it at the end of the swing (a foot that stubs on the near edge of a step up does not
+    stay there with its heel over the edge); a late one (no contact ``grace`` after the end
+    of the swing) continues the descent at ``descent_speed``, at most ``max_descent`` below
+    the expected height. A touch-down within ``snap`` of the expected height lands on it and
+    the swing goes on as planned (the walk on a flat floor is the plan's). After a touch-down the
     commanded height moves to the measured one at ``settle_speed``. The support height
     ``level``, the mean height of the two footsteps through a first-order low-pass of
     ``level_filter`` [s], raises the commanded COM; ``pitch`` turns the soles to the slope
@@ -103,6 +106,11 @@ class GroundFinder:
     max_slope_deg : steepest slope followed [deg]
     level_filter : time constant of the support height [s]
     pitch_rate : largest change of the sole pitch [rad/s]
+    relift : lift over the ground found after an early touch-down on higher ground more
+        than ``relift_distance`` short of the target [m] (0: none)
+    relift_distance : horizontal distance to the target under which a foot landed early
+        stays down [m]
+    relift_time : rise time of the relift [s]
     """
 
     def __init__(
@@ -118,6 +126,9 @@ class GroundFinder:
         max_slope_deg: float = 10.0,
         level_filter: float = 0.15,
         pitch_rate: float = 0.5,
+        relift: float = 0.02,
+        relift_distance: float = 0.01,
+        relift_time: float = 0.02,
     ) -> None:
         self.threshold = float(threshold)
         self.descent_speed = float(descent_speed)
@@ -129,6 +140,9 @@ class GroundFinder:
         self.max_slope = math.tan(math.radians(max_slope_deg))
         self.level_filter = float(level_filter)
         self.pitch_rate = float(pitch_rate)
+        self.relift = float(relift)
+        self.relift_distance = float(relift_distance)
+        self.relift_time = float(relift_time)
         self.height = np.zeros(2)
         self.landings: list[tuple[float, float, float, float]] = []  # (t, x, y, z)
         self.level = 0.0
@@ -184,9 +198,12 @@ class GroundFinder:
         sw["hold"] = abs(z - sw["expected"]) >= self.snap  # on the expected ground: go on
         if not sw["hold"]:
             z = sw["expected"]
-        elif swinging:  # the descent stops: the command continues from where it is
-            self._z[f] = self._out[f]
+        elif swinging:  # the descent stops, the command not below the ground found
+            self._z[f] = max(self._out[f], z)
         self.height[f] = z
+        if swinging and sw["hold"] and z > sw["expected"]:  # higher ground, short of the target
+            sw["relift"] = self.relift if self._short(sw) else 0.0
+            sw["u_land"] = sw["u"]
         self.landings.append((t, float(sw["target"][0]), float(sw["target"][1]), z))
         self.slope = self._fit_slope(sw["heading"])
 
@@ -222,11 +239,12 @@ class GroundFinder:
                 tau = (t + Ts - t_lift) / max(t_touchdown - t_lift, Ts)
                 if not sw["landed"] and tau > 0.5 and forces[f] > self.threshold:
                     self._land(f, sw, t, measure, swinging=True)
+                sw["u"] = u = min(max(tau, 0.0), 1.0)
+                sw["xy"] = cmd[f, :2]
                 if sw["landed"] and sw["hold"]:
                     self._settle(f, Ts)
-                    out[f, 2] = self._z[f]
-                else:
-                    u = min(max(tau, 0.0), 1.0)  # the blend of walking.swing.quintic_blend
+                    out[f, 2] = self._z[f] + self._relift_height(sw, u, Ts)
+                else:  # the blend of walking.swing.quintic_blend
                     s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
                     self._z[f] = sw["lift"] + s * (sw["expected"] - sw["lift"])
                     out[f, 2] = cmd[f, 2] + self._z[f]
@@ -243,6 +261,27 @@ class GroundFinder:
         self._out = out[:, 2].copy()
         self._follow(Ts)
         return out
+
+    def _short(self, sw: dict) -> bool:
+        """Whether the swing foot of ``sw`` is more than ``relift_distance`` from its target."""
+        xy = sw.get("xy")
+        if xy is None:
+            return False
+        d = math.hypot(float(sw["target"][0]) - xy[0], float(sw["target"][1]) - xy[1])
+        return d > self.relift_distance
+
+    def _relift_height(self, sw: dict, u: float, Ts: float) -> float:
+        """The lift over the ground found of an early touch-down short of the target: up to
+        ``relift`` within ``relift_time``, back to 0 at the end of the swing (smoothstep
+        of the remaining blend), so that the foot finishes its horizontal motion above the
+        higher ground instead of dragging on it."""
+        h = float(sw.get("relift", 0.0))
+        if h <= 0.0:
+            return 0.0
+        sw["ramp"] = min(1.0, sw.get("ramp", 0.0) + Ts / max(self.relift_time, Ts))
+        u0 = float(sw["u_land"])
+        w = min(max((1.0 - u) / max(1.0 - u0, 1e-6), 0.0), 1.0)
+        return h * sw["ramp"] * w * w * (3.0 - 2.0 * w)
 
     def _new_swing(self, f: int, target, t_lift: float, t_touchdown: float) -> dict:
         heading = float(target[2])

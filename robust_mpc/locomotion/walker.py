@@ -456,15 +456,10 @@ class Walker:
 
     def _sole_height(self, s: st.WalkState, f: int) -> float:
         """Measured height [m] of sole ``f`` at its touch-down: the other foot's ground
-        height plus the height of sole ``f`` above it (:meth:`_measured_soles`), each at
-        its CoP on the ground (the estimate's ``contact_points``; a tilted sole's origin is
-        not on the ground) where it has one."""
-        z = [float(p[2]) for p, _ in self._measured_soles()]
-        points = getattr(self._meas, "contact_points", None)
-        for i in range(2):
-            if points is not None and math.isfinite(float(points[i][2])):
-                z[i] = float(points[i][2])
-        return float(s.ground.height[1 - f]) + z[f] - z[1 - f]
+        height plus the height of sole ``f`` above it (:meth:`_measured_soles`)."""
+        soles = self._measured_soles()
+        dz = float(soles[f][0][2] - soles[1 - f][0][2])
+        return float(s.ground.height[1 - f]) + dz
 
     def _ground_at_start(self, s: st.WalkState) -> None:
         """The slope under the initial stance, from the measured sole pitch."""
