@@ -9,7 +9,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
-from _sensing import short_walk, standing
+from _sensing import floor_step_walk, short_walk, standing
 
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.locomotion.estimator import lipm_matrices
@@ -114,3 +114,20 @@ def test_the_truth_source_builds_no_estimator():
     )
     assert ctx.walker.sensing is None
     assert standing().walker.sensing is not None
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("height", [0.02, -0.02])
+def test_the_latched_sole_height_after_a_touch_down_on_a_floor_step_is_the_real_floor(height):
+    """A 6-step walk over an edge before footstep 3 (real MuJoCo contact, the documented
+    noise and delay): 10 ms after each touch-down while the other foot stands, the height
+    of the estimator's latched foot above the other one's is the real one to 4 mm (the
+    ground finder measures the ground from such heights; the odometry's drift cancels),
+    across the edge (``height``) and on either level (0)."""
+    log, ctx, rows = floor_step_walk(height)
+    assert not log.fallen, log.fall_reason
+    levels = []
+    for dz, sole, other in rows:
+        assert dz == pytest.approx(sole[2] - other[2], abs=0.004), (dz, sole, other)
+        levels.append(tuple(ctx.physics.terrain.height_at(p[0], p[1]) for p in (sole, other)))
+    assert (height, 0.0) in levels and (height, height) in levels, levels

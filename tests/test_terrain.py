@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from _sensing import floor_step_walk
 
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.locomotion.swing import GroundFinder
@@ -270,3 +271,61 @@ def test_a_slope_is_walked_with_the_soles_and_the_com_following_it():
     assert z == pytest.approx(rise * x, abs=0.008)
     assert m["perturbations"]["slope_deg"] == 3.0
     assert m["perturbations"]["friction"] == 1.0 and m["perturbations"]["mass_scale"] == 1.0
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("height", [0.02, -0.02])
+def test_a_six_step_walk_over_a_floor_step_on_the_state_estimate_does_not_fall(height):
+    # the edge before footstep 3 of 6 steps, the controller on the state estimate of the
+    # robot's sensors (the default source) with their documented noise and delay
+    log, ctx, _ = floor_step_walk(height)
+    assert ctx.spec.sensors.source == "estimate" and ctx.walker.sensing is not None
+    assert not log.fallen, (log.fall_time, log.fall_reason)
+    landed = ctx.walker.ground.landings  # (t, x, y, z): footsteps 0, 1, then 2, 3, ...
+    assert landed[2][3] == pytest.approx(0.0, abs=0.005)
+    for k in (3, 4, 5):  # on the new level
+        assert landed[k][3] == pytest.approx(height, abs=0.008), landed
+
+
+def _swing_over_a_step(finder: GroundFinder, *, touch_at: float, height: float = 0.02):
+    """Foot 0 swung from x = 0 to 0.5 m in 0.45 s (the plan's bump 4 cm, the horizontal
+    a quintic blend) over a floor ``height`` higher from ``touch_at`` of the swing on:
+    its commanded heights and horizontal positions per tick."""
+    Ts, T, zs, xs = 0.005, 0.45, [], []
+    for k in range(int(round(T / Ts)) + 10):
+        t = k * Ts
+        u = min((t + Ts) / T, 1.0)
+        x = 0.5 * u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+        cmd = np.array([[x, 0.1, 64 * 0.04 * u**3 * (1 - u) ** 3], [0.25, -0.1, 0.0]])
+        forces = np.array([100.0 if u > touch_at else 0.0, 300.0])
+        out = finder.commands(
+            cmd,
+            swing_foot=0 if t < T else None,
+            target=(0.5, 0.1, 0.0),
+            t_lift=0.0,
+            t_touchdown=T,
+            forces=forces,
+            t=t,
+            Ts=Ts,
+            measure=lambda f: height if f == 0 else 0.0,
+        )
+        zs.append(out[0, 2])
+        xs.append(out[0, 0])
+    return np.array(zs), np.array(xs)
+
+
+def test_an_early_touch_down_on_higher_ground_short_of_the_target_relifts_the_foot():
+    g = GroundFinder()
+    z, x = _swing_over_a_step(g, touch_at=0.72)
+    landed = int(np.argmax(x > 0.5 * 0.72**3 * (10 - 15 * 0.72 + 6 * 0.72**2)))
+    after = z[landed + 1 :]
+    assert g.height[0] == pytest.approx(0.02)
+    assert after.min() >= 0.02 - 1e-9  # never pressed below the ground found
+    assert after.max() == pytest.approx(0.02 + g.relift, abs=0.002)  # over it while moving
+    assert z[-1] == pytest.approx(0.02, abs=1e-6)  # down on it at the end of the swing
+    # without a relift the foot stays where it touched (settling to the height found)
+    off, _ = _swing_over_a_step(GroundFinder(relift=0.0), touch_at=0.72)
+    assert np.all(np.diff(off[landed + 1 :]) <= 1e-12) and off[-1] == pytest.approx(0.02)
+    # near the target (within relift_distance) it does not lift over the height found
+    near, xn = _swing_over_a_step(GroundFinder(), touch_at=0.995)
+    assert near[int(np.argmax(xn > 0.5 - 1e-4)) :].max() <= 0.02 + 1e-9

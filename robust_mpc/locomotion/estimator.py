@@ -316,9 +316,8 @@ class StateEstimator:
             return
         for i, c in enumerate(self.detector.contact):
             if c and math.isfinite(local[i, 0] + local[i, 1]):
-                self.latched[i] = self.latched[i] + (prev[i] - rot[i]) @ np.array(
-                    [local[i, 0], local[i, 1], 0.0]
-                )
+                c = np.array([local[i, 0], local[i, 1], 0.0])
+                self.latched[i] = self.latched[i] + (prev[i] - rot[i]) @ c
 
     def _cops(self, local: np.ndarray, soles, fn: np.ndarray):
         """Per-foot CoPs in the world (n_feet, 2), the total CoP (2,) and the total normal
