@@ -13,6 +13,11 @@ per control tick (``docs/estimation.md``):
    ``r_i`` and the COM ``r_c`` relative to the base.
 3. **Contacts** (:class:`~.contact.ContactDetector`) from the F/T normal forces. A foot in
    contact does not move: its world position is latched at touch-down, ``p_i = p_b + r_i``.
+   It may turn, and then it turns about its centre of pressure (it rolls on its heel, its
+   toe or the edge of a step, it yaws about the point it rests on): with
+   ``pivot_on_cop`` the latch follows, ``p_i <- p_i + (R_i' - R_i) c_i`` with ``R_i'`` the
+   sole rotation of the last tick and ``c_i`` the CoP in the sole frame, so that the CoP
+   stays in place.
 4. **Base position** ``p_b = sum_i w_i (p_i - r_i)`` over the feet in contact, weighted by
    their normal forces; the kinematic COM ``c_kin = p_b + r_c``.
 5. **Centre of pressure** of each foot from its F/T wrench and the sole plane,
