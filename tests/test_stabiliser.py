@@ -341,21 +341,24 @@ def test_the_split_is_exact_on_random_feet_and_zmps():
 # ---------------------------------------------------------------- physics
 @pytest.mark.physics
 def test_a_push_from_the_front_that_fells_the_walk_without_the_stabiliser_is_survived():
-    """An 8-step walk, the paper's projectile (0.5 kg at 11 m/s, 5.5 N s) from the front at
-    2.5 s: with the ``[ankle]`` foot damping only the robot falls about 2.7 s later; with
-    the stabiliser (default gains) it walks on. Not a coincidence of this push: on the
-    default 16-step walk the stabiliser also survives the front push at 5.5 s, a 20 %
-    larger one (6.6 N s) and one from the front-right (210 deg), all of which fell the walk
-    without it (``scripts/stabiliser_study.py``, docs/stabiliser.md). Measured, as there,
-    on the simulator's truth with the footstep-only step adaptation: with the state
-    estimate and the timing and path feedback of the default walk this push no longer
-    fells the walk without the stabiliser (docs/stabiliser.md)."""
+    """An 8-step walk, the paper's projectile 20 % faster (0.5 kg at 13.2 m/s, 6.6 N s) from
+    the front at 2.5 s: with the ``[ankle]`` foot damping only the robot falls about 2.1 s
+    later; with the stabiliser (default gains) it walks on (the paper's 5.5 N s no longer
+    fells it without the stabiliser since a foot that touches down early short of its
+    target relifts and finishes its step, ``GroundFinder.relift``). Not a coincidence of
+    this push: on the default 16-step walk the stabiliser also survives the front push at
+    5.5 s, a 20 % larger one (6.6 N s) and one from the front-right (210 deg), all of which
+    fell the walk without it (``scripts/stabiliser_study.py``, docs/stabiliser.md).
+    Measured, as there, on the simulator's truth with the footstep-only step adaptation:
+    with the state estimate and the timing and path feedback of the default walk this push
+    no longer fells the walk without the stabiliser (docs/stabiliser.md)."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
     values = {
         "gait.n_steps": 8,
         "push.direction_deg": 180.0,
+        "push.speed": 13.2,
         "push.time": 2.5,
         "plant.duration": 5.6,
         "sensors.source": "truth",
