@@ -13,6 +13,11 @@ per control tick (``docs/estimation.md``):
    ``r_i`` and the COM ``r_c`` relative to the base.
 3. **Contacts** (:class:`~.contact.ContactDetector`) from the F/T normal forces. A foot in
    contact does not move: its world position is latched at touch-down, ``p_i = p_b + r_i``.
+   It may turn, and then it turns about its centre of pressure (it rolls on its heel, its
+   toe or the edge of a step, it yaws about the point it rests on): with
+   ``pivot_on_cop`` the latch follows, ``p_i <- p_i + (R_i' - R_i) c_i`` with ``R_i'`` the
+   sole rotation of the last tick and ``c_i`` the CoP in the sole frame, so that the CoP
+   stays in place.
 4. **Base position** ``p_b = sum_i w_i (p_i - r_i)`` over the feet in contact, weighted by
    their normal forces; the kinematic COM ``c_kin = p_b + r_c``.
 5. **Centre of pressure** of each foot from its F/T wrench and the sole plane,
@@ -190,6 +195,7 @@ class StateEstimator:
         self.detector.reset([True] * len(self.sole_ids))
         self.x = np.column_stack([com[:2] + np.asarray(com_offset, float), velocity])
         self.P = np.diag([self.R, 0.01])
+        self._rot_prev: list[np.ndarray] | None = None
         self.cz, self.vz = float(com[2]), 0.0
         self._p_last = self.x[:, 0].copy()
 
@@ -200,12 +206,14 @@ class StateEstimator:
         R = self._orientation(r.orientation, r.gyro)
         rel, rot, r_com = self._kinematics(r.joint_positions, R)
         wrenches, fn = self._world_wrenches(r.ft_wrenches, rot)
+        local = self._local_cops(r.ft_wrenches, fn)
+        self._pivot(rot, local)
         self._base_position(rel, fn)
         for ev in self.detector.update(r.t, fn):
             if ev.kind == "touchdown":
                 self.latched[ev.foot] = self.p_base + rel[ev.foot]
         soles = tuple((self.p_base + rel[i], rot[i]) for i in range(len(rel)))
-        cops, cop, total = self._cops(r.ft_wrenches, soles, fn)
+        cops, cop, total = self._cops(local, soles, fn)
         c_kin = self.p_base + r_com
         self._filter(c_kin, cop)
         lag = int(round((r.t - r.encoder_time) / self.Ts)) if self.options.predict_delay else 0
@@ -286,11 +294,11 @@ class StateEstimator:
         if total > 0.0:
             self.p_base = est / total
 
-    def _cops(self, ft: np.ndarray, soles, fn: np.ndarray):
-        """Per-foot CoPs (n_feet, 2), the total CoP (2,) and the total normal force."""
-        cops = np.full((len(soles), 2), np.nan)
-        mom, total = np.zeros(2), 0.0
-        for i, (p, Rs) in enumerate(soles):
+    def _local_cops(self, ft: np.ndarray, fn: np.ndarray) -> np.ndarray:
+        """The CoP of each foot in its sole frame (n_feet, 2) [m] from its F/T wrench (NaN
+        without force or under 1 % of the weight: too little force for a CoP)."""
+        out = np.full((len(self.sole_ids), 2), np.nan)
+        for i in range(len(self.sole_ids)):
             if fn[i] <= 0.0:
                 continue
             (fx, fy, fz), (mx, my, _) = (ft[i].reshape(2, 3) @ self._R_sf[i].T).tolist()
@@ -299,7 +307,32 @@ class StateEstimator:
             rx, ry, rz = self._p_fs[i]  # moment about the sole origin: m + r x f
             mx += ry * fz - rz * fy
             my += rz * fx - rx * fz
-            cops[i] = p[:2] + Rs[:2, :2] @ np.array([-my / fz, mx / fz])
+            out[i] = (-my / fz, mx / fz)
+        return out
+
+    def _pivot(self, rot: list[np.ndarray], local: np.ndarray) -> None:
+        """A foot in contact turns about its CoP, not about its sole origin: when its sole
+        rotation changes from the last tick's, its latched origin moves so that the CoP
+        (the point that rests on the ground: an edge it rolls on, the point it yaws about)
+        stays where it is, ``p <- p + (R_prev - R) c`` with ``c`` the CoP in the sole frame.
+        A flat foot at rest keeps its latch (``R = R_prev``)."""
+        prev, self._rot_prev = self._rot_prev, rot
+        if prev is None or not self.options.pivot_on_cop:
+            return
+        for i, c in enumerate(self.detector.contact):
+            if c and math.isfinite(local[i, 0] + local[i, 1]):
+                c = np.array([local[i, 0], local[i, 1], 0.0])
+                self.latched[i] = self.latched[i] + (prev[i] - rot[i]) @ c
+
+    def _cops(self, local: np.ndarray, soles, fn: np.ndarray):
+        """Per-foot CoPs in the world (n_feet, 2), the total CoP (2,) and the total normal
+        force, from the CoPs in the sole frames ``local`` (n_feet, 2)."""
+        cops = np.full((len(soles), 2), np.nan)
+        mom, total = np.zeros(2), 0.0
+        for i, (p, Rs) in enumerate(soles):
+            if not math.isfinite(local[i, 0] + local[i, 1]):
+                continue
+            cops[i] = p[:2] + Rs[:2, :2] @ local[i]
             mom += fn[i] * cops[i]
             total += float(fn[i])
         cop = mom / total if total > 0.0 else np.full(2, np.nan)
