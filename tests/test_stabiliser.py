@@ -312,7 +312,7 @@ def test_the_section_round_trips_through_toml(tmp_path):
     assert back.stabiliser == sc.stabiliser
     assert back.stabiliser.dcm_gain == 3.5 and back.stabiliser.enabled
     with pytest.raises(ProblemDefinitionError, match="acts only with stabiliser.enabled"):
-        WalkSpec().with_values({"stabiliser.dcm_gain": 3.5})  # off by default
+        WalkSpec().with_values({"stabiliser.enabled": False, "stabiliser.dcm_gain": 3.5})
 
 
 def test_the_split_is_exact_on_random_feet_and_zmps():

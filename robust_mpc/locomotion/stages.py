@@ -129,6 +129,9 @@ class WalkState:
     state_error : (2, 3) closed loop: the filtered measured-minus-model state error
         (:func:`filtered_state`)
     capture_gap_max : largest miss of the capture bound by the timing adaptation [m]
+    lift_off : ``(j, gap, rn)`` of a lengthened double support before the swing to
+        footstep ``j``: the smallest capture gap so far [m] and the model DCM relative to
+        the stance foot at the nominal lift-off (2,) [m] (:func:`hold_double_support`)
     ground : the ground under the feet found by touch-down (:class:`~.swing.GroundFinder`)
     """
 
@@ -165,6 +168,7 @@ class WalkState:
     state_error: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
     capture_gap_max: float = 0.0
     ground: GroundFinder = field(default_factory=GroundFinder)
+    lift_off: tuple[int, float, np.ndarray] | None = None
 
 
 class DcmBaseline:
@@ -593,6 +597,86 @@ def adapt_step_timing(
     return plan, committed, res.capture_gap
 
 
+def _lift_off_gap(
+    plan: GaitPlan, j: int, r: np.ndarray, rn: np.ndarray, *, omega: float, ad: AdaptationSpec
+) -> float:
+    """The sideways capture gap [m] of the swing to footstep ``j`` if it lifted off now:
+    the problem of :func:`adapt_step_timing` at its lift-off with the ZMP on the stance
+    point, for the DCM ``r`` (2,) and the nominal one ``rn`` (2,) relative to the stance
+    foot in its frame [m], the sideways error only (the soft dead band ``error_deadband``;
+    waiting does not help forward, the next step does)."""
+    st_ = plan.footsteps[j - 1]
+    c, s_ = math.cos(st_.yaw), math.sin(st_.yaw)
+    R = np.array([[c, -s_], [s_, c]])
+    Tss = plan.swing_duration(j)
+    e = soft_deadband(np.array([0.0, r[1] - rn[1]]), ad.error_deadband)
+    res = adapt_step_and_timing(
+        rn + e,
+        rn,
+        R.T @ (np.array(plan.footsteps[j].pose[:2]) - st_.pose[:2]),
+        time_left=Tss,
+        omega=omega,
+        timing_weight=ad.timing_weight,
+        offset_weight=ad.offset_weight,
+        swing_duration=Tss,
+        **{**_timing_bounds(plan, j, 0.0, ad), "stance_box": (0.0, 0.0, 0.0, 0.0)},
+    )
+    return res.capture_gap
+
+
+def hold_double_support(
+    state: WalkState,
+    *,
+    phase: Phase,
+    t: float,
+    Ts: float,
+    xi: np.ndarray,
+    omega: float,
+    options: AdaptationSpec,
+) -> None:
+    """The double-support timing. At the last tick of a nominal double support: when the
+    swing after it could not bring the DCM inside the capture bound sideways whatever its
+    footstep and timing (:func:`_lift_off_gap`, against the model DCM now) while the DCM
+    ``xi`` (2,) [m] is between the two feet sideways, the double support is lengthened to
+    ``max_double_support`` (``state.plan``): the ZMP stays on the foot that lifts off next,
+    and the DCM moves towards the stance foot. As soon as the gap is closed or stops
+    shrinking, the ZMP moves to the stance foot in a nominal double support and the swing
+    starts."""
+    ad = options
+    if not (ad.enabled and ad.timing and ad.double_support_timing) or phase.label != "double":
+        return
+    plan = state.plan
+    j = phase.contacts[1] + 1  # the swing after this double support reaches footstep j
+    nominal = plan.timing.double_support
+    longer = phase.duration > nominal + 0.5 * Ts
+    if ad.max_double_support < nominal + Ts or not (longer or t + 1.5 * Ts >= phase.t_end):
+        return
+    if longer and t + nominal >= phase.t_end - 0.5 * Ts:
+        return  # released: the ZMP moves to the stance foot
+    st_ = plan.footsteps[j - 1]
+    c, s_ = math.cos(st_.yaw), math.sin(st_.yaw)
+    R = np.array([[c, -s_], [s_, c]])
+    r = R.T @ (xi - st_.pose[:2])
+    y0 = float(R[:, 1] @ (np.array(plan.footsteps[j - 2].pose[:2]) - st_.pose[:2]))
+    inside = min(r[1] - min(y0, 0.0), max(y0, 0.0) - r[1])  # > 0: between the feet
+    if not longer:
+        rn = R.T @ (state.X[:, 0] + state.vm_filt / omega - st_.pose[:2])
+        gap = _lift_off_gap(plan, j, r, rn, omega=omega, ad=ad)
+        if gap > 0.0 and inside > 0.0:
+            state.plan = plan.with_double_support_duration(j, ad.max_double_support)
+            state.lift_off = (j, gap, rn)
+        return
+    if state.lift_off is None or state.lift_off[0] != j:
+        return
+    _, prev, rn = state.lift_off
+    gap = _lift_off_gap(plan, j, r, rn, omega=omega, ad=ad)
+    state.lift_off = (j, min(gap, prev), rn)
+    over = abs(r[1]) <= 0.5 * plan.sole.width - ad.capture_margin  # the DCM over the sole
+    if (gap <= 0.0 and over) or gap > prev + 1e-3 or inside < 0.0:
+        # the ZMP moves to the stance foot from now, in a nominal double support
+        state.plan = plan.with_double_support_duration(j, t - phase.t_start + nominal)
+
+
 def _move_step(
     state: WalkState,
     j: int,
@@ -731,6 +815,8 @@ def adapt(
         fs = state.plan.footsteps[j]
         state.touchdowns.append((phase.t_start, j, float(fs.x), float(fs.y)))
         state.current_swing = None
+    if phase.swing is None:
+        hold_double_support(state, phase=phase, t=t, Ts=Ts, xi=xi, omega=omega, options=options)
     return err
 
 

@@ -446,6 +446,10 @@ class GaitPlan:
     swing_durations : tuple of float, the single-support duration of each step (one per
         step, ``n_steps`` values) [s]; empty (default): ``timing.single_support`` for all.
         Set by the timing adaptation (:meth:`with_swing_duration`)
+    double_support_durations : tuple of float, the duration of the double support before
+        each step's swing (one per step, ``n_steps`` values; the first is the initial
+        double support ``start``) [s]; empty (default): the timing's. Set by the
+        double-support timing of the step adaptation (:meth:`with_double_support_duration`)
 
     Notes
     -----
@@ -460,9 +464,11 @@ class GaitPlan:
     zmp_transition: str = "linear"
     bounds_mode: str = "interpolated"
     swing_durations: tuple[float, ...] = ()
+    double_support_durations: tuple[float, ...] = ()
     _phases: tuple[Phase, ...] = field(init=False, repr=False, compare=False)
     _t_start: np.ndarray = field(init=False, repr=False, compare=False)
     _t_end: np.ndarray = field(init=False, repr=False, compare=False)
+    _t_blend: np.ndarray = field(init=False, repr=False, compare=False)
     _zmp0: np.ndarray = field(init=False, repr=False, compare=False)
     _zmp1: np.ndarray = field(init=False, repr=False, compare=False)
     _b0: np.ndarray = field(init=False, repr=False, compare=False)
@@ -513,15 +519,16 @@ class GaitPlan:
         self._build_phases()
 
     def _check_swing_durations(self) -> None:
-        durs = tuple(float(d) for d in self.swing_durations)
-        if durs and len(durs) != len(self.footsteps) - 2:
-            raise ProblemDefinitionError(
-                f"swing_durations must give one duration per step ({len(self.footsteps) - 2}) "
-                f"or none (got {len(durs)})"
-            )
-        for i, d in enumerate(durs):
-            _v.positive(f"swing_durations[{i}]", d, " s")
-        object.__setattr__(self, "swing_durations", durs)
+        for name in ("swing_durations", "double_support_durations"):
+            durs = tuple(float(d) for d in getattr(self, name))
+            if durs and len(durs) != len(self.footsteps) - 2:
+                raise ProblemDefinitionError(
+                    f"{name} must give one duration per step ({len(self.footsteps) - 2}) "
+                    f"or none (got {len(durs)})"
+                )
+            for i, d in enumerate(durs):
+                _v.positive(f"{name}[{i}]", d, " s")
+            object.__setattr__(self, name, durs)
 
     def _zmp_point(self, i: int) -> np.ndarray:
         f = self.footsteps[i]
@@ -539,7 +546,7 @@ class GaitPlan:
         # a turned sole: its bounding box in "hull" mode (necessary), the largest box inside
         # it in "interpolated" mode (sufficient); both are the sole itself for yaw = 0
         box = [_cached_box(hull_mode, f.x, f.y, f.yaw, self.sole) for f in steps]
-        durs = self.swing_durations
+        durs, dsd = self.swing_durations, self.double_support_durations
         raw: list[tuple] = []
 
         def double(label: str, dur: float, a: int, b: int, z0, z1, b_from, b_to) -> None:
@@ -550,7 +557,7 @@ class GaitPlan:
         c0, avg01 = 0.5 * (zp[0] + zp[1]), 0.5 * (box[0] + box[1])
         if tm.hold_start > 0.0:
             double("start_hold", tm.hold_start, 0, 1, c0, c0, avg01, avg01)
-        double("start", tm.start, 0, 1, c0, zp[1], avg01, box[1])
+        double("start", dsd[0] if dsd else tm.start, 0, 1, c0, zp[1], avg01, box[1])
         for j in range(2, M + 1):
             zs, bs = zp[j - 1], box[j - 1]
             raw.append(
@@ -559,7 +566,8 @@ class GaitPlan:
                 + (bs, bs)
             )
             if j < M:
-                double("double", tm.double_support, j - 1, j, zp[j - 1], zp[j], bs, box[j])
+                dur = dsd[j - 1] if dsd else tm.double_support
+                double("double", dur, j - 1, j, zp[j - 1], zp[j], bs, box[j])
         cM, avgM = 0.5 * (zp[M - 1] + zp[M]), 0.5 * (box[M - 1] + box[M])
         double("stop", tm.stop, M - 1, M, zp[M - 1], cM, box[M - 1], avgM)
         if tm.hold_end > 0.0:
@@ -602,6 +610,11 @@ class GaitPlan:
         set_(self, "_phases", tuple(phases))
         set_(self, "_t_start", np.array(t_start))
         set_(self, "_t_end", np.array(t_end))
+        # a lengthened double support holds the ZMP and the bounds where they start and
+        # moves them in its last nominal double-support duration
+        ds = self.timing.double_support
+        blend = [max(p.t_start, p.t_end - ds) if p.label == "double" else p.t_start for p in phases]
+        set_(self, "_t_blend", np.array(blend))
         set_(self, "_zmp0", np.array([ph.zmp_start for ph in phases]))
         set_(self, "_zmp1", np.array([ph.zmp_end for ph in phases]))
         set_(self, "_b0", np.array([ph.bounds_start for ph in phases]))
@@ -654,7 +667,7 @@ class GaitPlan:
         return np.minimum(idx, len(self._phases) - 1)
 
     def _blend(self, t: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        t0, t1 = self._t_start[idx], self._t_end[idx]
+        t0, t1 = self._t_blend[idx], self._t_end[idx]
         s = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
         if self.zmp_transition == "smooth":
             s = quintic_blend(s)[0]
@@ -978,6 +991,30 @@ class GaitPlan:
         durs = list(self.swing_durations or (self.timing.single_support,) * n)
         durs[j - 2] = d
         return self._derived(swing_durations=tuple(durs))
+
+    def double_support_duration(self, j: int) -> float:
+        """Duration of the double support before the swing that reaches footstep ``j``
+        (>= 2; for 2 the initial double support) [s]."""
+        if self.double_support_durations:
+            return self.double_support_durations[j - 2]
+        return self.timing.start if j == 2 else self.timing.double_support
+
+    def with_double_support_duration(self, j: int, duration: float) -> GaitPlan:
+        """A new plan in which the double support before the swing that reaches footstep
+        ``j`` (>= 2) lasts ``duration`` [s] (> 0); the later phases move with its end (the
+        double-support timing: the lift-off waits). A double support longer than the
+        timing's holds the ZMP reference and bounds on the foot it starts on and moves them
+        in its last ``timing.double_support``."""
+        n = len(self.footsteps) - 2
+        if isinstance(j, bool) or not isinstance(j, (int, np.integer)) or not 2 <= j <= n + 1:
+            raise ProblemDefinitionError(
+                f"footstep index must be an integer in 2 .. {n + 1} (got {j!r})"
+            )
+        d = _v.positive("double-support duration", duration, " s")
+        tm = self.timing
+        durs = list(self.double_support_durations or (tm.start,) + (tm.double_support,) * (n - 1))
+        durs[j - 2] = d
+        return self._derived(double_support_durations=tuple(durs))
 
 
 def footstep_sequence(

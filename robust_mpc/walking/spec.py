@@ -732,6 +732,17 @@ class AdaptationSpec(Spec):
         low=0.05,
         high=2.0,
     )
+    double_support_timing: bool = option(
+        False,
+        "lengthen the double support while the step after it could not capture the DCM",
+    )
+    max_double_support: float = option(
+        0.6,
+        "longest double support of the double-support timing (the nominal one if shorter)",
+        unit="s",
+        low=0.0,
+        high=5.0,
+    )
     timing_weight: float = option(
         0.5,
         "cost of changing the swing by its whole duration, against the step change squared",
@@ -891,7 +902,7 @@ class StabiliserSpec(Spec):
     it replaces the foot damping of ``[ankle]``."""
 
     section: ClassVar[str] = "stabiliser"
-    enabled: bool = option(False, "run the stabiliser (false: the [ankle] foot damping)")
+    enabled: bool = option(True, "run the stabiliser (false: the [ankle] foot damping)")
     dcm_gain: float = option(
         2.0,
         "DCM feedback: desired ZMP = model ZMP + (1 + dcm_gain / omega) DCM error",
