@@ -269,6 +269,92 @@ def test_a_swing_duration_moves_the_later_phases_and_is_validated(plan):
         dataclasses.replace(plan, swing_durations=(0.3,))
 
 
+def test_a_double_support_duration_moves_the_later_phases_and_holds_the_zmp_sideways(plan):
+    """A lengthened double support: the later phases move with its end, the ZMP reference
+    moves forward in its first nominal double-support time and sideways in its last one
+    (it stays on the foot that lifts off next meanwhile)."""
+    ds = plan.timing.double_support
+    new = plan.with_double_support_duration(4, 0.5)
+    assert new.double_support_duration(4) == pytest.approx(0.5)
+    assert new.double_support_duration(5) == pytest.approx(ds)
+    assert new.swing_phase(4).t_start == pytest.approx(plan.swing_phase(4).t_start + 0.5 - ds)
+    assert new.duration == pytest.approx(plan.duration + 0.5 - ds)
+    t0 = plan.swing_phase(3).t_end  # the double support before the swing to footstep 4
+    lift, stance = plan.footsteps[2], plan.footsteps[3]
+    mid = new.zmp_reference(t0 + 0.25)
+    assert mid[0] == pytest.approx(stance.x, abs=1e-9)  # forward: on the stance foot
+    assert mid[1] == pytest.approx(lift.y, abs=1e-9)  # sideways: on the lifting foot
+    np.testing.assert_allclose(new.zmp_reference(t0 + 0.5 - 1e-9), stance.pose[:2], atol=1e-6)
+    np.testing.assert_allclose(  # before and after it the plan is the nominal one, shifted
+        new.zmp_reference(new.swing_phase(4).t_start + 0.1),
+        plan.zmp_reference(plan.swing_phase(4).t_start + 0.1),
+        atol=1e-12,
+    )
+    first = new.zmp_reference(t0 + 0.01)
+    assert first[1] == pytest.approx(lift.y, abs=1e-9) and first[0] < stance.x
+    with pytest.raises(ProblemDefinitionError, match=r"double-support duration must be"):
+        plan.with_double_support_duration(4, 0.0)
+    with pytest.raises(ProblemDefinitionError, match=r"footstep index must be an integer in"):
+        plan.with_double_support_duration(1, 0.3)
+
+
+def _double_support_state(plan, j, lateral):
+    """A walk state in the double support before the swing to footstep ``j``, the model
+    DCM over the stance foot, the measured one ``lateral`` [m] from it towards the foot
+    that lifts off; returns ``(state, phase, t, xi)`` (the stage reads only the model
+    state and the plan)."""
+    import dataclasses
+
+    ph = next(p for p in plan.phases if p.label == "double" and p.contacts[1] == j - 1)
+    stance = np.array(plan.footsteps[j - 1].pose[:2])
+    X = np.zeros((2, 3))
+    X[:, 0] = stance + [0.03, 0.0]
+    required = [
+        f.name
+        for f in dataclasses.fields(st.WalkState)
+        if f.init and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+    state = st.WalkState(**dict.fromkeys(required))
+    state.X, state.vm_filt, state.plan, state.plan_committed = X, np.zeros(2), plan, plan
+    side = math.copysign(1.0, plan.footsteps[j - 2].y - stance[1])
+    return state, ph, ph.t_end - 0.005, X[:, 0] + [0.0, side * lateral]
+
+
+@pytest.mark.parametrize("j", [4, 5])  # a right and a left stance
+def test_the_lift_off_waits_while_the_next_step_cannot_capture_sideways(plan, j):
+    opts = AdaptationSpec(double_support_timing=True, max_double_support=0.6)
+    kw = {"Ts": 0.005, "omega": OMEGA, "options": opts}
+    # undisturbed: the nominal timing
+    state, ph, t, xi = _double_support_state(plan, j, 0.0)
+    st.hold_double_support(state, phase=ph, t=t, xi=xi, **kw)
+    assert state.plan is plan
+    # the DCM 8 cm from the stance foot towards the lifting one: the step cannot catch it,
+    # the double support is lengthened
+    state, ph, t, xi = _double_support_state(plan, j, 0.08)
+    st.hold_double_support(state, phase=ph, t=t, xi=xi, **kw)
+    assert state.plan.double_support_duration(j) == pytest.approx(0.6)
+    held = state.plan
+    ph2 = held.phases[ph.index]
+    t2 = t + 0.1
+    # the gap shrinks: still waiting
+    closer = state.X[:, 0] + 0.9 * (xi - state.X[:, 0])
+    st.hold_double_support(state, phase=ph2, t=t2, xi=closer, **kw)
+    assert state.plan is held
+    # the DCM back over the stance sole: the ZMP moves to the stance foot in a nominal
+    # double support from now
+    back = state.X[:, 0].copy()
+    st.hold_double_support(state, phase=state.plan.phases[ph.index], t=t2, xi=back, **kw)
+    assert state.plan.double_support_duration(j) == pytest.approx(
+        t2 - ph.t_start + plan.timing.double_support
+    )
+    # disabled: never
+    state, ph, t, xi = _double_support_state(plan, j, 0.08)
+    st.hold_double_support(
+        state, phase=ph, t=t, xi=xi, Ts=0.005, omega=OMEGA, options=AdaptationSpec()
+    )
+    assert state.plan is plan
+
+
 # ------------------------------------------------------------------ spec validation
 @pytest.mark.parametrize(
     ("values", "match"),
@@ -284,6 +370,8 @@ def test_a_swing_duration_moves_the_later_phases_and_is_validated(plan):
         ({"path_gain": 0.0}, r"adaptation.path_gain"),
         ({"path_max_shift": 1.0}, r"adaptation.path_max_shift"),
         ({"path_max_turn": -0.1}, r"adaptation.path_max_turn"),
+        ({"double_support_timing": "yes"}, r"adaptation.double_support_timing"),
+        ({"max_double_support": -0.1}, r"adaptation.max_double_support"),
     ],
 )
 def test_the_new_adaptation_fields_are_validated(values, match):

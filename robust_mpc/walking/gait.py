@@ -610,10 +610,18 @@ class GaitPlan:
         set_(self, "_phases", tuple(phases))
         set_(self, "_t_start", np.array(t_start))
         set_(self, "_t_end", np.array(t_end))
-        # a lengthened double support holds the ZMP and the bounds where they start and
-        # moves them in its last nominal double-support duration
+        # a lengthened double support moves the ZMP and the bounds forward in its first
+        # nominal double-support duration and sideways in its last one (world axes weighted
+        # by the heading of the foot it moves to): the sideways ZMP stays on the foot that
+        # lifts off next while the lift-off waits
         ds = self.timing.double_support
-        blend = [max(p.t_start, p.t_end - ds) if p.label == "double" else p.t_start for p in phases]
+        blend = []
+        for p in phases:
+            if p.label == "double" and p.duration > ds + 1e-9:
+                c2 = math.cos(steps[p.contacts[1]].yaw) ** 2
+                blend.append((p.t_start, p.t_start + ds, p.t_end - ds, p.t_end, c2))
+            else:
+                blend.append((p.t_start, p.t_end, p.t_start, p.t_end, 1.0))
         set_(self, "_t_blend", np.array(blend))
         set_(self, "_zmp0", np.array([ph.zmp_start for ph in phases]))
         set_(self, "_zmp1", np.array([ph.zmp_end for ph in phases]))
@@ -667,17 +675,29 @@ class GaitPlan:
         return np.minimum(idx, len(self._phases) - 1)
 
     def _blend(self, t: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        t0, t1 = self._t_blend[idx], self._t_end[idx]
-        s = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+        """The blend weights from the start to the end values of the phase: ``t.shape +
+        (1,)``, or ``t.shape + (2,)`` per world axis with a lengthened double support."""
+        if not self.double_support_durations:
+            t0, t1 = self._t_start[idx], self._t_end[idx]
+            s = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+            return (quintic_blend(s)[0] if self.zmp_transition == "smooth" else s)[..., None]
+        b = self._t_blend[idx]
+        f = np.clip((t - b[..., 0]) / (b[..., 1] - b[..., 0]), 0.0, 1.0)
+        lat = np.clip((t - b[..., 2]) / (b[..., 3] - b[..., 2]), 0.0, 1.0)
         if self.zmp_transition == "smooth":
-            s = quintic_blend(s)[0]
-        return s
+            f, lat = quintic_blend(f)[0], quintic_blend(lat)[0]
+        c2 = b[..., 4]
+        return np.stack([c2 * f + (1.0 - c2) * lat, (1.0 - c2) * f + c2 * lat], axis=-1)
+
+    def _bounds_blend(self, s: np.ndarray) -> np.ndarray:
+        """The weights of :meth:`_blend` for ``(x_min, x_max, y_min, y_max)``."""
+        return s if s.shape[-1] == 1 else s[..., [0, 0, 1, 1]]
 
     def zmp_reference(self, t: np.ndarray | float) -> np.ndarray:
         """ZMP reference ``(p_x, p_y)`` at ``t``: shape ``t.shape + (2,)`` [m]."""
         tt = self._clamp(t)
         idx = self.phase_index(tt)
-        s = self._blend(tt, idx)[..., None]
+        s = self._blend(tt, idx)
         return self._zmp0[idx] + s * (self._zmp1[idx] - self._zmp0[idx])
 
     def zmp_windows(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -685,15 +705,16 @@ class GaitPlan:
         phase look-up and the blend shared)."""
         tt = self._clamp(t)
         idx = self.phase_index(tt)
-        s = self._blend(tt, idx)[..., None]
+        s = self._blend(tt, idx)
         ref = self._zmp0[idx] + s * (self._zmp1[idx] - self._zmp0[idx])
-        return ref, self._b0[idx] + s * (self._b1[idx] - self._b0[idx]), idx
+        sb = self._bounds_blend(s)
+        return ref, self._b0[idx] + sb * (self._b1[idx] - self._b0[idx]), idx
 
     def zmp_bounds(self, t: np.ndarray | float) -> np.ndarray:
         """Per-axis ZMP bounds ``[x_min, x_max, y_min, y_max]`` at ``t``: ``t.shape + (4,)`` [m]."""
         tt = self._clamp(t)
         idx = self.phase_index(tt)
-        s = self._blend(tt, idx)[..., None]
+        s = self._bounds_blend(self._blend(tt, idx))
         return self._b0[idx] + s * (self._b1[idx] - self._b0[idx])
 
     def double_support(self, t: np.ndarray | float) -> np.ndarray:
