@@ -616,12 +616,13 @@ class GaitPlan:
         # lifts off next while the lift-off waits
         ds = self.timing.double_support
         blend = []
-        for p in phases:
-            if p.label == "double" and p.duration > ds + 1e-9:
-                c2 = math.cos(steps[p.contacts[1]].yaw) ** 2
-                blend.append((p.t_start, p.t_start + ds, p.t_end - ds, p.t_end, c2))
+        for ph in phases:
+            t0, t1 = ph.t_start, ph.t_end
+            if ph.label == "double" and ph.duration > ds + 1e-9:
+                c2 = math.cos(steps[ph.contacts[1]].yaw) ** 2
+                blend.append((t0, t0 + ds, t1 - ds, t1, c2))
             else:
-                blend.append((p.t_start, p.t_end, p.t_start, p.t_end, 1.0))
+                blend.append((t0, t1, t0, t1, 1.0))
         set_(self, "_t_blend", np.array(blend))
         set_(self, "_zmp0", np.array([ph.zmp_start for ph in phases]))
         set_(self, "_zmp1", np.array([ph.zmp_end for ph in phases]))
