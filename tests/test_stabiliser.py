@@ -375,6 +375,26 @@ def test_a_push_from_the_front_that_fells_the_walk_without_the_stabiliser_is_sur
     assert not outcome[True][0], f"with the stabiliser it falls: {outcome}"
 
 
+@pytest.mark.physics
+def test_the_default_walk_survives_the_front_push_at_mid_single_support_with_the_stabiliser():
+    """The default walk (state estimate, step and timing adaptation, path feedback) is the
+    walk with the stabiliser: the paper's projectile from the front at the middle of the
+    middle swing fells it about 2.4 s later without the stabiliser and not with it (the
+    180 deg row of the paper-push grid, ``problems/scenarios/paper_push_grid.toml``)."""
+    pytest.importorskip("mujoco")
+    from robust_mpc.problems import coman_walk as cw
+
+    assert WalkSpec().stabiliser.enabled  # on by default
+    values = {"push.phase": "mid-single", "push.direction_deg": 180.0, "plant.duration": 9.0}
+    outcome = {}
+    for enabled in (False, True):
+        log, _, _ = cw.run(cw.DEFAULT.with_values({**values, "stabiliser.enabled": enabled}))
+        outcome[enabled] = (log.fallen, log.fall_time, log.push.get("hit_t"))
+    fallen, t_fall, t_hit = outcome[False]
+    assert fallen and t_fall > t_hit + 1.0, f"without the stabiliser: {outcome}"
+    assert not outcome[True][0], f"with the stabiliser it falls: {outcome}"
+
+
 def test_the_ankle_admittance_acts_in_double_support_only_when_asked():
     meas = _meas(cops=[[0.03, 0.1], [0.03, -0.1]], forces=[150.0, 150.0])
     assert np.all(_run(_stabiliser(cop_double_support=False), meas, 5).tilt == 0.0)
