@@ -113,6 +113,7 @@ def test_walker_adapts_the_step_after_a_push_in_its_direction():
                 "push.impulse": imp,
                 "plant.duration": 3.0,
                 "adaptation.timing": False,
+                "stabiliser.enabled": False,  # the footstep law alone takes the push
             }
         )
         log, ctx, wall = cw.run(sc)
@@ -268,7 +269,8 @@ def test_walk_without_push_keeps_the_cop_in_the_support_polygon():
     # the last advancing footstep: its late touch-down (the swing sole hovers a few mm above
     # its command and the foot loads 0.1 s into the double support) continues the descent
     # 40 ms after the swing (the ground finder of docs/terrain.md): measured 22 mm forward
-    assert abs(m["footstep_placement_error_mm"][-2][0]) < 30.0
+    # with the ankle foot damping, 33 mm with the stabiliser (the default)
+    assert abs(m["footstep_placement_error_mm"][-2][0]) < 40.0
 
 
 @pytest.mark.parametrize(
@@ -333,6 +335,7 @@ def test_sole_correction_lands_the_feet_where_the_plan_puts_them():
                 "sensors.source": "truth",
                 "adaptation.path_feedback": False,
                 "adaptation.timing": False,
+                "stabiliser.enabled": False,
             }
         )
         log, ctx, wall = cw.run(sc)

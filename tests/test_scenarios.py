@@ -350,6 +350,7 @@ SHIPPED_RUNS = {
     "paper_robust_soft": 2,
     "paper_robust_unconstrained": 2,
     "physics_paper_push": 2,
+    "paper_push_grid": 8 * 4,
     "physics_push_sweep": 6 * 4 * 2,
     "physics_push_sweep_impulse": 2 * 2 * 7,
     "preview": 2,
