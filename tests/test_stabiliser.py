@@ -312,7 +312,7 @@ def test_the_section_round_trips_through_toml(tmp_path):
     assert back.stabiliser == sc.stabiliser
     assert back.stabiliser.dcm_gain == 3.5 and back.stabiliser.enabled
     with pytest.raises(ProblemDefinitionError, match="acts only with stabiliser.enabled"):
-        WalkSpec().with_values({"stabiliser.dcm_gain": 3.5})  # off by default
+        WalkSpec().with_values({"stabiliser.enabled": False, "stabiliser.dcm_gain": 3.5})
 
 
 def test_the_split_is_exact_on_random_feet_and_zmps():
@@ -375,6 +375,26 @@ def test_a_push_from_the_front_that_fells_the_walk_without_the_stabiliser_is_sur
             assert "stabiliser_zmp_tracking_rms_mm" in cw.metrics(log, ctx, wall)
     assert outcome[False][0], f"without the stabiliser the push no longer fells it: {outcome}"
     assert outcome[False][1] > 2.6  # the fall follows the push
+    assert not outcome[True][0], f"with the stabiliser it falls: {outcome}"
+
+
+@pytest.mark.physics
+def test_the_default_walk_survives_the_front_push_at_mid_single_support_with_the_stabiliser():
+    """The default walk (state estimate, step and timing adaptation, path feedback) is the
+    walk with the stabiliser: the paper's projectile from the front at the middle of the
+    middle swing fells it about 2.4 s later without the stabiliser and not with it (the
+    180 deg row of the paper-push grid, ``problems/scenarios/paper_push_grid.toml``)."""
+    pytest.importorskip("mujoco")
+    from robust_mpc.problems import coman_walk as cw
+
+    assert WalkSpec().stabiliser.enabled  # on by default
+    values = {"push.phase": "mid-single", "push.direction_deg": 180.0, "plant.duration": 9.0}
+    outcome = {}
+    for enabled in (False, True):
+        log, _, _ = cw.run(cw.DEFAULT.with_values({**values, "stabiliser.enabled": enabled}))
+        outcome[enabled] = (log.fallen, log.fall_time, log.push.get("hit_t"))
+    fallen, t_fall, t_hit = outcome[False]
+    assert fallen and t_fall > t_hit + 1.0, f"without the stabiliser: {outcome}"
     assert not outcome[True][0], f"with the stabiliser it falls: {outcome}"
 
 
