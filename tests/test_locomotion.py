@@ -185,8 +185,9 @@ def test_fast_ik_solve_equals_the_ik_qp():
 def test_paper_push_returns_to_the_nominal_gait_and_falls_without_adaptation():
     """Default scenario (Robust EPSAC, 16 steps, 0.5 kg ball at 11 m/s at 5.5 s): the first
     step after the push is lengthened, steps k+3 .. k+5 are back at 0.25 m, no fall;
-    without step adaptation the same push makes it fall. Measured: 0.307 m, then 0.25 m for
-    every later step; fall at 8.21 s without adaptation."""
+    without step adaptation and without the stabiliser (the paper's setting) the same push
+    makes it fall. Measured: 0.307 m, then 0.25 m for every later step. With the stabiliser
+    on, the walk without step adaptation survives this push (docs/push_envelope.md)."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
@@ -200,7 +201,9 @@ def test_paper_push_returns_to_the_nominal_gait_and_falls_without_adaptation():
     after = L[k + 3 : k + 6]
     assert abs(after.mean() - 0.25) < 0.02
     assert np.all(np.abs(after - 0.25) < 0.03)
-    log2, _, _ = cw.run(cw.DEFAULT.with_values({"adaptation.enabled": False}))
+    log2, _, _ = cw.run(
+        cw.DEFAULT.with_values({"adaptation.enabled": False, "stabiliser.enabled": False})
+    )
     assert log2.fallen
 
 
