@@ -379,16 +379,16 @@ def test_a_push_from_the_front_that_fells_the_walk_without_the_stabiliser_is_sur
 
 
 @pytest.mark.physics
-def test_the_default_walk_survives_the_front_push_at_mid_single_support_with_the_stabiliser():
+def test_the_default_walk_survives_the_front_push_at_early_single_support_with_the_stabiliser():
     """The default walk (state estimate, step and timing adaptation, path feedback) is the
-    walk with the stabiliser: the paper's projectile from the front at the middle of the
-    middle swing fells it about 2.4 s later without the stabiliser and not with it (the
-    180 deg row of the paper-push grid, ``problems/scenarios/paper_push_grid.toml``)."""
+    walk with the stabiliser: the paper's projectile from the front early in the middle
+    swing fells it more than 3 s later without the stabiliser and not with it (the 180 deg
+    row of the paper-push grid, ``problems/scenarios/paper_push_grid.toml``)."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
     assert WalkSpec().stabiliser.enabled  # on by default
-    values = {"push.phase": "mid-single", "push.direction_deg": 180.0, "plant.duration": 9.0}
+    values = {"push.phase": "early-single", "push.direction_deg": 180.0, "plant.duration": 9.6}
     outcome = {}
     for enabled in (False, True):
         log, _, _ = cw.run(cw.DEFAULT.with_values({**values, "stabiliser.enabled": enabled}))
