@@ -168,6 +168,12 @@ _G1 = WalkProfile(
         "gait.double_support_fraction": 0.30,
         "gait.swing_height": 0.04,
         "plant.fall_height": 0.45,
+        # the stabiliser's foot force difference control at COMAN's 0.02 m/s tips G1 over
+        # sideways while it stands after a walk (45 deg at 4.26 s of the 2-step walk)
+        "stabiliser.force_gain": 0.01,
+        # with the path feedback (COMAN's limits of 3 cm and 0.035 rad per step) G1's
+        # 10-step walk falls at 4.5 s without a push; without it G1 walks and takes the push
+        "adaptation.path_feedback": False,
         "push.mass": _push_mass(_G1_MASS),
         "push.impulse": _push_impulse(_G1_MASS),
     },

@@ -118,6 +118,17 @@ def test_two_steps_and_standing_without_falling(name):
     assert m["base_tilt_max_deg"] < 10.0
 
 
+@pytest.mark.physics
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_the_robots_default_walk_without_a_push_does_not_fall(name):
+    """The robot's whole default walk (its profile's 10 steps) on the default controller
+    (state estimate, stepping strategy, stabiliser) stands up to its end."""
+    m, ctx = _walk(name, {})
+    assert ctx.spec.gait.n_steps == profile(name).spec["gait.n_steps"]
+    assert not m["fallen"], m["fall_reason"]
+    assert m["steps_walked"] >= ctx.spec.gait.n_steps
+
+
 def test_walk_refuses_a_robot_without_physics_in_one_line(tmp_path):
     import subprocess
     import sys
