@@ -473,6 +473,7 @@ def _walker(
         ik_iterations=sc.ik.iterations,
         ankle=sc.ankle,
         stabiliser=sc.stabiliser,
+        posture=sc.posture,
         torque_feedforward=torque_ff,
         sole_correction=sc.ik.sole_correction,
         sole_correction_limit=sc.ik.sole_correction_limit,

@@ -114,6 +114,7 @@ def test_walker_adapts_the_step_after_a_push_in_its_direction():
                 "plant.duration": 3.0,
                 "adaptation.timing": False,
                 "stabiliser.enabled": False,  # the footstep law alone takes the push
+                "posture.enabled": False,
             }
         )
         log, ctx, wall = cw.run(sc)

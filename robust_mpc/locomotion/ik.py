@@ -10,13 +10,21 @@ import numpy as np
 __all__ = ["fast_ik_solve", "foot_pose", "solve_ik", "sole_targets", "SoleCorrection"]
 
 
-def fast_ik_solve(ik, q, *, com, left, right, max_iterations: int) -> np.ndarray:
+def fast_ik_solve(
+    ik, q, *, com, left, right, max_iterations: int, torso_turn: np.ndarray | None = None
+) -> np.ndarray:
     """``ik.solve(...).q`` without the error report: each iteration's box-bounded QP is
     solved by its unconstrained minimiser when that lies inside the box (then it is the
-    QP's solution, the problem being convex), else by the IK's own QP solver."""
+    QP's solution, the problem being convex), else by the IK's own QP solver. The torso
+    target is turned by the world rotation vector ``(torso_turn[0], torso_turn[1], 0)``
+    [rad] when given."""
     import pinocchio as pin
 
     ik.set_targets(com=com, left=left, right=right)
+    if torso_turn is not None:
+        from .posture import tilt_rotation
+
+        ik.torso_task.set_target(tilt_rotation(torso_turn) @ ik.torso_task.target)
     q = np.asarray(q, dtype=float).copy()
     tol = ik.options.step_tolerance
     for _ in range(int(max_iterations)):
@@ -72,11 +80,20 @@ def solve_ik(
     right: np.ndarray,
     iterations: int,
     fast: bool = True,
+    torso_turn: np.ndarray | None = None,
 ) -> np.ndarray:
     """The IK configuration for the COM target (3,) and both sole poses, from ``q``
-    (:func:`fast_ik_solve` or the IK's own solve)."""
+    (:func:`fast_ik_solve` or the IK's own solve; ``torso_turn`` needs the fast one)."""
     if fast:
-        return fast_ik_solve(ik, q, com=com, left=left, right=right, max_iterations=iterations)
+        return fast_ik_solve(
+            ik,
+            q,
+            com=com,
+            left=left,
+            right=right,
+            max_iterations=iterations,
+            torso_turn=torso_turn,
+        )
     return ik.solve(q, com=com, left=left, right=right, max_iterations=iterations).q
 
 

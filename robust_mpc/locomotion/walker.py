@@ -30,13 +30,14 @@ from ..exceptions import ProblemDefinitionError
 from ..walking.cart_table import GRAVITY
 from ..walking.gait import GaitPlan, Phase
 from ..walking.generator import CartTableGenerator, nominal_com_trajectory
-from ..walking.spec import AdaptationSpec, AnkleSpec, FeedbackSpec, StabiliserSpec
+from ..walking.spec import AdaptationSpec, AnkleSpec, FeedbackSpec, PostureSpec, StabiliserSpec
 from . import stages as st
 from .ik import SoleCorrection, sole_targets, solve_ik
 from .options import (
     ImpulsePush,
     ProjectilePush,
 )
+from .posture import PostureCorrection, PostureFeedback
 from .recorder import WalkLog, finish_log, new_log, write_tick
 from .stabiliser import Stabiliser
 from .swing import SwingReplanner
@@ -114,6 +115,7 @@ class Walker:
         heading_tasks: Sequence[Any] = (),
         sensing: Any = None,
         stabiliser: StabiliserSpec | None = None,
+        posture: PostureSpec | None = None,
         terrain: Any = None,
     ) -> None:
         _check_walker_args(
@@ -163,6 +165,16 @@ class Walker:
         self.stabiliser: Stabiliser | None = None
         self.terrain = terrain
         self._fk: Any = None
+        self._init_posture(posture)
+
+    def _init_posture(self, posture: PostureSpec | None) -> None:
+        """The base tilt feedback's switch (it reads the estimated base rotation: off on the
+        simulator's truth, ``sensing`` None)."""
+        on = posture is not None and posture.enabled and self.sensing is not None
+        self.posture_spec = posture if on else None
+        self.posture: PostureFeedback | None = None
+        self._posture: PostureCorrection | None = None
+        self._turned = False  # the heading tasks' targets are turned by the posture stage
 
     # ------------------------------------------------------------------ run
     def run(
@@ -248,6 +260,8 @@ class Walker:
             self.stabiliser = Stabiliser(
                 self.stabiliser_spec, sole=plan.sole, omega=self.omega, Ts=Ts
             )
+        if self.posture_spec is not None:
+            self.posture = PostureFeedback(self.posture_spec, Ts=Ts)
         state = st.WalkState(
             X=X,
             v_filt=meas.com_velocity[:2].copy(),
@@ -326,6 +340,8 @@ class Walker:
             self._stabilise(k, s, ph=ph, meas=meas, xi=xi, zmp=zmp_t)
         s.X = st.command_step(s.X, Xm, u, gen.model.Ad, gen.model.Bd, options=fb)
         cmd, feet_yaw = self._feet(k, s, ph=ph, meas=meas, t=t)
+        if self.posture is not None:
+            self._posture = self._posture_stage(s, meas)
         self._inverse_kinematics(k, s, cmd, feet_yaw)
         self._actuate(k, s, zmp_t)
         return True
@@ -550,8 +566,11 @@ class Walker:
         raised = cmd.copy()
         raised[:, 2] += s.sole_height
         tilt = s.tilt + s.ground.sole_tilt()  # the ankle's and the slope found
+        if self._posture is not None and self._posture.turns_soles:
+            tilt = tilt + self._posture.soles
         lpose, rpose = sole_targets(raised, feet_yaw, tilt, s.sole_offset)
         self._follow_heading(0.5 * (float(feet_yaw[0]) + float(feet_yaw[1])))
+        posture = self._posture
         self.q = solve_ik(
             self.ik,
             self.q,
@@ -560,6 +579,7 @@ class Walker:
             right=rpose,
             iterations=self.ik_iterations,
             fast=self.fast_ik,
+            torso_turn=posture.torso if posture is not None and posture.turns_torso else None,
         )
         s.log["sole_correction"][k] = s.sole_offset
         if self.sole_correction > 0.0:
@@ -568,15 +588,32 @@ class Walker:
 
     def _follow_heading(self, heading: float) -> None:
         """Turn the targets of the heading tasks to ``heading`` [rad] (the mean planned sole
-        yaw, unwrapped: the plan's yaws are continuous)."""
-        if heading == self._heading:
+        yaw, unwrapped: the plan's yaws are continuous), tilted by the posture stage."""
+        turned = self._posture is not None and self._posture.turns_torso
+        if heading == self._heading and not (turned or self._turned):
             return
-        self._heading = heading
+        self._heading, self._turned = heading, turned
         turn = heading - self.heading0
         c, s_ = math.cos(turn), math.sin(turn)
         Rz = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        if turned:
+            assert self._posture is not None
+            Rz = PostureFeedback.turn(Rz, self._posture.torso)
         for task, target0 in self.heading_tasks:
             task.set_target(Rz @ target0)
+
+    def _posture_stage(self, s: st.WalkState, meas: Any) -> PostureCorrection:
+        """The base tilt feedback of this tick (:mod:`.posture`) from the estimate."""
+        assert self.posture is not None
+        t0 = time.perf_counter()
+        out = self.posture.update(
+            meas.base_rotation,
+            soles=(meas.sole_poses[0][1], meas.sole_poses[1][1]),
+            contact=meas.foot_contacts,
+            ground=s.ground.sole_tilt(),
+        )
+        s.timing["posture"] = s.timing.get("posture", 0.0) + time.perf_counter() - t0
+        return out
 
     def _actuate(self, k: int, s: st.WalkState, zmp_t: np.ndarray) -> None:
         """Torque feed-forward, joint targets, one tick of physics."""

@@ -8,6 +8,7 @@ A :class:`WalkSpec` has one section per concern::
     feedback    measured-COM feedback          (FeedbackSpec)
     ankle       stance-ankle compliance        (AnkleSpec)
     stabiliser  DCM/ZMP stabiliser             (StabiliserSpec)
+    posture     base tilt feedback             (PostureSpec)
     ik          whole-body IK and servo feed-forward (IKSpec)
     push        the disturbance                (PushSpec)
     plant       robot and physics              (PlantSpec)
@@ -82,6 +83,7 @@ __all__ = [
     "Spec",
     "SpecField",
     "StabiliserSpec",
+    "PostureSpec",
     "WalkSpec",
     "add_arguments",
     "did_you_mean",
@@ -153,6 +155,18 @@ SWITCHES: dict[str, tuple[str, tuple[Any, ...]]] = {
             "com_max_offset",
             "contact_force",
             "solver",
+        )
+    },
+    **{
+        f"posture.{name}": ("posture.enabled", (True,))
+        for name in (
+            "tilt_gain",
+            "rate_gain",
+            "sole_gain",
+            "sole_leak",
+            "rate_filter",
+            "deadband",
+            "max_angle",
         )
     },
 }
@@ -1353,6 +1367,61 @@ class SensorsSpec(Spec):
 
 
 @dataclass(frozen=True)
+class PostureSpec(Spec):
+    """Base tilt feedback (:mod:`robust_mpc.locomotion.posture`): the torso and pelvis
+    targets of the IK turned against the estimated base tilt and its rate (a hip
+    strategy), and the soles in contact turned so that they stay flat under a tilted base
+    (an ankle strategy)."""
+
+    section: ClassVar[str] = "posture"
+    enabled: bool = option(
+        True,
+        "turn the IK's torso, pelvis and sole targets by the estimated base tilt (acts with "
+        "sensors.source = 'estimate' only)",
+    )
+    tilt_gain: float = option(
+        0.0,
+        "torso and pelvis target rotation per radian of base tilt, against the tilt "
+        "(negative: with it)",
+        unit="rad/rad",
+        low=-2.0,
+        high=2.0,
+    )
+    rate_gain: float = option(
+        0.05,
+        "torso and pelvis target rotation per rad/s of base tilt rate, against it",
+        unit="s",
+        low=-0.5,
+        high=0.5,
+    )
+    sole_gain: float = option(
+        0.0,
+        "rotation rate of the target of a sole in contact per radian of its measured tilt "
+        "from the ground, against the tilt (0: off)",
+        unit="1/s",
+        low=0.0,
+        high=200.0,
+    )
+    sole_leak: float = option(
+        0.2,
+        "time constant of the sole rotation's return to zero",
+        unit="s",
+        low=0.0,
+        low_open=True,
+        high=10.0,
+    )
+    rate_filter: float = option(
+        0.02, "time constant of the tilt rate's low-pass", unit="s", low=0.0, high=1.0
+    )
+    deadband: float = option(
+        0.02, "base tilt below which nothing acts (per axis)", unit="rad", low=0.0, high=0.2
+    )
+    max_angle: float = option(
+        0.15, "largest target rotation (per axis)", unit="rad", low=0.0, low_open=True, high=0.5
+    )
+
+
+@dataclass(frozen=True)
 class EstimatorSpec(Spec):
     """The state estimator (base, COM, contacts) and the contact detector."""
 
@@ -1424,6 +1493,7 @@ _SECTIONS: dict[str, type[Spec]] = {
     "feedback": FeedbackSpec,
     "ankle": AnkleSpec,
     "stabiliser": StabiliserSpec,
+    "posture": PostureSpec,
     "ik": IKSpec,
     "push": PushSpec,
     "plant": PlantSpec,
@@ -1450,6 +1520,7 @@ class WalkSpec:
     feedback: FeedbackSpec = field(default_factory=FeedbackSpec)
     ankle: AnkleSpec = field(default_factory=AnkleSpec)
     stabiliser: StabiliserSpec = field(default_factory=StabiliserSpec)
+    posture: PostureSpec = field(default_factory=PostureSpec)
     ik: IKSpec = field(default_factory=IKSpec)
     push: PushSpec = field(default_factory=PushSpec)
     plant: PlantSpec = field(default_factory=PlantSpec)
