@@ -85,14 +85,14 @@ def test_a_sole_rolled_on_its_edge_is_turned_back_towards_flat_in_contact_only()
     np.testing.assert_allclose(out.soles, 0.0, atol=1e-4)
 
 
-def test_the_posture_section_is_validated_and_on_by_default_with_the_rate_feedback_only():
+def test_the_posture_section_is_validated_and_off_by_default_with_the_rate_feedback_only():
     p = WalkSpec().posture
-    assert p.enabled and p.rate_gain > 0.0 and p.tilt_gain == 0.0 and p.sole_gain == 0.0
+    assert not p.enabled and p.rate_gain > 0.0 and p.tilt_gain == 0.0 and p.sole_gain == 0.0
     with pytest.raises(ProblemDefinitionError, match="rate_gain"):
         PostureSpec(rate_gain=3.0)
     with pytest.raises(ProblemDefinitionError, match="max_angle"):
         PostureSpec(max_angle=0.0)
-    spec = WalkSpec().with_values({"posture.rate_gain": 0.1})
+    spec = WalkSpec().with_values({"posture.enabled": True, "posture.rate_gain": 0.1})
     assert spec.posture.rate_gain == 0.1
     with pytest.raises(ProblemDefinitionError, match="posture.enabled"):
         WalkSpec().with_values({"posture.enabled": False, "posture.rate_gain": 0.1})
@@ -102,7 +102,7 @@ def test_the_posture_section_is_validated_and_on_by_default_with_the_rate_feedba
 def test_the_rate_feedback_saves_a_side_push_in_early_single_support():
     """An 8-step walk, the paper's projectile (0.5 kg at 11 m/s) from the right (90 deg) at
     20 % of the middle single support: without the base tilt feedback the robot rolls over
-    the edge of its stance sole and falls; with it (the default) it walks on (the 90 deg,
+    the edge of its stance sole and falls; with it (`posture.enabled`) it walks on (the 90 deg,
     early-single cell of ``problems/scenarios/paper_push_grid.toml`` on the default walk
     likewise)."""
     pytest.importorskip("mujoco")

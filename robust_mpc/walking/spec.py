@@ -1375,7 +1375,7 @@ class PostureSpec(Spec):
 
     section: ClassVar[str] = "posture"
     enabled: bool = option(
-        True,
+        False,
         "turn the IK's torso, pelvis and sole targets by the estimated base tilt (acts with "
         "sensors.source = 'estimate' only)",
     )
