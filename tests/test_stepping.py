@@ -184,6 +184,42 @@ def test_the_stage_shortens_the_swing_for_a_large_error_at_two_ticks_per_tick(pl
     assert later.t_start == pytest.approx(plan.swing_phase(j + 1).t_start - 0.01, abs=1e-9)
 
 
+def test_a_shortened_swing_never_recedes_at_the_freeze_bound(plan):
+    """A forward DCM error growing by 1 m/s from a tenth of the swing on (a push): the
+    touch-down comes earlier and then stays, tick after tick, until the swing freezes; it
+    never moves later (the dead band on the timing change once moved it a tick later every
+    tick while the wanted time sat at the freeze bound: the swing went back to its nominal
+    length and the foot hovered)."""
+    j = 3
+    opts = AdaptationSpec(timing=True, max_rate=1.0, deadband=0.0, error_deadband=0.0)
+    p = c = plan
+    ph0 = plan.swing_phase(j)
+    t, ends = ph0.t_start + 0.085, []
+    for _ in range(200):
+        ph = c.swing_phase(j)
+        if t + opts.freeze_time >= ph.t_end:
+            break
+        elapsed = t - ph0.t_start
+        p, c, _ = st.adapt_step_timing(
+            p,
+            c,
+            j,
+            np.array([0.04 + (elapsed - 0.085), 0.0]),
+            dcm_model=np.array([0.045 + 0.4 * (elapsed - 0.085), 0.0]),
+            t=t,
+            phase=ph,
+            Ts=0.005,
+            omega=OMEGA,
+            footsteps_nominal=plan.footstep_array,
+            options=opts,
+        )
+        ends.append(c.swing_phase(j).t_end)
+        t += 0.005
+    assert 5 < len(ends) < 200, "the swing never froze"
+    assert np.all(np.diff(ends) <= 1e-9), np.diff(ends).max()
+    assert ends[-1] < ph0.t_end - 0.1
+
+
 def test_the_capture_bound_holds_when_it_can_and_reports_the_gap_when_not():
     # reachable: the DCM offset at touch-down lies in the next sole's bound for some ZMP
     res = adapt_step_and_timing(RN + [0.04, 0.01], RN, FN, **KW)

@@ -578,8 +578,13 @@ def adapt_step_timing(
     d = soft_deadband(np.asarray(res.step) - fn, ad.deadband)
     target = crossing_safe(committed, j, stance + R @ (fn + d), options=ad)
     dur = phase.duration
-    dev = elapsed + res.time_left - Tss  # soft dead band of two ticks on the timing change
+    wanted = elapsed + res.time_left
+    dev = wanted - Tss  # soft dead band of two ticks on the timing change
     new_dur = Tss + math.copysign(max(abs(dev) - 2.0 * Ts, 0.0), dev)
+    if (new_dur - dur) * (wanted - dur) <= 0.0:
+        # the dead band would move the touch-down away from the wanted time (at the
+        # freeze bound it would recede by a tick every tick): keep it
+        new_dur = dur
     if abs(new_dur - dur) > 0.5 * Ts:
         dur = dur + float(np.clip(new_dur - dur, -2.0 * Ts, 2.0 * Ts))
         committed = committed.with_swing_duration(j, dur)
