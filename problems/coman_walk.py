@@ -477,6 +477,12 @@ def _walker(
         torque_feedforward=torque_ff,
         sole_correction=sc.ik.sole_correction,
         sole_correction_limit=sc.ik.sole_correction_limit,
+        swing_tilt=(
+            sc.ik.swing_roll_gain,
+            sc.ik.swing_pitch_gain,
+            sc.ik.swing_tilt_ramp,
+            sc.ik.swing_tilt_leak,
+        ),
         heading_tasks=_heading_tasks(ik),
         sensing=sensing,
         terrain=sim.physics.terrain,

@@ -1,5 +1,6 @@
 """Swing feet: a minimum-jerk quintic re-planned every tick towards a possibly moving target,
-and the ground under the feet found by touch-down (:class:`GroundFinder`)."""
+the ground under the feet found by touch-down (:class:`GroundFinder`) and the swing sole
+held in the world frame against the measured base tilt (:class:`SwingTilt`)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["quintic_to_target", "SwingReplanner", "GroundFinder"]
+__all__ = ["quintic_to_target", "SwingReplanner", "GroundFinder", "SwingTilt"]
 
 
 def quintic_to_target(p0, v0, a0, target, T: float, t: float):
@@ -307,3 +308,116 @@ class GroundFinder:
     def sole_tilt(self) -> np.ndarray:
         """(2, [roll, pitch]) rotation of the soles to the slope found [rad]."""
         return np.array([[0.0, self.pitch], [0.0, self.pitch]])
+
+
+def _rotvec(ax: float, ay: float) -> np.ndarray:
+    """The rotation (3, 3) by the rotation vector ``(ax, ay, 0)`` [rad]."""
+    th = math.hypot(ax, ay)
+    if th < 1e-12:
+        return np.eye(3)
+    kx, ky = ax / th, ay / th
+    s, c1 = math.sin(th), 1.0 - math.cos(th)
+    return np.array(
+        [
+            [1.0 - c1 * ky * ky, c1 * kx * ky, s * ky],
+            [c1 * kx * ky, 1.0 - c1 * kx * kx, -s * kx],
+            [-s * ky, s * kx, 1.0 - c1 * (kx * kx + ky * ky)],
+        ]
+    )
+
+
+def base_tilt_error(R: np.ndarray, quat_xyzw: np.ndarray) -> tuple[float, float]:
+    """The tilt ``(x, y)`` [rad] (world rotation vector, small angles, yaw kept out) of the
+    measured base rotation ``R`` (3, 3) against the IK's base, given by its quaternion
+    ``(x, y, z, w)`` (Pinocchio's free-flyer convention): ``R R_ik^T``."""
+    x, y, z, w = (float(v) for v in quat_xyzw)
+    # the rows of R_ik (the columns of R_ik^T)
+    r0 = (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w))
+    r1 = (2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w))
+    r2 = (2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y))
+    Rm = np.asarray(R, dtype=float)
+
+    def e(i: int, rk: tuple[float, float, float]) -> float:  # (R R_ik^T)[i, k]
+        return float(Rm[i, 0] * rk[0] + Rm[i, 1] * rk[1] + Rm[i, 2] * rk[2])
+
+    return 0.5 * (e(2, r1) - e(1, r2)), 0.5 * (e(0, r2) - e(2, r0))
+
+
+class SwingTilt:
+    """The swing sole commanded in the world frame against the measured base tilt.
+
+    The joint servos realise the IK configuration about the real base. When the robot
+    tilts by ``d`` (the measured base rotation against the IK's, yaw left out) the swing foot
+    ends up turned by ``d`` about the stance sole: a robot pitched forward by a hit high on
+    the torso strikes the floor early and short, and one rolled over the outer edge of its
+    stance sole holds its inner swing foot in the air. Each tick the swing sole target
+    ``T`` (4, 4) is turned about the stance sole target ``c``::
+
+        T' = rot(a) (T - c) + c,   a = -w(u) (g_x d_x, g_y d_y),
+        w(u) = smoothstep(min(u / ramp, 1))
+
+    with ``u`` the swing's progress (0 at lift-off): the foot lands where the plan puts it
+    in the world, flat on the floor. After the touch-down (and in double support) a foot
+    keeps its last turn, which leaks to none with the time constant ``leak``, so that a
+    loaded foot is not pulled across the floor by a change of its target.
+
+    Parameters
+    ----------
+    gain : (g_x, g_y) floats in [0, 1], shares of the roll and of the pitch compensated (a
+        float: both)
+    ramp : float in (0, 1], share of the swing over which the compensation comes in
+    leak : float >= 0, time constant of the leak after the touch-down [s] (0: at once)
+    Ts : control period [s]
+    """
+
+    def __init__(
+        self, *, gain: float | tuple[float, float], ramp: float, leak: float, Ts: float
+    ) -> None:
+        gx, gy = (gain, gain) if isinstance(gain, (int, float)) else gain
+        self.gain = (float(gx), float(gy))
+        self.ramp = float(ramp)
+        self.alpha = 1.0 if leak <= 0.0 else float(Ts) / (float(leak) + float(Ts))
+        self.turn = np.zeros((2, 2))  # rotation vector (x, y) of each sole's turn [rad]
+        self.held = np.zeros((2, 2))  # the turn kept from the last swing, leaking [rad]
+        self.pivot = np.zeros((2, 3))  # the point each turn is about [m]
+        self._swinging = [False, False]
+
+    def apply(
+        self,
+        poses: tuple[np.ndarray, np.ndarray],
+        *,
+        swing_foot: int | None,
+        progress: float,
+        tilt: tuple[float, float],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The sole targets ``poses`` (left, right; (4, 4) each) turned: the swing foot's
+        (``swing_foot`` 0 or 1, None in double support) by the compensation of ``tilt``
+        (:func:`base_tilt_error`) at the swing's ``progress`` in [0, 1], the others by
+        the turn kept from their last swing, leaking."""
+        out = []
+        for f in range(2):
+            self.held[f] *= 1.0 - self.alpha
+            if f == swing_foot:
+                v = min(max(progress / self.ramp, 0.0), 1.0)
+                w = v * v * (3.0 - 2.0 * v)
+                # the turn kept from before fades out as the compensation comes in
+                self.turn[f, 0] = (1.0 - v) * self.held[f, 0] - w * self.gain[0] * tilt[0]
+                self.turn[f, 1] = (1.0 - v) * self.held[f, 1] - w * self.gain[1] * tilt[1]
+                self.pivot[f] = poses[1 - f][:3, 3]
+                self._swinging[f] = True
+            else:
+                if self._swinging[f]:  # touched down: the last turn is kept
+                    self.held[f] = self.turn[f]
+                    self._swinging[f] = False
+                self.turn[f] = self.held[f]
+            ax, ay = float(self.turn[f, 0]), float(self.turn[f, 1])
+            if abs(ax) + abs(ay) < 1e-9:
+                out.append(poses[f])
+                continue
+            Rt = _rotvec(ax, ay)
+            T = np.array(poses[f], dtype=float)
+            c = self.pivot[f]
+            T[:3, :3] = Rt @ T[:3, :3]
+            T[:3, 3] = c + Rt @ (T[:3, 3] - c)
+            out.append(T)
+        return out[0], out[1]

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ProblemDefinitionError
+from ..physics.sensors import quaternion_matrix
 from ..walking.cart_table import GRAVITY
 from ..walking.gait import GaitPlan, Phase
 from ..walking.generator import CartTableGenerator, nominal_com_trajectory
@@ -40,7 +41,7 @@ from .options import (
 from .posture import PostureCorrection, PostureFeedback
 from .recorder import WalkLog, finish_log, new_log, write_tick
 from .stabiliser import Stabiliser
-from .swing import SwingReplanner
+from .swing import SwingReplanner, SwingTilt, base_tilt_error
 from .windows import PlanWindows
 
 __all__ = ["Walker"]
@@ -75,6 +76,9 @@ class Walker:
         few millimetres off their targets, which the real robot accumulates into a drift
         of the feet from the plan. The vertical residual (the clearance) is left alone.
     sole_correction_limit : bound of each component of the accumulated correction [m]
+    swing_tilt : ``(roll_gain, pitch_gain, ramp, leak)`` of the swing sole held in the
+        world frame against the measured base tilt (:class:`~.swing.SwingTilt`; both gains
+        0 turn it off)
     sensing : :class:`~.estimator.Sensing` or None; the stages then read the state estimate
         of the robot's sensors, the simulator's truth (``sim.measure()``) only the fall check
         and the log (None: the stages read the truth)
@@ -112,6 +116,7 @@ class Walker:
         torque_feedforward: Any = None,
         sole_correction: float = 1.0,
         sole_correction_limit: float = 0.02,
+        swing_tilt: tuple[float, float, float, float] = (0.0, 1.0, 0.3, 0.2),
         heading_tasks: Sequence[Any] = (),
         sensing: Any = None,
         stabiliser: StabiliserSpec | None = None,
@@ -133,6 +138,7 @@ class Walker:
         self.sole_correction, self.sole_correction_limit = _check_sole_correction(
             sole_correction, sole_correction_limit
         )
+        self.swing_tilt_options = _check_swing_tilt(swing_tilt)
         self.fast_ik = bool(fast_ik)
         self.torque_ff = torque_feedforward
         self.ankle = ankle or AnkleSpec()
@@ -173,6 +179,7 @@ class Walker:
         on = posture is not None and posture.enabled and self.sensing is not None
         self.posture_spec = posture if on else None
         self.posture: PostureFeedback | None = None
+        self.swing_tilt: SwingTilt | None = None
         self._posture: PostureCorrection | None = None
         self._turned = False  # the heading tasks' targets are turned by the posture stage
 
@@ -262,6 +269,12 @@ class Walker:
             )
         if self.posture_spec is not None:
             self.posture = PostureFeedback(self.posture_spec, Ts=Ts)
+        roll, pitch, ramp, leak = self.swing_tilt_options
+        self.swing_tilt = (
+            SwingTilt(gain=(roll, pitch), ramp=ramp, leak=leak, Ts=Ts)
+            if roll > 0 or pitch > 0
+            else None
+        )
         state = st.WalkState(
             X=X,
             v_filt=meas.com_velocity[:2].copy(),
@@ -342,7 +355,7 @@ class Walker:
         cmd, feet_yaw = self._feet(k, s, ph=ph, meas=meas, t=t)
         if self.posture is not None:
             self._posture = self._posture_stage(s, meas)
-        self._inverse_kinematics(k, s, cmd, feet_yaw)
+        self._inverse_kinematics(k, s, cmd, feet_yaw, ph=ph, t=t)
         self._actuate(k, s, zmp_t)
         return True
 
@@ -556,10 +569,11 @@ class Walker:
         )
 
     def _inverse_kinematics(
-        self, k: int, s: st.WalkState, cmd: np.ndarray, feet_yaw: np.ndarray
+        self, k: int, s: st.WalkState, cmd: np.ndarray, feet_yaw: np.ndarray, *, ph: Phase, t: float
     ) -> None:
         """IK for the model COM (``com_height`` above the support height found by touch-down)
-        and the corrected sole targets (turned to the slope found)."""
+        and the corrected sole targets (turned to the slope found, the swing sole against
+        the measured base tilt)."""
         t0 = time.perf_counter()
         com_t = np.array([s.X[0, 0], s.X[1, 0], self.com_height + s.ground.level])
         com_t[:2] += s.com_offset
@@ -569,6 +583,8 @@ class Walker:
         if self._posture is not None and self._posture.turns_soles:
             tilt = tilt + self._posture.soles
         lpose, rpose = sole_targets(raised, feet_yaw, tilt, s.sole_offset)
+        if self.swing_tilt is not None:
+            lpose, rpose = self._swing_tilt(s, ph, t, (lpose, rpose))
         self._follow_heading(0.5 * (float(feet_yaw[0]) + float(feet_yaw[1])))
         posture = self._posture
         self.q = solve_ik(
@@ -585,6 +601,20 @@ class Walker:
         if self.sole_correction > 0.0:
             s.sole_offset = s.correction.update(self.q, cmd, s.sole_offset)
         s.timing["ik"] += time.perf_counter() - t0
+
+    def _swing_tilt(self, s: st.WalkState, ph: Phase, t: float, poses: tuple) -> tuple:
+        """The sole targets with the swing sole turned back against the measured base tilt
+        (:class:`~.swing.SwingTilt`; the estimate's base rotation, or the truth's)."""
+        assert self.swing_tilt is not None
+        if self.sensing is not None:
+            R = self._meas.base_rotation
+        else:
+            R = quaternion_matrix(self.sim.base_pose()[1])
+        foot = None if ph.swing is None else s.plan.footsteps[ph.swing[1]].side.index
+        progress = (t + self.Ts - ph.t_start) / max(ph.duration, self.Ts)
+        return self.swing_tilt.apply(
+            poses, swing_foot=foot, progress=progress, tilt=base_tilt_error(R, self.q[3:7])
+        )
 
     def _follow_heading(self, heading: float) -> None:
         """Turn the targets of the heading tasks to ``heading`` [rad] (the mean planned sole
@@ -628,6 +658,26 @@ class Walker:
         t0 = time.perf_counter()
         s.q_prev_target = st.actuate(self.sim, qt, s.q_prev_target, tau, Ts=self.Ts)
         s.timing["physics"] += time.perf_counter() - t0
+
+
+def _check_swing_tilt(options: Any) -> tuple[float, float, float, float]:
+    """The validated ``swing_tilt`` ``(roll_gain, pitch_gain, ramp, leak)`` of
+    :class:`Walker`."""
+    try:
+        roll, pitch, ramp, leak = (float(v) for v in options)
+    except (TypeError, ValueError):
+        raise ProblemDefinitionError(
+            "swing_tilt must be (roll_gain, pitch_gain, ramp, leak), four numbers "
+            f"(got {options!r})"
+        ) from None
+    for name, g in (("roll_gain", roll), ("pitch_gain", pitch)):
+        if not 0.0 <= g <= 1.0:
+            raise ProblemDefinitionError(f"swing_tilt {name} must be in [0, 1] (got {g})")
+    if not 0.0 < ramp <= 1.0:
+        raise ProblemDefinitionError(f"swing_tilt ramp must be in (0, 1] (got {ramp})")
+    if not (leak >= 0.0 and math.isfinite(leak)):
+        raise ProblemDefinitionError(f"swing_tilt leak must be a finite time >= 0 [s] (got {leak})")
+    return roll, pitch, ramp, leak
 
 
 def _check_sole_correction(gain: Any, limit: Any) -> tuple[float, float]:

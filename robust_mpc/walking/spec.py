@@ -1075,6 +1075,36 @@ class IKSpec(Spec):
         low_open=True,
         high=0.2,
     )
+    swing_pitch_gain: float = option(
+        1.0,
+        "share of the measured base pitch (against the IK's base) that the swing sole target "
+        "is turned back by, about the stance sole, so that the swing foot lands where the "
+        "plan puts it in the world (0: off)",
+        low=0.0,
+        high=1.0,
+    )
+    swing_roll_gain: float = option(
+        0.0,
+        "the same for the measured base roll (0: off; the inner swing leg of a robot rolled "
+        "over the outer edge of its stance sole lacks the reach, see docs/stabiliser.md)",
+        low=0.0,
+        high=1.0,
+    )
+    swing_tilt_ramp: float = option(
+        0.3,
+        "share of the swing over which the swing tilt compensation comes in",
+        low=0.0,
+        low_open=True,
+        high=1.0,
+    )
+    swing_tilt_leak: float = option(
+        0.2,
+        "time constant with which a foot's swing tilt compensation leaks to none after its "
+        "touch-down",
+        unit="s",
+        low=0.0,
+        high=5.0,
+    )
     torque_feedforward: bool = option(
         True, "servo torque feed-forward from the inverse dynamics of the commanded motion"
     )
