@@ -480,6 +480,7 @@ def _walker(
         swing_tilt=(
             sc.ik.swing_roll_gain,
             sc.ik.swing_pitch_gain,
+            sc.ik.swing_tilt_deadband,
             sc.ik.swing_tilt_ramp,
             sc.ik.swing_tilt_leak,
         ),

@@ -126,18 +126,30 @@ def test_the_roll_and_the_pitch_have_their_own_gains():
     np.testing.assert_allclose(real, right, atol=1e-12)
 
 
+def test_a_tilt_inside_the_dead_band_is_left_alone_and_the_rest_compensated():
+    comp = SwingTilt(gain=1.0, ramp=0.3, leak=0.2, Ts=TS, deadband=0.035)
+    left, right = _pose(0.0, 0.07), _pose(0.3, -0.07)
+    _, ro = comp.apply((left, right), swing_foot=1, progress=0.9, tilt=(0.02, -0.03))
+    np.testing.assert_array_equal(ro, right)
+    _, ro = comp.apply((left, right), swing_foot=1, progress=0.9, tilt=(0.0, 0.135))
+    real = _turned_about(ro, np.array([0.0, 0.1]), left[:3, 3])  # 0.135 - 0.035
+    np.testing.assert_allclose(real, right, atol=1e-12)
+
+
 @pytest.mark.parametrize(
     ("options", "match"),
     [
-        ((1.5, 1.0, 0.3, 0.2), "roll_gain must be in"),
-        ((0.0, -0.1, 0.3, 0.2), "pitch_gain must be in"),
-        ((0.0, 1.0, 0.0, 0.2), "ramp must be in"),
-        ((0.0, 1.0, 1.2, 0.2), "ramp must be in"),
-        ((0.0, 1.0, 0.3, -1.0), "leak must be"),
-        ((0.0, 1.0, 0.3, math.inf), "leak must be"),
-        ((1.0, 0.3, 0.2), "four numbers"),
-        ("abcd", "four numbers"),
-        (None, "four numbers"),
+        ((1.5, 1.0, 0.0, 0.3, 0.2), "roll_gain must be in"),
+        ((0.0, -0.1, 0.0, 0.3, 0.2), "pitch_gain must be in"),
+        ((0.0, 1.0, -0.01, 0.3, 0.2), "deadband must be"),
+        ((0.0, 1.0, math.nan, 0.3, 0.2), "deadband must be"),
+        ((0.0, 1.0, 0.0, 0.0, 0.2), "ramp must be in"),
+        ((0.0, 1.0, 0.0, 1.2, 0.2), "ramp must be in"),
+        ((0.0, 1.0, 0.0, 0.3, -1.0), "leak must be"),
+        ((0.0, 1.0, 0.0, 0.3, math.inf), "leak must be"),
+        ((1.0, 0.3, 0.2, 0.1), "five numbers"),
+        ("abcde", "five numbers"),
+        (None, "five numbers"),
     ],
 )
 def test_the_walker_refuses_bad_swing_tilt_options(options, match):

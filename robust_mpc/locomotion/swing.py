@@ -353,8 +353,8 @@ class SwingTilt:
     stance sole holds its inner swing foot in the air. Each tick the swing sole target
     ``T`` (4, 4) is turned about the stance sole target ``c``::
 
-        T' = rot(a) (T - c) + c,   a = -w(u) (g_x d_x, g_y d_y),
-        w(u) = smoothstep(min(u / ramp, 1))
+        T' = rot(a) (T - c) + c,   a = -w(u) (g_x D(d_x), g_y D(d_y)),
+        w(u) = smoothstep(min(u / ramp, 1)),   D(v) = sign(v) max(|v| - deadband, 0)
 
     with ``u`` the swing's progress (0 at lift-off): the foot lands where the plan puts it
     in the world, flat on the floor. After the touch-down (and in double support) a foot
@@ -365,17 +365,26 @@ class SwingTilt:
     ----------
     gain : (g_x, g_y) floats in [0, 1], shares of the roll and of the pitch compensated (a
         float: both)
+    deadband : float >= 0, soft dead band on the tilt per axis [rad]: the tilt of an
+        undisturbed walk is left to the stabiliser
     ramp : float in (0, 1], share of the swing over which the compensation comes in
     leak : float >= 0, time constant of the leak after the touch-down [s] (0: at once)
     Ts : control period [s]
     """
 
     def __init__(
-        self, *, gain: float | tuple[float, float], ramp: float, leak: float, Ts: float
+        self,
+        *,
+        gain: float | tuple[float, float],
+        ramp: float,
+        leak: float,
+        Ts: float,
+        deadband: float = 0.0,
     ) -> None:
         gx, gy = (gain, gain) if isinstance(gain, (int, float)) else gain
         self.gain = (float(gx), float(gy))
         self.ramp = float(ramp)
+        self.deadband = float(deadband)
         self.alpha = 1.0 if leak <= 0.0 else float(Ts) / (float(leak) + float(Ts))
         self.turn = np.zeros((2, 2))  # rotation vector (x, y) of each sole's turn [rad]
         self.held = np.zeros((2, 2))  # the turn kept from the last swing, leaking [rad]
@@ -394,6 +403,9 @@ class SwingTilt:
         (``swing_foot`` 0 or 1, None in double support) by the compensation of ``tilt``
         (:func:`base_tilt_error`) at the swing's ``progress`` in [0, 1], the others by
         the turn kept from their last swing, leaking."""
+        db = self.deadband
+        tx = math.copysign(max(abs(float(tilt[0])) - db, 0.0), float(tilt[0]))
+        ty = math.copysign(max(abs(float(tilt[1])) - db, 0.0), float(tilt[1]))
         out = []
         for f in range(2):
             self.held[f] *= 1.0 - self.alpha
@@ -401,8 +413,8 @@ class SwingTilt:
                 v = min(max(progress / self.ramp, 0.0), 1.0)
                 w = v * v * (3.0 - 2.0 * v)
                 # the turn kept from before fades out as the compensation comes in
-                self.turn[f, 0] = (1.0 - v) * self.held[f, 0] - w * self.gain[0] * tilt[0]
-                self.turn[f, 1] = (1.0 - v) * self.held[f, 1] - w * self.gain[1] * tilt[1]
+                self.turn[f, 0] = (1.0 - v) * self.held[f, 0] - w * self.gain[0] * tx
+                self.turn[f, 1] = (1.0 - v) * self.held[f, 1] - w * self.gain[1] * ty
                 self.pivot[f] = poses[1 - f][:3, 3]
                 self._swinging[f] = True
             else:

@@ -76,9 +76,9 @@ class Walker:
         few millimetres off their targets, which the real robot accumulates into a drift
         of the feet from the plan. The vertical residual (the clearance) is left alone.
     sole_correction_limit : bound of each component of the accumulated correction [m]
-    swing_tilt : ``(roll_gain, pitch_gain, ramp, leak)`` of the swing sole held in the
-        world frame against the measured base tilt (:class:`~.swing.SwingTilt`; both gains
-        0 turn it off)
+    swing_tilt : ``(roll_gain, pitch_gain, deadband, ramp, leak)`` of the swing sole held
+        in the world frame against the measured base tilt (:class:`~.swing.SwingTilt`; both
+        gains 0 turn it off)
     sensing : :class:`~.estimator.Sensing` or None; the stages then read the state estimate
         of the robot's sensors, the simulator's truth (``sim.measure()``) only the fall check
         and the log (None: the stages read the truth)
@@ -116,7 +116,7 @@ class Walker:
         torque_feedforward: Any = None,
         sole_correction: float = 1.0,
         sole_correction_limit: float = 0.02,
-        swing_tilt: tuple[float, float, float, float] = (0.0, 1.0, 0.3, 0.2),
+        swing_tilt: tuple[float, ...] = (0.0, 1.0, 0.035, 0.3, 0.2),
         heading_tasks: Sequence[Any] = (),
         sensing: Any = None,
         stabiliser: StabiliserSpec | None = None,
@@ -269,9 +269,9 @@ class Walker:
             )
         if self.posture_spec is not None:
             self.posture = PostureFeedback(self.posture_spec, Ts=Ts)
-        roll, pitch, ramp, leak = self.swing_tilt_options
+        roll, pitch, deadband, ramp, leak = self.swing_tilt_options
         self.swing_tilt = (
-            SwingTilt(gain=(roll, pitch), ramp=ramp, leak=leak, Ts=Ts)
+            SwingTilt(gain=(roll, pitch), deadband=deadband, ramp=ramp, leak=leak, Ts=Ts)
             if roll > 0 or pitch > 0
             else None
         )
@@ -660,24 +660,28 @@ class Walker:
         s.timing["physics"] += time.perf_counter() - t0
 
 
-def _check_swing_tilt(options: Any) -> tuple[float, float, float, float]:
-    """The validated ``swing_tilt`` ``(roll_gain, pitch_gain, ramp, leak)`` of
+def _check_swing_tilt(options: Any) -> tuple[float, float, float, float, float]:
+    """The validated ``swing_tilt`` ``(roll_gain, pitch_gain, deadband, ramp, leak)`` of
     :class:`Walker`."""
     try:
-        roll, pitch, ramp, leak = (float(v) for v in options)
+        roll, pitch, deadband, ramp, leak = (float(v) for v in options)
     except (TypeError, ValueError):
         raise ProblemDefinitionError(
-            "swing_tilt must be (roll_gain, pitch_gain, ramp, leak), four numbers "
+            "swing_tilt must be (roll_gain, pitch_gain, deadband, ramp, leak), five numbers "
             f"(got {options!r})"
         ) from None
     for name, g in (("roll_gain", roll), ("pitch_gain", pitch)):
         if not 0.0 <= g <= 1.0:
             raise ProblemDefinitionError(f"swing_tilt {name} must be in [0, 1] (got {g})")
+    if not 0.0 <= deadband < math.pi:
+        raise ProblemDefinitionError(
+            f"swing_tilt deadband must be an angle in [0, pi) [rad] (got {deadband})"
+        )
     if not 0.0 < ramp <= 1.0:
         raise ProblemDefinitionError(f"swing_tilt ramp must be in (0, 1] (got {ramp})")
     if not (leak >= 0.0 and math.isfinite(leak)):
         raise ProblemDefinitionError(f"swing_tilt leak must be a finite time >= 0 [s] (got {leak})")
-    return roll, pitch, ramp, leak
+    return roll, pitch, deadband, ramp, leak
 
 
 def _check_sole_correction(gain: Any, limit: Any) -> tuple[float, float]:

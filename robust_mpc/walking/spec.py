@@ -1090,6 +1090,14 @@ class IKSpec(Spec):
         low=0.0,
         high=1.0,
     )
+    swing_tilt_deadband: float = option(
+        0.035,
+        "soft dead band on the measured base tilt, per axis, before the swing tilt "
+        "compensation acts (the tilt of an undisturbed walk is left to the stabiliser)",
+        unit="rad",
+        low=0.0,
+        high=0.5,
+    )
     swing_tilt_ramp: float = option(
         0.3,
         "share of the swing over which the swing tilt compensation comes in",
