@@ -155,3 +155,22 @@ def test_a_tilt_inside_the_dead_band_is_left_alone_and_the_rest_compensated():
 def test_the_walker_refuses_bad_swing_tilt_options(options, match):
     with pytest.raises(ProblemDefinitionError, match=match):
         _check_swing_tilt(options)
+
+
+@pytest.mark.physics
+def test_the_default_walk_survives_a_hit_from_behind_that_pitches_it_forward():
+    """9.5 N s from behind at the middle of the torso (the paper's ball at 19 m/s) pitches
+    COMAN forward by several degrees; with the swing foot held in the world frame the
+    default walk walks on and its base stays within 10 degrees of upright (without the
+    compensation this walk falls at 7.2 s, docs/stabiliser.md)."""
+    from robust_mpc.problems import coman_walk
+    from robust_mpc.walking.spec import WalkSpec
+
+    sc = WalkSpec().with_values({"push.speed": 19.0})
+    assert sc.ik.swing_pitch_gain == 1.0
+    log, ctx, wall = coman_walk.run(sc)
+    m = coman_walk.metrics(log, ctx, wall)
+    assert m["push"]["hit_momentum"][0] == pytest.approx(9.5, rel=0.02)
+    assert not m["fallen"], (m["fall_time"], m["fall_reason"])
+    assert m["base_tilt_max_deg"] < 10.0
+    assert m["steps_walked"] >= ctx.spec.gait.n_steps

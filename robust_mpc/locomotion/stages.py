@@ -518,6 +518,19 @@ def _timing_bounds(plan: GaitPlan, j: int, elapsed: float, ad: AdaptationSpec) -
     }
 
 
+def _retimed(dur: float, wanted: float, *, Tss: float, Ts: float) -> float:
+    """The swing duration [s] one tick on from ``dur`` towards the ``wanted`` one: a soft
+    dead band of two ticks about the nominal ``Tss`` that never moves the touch-down away
+    from the wanted time (at the freeze bound the wanted remaining time stays put while the
+    swing goes on, and the dead band alone would move the touch-down a tick later every
+    tick), then at most two ticks per tick."""
+    dev = wanted - Tss
+    new = Tss + math.copysign(max(abs(dev) - 2.0 * Ts, 0.0), dev)
+    if (new - dur) * (wanted - dur) <= 0.0 or abs(new - dur) <= 0.5 * Ts:
+        return dur
+    return dur + float(np.clip(new - dur, -2.0 * Ts, 2.0 * Ts))
+
+
 def adapt_step_timing(
     plan: GaitPlan,
     committed: GaitPlan,
@@ -577,16 +590,8 @@ def adapt_step_timing(
         res = adapt_step_and_timing(rn + R.T @ error, rn, fn, **kw, **bounds)
     d = soft_deadband(np.asarray(res.step) - fn, ad.deadband)
     target = crossing_safe(committed, j, stance + R @ (fn + d), options=ad)
-    dur = phase.duration
-    wanted = elapsed + res.time_left
-    dev = wanted - Tss  # soft dead band of two ticks on the timing change
-    new_dur = Tss + math.copysign(max(abs(dev) - 2.0 * Ts, 0.0), dev)
-    if (new_dur - dur) * (wanted - dur) <= 0.0:
-        # the dead band would move the touch-down away from the wanted time (at the
-        # freeze bound it would recede by a tick every tick): keep it
-        new_dur = dur
-    if abs(new_dur - dur) > 0.5 * Ts:
-        dur = dur + float(np.clip(new_dur - dur, -2.0 * Ts, 2.0 * Ts))
+    dur = _retimed(phase.duration, elapsed + res.time_left, Tss=Tss, Ts=Ts)
+    if dur != phase.duration:
         committed = committed.with_swing_duration(j, dur)
         plan = plan.with_swing_duration(j, dur)
     cur = np.array(plan.footsteps[j].pose[:2])
