@@ -188,7 +188,8 @@ def test_paper_push_returns_to_the_nominal_gait_and_falls_without_adaptation():
     step after the push is lengthened, steps k+3 .. k+5 are back at 0.25 m, no fall;
     without step adaptation and without the stabiliser (the paper's setting) the same push
     makes it fall. Measured: 0.307 m, then 0.25 m for every later step. With the stabiliser
-    on, the walk without step adaptation survives this push (docs/push_envelope.md)."""
+    on, the walk without step adaptation survives this push (docs/push_envelope.md), and so
+    it does with the swing foot held against the base pitch (the paper has neither)."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
@@ -203,7 +204,13 @@ def test_paper_push_returns_to_the_nominal_gait_and_falls_without_adaptation():
     assert abs(after.mean() - 0.25) < 0.02
     assert np.all(np.abs(after - 0.25) < 0.03)
     log2, _, _ = cw.run(
-        cw.DEFAULT.with_values({"adaptation.enabled": False, "stabiliser.enabled": False})
+        cw.DEFAULT.with_values(
+            {
+                "adaptation.enabled": False,
+                "stabiliser.enabled": False,
+                "ik.swing_pitch_gain": 0.0,
+            }
+        )
     )
     assert log2.fallen
 

@@ -383,12 +383,19 @@ def test_the_default_walk_survives_the_front_push_at_early_single_support_with_t
     """The default walk (state estimate, step and timing adaptation, path feedback) is the
     walk with the stabiliser: the paper's projectile from the front early in the middle
     swing fells it more than 3 s later without the stabiliser and not with it (the 180 deg
-    row of the paper-push grid, ``problems/scenarios/paper_push_grid.toml``)."""
+    row of the paper-push grid, ``problems/scenarios/paper_push_grid.toml``). The swing
+    foot held against the base pitch saves this push as well, so both walks run without it
+    (``ik.swing_pitch_gain = 0``, docs/stabiliser.md)."""
     pytest.importorskip("mujoco")
     from robust_mpc.problems import coman_walk as cw
 
     assert WalkSpec().stabiliser.enabled  # on by default
-    values = {"push.phase": "early-single", "push.direction_deg": 180.0, "plant.duration": 9.6}
+    values = {
+        "push.phase": "early-single",
+        "push.direction_deg": 180.0,
+        "plant.duration": 9.6,
+        "ik.swing_pitch_gain": 0.0,
+    }
     outcome = {}
     for enabled in (False, True):
         log, _, _ = cw.run(cw.DEFAULT.with_values({**values, "stabiliser.enabled": enabled}))
