@@ -43,7 +43,8 @@ class ArgumentParser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         if message.startswith("unrecognized arguments:"):
-            message += _closest_option(self, message.split(":", 1)[1].split())
+            argv = getattr(self, "invoked_argv", None)
+            message += _closest_option(self, message.split(":", 1)[1].split(), argv)
         self.exit(EXIT_ERROR, f"{self.prog}: error: {_one_line(message)}\n")
 
 
@@ -58,14 +59,31 @@ def _option_strings(parser: argparse.ArgumentParser) -> list[str]:
     return out
 
 
-def _closest_option(parser: argparse.ArgumentParser, given: list[str]) -> str:
-    """``"; did you mean '--x'?"`` for the first unknown ``--option`` (or ``""``)."""
+def _invoked(parser: argparse.ArgumentParser, argv: Sequence[str]) -> argparse.ArgumentParser:
+    """The (sub-)parser of the sub-command named first in ``argv`` (``parser`` itself when
+    none is), followed down nested sub-commands."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for i, word in enumerate(argv):
+                if word in action.choices:
+                    return _invoked(action.choices[word], argv[i + 1 :])
+    return parser
+
+
+def _closest_option(
+    parser: argparse.ArgumentParser, given: list[str], argv: Sequence[str] | None = None
+) -> str:
+    """``"; did you mean '--x'?"`` for the first unknown ``--option`` (or ``""``): the
+    closest option of the sub-command given in ``argv`` (default ``sys.argv``), never the
+    unknown option itself (an option of another sub-command is no suggestion)."""
     import difflib
 
     unknown = [g.split("=", 1)[0] for g in given if g.startswith("--")]
     if not unknown:
         return ""
-    close = difflib.get_close_matches(unknown[0], _option_strings(parser), n=1, cutoff=0.7)
+    sub = _invoked(parser, sys.argv[1:] if argv is None else argv)
+    options = [o for o in _option_strings(sub) if o != unknown[0]]
+    close = difflib.get_close_matches(unknown[0], options, n=1, cutoff=0.7)
     return f"; did you mean {close[0]!r}?" if close else ""
 
 
@@ -156,6 +174,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = "--debug" in (sys.argv[1:] if argv is None else list(argv))
     try:
         parser = build_parser()
+        parser.invoked_argv = sys.argv[1:] if argv is None else list(argv)  # type: ignore[attr-defined]
         args = parser.parse_args(argv)
         debug = bool(args.debug)
         if getattr(args, "_run", None) is None:

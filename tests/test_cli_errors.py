@@ -217,3 +217,19 @@ def test_ctrl_c_exits_130_with_one_line(tmp_path):
     assert "Traceback" not in err
     # the progress bar may precede it; the command's own report is one line
     assert err.replace("\r", "\n").splitlines()[-1] == "robust-mpc: interrupted"
+
+
+def test_an_unknown_option_is_not_suggested_from_another_sub_command(capsys):
+    """``walk --no-progress``: ``--no-progress`` is an option of ``bench``, not of ``walk``;
+    the message names it and suggests nothing that ``walk`` would refuse again."""
+    from robust_mpc.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["walk", "--no-progress"])
+    assert exc.value.code != 0
+    err = capsys.readouterr().err
+    assert "--no-progress" in err
+    assert "did you mean '--no-progress'" not in err
+    with pytest.raises(SystemExit):
+        main(["walk", "--gait.step_lenght", "0.3"])
+    assert "did you mean '--gait.step_length'" in capsys.readouterr().err
