@@ -174,3 +174,20 @@ def test_the_default_walk_survives_a_hit_from_behind_that_pitches_it_forward():
     assert not m["fallen"], (m["fall_time"], m["fall_reason"])
     assert m["base_tilt_max_deg"] < 10.0
     assert m["steps_walked"] >= ctx.spec.gait.n_steps
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"gain": 1.5}, "gain must be in"),
+        ({"gain": (0.0, -1.0)}, "pitch_gain must be in"),
+        ({"ramp": 0.0}, "ramp must be in"),
+        ({"leak": -0.1}, "leak must be"),
+        ({"deadband": -0.01}, "deadband must be"),
+        ({"Ts": 0.0}, "Ts must be"),
+    ],
+)
+def test_swing_tilt_refuses_bad_arguments_at_construction(kw, match):
+    args = {"gain": 1.0, "ramp": 0.3, "leak": 0.2, "Ts": TS, "deadband": 0.0, **kw}
+    with pytest.raises(ProblemDefinitionError, match=match):
+        SwingTilt(**args)

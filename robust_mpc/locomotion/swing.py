@@ -9,6 +9,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..exceptions import ProblemDefinitionError
+
 __all__ = ["quintic_to_target", "SwingReplanner", "GroundFinder", "SwingTilt"]
 
 
@@ -310,6 +312,25 @@ class GroundFinder:
         return np.array([[0.0, self.pitch], [0.0, self.pitch]])
 
 
+def check_swing_tilt(
+    roll_gain: float, pitch_gain: float, deadband: float, ramp: float, leak: float
+) -> None:
+    """Raise :class:`~robust_mpc.exceptions.ProblemDefinitionError` unless the options of
+    :class:`SwingTilt` are valid: gains in [0, 1], a dead band in [0, pi) [rad], a ramp in
+    (0, 1] and a finite leak >= 0 [s]."""
+    for name, g in (("roll_gain", roll_gain), ("pitch_gain", pitch_gain)):
+        if not 0.0 <= g <= 1.0:
+            raise ProblemDefinitionError(f"swing_tilt {name} must be in [0, 1] (got {g})")
+    if not 0.0 <= deadband < math.pi:
+        raise ProblemDefinitionError(
+            f"swing_tilt deadband must be an angle in [0, pi) [rad] (got {deadband})"
+        )
+    if not 0.0 < ramp <= 1.0:
+        raise ProblemDefinitionError(f"swing_tilt ramp must be in (0, 1] (got {ramp})")
+    if not (leak >= 0.0 and math.isfinite(leak)):
+        raise ProblemDefinitionError(f"swing_tilt leak must be a finite time >= 0 [s] (got {leak})")
+
+
 def _rotvec(ax: float, ay: float) -> np.ndarray:
     """The rotation (3, 3) by the rotation vector ``(ax, ay, 0)`` [rad]."""
     th = math.hypot(ax, ay)
@@ -385,6 +406,9 @@ class SwingTilt:
         self.gain = (float(gx), float(gy))
         self.ramp = float(ramp)
         self.deadband = float(deadband)
+        check_swing_tilt(*self.gain, self.deadband, self.ramp, float(leak))
+        if not (float(Ts) > 0.0 and math.isfinite(float(Ts))):
+            raise ProblemDefinitionError(f"SwingTilt: Ts must be a period > 0 [s] (got {Ts})")
         self.alpha = 1.0 if leak <= 0.0 else float(Ts) / (float(leak) + float(Ts))
         self.turn = np.zeros((2, 2))  # rotation vector (x, y) of each sole's turn [rad]
         self.held = np.zeros((2, 2))  # the turn kept from the last swing, leaking [rad]

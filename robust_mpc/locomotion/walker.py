@@ -41,7 +41,7 @@ from .options import (
 from .posture import PostureCorrection, PostureFeedback
 from .recorder import WalkLog, finish_log, new_log, write_tick
 from .stabiliser import Stabiliser
-from .swing import SwingReplanner, SwingTilt, base_tilt_error
+from .swing import SwingReplanner, SwingTilt, base_tilt_error, check_swing_tilt
 from .windows import PlanWindows
 
 __all__ = ["Walker"]
@@ -670,17 +670,7 @@ def _check_swing_tilt(options: Any) -> tuple[float, float, float, float, float]:
             "swing_tilt must be (roll_gain, pitch_gain, deadband, ramp, leak), five numbers "
             f"(got {options!r})"
         ) from None
-    for name, g in (("roll_gain", roll), ("pitch_gain", pitch)):
-        if not 0.0 <= g <= 1.0:
-            raise ProblemDefinitionError(f"swing_tilt {name} must be in [0, 1] (got {g})")
-    if not 0.0 <= deadband < math.pi:
-        raise ProblemDefinitionError(
-            f"swing_tilt deadband must be an angle in [0, pi) [rad] (got {deadband})"
-        )
-    if not 0.0 < ramp <= 1.0:
-        raise ProblemDefinitionError(f"swing_tilt ramp must be in (0, 1] (got {ramp})")
-    if not (leak >= 0.0 and math.isfinite(leak)):
-        raise ProblemDefinitionError(f"swing_tilt leak must be a finite time >= 0 [s] (got {leak})")
+    check_swing_tilt(roll, pitch, deadband, ramp, leak)
     return roll, pitch, deadband, ramp, leak
 
 
