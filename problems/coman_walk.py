@@ -388,6 +388,7 @@ def _pushes(sc: WalkSpec, push_h: float, *, body: str, plan) -> list:
     if sc.push.kind == "none":
         return []
     t_push = sc.push.arrival_time(plan)
+    phase = sc.push.phase_point(plan)  # None: at push.time; else it follows the walk
     d = np.asarray(sc.push.direction, dtype=float)
     d = d / np.linalg.norm(d)
     pushes: list = []
@@ -399,6 +400,7 @@ def _pushes(sc: WalkSpec, push_h: float, *, body: str, plan) -> list:
                 speed=sc.push.speed,
                 direction=(float(d[0]), float(d[1])),
                 body=body,
+                phase=phase,
             )
         )
     elif sc.push.kind == "impulse":
@@ -407,6 +409,7 @@ def _pushes(sc: WalkSpec, push_h: float, *, body: str, plan) -> list:
                 t=t_push,
                 impulse=(float(sc.push.impulse * d[0]), float(sc.push.impulse * d[1]), 0.0),
                 body=body,
+                phase=phase,
             )
         )
     return pushes
@@ -484,6 +487,7 @@ def _walker(
             sc.ik.swing_tilt_ramp,
             sc.ik.swing_tilt_leak,
         ),
+        touchdown_wait=sc.gait.touchdown_wait,
         heading_tasks=_heading_tasks(ik),
         sensing=sensing,
         terrain=sim.physics.terrain,

@@ -33,10 +33,10 @@ def _turned_about(T: np.ndarray, d: np.ndarray, c: np.ndarray) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("d", [(0.0, 0.14), (-0.17, 0.0), (0.05, -0.08)])
+@pytest.mark.parametrize("d", [(0.0, 0.14), (0.17, 0.0), (0.05, -0.08)])
 def test_the_tilted_robot_puts_the_compensated_swing_sole_on_its_target(d):
-    """Pitched forward (a hit high on the torso), rolled over the outer edge of the stance
-    sole: the command turned back about the stance sole, turned again by the tilt, is the
+    """Pitched forward (a hit high on the torso), rolled towards the swing foot's side:
+    the command turned back about the stance sole, turned again by the tilt, is the
     plan's pose, position and orientation (flat on the floor)."""
     d = np.array(d)
     comp = SwingTilt(gain=1.0, ramp=0.3, leak=0.2, Ts=TS)
@@ -49,6 +49,27 @@ def test_the_tilted_robot_puts_the_compensated_swing_sole_on_its_target(d):
         bare = _turned_about(right, d, left[:3, 3])
         assert bare[2, 3] < right[2, 3] - 0.04
         assert bare[0, 3] < right[0, 3] - 0.002
+
+
+def test_the_roll_is_compensated_only_where_it_raises_the_swing_sole():
+    """Rolled towards the stance foot (over the outer edge of its sole) the real robot
+    lifts its inner swing foot; turning it back would need a longer leg than it has, so
+    the roll's part is left out there (the pitch's still acts). Rolled towards the swing
+    foot, the foot that would strike the floor early is raised."""
+    left, right = _pose(0.0, 0.07), _pose(0.3, -0.07, 0.01)
+    for swing, d in ((1, (-0.1, 0.0)), (0, (0.1, 0.0))):  # towards the stance foot
+        comp = SwingTilt(gain=1.0, ramp=0.3, leak=0.2, Ts=TS)
+        out = comp.apply((left, right), swing_foot=swing, progress=0.8, tilt=d)
+        np.testing.assert_array_equal(out[swing], (left, right)[swing])
+        both = comp.apply((left, right), swing_foot=swing, progress=0.8, tilt=(d[0], 0.1))
+        only_pitch = SwingTilt(gain=(0.0, 1.0), ramp=0.3, leak=0.2, Ts=TS).apply(
+            (left, right), swing_foot=swing, progress=0.8, tilt=(d[0], 0.1)
+        )
+        np.testing.assert_allclose(both[swing], only_pitch[swing], atol=1e-12)
+    for swing, d in ((1, (0.1, 0.0)), (0, (-0.1, 0.0))):  # towards the swing foot
+        comp = SwingTilt(gain=1.0, ramp=0.3, leak=0.2, Ts=TS)
+        out = comp.apply((left, right), swing_foot=swing, progress=0.8, tilt=d)
+        assert out[swing][2, 3] > (left, right)[swing][2, 3] + 0.01
 
 
 def test_the_compensation_comes_in_over_the_ramp_and_leaves_the_stance_foot_alone():

@@ -147,7 +147,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _progress_bar(duration: float):
-    """A tqdm bar in simulated seconds and the walker's ``progress`` callback."""
+    """A tqdm bar in simulated seconds and the walker's ``progress`` callback (the total
+    grows with a walk that lengthens its plan, the touch-down wait or the timing)."""
     from tqdm import tqdm
 
     bar = tqdm(
@@ -161,6 +162,8 @@ def _progress_bar(duration: float):
 
     def progress(t: float) -> None:
         if t - state["last"] >= 0.05:
+            if t > bar.total:
+                bar.total = t + 1e-9  # never below the count
             bar.update(t - state["last"])
             state["last"] = t
 

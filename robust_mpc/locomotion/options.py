@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from ..exceptions import ProblemDefinitionError
 
-__all__ = ["ImpulsePush", "ProjectilePush"]
+__all__ = ["ImpulsePush", "ProjectilePush", "phase_time"]
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,10 @@ class ProjectilePush:
     direction : (2,) horizontal direction of flight (+x: from behind, pushing forward)
     body : str, body aimed at (its collision geoms' rear surface)
     flight_time : float, time between launch and arrival [s]
+    phase : ``(footstep, "single" | "double", share)`` or None: the push follows the walk,
+        arriving at ``share`` of the single support of the swing to ``footstep`` (or of the
+        double support before it) in the plan as the walk has adapted it by the launch (a
+        touch-down wait moves it); ``t_hit`` is then that instant in the initial plan
     """
 
     t_hit: float
@@ -37,8 +42,10 @@ class ProjectilePush:
     direction: tuple[float, float] = (1.0, 0.0)
     body: str = "DWYTorso"
     flight_time: float = 0.05
+    phase: tuple[int, str, float] | None = None
 
     def __post_init__(self) -> None:
+        _phase("ProjectilePush.phase", self.phase)
         _finite("ProjectilePush.t_hit", self.t_hit, low=0.0)
         _finite("ProjectilePush.height", self.height, low=0.0, strict=True)
         _finite("ProjectilePush.speed", self.speed, low=0.0, strict=True)
@@ -55,18 +62,52 @@ class ProjectilePush:
 class ImpulsePush:
     """An applied impulse on a body (constant force over ``duration``).
 
-    ``impulse`` (3,) [N s], at ``t`` [s].
+    ``impulse`` (3,) [N s], at ``t`` [s]; ``phase`` as for :class:`ProjectilePush` (the
+    impulse follows the walk's phase, ``t`` its instant in the initial plan).
     """
 
     t: float
     impulse: tuple[float, float, float]
     body: str = "DWYTorso"
     duration: float = 0.01
+    phase: tuple[int, str, float] | None = None
 
     def __post_init__(self) -> None:
+        _phase("ImpulsePush.phase", self.phase)
         _finite("ImpulsePush.t", self.t, low=0.0)
         _finite("ImpulsePush.duration", self.duration, low=0.0, strict=True)
         _direction("ImpulsePush.impulse", self.impulse, 3, nonzero=False)
+
+
+def _phase(name: str, value: Any) -> None:
+    if value is None:
+        return
+    ok = isinstance(value, tuple) and len(value) == 3
+    if ok:
+        j, which, share = value
+        ok = (
+            isinstance(j, int)
+            and not isinstance(j, bool)
+            and j >= 2
+            and which in ("single", "double")
+            and isinstance(share, (int, float))
+            and 0.0 <= share <= 1.0
+        )
+    if not ok:
+        raise ProblemDefinitionError(
+            f"{name} must be None or (footstep >= 2, 'single' or 'double', share in [0, 1]) "
+            f"(got {value!r})"
+        )
+
+
+def phase_time(phase: tuple[int, str, float], plan: Any) -> float:
+    """The instant [s] of ``phase`` ``(footstep, "single" | "double", share)`` in ``plan``
+    (a :class:`~robust_mpc.walking.gait.GaitPlan`): ``share`` of the single support of the
+    swing to ``footstep``, or of the double support before it."""
+    j, which, share = phase
+    single = plan.swing_phase(j)
+    ph = single if which == "single" else plan.phases[single.index - 1]
+    return float(ph.t_start + share * ph.duration)
 
 
 def _finite(name: str, value: float, *, low: float, strict: bool = False) -> None:

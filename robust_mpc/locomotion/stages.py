@@ -66,6 +66,7 @@ from .ik import SoleCorrection
 from .options import (
     ImpulsePush,
     ProjectilePush,
+    phase_time,
 )
 from .swing import GroundFinder, SwingReplanner
 from .windows import PlanWindows
@@ -204,14 +205,20 @@ class DcmBaseline:
 
 
 # ============================================================================ pushes, measure
-def fire_pushes(sim: Any, pushes: Sequence[Any], done: list[bool], t: float) -> dict:
-    """Launch the pushes that are due at ``t`` [s] (``done`` is updated); returns their
-    record (``kind``, times, launch state or impulse)."""
+def fire_pushes(
+    sim: Any, pushes: Sequence[Any], done: list[bool], t: float, plan: GaitPlan | None = None
+) -> dict:
+    """Launch the pushes that are due at ``t`` [s] (``done`` is updated); a push with a
+    ``phase`` is due at that phase of ``plan`` (the walk's plan so far; None: its ``t_hit``
+    or ``t``). Returns their record (``kind``, times, launch state or impulse)."""
     info: dict = {}
     for i, p in enumerate(pushes):
         if done[i]:
             continue
-        if isinstance(p, ProjectilePush) and t >= p.t_hit - p.flight_time - 1e-9:
+        due = p.t_hit if isinstance(p, ProjectilePush) else p.t
+        if p.phase is not None and plan is not None:
+            due = phase_time(p.phase, plan)
+        if isinstance(p, ProjectilePush) and t >= due - p.flight_time - 1e-9:
             launch = sim.launch_projectile_at(
                 p.body,
                 height=p.height,
@@ -223,7 +230,7 @@ def fire_pushes(sim: Any, pushes: Sequence[Any], done: list[bool], t: float) -> 
                 {
                     "kind": "projectile",
                     "launch_t": launch["launch_t"],
-                    "t_hit_planned": p.t_hit,
+                    "t_hit_planned": due,
                     "launch_position": launch["launch_position"],
                     "launch_velocity": launch["launch_velocity"],
                     "height": p.height,
@@ -233,7 +240,7 @@ def fire_pushes(sim: Any, pushes: Sequence[Any], done: list[bool], t: float) -> 
                 }
             )
             done[i] = True
-        elif isinstance(p, ImpulsePush) and t >= p.t - 1e-9:
+        elif isinstance(p, ImpulsePush) and t >= due - 1e-9:
             sim.apply_impulse(p.body, p.impulse, duration=p.duration)
             info.update(
                 {
@@ -685,6 +692,36 @@ def hold_double_support(
     if (gap <= 0.0 and over) or gap > prev + 1e-3 or inside < 0.0:
         # the ZMP moves to the stance foot from now, in a nominal double support
         state.plan = plan.with_double_support_duration(j, t - phase.t_start + nominal)
+
+
+def wait_for_touchdown(
+    state: WalkState, *, phase: Phase, t: float, Ts: float, forces: np.ndarray, max_wait: float
+) -> bool:
+    """The lift-off waits for the touch-down. In a double support whose new foot (the one
+    whose swing ended at the phase's start) has not touched down yet
+    (:meth:`~.swing.GroundFinder.awaiting`: no contact found, its measured normal force
+    ``forces`` (2,) [N] at most the threshold), the double support is lengthened to end a
+    nominal double support after the next tick, at most ``max_wait`` [s] beyond the nominal
+    one: the ZMP reference and bounds stay on the old stance foot until the contact
+    (:meth:`~robust_mpc.walking.gait.GaitPlan.with_double_support_duration`) while the
+    late foot descends (the ground finder's late descent). A foot that lands late, say
+    because the base rolled over the outer edge of the stance sole and lifted it, no longer
+    leaves the robot with both feet off the floor. Returns whether the plan changed."""
+    if max_wait <= 0.0 or phase.label != "double":
+        return False
+    plan = state.plan
+    j = phase.contacts[1]  # the footstep the last swing reached; the next swing reaches j + 1
+    if not 1 <= j <= len(plan.footsteps) - 2:
+        return False
+    foot = plan.footsteps[j].side.index
+    if not state.ground.awaiting(foot, phase.t_start, float(forces[foot])):
+        return False
+    nominal = plan.timing.double_support
+    want = min(t - phase.t_start + Ts + nominal, nominal + max_wait)
+    if want <= phase.duration + 1e-9:
+        return False
+    state.plan = plan.with_double_support_duration(j + 1, want)
+    return True
 
 
 def _move_step(

@@ -239,6 +239,7 @@ class GroundFinder:
                 if sw is None or sw["t_lift"] != t_lift:
                     sw = self._swing[f] = self._new_swing(f, target, t_lift, t_touchdown)
                 sw["target"] = target
+                sw["t_touchdown"] = t_touchdown  # the timing adaptation moves it
                 tau = (t + Ts - t_lift) / max(t_touchdown - t_lift, Ts)
                 if not sw["landed"] and tau > 0.5 and forces[f] > self.threshold:
                     self._land(f, sw, t, measure, swinging=True)
@@ -255,6 +256,7 @@ class GroundFinder:
                 if forces[f] > self.threshold:
                     self._land(f, sw, t, measure, swinging=False)
                 elif t >= sw["t_touchdown"] + self.grace:
+                    sw["late"] = True
                     floor = sw["expected"] - self.max_descent
                     self._z[f] = max(floor, self._z[f] - self.descent_speed * Ts)
                 out[f, 2] = self._z[f]
@@ -264,6 +266,16 @@ class GroundFinder:
         self._out = out[:, 2].copy()
         self._follow(Ts)
         return out
+
+    def awaiting(self, foot: int, t_touchdown: float, force: float) -> bool:
+        """Whether foot ``foot`` (0 left, 1 right), whose swing ended at ``t_touchdown`` [s],
+        is late, descending (``grace`` past the end of its swing), and has still not touched
+        down: no touch-down found and its normal ``force`` [N] at most the threshold (a foot
+        whose swing is not the one that ended then: False)."""
+        sw = self._swing.get(foot)
+        if sw is None or abs(float(sw["t_touchdown"]) - t_touchdown) > 1e-9:
+            return False
+        return bool(sw.get("late")) and not sw["landed"] and not force > self.threshold
 
     def _short(self, sw: dict) -> bool:
         """Whether the swing foot of ``sw`` is more than ``relift_distance`` from its target."""
@@ -378,9 +390,13 @@ class SwingTilt:
         w(u) = smoothstep(min(u / ramp, 1)),   D(v) = sign(v) max(|v| - deadband, 0)
 
     with ``u`` the swing's progress (0 at lift-off): the foot lands where the plan puts it
-    in the world, flat on the floor. After the touch-down (and in double support) a foot
-    keeps its last turn, which leaks to none with the time constant ``leak``, so that a
-    loaded foot is not pulled across the floor by a change of its target.
+    in the world, flat on the floor. The roll's part acts only where it raises the swing
+    sole (the foot on the side the robot leans to, which would strike the floor early):
+    where it would lower it, on the inner leg of a robot rolled over the outer edge of its
+    stance sole, that leg lacks the reach and the roll's part is left out. After the
+    touch-down (and in double support) a foot keeps its last turn, which leaks to none with
+    the time constant ``leak``, so that a loaded foot is not pulled across the floor by a
+    change of its target.
 
     Parameters
     ----------
@@ -437,7 +453,10 @@ class SwingTilt:
                 v = min(max(progress / self.ramp, 0.0), 1.0)
                 w = v * v * (3.0 - 2.0 * v)
                 # the turn kept from before fades out as the compensation comes in
-                self.turn[f, 0] = (1.0 - v) * self.held[f, 0] - w * self.gain[0] * tx
+                rx = -w * self.gain[0] * tx
+                if rx * (float(poses[f][1, 3]) - float(poses[1 - f][1, 3])) < 0.0:
+                    rx = 0.0  # the roll's turn would lower the foot: the inner leg lacks it
+                self.turn[f, 0] = (1.0 - v) * self.held[f, 0] + rx
                 self.turn[f, 1] = (1.0 - v) * self.held[f, 1] - w * self.gain[1] * ty
                 self.pivot[f] = poses[1 - f][:3, 3]
                 self._swinging[f] = True

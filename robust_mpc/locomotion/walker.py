@@ -41,7 +41,7 @@ from .options import (
 from .posture import PostureCorrection, PostureFeedback
 from .recorder import WalkLog, finish_log, new_log, write_tick
 from .stabiliser import Stabiliser
-from .swing import SwingReplanner, SwingTilt, base_tilt_error, check_swing_tilt
+from .swing import GroundFinder, SwingReplanner, SwingTilt, base_tilt_error, check_swing_tilt
 from .windows import PlanWindows
 
 __all__ = ["Walker"]
@@ -79,6 +79,11 @@ class Walker:
     swing_tilt : ``(roll_gain, pitch_gain, deadband, ramp, leak)`` of the swing sole held
         in the world frame against the measured base tilt (:class:`~.swing.SwingTilt`; both
         gains 0 turn it off)
+    touchdown_wait : float >= 0, longest time [s] the lift-off of a swing waits for the
+        touch-down of the last one beyond the nominal double support
+        (:func:`~.stages.wait_for_touchdown`); a foot without contact at the end of its swing
+        then descends until contact (the ground finder's ``grace`` 0). 0 (the default): the
+        clock alone, no late descent
     sensing : :class:`~.estimator.Sensing` or None; the stages then read the state estimate
         of the robot's sensors, the simulator's truth (``sim.measure()``) only the fall check
         and the log (None: the stages read the truth)
@@ -117,6 +122,7 @@ class Walker:
         sole_correction: float = 1.0,
         sole_correction_limit: float = 0.02,
         swing_tilt: tuple[float, ...] = (0.0, 1.0, 0.035, 0.3, 0.2),
+        touchdown_wait: float = 0.0,
         heading_tasks: Sequence[Any] = (),
         sensing: Any = None,
         stabiliser: StabiliserSpec | None = None,
@@ -139,6 +145,7 @@ class Walker:
             sole_correction, sole_correction_limit
         )
         self.swing_tilt_options = _check_swing_tilt(swing_tilt)
+        self.touchdown_wait = _check_touchdown_wait(touchdown_wait)
         self.fast_ik = bool(fast_ik)
         self.torque_ff = torque_feedforward
         self.ankle = ankle or AnkleSpec()
@@ -191,7 +198,9 @@ class Walker:
         progress: Callable[[float], None] | None = None,
         on_tick: Callable[[float, np.ndarray], None] | None = None,
     ) -> WalkLog:
-        """Walk for ``duration`` [s] (default: the plan's duration); stops early on a fall.
+        """Walk for ``duration`` [s] (default: the plan's duration, or the end of the plan
+        as the walk goes if it lengthened it: the timing adaptation, the touch-down wait);
+        stops early on a fall.
 
         A walker runs once: its simulator, IK configuration and plan have moved on (build a
         new one for another walk)."""
@@ -203,11 +212,14 @@ class Walker:
         if not (math.isfinite(dur) and dur > 0.0):
             raise ProblemDefinitionError(f"duration must be a positive time [s] (got {duration!r})")
         self._ran = True
-        K = int(round(dur / self.Ts))
+        K = int(round((dur + (self._longest_delay() if duration is None else 0.0)) / self.Ts))
         state = self.start(K)
         ticks = K
         t_loop0 = time.perf_counter()
         for k in range(K):
+            if duration is None and k * self.Ts >= max(dur, state.plan.duration) - 1e-9:
+                ticks = k  # the end of the plan as the walk lengthened it
+                break
             if not self.tick(k, state):
                 ticks = k
                 break
@@ -247,6 +259,20 @@ class Walker:
                 "stepping": st.stepping_record(state, self.plan0),
             },
         )
+
+    def _longest_delay(self) -> float:
+        """Upper bound [s] on how much the walk can lengthen its plan: every double support
+        by the touch-down wait (and the double-support timing), every swing by the timing
+        adaptation's longest swing."""
+        ad, tm = self.adaptation, self.plan0.timing
+        n = len(self.plan0.footsteps)
+        ds = self.touchdown_wait
+        if ad.enabled and ad.timing and ad.double_support_timing:
+            ds += max(0.0, ad.max_double_support - tm.double_support)
+        sw = 0.0
+        if ad.enabled and ad.timing and ad.max_swing_duration is not None:
+            sw = max(0.0, ad.max_swing_duration - tm.single_support)
+        return n * (ds + sw)
 
     def start(self, K: int) -> st.WalkState:
         """The state before the first of ``K`` ticks: the model on the measured COM, the
@@ -293,6 +319,7 @@ class Walker:
                 self.ik, gain=self.sole_correction, limit=self.sole_correction_limit
             ),
             done_push=[False] * len(pushes),
+            ground=GroundFinder(grace=0.0 if self.touchdown_wait > 0.0 else math.inf),
         )
         self._ground_at_start(state)
         return state
@@ -303,7 +330,7 @@ class Walker:
         the robot has fallen."""
         sim, gen, Ts = self.sim, self.gen, self.Ts
         t = k * Ts
-        s.push_info.update(st.fire_pushes(sim, s.pushes, s.done_push, t))
+        s.push_info.update(st.fire_pushes(sim, s.pushes, s.done_push, t, s.plan))
         truth = sim.measure()
         meas = truth if self.sensing is None else self._sense(k, s, truth)
         s.v_filt, s.vm_filt = st.filter_velocities(
@@ -323,7 +350,9 @@ class Walker:
             s.X = st.feedback(s.X, meas.com, s.v_filt, fb)
         xi = st.dcm(meas.com, s.v_filt, self.omega)
         xi_nom = s.xi_nominal[min(k, len(s.xi_nominal) - 1)]
-        ph, nxt, err, ref, bnd = self._adapt(k, s, t=t, xi=xi, xi_nom=xi_nom)
+        ph, nxt, err, ref, bnd = self._adapt(
+            k, s, t=t, xi=xi, xi_nom=xi_nom, forces=meas.foot_forces
+        )
         t0 = time.perf_counter()
         if fb.closed_loop:
             Xm, y = st.measured_state(
@@ -372,9 +401,20 @@ class Walker:
         s.log["contact_detected"][k] = est.foot_contacts
         return est
 
-    def _adapt(self, k: int, s: st.WalkState, *, t: float, xi: np.ndarray, xi_nom: np.ndarray):
-        """Step adaptation on the plan's phase at tick ``k``; returns the phase, the next
-        touch-down (of the plan before the adaptation), the DCM error and the windows."""
+    def _adapt(
+        self,
+        k: int,
+        s: st.WalkState,
+        *,
+        t: float,
+        xi: np.ndarray,
+        xi_nom: np.ndarray,
+        forces: np.ndarray,
+    ):
+        """Step adaptation on the plan's phase at tick ``k`` and the lift-off's wait for a
+        late touch-down (``forces`` (2,) the measured normal forces [N]); returns the phase,
+        the next touch-down (of the plan before the adaptation), the DCM error and the
+        windows."""
         t0 = time.perf_counter()
         ph = s.windows.phase_at(s.plan, k)
         nxt = s.windows.next_touchdown(s.plan, k)
@@ -391,6 +431,10 @@ class Walker:
             omega=self.omega,
             zc=self.gen.zc,
         )
+        if st.wait_for_touchdown(
+            s, phase=ph, t=t, Ts=self.Ts, forces=forces, max_wait=self.touchdown_wait
+        ):
+            ph = s.windows.phase_at(s.plan, k)
         ref, bnd = s.windows.windows(s.plan, k)
         s.timing["plan"] += time.perf_counter() - t0
         return ph, nxt, err, ref, bnd
@@ -658,6 +702,18 @@ class Walker:
         t0 = time.perf_counter()
         s.q_prev_target = st.actuate(self.sim, qt, s.q_prev_target, tau, Ts=self.Ts)
         s.timing["physics"] += time.perf_counter() - t0
+
+
+def _check_touchdown_wait(value: Any) -> float:
+    """The validated ``touchdown_wait`` [s]: a finite number >= 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ProblemDefinitionError(
+            f"touchdown_wait must be a number of seconds >= 0 (got {type(value).__name__})"
+        )
+    w = float(value)
+    if not (math.isfinite(w) and w >= 0.0):
+        raise ProblemDefinitionError(f"touchdown_wait must be a finite time >= 0 [s] (got {w})")
+    return w
 
 
 def _check_swing_tilt(options: Any) -> tuple[float, float, float, float, float]:

@@ -483,6 +483,15 @@ class GaitSpec(Spec):
         0.25, "share of the step cycle in double support", low=0.0, low_open=True, high=0.9
     )
     swing_height: float = option(0.04, "apex height of the swing foot", unit="m", low=0.0, high=0.3)
+    touchdown_wait: float = option(
+        0.0,
+        "longest time the lift-off of a swing waits beyond the nominal double support for "
+        "the touch-down of the last swing foot, sensed by its force sensor, while that foot "
+        "descends (0: the clock alone, no late descent)",
+        unit="s",
+        low=0.0,
+        high=2.0,
+    )
     command: tuple[tuple[float, float, float, float], ...] = option(
         (),
         "walking command schedule: rows [t, vx, vy, wz] from t = 0, times increasing "
@@ -1085,8 +1094,9 @@ class IKSpec(Spec):
     )
     swing_roll_gain: float = option(
         0.0,
-        "the same for the measured base roll (0: off; the inner swing leg of a robot rolled "
-        "over the outer edge of its stance sole lacks the reach, see docs/stabiliser.md)",
+        "the same for the measured base roll, where it raises the swing sole only (0: off; "
+        "the inner swing leg of a robot rolled over the outer edge of its stance sole lacks "
+        "the reach, see docs/stabiliser.md)",
         low=0.0,
         high=1.0,
     )
@@ -1138,9 +1148,9 @@ class PushSpec(Spec):
     )
     phase: str = option(
         "time",
-        "when the push arrives: at push.time, or in the plan's gait phase of footstep "
+        "when the push arrives: at push.time, or in the walk's gait phase of footstep "
         "push.step: the middle of the double support before its swing, 20 %, 50 % or 80 % "
-        "of its single support",
+        "of its single support (in the plan as the walk has adapted it by the launch)",
         choices=("time", *PUSH_PHASES),
     )
     step: int | None = option(
@@ -1191,8 +1201,27 @@ class PushSpec(Spec):
         ProblemDefinitionError
             ``push.step`` is not a footstep of the plan that is stepped to
         """
-        if self.phase == "time":
+        point = self.phase_point(plan)
+        if point is None:
             return float(self.time)
+        step, which, share = point
+        single = plan.swing_phase(step)
+        ph = single if which == "single" else plan.phases[single.index - 1]
+        return float(ph.t_start + share * ph.duration)
+
+    def phase_point(self, plan: Any) -> tuple[int, str, float] | None:
+        """``(footstep, "single" | "double", share)`` of :attr:`phase` in ``plan`` (None for
+        ``phase = "time"``): the walk's push follows that phase of its plan as adapted by
+        the launch (a touch-down wait before the push moves it,
+        :class:`~robust_mpc.locomotion.options.ProjectilePush`).
+
+        Raises
+        ------
+        ProblemDefinitionError
+            ``push.step`` is not a footstep of the plan that is stepped to
+        """
+        if self.phase == "time":
+            return None
         last = len(plan.footsteps) - 1
         step = 2 + (last - 2) // 2 if self.step is None else int(self.step)
         _require(
@@ -1200,10 +1229,8 @@ class PushSpec(Spec):
             f"push.step must be a footstep of the plan, 2 <= step <= {last} "
             f"(got step={step} for a plan of {last + 1} footsteps)",
         )
-        single = plan.swing_phase(step)
         which, share = PUSH_PHASES[self.phase]
-        ph = single if which == "single" else plan.phases[single.index - 1]
-        return float(ph.t_start + share * ph.duration)
+        return step, which, float(share)
 
     @property
     def direction(self) -> tuple[float, float]:
