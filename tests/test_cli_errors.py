@@ -198,8 +198,10 @@ def test_a_missing_optional_dependency_names_the_extra(tmp_path):
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child process")
 def test_ctrl_c_exits_130_with_one_line(tmp_path):
+    # a long walk (80 steps, about 50 s simulated), so that the interrupt arrives during it
+    # even on a loaded machine
     proc = subprocess.Popen(
-        [str(EXE), "walk", "--out", str(tmp_path / "w"), "--no-html"],
+        [str(EXE), "walk", "--out", str(tmp_path / "w"), "--no-html", "--gait.n_steps", "80"],
         cwd=tmp_path,
         env={**os.environ, "MPLBACKEND": "Agg"},
         stdout=subprocess.DEVNULL,
