@@ -448,8 +448,8 @@ def run_physics(cfg: dict[str, Any], *, steps_after: float | None = None) -> dic
     duration = ctx.plan.duration if sc.plant.duration is None else sc.plant.duration
     t_push = sc.push.arrival_time(ctx.plan) if sc.push.kind != "none" else None
     if steps_after is not None and t_push is not None:
-        # a push at a gait phase follows the walk, which the touch-down waits before it
-        # delay by up to touchdown_wait per double support
+        # a push at a gait phase follows the walk, and each touch-down wait before it can
+        # delay it by up to touchdown_wait: the window after the push keeps its length
         point = sc.push.phase_point(ctx.plan)
         late = 0.0 if point is None else point[0] * sc.gait.touchdown_wait
         duration = min(duration + late, t_push + late + steps_after * sc.gait.step_cycle)

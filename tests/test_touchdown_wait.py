@@ -204,12 +204,14 @@ def test_with_the_wait_the_paper_push_towards_the_stance_foot_in_the_double_supp
 def test_a_push_at_a_phase_follows_the_walks_plan(plan):
     """fire_pushes launches a push given by phase at that phase of the plan it is handed
     (the walk's, as adapted so far), not at the initial plan's instant."""
-    from robust_mpc.locomotion.options import ImpulsePush, phase_time
+    from robust_mpc.locomotion.options import ImpulsePush
 
     j = 4
-    t0 = phase_time((j, "single", 0.5), plan)
+    t0 = plan.phase_instant(j, "single", 0.5)
     later = plan.with_double_support_duration(j, plan.timing.double_support + 0.1)
-    assert phase_time((j, "single", 0.5), later) == pytest.approx(t0 + 0.1)
+    assert later.phase_instant(j, "single", 0.5) == pytest.approx(t0 + 0.1)
+    with pytest.raises(ProblemDefinitionError, match="which must be 'single' or 'double'"):
+        plan.phase_instant(j, "swing", 0.5)
 
     class Sim:
         def __init__(self):

@@ -15,7 +15,7 @@ from typing import Any
 
 from ..exceptions import ProblemDefinitionError
 
-__all__ = ["ImpulsePush", "ProjectilePush", "phase_time"]
+__all__ = ["ImpulsePush", "ProjectilePush"]
 
 
 @dataclass(frozen=True)
@@ -98,16 +98,6 @@ def _phase(name: str, value: Any) -> None:
             f"{name} must be None or (footstep >= 2, 'single' or 'double', share in [0, 1]) "
             f"(got {value!r})"
         )
-
-
-def phase_time(phase: tuple[int, str, float], plan: Any) -> float:
-    """The instant [s] of ``phase`` ``(footstep, "single" | "double", share)`` in ``plan``
-    (a :class:`~robust_mpc.walking.gait.GaitPlan`): ``share`` of the single support of the
-    swing to ``footstep``, or of the double support before it."""
-    j, which, share = phase
-    single = plan.swing_phase(j)
-    ph = single if which == "single" else plan.phases[single.index - 1]
-    return float(ph.t_start + share * ph.duration)
 
 
 def _finite(name: str, value: float, *, low: float, strict: bool = False) -> None:

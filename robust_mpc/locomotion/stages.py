@@ -66,7 +66,6 @@ from .ik import SoleCorrection
 from .options import (
     ImpulsePush,
     ProjectilePush,
-    phase_time,
 )
 from .swing import GroundFinder, SwingReplanner
 from .windows import PlanWindows
@@ -217,7 +216,7 @@ def fire_pushes(
             continue
         due = p.t_hit if isinstance(p, ProjectilePush) else p.t
         if p.phase is not None and plan is not None:
-            due = phase_time(p.phase, plan)
+            due = plan.phase_instant(*p.phase)
         if isinstance(p, ProjectilePush) and t >= due - p.flight_time - 1e-9:
             launch = sim.launch_projectile_at(
                 p.body,

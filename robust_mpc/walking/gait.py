@@ -651,6 +651,16 @@ class GaitPlan:
         """``(len(footsteps), 3)`` read-only array of ``(x, y, yaw)`` [m, m, rad]."""
         return _ro(np.array([f.pose for f in self.footsteps]))
 
+    def phase_instant(self, j: int, which: str, share: float) -> float:
+        """The instant [s] at ``share`` (in [0, 1]) of the single support of the swing to
+        footstep ``j`` (``which = "single"``) or of the double support before it
+        (``"double"``)."""
+        if which not in ("single", "double"):
+            raise ProblemDefinitionError(f"which must be 'single' or 'double' (got {which!r})")
+        single = self.swing_phase(j)
+        ph = single if which == "single" else self._phases[single.index - 1]
+        return float(ph.t_start + float(share) * ph.duration)
+
     def swing_phase(self, j: int) -> Phase:
         """The single-support phase in which footstep ``j`` (>= 2) is reached."""
         j = _v.integer_at_least("footstep index", j, 2)

@@ -1204,10 +1204,7 @@ class PushSpec(Spec):
         point = self.phase_point(plan)
         if point is None:
             return float(self.time)
-        step, which, share = point
-        single = plan.swing_phase(step)
-        ph = single if which == "single" else plan.phases[single.index - 1]
-        return float(ph.t_start + share * ph.duration)
+        return float(plan.phase_instant(*point))
 
     def phase_point(self, plan: Any) -> tuple[int, str, float] | None:
         """``(footstep, "single" | "double", share)`` of :attr:`phase` in ``plan`` (None for
