@@ -354,7 +354,9 @@ def _ik(sc: WalkSpec, robot, data, q0: np.ndarray, *, base_link: str):
         right_sole=robot.right_sole,
         torso=robot.torso,
         q_nominal=q0,
-        weights=IKWeights(torso=sc.ik.torso_weight, posture=sc.ik.posture_weight),
+        weights=IKWeights(
+            torso=sc.ik.torso_weight, posture=sc.ik.posture_weight, feet=sc.ik.feet_weight
+        ),
     )
     if sc.ik.pelvis_weight > 0:
         # keep the pelvis upright too (the waist joints otherwise let it pitch and roll by

@@ -89,6 +89,10 @@ def test_the_ground_finder_follows_a_slope_and_not_a_floor_step():
     assert g.expected_height((0.5, 0.1), 0.0) == pytest.approx(0.0262)
     g.landings = [(0.0, 0.25, 0.1, 0.0), (1.0, 0.5, -0.1, 0.0), (2.0, 0.75, 0.1, 0.02)]
     assert g._fit_slope(0.0) == 0.0  # an edge: the last touch-down's height only
+    g.landings = [(0.0, 2.0, 0.1, 0.0), (1.0, 2.25, -0.1, 0.0), (2.0, 2.5, 0.1, 0.0047)]
+    assert g._fit_slope(0.0) == 0.0  # a kink of a few mm (a foot landed on its edge)
+    g.landings = [(0.0, 2.0, 0.1, 0.0), (1.0, 2.25, -0.1, 0.0131), (2.0, 2.5, 0.1, 0.0259)]
+    assert g._fit_slope(0.0) == pytest.approx(0.0259 / 0.5, rel=0.02)  # a 3 deg ramp
     g.start(-math.radians(3.0))  # soles measured pitched toe up at the start
     assert g.slope == pytest.approx(math.tan(math.radians(3.0)))
     flat = GroundFinder()
@@ -329,3 +333,23 @@ def test_an_early_touch_down_on_higher_ground_short_of_the_target_relifts_the_fo
     # near the target (within relift_distance) it does not lift over the height found
     near, xn = _swing_over_a_step(GroundFinder(), touch_at=0.995)
     assert near[int(np.argmax(xn > 0.5 - 1e-4)) :].max() <= 0.02 + 1e-9
+
+
+@pytest.mark.physics
+def test_the_ground_found_after_the_papers_push_stays_flat_on_a_flat_floor():
+    """The paper's ball at 5.5 s: the foot that lands after it touches the floor rolled on
+    its edge and reads a few mm high. That kink is not a slope: the touch-downs after it
+    keep one height, and no slope is found (a slope found there confirmed itself at every
+    landing within the snap of it, and the ground found climbed 19 mm over the last 2 m
+    of a flat floor)."""
+    from robust_mpc.problems import coman_walk as cw
+
+    ctx = cw.build(cw.DEFAULT)
+    log = ctx.walker.run()
+    assert not log.fallen
+    g = ctx.walker.ground
+    after = np.array([z for (t, _, _, z) in g.landings if t > 5.5])
+    assert len(after) >= 8
+    assert g.slope == 0.0 and g.pitch == 0.0
+    assert np.ptp(after) < 0.002
+    assert abs(g.level) < 0.01

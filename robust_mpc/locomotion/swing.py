@@ -83,7 +83,8 @@ class GroundFinder:
     height to the expected height of its footstep along the blend of the swing, the plan's
     height bump on top: the last touch-down's height, extended along a slope when the last
     three touch-downs lie on one (their forward spread at least 0.1 m, the line within
-    ``slope_tolerance`` of each, at most ``max_slope_deg`` steep). An early touch-down on
+    ``slope_tolerance`` of each and within ``slope_fit`` of the rise it spans, at most
+    ``max_slope_deg`` steep). An early touch-down on
     higher ground stops the descent (the command is not lower than the height found); a
     foot that is then still more than ``relift_distance`` from its target lifts by
     ``relift`` over that height and finishes its horizontal motion above it, coming down
@@ -106,6 +107,8 @@ class GroundFinder:
     max_descent : deepest late descent below the expected height [m]
     snap : tolerance of the expected height [m]
     slope_tolerance : largest distance of a touch-down from the slope's line [m]
+    slope_fit : largest distance of a touch-down from the slope's line as a share of the
+        rise of the line over the three touch-downs
     max_slope_deg : steepest slope followed [deg]
     level_filter : time constant of the support height [s]
     pitch_rate : largest change of the sole pitch [rad/s]
@@ -126,6 +129,7 @@ class GroundFinder:
         max_descent: float = 0.1,
         snap: float = 0.004,
         slope_tolerance: float = 0.004,
+        slope_fit: float = 0.2,
         max_slope_deg: float = 10.0,
         level_filter: float = 0.15,
         pitch_rate: float = 0.5,
@@ -140,6 +144,7 @@ class GroundFinder:
         self.max_descent = float(max_descent)
         self.snap = float(snap)
         self.slope_tolerance = float(slope_tolerance)
+        self.slope_fit = float(slope_fit)
         self.max_slope = math.tan(math.radians(max_slope_deg))
         self.level_filter = float(level_filter)
         self.pitch_rate = float(pitch_rate)
@@ -182,7 +187,12 @@ class GroundFinder:
         if np.ptp(u) < 0.1:
             return 0.0
         b, a = np.polyfit(u, pts[:, 2], 1)
-        ok = np.max(np.abs(a + b * u - pts[:, 2])) <= self.slope_tolerance
+        # the line must explain the rise: its largest miss within the tolerance and within
+        # ``slope_fit`` of the rise it spans (one touch-down a few mm off the last two, a
+        # kink, is not a slope: found, it would confirm itself at every landing within the
+        # snap of it and walk the ground up a flat floor)
+        miss = np.max(np.abs(a + b * u - pts[:, 2]))
+        ok = miss <= min(self.slope_tolerance, self.slope_fit * abs(b) * np.ptp(u))
         return float(b) if ok and abs(b) <= self.max_slope else 0.0
 
     def _land(

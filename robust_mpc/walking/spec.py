@@ -1067,6 +1067,13 @@ class IKSpec(Spec):
         1e-3, "weight of the posture task", low=0.0, low_open=True, high=1e3
     )
     torso_weight: float = option(1e-1, "weight of the torso orientation task", low=0.0, high=1e3)
+    feet_weight: float = option(
+        1.0,
+        "weight of the two sole pose tasks (the COM task's is 1)",
+        low=0.0,
+        low_open=True,
+        high=1e4,
+    )
     pelvis_weight: float = option(
         1e-1, "weight of the pelvis orientation task (0: none)", low=0.0, high=1e3
     )
