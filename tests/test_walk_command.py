@@ -41,6 +41,7 @@ def test_walk_command_writes_metrics_figures_and_replay(tmp_path):
         "fig13.png",
         "com_zmp_footsteps.png",
         "joint_tracking.png",
+        "dcm.png",
         "replay.html",
         "motion.npz",
     ):

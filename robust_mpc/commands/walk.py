@@ -217,7 +217,7 @@ def _live_viewer(ctx, Ts: float, *, follow: bool = True):
 
 
 def write_outputs(out, log, ctx, metrics: dict, *, html: bool = True, follow: bool = True) -> None:
-    """``metrics.json``, the figures (fig13, COM/ZMP/footsteps, joint tracking), the
+    """``metrics.json``, the figures (fig13, COM/ZMP/footsteps, joint tracking, DCM), the
     motion (``motion.npz``) and, with ``html``, the replay page in the folder ``out``."""
     import json
 
@@ -233,6 +233,7 @@ def write_outputs(out, log, ctx, metrics: dict, *, html: bool = True, follow: bo
         ("fig13.png", walk_plots.fig13, 120),
         ("com_zmp_footsteps.png", walk_plots.plot_com_zmp_footsteps, 120),
         ("joint_tracking.png", walk_plots.plot_joint_tracking, 110),
+        ("dcm.png", walk_plots.plot_dcm, 110),
     ):
         fig = plot(log)
         fig.savefig(out / name, dpi=dpi)

@@ -2,7 +2,9 @@
 
 ``fig13`` (paper Fig. 13: step length over time, COM and ZMP, the push marked),
 ``plot_com_zmp_footsteps`` (top view and x/y time plots), ``plot_joint_tracking`` and
-``plot_estimate`` (the state estimate against the truth, the contacts detected).
+``plot_estimate`` (the state estimate against the truth, the contacts detected) and
+``plot_dcm`` (the measured, generator and nominal DCMs against the stance foot: why a
+pushed walk recovers or falls).
 """
 
 from __future__ import annotations
@@ -12,9 +14,11 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "dcm_traces",
     "fig13",
     "has_estimate",
     "plot_com_zmp_footsteps",
+    "plot_dcm",
     "plot_estimate",
     "plot_joint_tracking",
 ]
@@ -75,6 +79,86 @@ def fig13(log, *, title: str = ""):
     fig.suptitle(
         title or f"COMAN in MuJoCo: {log.info.get('generator')}" + (" (FELL)" if log.fallen else "")
     )
+    fig.tight_layout()
+    return fig
+
+
+def _stance_steps(t: np.ndarray, touchdowns, footsteps: np.ndarray) -> np.ndarray:
+    """(N, 2) position of the last footstep touched down at or before each ``t``:
+    ``touchdowns`` are ``(t, j, ...)``, the time and the index ``j`` in ``footsteps``
+    (n, 3); before the first touch-down, the middle of the two initial footsteps."""
+    out = np.empty((len(t), 2))
+    out[:] = 0.5 * (footsteps[0, :2] + footsteps[1, :2])
+    for t_td, j, *_ in sorted(touchdowns, key=lambda d: d[0]):
+        out[t >= t_td] = footsteps[int(j), :2]
+    return out
+
+
+def dcm_traces(log) -> dict[str, np.ndarray]:
+    """The DCMs of a walk (each (N, 2) [m], world x and y): ``measured`` (of the state the
+    walker measured, the estimate with sensing), ``model`` (the gait generator's own
+    state, ``x + xdot / omega`` with ``omega = sqrt(g / zc)``), ``nominal`` (the nominal
+    gait's), and the stance foot each stands on: ``stance`` (the plan as adapted, the
+    footstep of the last touch-down) and ``stance_nominal`` (the nominal plan's, on its
+    own clock)."""
+    from ..walking.cart_table import GRAVITY
+
+    omega = float(np.sqrt(GRAVITY / float(log.info["zc"])))
+    X = log.com_model
+    return {
+        "t": log.t,
+        "measured": log.dcm,
+        "model": X[:, :, 0] + X[:, :, 1] / omega,
+        "nominal": log.dcm_nominal,
+        "stance": _stance_steps(log.t, log.touchdowns, log.footsteps),
+        "stance_nominal": _stance_steps(
+            log.t,
+            [(t1, j) for j, _t0, t1 in log.info.get("swing_times", [])],
+            log.footsteps_nominal,
+        ),
+    }
+
+
+def plot_dcm(log):
+    """The measured, generator and nominal DCMs (x and y) with the stance foot, and each
+    DCM ahead of its stance foot: a walk stays up while the measured DCM keeps the
+    nominal's lead over the stance foot; the generator's DCM shows whether the commanded
+    motion follows the robot or runs away from it."""
+    import matplotlib.pyplot as plt
+
+    d = dcm_traces(log)
+    t = d["t"]
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7), sharex=True)
+    for i, name in enumerate(("x", "y")):
+        ax = axes[0, i]
+        ax.plot(t, d["stance"][:, i], color="gray", lw=3, alpha=0.5, label="stance foot (plan)")
+        ax.plot(t, d["nominal"][:, i], color="k", lw=0.8, ls=":", label="nominal DCM")
+        ax.plot(t, d["model"][:, i], color="C4", lw=1.0, ls="--", label="generator DCM")
+        ax.plot(t, d["measured"][:, i], color="C2", lw=1.2, label="measured DCM")
+        ax.set_ylabel(f"DCM {name} [m]")
+        ax = axes[1, i]
+        lead = d["nominal"][:, i] - d["stance_nominal"][:, i]
+        ax.plot(t, 1e3 * lead, color="k", lw=0.8, ls=":", label="nominal")
+        ax.plot(
+            t,
+            1e3 * (d["model"][:, i] - d["stance"][:, i]),
+            color="C4",
+            lw=1.0,
+            ls="--",
+            label="generator",
+        )
+        ax.plot(
+            t, 1e3 * (d["measured"][:, i] - d["stance"][:, i]), color="C2", lw=1.2, label="measured"
+        )
+        ax.axhline(0.0, color="gray", lw=0.6)
+        ax.set_ylabel(f"DCM - stance foot, {name} [mm]")
+        ax.set_xlabel("t [s]")
+        for a in axes[:, i]:
+            _mark_push(a, log)
+            if log.fallen:
+                a.axvline(log.fall_time, color="k", lw=2)
+            a.legend(fontsize=7, loc="upper left")
+    fig.suptitle("DCM: measured, generator and nominal" + (" (FELL)" if log.fallen else ""))
     fig.tight_layout()
     return fig
 
