@@ -125,6 +125,9 @@ _TALOS = WalkProfile(
         "gait.double_support_fraction": 0.25,
         "gait.swing_height": 0.05,
         "plant.fall_height": 0.60,
+        # with the base tilt feedback TALOS's default walk ends 36 mm off its plan (24 mm
+        # without)
+        "posture.enabled": False,
         "push.mass": _push_mass(_TALOS_MASS),
         "push.impulse": _push_impulse(_TALOS_MASS),
     },
@@ -174,6 +177,9 @@ _G1 = WalkProfile(
         # with the path feedback (COMAN's limits of 3 cm and 0.035 rad per step) G1's
         # 10-step walk falls at 4.5 s without a push; without it G1 walks and takes the push
         "adaptation.path_feedback": False,
+        # G1's landings tilt its base by up to 5 deg, past the base tilt feedback's dead
+        # band: with it the 10-step walk falls at 2.45 s
+        "posture.enabled": False,
         "push.mass": _push_mass(_G1_MASS),
         "push.impulse": _push_impulse(_G1_MASS),
     },

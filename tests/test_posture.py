@@ -85,9 +85,18 @@ def test_a_sole_rolled_on_its_edge_is_turned_back_towards_flat_in_contact_only()
     np.testing.assert_allclose(out.soles, 0.0, atol=1e-4)
 
 
-def test_the_posture_section_is_validated_and_off_by_default_with_the_rate_feedback_only():
+def test_the_posture_section_is_validated_and_on_by_default_with_the_rate_feedback_only():
+    from robust_mpc.robots.profiles import profile
+    from robust_mpc.walking.spec import resolve_defaults
+
     p = WalkSpec().posture
-    assert not p.enabled and p.rate_gain > 0.0 and p.tilt_gain == 0.0 and p.sole_gain == 0.0
+    assert p.enabled and p.rate_gain > 0.0 and p.tilt_gain == 0.0 and p.sole_gain == 0.0
+    # COMAN's default; the TALOS and G1 profiles turn it off, unless the user sets it
+    for robot in ("talos", "g1"):
+        spec = WalkSpec().with_values({"plant.robot": robot})
+        assert not resolve_defaults(spec, profile(robot).spec).posture.enabled
+        spec = WalkSpec().with_values({"plant.robot": robot, "posture.enabled": True})
+        assert resolve_defaults(spec, profile(robot).spec).posture.enabled
     with pytest.raises(ProblemDefinitionError, match="rate_gain"):
         PostureSpec(rate_gain=3.0)
     with pytest.raises(ProblemDefinitionError, match="max_angle"):

@@ -1444,7 +1444,7 @@ class PostureSpec(Spec):
 
     section: ClassVar[str] = "posture"
     enabled: bool = option(
-        False,
+        True,
         "turn the IK's torso, pelvis and sole targets by the estimated base tilt (acts with "
         "sensors.source = 'estimate' only)",
     )
