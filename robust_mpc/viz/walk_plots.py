@@ -167,9 +167,17 @@ def plot_com_zmp_footsteps(log, *, sole=(0.20, 0.10, 0.07)):
     """Top view (footsteps nominal and realised, COM and CoP paths) and time plots."""
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
+    from matplotlib.transforms import ScaledTranslation
 
     length, width, heel = sole
-    fig, axes = plt.subplots(2, 1, figsize=(11, 7), gridspec_kw={"height_ratios": [1.3, 1]})
+    # the top view at equal scale: its panel as tall as the walk's extent asks (a straight
+    # walk is long and narrow), between 1.2 and 5 inches
+    pts = np.vstack([log.footsteps[:, :2], log.footsteps_nominal[:, :2]])
+    span = np.ptp(pts, axis=0) + np.array([length, width]) + 0.1
+    top = float(np.clip(9.5 * span[1] / span[0], 1.2, 5.0))
+    fig, axes = plt.subplots(
+        2, 1, figsize=(11, top + 4.0), gridspec_kw={"height_ratios": [top + 1.0, 3.0]}
+    )
     ax = axes[0]
     styles: tuple[tuple[Any, dict[str, Any]], ...] = (
         (log.footsteps_nominal, {"fill": False, "ec": "gray", "ls": ":"}),
@@ -214,7 +222,12 @@ def plot_com_zmp_footsteps(log, *, sole=(0.20, 0.10, 0.07)):
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(fontsize=8, loc="upper left")
+    # below the panel and its x label (0.4 inch down, whatever the panel's height), where
+    # it hides no footstep
+    below = ax.transAxes + ScaledTranslation(0.0, -0.4, fig.dpi_scale_trans)
+    ax.legend(
+        fontsize=8, loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=below, ncol=5
+    )
     ax.set_title(
         "footsteps (dotted: nominal; filled: plan as adapted, blue left, red right; "
         "black: measured)"
