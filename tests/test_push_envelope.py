@@ -30,7 +30,7 @@ from robust_mpc.bench.envelope import (
 from robust_mpc.bench.runner import _SerialExecutor
 from robust_mpc.exceptions import ProblemDefinitionError
 from robust_mpc.walking.gait import GaitTiming, walking_plan
-from robust_mpc.walking.spec import PushSpec, WalkSpec
+from robust_mpc.walking.spec import PUSH_PHASES, PushSpec, WalkSpec
 
 # ------------------------------------------------------------------------------ push phases
 
@@ -66,6 +66,36 @@ def test_push_phase_times_follow_the_gait(tc, ds, n):
         _swing_start(mid, tc, ds) + 0.5 * (1 - ds) * tc
     )
     assert PushSpec(time=1.25).arrival_time(plan) == 1.25
+
+
+@pytest.mark.parametrize(("tc", "ds", "n"), GAITS)
+def test_a_phase_shift_moves_the_push_by_its_share_of_the_phase(tc, ds, n):
+    plan = walking_plan(n, timing=GaitTiming(step_cycle=tc, double_support_fraction=ds))
+    durations = {"double": ds * tc, "single": (1 - ds) * tc}
+    for phase, (kind, _share) in PUSH_PHASES.items():
+        t0 = PushSpec(phase=phase, step=3).arrival_time(plan)
+        for shift in (-0.1, 0.05):
+            t = PushSpec(phase=phase, step=3, phase_shift=shift).arrival_time(plan)
+            assert t - t0 == pytest.approx(shift * durations[kind], abs=1e-9), (phase, shift)
+            assert bool(plan.double_support(t)) == (kind == "double")
+
+
+def test_phase_shift_validation_messages():
+    with pytest.raises(ProblemDefinitionError, match=r"push.phase_shift acts only with push.phase"):
+        PushSpec(phase_shift=0.1)
+    with pytest.raises(
+        ProblemDefinitionError,
+        match=r"push.phase_shift must keep the push inside its phase: the share 0.8 of "
+        r"push.phase='late-single' plus the shift must be in \[0, 1\] \(got phase_shift=0.3",
+    ):
+        PushSpec(phase="late-single", phase_shift=0.3)
+    with pytest.raises(ProblemDefinitionError, match=r"push.phase_shift must be a finite number"):
+        PushSpec(phase="mid-single", phase_shift=float("nan"))
+    with pytest.raises(ProblemDefinitionError, match=r"push.phase_shift must satisfy"):
+        PushSpec(phase="mid-single", phase_shift=-2.0)
+    spec = WalkSpec().with_values({"push.phase": "early-single", "push.phase_shift": -0.2})
+    assert WalkSpec.from_dict(spec.to_dict()) == spec
+    assert PushSpec(phase="early-single", phase_shift=-0.2).phase_point(walking_plan(4))[2] == 0.0
 
 
 def test_the_default_step_of_the_paper_walk_is_footstep_10_left_stance():

@@ -351,6 +351,7 @@ SHIPPED_RUNS = {
     "paper_robust_unconstrained": 2,
     "physics_paper_push": 2,
     "paper_push_grid": 8 * 4,
+    "paper_push_grid_shifted": 8 * 4 * 9,
     "physics_push_sweep": 6 * 4 * 2,
     "physics_push_sweep_impulse": 2 * 2 * 7,
     "preview": 2,

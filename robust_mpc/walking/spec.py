@@ -100,8 +100,17 @@ S = TypeVar("S", bound="Spec")
 
 #: the push fields each push kind uses (the others must keep their defaults)
 PUSH_USES: dict[str, tuple[str, ...]] = {
-    "projectile": ("time", "phase", "step", "height", "speed", "mass", "direction_deg"),
-    "impulse": ("time", "phase", "step", "impulse", "direction_deg"),
+    "projectile": (
+        "time",
+        "phase",
+        "step",
+        "phase_shift",
+        "height",
+        "speed",
+        "mass",
+        "direction_deg",
+    ),
+    "impulse": ("time", "phase", "step", "phase_shift", "impulse", "direction_deg"),
     "none": (),
 }
 
@@ -133,6 +142,7 @@ SWITCHES: dict[str, tuple[str, tuple[Any, ...]]] = {
     "feedback.command": ("feedback.closed_loop", (True,)),
     "push.time": ("push.phase", ("time",)),
     "push.step": ("push.phase", tuple(PUSH_PHASES)),
+    "push.phase_shift": ("push.phase", tuple(PUSH_PHASES)),
     **{
         f"stabiliser.{name}": ("stabiliser.enabled", (True,))
         for name in (
@@ -1167,6 +1177,13 @@ class PushSpec(Spec):
         low=2,
         high=1000,
     )
+    phase_shift: float = option(
+        0.0,
+        "moves the push within its gait phase by this share of the phase's duration (-0.1: "
+        "10 % of the phase earlier); the shifted share must stay in [0, 1]",
+        low=-1.0,
+        high=1.0,
+    )
     height: float | None = option(
         None,
         "height of the hit above the floor (None: the middle of the torso)",
@@ -1188,6 +1205,14 @@ class PushSpec(Spec):
     )
 
     def _check(self) -> None:
+        if self.phase in PUSH_PHASES:
+            share = PUSH_PHASES[self.phase][1] + self.phase_shift
+            _require(
+                0.0 <= share <= 1.0,
+                f"push.phase_shift must keep the push inside its phase: the share "
+                f"{PUSH_PHASES[self.phase][1]} of push.phase={self.phase!r} plus the shift must "
+                f"be in [0, 1] (got phase_shift={self.phase_shift!r}, share {share:.3g})",
+            )
         used = PUSH_USES[self.kind]
         for f in fields_of(type(self)):
             if f.name != "kind" and f.name not in used and getattr(self, f.name) != f.default:
@@ -1234,7 +1259,7 @@ class PushSpec(Spec):
             f"(got step={step} for a plan of {last + 1} footsteps)",
         )
         which, share = PUSH_PHASES[self.phase]
-        return step, which, float(share)
+        return step, which, float(share + self.phase_shift)
 
     @property
     def direction(self) -> tuple[float, float]:
