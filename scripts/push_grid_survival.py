@@ -135,7 +135,11 @@ def plot(summaries: list[tuple[str, dict[str, Any]]], path: Path) -> None:
     import numpy as np
 
     fig, axes = plt.subplots(
-        1, len(summaries), figsize=(3.6 * len(summaries) + 0.8, 4.2), squeeze=False
+        1,
+        len(summaries),
+        figsize=(3.6 * len(summaries) + 1.2, 4.2),
+        squeeze=False,
+        layout="constrained",
     )
     im = None
     for ax, (label, s) in zip(axes[0], summaries, strict=False):
