@@ -357,6 +357,7 @@ SHIPPED_RUNS = {
     "preview": 2,
     "push_envelope": 8 * 4 * 3 * 2 * 8,
     "push_envelope_quick": 4 * 2 * 8,
+    "push_behind_11_shifted": 4 * 9,
 }
 
 
