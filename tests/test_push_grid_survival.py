@@ -4,13 +4,11 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).parent.parent / "scripts" / "push_grid_survival.py"
 HEADER = [
     "run_id",
     "status",
@@ -24,12 +22,8 @@ HEADER = [
 
 
 @pytest.fixture(scope="module")
-def survival():
-    spec = importlib.util.spec_from_file_location("push_grid_survival", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    assert spec.loader is not None
-    spec.loader.exec_module(mod)
-    return mod
+def survival(load_script):
+    return load_script("push_grid_survival")
 
 
 def _write(d: Path, rows: list[list]) -> Path:
