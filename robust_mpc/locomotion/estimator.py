@@ -29,6 +29,12 @@ per control tick (``docs/estimation.md``):
    so one covariance serves both.
 7. **Delay.** The filter runs at the time of the delivered samples; with ``predict_delay``
    the state is predicted over the sensor delay with the LIPM and the last CoP.
+8. **Pushes.** The horizontal external force is what the momentum balance leaves,
+   ``m a - sum_i f_i`` (the IMU's acceleration in the world for the COM's, the F/T forces
+   for the contact forces). With ``push_force > 0`` a push is detected when it exceeds
+   ``push_force`` while the detector is armed; it arms once the force stayed under
+   ``push_force`` for ``push_rearm``, at the start and after each push (the disturbed
+   steps after a push give peaks of their own).
 
 The vertical COM is ``c_kin`` through a first-order low-pass, its velocity the filtered
 difference; the base height and tilt and the heading come from the estimated base.
@@ -38,7 +44,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -77,6 +83,10 @@ class Estimate:
     sole_poses : per foot ``(position (3,), rotation (3, 3))`` of the sole frame
     base_position : (3,) [m]; base_rotation : (3, 3); heading : base yaw [rad]
     com_kinematic : (3,) the COM of the leg kinematics (the filter's measurement) [m]
+    external_force : (2,) the horizontal external force the momentum balance leaves,
+        ``m a - sum_i f_i`` with ``a`` the IMU's acceleration (standing in for the COM's)
+        and ``f_i`` the F/T forces [N]
+    push_time : time of the last detected push [s] (NaN: none, or no push detection)
     """
 
     t: float
@@ -96,6 +106,8 @@ class Estimate:
     base_rotation: np.ndarray
     heading: float
     com_kinematic: np.ndarray
+    external_force: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    push_time: float = math.nan
 
 
 def lipm_matrices(omega: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -198,6 +210,9 @@ class StateEstimator:
         self._rot_prev: list[np.ndarray] | None = None
         self.cz, self.vz = float(com[2]), 0.0
         self._p_last = self.x[:, 0].copy()
+        self.push_times: list[float] = []
+        self._quiet_since = math.inf  # armed after push_rearm under the threshold
+        self._armed = False
 
     # ------------------------------------------------------------------ tick
     def update(self, r: SensorReadings) -> Estimate:
@@ -215,6 +230,8 @@ class StateEstimator:
         soles = tuple((self.p_base + rel[i], rot[i]) for i in range(len(rel)))
         cops, cop, total = self._cops(local, soles, fn)
         c_kin = self.p_base + r_com
+        f_ext = self._external_force(R, r.accelerometer, wrenches)
+        self._detect_push(float(r.ft_time), f_ext)
         self._filter(c_kin, cop)
         lag = int(round((r.t - r.encoder_time) / self.Ts)) if self.options.predict_delay else 0
         xy = self._predict(lag)
@@ -244,7 +261,31 @@ class StateEstimator:
             base_rotation=R,
             heading=float(math.atan2(R[1, 0], R[0, 0])),
             com_kinematic=c_kin,
+            external_force=f_ext,
+            push_time=self.push_times[-1] if self.push_times else math.nan,
         )
+
+    def _external_force(self, R: np.ndarray, accel: np.ndarray, wrenches: np.ndarray):
+        """The horizontal external force (2,) [N] of the momentum balance (module docstring)."""
+        a = R @ np.asarray(accel, dtype=float)  # specific force in the world
+        return (self.weight / _G) * a[:2] - wrenches[:, :2].sum(axis=0)
+
+    def _detect_push(self, t: float, f_ext: np.ndarray) -> None:
+        """A push when the force exceeds ``push_force`` while armed; armed (at the start and
+        after a push) once it stayed under ``push_force`` for ``push_rearm``."""
+        thr = float(self.options.push_force)
+        if thr <= 0.0:
+            return
+        if float(np.hypot(f_ext[0], f_ext[1])) > thr:
+            if self._armed:
+                self.push_times.append(t)
+                self._armed = False
+            self._quiet_since = math.inf
+            return
+        if self._quiet_since == math.inf:
+            self._quiet_since = t
+        if not self._armed and t - self._quiet_since >= float(self.options.push_rearm):
+            self._armed = True
 
     def _orientation(self, imu_quat: np.ndarray, gyro: np.ndarray) -> np.ndarray:
         """Gyro integration corrected towards the IMU orientation; the rotation (3, 3)."""

@@ -416,7 +416,8 @@ def estimation_metrics(log: WalkLog, Ts: float) -> dict:
     """Errors of the state estimate against the truth (horizontal COM position [mm] and
     velocity [mm/s], vertical COM [mm]) and the touch-down detection: latency from the
     physical touch-down (:func:`~.contact.true_touchdowns`) to the detected one [ms],
-    the physical touch-downs missed, the detected events (empty without the estimator)."""
+    the physical touch-downs missed, the detected events and pushes (empty without the
+    estimator)."""
     from .contact import touchdown_latencies, true_touchdowns
 
     est = getattr(log, "est_com", None)
@@ -442,6 +443,7 @@ def estimation_metrics(log: WalkLog, Ts: float) -> dict:
         "touchdowns_missed": int(lat.size - found.size),
         "touchdown_events": [[float(e[0]), int(e[1])] for e in events if e[2] == "touchdown"],
         "liftoff_events": [[float(e[0]), int(e[1])] for e in events if e[2] == "liftoff"],
+        "push_detections_s": [float(x) for x in log.info.get("push_detections", [])],
     }
 
 

@@ -133,6 +133,7 @@ class WalkState:
         footstep ``j``: the smallest capture gap so far [m] and the model DCM relative to
         the stance foot at the nominal lift-off (2,) [m] (:func:`hold_double_support`)
     ground : the ground under the feet found by touch-down (:class:`~.swing.GroundFinder`)
+    push_time : time of the last push the estimator detected [s] (NaN: none)
     """
 
     X: np.ndarray
@@ -169,6 +170,7 @@ class WalkState:
     capture_gap_max: float = 0.0
     ground: GroundFinder = field(default_factory=GroundFinder)
     lift_off: tuple[int, float, np.ndarray] | None = None
+    push_time: float = math.nan
 
 
 class DcmBaseline:
@@ -367,15 +369,17 @@ def adapt_step(
     zc: float,
     footsteps_nominal: np.ndarray,
     options: AdaptationSpec,
+    released: bool = False,
 ) -> GaitPlan:
     """The DCM law on footstep ``j`` (in swing): ``plan`` with footstep ``j`` moved towards
     the committed stance foot plus the nominal step plus ``exp(omega T) error`` (soft dead
     band ``deadband`` and ``lateral`` in the stance foot's frame, clipped by ``limits`` in
     that frame), by at most ``max_rate``
-    [m] per call; unchanged when disabled, within ``freeze_time`` [s] of the touch-down, or
-    for a move under 0.5 mm."""
+    [m] per call; unchanged when disabled, within ``freeze_time`` [s] of the touch-down
+    (unless ``released``, a push detected in this swing: then sideways only), or for a move
+    under 0.5 mm."""
     ad = options
-    if not (ad.enabled and time_left > ad.freeze_time):
+    if not (ad.enabled and (time_left > ad.freeze_time or (released and time_left > 0.0))):
         return plan
     stance = np.array(committed.footsteps[j - 1].pose[:2])
     yaw = committed.footsteps[j - 1].yaw
@@ -399,6 +403,8 @@ def adapt_step(
     )
     target = crossing_safe(committed, j, np.asarray(res.footstep), options=ad)
     cur = np.array(plan.footsteps[j].pose[:2])
+    if time_left <= ad.freeze_time:  # released: sideways only
+        target = _sideways(committed, j, target, cur)
     step = target - cur
     nrm = float(np.linalg.norm(step))
     if nrm > ad.max_rate:
@@ -409,6 +415,16 @@ def adapt_step(
             j, x=float(new[0]), y=float(new[1]), shift_following=ad.shift_following
         )
     return plan
+
+
+def _sideways(committed: GaitPlan, j: int, target: np.ndarray, cur: np.ndarray) -> np.ndarray:
+    """``target`` (2,) with its forward part (the stance foot's heading) put back to
+    ``cur``'s: a released freeze moves a footstep sideways only. Late in a swing the foot
+    cannot follow a long forward move, and the next step takes a forward error; a sideways
+    one it may not (it cannot cross the stance foot)."""
+    yaw = committed.footsteps[j - 1].yaw
+    h = np.array([math.cos(yaw), math.sin(yaw)])
+    return np.asarray(target, dtype=float) - float(h @ (np.asarray(target) - cur)) * h
 
 
 def _nominal_target(
@@ -550,6 +566,7 @@ def adapt_step_timing(
     omega: float,
     footsteps_nominal: np.ndarray,
     options: AdaptationSpec,
+    released: bool = False,
 ) -> tuple[GaitPlan, GaitPlan, float]:
     """Footstep ``j`` and the remaining swing time together
     (:func:`~robust_mpc.walking.step_adaptation.adapt_step_and_timing`, stance frame):
@@ -557,10 +574,13 @@ def adapt_step_timing(
     the DCM error. The step moves by at most ``max_rate`` per tick, the touch-down time by
     at most ``2 Ts``. The timing is searched only when the footstep alone cannot do it (at
     a kinematic limit or outside the capture bound) or the swing is re-timed already.
+    Within ``freeze_time`` of the touch-down nothing changes, unless ``released`` (a push
+    detected in this swing): then the footstep moves sideways and the timing stays.
     Returns the plan, the committed plan (with the new timing) and the capture gap [m]."""
     ad = options
     time_left = phase.t_end - t
-    if not (ad.enabled and time_left > ad.freeze_time):
+    frozen = time_left <= ad.freeze_time
+    if not (ad.enabled and (not frozen or (released and time_left > 0.0))):
         return plan, committed, 0.0
     if (
         not np.any(error)
@@ -590,12 +610,14 @@ def adapt_step_timing(
     res = adapt_step_and_timing(rn + R.T @ error, rn, fn, **kw, **bounds)
     box = np.array(bounds["step_box"]).reshape(2, 2)
     at_limit = np.any(np.isclose(np.asarray(res.step)[:, None], box, rtol=0.0, atol=1e-9))
-    if res.capture_gap > 0.0 or at_limit or abs(phase.duration - Tss) > 1e-9:
+    if not frozen and (res.capture_gap > 0.0 or at_limit or abs(phase.duration - Tss) > 1e-9):
         # the footstep alone cannot do it (or the swing is re-timed): search the timing
         bounds["time_bounds"] = full
         res = adapt_step_and_timing(rn + R.T @ error, rn, fn, **kw, **bounds)
     d = soft_deadband(np.asarray(res.step) - fn, ad.deadband)
     target = crossing_safe(committed, j, stance + R @ (fn + d), options=ad)
+    if frozen:  # released: sideways only, the next step takes the forward error
+        target = _sideways(committed, j, target, np.array(plan.footsteps[j].pose[:2]))
     dur = _retimed(phase.duration, elapsed + res.time_left, Tss=Tss, Ts=Ts)
     if dur != phase.duration:
         committed = committed.with_swing_duration(j, dur)
@@ -736,7 +758,11 @@ def _move_step(
     footsteps_nominal: np.ndarray,
     options: AdaptationSpec,
 ) -> None:
-    """The DCM error ``err`` on footstep ``j`` (and the timing with ``options.timing``)."""
+    """The DCM error ``err`` on footstep ``j`` (and the timing with ``options.timing``);
+    with ``options.push_release`` a push detected inside this swing's freeze window (its
+    last ``freeze_time``) lifts the freeze."""
+    frozen_from = max(phase.t_start, phase.t_end - options.freeze_time)
+    released = bool(options.push_release and frozen_from <= state.push_time <= t)
     if options.timing:
         s_plan = np.array(state.plan_committed.footsteps[j - 1].pose[:2])
         state.plan, state.plan_committed, gap = adapt_step_timing(
@@ -751,6 +777,7 @@ def _move_step(
             omega=omega,
             footsteps_nominal=footsteps_nominal,
             options=options,
+            released=released,
         )
         state.capture_gap_max = max(state.capture_gap_max, gap)
     else:
@@ -764,6 +791,7 @@ def _move_step(
             zc=zc,
             footsteps_nominal=footsteps_nominal,
             options=options,
+            released=released,
         )
 
 

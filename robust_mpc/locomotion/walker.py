@@ -251,6 +251,9 @@ class Walker:
                 "com_height": self.com_height,
                 "double_support": float(self.plan0.timing.double_support),
                 "contact_events": [] if self.sensing is None else self.sensing.events(),
+                "push_detections": (
+                    [] if self.sensing is None else list(self.sensing.estimator.push_times)
+                ),
                 "swing_times": [
                     [ph.swing[1], ph.t_start, ph.t_end]
                     for ph in self.plan0.phases
@@ -333,6 +336,7 @@ class Walker:
         s.push_info.update(st.fire_pushes(sim, s.pushes, s.done_push, t, s.plan))
         truth = sim.measure()
         meas = truth if self.sensing is None else self._sense(k, s, truth)
+        s.push_time = float(getattr(meas, "push_time", math.nan))
         s.v_filt, s.vm_filt = st.filter_velocities(
             s.v_filt, s.vm_filt, meas.com_velocity[:2], s.X[:, 1], s.velocity_alpha
         )

@@ -213,7 +213,8 @@ def enabling_values(path: str) -> dict[str, Any]:
     """The values of other fields under which the field ``path`` (``"section.key"``) acts:
     its switch (:data:`SWITCHES`), the push kind that uses it (:data:`PUSH_USES`), plain
     EPSAC for moves other than the paper's (Robust EPSAC's eq. 12 map needs those), a
-    floor step for ``terrain.floor_step_at``."""
+    floor step for ``terrain.floor_step_at``, the push detection for
+    ``adaptation.push_release`` and ``estimator.push_rearm``."""
     out: dict[str, Any] = {}
     if path in SWITCHES:
         switch, on = SWITCHES[path]
@@ -230,6 +231,8 @@ def enabling_values(path: str) -> dict[str, Any]:
         out["generator.kind"] = "epsac"
     if path == "terrain.floor_step_at":  # acts with a floor step of any height
         out["terrain.floor_step"] = 0.02
+    if path in ("adaptation.push_release", "estimator.push_rearm"):  # needs the detection
+        out["estimator.push_force"] = 300.0
     return out
 
 
@@ -726,6 +729,11 @@ class AdaptationSpec(Spec):
     )
     freeze_time: float = option(
         0.12, "no change in the last part of the swing", unit="s", low=0.0, high=1.0
+    )
+    push_release: bool = option(
+        False,
+        "a push the estimator detects (estimator.push_force) in a swing's last freeze_time "
+        "lifts the freeze: the footstep follows the sideways DCM error until the touch-down",
     )
     max_rate: float = option(
         0.01, "largest change of the target per tick", unit="m", low=0.0, low_open=True, high=1.0
@@ -1571,8 +1579,29 @@ class EstimatorSpec(Spec):
     liftoff_ticks: int = option(
         2, "ticks under the lift-off threshold before a lift-off (debounce)", low=1, high=20
     )
+    push_force: float = option(
+        0.0,
+        "a push is detected when the estimated horizontal external force (mass times the IMU "
+        "acceleration minus the F/T forces) exceeds this (0: no push detection)",
+        unit="N",
+        low=0.0,
+        high=1e4,
+    )
+    push_rearm: float = option(
+        1.0,
+        "after a detected push, the next is detected only once the estimated external force "
+        "stayed under push_force this long",
+        unit="s",
+        low=0.0,
+        high=100.0,
+    )
 
     def _check(self) -> None:
+        _require(
+            self.push_force > 0.0 or self.push_rearm == 1.0,
+            "estimator.push_rearm acts only with estimator.push_force > 0 (got "
+            f"push_rearm={self.push_rearm!r} with push_force={self.push_force!r})",
+        )
         _require(
             self.liftoff_force < self.touchdown_force,
             "estimator.liftoff_force must be below estimator.touchdown_force (hysteresis; got "
@@ -1631,6 +1660,14 @@ class WalkSpec:
             if not isinstance(getattr(self, name), cls):
                 raise _fail(name, f"a {cls.__name__}", getattr(self, name))
         object.__setattr__(self, "explicit", frozenset(str(p) for p in self.explicit))
+        if self.adaptation.push_release:
+            _require(
+                self.estimator.push_force > 0.0 and self.sensors.source == "estimate",
+                "adaptation.push_release needs the estimator's push detection: "
+                "estimator.push_force > 0 and sensors.source = 'estimate' (got "
+                f"push_force={self.estimator.push_force!r}, "
+                f"source={self.sensors.source!r})",
+            )
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> WalkSpec:
