@@ -145,6 +145,8 @@ def test_a_walk_without_a_push_detects_none():
     log, ctx = _walk(None)
     assert not log.fallen
     assert log.info["push_detections"] == []
+    force = np.hypot(*log.est_external_force.T)  # the logged estimate, every tick
+    assert np.all(np.isfinite(force)) and force.max() < 300.0, force.max()
     assert coman_walk.metrics(log, ctx, 1.0)["push_detections_s"] == []
 
 
@@ -156,6 +158,9 @@ def test_an_impulse_is_detected_within_10_ms_and_once():
     found = log.info["push_detections"]
     assert len(found) == 1, found
     assert 0.0 <= found[0] - 1.9 <= 0.010 + 1e-9, found
+    force = np.hypot(*log.est_external_force.T)
+    before = log.t < 1.9
+    assert force[before].max() < 300.0 < force[~before][:4].max(), force[~before][:4]
 
 
 @pytest.mark.physics

@@ -50,8 +50,8 @@ class WalkLog:
     of the footstep to land next relative to the stance foot, ``dcm`` (K, 2) measured,
     ``dcm_nominal`` (K, 2), ``q`` (K, nq) IK configuration, with the state estimator
     ``est_com`` / ``est_com_velocity`` (K, 3), ``est_cop`` (K, 2), ``est_com_kinematic``
-    (K, 3) and ``contact_detected`` (K, 2) (NaN without it; ``com``, ``cop``, ... are the
-    simulator's truth),
+    (K, 3), ``est_external_force`` (K, 2) and ``contact_detected`` (K, 2) (NaN without it;
+    ``com``, ``cop``, ... are the simulator's truth),
     ``dcm_nominal`` (K, 2), ``q`` (K, nq) IK configuration, ``ankle_tilt`` (K, 2, 2)
     sole rotations ``[roll, pitch]`` [rad], and of the stabiliser (NaN without it)
     ``zmp_desired`` (K, 2) its desired ZMP (world), ``force_share`` (K, 2) each foot's
@@ -207,6 +207,7 @@ def log_shapes(K: int, n_joints: int, nq: int) -> dict[str, tuple[int, ...]]:
         "est_com_velocity": (K, 3),
         "est_cop": (K, 2),
         "est_com_kinematic": (K, 3),
+        "est_external_force": (K, 2),
         "contact_detected": (K, 2),
         "zmp_desired": (K, 2),
         "force_share": (K, 2),

@@ -402,6 +402,7 @@ class Walker:
         s.log["est_com_velocity"][k] = est.com_velocity
         s.log["est_cop"][k] = est.cop
         s.log["est_com_kinematic"][k] = est.com_kinematic
+        s.log["est_external_force"][k] = est.external_force
         s.log["contact_detected"][k] = est.foot_contacts
         return est
 

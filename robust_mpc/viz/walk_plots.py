@@ -311,11 +311,12 @@ def has_estimate(log) -> bool:
 
 def plot_estimate(log):
     """COM position and velocity (x, y) estimated against the truth, the estimation
-    errors, and the contacts detected from the F/T sensors against the true contacts."""
+    errors, the contacts detected from the F/T sensors against the true contacts, and the
+    external force of the momentum balance with the detected pushes."""
     import matplotlib.pyplot as plt
 
     t = log.t
-    fig, axes = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
+    fig, axes = plt.subplots(5, 2, figsize=(11, 12), sharex=True)
     for i, name in enumerate(("x", "y")):
         ax = axes[0, i]
         ax.plot(t, log.com[:, i], color="k", lw=1.2, label="truth")
@@ -337,11 +338,18 @@ def plot_estimate(log):
         ax.step(t, true, where="post", color="gray", lw=4, alpha=0.4, label="true")
         ax.step(t, log.contact_detected[:, i], where="post", color="C2", lw=1.0, label="detected")
         ax.set_ylabel(f"{('left', 'right')[i]} foot contact")
+        ax = axes[4, i]
+        ax.plot(t, log.est_external_force[:, i], color="C4", lw=0.7)
+        for j, tp in enumerate(log.info.get("push_detections", [])):
+            ax.axvline(tp, color="C3", ls=":", lw=1.0, label="push detected" if j == 0 else None)
+        ax.set_ylabel(f"external force {name} [N]")
         ax.set_xlabel("t [s]")
         for a in axes[:, i]:
             _mark_push(a, log)
     axes[0, 0].legend(loc="upper left", fontsize=8)
     axes[3, 0].legend(loc="upper right", fontsize=8)
+    if log.info.get("push_detections"):
+        axes[4, 0].legend(loc="upper left", fontsize=8)
     fig.suptitle("State estimate against the simulator's truth")
     fig.tight_layout()
     return fig
