@@ -376,7 +376,7 @@ def adapt_step(
     band ``deadband`` and ``lateral`` in the stance foot's frame, clipped by ``limits`` in
     that frame), by at most ``max_rate``
     [m] per call; unchanged when disabled, within ``freeze_time`` [s] of the touch-down
-    (unless ``released``, a push detected in this swing: then sideways only), or for a move
+    (unless ``released``, a push detected in that window: then sideways only), or for a move
     under 0.5 mm."""
     ad = options
     if not (ad.enabled and (time_left > ad.freeze_time or (released and time_left > 0.0))):
@@ -575,7 +575,7 @@ def adapt_step_timing(
     at most ``2 Ts``. The timing is searched only when the footstep alone cannot do it (at
     a kinematic limit or outside the capture bound) or the swing is re-timed already.
     Within ``freeze_time`` of the touch-down nothing changes, unless ``released`` (a push
-    detected in this swing): then the footstep moves sideways and the timing stays.
+    detected in that window): then the footstep moves sideways and the timing stays.
     Returns the plan, the committed plan (with the new timing) and the capture gap [m]."""
     ad = options
     time_left = phase.t_end - t
